@@ -1,1 +1,328 @@
-//! placeholder
+//! `distoxcal._core`: thin Python bindings of the distoxcal engine.
+//!
+//! Arrays come in as numpy arrays, are checked for shape, copied into the engine's types, and
+//! results go back as plain arrays and dicts; the Python package builds its objects from them.
+
+use distoxcal_core::grouping::{self, Policy};
+use distoxcal_core::{self as core, Coefficients, HeebSettings, Reading, Shot, Status};
+use nalgebra::{Matrix3, Vector3};
+use numpy::ndarray::{Array1, Array2, ArrayView2};
+use numpy::{IntoPyArray, PyReadonlyArray1, PyReadonlyArray2};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::{PyBytes, PyDict};
+
+mod errors;
+use errors::{engine_error, register_errors};
+
+fn check_shape(what: &str, view: &ArrayView2<'_, f64>, cols: usize) -> PyResult<()> {
+    if view.ncols() != cols {
+        return Err(PyValueError::new_err(format!(
+            "{what}: expected an array of shape (n, {cols}), got {:?}",
+            view.shape()
+        )));
+    }
+    Ok(())
+}
+
+fn readings(view: &ArrayView2<'_, f64>) -> Vec<Reading> {
+    view.rows()
+        .into_iter()
+        .map(|r| Reading::from_raw([r[0], r[1], r[2], r[3], r[4], r[5]]))
+        .collect()
+}
+
+/// Builds engine shots from the numpy arrays, checking every shape.
+fn shots_from(
+    raw: &PyReadonlyArray2<'_, f64>,
+    groups: &PyReadonlyArray1<'_, i64>,
+    status: &PyReadonlyArray1<'_, i8>,
+    raw2: Option<&PyReadonlyArray2<'_, f64>>,
+) -> PyResult<Vec<Shot>> {
+    let raw = raw.as_array();
+    check_shape("raw", &raw, 6)?;
+    let n = raw.nrows();
+    let groups = groups.as_array();
+    let status = status.as_array();
+    for (what, len) in [("groups", groups.len()), ("status", status.len())] {
+        if len != n {
+            return Err(engine_error(core::Error::LengthMismatch { what, expected: n, found: len }));
+        }
+    }
+    let second = match raw2 {
+        Some(r2) => {
+            let r2 = r2.as_array();
+            check_shape("raw2", &r2, 6)?;
+            if r2.nrows() != n {
+                return Err(engine_error(core::Error::LengthMismatch { what: "raw2", expected: n, found: r2.nrows() }));
+            }
+            Some(readings(&r2))
+        }
+        None => None,
+    };
+    let first = readings(&raw);
+    Ok(first
+        .into_iter()
+        .enumerate()
+        .map(|(i, r)| Shot {
+            first: r,
+            second: second.as_ref().map(|s| s[i]),
+            group: i32::try_from(groups[i]).unwrap_or(if groups[i] < 0 { -1 } else { i32::MAX }),
+            status: if status[i] == 0 { Status::Normal } else { Status::Deleted },
+        })
+        .collect())
+}
+
+fn matrix<'py>(py: Python<'py>, m: &Matrix3<f64>) -> Bound<'py, PyAny> {
+    Array2::from_shape_fn((3, 3), |(i, j)| m[(i, j)]).into_pyarray(py).into_any()
+}
+
+fn vector<'py>(py: Python<'py>, v: &Vector3<f64>) -> Bound<'py, PyAny> {
+    Array1::from_vec(vec![v.x, v.y, v.z]).into_pyarray(py).into_any()
+}
+
+fn coefficients_dict<'py>(py: Python<'py>, c: &Coefficients, d: &Bound<'py, PyDict>) -> PyResult<()> {
+    d.set_item("aG", matrix(py, &c.a_g))?;
+    d.set_item("bG", vector(py, &c.b_g))?;
+    d.set_item("aM", matrix(py, &c.a_m))?;
+    d.set_item("bM", vector(py, &c.b_m))?;
+    d.set_item("nL", vector(py, &c.n_l))?;
+    d.set_item("block", PyBytes::new(py, &c.to_block()))?;
+    Ok(())
+}
+
+/// Beat Heeb's calibration of sensor set `sensor_set` (1 or 2).
+///
+/// Returns a dict of plain values: the coefficients (`aG bG aM bM nL` arrays and the 52-byte
+/// `block`), `iterations`, `converged`, the effective `eps` and `max_iterations`, the statistics
+/// and `shot_errors_deg` (NaN for shots not in the fit), and the `saturated` and `g_zero` flags.
+#[pyfunction]
+#[pyo3(signature = (raw, groups, status, *, nonlinear=false, eps=1e-6, max_iterations=200, raw2=None, sensor_set=1))]
+#[allow(clippy::too_many_arguments)]
+fn heeb<'py>(
+    py: Python<'py>,
+    raw: PyReadonlyArray2<'py, f64>,
+    groups: PyReadonlyArray1<'py, i64>,
+    status: PyReadonlyArray1<'py, i8>,
+    nonlinear: bool,
+    eps: f64,
+    max_iterations: u32,
+    raw2: Option<PyReadonlyArray2<'py, f64>>,
+    sensor_set: u8,
+) -> PyResult<Bound<'py, PyDict>> {
+    let shots = shots_from(&raw, &groups, &status, raw2.as_ref())?;
+    if !(1..=2).contains(&sensor_set) || (sensor_set == 2 && raw2.is_none()) {
+        return Err(PyValueError::new_err(format!("sensor_set {sensor_set}: the shots have no such sensor set")));
+    }
+    let settings = HeebSettings::default().with_eps(eps).with_max_iterations(max_iterations).with_nonlinear(nonlinear);
+    let rep = py.detach(|| core::calibrate_heeb(&shots, sensor_set, &settings)).map_err(engine_error)?;
+    let d = PyDict::new(py);
+    coefficients_dict(py, &rep.coefficients, &d)?;
+    d.set_item("iterations", rep.iterations)?;
+    d.set_item("converged", rep.termination.is_success())?;
+    d.set_item("message", rep.termination.text())?;
+    d.set_item("eps", rep.settings.eps)?;
+    d.set_item("max_iterations", rep.settings.max_iterations)?;
+    d.set_item("delta_deg", rep.delta_deg)?;
+    d.set_item("delta_stddev_deg", rep.delta_stddev_deg)?;
+    d.set_item("max_error_deg", rep.max_error_deg)?;
+    d.set_item("delta_bh", rep.delta_bh)?;
+    d.set_item("dip_deg", rep.dip_deg)?;
+    d.set_item("roll_diff_deg", rep.roll_diff_deg)?;
+    d.set_item("roll_diff_topodroid_deg", rep.roll_diff_topodroid_deg)?;
+    let errs: Vec<f64> = rep.shot_errors_deg.iter().map(|e| e.unwrap_or(f64::NAN)).collect();
+    d.set_item("shot_errors_deg", errs.into_pyarray(py))?;
+    let flags: Vec<_> = shots.iter().map(Shot::flags).collect();
+    d.set_item("saturated", flags.iter().map(|f| f.saturated).collect::<Vec<_>>().into_pyarray(py))?;
+    d.set_item("g_zero", flags.iter().map(|f| f.g_zero).collect::<Vec<_>>().into_pyarray(py))?;
+    Ok(d)
+}
+
+fn parse_policy(policy: &str) -> PyResult<Policy> {
+    match policy {
+        "four" => Ok(Policy::Four),
+        "first16" => Ok(Policy::First16),
+        other => Err(PyValueError::new_err(format!("policy {other:?}: expected 'four' or 'first16'"))),
+    }
+}
+
+/// Groups by policy `"four"` or `"first16"` (`calibration.md` §2.2), from the start or, with
+/// `start`, from that shot on (§2.3). Deleted shots keep their group.
+#[pyfunction]
+#[pyo3(signature = (raw, groups, status, policy, *, start=None))]
+fn assign_groups<'py>(
+    py: Python<'py>,
+    raw: PyReadonlyArray2<'py, f64>,
+    groups: PyReadonlyArray1<'py, i64>,
+    status: PyReadonlyArray1<'py, i8>,
+    policy: &str,
+    start: Option<usize>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let policy = parse_policy(policy)?;
+    let shots = shots_from(&raw, &groups, &status, None)?;
+    let out = match start {
+        None => grouping::assign(&shots, policy).map_err(engine_error)?,
+        Some(s) => grouping::assign_from(&shots, policy, Some(s)),
+    };
+    Ok(out.into_iter().map(i64::from).collect::<Vec<_>>().into_pyarray(py).into_any())
+}
+
+/// Per-shot flags: `(saturated, g_zero)` boolean arrays.
+#[pyfunction]
+#[pyo3(signature = (raw, raw2=None))]
+fn shot_flags<'py>(
+    py: Python<'py>,
+    raw: PyReadonlyArray2<'py, f64>,
+    raw2: Option<PyReadonlyArray2<'py, f64>>,
+) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+    let first = raw.as_array();
+    check_shape("raw", &first, 6)?;
+    let second = match &raw2 {
+        Some(r2) => {
+            let r2 = r2.as_array();
+            check_shape("raw2", &r2, 6)?;
+            if r2.nrows() != first.nrows() {
+                return Err(engine_error(core::Error::LengthMismatch { what: "raw2", expected: first.nrows(), found: r2.nrows() }));
+            }
+            Some(readings(&r2))
+        }
+        None => None,
+    };
+    let shots: Vec<Shot> = readings(&first)
+        .into_iter()
+        .enumerate()
+        .map(|(i, r)| Shot { first: r, second: second.as_ref().map(|s| s[i]), ..Shot::default() })
+        .collect();
+    let flags: Vec<_> = shots.iter().map(Shot::flags).collect();
+    Ok((
+        flags.iter().map(|f| f.saturated).collect::<Vec<_>>().into_pyarray(py).into_any(),
+        flags.iter().map(|f| f.g_zero).collect::<Vec<_>>().into_pyarray(py).into_any(),
+    ))
+}
+
+/// Azimuth, clino and roll in degrees, shape (n, 3), from G and M in the device frame, shape
+/// (n, 6) (`calibration.md` §4.5). Raw readings give the uncalibrated angles.
+#[pyfunction]
+fn angles<'py>(py: Python<'py>, gm: PyReadonlyArray2<'py, f64>) -> PyResult<Bound<'py, PyAny>> {
+    let v = gm.as_array();
+    check_shape("gm", &v, 6)?;
+    let mut out = Array2::<f64>::zeros((v.nrows(), 3));
+    for (i, r) in v.rows().into_iter().enumerate() {
+        let a = core::angles_of(&Vector3::new(r[0], r[1], r[2]), &Vector3::new(r[3], r[4], r[5]));
+        out[(i, 0)] = a.azimuth.to_degrees();
+        out[(i, 1)] = a.clino.to_degrees();
+        out[(i, 2)] = a.roll.to_degrees();
+    }
+    Ok(out.into_pyarray(py).into_any())
+}
+
+fn coefficients_from(
+    a_g: &PyReadonlyArray2<'_, f64>,
+    b_g: &PyReadonlyArray1<'_, f64>,
+    a_m: &PyReadonlyArray2<'_, f64>,
+    b_m: &PyReadonlyArray1<'_, f64>,
+    n_l: &PyReadonlyArray1<'_, f64>,
+) -> PyResult<Coefficients> {
+    let mat = |what: &str, a: &PyReadonlyArray2<'_, f64>| -> PyResult<Matrix3<f64>> {
+        let v = a.as_array();
+        if v.shape() != [3, 3] {
+            return Err(PyValueError::new_err(format!("{what}: expected shape (3, 3), got {:?}", v.shape())));
+        }
+        Ok(Matrix3::from_fn(|i, j| v[(i, j)]))
+    };
+    let vec = |what: &str, a: &PyReadonlyArray1<'_, f64>| -> PyResult<Vector3<f64>> {
+        let v = a.as_array();
+        if v.len() != 3 {
+            return Err(PyValueError::new_err(format!("{what}: expected shape (3,), got {:?}", v.shape())));
+        }
+        Ok(Vector3::new(v[0], v[1], v[2]))
+    };
+    Ok(Coefficients {
+        a_g: mat("aG", a_g)?,
+        b_g: vec("bG", b_g)?,
+        a_m: mat("aM", a_m)?,
+        b_m: vec("bM", b_m)?,
+        n_l: vec("nL", n_l)?,
+    })
+}
+
+/// The 52-byte coefficient block of `aG bG aM bM nL` (`calibration.md` §4.1).
+#[pyfunction]
+#[pyo3(name = "encode_block")]
+fn encode_block_py<'py>(
+    py: Python<'py>,
+    a_g: PyReadonlyArray2<'py, f64>,
+    b_g: PyReadonlyArray1<'py, f64>,
+    a_m: PyReadonlyArray2<'py, f64>,
+    b_m: PyReadonlyArray1<'py, f64>,
+    n_l: PyReadonlyArray1<'py, f64>,
+) -> PyResult<Bound<'py, PyBytes>> {
+    let c = coefficients_from(&a_g, &b_g, &a_m, &b_m, &n_l)?;
+    Ok(PyBytes::new(py, &c.to_block()))
+}
+
+/// Decodes a block of 52 (or 104) bytes into a list of dicts with `aG bG aM bM nL` and `block`.
+#[pyfunction]
+fn decode_block<'py>(py: Python<'py>, block: &[u8]) -> PyResult<Vec<Bound<'py, PyDict>>> {
+    let sets = Coefficients::from_blocks(block).map_err(engine_error)?;
+    sets.iter()
+        .map(|c| {
+            let d = PyDict::new(py);
+            coefficients_dict(py, c, &d)?;
+            Ok(d)
+        })
+        .collect()
+}
+
+/// Calibrated G and M, shape (n, 6), of raw readings, shape (n, 6), under `aG bG aM bM nL`.
+#[pyfunction]
+fn apply<'py>(
+    py: Python<'py>,
+    raw: PyReadonlyArray2<'py, f64>,
+    a_g: PyReadonlyArray2<'py, f64>,
+    b_g: PyReadonlyArray1<'py, f64>,
+    a_m: PyReadonlyArray2<'py, f64>,
+    b_m: PyReadonlyArray1<'py, f64>,
+    n_l: PyReadonlyArray1<'py, f64>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let c = coefficients_from(&a_g, &b_g, &a_m, &b_m, &n_l)?;
+    let v = raw.as_array();
+    check_shape("raw", &v, 6)?;
+    let mut out = Array2::<f64>::zeros((v.nrows(), 6));
+    for (i, r) in readings(&v).iter().enumerate() {
+        let g = c.apply_g(&r.g_scaled());
+        let m = c.apply_m(&r.m_scaled());
+        for k in 0..3 {
+            out[(i, k)] = g[k];
+            out[(i, 3 + k)] = m[k];
+        }
+    }
+    Ok(out.into_pyarray(py).into_any())
+}
+
+/// Decodes 16-bit words as TopoDroid does (`calibration.md` §1.1): above 32768 is negative.
+#[pyfunction]
+fn decode_words<'py>(py: Python<'py>, words: PyReadonlyArray1<'py, u16>) -> Bound<'py, PyAny> {
+    words.as_array().iter().map(|&w| i64::from(core::decode_word(w))).collect::<Vec<_>>().into_pyarray(py).into_any()
+}
+
+/// The compiled engine of distoxcal.
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("FV", core::FV)?;
+    m.add("FM", core::FM)?;
+    m.add("FN", core::FN)?;
+    m.add("MIN_EPS", core::heeb::MIN_EPS)?;
+    m.add("MIN_MAX_ITERATIONS", core::heeb::MIN_MAX_ITERATIONS)?;
+    m.add("MIN_SHOTS", core::heeb::MIN_SHOTS)?;
+    m.add_function(wrap_pyfunction!(heeb, m)?)?;
+    m.add_function(wrap_pyfunction!(assign_groups, m)?)?;
+    m.add_function(wrap_pyfunction!(shot_flags, m)?)?;
+    m.add_function(wrap_pyfunction!(angles, m)?)?;
+    m.add_function(wrap_pyfunction!(encode_block_py, m)?)?;
+    m.add_function(wrap_pyfunction!(decode_block, m)?)?;
+    m.add_function(wrap_pyfunction!(apply, m)?)?;
+    m.add_function(wrap_pyfunction!(decode_words, m)?)?;
+    register_errors(m)?;
+    Ok(())
+}

@@ -1,0 +1,53 @@
+# distoxcal: `make demo` and `make test` set everything up on a fresh machine.
+
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMPS := .stamps
+export VIRTUAL_ENV := $(abspath $(VENV))
+export PATH := $(abspath $(VENV))/bin:$(PATH)
+
+RUST_SOURCES := $(shell find crates -name '*.rs' -o -name Cargo.toml) Cargo.toml
+DEMO_FILE := tests/data/real/distox2-a.csv
+
+.PHONY: setup build demo test lint rust-test py-test bench clean
+
+setup: $(STAMPS)/build
+
+$(STAMPS)/venv: pyproject.toml
+	@mkdir -p $(STAMPS)
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q --group dev
+	touch $@
+
+$(STAMPS)/build: $(STAMPS)/venv $(RUST_SOURCES)
+	$(VENV)/bin/maturin develop --release -q
+	touch $@
+
+build: $(STAMPS)/build
+
+demo: setup
+	$(VENV)/bin/distoxcal calibrate $(DEMO_FILE) --groups four
+
+lint: setup
+	cargo fmt --all --check
+	cargo clippy --all-targets -- -D warnings
+	$(VENV)/bin/ruff check python tests
+	$(VENV)/bin/mypy
+	$(PY) -m mypy.stubtest distoxcal._core --allowlist stubtest-allowlist.txt
+
+rust-test:
+	cargo test -p distoxcal-core
+
+py-test: setup
+	$(PY) -m pytest -q tests python/distoxcal
+
+test: setup lint rust-test py-test
+
+bench: setup
+	cargo bench -p distoxcal-core --bench heeb
+	$(PY) benches/python_api.py
+
+clean:
+	rm -rf $(STAMPS) target

@@ -1,0 +1,33 @@
+"""distoxcal: calibration workbench for DistoX-family cave-survey instruments.
+
+>>> import distoxcal
+>>> shots = distoxcal.load("tests/data/real/distox2-a.csv")
+>>> r = distoxcal.calibrate(shots, algorithm="linear", groups="four")
+>>> r.converged, len(r.block)
+(True, 52)
+"""
+
+from distoxcal import errors
+from distoxcal.calibrate import ALGORITHMS, POLICIES, calibrate
+from distoxcal.errors import DistoxcalError, DistoxcalWarning, OptionError, ParseError
+from distoxcal.io import load, save
+from distoxcal.result import CalibrationResult
+from distoxcal.shots import Shots
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "ALGORITHMS",
+    "POLICIES",
+    "CalibrationResult",
+    "DistoxcalError",
+    "DistoxcalWarning",
+    "OptionError",
+    "ParseError",
+    "Shots",
+    "__version__",
+    "calibrate",
+    "errors",
+    "load",
+    "save",
+]

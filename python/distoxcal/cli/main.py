@@ -1,0 +1,67 @@
+"""Entry point: the parser, the subcommands and the one place errors become messages and codes."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import warnings
+from collections.abc import Sequence
+
+from distoxcal import __version__
+from distoxcal.cli import calibrate_cmd
+from distoxcal.errors import DistoxcalError, OptionError, ParseError, UnknownFormatError
+
+EXIT_OK = 0
+EXIT_FAILED = 1
+EXIT_BAD_INPUT = 2
+EXIT_NOT_CONVERGED = 3
+
+COMMANDS = (calibrate_cmd,)
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.print_usage(sys.stderr)
+        sys.stderr.write(f"error: {message}\n")
+        raise SystemExit(EXIT_BAD_INPUT)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The whole command-line parser."""
+    p = _Parser(prog="distoxcal", description="Calibration workbench for DistoX instruments.")
+    p.add_argument("--version", action="version", version=f"distoxcal {__version__}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+    for mod in COMMANDS:
+        mod.register(sub)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+
+    def show_warning(message: Warning | str, category: type[Warning], *_: object,
+                     **__: object) -> None:
+        sys.stderr.write(f"warning: {message}\n")
+
+    warnings.showwarning = show_warning  # type: ignore[assignment]
+    try:
+        code: int = args.run(args)
+    except (ParseError, OptionError, UnknownFormatError) as e:
+        sys.stderr.write(f"error: {e}\n")
+        return EXIT_BAD_INPUT
+    except FileNotFoundError as e:
+        sys.stderr.write(f"error: {e.filename}: no such file\n")
+        return EXIT_BAD_INPUT
+    except (DistoxcalError, OSError) as e:
+        sys.stderr.write(f"error: {e}\n")
+        return EXIT_FAILED
+    except BrokenPipeError:
+        return EXIT_OK
+    return code
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,103 @@
+"""The simple CSV of distoxcal's data sets.
+
+A header ``gx,gy,gz,mx,my,mz,group`` (six more columns ``gx2..mz2`` before ``group`` for a second
+sensor set, and an optional ``status`` column, 0 normal or 1 deleted), then one shot a line: raw
+signed 16-bit counts and the group.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from distoxcal.errors import ParseError
+from distoxcal.shots import Shots
+
+__all__ = ["read", "sniff", "write"]
+
+FIRST = ("gx", "gy", "gz", "mx", "my", "mz")
+SECOND = ("gx2", "gy2", "gz2", "mx2", "my2", "mz2")
+KNOWN = (*FIRST, *SECOND, "group", "status")
+LIMIT = 32768
+
+
+def sniff(text: str) -> bool:
+    """Whether the first line is this format's header."""
+    head = text.lstrip().split("\n", 1)[0].strip().lower().replace(" ", "")
+    return head.startswith("gx,gy,gz,mx,my,mz")
+
+
+def _int(s: str, path: str, line: int, field: str, limit: int | None = LIMIT) -> int:
+    try:
+        v = int(s)
+    except ValueError:
+        raise ParseError(f"expected an integer, got {s!r}", path=path, line=line, field=field,
+                         value=s) from None
+    if limit is not None and not -limit <= v <= limit:
+        raise ParseError(f"{v} is outside the 16-bit range", path=path, line=line, field=field,
+                         value=v)
+    return v
+
+
+def read(path: str, text: str) -> Shots:
+    """Parse the simple CSV; ``path`` is for messages only."""
+    lines = text.splitlines()
+    if not lines or not sniff(text):
+        raise ParseError("the header must start with gx,gy,gz,mx,my,mz", path=path, line=1)
+    start = next(i for i, ln in enumerate(lines) if ln.strip())
+    cols = [c.strip().lower() for c in lines[start].split(",")]
+    for c in cols:
+        if c not in KNOWN:
+            raise ParseError(f"unknown column {c!r}", path=path, line=start + 1, field=c, value=c)
+    if len(set(cols)) != len(cols):
+        raise ParseError("a column appears twice", path=path, line=start + 1)
+    two = any(c in cols for c in SECOND)
+    if two and not all(c in cols for c in SECOND):
+        missing = next(c for c in SECOND if c not in cols)
+        raise ParseError(f"second sensor set without column {missing}", path=path,
+                         line=start + 1, field=missing)
+    if "group" not in cols:
+        raise ParseError("no group column", path=path, line=start + 1, field="group")
+    idx = {c: i for i, c in enumerate(cols)}
+    raw, raw2, groups, status = [], [], [], []
+    for k, ln in enumerate(lines[start + 1:], start=start + 2):
+        if not ln.strip() or ln.lstrip().startswith("#"):
+            continue
+        vals = [v.strip() for v in ln.split(",")]
+        if len(vals) != len(cols):
+            raise ParseError(f"expected {len(cols)} fields, got {len(vals)}", path=path, line=k)
+        raw.append([_int(vals[idx[c]], path, k, c) for c in FIRST])
+        if two:
+            raw2.append([_int(vals[idx[c]], path, k, c) for c in SECOND])
+        groups.append(_int(vals[idx["group"]], path, k, "group", limit=None))
+        if "status" in idx:
+            st = _int(vals[idx["status"]], path, k, "status", limit=None)
+            if st not in (0, 1):
+                raise ParseError("status must be 0 or 1", path=path, line=k, field="status",
+                                 value=st)
+            status.append(st)
+        else:
+            status.append(0)
+    if not raw:
+        raise ParseError("no shots", path=path, line=len(lines))
+    return Shots.from_arrays(
+        np.array(raw, dtype=np.int64), groups=groups, status=status,
+        raw2=np.array(raw2, dtype=np.int64) if two else None, meta={}, source=path,
+    )
+
+
+def write(shots: Shots, *, status: bool | None = None) -> str:
+    """The simple CSV text of ``shots``; a ``status`` column is written when any shot is deleted
+    (or as ``status`` says)."""
+    with_status = bool(np.any(shots.status)) if status is None else status
+    cols = [*FIRST, *(SECOND if shots.raw2 is not None else ()), "group",
+            *(("status",) if with_status else ())]
+    out = [",".join(cols)]
+    for i in range(len(shots)):
+        row = [str(int(v)) for v in shots.raw[i]]
+        if shots.raw2 is not None:
+            row += [str(int(v)) for v in shots.raw2[i]]
+        row.append(str(int(shots.groups[i])))
+        if with_status:
+            row.append(str(int(shots.status[i])))
+        out.append(",".join(row))
+    return "\n".join(out) + "\n"

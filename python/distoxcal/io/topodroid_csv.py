@@ -1,0 +1,249 @@
+"""TopoDroid's calibration CSV export (``calibration.md`` 6.1, 6.2), one or two sensor sets.
+
+Read as TopoDroid's import does, with its bugs fixed: a malformed version or algorithm line is a
+clear error instead of a crash, and the second sensor set's line is read at fields 0-5, where
+TopoDroid's exporter writes it. The stored result (the ``# error`` and coefficient comment lines)
+is kept in ``meta["topodroid:result"]``; TopoDroid itself ignores it.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import math
+from typing import Any
+
+import numpy as np
+
+from distoxcal.errors import ParseError
+from distoxcal.shots import Shots
+
+__all__ = ["read", "sniff", "write"]
+
+LIMIT = 32768
+_COEFF_KEYS = {"GB": "bG", "GA": "aG", "MB": "bM", "MA": "aM", "NL": "nL"}
+
+
+def sniff(text: str) -> bool:
+    """Whether the first line is TopoDroid's header."""
+    return "TopoDroid" in text.split("\n", 1)[0]
+
+
+def _version(head: str, path: str) -> int:
+    at = head.find("TopoDroid v")
+    parts = head[at + 12:].strip().split()[0].split(".") if at >= 0 and head[at + 12:].strip() \
+        else []
+    try:
+        if len(parts) < 3:
+            raise ValueError
+        return int(parts[0]) * 100000 + int(parts[1]) * 1000 + int(parts[2])
+    except ValueError:
+        raise ParseError("expected 'created by TopoDroid v X.Y.Z'", path=path, line=1,
+                         field="version", value=head) from None
+
+
+def _header_int(line: str, path: str, k: int, field: str) -> int:
+    s = line[1:].strip()
+    try:
+        return int(s)
+    except ValueError:
+        raise ParseError(f"expected an integer, got {s!r}", path=path, line=k, field=field,
+                         value=s) from None
+
+
+def _ints(vals: list[str], path: str, k: int, names: tuple[str, ...]) -> list[int]:
+    out = []
+    for v, name in zip(vals, names, strict=True):
+        try:
+            x = int(v)
+        except ValueError:
+            raise ParseError(f"expected an integer, got {v!r}", path=path, line=k, field=name,
+                             value=v) from None
+        if name != "group" and not -LIMIT <= x <= LIMIT:
+            raise ParseError(f"{x} is outside the 16-bit range", path=path, line=k, field=name,
+                             value=x)
+        out.append(x)
+    return out
+
+
+def _floats(line: str, path: str, k: int, field: str, count: int) -> list[float]:
+    vals = line.split()
+    try:
+        out = [float(v) for v in vals]
+    except ValueError:
+        raise ParseError("expected numbers", path=path, line=k, field=field, value=line) from None
+    if len(out) != count:
+        raise ParseError(f"expected {count} numbers", path=path, line=k, field=field, value=line)
+    return out
+
+
+def _result_lines(lines: list[tuple[int, str]], path: str) -> dict[str, Any]:
+    """Parse the trailing ``# error ...`` and coefficient comment lines into sets of dicts."""
+    sets: list[dict[str, Any]] = []
+    cur: dict[str, Any] | None = None
+    pending: str | None = None
+    rows: list[list[float]] = []
+    figures: dict[str, float] = {}
+    for k, ln in lines:
+        body = ln[1:].strip()
+        if body.startswith("error "):
+            toks = body.split()
+            try:
+                figures = {toks[i]: float(toks[i + 1]) for i in range(0, len(toks) - 1, 2)}
+            except ValueError:
+                raise ParseError("bad figures line", path=path, line=k, field="error",
+                                 value=ln) from None
+            continue
+        key = body[:2]
+        if key in _COEFF_KEYS and (len(body) == 2 or body[2] == " "):
+            if key == "GB":
+                cur = {}
+                sets.append(cur)
+            if cur is None:
+                raise ParseError(f"{key} before GB", path=path, line=k, field=key, value=ln)
+            if key in ("GA", "MA"):
+                pending, rows = _COEFF_KEYS[key], [_floats(body[2:], path, k, key, 3)]
+            else:
+                cur[_COEFF_KEYS[key]] = _floats(body[2:], path, k, key, 3)
+        elif pending is not None and cur is not None and body:
+            rows.append(_floats(body, path, k, pending, 3))
+            if len(rows) == 3:
+                cur[pending], pending = rows, None
+    return {"figures": figures, "sets": sets} if sets or figures else {}
+
+
+def read(path: str, text: str) -> Shots:
+    """Parse a TopoDroid calibration CSV; ``path`` is for messages only."""
+    lines = text.split("\n")
+    if not lines or not sniff(text):
+        raise ParseError("the first line must name TopoDroid", path=path, line=1)
+    version = _version(lines[0], path)
+    if len(lines) < 6:
+        raise ParseError("the header is cut short", path=path, line=len(lines))
+
+    def field(i: int) -> str:
+        s = lines[i].rstrip("\r")
+        return s[2:] if len(s) >= 3 else ""
+
+    meta: dict[str, Any] = {"name": field(2), "date": field(3), "device": field(4),
+                            "comment": field(5), "topodroid:version": version}
+    k = 6
+    algo = 0
+    if k < len(lines) and lines[k].startswith("#"):
+        algo = _header_int(lines[k], path, k + 1, "algo")
+        k += 1
+    sensors = 1
+    if version > 602078 and k < len(lines) and lines[k].startswith("#"):
+        sensors = _header_int(lines[k], path, k + 1, "sensors")
+        if sensors not in (1, 2):
+            raise ParseError("sensors must be 1 or 2", path=path, line=k + 1, field="sensors",
+                             value=sensors)
+        k += 1
+    if version > 603073 and k < len(lines) and lines[k].startswith("#"):
+        k += 1
+    meta["topodroid:algo"] = algo
+    meta["topodroid:sensors"] = sensors
+    raw: list[list[int]] = []
+    raw2: list[list[int]] = []
+    groups: list[int] = []
+    status: list[int] = []
+    comments: list[tuple[int, str]] = []
+    need_second = False
+    names1 = ("gx", "gy", "gz", "mx", "my", "mz", "group")
+    names2 = ("gx2", "gy2", "gz2", "mx2", "my2", "mz2")
+    for i in range(k, len(lines)):
+        ln = lines[i].rstrip("\r")
+        if ln.startswith("#"):
+            comments.append((i + 1, ln))
+            continue
+        if not ln.strip():
+            continue
+        vals = ln.replace(" ", "").split(",")
+        if need_second:
+            if len(vals) != 6:
+                raise ParseError(f"expected the second sensor set's 6 fields, got {len(vals)}",
+                                 path=path, line=i + 1)
+            raw2.append(_ints(vals, path, i + 1, names2))
+            need_second = False
+            continue
+        if len(vals) < 8:
+            raise ParseError(f"expected at least 8 fields, got {len(vals)}", path=path,
+                             line=i + 1)
+        v = _ints(vals[1:8], path, i + 1, names1)
+        raw.append(v[:6])
+        groups.append(v[6])
+        st = 0
+        if len(vals) > 12:
+            try:
+                st = 1 if int(vals[12]) == 1 else 0
+            except ValueError:
+                raise ParseError("expected 0 or 1", path=path, line=i + 1, field="status",
+                                 value=vals[12]) from None
+        status.append(st)
+        need_second = sensors == 2
+    if need_second:
+        raise ParseError("the last shot lacks its second sensor set", path=path, line=len(lines))
+    if not raw:
+        raise ParseError("no data", path=path, line=len(lines))
+    result = _result_lines(comments, path)
+    if result:
+        meta["topodroid:result"] = result
+    return Shots.from_arrays(
+        np.array(raw, dtype=np.int64), groups=groups, status=status,
+        raw2=np.array(raw2, dtype=np.int64) if sensors == 2 else None, meta=meta, source=path,
+    )
+
+
+def _coeff_lines(r: Any) -> list[str]:
+    def row(v: Any) -> str:
+        return " ".join(f"{float(x):.4f}" for x in v)
+
+    return [
+        f"# GB {row(r.bG)}",
+        f"# GA {row(r.aG[0])}", f"#    {row(r.aG[1])}", f"#    {row(r.aG[2])}",
+        f"# MB {row(r.bM)}",
+        f"# MA {row(r.aM[0])}", f"#    {row(r.aM[1])}", f"#    {row(r.aM[2])}",
+        f"# NL {row(r.nL)}",
+    ]
+
+
+def write(shots: Shots, *, result: Any = None, second: Any = None,
+          today: _dt.date | None = None) -> str:
+    """TopoDroid's export text of ``shots``, with the coefficient lines of ``result`` (and of
+    ``second``, the second sensor set's result) when given."""
+    from distoxcal import __version__
+
+    day = (today or _dt.date.today()).strftime("%Y.%m.%d")
+    meta = shots.meta
+    algo = meta.get("topodroid:algo", 0)
+    if result is not None:
+        algo = 2 if result.nonlinear else 1
+    out = [
+        f"# {day} created by distoxcal {__version__} for TopoDroid v 6.5.0",
+        "",
+        f"# {meta.get('name', 'calibration')}",
+        f"# {meta.get('date', day)}",
+        f"# {meta.get('device', '00:00:00:00:00:00')}",
+        f"# {meta.get('comment', '')}",
+        f"# {algo}",
+        f"# {shots.sensor_sets}",
+        "# index G1x G1y G1z M1x M1y M1z group azimuth clino roll error status"
+        " - G2x G2y G2z M2x M2y M2z",
+    ]
+    ang = shots.uncalibrated()
+    errs = np.zeros(len(shots)) if result is None else np.radians(result.shot_errors_deg)
+    for i in range(len(shots)):
+        g = ", ".join(str(int(x)) for x in shots.raw[i])
+        e = 0.0 if math.isnan(errs[i]) else float(errs[i])
+        out.append(f"{i + 1}, {g}, {int(shots.groups[i])}, {ang[i, 0]:.2f}, {ang[i, 1]:.2f}, "
+                   f"{ang[i, 2]:.2f}, {e:.4f}, {int(shots.status[i])}")
+        if shots.raw2 is not None:
+            out.append(", ".join(str(int(x)) for x in shots.raw2[i]))
+    if result is not None:
+        d = result.delta_deg if result.delta_deg is not None else 0.0
+        s = result.delta_stddev_deg if result.delta_stddev_deg is not None else 0.0
+        out.append(f"# error {d:.2f} stddev {s:.2f} max {result.max_error_deg:.2f} "
+                   f"delta {result.delta_bh:.2f} iter {result.iterations}")
+        out += _coeff_lines(result)
+        if second is not None:
+            out += _coeff_lines(second)
+    return "\n".join(out) + "\n"

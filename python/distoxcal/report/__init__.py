@@ -1,0 +1,1 @@
+"""Reports of calibrations: text now; HTML and PDF build on it."""

@@ -1,0 +1,228 @@
+"""The result of a calibration: a frozen object with its coefficients, figures and per-shot errors."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, fields
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from distoxcal import _core
+from distoxcal.errors import ParseError
+
+__all__ = ["FORMAT_VERSION", "CalibrationResult"]
+
+FORMAT_VERSION = 1
+"""Version of the dict and JSON form written by :meth:`CalibrationResult.to_dict`."""
+
+_ARRAYS = ("aG", "bG", "aM", "bM", "nL")
+
+
+def _opt_float(x: Any) -> float | None:
+    if x is None:
+        return None
+    f = float(x)
+    return None if math.isnan(f) else f
+
+
+def _ro(a: npt.ArrayLike, dtype: Any = np.float64) -> np.ndarray:
+    arr = np.array(a, dtype=dtype, copy=True)
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class CalibrationResult:
+    """A calibration: coefficients, how the fit ended, and its figures.
+
+    Angles are in degrees. ``shot_errors_deg`` has one entry per shot, in file order, NaN for
+    shots not in the fit (deleted, or group <= 0). ``delta_deg`` is TopoDroid's mean per-shot
+    error over groups of two or more shots; ``delta_bh`` is Heeb's delta (100 x the RMS residual of
+    unit vectors, not degrees).
+    """
+
+    algorithm: str
+    policy: str
+    groups: np.ndarray
+    sensor_set: int
+    iterations: int
+    converged: bool
+    message: str
+    eps: float
+    max_iterations: int
+    aG: np.ndarray  # noqa: N815 - the spec's names
+    bG: np.ndarray  # noqa: N815
+    aM: np.ndarray  # noqa: N815
+    bM: np.ndarray  # noqa: N815
+    nL: np.ndarray  # noqa: N815
+    block: bytes
+    delta_deg: float | None
+    delta_stddev_deg: float | None
+    max_error_deg: float
+    delta_bh: float
+    dip_deg: float
+    roll_diff_deg: float | None
+    roll_diff_topodroid_deg: float | None
+    shot_errors_deg: np.ndarray
+    saturated: np.ndarray
+    g_zero: np.ndarray
+    format_version: int = FORMAT_VERSION
+
+    @classmethod
+    def _from_engine(
+        cls, d: dict[str, Any], *, algorithm: str, policy: str, groups: np.ndarray,
+        sensor_set: int,
+    ) -> CalibrationResult:
+        """Build from the dict of ``_core.heeb`` (internal)."""
+        for k in ("aG", "bG", "aM", "bM", "nL", "shot_errors_deg", "saturated", "g_zero"):
+            d[k].setflags(write=False)
+        return cls(
+            algorithm=algorithm, policy=policy, groups=groups, sensor_set=sensor_set,
+            iterations=d["iterations"], converged=d["converged"], message=d["message"],
+            eps=d["eps"], max_iterations=d["max_iterations"], aG=d["aG"], bG=d["bG"], aM=d["aM"],
+            bM=d["bM"], nL=d["nL"], block=d["block"], delta_deg=d["delta_deg"],
+            delta_stddev_deg=d["delta_stddev_deg"], max_error_deg=d["max_error_deg"],
+            delta_bh=d["delta_bh"], dip_deg=d["dip_deg"], roll_diff_deg=d["roll_diff_deg"],
+            roll_diff_topodroid_deg=d["roll_diff_topodroid_deg"],
+            shot_errors_deg=d["shot_errors_deg"], saturated=d["saturated"], g_zero=d["g_zero"],
+        )
+
+    # -- status, scipy style ------------------------------------------------------------------
+    @property
+    def success(self) -> bool:
+        """Whether the fit converged."""
+        return self.converged
+
+    @property
+    def status(self) -> int:
+        """0 converged, 1 stopped at the iteration limit."""
+        return 0 if self.converged else 1
+
+    @property
+    def coeff_hex(self) -> str:
+        """The coefficient block in hex, as written to the instrument."""
+        return self.block.hex()
+
+    @property
+    def nonlinear(self) -> bool:
+        """Whether the calibration has a non-linear G term."""
+        return bool(np.any(self.nL != 0))
+
+    # -- use ------------------------------------------------------------------------------------
+    def apply(self, raw: npt.ArrayLike) -> np.ndarray:
+        """Calibrated G and M (scaled units, shape (n, 6)) of raw readings, shape (n, 6)."""
+        r = np.ascontiguousarray(np.atleast_2d(np.asarray(raw, dtype=np.float64)))
+        out: np.ndarray = _core.apply(r, self.aG, self.bG, self.aM, self.bM, self.nL)
+        return out
+
+    def angles(self, raw: npt.ArrayLike) -> np.ndarray:
+        """Calibrated azimuth, clino and roll in degrees, shape (n, 3), of raw readings."""
+        out: np.ndarray = _core.angles(self.apply(raw))
+        return out
+
+    # -- text -----------------------------------------------------------------------------------
+    def summary(self) -> str:
+        """The coefficients and figures as TopoDroid's coefficient dialog shows them."""
+        from distoxcal.report.text import coefficients_text
+
+        return coefficients_text(self)
+
+    def __repr__(self) -> str:
+        d = "n/a" if self.delta_deg is None else f"{self.delta_deg:.3f}"
+        return (f"<CalibrationResult {self.algorithm} policy={self.policy} "
+                f"iterations={self.iterations} converged={self.converged} delta_deg={d}>")
+
+    # -- dict and JSON --------------------------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dict; NaN and missing figures become None."""
+        return {
+            "format_version": self.format_version,
+            "algorithm": self.algorithm,
+            "policy": self.policy,
+            "groups": [int(g) for g in self.groups],
+            "sensor_set": self.sensor_set,
+            "iterations": self.iterations,
+            "converged": self.converged,
+            "message": self.message,
+            "eps": self.eps,
+            "max_iterations": self.max_iterations,
+            **{k: getattr(self, k).tolist() for k in _ARRAYS},
+            "coeff_hex": self.coeff_hex,
+            "delta_deg": _opt_float(self.delta_deg),
+            "delta_stddev_deg": _opt_float(self.delta_stddev_deg),
+            "max_error_deg": self.max_error_deg,
+            "delta_bh": self.delta_bh,
+            "dip_deg": self.dip_deg,
+            "roll_diff_deg": _opt_float(self.roll_diff_deg),
+            "roll_diff_topodroid_deg": _opt_float(self.roll_diff_topodroid_deg),
+            "shot_errors_deg": [_opt_float(e) for e in self.shot_errors_deg],
+            "flags": {
+                "saturated": np.flatnonzero(self.saturated).tolist(),
+                "g_zero": np.flatnonzero(self.g_zero).tolist(),
+            },
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> CalibrationResult:
+        """Read :meth:`to_dict`'s form, or a legacy one (TopoDroid reference files, no version)."""
+        version = d.get("format_version", 0)
+        if version not in (0, FORMAT_VERSION):
+            raise ParseError(f"unknown format_version {version}", field="format_version",
+                             value=version)
+        try:
+            n = len(d["shot_errors_deg"])
+            flags = d.get("flags", {})
+            sat = np.zeros(n, dtype=bool)
+            sat[flags.get("saturated", [])] = True
+            gz = np.zeros(n, dtype=bool)
+            gz[flags.get("g_zero", [])] = True
+            block = bytes.fromhex(d["coeff_hex"])
+            if len(block) != 52:
+                raise ParseError("a coefficient block has 52 bytes", field="coeff_hex",
+                                 value=d["coeff_hex"])
+            return cls(
+                algorithm=d["algorithm"], policy=d["policy"], groups=_ro(d["groups"], np.int64),
+                sensor_set=int(d.get("sensor_set", 1)), iterations=int(d["iterations"]),
+                converged=bool(d["converged"]),
+                message=d.get("message", "converged" if d["converged"] else "not converged"),
+                eps=float(d["eps"]), max_iterations=int(d["max_iterations"]),
+                **{k: _ro(d[k]) for k in _ARRAYS},
+                block=block, delta_deg=_opt_float(d["delta_deg"]),
+                delta_stddev_deg=_opt_float(d["delta_stddev_deg"]),
+                max_error_deg=float(d["max_error_deg"]), delta_bh=float(d["delta_bh"]),
+                dip_deg=float(d["dip_deg"]), roll_diff_deg=_opt_float(d["roll_diff_deg"]),
+                roll_diff_topodroid_deg=_opt_float(d.get("roll_diff_topodroid_deg")),
+                shot_errors_deg=_ro([np.nan if e is None else e for e in d["shot_errors_deg"]]),
+                saturated=_ro(sat, bool), g_zero=_ro(gz, bool),
+            )
+        except KeyError as e:
+            raise ParseError(f"missing key {e.args[0]!r}", field=str(e.args[0])) from None
+
+    def to_json(self, **kw: Any) -> str:
+        """The dict form as JSON text."""
+        return json.dumps(self.to_dict(), **kw)
+
+    @classmethod
+    def from_json(cls, text: str) -> CalibrationResult:
+        """Read :meth:`to_json`'s text."""
+        try:
+            return cls.from_dict(json.loads(text))
+        except json.JSONDecodeError as e:
+            raise ParseError(e.msg, line=e.lineno, value=text[e.pos:e.pos + 20]) from None
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, CalibrationResult):
+            return NotImplemented
+        for f in fields(self):
+            a, b = getattr(self, f.name), getattr(other, f.name)
+            if isinstance(a, np.ndarray):
+                if not np.array_equal(a, b, equal_nan=a.dtype.kind == "f"):
+                    return False
+            elif a != b:
+                return False
+        return True
+
+    __hash__ = None  # type: ignore[assignment]
