@@ -109,6 +109,7 @@ def calibrate(
     (37, True, 0.425)
     >>> r.coeff_hex[:16]
     '5709086e17001dff'
+
     """
     _check_options(algorithm, eps, max_iterations, sensor_set)
     if not isinstance(shots, Shots):

@@ -43,7 +43,7 @@ class DistoxcalWarning(UserWarning):
     """A setting was adjusted, or a result deserves a second look."""
 
 
-class ParseError(DistoxcalError, ValueError):  # type: ignore[misc]
+class ParseError(DistoxcalError, ValueError):
     """A file could not be read: ``path``, ``line`` (1-based), ``field`` and ``value`` say where."""
 
     def __init__(
@@ -71,7 +71,7 @@ class ParseError(DistoxcalError, ValueError):  # type: ignore[misc]
         return f"{where}: {self.message}"
 
 
-class OptionError(DistoxcalError, ValueError):  # type: ignore[misc]
+class OptionError(DistoxcalError, ValueError):
     """A keyword option has a bad value: ``option``, ``value`` and ``choices`` say which."""
 
     def __init__(self, option: str, value: Any, expected: str | Sequence[str]) -> None:
@@ -82,7 +82,7 @@ class OptionError(DistoxcalError, ValueError):  # type: ignore[misc]
         super().__init__(f"{option}={value!r}: expected {want}")
 
 
-class UnknownFormatError(DistoxcalError, ValueError):  # type: ignore[misc]
+class UnknownFormatError(DistoxcalError, ValueError):
     """No reader recognised a file; ``tried`` lists the formats tried."""
 
     def __init__(self, path: str, tried: Sequence[str], reason: str = "") -> None:

@@ -1,4 +1,4 @@
-"""The result of a calibration: a frozen object with its coefficients, figures and per-shot errors."""
+"""The result of a calibration: a frozen object with coefficients, figures, per-shot errors."""
 
 from __future__ import annotations
 
@@ -79,16 +79,13 @@ class CalibrationResult:
         """Build from the dict of ``_core.heeb`` (internal)."""
         for k in ("aG", "bG", "aM", "bM", "nL", "shot_errors_deg", "saturated", "g_zero"):
             d[k].setflags(write=False)
-        return cls(
-            algorithm=algorithm, policy=policy, groups=groups, sensor_set=sensor_set,
-            iterations=d["iterations"], converged=d["converged"], message=d["message"],
-            eps=d["eps"], max_iterations=d["max_iterations"], aG=d["aG"], bG=d["bG"], aM=d["aM"],
-            bM=d["bM"], nL=d["nL"], block=d["block"], delta_deg=d["delta_deg"],
-            delta_stddev_deg=d["delta_stddev_deg"], max_error_deg=d["max_error_deg"],
-            delta_bh=d["delta_bh"], dip_deg=d["dip_deg"], roll_diff_deg=d["roll_diff_deg"],
-            roll_diff_topodroid_deg=d["roll_diff_topodroid_deg"],
-            shot_errors_deg=d["shot_errors_deg"], saturated=d["saturated"], g_zero=d["g_zero"],
-        )
+        # The engine's dict has every field but these; taking it as __dict__ skips the
+        # frozen dataclass's per-field object.__setattr__, which dominates a fast calibration.
+        d.update(algorithm=algorithm, policy=policy, groups=groups, sensor_set=sensor_set,
+                 format_version=FORMAT_VERSION)
+        obj = cls.__new__(cls)
+        object.__setattr__(obj, "__dict__", d)
+        return obj
 
     # -- status, scipy style ------------------------------------------------------------------
     @property
@@ -183,14 +180,15 @@ class CalibrationResult:
             if len(block) != 52:
                 raise ParseError("a coefficient block has 52 bytes", field="coeff_hex",
                                  value=d["coeff_hex"])
+            arrays = {k: _ro(d[k]) for k in _ARRAYS}
             return cls(
                 algorithm=d["algorithm"], policy=d["policy"], groups=_ro(d["groups"], np.int64),
                 sensor_set=int(d.get("sensor_set", 1)), iterations=int(d["iterations"]),
                 converged=bool(d["converged"]),
                 message=d.get("message", "converged" if d["converged"] else "not converged"),
                 eps=float(d["eps"]), max_iterations=int(d["max_iterations"]),
-                **{k: _ro(d[k]) for k in _ARRAYS},
-                block=block, delta_deg=_opt_float(d["delta_deg"]),
+                aG=arrays["aG"], bG=arrays["bG"], aM=arrays["aM"], bM=arrays["bM"],
+                nL=arrays["nL"], block=block, delta_deg=_opt_float(d["delta_deg"]),
                 delta_stddev_deg=_opt_float(d["delta_stddev_deg"]),
                 max_error_deg=float(d["max_error_deg"]), delta_bh=float(d["delta_bh"]),
                 dip_deg=float(d["dip_deg"]), roll_diff_deg=_opt_float(d["roll_diff_deg"]),
@@ -226,3 +224,4 @@ class CalibrationResult:
         return True
 
     __hash__ = None  # type: ignore[assignment]
+

@@ -54,6 +54,7 @@ class Shots:
     >>> s = Shots.from_arrays([[1, 2, 3, 4, 5, 6]] * 4, groups=[1, 1, 2, 2])
     >>> len(s), s.groups.tolist(), s.has_groups
     (4, [1, 1, 2, 2], True)
+
     """
 
     raw: np.ndarray
@@ -161,6 +162,7 @@ class Shots:
         >>> s = Shots.from_arrays([[1, 2, 3, 4, 5, 6]] * 6).grouped("four")
         >>> s.groups.tolist()
         [1, 1, 1, 1, 2, 2]
+
         """
         if policy not in ("four", "first16"):
             raise OptionError("policy", policy, ["four", "first16"])
@@ -168,7 +170,7 @@ class Shots:
         return self.with_groups(g)
 
     def flags(self) -> dict[str, np.ndarray]:
-        """Per-shot flags: ``saturated`` (a reading at the 16-bit limit), ``g_zero``, ``deleted``."""
+        """Per-shot flags: ``saturated`` (16-bit limit), ``g_zero`` and ``deleted``."""
         sat, gz = _core.shot_flags(self.raw_f64, self.raw2_f64)
         return {"saturated": sat, "g_zero": gz, "deleted": self.status != NORMAL}
 

@@ -6,10 +6,17 @@ import argparse
 import sys
 import warnings
 from collections.abc import Sequence
+from typing import NoReturn
 
 from distoxcal import __version__
 from distoxcal.cli import calibrate_cmd
-from distoxcal.errors import DistoxcalError, OptionError, ParseError, UnknownFormatError
+from distoxcal.errors import (
+    DistoxcalError,
+    DistoxcalWarning,
+    OptionError,
+    ParseError,
+    UnknownFormatError,
+)
 
 EXIT_OK = 0
 EXIT_FAILED = 1
@@ -20,7 +27,7 @@ COMMANDS = (calibrate_cmd,)
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # type: ignore[override]
+    def error(self, message: str) -> NoReturn:
         self.print_usage(sys.stderr)
         sys.stderr.write(f"error: {message}\n")
         raise SystemExit(EXIT_BAD_INPUT)
@@ -46,20 +53,22 @@ def main(argv: Sequence[str] | None = None) -> int:
                      **__: object) -> None:
         sys.stderr.write(f"warning: {message}\n")
 
-    warnings.showwarning = show_warning  # type: ignore[assignment]
-    try:
-        code: int = args.run(args)
-    except (ParseError, OptionError, UnknownFormatError) as e:
-        sys.stderr.write(f"error: {e}\n")
-        return EXIT_BAD_INPUT
-    except FileNotFoundError as e:
-        sys.stderr.write(f"error: {e.filename}: no such file\n")
-        return EXIT_BAD_INPUT
-    except (DistoxcalError, OSError) as e:
-        sys.stderr.write(f"error: {e}\n")
-        return EXIT_FAILED
-    except BrokenPipeError:
-        return EXIT_OK
+    with warnings.catch_warnings():
+        warnings.simplefilter("always", DistoxcalWarning)
+        warnings.showwarning = show_warning
+        try:
+            code: int = args.run(args)
+        except (ParseError, OptionError, UnknownFormatError) as e:
+            sys.stderr.write(f"error: {e}\n")
+            return EXIT_BAD_INPUT
+        except FileNotFoundError as e:
+            sys.stderr.write(f"error: {e.filename}: no such file\n")
+            return EXIT_BAD_INPUT
+        except BrokenPipeError:
+            return EXIT_OK
+        except (DistoxcalError, OSError) as e:
+            sys.stderr.write(f"error: {e}\n")
+            return EXIT_FAILED
     return code
 
 

@@ -51,7 +51,7 @@ def _read_text(path: str) -> str:
         raise ParseError(f"not a text file ({e.reason})", path=path) from None
 
 
-def load(path: str | os.PathLike[str], format: str | None = None) -> Shots:  # noqa: A002
+def load(path: str | os.PathLike[str], format: str | None = None) -> Shots:
     """Read calibration shots from a file.
 
     Parameters
@@ -67,6 +67,7 @@ def load(path: str | os.PathLike[str], format: str | None = None) -> Shots:  # n
         The file is of the format but a line is wrong: the error names file, line and field.
     UnknownFormatError
         No format recognises the file.
+
     """
     p = os.fspath(path)
     if format is not None:
@@ -97,7 +98,7 @@ def atomic_write(path: str | os.PathLike[str], text: str) -> None:
         raise
 
 
-def save(shots: Shots, path: str | os.PathLike[str], format: str | None = None,  # noqa: A002
+def save(shots: Shots, path: str | os.PathLike[str], format: str | None = None,
          **options: Any) -> None:
     """Write shots to a file atomically, in ``format`` (default: by suffix, the simple CSV)."""
     name = format or "csv"

@@ -86,8 +86,10 @@ def read(path: str, text: str) -> Shots:
 
 
 def write(shots: Shots, *, status: bool | None = None) -> str:
-    """The simple CSV text of ``shots``; a ``status`` column is written when any shot is deleted
-    (or as ``status`` says)."""
+    """The simple CSV text of ``shots``.
+
+    A ``status`` column is written when any shot is deleted, or as ``status`` says.
+    """
     with_status = bool(np.any(shots.status)) if status is None else status
     cols = [*FIRST, *(SECOND if shots.raw2 is not None else ()), "group",
             *(("status",) if with_status else ())]

@@ -208,8 +208,11 @@ def _coeff_lines(r: Any) -> list[str]:
 
 def write(shots: Shots, *, result: Any = None, second: Any = None,
           today: _dt.date | None = None) -> str:
-    """TopoDroid's export text of ``shots``, with the coefficient lines of ``result`` (and of
-    ``second``, the second sensor set's result) when given."""
+    """TopoDroid's export text of ``shots``.
+
+    The coefficient lines of ``result``, and of ``second`` (the second sensor set's result), are
+    written when given.
+    """
     from distoxcal import __version__
 
     day = (today or _dt.date.today()).strftime("%Y.%m.%d")

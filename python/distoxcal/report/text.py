@@ -1,5 +1,8 @@
-"""Text views of a calibration, as TopoDroid's coefficient dialog shows them (``calibration.md``
-5.1), with the error histogram and a per-shot table."""
+"""Text views of a calibration.
+
+As TopoDroid's coefficient dialog shows them (``calibration.md`` 5.1), with the error histogram
+and a per-shot table.
+"""
 
 from __future__ import annotations
 
@@ -42,8 +45,10 @@ def coefficients_text(r: CalibrationResult) -> str:
 
 
 def histogram_text(errors_deg: np.ndarray, *, bins: int = 20, width: int = 40) -> str:
-    """The per-shot error histogram: 0.1° bins as TopoDroid's (values past the last bin are
-    counted on a line of their own), with marks at 0.5° and 1°."""
+    """The per-shot error histogram in 0.1° bins, as TopoDroid's, with marks at 0.5° and 1°.
+
+    Values past the last bin are counted on a line of their own.
+    """
     e = np.asarray(errors_deg, dtype=float)
     e = e[~np.isnan(e)]
     idx = np.floor(e * 10).astype(int)

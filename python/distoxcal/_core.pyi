@@ -1,0 +1,64 @@
+"""Type stubs of the compiled engine ``distoxcal._core``."""
+
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+FV: float
+FM: float
+FN: float
+MIN_EPS: float
+MIN_MAX_ITERATIONS: int
+MIN_SHOTS: int
+
+class DistoxcalError(Exception): ...
+class EngineError(DistoxcalError): ...
+class TooFewShotsError(EngineError): ...
+class TooFewGroupedError(EngineError): ...
+class NonFiniteReadingError(EngineError): ...
+class BlockLengthError(EngineError): ...
+class LengthMismatchError(EngineError): ...
+class TooFewToGroupError(EngineError): ...
+class SingularMatrixError(EngineError): ...
+
+def heeb(
+    raw: npt.NDArray[np.float64],
+    groups: npt.NDArray[np.int64],
+    status: npt.NDArray[np.int8],
+    *,
+    nonlinear: bool = False,
+    eps: float = 1e-6,
+    max_iterations: int = 200,
+    raw2: npt.NDArray[np.float64] | None = None,
+    sensor_set: int = 1,
+) -> dict[str, Any]: ...
+def assign_groups(
+    raw: npt.NDArray[np.float64],
+    groups: npt.NDArray[np.int64],
+    status: npt.NDArray[np.int8],
+    policy: str,
+    *,
+    start: int | None = None,
+) -> npt.NDArray[np.int64]: ...
+def shot_flags(
+    raw: npt.NDArray[np.float64], raw2: npt.NDArray[np.float64] | None = None
+) -> tuple[npt.NDArray[np.bool_], npt.NDArray[np.bool_]]: ...
+def angles(gm: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]: ...
+def encode_block(
+    a_g: npt.NDArray[np.float64],
+    b_g: npt.NDArray[np.float64],
+    a_m: npt.NDArray[np.float64],
+    b_m: npt.NDArray[np.float64],
+    n_l: npt.NDArray[np.float64],
+) -> bytes: ...
+def decode_block(block: bytes) -> list[dict[str, Any]]: ...
+def apply(
+    raw: npt.NDArray[np.float64],
+    a_g: npt.NDArray[np.float64],
+    b_g: npt.NDArray[np.float64],
+    a_m: npt.NDArray[np.float64],
+    b_m: npt.NDArray[np.float64],
+    n_l: npt.NDArray[np.float64],
+) -> npt.NDArray[np.float64]: ...
+def decode_words(words: npt.NDArray[np.uint16]) -> npt.NDArray[np.int64]: ...

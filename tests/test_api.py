@@ -1,0 +1,199 @@
+"""The Python API: options validated up front, results frozen and serialisable."""
+
+from __future__ import annotations
+
+import dataclasses
+import warnings
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+import distoxcal
+from distoxcal import _core
+from distoxcal.errors import OptionError, TooFewGroupedError, TooFewShotsError
+from distoxcal.result import CalibrationResult
+
+from .conftest import DATA, read_json
+
+A = DATA / "real/distox2-a.csv"
+
+
+@pytest.fixture(scope="module")
+def shots() -> distoxcal.Shots:
+    return distoxcal.load(A)
+
+
+@pytest.mark.parametrize(("kw", "option"), [
+    ({"algorithm": "cubic"}, "algorithm"),
+    ({"groups": "pairs"}, "groups"),
+    ({"groups": [1, 2, 3]}, "groups"),
+    ({"eps": 0.0}, "eps"),
+    ({"eps": float("nan")}, "eps"),
+    ({"max_iterations": 0}, "max_iterations"),
+    ({"max_iterations": 2.5}, "max_iterations"),
+    ({"sensor_set": 3}, "sensor_set"),
+    ({"sensor_set": 2}, "sensor_set"),
+])
+def test_bad_options_name_option_and_value(shots: distoxcal.Shots, kw: dict[str, object],
+                                           option: str) -> None:
+    with pytest.raises(OptionError) as ei:
+        distoxcal.calibrate(shots, **kw)  # type: ignore[arg-type]
+    assert ei.value.option == option
+    want = next(iter(kw.values()))
+    assert option == "groups" or ei.value.value is want or ei.value.value == want
+    assert option in str(ei.value)
+
+
+def test_algorithm_choices_are_listed(shots: distoxcal.Shots) -> None:
+    with pytest.raises(OptionError) as ei:
+        distoxcal.calibrate(shots, algorithm="cubic")
+    assert ei.value.choices == ("linear", "nonlinear")
+
+
+def test_small_eps_and_iterations_are_raised_with_a_warning(shots: distoxcal.Shots) -> None:
+    with pytest.warns(distoxcal.DistoxcalWarning, match="eps=1e-09"):
+        r = distoxcal.calibrate(shots, groups="four", eps=1e-9)
+    assert r.eps == 1e-6 and r.iterations == 37
+    with pytest.warns(distoxcal.DistoxcalWarning, match="max_iterations=3"):
+        r = distoxcal.calibrate(shots, groups="four", max_iterations=3)
+    assert r.max_iterations == 10 and r.iterations == 10 and not r.converged
+    assert r.status == 1 and not r.success and "limit" in r.message
+
+
+def test_larger_eps_stops_earlier(shots: distoxcal.Shots) -> None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        a = distoxcal.calibrate(shots, groups="four", eps=1e-3)
+    assert a.converged and a.iterations < 37
+
+
+def test_default_groups(shots: distoxcal.Shots) -> None:
+    r = distoxcal.calibrate(shots)
+    assert r.policy == "file"
+    ungrouped = shots.with_groups(np.zeros(len(shots), dtype=int))
+    r2 = distoxcal.calibrate(ungrouped)
+    assert r2.policy == "four"
+    np.testing.assert_array_equal(r2.groups, np.repeat(np.arange(1, 15), 4))
+    assert r2.coeff_hex == r.coeff_hex
+
+
+def test_custom_groups_array(shots: distoxcal.Shots) -> None:
+    # The same partition as "four" under other numbers gives the same calibration ...
+    g = np.repeat(np.arange(14) * 10 + 7, 4)
+    r = distoxcal.calibrate(shots, groups=g)
+    assert r.policy == "custom"
+    np.testing.assert_array_equal(r.groups, g)
+    assert r.coeff_hex == distoxcal.calibrate(shots, groups="four").coeff_hex
+    # ... and shots left at group 0 leave the fit.
+    g0 = g.copy()
+    g0[:4] = 0
+    r0 = distoxcal.calibrate(shots, groups=g0)
+    assert np.isnan(r0.shot_errors_deg[:4]).all() and r0.coeff_hex != r.coeff_hex
+
+
+def test_too_few_shots_carry_the_counts(shots: distoxcal.Shots) -> None:
+    few = distoxcal.Shots.from_arrays(shots.raw[:12], groups=shots.groups[:12])
+    with pytest.raises(TooFewShotsError) as ei:
+        distoxcal.calibrate(few)
+    assert (ei.value.found, ei.value.needed) == (12, 16)
+    assert isinstance(ei.value, distoxcal.DistoxcalError)
+    g = np.zeros(len(shots), dtype=int)
+    g[:8] = 1
+    with pytest.raises(TooFewGroupedError) as ei2:
+        distoxcal.calibrate(shots, groups=g)
+    assert ei2.value.found == 8
+
+
+def test_deleted_shots_leave_the_fit(shots: distoxcal.Shots) -> None:
+    status = np.zeros(len(shots), dtype=np.int8)
+    status[3] = 1
+    r = distoxcal.calibrate(shots.replace(status=status))
+    assert np.isnan(r.shot_errors_deg[3]) and r.to_dict()["shot_errors_deg"][3] is None
+    full = distoxcal.calibrate(shots)
+    assert r.coeff_hex != full.coeff_hex
+
+
+def test_result_is_frozen_and_round_trips(shots: distoxcal.Shots) -> None:
+    r = distoxcal.calibrate(shots, algorithm="nonlinear", groups="first16")
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        r.iterations = 1  # type: ignore[misc]
+    with pytest.raises(ValueError, match="read-only"):
+        r.aG[0, 0] = 0
+    back = CalibrationResult.from_json(r.to_json())
+    assert back == r
+    assert CalibrationResult.from_dict(r.to_dict()).to_dict() == r.to_dict()
+
+
+def test_legacy_reference_files_are_read() -> None:
+    ref = read_json(DATA / "reference/distox2-a.four.linear.json")
+    r = CalibrationResult.from_dict(ref)
+    assert r.iterations == 37 and r.coeff_hex == ref["coeff_hex"]
+    np.testing.assert_allclose(r.aG, ref["aG"])
+
+
+def test_apply_gives_the_fitted_directions(shots: distoxcal.Shots) -> None:
+    r = distoxcal.calibrate(shots, groups="four")
+    ang = r.angles(shots.raw)
+    # the four rolls of a group point the same way: azimuth and clino agree to about a degree
+    for g in range(14):
+        a = ang[4 * g:4 * g + 4]
+        u = np.stack([np.cos(np.radians(a[:, 1])) * np.cos(np.radians(a[:, 0])),
+                      np.cos(np.radians(a[:, 1])) * np.sin(np.radians(a[:, 0])),
+                      np.sin(np.radians(a[:, 1]))], axis=1)
+        spread = np.degrees(np.arccos(np.clip(u @ u.mean(0) / np.linalg.norm(u.mean(0)), -1, 1)))
+        assert spread.max() < 1.2
+    gm = r.apply(shots.raw)
+    np.testing.assert_allclose(np.linalg.norm(gm[:, :3], axis=1).mean(), 1.0, atol=0.02)
+
+
+def test_block_decodes_to_the_coefficients(shots: distoxcal.Shots) -> None:
+    r = distoxcal.calibrate(shots, algorithm="nonlinear", groups="four")
+    (d,) = _core.decode_block(r.block)
+    np.testing.assert_allclose(d["aG"], r.aG, atol=1 / 16384)
+    np.testing.assert_allclose(d["bM"], r.bM, atol=1 / 24000)
+    np.testing.assert_allclose(d["nL"], r.nL, atol=1e-12)
+    assert d["block"] == r.block
+
+
+def test_neutral_block() -> None:
+    b = _core.encode_block(np.eye(3), np.zeros(3), np.eye(3), np.zeros(3), np.zeros(3))
+    want = bytearray(52)
+    for at in (2, 12, 22, 26, 36, 46):
+        want[at + 1] = 0x40
+    want[48:] = b"\xff\xff\xff\xff"
+    assert b == bytes(want)
+
+
+@given(st.lists(st.integers(-32767, 32767), min_size=24, max_size=24),
+       st.lists(st.integers(-127, 127), min_size=3, max_size=3))
+def test_block_round_trip(w: list[int], nl: list[int]) -> None:
+    a = np.array(w, dtype=float).reshape(2, 3, 4)
+    aG, bG = a[0, :, 1:] / 16384, a[0, :, 0] / 24000
+    aM, bM = a[1, :, 1:] / 16384, a[1, :, 0] / 24000
+    n = np.array(nl, dtype=float) / 2796
+    b = _core.encode_block(aG, bG, aM, bM, n)
+    (d,) = _core.decode_block(b)
+    np.testing.assert_array_equal(d["aG"], aG)
+    np.testing.assert_array_equal(d["bM"], bM)
+    np.testing.assert_array_equal(d["nL"], n)
+
+
+def test_decode_words() -> None:
+    w = np.array([0, 0x7FFF, 0x8000, 0x8001, 0xFFFF], dtype=np.uint16)
+    assert _core.decode_words(w).tolist() == [0, 32767, 32768, -32767, -1]
+
+
+def test_shots_are_immutable(shots: distoxcal.Shots) -> None:
+    with pytest.raises(ValueError, match="read-only"):
+        shots.raw[0, 0] = 1
+    g = shots.grouped("first16")
+    assert g.groups[:17].tolist() == [1] * 4 + [2] * 4 + [3] * 4 + [4] * 4 + [5]
+    assert shots.groups[16] == 5
+
+
+def test_uncalibrated_angles(shots: distoxcal.Shots) -> None:
+    ang = shots.uncalibrated()
+    # the TopoDroid export of this set lists them: shot 1 is 231.82, -83.02, 5.79
+    np.testing.assert_allclose(ang[0], [231.82, -83.02, 5.79], atol=0.006)
