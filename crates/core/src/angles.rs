@@ -78,7 +78,10 @@ mod tests {
             * Rotation3::from_axis_angle(&Vector3::y_axis(), cl)
             * Rotation3::from_axis_angle(&Vector3::x_axis(), roll);
         let rt = r.inverse();
-        (rt * Vector3::new(0.0, 0.0, 1.0), rt * Vector3::new(dip.cos(), 0.0, dip.sin()))
+        (
+            rt * Vector3::new(0.0, 0.0, 1.0),
+            rt * Vector3::new(dip.cos(), 0.0, dip.sin()),
+        )
     }
 
     fn ang_diff(a: f64, b: f64) -> f64 {

@@ -118,7 +118,7 @@ impl Coefficients {
 
     /// Decodes a block of one or two sensor sets (52 or 104 bytes).
     pub fn from_blocks(block: &[u8]) -> Result<Vec<Self>, Error> {
-        if block.is_empty() || block.len() % BLOCK_LEN != 0 || block.len() > 2 * BLOCK_LEN {
+        if block.is_empty() || !block.len().is_multiple_of(BLOCK_LEN) || block.len() > 2 * BLOCK_LEN {
             return Err(Error::BlockLength { len: block.len() });
         }
         block.chunks(BLOCK_LEN).map(Self::from_block).collect()
@@ -198,7 +198,10 @@ mod tests {
 
     #[test]
     fn minus_32768_no_longer_flips_sign() {
-        let c = Coefficients { b_g: Vector3::new(-32768.0 / FV, 0.0, 0.0), ..Coefficients::default() };
+        let c = Coefficients {
+            b_g: Vector3::new(-32768.0 / FV, 0.0, 0.0),
+            ..Coefficients::default()
+        };
         let back = Coefficients::from_block(&c.to_block()).unwrap();
         assert!(back.b_g.x < 0.0);
         assert!((back.b_g.x * FV + 32767.0).abs() < 1e-9);
@@ -206,7 +209,10 @@ mod tests {
 
     #[test]
     fn wrong_length_is_refused() {
-        assert_eq!(Coefficients::from_block(&[0u8; 51]), Err(Error::BlockLength { len: 51 }));
+        assert_eq!(
+            Coefficients::from_block(&[0u8; 51]),
+            Err(Error::BlockLength { len: 51 })
+        );
         assert!(Coefficients::from_blocks(&[0u8; 104]).unwrap().len() == 2);
     }
 

@@ -15,7 +15,9 @@ pub enum Error {
         needed: usize,
     },
     /// Fewer usable shots carry a positive group than the algorithm needs.
-    #[error("not enough shots with a group: {found} with a positive group, at least {needed} needed")]
+    #[error(
+        "not enough shots with a group: {found} with a positive group, at least {needed} needed"
+    )]
     TooFewGrouped {
         /// Shots with a positive group found.
         found: usize,

@@ -23,7 +23,10 @@ pub const MIN_TO_GROUP: usize = 4;
 pub fn assign(shots: &[Shot], policy: Policy) -> Result<Vec<i32>, Error> {
     let usable = shots.iter().filter(|s| s.status == Status::Normal).count();
     if usable < MIN_TO_GROUP {
-        return Err(Error::TooFewToGroup { found: usable, needed: MIN_TO_GROUP });
+        return Err(Error::TooFewToGroup {
+            found: usable,
+            needed: MIN_TO_GROUP,
+        });
     }
     Ok(assign_from(shots, policy, None))
 }
@@ -46,8 +49,8 @@ pub fn assign_from(shots: &[Shot], policy: Policy, start: Option<usize>) -> Vec<
         groups[k] = if s.flags().g_zero { 0 } else { group };
         cnt += 1;
         let next = match policy {
-            Policy::Four => cnt % 4 == 0,
-            Policy::First16 => cnt % 4 == 0 || cnt >= 16,
+            Policy::Four => cnt.is_multiple_of(4),
+            Policy::First16 => cnt.is_multiple_of(4) || cnt >= 16,
         };
         if next {
             group += 1;
@@ -87,7 +90,11 @@ mod tests {
     use crate::shot::Reading;
 
     fn shot(group: i32) -> Shot {
-        Shot { first: Reading::from_raw([1.0, 2.0, 3.0, 4.0, 5.0, 6.0]), group, ..Shot::default() }
+        Shot {
+            first: Reading::from_raw([1.0, 2.0, 3.0, 4.0, 5.0, 6.0]),
+            group,
+            ..Shot::default()
+        }
     }
 
     #[test]
@@ -129,6 +136,9 @@ mod tests {
     #[test]
     fn too_few_to_group() {
         let shots: Vec<Shot> = (0..3).map(|_| shot(1)).collect();
-        assert!(matches!(assign(&shots, Policy::Four), Err(Error::TooFewToGroup { found: 3, .. })));
+        assert!(matches!(
+            assign(&shots, Policy::Four),
+            Err(Error::TooFewToGroup { found: 3, .. })
+        ));
     }
 }

@@ -68,7 +68,10 @@ impl Reading {
     /// test (an M component of +32768) and also catches saturated G and negative limits.
     #[must_use]
     pub fn is_saturated(&self) -> bool {
-        self.g.iter().chain(self.m.iter()).any(|v| v.abs() >= SATURATION)
+        self.g
+            .iter()
+            .chain(self.m.iter())
+            .any(|v| v.abs() >= SATURATION)
     }
 
     /// All three G components are zero.
@@ -163,9 +166,16 @@ mod tests {
     fn g_zero_needs_both_sets() {
         let zero = Reading::from_raw([0.0, 0.0, 0.0, 1.0, 2.0, 3.0]);
         let some = Reading::from_raw([0.0, 5.0, 0.0, 1.0, 2.0, 3.0]);
-        let s = Shot { first: zero, ..Shot::default() };
+        let s = Shot {
+            first: zero,
+            ..Shot::default()
+        };
         assert!(s.flags().g_zero);
-        let s = Shot { first: zero, second: Some(some), ..Shot::default() };
+        let s = Shot {
+            first: zero,
+            second: Some(some),
+            ..Shot::default()
+        };
         assert!(!s.flags().g_zero);
     }
 }

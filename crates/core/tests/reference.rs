@@ -19,19 +19,32 @@ fn load_csv(path: &Path) -> Vec<Shot> {
         .map(|l| {
             let v: Vec<f64> = l.split(',').map(|x| x.trim().parse().unwrap()).collect();
             let first = Reading::from_raw([v[0], v[1], v[2], v[3], v[4], v[5]]);
-            let second = (header.len() == 13).then(|| Reading::from_raw([v[6], v[7], v[8], v[9], v[10], v[11]]));
-            Shot { first, second, group: *v.last().unwrap() as i32, ..Shot::default() }
+            let second = (header.len() == 13)
+                .then(|| Reading::from_raw([v[6], v[7], v[8], v[9], v[10], v[11]]));
+            Shot {
+                first,
+                second,
+                group: *v.last().unwrap() as i32,
+                ..Shot::default()
+            }
         })
         .collect()
 }
 
 fn vec3(v: &Value) -> [f64; 3] {
     let a = v.as_array().unwrap();
-    [a[0].as_f64().unwrap(), a[1].as_f64().unwrap(), a[2].as_f64().unwrap()]
+    [
+        a[0].as_f64().unwrap(),
+        a[1].as_f64().unwrap(),
+        a[2].as_f64().unwrap(),
+    ]
 }
 
 fn close(what: &str, got: f64, want: f64, tol: f64, file: &str) {
-    assert!((got - want).abs() <= tol, "{file}: {what}: got {got}, want {want} (tolerance {tol})");
+    assert!(
+        (got - want).abs() <= tol,
+        "{file}: {what}: got {got}, want {want} (tolerance {tol})"
+    );
 }
 
 fn check(file: &Path) {
@@ -42,9 +55,18 @@ fn check(file: &Path) {
     match r["policy"].as_str().unwrap() {
         "file" => {}
         p => {
-            let policy = if p == "four" { Policy::Four } else { Policy::First16 };
+            let policy = if p == "four" {
+                Policy::Four
+            } else {
+                Policy::First16
+            };
             let groups = assign(&shots, policy).unwrap();
-            let want: Vec<i32> = r["groups"].as_array().unwrap().iter().map(|g| g.as_i64().unwrap() as i32).collect();
+            let want: Vec<i32> = r["groups"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|g| g.as_i64().unwrap() as i32)
+                .collect();
             assert_eq!(groups, want, "{name}: groups");
             for (s, g) in shots.iter_mut().zip(groups) {
                 s.group = g;
@@ -55,8 +77,16 @@ fn check(file: &Path) {
     let settings = HeebSettings::default().with_nonlinear(nonlinear);
     let rep = calibrate_heeb(&shots, set, &settings).unwrap();
     let it = r["iterations"].as_i64().unwrap();
-    assert!((i64::from(rep.iterations) - it).abs() <= 1, "{name}: iterations {} vs {it}", rep.iterations);
-    assert_eq!(rep.termination.is_success(), r["converged"].as_bool().unwrap(), "{name}: converged");
+    assert!(
+        (i64::from(rep.iterations) - it).abs() <= 1,
+        "{name}: iterations {} vs {it}",
+        rep.iterations
+    );
+    assert_eq!(
+        rep.termination.is_success(),
+        r["converged"].as_bool().unwrap(),
+        "{name}: converged"
+    );
     let c = &rep.coefficients;
     for (key, m) in [("aG", &c.a_g), ("aM", &c.a_m)] {
         for (k, row) in r[key].as_array().unwrap().iter().enumerate() {
@@ -70,18 +100,69 @@ fn check(file: &Path) {
             close(&format!("{key}[{k}]"), v[k], *want, 1e-4, &name);
         }
     }
-    close("delta_deg", rep.delta_deg.unwrap(), r["delta_deg"].as_f64().unwrap(), 1e-3, &name);
-    close("stddev", rep.delta_stddev_deg.unwrap(), r["delta_stddev_deg"].as_f64().unwrap(), 1e-3, &name);
-    close("max_error", rep.max_error_deg, r["max_error_deg"].as_f64().unwrap(), 1e-3, &name);
-    close("delta_bh", rep.delta_bh, r["delta_bh"].as_f64().unwrap(), 1e-3, &name);
-    close("dip", rep.dip_deg, r["dip_deg"].as_f64().unwrap(), 0.01, &name);
-    close("roll_diff", rep.roll_diff_deg.unwrap(), r["roll_diff_deg"].as_f64().unwrap(), 0.01, &name);
-    close("roll_diff_td", rep.roll_diff_topodroid_deg.unwrap(), r["roll_diff_topodroid_deg"].as_f64().unwrap(), 0.01, &name);
+    close(
+        "delta_deg",
+        rep.delta_deg.unwrap(),
+        r["delta_deg"].as_f64().unwrap(),
+        1e-3,
+        &name,
+    );
+    close(
+        "stddev",
+        rep.delta_stddev_deg.unwrap(),
+        r["delta_stddev_deg"].as_f64().unwrap(),
+        1e-3,
+        &name,
+    );
+    close(
+        "max_error",
+        rep.max_error_deg,
+        r["max_error_deg"].as_f64().unwrap(),
+        1e-3,
+        &name,
+    );
+    close(
+        "delta_bh",
+        rep.delta_bh,
+        r["delta_bh"].as_f64().unwrap(),
+        1e-3,
+        &name,
+    );
+    close(
+        "dip",
+        rep.dip_deg,
+        r["dip_deg"].as_f64().unwrap(),
+        0.01,
+        &name,
+    );
+    close(
+        "roll_diff",
+        rep.roll_diff_deg.unwrap(),
+        r["roll_diff_deg"].as_f64().unwrap(),
+        0.01,
+        &name,
+    );
+    close(
+        "roll_diff_td",
+        rep.roll_diff_topodroid_deg.unwrap(),
+        r["roll_diff_topodroid_deg"].as_f64().unwrap(),
+        0.01,
+        &name,
+    );
     for (k, want) in r["shot_errors_deg"].as_array().unwrap().iter().enumerate() {
-        close(&format!("shot {k} error"), rep.shot_errors_deg[k].unwrap(), want.as_f64().unwrap(), 1e-3, &name);
+        close(
+            &format!("shot {k} error"),
+            rep.shot_errors_deg[k].unwrap(),
+            want.as_f64().unwrap(),
+            1e-3,
+            &name,
+        );
     }
     let hex = r["coeff_hex"].as_str().unwrap();
-    let want: Vec<u8> = (0..hex.len()).step_by(2).map(|i| u8::from_str_radix(&hex[i..i + 2], 16).unwrap()).collect();
+    let want: Vec<u8> = (0..hex.len())
+        .step_by(2)
+        .map(|i| u8::from_str_radix(&hex[i..i + 2], 16).unwrap())
+        .collect();
     let got = c.to_block();
     for w in 0..24 {
         let a = i32::from(i16::from_le_bytes([got[2 * w], got[2 * w + 1]]));
@@ -90,13 +171,19 @@ fn check(file: &Path) {
     }
     assert_eq!(&got[48..], &want[48..], "{name}: non-linear bytes");
     let back = Coefficients::from_block(&want).unwrap();
-    assert!((back.a_g - c.a_g).amax() < 2.0 / 16384.0, "{name}: decoded block");
+    assert!(
+        (back.a_g - c.a_g).amax() < 2.0 / 16384.0,
+        "{name}: decoded block"
+    );
 }
 
 #[test]
 fn every_reference_heeb_result() {
     let mut n = 0;
-    let mut files: Vec<PathBuf> = std::fs::read_dir(data_dir().join("reference")).unwrap().map(|e| e.unwrap().path()).collect();
+    let mut files: Vec<PathBuf> = std::fs::read_dir(data_dir().join("reference"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
     files.sort();
     for f in files {
         let s = f.to_string_lossy();

@@ -46,7 +46,11 @@ fn shots_from(
     let status = status.as_array();
     for (what, len) in [("groups", groups.len()), ("status", status.len())] {
         if len != n {
-            return Err(engine_error(core::Error::LengthMismatch { what, expected: n, found: len }));
+            return Err(engine_error(core::Error::LengthMismatch {
+                what,
+                expected: n,
+                found: len,
+            }));
         }
     }
     let second = match raw2 {
@@ -54,7 +58,11 @@ fn shots_from(
             let r2 = r2.as_array();
             check_shape("raw2", &r2, 6)?;
             if r2.nrows() != n {
-                return Err(engine_error(core::Error::LengthMismatch { what: "raw2", expected: n, found: r2.nrows() }));
+                return Err(engine_error(core::Error::LengthMismatch {
+                    what: "raw2",
+                    expected: n,
+                    found: r2.nrows(),
+                }));
             }
             Some(readings(&r2))
         }
@@ -68,20 +76,32 @@ fn shots_from(
             first: r,
             second: second.as_ref().map(|s| s[i]),
             group: i32::try_from(groups[i]).unwrap_or(if groups[i] < 0 { -1 } else { i32::MAX }),
-            status: if status[i] == 0 { Status::Normal } else { Status::Deleted },
+            status: if status[i] == 0 {
+                Status::Normal
+            } else {
+                Status::Deleted
+            },
         })
         .collect())
 }
 
 fn matrix<'py>(py: Python<'py>, m: &Matrix3<f64>) -> Bound<'py, PyAny> {
-    Array2::from_shape_fn((3, 3), |(i, j)| m[(i, j)]).into_pyarray(py).into_any()
+    Array2::from_shape_fn((3, 3), |(i, j)| m[(i, j)])
+        .into_pyarray(py)
+        .into_any()
 }
 
 fn vector<'py>(py: Python<'py>, v: &Vector3<f64>) -> Bound<'py, PyAny> {
-    Array1::from_vec(vec![v.x, v.y, v.z]).into_pyarray(py).into_any()
+    Array1::from_vec(vec![v.x, v.y, v.z])
+        .into_pyarray(py)
+        .into_any()
 }
 
-fn coefficients_dict<'py>(py: Python<'py>, c: &Coefficients, d: &Bound<'py, PyDict>) -> PyResult<()> {
+fn coefficients_dict<'py>(
+    py: Python<'py>,
+    c: &Coefficients,
+    d: &Bound<'py, PyDict>,
+) -> PyResult<()> {
     d.set_item("aG", matrix(py, &c.a_g))?;
     d.set_item("bG", vector(py, &c.b_g))?;
     d.set_item("aM", matrix(py, &c.a_m))?;
@@ -112,10 +132,17 @@ fn heeb<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let shots = shots_from(&raw, &groups, &status, raw2.as_ref())?;
     if !(1..=2).contains(&sensor_set) || (sensor_set == 2 && raw2.is_none()) {
-        return Err(PyValueError::new_err(format!("sensor_set {sensor_set}: the shots have no such sensor set")));
+        return Err(PyValueError::new_err(format!(
+            "sensor_set {sensor_set}: the shots have no such sensor set"
+        )));
     }
-    let settings = HeebSettings::default().with_eps(eps).with_max_iterations(max_iterations).with_nonlinear(nonlinear);
-    let rep = py.detach(|| core::calibrate_heeb(&shots, sensor_set, &settings)).map_err(engine_error)?;
+    let settings = HeebSettings::default()
+        .with_eps(eps)
+        .with_max_iterations(max_iterations)
+        .with_nonlinear(nonlinear);
+    let rep = py
+        .detach(|| core::calibrate_heeb(&shots, sensor_set, &settings))
+        .map_err(engine_error)?;
     let d = PyDict::new(py);
     coefficients_dict(py, &rep.coefficients, &d)?;
     d.set_item("iterations", rep.iterations)?;
@@ -130,11 +157,29 @@ fn heeb<'py>(
     d.set_item("dip_deg", rep.dip_deg)?;
     d.set_item("roll_diff_deg", rep.roll_diff_deg)?;
     d.set_item("roll_diff_topodroid_deg", rep.roll_diff_topodroid_deg)?;
-    let errs: Vec<f64> = rep.shot_errors_deg.iter().map(|e| e.unwrap_or(f64::NAN)).collect();
+    let errs: Vec<f64> = rep
+        .shot_errors_deg
+        .iter()
+        .map(|e| e.unwrap_or(f64::NAN))
+        .collect();
     d.set_item("shot_errors_deg", errs.into_pyarray(py))?;
     let flags: Vec<_> = shots.iter().map(Shot::flags).collect();
-    d.set_item("saturated", flags.iter().map(|f| f.saturated).collect::<Vec<_>>().into_pyarray(py))?;
-    d.set_item("g_zero", flags.iter().map(|f| f.g_zero).collect::<Vec<_>>().into_pyarray(py))?;
+    d.set_item(
+        "saturated",
+        flags
+            .iter()
+            .map(|f| f.saturated)
+            .collect::<Vec<_>>()
+            .into_pyarray(py),
+    )?;
+    d.set_item(
+        "g_zero",
+        flags
+            .iter()
+            .map(|f| f.g_zero)
+            .collect::<Vec<_>>()
+            .into_pyarray(py),
+    )?;
     Ok(d)
 }
 
@@ -142,7 +187,9 @@ fn parse_policy(policy: &str) -> PyResult<Policy> {
     match policy {
         "four" => Ok(Policy::Four),
         "first16" => Ok(Policy::First16),
-        other => Err(PyValueError::new_err(format!("policy {other:?}: expected 'four' or 'first16'"))),
+        other => Err(PyValueError::new_err(format!(
+            "policy {other:?}: expected 'four' or 'first16'"
+        ))),
     }
 }
 
@@ -164,7 +211,12 @@ fn assign_groups<'py>(
         None => grouping::assign(&shots, policy).map_err(engine_error)?,
         Some(s) => grouping::assign_from(&shots, policy, Some(s)),
     };
-    Ok(out.into_iter().map(i64::from).collect::<Vec<_>>().into_pyarray(py).into_any())
+    Ok(out
+        .into_iter()
+        .map(i64::from)
+        .collect::<Vec<_>>()
+        .into_pyarray(py)
+        .into_any())
 }
 
 /// Per-shot flags: `(saturated, g_zero)` boolean arrays.
@@ -182,7 +234,11 @@ fn shot_flags<'py>(
             let r2 = r2.as_array();
             check_shape("raw2", &r2, 6)?;
             if r2.nrows() != first.nrows() {
-                return Err(engine_error(core::Error::LengthMismatch { what: "raw2", expected: first.nrows(), found: r2.nrows() }));
+                return Err(engine_error(core::Error::LengthMismatch {
+                    what: "raw2",
+                    expected: first.nrows(),
+                    found: r2.nrows(),
+                }));
             }
             Some(readings(&r2))
         }
@@ -191,12 +247,26 @@ fn shot_flags<'py>(
     let shots: Vec<Shot> = readings(&first)
         .into_iter()
         .enumerate()
-        .map(|(i, r)| Shot { first: r, second: second.as_ref().map(|s| s[i]), ..Shot::default() })
+        .map(|(i, r)| Shot {
+            first: r,
+            second: second.as_ref().map(|s| s[i]),
+            ..Shot::default()
+        })
         .collect();
     let flags: Vec<_> = shots.iter().map(Shot::flags).collect();
     Ok((
-        flags.iter().map(|f| f.saturated).collect::<Vec<_>>().into_pyarray(py).into_any(),
-        flags.iter().map(|f| f.g_zero).collect::<Vec<_>>().into_pyarray(py).into_any(),
+        flags
+            .iter()
+            .map(|f| f.saturated)
+            .collect::<Vec<_>>()
+            .into_pyarray(py)
+            .into_any(),
+        flags
+            .iter()
+            .map(|f| f.g_zero)
+            .collect::<Vec<_>>()
+            .into_pyarray(py)
+            .into_any(),
     ))
 }
 
@@ -208,7 +278,10 @@ fn angles<'py>(py: Python<'py>, gm: PyReadonlyArray2<'py, f64>) -> PyResult<Boun
     check_shape("gm", &v, 6)?;
     let mut out = Array2::<f64>::zeros((v.nrows(), 3));
     for (i, r) in v.rows().into_iter().enumerate() {
-        let a = core::angles_of(&Vector3::new(r[0], r[1], r[2]), &Vector3::new(r[3], r[4], r[5]));
+        let a = core::angles_of(
+            &Vector3::new(r[0], r[1], r[2]),
+            &Vector3::new(r[3], r[4], r[5]),
+        );
         out[(i, 0)] = a.azimuth.to_degrees();
         out[(i, 1)] = a.clino.to_degrees();
         out[(i, 2)] = a.roll.to_degrees();
@@ -226,14 +299,20 @@ fn coefficients_from(
     let mat = |what: &str, a: &PyReadonlyArray2<'_, f64>| -> PyResult<Matrix3<f64>> {
         let v = a.as_array();
         if v.shape() != [3, 3] {
-            return Err(PyValueError::new_err(format!("{what}: expected shape (3, 3), got {:?}", v.shape())));
+            return Err(PyValueError::new_err(format!(
+                "{what}: expected shape (3, 3), got {:?}",
+                v.shape()
+            )));
         }
         Ok(Matrix3::from_fn(|i, j| v[(i, j)]))
     };
     let vec = |what: &str, a: &PyReadonlyArray1<'_, f64>| -> PyResult<Vector3<f64>> {
         let v = a.as_array();
         if v.len() != 3 {
-            return Err(PyValueError::new_err(format!("{what}: expected shape (3,), got {:?}", v.shape())));
+            return Err(PyValueError::new_err(format!(
+                "{what}: expected shape (3,), got {:?}",
+                v.shape()
+            )));
         }
         Ok(Vector3::new(v[0], v[1], v[2]))
     };
@@ -303,7 +382,13 @@ fn apply<'py>(
 /// Decodes 16-bit words as TopoDroid does (`calibration.md` §1.1): above 32768 is negative.
 #[pyfunction]
 fn decode_words<'py>(py: Python<'py>, words: PyReadonlyArray1<'py, u16>) -> Bound<'py, PyAny> {
-    words.as_array().iter().map(|&w| i64::from(core::decode_word(w))).collect::<Vec<_>>().into_pyarray(py).into_any()
+    words
+        .as_array()
+        .iter()
+        .map(|&w| i64::from(core::decode_word(w)))
+        .collect::<Vec<_>>()
+        .into_pyarray(py)
+        .into_any()
 }
 
 /// The compiled engine of distoxcal.
