@@ -118,7 +118,8 @@ impl Coefficients {
 
     /// Decodes a block of one or two sensor sets (52 or 104 bytes).
     pub fn from_blocks(block: &[u8]) -> Result<Vec<Self>, Error> {
-        if block.is_empty() || !block.len().is_multiple_of(BLOCK_LEN) || block.len() > 2 * BLOCK_LEN {
+        if block.is_empty() || !block.len().is_multiple_of(BLOCK_LEN) || block.len() > 2 * BLOCK_LEN
+        {
             return Err(Error::BlockLength { len: block.len() });
         }
         block.chunks(BLOCK_LEN).map(Self::from_block).collect()
@@ -175,7 +176,7 @@ mod tests {
     fn neutral_block_is_the_factory_reset() {
         let b = Coefficients::default().to_block();
         let mut want = [0u8; 52];
-        for at in [2 + 2 * 0, 8 + 2 + 2, 16 + 2 + 4, 24 + 2, 32 + 4, 40 + 6] {
+        for at in [2, 12, 22, 26, 36, 46] {
             want[at] = 0x00;
             want[at + 1] = 0x40;
         }
@@ -228,7 +229,7 @@ mod tests {
             let mut it = words.iter().map(|&w| f64::from(w));
             for k in 0..3 { c.b_g[k] = it.next().unwrap() / FV; for l in 0..3 { c.a_g[(k, l)] = it.next().unwrap() / FM; } }
             for k in 0..3 { c.b_m[k] = it.next().unwrap() / FV; for l in 0..3 { c.a_m[(k, l)] = it.next().unwrap() / FM; } }
-            for k in 0..3 { c.n_l[k] = f64::from(nl[k]) / FN; }
+            for (k, &v) in nl.iter().enumerate() { c.n_l[k] = f64::from(v) / FN; }
             let block = c.to_block();
             let back = Coefficients::from_block(&block).unwrap();
             prop_assert_eq!(back, c);

@@ -52,6 +52,7 @@ pub mod coeff;
 mod error;
 pub mod grouping;
 pub mod heeb;
+pub mod ml;
 pub mod shot;
 
 pub use angles::{angles as angles_of, direction, unit_of, Angles};

@@ -1,0 +1,389 @@
+//! Robust maximum-likelihood calibration (`beyond.md` §3).
+//!
+//! Unknowns: the calibration (held inverted, see [`model`]), the dip, for each group its laser
+//! direction (azimuth, clino) and for each shot its roll; the roll of the first fitted shot is
+//! held fixed, which removes the one gauge freedom (a common roll of the device frame). Residuals
+//! are raw counts minus predicted counts, divided by each sensor's noise level, which is
+//! estimated from the data (a median absolute deviation, so outliers do not inflate it). The
+//! robust loss (scipy's vocabulary: `soft_l1`, `huber`, `cauchy`, or `linear`, with `f_scale` in
+//! units of the noise level) is applied by iterative reweighting inside Levenberg-Marquardt.
+//!
+//! The solver is our own: the per-group and per-shot unknowns make the normal equations
+//! block-sparse, and eliminating them (a Schur complement) leaves a 28-by-28 dense solve per
+//! step. A general-purpose dense Levenberg-Marquardt on all ~110 unknowns costs about a hundred
+//! times more per step, which the speed target (2 ms for 56 shots) does not allow.
+//!
+//! The final coefficients are turned into Heeb's gauge (aG symmetric in y, z) so that they
+//! compare with Heeb's, and the Cramér-Rao bound ([`bound`]) of the calibration is propagated to
+//! the laser direction over the sphere.
+
+pub mod bound;
+pub mod model;
+mod solver;
+
+use nalgebra::{Matrix3, Vector3};
+
+use crate::angles::{angles, unit_of};
+use crate::coeff::Coefficients;
+use crate::error::Error;
+use crate::grouping::runs;
+use crate::heeb::Termination;
+use crate::shot::{Shot, FN};
+
+pub use bound::Bound;
+use model::Inverse;
+
+/// A robust loss `ρ(z)` of the squared scaled residual `z = (r / f_scale)²` (scipy's names).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Loss {
+    /// Plain least squares.
+    Linear,
+    /// `2(√(1 + z) − 1)`.
+    SoftL1,
+    /// `z` up to 1, then `2√z − 1`.
+    Huber,
+    /// `ln(1 + z)`.
+    Cauchy,
+}
+
+impl Loss {
+    /// `ρ(z)`.
+    #[must_use]
+    pub fn rho(self, z: f64) -> f64 {
+        match self {
+            Self::Linear => z,
+            Self::SoftL1 => 2.0 * ((1.0 + z).sqrt() - 1.0),
+            Self::Huber => {
+                if z <= 1.0 {
+                    z
+                } else {
+                    2.0 * z.sqrt() - 1.0
+                }
+            }
+            Self::Cauchy => z.ln_1p(),
+        }
+    }
+
+    /// `ρ'(z)`: the weight of a residual in the reweighted least squares.
+    #[must_use]
+    pub fn weight(self, z: f64) -> f64 {
+        match self {
+            Self::Linear => 1.0,
+            Self::SoftL1 => 1.0 / (1.0 + z).sqrt(),
+            Self::Huber => {
+                if z <= 1.0 {
+                    1.0
+                } else {
+                    1.0 / z.sqrt()
+                }
+            }
+            Self::Cauchy => 1.0 / (1.0 + z),
+        }
+    }
+}
+
+/// Settings of the maximum-likelihood fit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MlSettings {
+    /// Fit Heeb's quadratic G term too.
+    pub nonlinear: bool,
+    /// Robust loss.
+    pub loss: Loss,
+    /// Residual scale of the loss, in units of the estimated noise level.
+    pub f_scale: f64,
+    /// Iteration limit of each Levenberg-Marquardt stage.
+    pub max_iterations: u32,
+    /// A shot is named an outlier when the squared normalised residual of its G or its M
+    /// reading (three components) exceeds this; 25 is a chance of about 1.4e-5 for clean data.
+    pub outlier_threshold: f64,
+    /// Compute the Cramér-Rao bound.
+    pub bound: bool,
+}
+
+impl Default for MlSettings {
+    fn default() -> Self {
+        Self {
+            nonlinear: false,
+            loss: Loss::SoftL1,
+            f_scale: 3.0,
+            max_iterations: 100,
+            outlier_threshold: 25.0,
+            bound: true,
+        }
+    }
+}
+
+impl MlSettings {
+    /// Chooses the non-linear model.
+    #[must_use]
+    pub fn with_nonlinear(mut self, nonlinear: bool) -> Self {
+        self.nonlinear = nonlinear;
+        self
+    }
+
+    /// Sets the robust loss and its scale.
+    #[must_use]
+    pub fn with_loss(mut self, loss: Loss, f_scale: f64) -> Self {
+        self.loss = loss;
+        self.f_scale = f_scale;
+        self
+    }
+
+    /// Sets the iteration limit.
+    #[must_use]
+    pub fn with_max_iterations(mut self, max_iterations: u32) -> Self {
+        self.max_iterations = max_iterations;
+        self
+    }
+
+    /// Sets whether to compute the bound.
+    #[must_use]
+    pub fn with_bound(mut self, bound: bool) -> Self {
+        self.bound = bound;
+        self
+    }
+}
+
+/// What the maximum-likelihood fit found.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MlReport {
+    /// The coefficients, in Heeb's gauge.
+    pub coefficients: Coefficients,
+    /// Magnetic dip, degrees.
+    pub dip_deg: f64,
+    /// Levenberg-Marquardt iterations, both stages.
+    pub iterations: u32,
+    /// How the fit ended.
+    pub termination: Termination,
+    /// Estimated noise of G and of M, raw counts.
+    pub sigma_g: f64,
+    /// See `sigma_g`.
+    pub sigma_m: f64,
+    /// Robust weight of each shot (the smallest of its six residuals'), in shot order; `None`
+    /// for shots not in the fit.
+    pub weights: Vec<Option<f64>>,
+    /// Shots named outliers, 0-based in shot order.
+    pub outliers: Vec<usize>,
+    /// The Cramér-Rao bound of the calibration's direction error, when asked for.
+    pub bound: Option<Bound>,
+    /// Final robust cost.
+    pub cost: f64,
+}
+
+/// The fitted shots, scaled, in run order.
+pub(crate) struct Data {
+    pub g: Vec<Vector3<f64>>,
+    pub m: Vec<Vector3<f64>>,
+    /// `(start, end)` of each run.
+    pub runs: Vec<(usize, usize)>,
+    /// Shot index of each fitted shot.
+    pub index: Vec<usize>,
+}
+
+/// The unknowns.
+#[derive(Debug, Clone)]
+pub(crate) struct Vars {
+    pub c: Inverse,
+    pub az: Vec<f64>,
+    pub cl: Vec<f64>,
+    pub roll: Vec<f64>,
+}
+
+fn data(shots: &[Shot], set: u8) -> Result<Data, Error> {
+    let groups: Vec<i32> = shots.iter().map(|s| s.group).collect();
+    let mut d = Data {
+        g: Vec::new(),
+        m: Vec::new(),
+        runs: Vec::new(),
+        index: Vec::new(),
+    };
+    for run in runs(&groups, |i| shots[i].in_fit()) {
+        let start = d.g.len();
+        for i in run {
+            let r = shots[i].reading(set).ok_or(Error::LengthMismatch {
+                what: "second sensor set",
+                expected: shots.len(),
+                found: i,
+            })?;
+            d.g.push(r.g_scaled());
+            d.m.push(r.m_scaled());
+            d.index.push(i);
+        }
+        d.runs.push((start, d.g.len()));
+    }
+    if d.g.len() < crate::heeb::MIN_SHOTS {
+        return Err(Error::TooFewGrouped {
+            found: d.g.len(),
+            needed: crate::heeb::MIN_SHOTS,
+        });
+    }
+    Ok(d)
+}
+
+/// Scales the start's G and M coefficients so that calibrated vectors have unit length on
+/// average (Heeb's coefficients may have been rescaled for the device's words).
+fn normalised(c: &Coefficients, d: &Data) -> Coefficients {
+    let n = d.g.len() as f64;
+    let sg: f64 = d.g.iter().map(|g| c.apply_g(g).norm()).sum::<f64>() / n;
+    let sm: f64 = d.m.iter().map(|m| c.apply_m(m).norm()).sum::<f64>() / n;
+    Coefficients {
+        a_g: c.a_g / sg,
+        b_g: c.b_g / sg,
+        a_m: c.a_m / sm,
+        b_m: c.b_m / sm,
+        n_l: c.n_l,
+    }
+}
+
+/// Starting unknowns from a calibration: each shot's angles under it, each group's direction
+/// the mean of its shots'.
+fn start_vars(c: &Coefficients, dip: f64, d: &Data) -> Result<Vars, Error> {
+    let inv = Inverse::from_coefficients(c, dip).ok_or(Error::Singular {
+        what: "start calibration",
+    })?;
+    let mut v = Vars {
+        c: inv,
+        az: Vec::new(),
+        cl: Vec::new(),
+        roll: vec![0.0; d.g.len()],
+    };
+    for &(s, e) in &d.runs {
+        let mut u = Vector3::zeros();
+        for i in s..e {
+            let a = angles(&c.apply_g(&d.g[i]), &c.apply_m(&d.m[i]));
+            u += unit_of(a.azimuth, a.clino);
+            v.roll[i] = a.roll;
+        }
+        v.az.push(u.y.atan2(u.x));
+        v.cl.push((u.z / u.norm()).clamp(-1.0, 1.0).asin());
+    }
+    Ok(v)
+}
+
+/// Turns coefficients about the laser axis so that aG is symmetric in (y, z), Heeb's gauge.
+#[must_use]
+pub fn to_heeb_gauge(c: &Coefficients) -> Coefficients {
+    let a = &c.a_g;
+    let phi = (a[(1, 2)] - a[(2, 1)]).atan2(a[(1, 1)] + a[(2, 2)]);
+    let (s, co) = phi.sin_cos();
+    let q = Matrix3::new(1.0, 0.0, 0.0, 0.0, co, -s, 0.0, s, co);
+    let mut out = Coefficients {
+        a_g: q * c.a_g,
+        b_g: q * c.b_g,
+        a_m: q * c.a_m,
+        b_m: q * c.b_m,
+        n_l: c.n_l,
+    };
+    let yz = 0.5 * (out.a_g[(1, 2)] + out.a_g[(2, 1)]);
+    out.a_g[(1, 2)] = yz;
+    out.a_g[(2, 1)] = yz;
+    out
+}
+
+/// Rounds non-linear terms to what the device stores (`calibration.md` §4.2).
+fn quantised_nl(n: &Vector3<f64>) -> Vector3<f64> {
+    n.map(|v| (v * FN).round().clamp(-127.0, 127.0) / FN)
+}
+
+/// Runs the maximum-likelihood fit on sensor set `set` of `shots`, from the calibration `start`
+/// (Heeb's, normally) and its dip in degrees.
+pub fn calibrate(
+    shots: &[Shot],
+    set: u8,
+    start: &Coefficients,
+    start_dip_deg: f64,
+    settings: &MlSettings,
+) -> Result<MlReport, Error> {
+    let d = data(shots, set)?;
+    let c0 = normalised(start, &d);
+    let mut vars = start_vars(&c0, start_dip_deg.to_radians(), &d)?;
+    if !settings.nonlinear {
+        vars.c.n = Vector3::zeros();
+    }
+    let mut sol = solver::Solver::new(&d, settings);
+    sol.estimate_noise(&vars);
+    let first = sol.minimise(&mut vars);
+    sol.estimate_noise(&vars);
+    let second = sol.minimise(&mut vars);
+    let iterations = first.iterations + second.iterations;
+    let termination = if first.converged && second.converged {
+        Termination::Converged
+    } else {
+        Termination::MaxIterations
+    };
+    let (chi, w) = sol.shot_figures(&vars);
+
+    let mut weights = vec![None; shots.len()];
+    let mut outliers = Vec::new();
+    for (k, &i) in d.index.iter().enumerate() {
+        weights[i] = Some(w[k]);
+        if chi[k] > settings.outlier_threshold {
+            outliers.push(i);
+        }
+    }
+    outliers.sort_unstable();
+    let bound = if settings.bound {
+        let inliers: Vec<bool> = d
+            .index
+            .iter()
+            .map(|i| outliers.binary_search(i).is_err())
+            .collect();
+        bound::of_fit(&sol, &vars, &inliers)
+    } else {
+        None
+    };
+    let mut c = vars.c.to_coefficients().ok_or(Error::Singular {
+        what: "fitted calibration",
+    })?;
+    if settings.nonlinear {
+        c.n_l = quantised_nl(&c.n_l);
+    }
+    let c = to_heeb_gauge(&c);
+    Ok(MlReport {
+        coefficients: c,
+        dip_deg: vars.c.dip.to_degrees(),
+        iterations,
+        termination,
+        sigma_g: sol.sigma[0],
+        sigma_m: sol.sigma[1],
+        weights,
+        outliers,
+        bound,
+        cost: second.cost,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn losses_match_scipy() {
+        let z = 4.0;
+        assert!((Loss::SoftL1.rho(z) - 2.0 * (5f64.sqrt() - 1.0)).abs() < 1e-15);
+        assert!((Loss::Huber.rho(z) - 3.0).abs() < 1e-15);
+        assert!((Loss::Cauchy.rho(z) - 5f64.ln()).abs() < 1e-15);
+        for l in [Loss::Linear, Loss::SoftL1, Loss::Huber, Loss::Cauchy] {
+            let h = 1e-6;
+            let num = (l.rho(z + h) - l.rho(z - h)) / (2.0 * h);
+            assert!((num - l.weight(z)).abs() < 1e-8, "{l:?}");
+        }
+    }
+
+    #[test]
+    fn gauge_turn_keeps_directions() {
+        let c = Coefficients {
+            a_g: Matrix3::new(1.7, 0.01, 0.02, 0.03, 1.69, 0.05, -0.02, -0.04, 1.72),
+            b_g: Vector3::new(0.01, 0.02, -0.03),
+            a_m: Matrix3::new(1.3, 0.02, 0.0, 0.01, 1.28, 0.03, 0.02, -0.01, 1.31),
+            b_m: Vector3::new(0.02, -0.01, 0.04),
+            n_l: Vector3::zeros(),
+        };
+        let h = to_heeb_gauge(&c);
+        assert!((h.a_g[(1, 2)] - h.a_g[(2, 1)]).abs() < 1e-15);
+        let (g, m) = (Vector3::new(0.3, 0.4, 0.5), Vector3::new(0.6, -0.2, 0.1));
+        let d0 = crate::angles::direction(&c.apply_g(&g), &c.apply_m(&m));
+        let d1 = crate::angles::direction(&h.apply_g(&g), &h.apply_m(&m));
+        assert!((d0.into_inner() - d1.into_inner()).norm() < 1e-12);
+    }
+}
