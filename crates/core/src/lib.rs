@@ -52,6 +52,7 @@ pub mod coeff;
 mod error;
 pub mod grouping;
 pub mod heeb;
+pub mod min;
 pub mod ml;
 pub mod shot;
 
