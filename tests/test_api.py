@@ -49,15 +49,15 @@ def test_bad_options_name_option_and_value(shots: distoxcal.Shots, kw: dict[str,
 def test_algorithm_choices_are_listed(shots: distoxcal.Shots) -> None:
     with pytest.raises(OptionError) as ei:
         distoxcal.calibrate(shots, algorithm="cubic")
-    assert ei.value.choices == ("linear", "nonlinear")
+    assert ei.value.choices == ("auto", "linear", "nonlinear", "min", "ml")
 
 
 def test_small_eps_and_iterations_are_raised_with_a_warning(shots: distoxcal.Shots) -> None:
     with pytest.warns(distoxcal.DistoxcalWarning, match="eps=1e-09"):
-        r = distoxcal.calibrate(shots, groups="four", eps=1e-9)
+        r = distoxcal.calibrate(shots, algorithm="linear", groups="four", eps=1e-9)
     assert r.eps == 1e-6 and r.iterations == 37
     with pytest.warns(distoxcal.DistoxcalWarning, match="max_iterations=3"):
-        r = distoxcal.calibrate(shots, groups="four", max_iterations=3)
+        r = distoxcal.calibrate(shots, algorithm="linear", groups="four", max_iterations=3)
     assert r.max_iterations == 10 and r.iterations == 10 and not r.converged
     assert r.status == 1 and not r.success and "limit" in r.message
 
@@ -65,15 +65,15 @@ def test_small_eps_and_iterations_are_raised_with_a_warning(shots: distoxcal.Sho
 def test_larger_eps_stops_earlier(shots: distoxcal.Shots) -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        a = distoxcal.calibrate(shots, groups="four", eps=1e-3)
+        a = distoxcal.calibrate(shots, algorithm="linear", groups="four", eps=1e-3)
     assert a.converged and a.iterations < 37
 
 
 def test_default_groups(shots: distoxcal.Shots) -> None:
-    r = distoxcal.calibrate(shots)
+    r = distoxcal.calibrate(shots, algorithm="linear")
     assert r.policy == "file"
     ungrouped = shots.with_groups(np.zeros(len(shots), dtype=int))
-    r2 = distoxcal.calibrate(ungrouped)
+    r2 = distoxcal.calibrate(ungrouped, algorithm="linear")
     assert r2.policy == "four"
     np.testing.assert_array_equal(r2.groups, np.repeat(np.arange(1, 15), 4))
     assert r2.coeff_hex == r.coeff_hex
@@ -82,14 +82,14 @@ def test_default_groups(shots: distoxcal.Shots) -> None:
 def test_custom_groups_array(shots: distoxcal.Shots) -> None:
     # The same partition as "four" under other numbers gives the same calibration ...
     g = np.repeat(np.arange(14) * 10 + 7, 4)
-    r = distoxcal.calibrate(shots, groups=g)
+    r = distoxcal.calibrate(shots, algorithm="linear", groups=g)
     assert r.policy == "custom"
     np.testing.assert_array_equal(r.groups, g)
-    assert r.coeff_hex == distoxcal.calibrate(shots, groups="four").coeff_hex
+    assert r.coeff_hex == distoxcal.calibrate(shots, algorithm="linear", groups="four").coeff_hex
     # ... and shots left at group 0 leave the fit.
     g0 = g.copy()
     g0[:4] = 0
-    r0 = distoxcal.calibrate(shots, groups=g0)
+    r0 = distoxcal.calibrate(shots, algorithm="linear", groups=g0)
     assert np.isnan(r0.shot_errors_deg[:4]).all() and r0.coeff_hex != r.coeff_hex
 
 
@@ -109,9 +109,9 @@ def test_too_few_shots_carry_the_counts(shots: distoxcal.Shots) -> None:
 def test_deleted_shots_leave_the_fit(shots: distoxcal.Shots) -> None:
     status = np.zeros(len(shots), dtype=np.int8)
     status[3] = 1
-    r = distoxcal.calibrate(shots.replace(status=status))
+    r = distoxcal.calibrate(shots.replace(status=status), algorithm="linear")
     assert np.isnan(r.shot_errors_deg[3]) and r.to_dict()["shot_errors_deg"][3] is None
-    full = distoxcal.calibrate(shots)
+    full = distoxcal.calibrate(shots, algorithm="linear")
     assert r.coeff_hex != full.coeff_hex
 
 
@@ -134,7 +134,7 @@ def test_legacy_reference_files_are_read() -> None:
 
 
 def test_apply_gives_the_fitted_directions(shots: distoxcal.Shots) -> None:
-    r = distoxcal.calibrate(shots, groups="four")
+    r = distoxcal.calibrate(shots, algorithm="linear", groups="four")
     ang = r.angles(shots.raw)
     # the four rolls of a group point the same way: azimuth and clino agree to about a degree
     for g in range(14):

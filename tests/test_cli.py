@@ -15,7 +15,7 @@ A = str(DATA / "real/distox2-a.csv")
 
 
 def test_text_output(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["calibrate", A, "--groups", "four"]) == 0
+    assert main(["calibrate", A, "--groups", "four", "--algorithm", "linear"]) == 0
     out = capsys.readouterr().out
     assert "Gx   0.0996   1.7192   0.0014  -0.0139" in out
     assert "Average error: 0.4245° (BH delta 0.759)" in out
@@ -32,7 +32,8 @@ def test_no_shots_table(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_not_converged_exit_code(capsys: pytest.CaptureFixture[str]) -> None:
-    code = main(["calibrate", str(DATA / "real/distox1-c.csv"), "--groups", "four", "--json"])
+    code = main(["calibrate", str(DATA / "real/distox1-c.csv"), "--groups", "four", "--json",
+                 "--algorithm", "linear"])
     assert code == EXIT_NOT_CONVERGED
     cap = capsys.readouterr()
     d = json.loads(cap.out)
@@ -64,7 +65,7 @@ def test_bad_option_is_bad_input(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_eps_warning_goes_to_stderr(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["calibrate", A, "--eps", "1e-9", "--json"]) == 0
+    assert main(["calibrate", A, "--eps", "1e-9", "--json", "--algorithm", "linear"]) == 0
     cap = capsys.readouterr()
     assert "warning: eps=1e-09" in cap.err
     assert json.loads(cap.out)["eps"] == 1e-6

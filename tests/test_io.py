@@ -25,6 +25,10 @@ def write_read(shots: Shots, tmp_path: Path, fmt: str) -> Shots:
     return load(p, format=fmt)
 
 
+# The formats that carry every field these two tests compare; tests/io/test_roundtrip.py checks
+# each format on what it carries.
+FULL = [f for f, spec in FORMATS.items() if {"raw", "raw2", "groups", "status"} <= spec.carries]
+
 CATALOGUE = [
     DATA / "real/distox2-a.csv",
     DATA / "real/distox1-c.csv",
@@ -35,7 +39,7 @@ CATALOGUE = [
 
 
 @pytest.mark.parametrize("src", CATALOGUE, ids=lambda p: p.name)
-@pytest.mark.parametrize("fmt", list(FORMATS))
+@pytest.mark.parametrize("fmt", FULL)
 def test_write_read_keeps_every_shot(src: Path, fmt: str, tmp_path: Path) -> None:
     a = load(src)
     b = write_read(a, tmp_path, fmt)
@@ -77,13 +81,13 @@ def test_topodroid_two_sensors_matches_the_simple_csv() -> None:
     np.testing.assert_array_equal(a.raw2, b.raw2)
     for sset in (1, 2):
         ref = read_json(DATA / f"reference/synthetic-two-sensors.set{sset}.linear.json")
-        r = distoxcal.calibrate(a, sensor_set=sset)
+        r = distoxcal.calibrate(a, algorithm="linear", sensor_set=sset)
         np.testing.assert_allclose(r.aM, ref["aM"], atol=1e-4)
 
 
 def test_topodroid_write_has_coefficients(tmp_path: Path) -> None:
     s = load(DATA / "real/distox2-a.csv")
-    r = distoxcal.calibrate(s, groups="four")
+    r = distoxcal.calibrate(s, algorithm="linear", groups="four")
     p = tmp_path / "x.csv"
     save(s.with_groups(r.groups), p, format="topodroid-csv", result=r)
     text = p.read_text()
@@ -110,7 +114,7 @@ def test_round_trip_property(rows: list[tuple[int, ...]], two: bool) -> None:
     shots = Shots.from_arrays(arr[:, :6], groups=arr[:, 6], status=arr[:, 7],
                               raw2=arr[:, :6][::-1].copy() if two else None)
     with tempfile.TemporaryDirectory() as d:
-        for fmt in FORMATS:
+        for fmt in FULL:
             b = write_read(shots, Path(d), fmt)
             np.testing.assert_array_equal(b.raw, shots.raw)
             np.testing.assert_array_equal(b.groups, shots.groups)

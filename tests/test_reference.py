@@ -83,13 +83,13 @@ def test_command_line(path: Path, capsys: pytest.CaptureFixture[str]) -> None:
 @pytest.mark.parametrize(("name", "delta", "iterations"),
                          [("distox2-a", 0.603272, (43,)), ("distox2-b", 0.6157666, (52, 53))])
 def test_pockettopo_figures(name: str, delta: float, iterations: tuple[int, ...]) -> None:
-    r = distoxcal.calibrate(DATA / "real" / f"{name}.csv", groups="first16")
+    r = distoxcal.calibrate(DATA / "real" / f"{name}.csv", algorithm="linear", groups="first16")
     assert r.delta_bh == pytest.approx(delta, abs=1e-3)
     assert r.iterations in iterations
 
 
 def test_distox1_saturated_shots_are_flagged() -> None:
-    r = distoxcal.calibrate(DATA / "real/distox1-c.csv", groups="four")
+    r = distoxcal.calibrate(DATA / "real/distox1-c.csv", algorithm="linear", groups="four")
     assert np.flatnonzero(r.saturated).tolist() == [20, 35]
     assert r.to_dict()["flags"]["saturated"] == [20, 35]
     assert not r.converged and r.iterations == 200
@@ -99,5 +99,6 @@ def test_distox1_saturated_shots_are_flagged() -> None:
 def test_installed_command_runs() -> None:
     exe = Path(sys.executable).parent / "distoxcal"
     out = subprocess.run([str(exe), "calibrate", str(DATA / "real/distox2-a.csv"), "--groups",
-                          "four", "--json"], capture_output=True, text=True, check=True)
+                          "four", "--algorithm", "linear", "--json"], capture_output=True,
+                         text=True, check=True)
     assert json.loads(out.stdout)["iterations"] == 37

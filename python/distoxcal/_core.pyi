@@ -22,17 +22,55 @@ class LengthMismatchError(EngineError): ...
 class TooFewToGroupError(EngineError): ...
 class SingularMatrixError(EngineError): ...
 
-def heeb(
+def fit(
     raw: npt.NDArray[np.float64],
     groups: npt.NDArray[np.int64],
     status: npt.NDArray[np.int8],
     *,
+    algorithm: str = "linear",
     nonlinear: bool = False,
     eps: float = 1e-6,
     max_iterations: int = 200,
+    beta: float = 3.0,
+    gamma: float = 0.05,
+    loss: str = "soft_l1",
+    f_scale: float = 3.0,
+    bound: bool = True,
     raw2: npt.NDArray[np.float64] | None = None,
     sensor_set: int = 1,
 ) -> dict[str, Any]: ...
+def cross_validate(
+    raw: npt.NDArray[np.float64],
+    groups: npt.NDArray[np.int64],
+    status: npt.NDArray[np.int8],
+    *,
+    algorithm: str = "linear",
+    nonlinear: bool = False,
+    eps: float = 1e-6,
+    max_iterations: int = 200,
+    beta: float = 3.0,
+    gamma: float = 0.05,
+    loss: str = "soft_l1",
+    f_scale: float = 3.0,
+    raw2: npt.NDArray[np.float64] | None = None,
+    sensor_set: int = 1,
+) -> dict[str, Any]: ...
+def min_residuals(
+    raw: npt.NDArray[np.float64],
+    groups: npt.NDArray[np.int64],
+    status: npt.NDArray[np.int8],
+    params: npt.NDArray[np.float64],
+    *,
+    beta: float = 3.0,
+    gamma: float = 0.05,
+) -> npt.NDArray[np.float64]: ...
+def min_params(
+    a_g: npt.NDArray[np.float64],
+    b_g: npt.NDArray[np.float64],
+    a_m: npt.NDArray[np.float64],
+    b_m: npt.NDArray[np.float64],
+    d: float,
+) -> npt.NDArray[np.float64]: ...
 def assign_groups(
     raw: npt.NDArray[np.float64],
     groups: npt.NDArray[np.int64],

@@ -5,22 +5,42 @@ from __future__ import annotations
 import math
 import os
 import warnings
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
 from distoxcal import _core
-from distoxcal.errors import DistoxcalWarning, OptionError
+from distoxcal.errors import DistoxcalError, DistoxcalWarning, OptionError
 from distoxcal.result import CalibrationResult
 from distoxcal.shots import Shots
 
-__all__ = ["ALGORITHMS", "POLICIES", "calibrate", "resolve_groups"]
+__all__ = [
+    "ALGORITHMS",
+    "FAMILIES",
+    "LOSSES",
+    "POLICIES",
+    "calibrate",
+    "cross_validate",
+    "nonlinear_allowed",
+    "resolve_groups",
+]
 
-ALGORITHMS = ("linear", "nonlinear")
+ALGORITHMS = ("auto", "linear", "nonlinear", "min", "ml")
 """Algorithms :func:`calibrate` offers."""
 POLICIES = ("file", "four", "first16")
 """Named grouping policies."""
+LOSSES = ("soft_l1", "huber", "cauchy", "linear")
+"""Robust losses of the maximum-likelihood fit (scipy's names)."""
+FAMILIES = ("a3", "x310", "ble", "cavway", "bric", "sap")
+"""Instrument families."""
+
+#: Candidates of ``auto``, simplest first: (name, engine algorithm, non-linear).
+_CANDIDATES = (("linear", "linear", False), ("ml", "ml", False),
+               ("nonlinear", "nonlinear", True), ("ml-nonlinear", "ml", True))
+#: ``auto`` keeps a simpler candidate whose cross-validated RMS is within this factor.
+_SIMPLER_WITHIN = 1.02
 
 
 def resolve_groups(shots: Shots, groups: str | npt.ArrayLike | None) -> tuple[str, np.ndarray]:
@@ -47,47 +67,131 @@ def resolve_groups(shots: Shots, groups: str | npt.ArrayLike | None) -> tuple[st
     return "custom", arr
 
 
-def _check_options(algorithm: str, eps: float, max_iterations: int, sensor_set: int) -> None:
+def _firmware(firmware: str | tuple[int, ...] | None) -> tuple[int, ...] | None:
+    if firmware is None:
+        return None
+    if isinstance(firmware, tuple):
+        return firmware
+    try:
+        return tuple(int(p) for p in str(firmware).split("."))
+    except ValueError:
+        raise OptionError("firmware", firmware, "a version such as '2.4'") from None
+
+
+def nonlinear_allowed(family: str | None, firmware: str | tuple[int, ...] | None = None, *,
+                      allow_nonlinear: bool = False) -> tuple[bool, str]:
+    """Whether an instrument accepts non-linear terms, and why.
+
+    The DistoX2 (x310) does from firmware 2.3 (compared as a version, not TopoDroid's digit
+    test), the DistoX BLE always, the others not. Without a family, only ``allow_nonlinear``
+    allows them.
+    """
+    if family is None:
+        return (allow_nonlinear,
+                "allowed by allow_nonlinear" if allow_nonlinear
+                else "no instrument given (allow_nonlinear allows non-linear terms)")
+    if family not in FAMILIES:
+        raise OptionError("family", family, FAMILIES)
+    fw = _firmware(firmware)
+    if family == "ble":
+        return True, "the DistoX BLE accepts non-linear terms"
+    if family == "x310":
+        if fw is None:
+            return False, "DistoX2 firmware unknown (2.3 or later accepts non-linear terms)"
+        ok = fw >= (2, 3)
+        fws = ".".join(map(str, fw))
+        return ok, f"DistoX2 firmware {fws} {'accepts' if ok else 'lacks'} non-linear terms"
+    return False, f"the {family} family takes linear coefficients only"
+
+
+def _check_options(algorithm: str, eps: float, max_iterations: int, sensor_set: int,
+                   loss: str, f_scale: float, beta: float, gamma: float) -> None:
     if algorithm not in ALGORITHMS:
         raise OptionError("algorithm", algorithm, ALGORITHMS)
-    if (not isinstance(eps, (int, float)) or isinstance(eps, bool) or not math.isfinite(eps)
-            or eps <= 0):
-        raise OptionError("eps", eps, "a positive number")
+    for name, v in (("eps", eps), ("f_scale", f_scale)):
+        if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v) or v <= 0:
+            raise OptionError(name, v, "a positive number")
+    for name, v in (("beta", beta), ("gamma", gamma)):
+        if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v) or v < 0:
+            raise OptionError(name, v, "a number >= 0")
     if not isinstance(max_iterations, (int, np.integer)) or isinstance(max_iterations, bool) \
             or max_iterations < 1:
         raise OptionError("max_iterations", max_iterations, "a positive integer")
     if sensor_set not in (1, 2):
         raise OptionError("sensor_set", sensor_set, "1 or 2")
+    if loss not in LOSSES:
+        raise OptionError("loss", loss, LOSSES)
+
+
+def _engine_kw(shots: Shots, engine: str, nonlinear: bool,
+               opts: Mapping[str, Any]) -> dict[str, Any]:
+    return {
+        "algorithm": engine, "nonlinear": nonlinear, "eps": float(opts["eps"]),
+        "max_iterations": int(min(opts["max_iterations"], 2**32 - 1)),
+        "beta": float(opts["beta"]), "gamma": float(opts["gamma"]), "loss": opts["loss"],
+        "f_scale": float(opts["f_scale"]), "raw2": shots.raw2_f64,
+        "sensor_set": opts["sensor_set"],
+    }
+
+
+def _spread(d: Mapping[str, Any]) -> dict[str, Any]:
+    return {"mean_deg": d["mean_deg"], "rms_deg": d["rms_deg"], "max_deg": d["max_deg"]}
 
 
 def calibrate(
     shots: Shots | str | os.PathLike[str],
     *,
-    algorithm: str = "linear",
+    algorithm: str = "auto",
     groups: str | npt.ArrayLike | None = None,
     eps: float = 1e-6,
     max_iterations: int = 200,
     sensor_set: int = 1,
+    nonlinear: bool = False,
+    loss: str = "soft_l1",
+    f_scale: float = 3.0,
+    beta: float = 3.0,
+    gamma: float = 0.05,
+    family: str | None = None,
+    firmware: str | None = None,
+    allow_nonlinear: bool = False,
+    crossval: bool = False,
 ) -> CalibrationResult:
-    """Compute a calibration with Beat Heeb's algorithm.
+    """Compute a calibration.
 
     Parameters
     ----------
     shots : Shots or path
         The calibration shots, or a file to :func:`distoxcal.load`.
-    algorithm : {"linear", "nonlinear"}
-        Heeb's linear algorithm, or with the quadratic G term.
+    algorithm : {"auto", "linear", "nonlinear", "min", "ml"}
+        Beat Heeb's linear or non-linear algorithm; TopoDroid's error minimisation ("min");
+        robust maximum likelihood ("ml"); or "auto", which picks among linear, non-linear and
+        ml by leave-one-group-out error and by what the instrument accepts, and says why.
     groups : {"file", "four", "first16"} or array of int, optional
         The file's groups, TopoDroid's groups of four, PocketTopo's first 16 in fours then one
         group per shot, or one group per shot given. Default: the file's when it has any
         positive group, else ``"four"``.
     eps : float
-        Exit error: the iteration stops when no matrix coefficient moves by more. Below 1e-6 it
-        is raised to 1e-6 with a warning, as TopoDroid does.
+        Heeb's exit error: the iteration stops when no matrix coefficient moves by more. Below
+        1e-6 it is raised to 1e-6 with a warning, as TopoDroid does.
     max_iterations : int
-        Iteration limit; reaching it means not converged. Below 10 it is raised to 10.
+        Heeb's iteration limit; reaching it means not converged. Below 10 it is raised to 10.
     sensor_set : {1, 2}
         Which sensor set to calibrate, on instruments with two.
+    nonlinear : bool
+        With ``algorithm="ml"``: fit Heeb's quadratic G term too.
+    loss : {"soft_l1", "huber", "cauchy", "linear"}
+        The maximum-likelihood fit's robust loss; ``f_scale`` is its scale in units of the
+        estimated noise.
+    f_scale : float
+        See ``loss``.
+    beta, gamma : float
+        Weights of the min algorithm's G·M and group terms (TopoDroid's defaults).
+    family, firmware : str, optional
+        The instrument, for ``auto``: non-linear terms only where it accepts them.
+    allow_nonlinear : bool
+        For ``auto`` without a family: allow non-linear terms.
+    crossval : bool
+        Also compute the in-sample and leave-one-group-out figures (``beyond.md`` 2).
 
     Returns
     -------
@@ -104,14 +208,15 @@ def calibrate(
     Examples
     --------
     >>> import distoxcal
-    >>> r = distoxcal.calibrate("tests/data/real/distox2-a.csv", groups="four")
+    >>> r = distoxcal.calibrate("tests/data/real/distox2-a.csv", algorithm="linear",
+    ...                         groups="four")
     >>> r.iterations, r.converged, round(r.delta_deg, 3)
     (37, True, 0.425)
     >>> r.coeff_hex[:16]
     '5709086e17001dff'
 
     """
-    _check_options(algorithm, eps, max_iterations, sensor_set)
+    _check_options(algorithm, eps, max_iterations, sensor_set, loss, f_scale, beta, gamma)
     if not isinstance(shots, Shots):
         from distoxcal.io import load
 
@@ -119,16 +224,79 @@ def calibrate(
     if sensor_set == 2 and shots.raw2 is None:
         raise OptionError("sensor_set", sensor_set, "1: these shots have one sensor set")
     policy, g = resolve_groups(shots, groups)
-    d: dict[str, Any] = _core.heeb(
-        shots.raw_f64, g, shots.status, nonlinear=algorithm == "nonlinear", eps=float(eps),
-        max_iterations=int(min(max_iterations, 2**32 - 1)), raw2=shots.raw2_f64,
-        sensor_set=sensor_set,
-    )
+    opts = {"eps": eps, "max_iterations": max_iterations, "beta": beta, "gamma": gamma,
+            "loss": loss, "f_scale": f_scale, "sensor_set": sensor_set}
+    extra: dict[str, Any] = {}
+    engine, nl = algorithm, nonlinear and algorithm == "ml"
+    if algorithm == "auto":
+        engine, nl, extra = _choose(shots, g, opts, family, firmware, allow_nonlinear)
+    elif algorithm == "nonlinear" and family is not None:
+        ok, why = nonlinear_allowed(family, firmware)
+        if not ok:
+            warnings.warn(f"{why}: the instrument will ignore or misread the non-linear terms",
+                          DistoxcalWarning, stacklevel=2)
+    kw = _engine_kw(shots, engine, nl, opts)
+    d: dict[str, Any] = _core.fit(shots.raw_f64, g, shots.status, **kw)
     if d["eps"] != eps:
         warnings.warn(f"eps={eps!r} is below {_core.MIN_EPS}: raised to {d['eps']}",
                       DistoxcalWarning, stacklevel=2)
     if d["max_iterations"] != max_iterations:
         warnings.warn(f"max_iterations={max_iterations!r} is below {_core.MIN_MAX_ITERATIONS}: "
                       f"raised to {d['max_iterations']}", DistoxcalWarning, stacklevel=2)
-    return CalibrationResult._from_engine(d, algorithm=algorithm, policy=policy, groups=g,
-                                          sensor_set=sensor_set)
+    d.update(extra)
+    if crossval and "crossval" not in d:
+        cv = _core.cross_validate(shots.raw_f64, g, shots.status, **kw)
+        d["in_sample"] = _spread(cv["in_sample"])
+        d["crossval"] = _spread(cv["logo"])
+    settings: dict[str, Any] = {"nonlinear": nl or engine == "nonlinear"}
+    if engine == "ml":
+        settings.update(loss=loss, f_scale=float(f_scale))
+    if engine == "min":
+        settings.update(beta=float(beta), gamma=float(gamma))
+    return CalibrationResult._from_engine(d, algorithm=engine, policy=policy, groups=g,
+                                          sensor_set=sensor_set, settings=settings)
+
+
+def _choose(shots: Shots, g: np.ndarray, opts: Mapping[str, Any], family: str | None,
+            firmware: str | None, allow_nonlinear: bool) -> tuple[str, bool, dict[str, Any]]:
+    """``auto``: the candidate with the lowest leave-one-group-out RMS.
+
+    Only candidates the instrument accepts are weighed; a simpler one within 2% wins.
+    """
+    ok, why = nonlinear_allowed(family, firmware, allow_nonlinear=allow_nonlinear)
+    scores: dict[str, dict[str, Any]] = {}
+    failures: list[DistoxcalError] = []
+    for name, engine, nl in _CANDIDATES:
+        if nl and not ok:
+            continue
+        try:
+            cv = _core.cross_validate(shots.raw_f64, g, shots.status,
+                                      **_engine_kw(shots, engine, nl, opts))
+        except DistoxcalError as e:
+            scores[name] = {"error": str(e)}
+            failures.append(e)
+            continue
+        scores[name] = {"in_sample": _spread(cv["in_sample"]), "crossval": _spread(cv["logo"])}
+    rated = [(n, s["crossval"]["rms_deg"]) for n, s in scores.items() if "crossval" in s]
+    if not rated:
+        # The shots cannot be calibrated at all: say why, as the algorithms do.
+        raise failures[0]
+    best_rms = min(r for _, r in rated)
+    best = next(n for n, r in rated if r <= best_rms * _SIMPLER_WITHIN)
+    engine, nl = next((e, n) for name, e, n in _CANDIDATES if name == best)
+    others = ", ".join(f"{n} {r:.3f}°" for n, r in rated if n != best)
+    reason = (f"{best}: leave-one-group-out RMS {dict(rated)[best]:.3f}°"
+              + (f" (against {others})" if others else "") + f"; {why}")
+    chosen = scores[best]
+    return engine, nl, {"choice": reason, "candidates": scores,
+                        "in_sample": chosen["in_sample"], "crossval": chosen["crossval"]}
+
+
+def cross_validate(shots: Shots | str | os.PathLike[str], **options: Any) -> dict[str, Any]:
+    """In-sample and leave-one-group-out figures of a calibration (``beyond.md`` 2).
+
+    Takes :func:`calibrate`'s options; returns ``{"algorithm", "in_sample", "crossval"}``, each
+    figure with ``mean_deg``, ``rms_deg`` and ``max_deg``.
+    """
+    r = calibrate(shots, crossval=True, **options)
+    return {"algorithm": r.algorithm, "in_sample": r.in_sample, "crossval": r.crossval}

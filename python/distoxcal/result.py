@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass, fields
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
@@ -19,6 +21,8 @@ FORMAT_VERSION = 1
 """Version of the dict and JSON form written by :meth:`CalibrationResult.to_dict`."""
 
 _ARRAYS = ("aG", "bG", "aM", "bM", "nL")
+_FIGURES = ("bound_rms_deg", "bound_max_deg", "sigma_g", "sigma_m", "objective", "gradient_max")
+_OPTIONAL = ("outliers", "weights", *_FIGURES, "choice", "candidates", "in_sample", "crossval")
 
 
 def _opt_float(x: Any) -> float | None:
@@ -41,7 +45,13 @@ class CalibrationResult:
     Angles are in degrees. ``shot_errors_deg`` has one entry per shot, in file order, NaN for
     shots not in the fit (deleted, or group <= 0). ``delta_deg`` is TopoDroid's mean per-shot
     error over groups of two or more shots; ``delta_bh`` is Heeb's delta (100 x the RMS residual of
-    unit vectors, not degrees).
+    unit vectors, not degrees). Every algorithm's figures follow Heeb's definitions.
+
+    The maximum-likelihood fit adds ``outliers`` (shot indices), ``weights`` (per shot), the
+    Cramér-Rao bound ``bound_rms_deg`` and ``bound_max_deg`` and the noise ``sigma_g`` and
+    ``sigma_m`` (counts); the min algorithm its ``objective`` and ``gradient_max``; ``auto`` its
+    ``choice`` and the ``candidates`` it weighed. ``in_sample`` and ``crossval`` are the spread
+    figures of ``beyond.md`` 2 (``mean_deg rms_deg max_deg``), when computed.
     """
 
     algorithm: str
@@ -69,16 +79,37 @@ class CalibrationResult:
     shot_errors_deg: np.ndarray
     saturated: np.ndarray
     g_zero: np.ndarray
+    settings: Mapping[str, Any] = field(default_factory=dict)
+    outliers: tuple[int, ...] | None = None
+    weights: np.ndarray | None = None
+    bound_rms_deg: float | None = None
+    bound_max_deg: float | None = None
+    sigma_g: float | None = None
+    sigma_m: float | None = None
+    objective: float | None = None
+    gradient_max: float | None = None
+    choice: str | None = None
+    candidates: Mapping[str, Any] | None = None
+    in_sample: Mapping[str, float] | None = None
+    crossval: Mapping[str, float] | None = None
     format_version: int = FORMAT_VERSION
 
     @classmethod
     def _from_engine(
         cls, d: dict[str, Any], *, algorithm: str, policy: str, groups: np.ndarray,
-        sensor_set: int,
+        sensor_set: int, settings: Mapping[str, Any],
     ) -> CalibrationResult:
-        """Build from the dict of ``_core.heeb`` (internal)."""
+        """Build from the dict of ``_core.fit`` (internal)."""
         for k in ("aG", "bG", "aM", "bM", "nL", "shot_errors_deg", "saturated", "g_zero"):
             d[k].setflags(write=False)
+        if "weights" in d:
+            d["weights"].setflags(write=False)
+            d["outliers"] = tuple(d["outliers"])
+        for k in _OPTIONAL:
+            d.setdefault(k, None)
+        for k in ("start_iterations", "d", "reason"):
+            d.pop(k, None)
+        d["settings"] = MappingProxyType(dict(settings))
         # The engine's dict has every field but these; taking it as __dict__ skips the
         # frozen dataclass's per-field object.__setattr__, which dominates a fast calibration.
         d.update(algorithm=algorithm, policy=policy, groups=groups, sensor_set=sensor_set,
@@ -160,6 +191,14 @@ class CalibrationResult:
                 "saturated": np.flatnonzero(self.saturated).tolist(),
                 "g_zero": np.flatnonzero(self.g_zero).tolist(),
             },
+            "settings": dict(self.settings),
+            "outliers": None if self.outliers is None else list(self.outliers),
+            "weights": None if self.weights is None else [_opt_float(w) for w in self.weights],
+            **{k: _opt_float(getattr(self, k)) for k in _FIGURES},
+            "choice": self.choice,
+            "candidates": None if self.candidates is None else dict(self.candidates),
+            "in_sample": None if self.in_sample is None else dict(self.in_sample),
+            "crossval": None if self.crossval is None else dict(self.crossval),
         }
 
     @classmethod
@@ -195,6 +234,17 @@ class CalibrationResult:
                 roll_diff_topodroid_deg=_opt_float(d.get("roll_diff_topodroid_deg")),
                 shot_errors_deg=_ro([np.nan if e is None else e for e in d["shot_errors_deg"]]),
                 saturated=_ro(sat, bool), g_zero=_ro(gz, bool),
+                settings=MappingProxyType(dict(d.get("settings") or {})),
+                outliers=None if d.get("outliers") is None else tuple(d["outliers"]),
+                weights=None if d.get("weights") is None
+                else _ro([np.nan if w is None else w for w in d["weights"]]),
+                bound_rms_deg=_opt_float(d.get("bound_rms_deg")),
+                bound_max_deg=_opt_float(d.get("bound_max_deg")),
+                sigma_g=_opt_float(d.get("sigma_g")), sigma_m=_opt_float(d.get("sigma_m")),
+                objective=_opt_float(d.get("objective")),
+                gradient_max=_opt_float(d.get("gradient_max")),
+                choice=d.get("choice"), candidates=d.get("candidates"),
+                in_sample=d.get("in_sample"), crossval=d.get("crossval"),
             )
         except KeyError as e:
             raise ParseError(f"missing key {e.args[0]!r}", field=str(e.args[0])) from None
@@ -216,8 +266,12 @@ class CalibrationResult:
             return NotImplemented
         for f in fields(self):
             a, b = getattr(self, f.name), getattr(other, f.name)
-            if isinstance(a, np.ndarray):
-                if not np.array_equal(a, b, equal_nan=a.dtype.kind == "f"):
+            if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+                if a is None or b is None or not np.array_equal(
+                        a, b, equal_nan=np.asarray(a).dtype.kind == "f"):
+                    return False
+            elif isinstance(a, Mapping) and isinstance(b, Mapping):
+                if dict(a) != dict(b):
                     return False
             elif a != b:
                 return False

@@ -49,7 +49,10 @@
 
 pub mod angles;
 pub mod coeff;
+pub mod crossval;
 mod error;
+pub mod figures;
+pub mod fit;
 pub mod grouping;
 pub mod heeb;
 pub mod min;

@@ -194,3 +194,72 @@ fn every_reference_heeb_result() {
     }
     assert_eq!(n, 30);
 }
+
+#[test]
+fn logo_reproduces_the_honest_figures() {
+    // beyond.md §2: Heeb linear with all 14 groups.
+    for (name, ins, logo, mean, max) in [
+        ("distox2-a", 0.478, 0.552, 0.483, 1.174),
+        ("distox2-b", 0.515, 0.578, 0.517, 1.407),
+    ] {
+        let shots = load_csv(&data_dir().join(format!("real/{name}.csv")));
+        let settings = HeebSettings::default();
+        let full = calibrate_heeb(&shots, 1, &settings).unwrap();
+        let s = distoxcal_core::crossval::in_sample(&shots, 1, &full.coefficients).unwrap();
+        let l = distoxcal_core::crossval::leave_one_group_out(&shots, 1, |w| {
+            calibrate_heeb(w, 1, &settings).map(|r| r.coefficients)
+        })
+        .unwrap();
+        assert!(
+            (s.rms_deg - ins).abs() < 0.002,
+            "{name} in-sample {}",
+            s.rms_deg
+        );
+        assert!(
+            (l.rms_deg - logo).abs() < 0.002,
+            "{name} logo {}",
+            l.rms_deg
+        );
+        assert!(
+            (l.mean_deg - mean).abs() < 0.002,
+            "{name} logo mean {}",
+            l.mean_deg
+        );
+        assert!(
+            (l.max_deg - max).abs() < 0.002,
+            "{name} logo max {}",
+            l.max_deg
+        );
+    }
+}
+
+#[test]
+fn figures_of_heeb_results_match_heeb_own() {
+    for name in ["distox2-a", "distox2-b", "distox1-c"] {
+        let shots = load_csv(&data_dir().join(format!("real/{name}.csv")));
+        for nl in [false, true] {
+            let r = calibrate_heeb(&shots, 1, &HeebSettings::default().with_nonlinear(nl)).unwrap();
+            let f = distoxcal_core::figures::evaluate(&shots, 1, &r.coefficients, None).unwrap();
+            // One more pass from converged coefficients: the same figures to rounding.
+            close(
+                "delta",
+                f.delta_deg.unwrap(),
+                r.delta_deg.unwrap(),
+                2e-3,
+                name,
+            );
+            close("max", f.max_error_deg, r.max_error_deg, 5e-3, name);
+            close("dip", f.dip_deg, r.dip_deg, 0.01, name);
+            close(
+                "roll",
+                f.roll_diff_deg.unwrap(),
+                r.roll_diff_deg.unwrap(),
+                1e-6,
+                name,
+            );
+            if r.termination.is_success() {
+                close("delta_bh", f.delta_bh, r.delta_bh, 2e-3, name);
+            }
+        }
+    }
+}

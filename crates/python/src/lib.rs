@@ -3,11 +3,14 @@
 //! Arrays come in as numpy arrays, are checked for shape, copied into the engine's types, and
 //! results go back as plain arrays and dicts; the Python package builds its objects from them.
 
+use distoxcal_core::fit::{Algorithm, Extras, FitSettings};
 use distoxcal_core::grouping::{self, Policy};
+use distoxcal_core::min::MinSettings;
+use distoxcal_core::ml::{Loss, MlSettings};
 use distoxcal_core::{self as core, Coefficients, HeebSettings, Reading, Shot, Status};
 use nalgebra::{Matrix3, Vector3};
 use numpy::ndarray::{Array1, Array2, ArrayView2};
-use numpy::{IntoPyArray, PyReadonlyArray1, PyReadonlyArray2};
+use numpy::{IntoPyArray, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
@@ -111,58 +114,123 @@ fn coefficients_dict<'py>(
     Ok(())
 }
 
-/// Beat Heeb's calibration of sensor set `sensor_set` (1 or 2).
+/// Options of every algorithm, from keyword arguments.
+#[allow(clippy::too_many_arguments)]
+fn fit_options(
+    algorithm: &str,
+    nonlinear: bool,
+    eps: f64,
+    max_iterations: u32,
+    beta: f64,
+    gamma: f64,
+    loss: &str,
+    f_scale: f64,
+    bound: bool,
+) -> PyResult<(Algorithm, FitSettings)> {
+    let alg = match algorithm {
+        "linear" => Algorithm::Heeb { nonlinear: false },
+        "nonlinear" => Algorithm::Heeb { nonlinear: true },
+        "min" => Algorithm::Min,
+        "ml" => Algorithm::Ml { nonlinear },
+        other => {
+            return Err(PyValueError::new_err(format!(
+                "algorithm {other:?}: expected 'linear', 'nonlinear', 'min' or 'ml'"
+            )))
+        }
+    };
+    let loss = match loss {
+        "linear" => Loss::Linear,
+        "soft_l1" => Loss::SoftL1,
+        "huber" => Loss::Huber,
+        "cauchy" => Loss::Cauchy,
+        other => {
+            return Err(PyValueError::new_err(format!(
+                "loss {other:?}: expected 'linear', 'soft_l1', 'huber' or 'cauchy'"
+            )))
+        }
+    };
+    let mut settings = FitSettings::default();
+    settings.heeb = HeebSettings::default()
+        .with_eps(eps)
+        .with_max_iterations(max_iterations);
+    settings.min = MinSettings::default().with_beta(beta).with_gamma(gamma);
+    settings.ml = MlSettings::default()
+        .with_loss(loss, f_scale)
+        .with_bound(bound);
+    Ok((alg, settings))
+}
+
+fn optional_errors<'py>(py: Python<'py>, v: &[Option<f64>]) -> Bound<'py, PyAny> {
+    v.iter()
+        .map(|e| e.unwrap_or(f64::NAN))
+        .collect::<Vec<_>>()
+        .into_pyarray(py)
+        .into_any()
+}
+
+/// Fits a calibration of sensor set `sensor_set` (1 or 2) with `algorithm` ("linear" and
+/// "nonlinear" are Heeb's; "min" TopoDroid's error minimisation; "ml" robust maximum
+/// likelihood, with the quadratic G term when `nonlinear`).
 ///
 /// Returns a dict of plain values: the coefficients (`aG bG aM bM nL` arrays and the 52-byte
-/// `block`), `iterations`, `converged`, the effective `eps` and `max_iterations`, the statistics
-/// and `shot_errors_deg` (NaN for shots not in the fit), and the `saturated` and `g_zero` flags.
+/// `block`), `iterations`, `converged`, `message`, the effective `eps` and `max_iterations`, the
+/// figures and `shot_errors_deg` (NaN for shots not in the fit), the `saturated` and `g_zero`
+/// flags, and what only the algorithm reports (min: `objective`, `gradient_max`, `d`; ml:
+/// `sigma_g`, `sigma_m`, `weights`, `outliers`, `bound_rms_deg`, `bound_max_deg`).
 #[pyfunction]
-#[pyo3(signature = (raw, groups, status, *, nonlinear=false, eps=1e-6, max_iterations=200, raw2=None, sensor_set=1))]
+#[pyo3(signature = (raw, groups, status, *, algorithm="linear", nonlinear=false, eps=1e-6,
+    max_iterations=200, beta=3.0, gamma=0.05, loss="soft_l1", f_scale=3.0, bound=true, raw2=None,
+    sensor_set=1))]
 #[allow(clippy::too_many_arguments)]
-fn heeb<'py>(
+fn fit<'py>(
     py: Python<'py>,
     raw: PyReadonlyArray2<'py, f64>,
     groups: PyReadonlyArray1<'py, i64>,
     status: PyReadonlyArray1<'py, i8>,
+    algorithm: &str,
     nonlinear: bool,
     eps: f64,
     max_iterations: u32,
+    beta: f64,
+    gamma: f64,
+    loss: &str,
+    f_scale: f64,
+    bound: bool,
     raw2: Option<PyReadonlyArray2<'py, f64>>,
     sensor_set: u8,
 ) -> PyResult<Bound<'py, PyDict>> {
     let shots = shots_from(&raw, &groups, &status, raw2.as_ref())?;
-    if !(1..=2).contains(&sensor_set) || (sensor_set == 2 && raw2.is_none()) {
-        return Err(PyValueError::new_err(format!(
-            "sensor_set {sensor_set}: the shots have no such sensor set"
-        )));
-    }
-    let settings = HeebSettings::default()
-        .with_eps(eps)
-        .with_max_iterations(max_iterations)
-        .with_nonlinear(nonlinear);
+    check_set(sensor_set, raw2.is_some())?;
+    let (alg, settings) = fit_options(
+        algorithm,
+        nonlinear,
+        eps,
+        max_iterations,
+        beta,
+        gamma,
+        loss,
+        f_scale,
+        bound,
+    )?;
     let rep = py
-        .detach(|| core::calibrate_heeb(&shots, sensor_set, &settings))
+        .detach(|| core::fit::fit(&shots, sensor_set, alg, &settings))
         .map_err(engine_error)?;
     let d = PyDict::new(py);
     coefficients_dict(py, &rep.coefficients, &d)?;
     d.set_item("iterations", rep.iterations)?;
     d.set_item("converged", rep.termination.is_success())?;
     d.set_item("message", rep.termination.text())?;
-    d.set_item("eps", rep.settings.eps)?;
-    d.set_item("max_iterations", rep.settings.max_iterations)?;
-    d.set_item("delta_deg", rep.delta_deg)?;
-    d.set_item("delta_stddev_deg", rep.delta_stddev_deg)?;
-    d.set_item("max_error_deg", rep.max_error_deg)?;
-    d.set_item("delta_bh", rep.delta_bh)?;
-    d.set_item("dip_deg", rep.dip_deg)?;
-    d.set_item("roll_diff_deg", rep.roll_diff_deg)?;
-    d.set_item("roll_diff_topodroid_deg", rep.roll_diff_topodroid_deg)?;
-    let errs: Vec<f64> = rep
-        .shot_errors_deg
-        .iter()
-        .map(|e| e.unwrap_or(f64::NAN))
-        .collect();
-    d.set_item("shot_errors_deg", errs.into_pyarray(py))?;
+    d.set_item("eps", rep.heeb_settings.eps)?;
+    d.set_item("max_iterations", rep.heeb_settings.max_iterations)?;
+    let f = &rep.figures;
+    d.set_item("delta_deg", f.delta_deg)?;
+    d.set_item("delta_stddev_deg", f.delta_stddev_deg)?;
+    d.set_item("max_error_deg", f.max_error_deg)?;
+    d.set_item("delta_bh", f.delta_bh)?;
+    d.set_item("dip_deg", f.dip_deg)?;
+    d.set_item("roll_diff_deg", f.roll_diff_deg)?;
+    d.set_item("roll_diff_topodroid_deg", f.roll_diff_topodroid_deg)?;
+    d.set_item("shot_errors_deg", optional_errors(py, &f.shot_errors_deg))?;
     let flags: Vec<_> = shots.iter().map(Shot::flags).collect();
     d.set_item(
         "saturated",
@@ -180,7 +248,154 @@ fn heeb<'py>(
             .collect::<Vec<_>>()
             .into_pyarray(py),
     )?;
+    match &rep.extras {
+        Extras::Heeb => {}
+        Extras::Min {
+            objective,
+            gradient_max,
+            d: dd,
+            reason,
+        } => {
+            d.set_item("objective", objective)?;
+            d.set_item("gradient_max", gradient_max)?;
+            d.set_item("d", dd)?;
+            d.set_item("reason", reason)?;
+        }
+        Extras::Ml {
+            sigma_g,
+            sigma_m,
+            weights,
+            outliers,
+            bound,
+            start_iterations,
+        } => {
+            d.set_item("sigma_g", sigma_g)?;
+            d.set_item("sigma_m", sigma_m)?;
+            d.set_item("weights", optional_errors(py, weights))?;
+            d.set_item("outliers", outliers.clone())?;
+            d.set_item("bound_rms_deg", bound.map(|b| b.rms_deg))?;
+            d.set_item("bound_max_deg", bound.map(|b| b.max_deg))?;
+            d.set_item("start_iterations", start_iterations)?;
+        }
+    }
     Ok(d)
+}
+
+fn check_set(sensor_set: u8, has_second: bool) -> PyResult<()> {
+    if !(1..=2).contains(&sensor_set) || (sensor_set == 2 && !has_second) {
+        return Err(PyValueError::new_err(format!(
+            "sensor_set {sensor_set}: the shots have no such sensor set"
+        )));
+    }
+    Ok(())
+}
+
+fn spread_dict<'py>(py: Python<'py>, s: &core::crossval::Spread) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("mean_deg", s.mean_deg)?;
+    d.set_item("rms_deg", s.rms_deg)?;
+    d.set_item("max_deg", s.max_deg)?;
+    d.set_item("shot_deg", optional_errors(py, &s.shot_deg))?;
+    Ok(d)
+}
+
+/// In-sample and leave-one-group-out figures of an algorithm (`beyond.md` §2): a dict with
+/// `in_sample` and `logo`, each `mean_deg rms_deg max_deg shot_deg`. Options as [`fit`].
+#[pyfunction]
+#[pyo3(signature = (raw, groups, status, *, algorithm="linear", nonlinear=false, eps=1e-6,
+    max_iterations=200, beta=3.0, gamma=0.05, loss="soft_l1", f_scale=3.0, raw2=None,
+    sensor_set=1))]
+#[allow(clippy::too_many_arguments)]
+fn cross_validate<'py>(
+    py: Python<'py>,
+    raw: PyReadonlyArray2<'py, f64>,
+    groups: PyReadonlyArray1<'py, i64>,
+    status: PyReadonlyArray1<'py, i8>,
+    algorithm: &str,
+    nonlinear: bool,
+    eps: f64,
+    max_iterations: u32,
+    beta: f64,
+    gamma: f64,
+    loss: &str,
+    f_scale: f64,
+    raw2: Option<PyReadonlyArray2<'py, f64>>,
+    sensor_set: u8,
+) -> PyResult<Bound<'py, PyDict>> {
+    let shots = shots_from(&raw, &groups, &status, raw2.as_ref())?;
+    check_set(sensor_set, raw2.is_some())?;
+    let (alg, settings) = fit_options(
+        algorithm,
+        nonlinear,
+        eps,
+        max_iterations,
+        beta,
+        gamma,
+        loss,
+        f_scale,
+        false,
+    )?;
+    let (ins, logo) = py
+        .detach(|| core::fit::cross_validate(&shots, sensor_set, alg, &settings))
+        .map_err(engine_error)?;
+    let d = PyDict::new(py);
+    d.set_item("in_sample", spread_dict(py, &ins)?)?;
+    d.set_item("logo", spread_dict(py, &logo)?)?;
+    Ok(d)
+}
+
+/// The residuals whose sum of squares is the min algorithm's error function E, at the
+/// parameter vector `params` (24: aG symmetric in y,z as 8, bG, aM, bM, d). For checking a
+/// minimum with another minimiser.
+#[pyfunction]
+#[pyo3(signature = (raw, groups, status, params, *, beta=3.0, gamma=0.05))]
+fn min_residuals<'py>(
+    py: Python<'py>,
+    raw: PyReadonlyArray2<'py, f64>,
+    groups: PyReadonlyArray1<'py, i64>,
+    status: PyReadonlyArray1<'py, i8>,
+    params: PyReadonlyArray1<'py, f64>,
+    beta: f64,
+    gamma: f64,
+) -> PyResult<Bound<'py, PyAny>> {
+    use levenberg_marquardt::LeastSquaresProblem;
+    let shots = shots_from(&raw, &groups, &status, None)?;
+    let p = params.as_array();
+    if p.len() != core::min::PARAMS {
+        return Err(PyValueError::new_err(format!(
+            "params: expected {} values, got {}",
+            core::min::PARAMS,
+            p.len()
+        )));
+    }
+    let pv = nalgebra::DVector::from_iterator(p.len(), p.iter().copied());
+    let (c, d) = core::min::coefficients_of(&pv);
+    let settings = MinSettings::default().with_beta(beta).with_gamma(gamma);
+    let prob = core::min::MinProblem::new(&shots, 1, &settings, &c, d).map_err(engine_error)?;
+    let r = prob
+        .residuals()
+        .map(|r| r.as_slice().to_vec())
+        .unwrap_or_default();
+    Ok(r.into_pyarray(py).into_any())
+}
+
+/// The min algorithm's parameter vector of coefficients and `d` (see [`min_residuals`]).
+#[pyfunction]
+fn min_params<'py>(
+    py: Python<'py>,
+    a_g: PyReadonlyArray2<'py, f64>,
+    b_g: PyReadonlyArray1<'py, f64>,
+    a_m: PyReadonlyArray2<'py, f64>,
+    b_m: PyReadonlyArray1<'py, f64>,
+    d: f64,
+) -> PyResult<Bound<'py, PyAny>> {
+    let z = Array1::<f64>::zeros(3).into_pyarray(py);
+    let c = coefficients_from(&a_g, &b_g, &a_m, &b_m, &z.readonly())?;
+    Ok(core::min::params_of(&c, d)
+        .as_slice()
+        .to_vec()
+        .into_pyarray(py)
+        .into_any())
 }
 
 fn parse_policy(policy: &str) -> PyResult<Policy> {
@@ -400,7 +615,10 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("MIN_EPS", core::heeb::MIN_EPS)?;
     m.add("MIN_MAX_ITERATIONS", core::heeb::MIN_MAX_ITERATIONS)?;
     m.add("MIN_SHOTS", core::heeb::MIN_SHOTS)?;
-    m.add_function(wrap_pyfunction!(heeb, m)?)?;
+    m.add_function(wrap_pyfunction!(fit, m)?)?;
+    m.add_function(wrap_pyfunction!(cross_validate, m)?)?;
+    m.add_function(wrap_pyfunction!(min_residuals, m)?)?;
+    m.add_function(wrap_pyfunction!(min_params, m)?)?;
     m.add_function(wrap_pyfunction!(assign_groups, m)?)?;
     m.add_function(wrap_pyfunction!(shot_flags, m)?)?;
     m.add_function(wrap_pyfunction!(angles, m)?)?;

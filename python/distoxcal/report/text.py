@@ -7,7 +7,8 @@ and a per-shot table.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -15,21 +16,27 @@ if TYPE_CHECKING:
     from distoxcal.result import CalibrationResult
     from distoxcal.shots import Shots
 
-__all__ = ["coefficients_text", "histogram_text", "shot_flags", "shots_table"]
+__all__ = ["coefficients_text", "histogram_text", "shot_flags", "shots_table", "stored_text"]
 
 
 def _num(x: float | None, fmt: str = "{:.4f}") -> str:
     return "n/a" if x is None or (isinstance(x, float) and math.isnan(x)) else fmt.format(x)
 
 
-def coefficients_text(r: CalibrationResult) -> str:
-    """Coefficient rows (``b`` then the matrix row, each %8.4f), figures and the block in hex."""
+def _coefficient_rows(bG: np.ndarray, aG: np.ndarray, bM: np.ndarray, aM: np.ndarray,  # noqa: N803
+                      nL: np.ndarray) -> list[str]:  # noqa: N803
     lines = []
-    for name, b, a in (("G", r.bG, r.aG), ("M", r.bM, r.aM)):
+    for name, b, a in (("G", bG, aG), ("M", bM, aM)):
         for k in range(3):
             lines.append(f"{name}{'xyz'[k]} {b[k]:8.4f} {a[k, 0]:8.4f} {a[k, 1]:8.4f} "
                          f"{a[k, 2]:8.4f}")
-    lines.append(f"NL  {r.nL[0]:8.4f} {r.nL[1]:8.4f} {r.nL[2]:8.4f}")
+    lines.append(f"NL  {nL[0]:8.4f} {nL[1]:8.4f} {nL[2]:8.4f}")
+    return lines
+
+
+def coefficients_text(r: CalibrationResult) -> str:
+    """Coefficient rows (``b`` then the matrix row, each %8.4f), figures and the block in hex."""
+    lines = _coefficient_rows(r.bG, r.aG, r.bM, r.aM, r.nL)
     lines += [
         "",
         f"Algorithm: {r.algorithm}, groups {r.policy}, sensor set {r.sensor_set}",
@@ -40,6 +47,54 @@ def coefficients_text(r: CalibrationResult) -> str:
         f"Magn. dip: {r.dip_deg:.4f}°",
         f"Roll diff.: {_num(r.roll_diff_deg)}°",
         f"Coefficients: {r.coeff_hex}",
+    ]
+    if r.choice is not None:
+        lines.append(f"Chosen by auto: {r.choice}")
+    if r.crossval is not None and r.in_sample is not None:
+        lines.append(f"Direction spread in groups: in-sample RMS {r.in_sample['rms_deg']:.3f}°, "
+                     f"cross-validated (leave one group out) RMS {r.crossval['rms_deg']:.3f}° "
+                     f"(mean {r.crossval['mean_deg']:.3f}°, max {r.crossval['max_deg']:.3f}°)")
+    if r.bound_rms_deg is not None:
+        lines.append(f"Uncertainty (Cramér-Rao bound): RMS {r.bound_rms_deg:.3f}°, "
+                     f"worst {_num(r.bound_max_deg, '{:.3f}')}° over the sphere")
+    if r.sigma_g is not None:
+        lines.append(f"Noise: G {r.sigma_g:.1f}, M {_num(r.sigma_m, '{:.1f}')} counts")
+    if r.outliers is not None:
+        if r.outliers and r.weights is not None:
+            named = ", ".join(f"{i + 1} (weight {r.weights[i]:.2f})" for i in r.outliers)
+            lines.append(f"Outliers: {named}")
+        else:
+            lines.append("Outliers: none")
+    if r.objective is not None:
+        lines.append(f"Error function E: {r.objective:.6g} (largest gradient component "
+                     f"{_num(r.gradient_max, '{:.2e}')})")
+    return "\n".join(lines)
+
+
+def stored_text(sets: Sequence[Mapping[str, Any]], figures: Mapping[str, Any]) -> str:
+    """A stored block, decoded, with the figures stored beside it (no histogram).
+
+    ``sets`` holds ``aG bG aM bM nL`` and ``block`` of each sensor set. This is what
+    TopoDroid's dialog shows for stored coefficients (``calibration.md`` 5.1).
+    """
+    lines: list[str] = []
+    for k, c in enumerate(sets, start=1):
+        if len(sets) > 1:
+            lines.append(f"Sensor set {k}:")
+        lines += _coefficient_rows(np.asarray(c["bG"]), np.asarray(c["aG"]),
+                                   np.asarray(c["bM"]), np.asarray(c["aM"]),
+                                   np.asarray(c["nL"]))
+        lines.append(f"Coefficients: {bytes(c['block']).hex()}")
+        lines.append("")
+    it = figures.get("iterations")
+    lines += [
+        f"Average error: {_num(figures.get('delta_deg'))}° "
+        f"(BH delta {_num(figures.get('delta_bh'), '{:.3f}')})",
+        f"Error stddev: {_num(figures.get('delta_stddev_deg'))}°",
+        f"Max. error: {_num(figures.get('max_error_deg'))}°",
+        f"Iterations: {'n/a' if it is None else it}",
+        f"Magn. dip: {_num(figures.get('dip_deg'))}°",
+        f"Roll diff.: {_num(figures.get('roll_diff_deg'))}°",
     ]
     return "\n".join(lines)
 
@@ -78,6 +133,8 @@ def shot_flags(r: CalibrationResult, shots: Shots) -> list[str]:
             f.append("deleted")
         if r.shot_errors_deg[i] > 1.0:
             f.append("error>1°")
+        if r.outliers is not None and i in r.outliers:
+            f.append("outlier")
         out.append(",".join(f))
     return out
 
