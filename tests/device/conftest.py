@@ -1,0 +1,61 @@
+"""Shared pieces of the device tests: fast settings, the data sets, a served simulator."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+from distoxcal.device import Device, Settings, connect
+from distoxcal.device.sim import PtyServer, SimulatedInstrument, fake_client_factory
+
+DATA = Path(__file__).parents[1] / "data"
+ONE_SET = DATA / "real/distox2-a.csv"
+OTHER_SET = DATA / "real/distox2-b.csv"
+TWO_SETS = DATA / "synthetic/two-sensors/calib.csv"
+
+FAMILIES = ("a3", "x310", "ble", "cavway")
+
+# Short time-outs: the simulator answers in microseconds, a lost reply costs one of these.
+FAST = Settings(read_timeout=0.15, write_timeout=0.15, gap=0.01, retries=4, mode_settle=0.0,
+                reconnect_delay=0.02, reconnect_attempts=20)
+RETRANSMIT = 0.05  # the instruments' 5 s, shortened
+
+
+def shots_file(family: str) -> Path:
+    """The calibration shots a family's simulator holds in the tests."""
+    return TWO_SETS if family == "cavway" else ONE_SET
+
+
+@contextmanager
+def served(sim: SimulatedInstrument, *, over: str = "native",
+           settings: Settings = FAST) -> Iterator[Device]:
+    """An open device talking to ``sim``: through a pty pair with the real serial transport
+    (SPP families, or any family with ``over="pty"``), else through BleLink on the fake GATT."""
+    fam = sim.family.name
+    if sim.family.link == "serial" or over == "pty":
+        with PtyServer(sim) as server:
+            dev = connect(fam, port=server.path, settings=settings)
+            try:
+                yield dev
+            finally:
+                dev.close()
+            assert server.error is None
+    else:
+        dev = connect(fam, ble="SIM:" + fam, settings=settings,
+                      client_factory=fake_client_factory(sim))
+        try:
+            yield dev
+        finally:
+            dev.close()
+
+
+def wait_for(cond: Callable[[], bool], timeout: float = 2.0) -> bool:
+    """Poll ``cond`` until it holds or ``timeout`` passes."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if cond():
+            return True
+        time.sleep(0.01)
+    return cond()
