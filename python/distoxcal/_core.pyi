@@ -36,6 +36,7 @@ def fit(
     loss: str = "soft_l1",
     f_scale: float = 3.0,
     bound: bool = True,
+    outlier_threshold: float = 25.0,
     raw2: npt.NDArray[np.float64] | None = None,
     sensor_set: int = 1,
 ) -> dict[str, Any]: ...

@@ -124,12 +124,13 @@ def _check_options(algorithm: str, eps: float, max_iterations: int, sensor_set: 
 
 
 def _engine_kw(shots: Shots, engine: str, nonlinear: bool,
-               opts: Mapping[str, Any]) -> dict[str, Any]:
+               opts: Mapping[str, Any], *, fit: bool = False) -> dict[str, Any]:
     return {
         "algorithm": engine, "nonlinear": nonlinear, "eps": float(opts["eps"]),
         "max_iterations": int(min(opts["max_iterations"], 2**32 - 1)),
         "beta": float(opts["beta"]), "gamma": float(opts["gamma"]), "loss": opts["loss"],
         "f_scale": float(opts["f_scale"]), "raw2": shots.raw2_f64,
+        **({"outlier_threshold": float(opts["outlier_threshold"])} if fit else {}),
         "sensor_set": opts["sensor_set"],
     }
 
@@ -149,6 +150,7 @@ def calibrate(
     nonlinear: bool = False,
     loss: str = "soft_l1",
     f_scale: float = 3.0,
+    outlier_threshold: float = 25.0,
     beta: float = 3.0,
     gamma: float = 0.05,
     family: str | None = None,
@@ -184,6 +186,9 @@ def calibrate(
         estimated noise.
     f_scale : float
         See ``loss``.
+    outlier_threshold : float
+        The maximum-likelihood fit names a shot an outlier when the squared normalised residual
+        of its G or its M reading (three components) exceeds this.
     beta, gamma : float
         Weights of the min algorithm's G·M and group terms (TopoDroid's defaults).
     family, firmware : str, optional
@@ -217,6 +222,8 @@ def calibrate(
 
     """
     _check_options(algorithm, eps, max_iterations, sensor_set, loss, f_scale, beta, gamma)
+    if not isinstance(outlier_threshold, (int, float)) or not outlier_threshold > 0:
+        raise OptionError("outlier_threshold", outlier_threshold, "a positive number")
     if not isinstance(shots, Shots):
         from distoxcal.io import load
 
@@ -225,7 +232,8 @@ def calibrate(
         raise OptionError("sensor_set", sensor_set, "1: these shots have one sensor set")
     policy, g = resolve_groups(shots, groups)
     opts = {"eps": eps, "max_iterations": max_iterations, "beta": beta, "gamma": gamma,
-            "loss": loss, "f_scale": f_scale, "sensor_set": sensor_set}
+            "loss": loss, "f_scale": f_scale, "sensor_set": sensor_set,
+            "outlier_threshold": outlier_threshold}
     extra: dict[str, Any] = {}
     engine, nl = algorithm, nonlinear and algorithm == "ml"
     if algorithm == "auto":
@@ -235,8 +243,8 @@ def calibrate(
         if not ok:
             warnings.warn(f"{why}: the instrument will ignore or misread the non-linear terms",
                           DistoxcalWarning, stacklevel=2)
-    kw = _engine_kw(shots, engine, nl, opts)
-    d: dict[str, Any] = _core.fit(shots.raw_f64, g, shots.status, **kw)
+    d: dict[str, Any] = _core.fit(shots.raw_f64, g, shots.status,
+                                  **_engine_kw(shots, engine, nl, opts, fit=True))
     if d["eps"] != eps:
         warnings.warn(f"eps={eps!r} is below {_core.MIN_EPS}: raised to {d['eps']}",
                       DistoxcalWarning, stacklevel=2)
@@ -245,12 +253,14 @@ def calibrate(
                       f"raised to {d['max_iterations']}", DistoxcalWarning, stacklevel=2)
     d.update(extra)
     if crossval and "crossval" not in d:
-        cv = _core.cross_validate(shots.raw_f64, g, shots.status, **kw)
+        cv = _core.cross_validate(shots.raw_f64, g, shots.status,
+                                  **_engine_kw(shots, engine, nl, opts))
         d["in_sample"] = _spread(cv["in_sample"])
         d["crossval"] = _spread(cv["logo"])
     settings: dict[str, Any] = {"nonlinear": nl or engine == "nonlinear"}
     if engine == "ml":
-        settings.update(loss=loss, f_scale=float(f_scale))
+        settings.update(loss=loss, f_scale=float(f_scale),
+                        outlier_threshold=float(outlier_threshold))
     if engine == "min":
         settings.update(beta=float(beta), gamma=float(gamma))
     return CalibrationResult._from_engine(d, algorithm=engine, policy=policy, groups=g,

@@ -324,6 +324,31 @@ fn unit_scaled(c: &Coefficients, g: &[Vector3<f64>], m: &[Vector3<f64>]) -> Coef
     }
 }
 
+/// Gauss-Newton steps from Levenberg-Marquardt's result, solved by SVD, while they lower E: the
+/// minimiser stops once E no longer changes in the 15th digit, and these take the gradient on
+/// down to rounding.
+fn polish(problem: &mut MinProblem) {
+    let mut e = problem.objective();
+    let mut grad = problem.gradient().amax();
+    for _ in 0..5 {
+        let (Some(r), Some(j)) = (problem.residuals(), problem.jacobian()) else {
+            return;
+        };
+        let Ok(step) = j.svd(true, true).solve(&(-r), 1e-14) else {
+            return;
+        };
+        let before = problem.p.clone();
+        problem.set_params(&(&before + &step));
+        let (e2, g2) = (problem.objective(), problem.gradient().amax());
+        // Near the minimum E only changes by rounding: judge the step by the gradient then.
+        if !(e2 <= e * (1.0 + 1e-12) && g2 < grad) {
+            problem.set_params(&before);
+            return;
+        }
+        (e, grad) = (e2, g2);
+    }
+}
+
 /// Minimises E for sensor set `set` of `shots`, from `start` (Heeb's linear calibration,
 /// normally; it is rescaled to unit vectors first).
 pub fn calibrate(
@@ -347,7 +372,8 @@ pub fn calibrate(
         .with_xtol(1e-15)
         .with_gtol(1e-15)
         .with_patience(settings.patience);
-    let (problem, report) = lm.minimize(problem);
+    let (mut problem, report) = lm.minimize(problem);
+    polish(&mut problem);
     let converged = report.termination.was_successful()
         || matches!(
             report.termination,

@@ -126,6 +126,7 @@ fn fit_options(
     loss: &str,
     f_scale: f64,
     bound: bool,
+    outlier_threshold: f64,
 ) -> PyResult<(Algorithm, FitSettings)> {
     let alg = match algorithm {
         "linear" => Algorithm::Heeb { nonlinear: false },
@@ -179,8 +180,8 @@ fn optional_errors<'py>(py: Python<'py>, v: &[Option<f64>]) -> Bound<'py, PyAny>
 /// `sigma_g`, `sigma_m`, `weights`, `outliers`, `bound_rms_deg`, `bound_max_deg`).
 #[pyfunction]
 #[pyo3(signature = (raw, groups, status, *, algorithm="linear", nonlinear=false, eps=1e-6,
-    max_iterations=200, beta=3.0, gamma=0.05, loss="soft_l1", f_scale=3.0, bound=true, raw2=None,
-    sensor_set=1))]
+    max_iterations=200, beta=3.0, gamma=0.05, loss="soft_l1", f_scale=3.0, bound=true,
+    outlier_threshold=25.0, raw2=None, sensor_set=1))]
 #[allow(clippy::too_many_arguments)]
 fn fit<'py>(
     py: Python<'py>,
@@ -196,6 +197,7 @@ fn fit<'py>(
     loss: &str,
     f_scale: f64,
     bound: bool,
+    outlier_threshold: f64,
     raw2: Option<PyReadonlyArray2<'py, f64>>,
     sensor_set: u8,
 ) -> PyResult<Bound<'py, PyDict>> {
@@ -211,6 +213,7 @@ fn fit<'py>(
         loss,
         f_scale,
         bound,
+        outlier_threshold,
     )?;
     let rep = py
         .detach(|| core::fit::fit(&shots, sensor_set, alg, &settings))
@@ -334,6 +337,7 @@ fn cross_validate<'py>(
         loss,
         f_scale,
         false,
+        25.0,
     )?;
     let (ins, logo) = py
         .detach(|| core::fit::cross_validate(&shots, sensor_set, alg, &settings))

@@ -9,7 +9,7 @@ from collections.abc import Sequence
 from typing import NoReturn
 
 from distoxcal import __version__
-from distoxcal.cli import calibrate_cmd
+from distoxcal.cli import calibrate_cmd, simulate_cmd
 from distoxcal.errors import (
     DistoxcalError,
     DistoxcalWarning,
@@ -23,7 +23,7 @@ EXIT_FAILED = 1
 EXIT_BAD_INPUT = 2
 EXIT_NOT_CONVERGED = 3
 
-COMMANDS = (calibrate_cmd,)
+COMMANDS = (calibrate_cmd, simulate_cmd)
 
 
 class _Parser(argparse.ArgumentParser):

@@ -65,27 +65,36 @@ impl<'a> Solver<'a> {
         }
     }
 
-    /// Estimates each sensor's noise from the residuals: 1.4826 × the median absolute residual,
-    /// corrected for the unknowns fitted.
+    /// Estimates each sensor's noise from the residuals, in two steps: a robust scale (1.4826
+    /// × the median absolute residual) picks the shots that are not outliers, then the RMS of
+    /// those shots' residuals, corrected for the unknowns fitted, is the noise. The median alone
+    /// would underrate the noise when it is not spread evenly over the three axes, as the
+    /// pointing scatter of real shots is not.
     pub fn estimate_noise(&mut self, v: &Vars) {
-        let mut r: [Vec<f64>; 2] = [Vec::new(), Vec::new()];
+        let count = self.d.g.len();
+        let mut abs: [Vec<f64>; 2] = [Vec::new(), Vec::new()];
+        let mut ss = vec![[0.0f64; 2]; count];
         self.each_shot(|i, j, _| {
             let e = self.raw_residual(v, i, j);
             for (k, x) in e.iter().enumerate() {
-                r[k / 3].push(x.abs());
+                abs[k / 3].push(x.abs());
+                ss[i][k / 3] += x * x;
             }
         });
         // Degrees of freedom per sensor: G loses the rolls, the groups' clinos and its own
         // coefficients; M the groups' azimuths, the dip and its own coefficients.
-        let n = self.d.g.len() as f64;
+        let n = count as f64;
         let groups = self.d.runs.len() as f64;
         let nl = if self.settings.nonlinear { 3.0 } else { 0.0 };
         let used = [n - 1.0 + groups + 12.0 + nl, groups + 1.0 + 12.0];
-        for (s, list) in r.iter_mut().enumerate() {
+        for (s, list) in abs.iter_mut().enumerate() {
             list.sort_by(f64::total_cmp);
-            let med = list[list.len() / 2];
-            let dof = (3.0 * n / (3.0 * n - used[s]).max(1.0)).sqrt();
-            self.sigma[s] = (1.4826 * med * dof).max(MIN_SIGMA);
+            let robust = (1.4826 * list[list.len() / 2]).max(MIN_SIGMA);
+            let cut = self.settings.outlier_threshold * robust * robust;
+            let inliers: Vec<f64> = ss.iter().map(|x| x[s]).filter(|&x| x <= cut).collect();
+            let k = inliers.len() as f64;
+            let dof = (3.0 * k - used[s] * k / n).max(1.0);
+            self.sigma[s] = (inliers.iter().sum::<f64>() / dof).sqrt().max(MIN_SIGMA);
         }
     }
 

@@ -1,0 +1,55 @@
+"""``distoxcal simulate OUTDIR``: write a simulated calibration with its truth and a test set."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from distoxcal.cli.options import add_json, print_json
+from distoxcal.simulate import simulate
+
+
+def register(sub: Any) -> None:
+    """Add the command to the parser."""
+    p = sub.add_parser(
+        "simulate", help="write simulated calibration shots, their truth and a test set",
+        description="Simulate a calibration from the benchmark model (beyond.md 4): writes "
+                    "calib.csv (the shots), truth.json and test.csv (noise-free shots in random "
+                    "orientations with their true azimuth, clino and roll).")
+    p.add_argument("outdir", metavar="OUTDIR", help="folder to write into (made if missing)")
+    p.add_argument("--seed", type=int, required=True, help="seed of the random draws")
+    p.add_argument("--sigma-g", type=float, default=40.0, metavar="C",
+                   help="G noise per raw count (default 40)")
+    p.add_argument("--sigma-m", type=float, default=40.0, metavar="C",
+                   help="M noise per raw count (default 40)")
+    p.add_argument("--point", type=float, default=0.0, metavar="DEG",
+                   help="pointing scatter of each shot, degrees (default 0)")
+    p.add_argument("--outliers", type=int, default=0, metavar="K",
+                   help="shots whose M reading is disturbed by N(0, 1500) counts (default 0)")
+    p.add_argument("--nl", type=float, default=0.0, metavar="S",
+                   help="standard deviation of the true non-linear G terms (default 0)")
+    p.add_argument("--directions", type=int, default=14, metavar="N",
+                   help="14: the standard design; otherwise N directions spread evenly")
+    p.add_argument("--rolls", type=int, default=4, metavar="R",
+                   help="rolls per direction, evenly spaced plus scatter (default 4)")
+    p.add_argument("--two-sensors", action=argparse.BooleanOptionalAction, default=False,
+                   help="a second sensor set with its own truth (Cavway X1)")
+    add_json(p)
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the command."""
+    sim = simulate(args.seed, sigma_g=args.sigma_g, sigma_m=args.sigma_m, point=args.point,
+                   outliers=args.outliers, nl=args.nl, directions=args.directions,
+                   rolls=args.rolls, two_sensors=args.two_sensors)
+    files = sim.save(args.outdir)
+    if args.json:
+        print_json({"files": [str(f) for f in files], "shots": len(sim.shots),
+                    "settings": sim.settings, "truth": sim.truth_dict()})
+    else:
+        print(f"{len(sim.shots)} shots in {sim.settings['directions']} directions; "
+              f"outliers {list(sim.outlier_shots)}; dip {sim.truth.dip:.2f}°")
+        for f in files:
+            print(f)
+    return 0
