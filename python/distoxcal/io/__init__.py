@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from distoxcal.errors import OptionError, ParseError, UnknownFormatError
-from distoxcal.io import simple_csv, topodroid_csv
+from distoxcal.io import pockettopo, sexytopo, simple_csv, topodroid_csv, topolinux
 from distoxcal.shots import Shots
 
 __all__ = ["FORMATS", "Format", "load", "save"]
@@ -21,7 +21,14 @@ __all__ = ["FORMATS", "Format", "load", "save"]
 
 @dataclass(frozen=True)
 class Format:
-    """A registered file format."""
+    """A registered file format.
+
+    ``carries`` names what a write then a read gives back: ``raw`` (the first set's readings),
+    ``raw2`` (a second set), ``groups`` (every group number), ``positive_groups`` (the numbers of
+    groups above 0; the others read back as 0), ``group_runs`` (which shots share a group, not
+    the numbers), ``status`` (deleted shots), and ``meta`` keys (``name date device comment``).
+    A format that cannot mark deleted or unused shots leaves them out when writing.
+    """
 
     name: str
     suffixes: tuple[str, ...]
@@ -29,15 +36,27 @@ class Format:
     sniff: Callable[[str], bool]
     read: Callable[[str, str], Shots]
     write: Callable[..., str]
+    carries: frozenset[str] = frozenset({"raw"})
 
 
 FORMATS: dict[str, Format] = {
     f.name: f
     for f in (
         Format("topodroid-csv", (".csv",), "TopoDroid's calibration CSV export",
-               topodroid_csv.sniff, topodroid_csv.read, topodroid_csv.write),
+               topodroid_csv.sniff, topodroid_csv.read, topodroid_csv.write,
+               frozenset({"raw", "raw2", "groups", "status", "name", "date", "device",
+                          "comment"})),
         Format("csv", (".csv",), "the simple CSV: gx,gy,gz,mx,my,mz[,gx2..mz2],group",
-               simple_csv.sniff, simple_csv.read, simple_csv.write),
+               simple_csv.sniff, simple_csv.read, simple_csv.write,
+               frozenset({"raw", "raw2", "groups", "status"})),
+        Format("topolinux", (".txt",), "TopoLinux's calibration file (hex readings)",
+               topolinux.sniff, topolinux.read, topolinux.write,
+               frozenset({"raw", "positive_groups", "status"})),
+        Format("pockettopo", (".txt",), "PocketTopo's calibration text export",
+               pockettopo.sniff, pockettopo.read, pockettopo.write,
+               frozenset({"raw", "group_runs"})),
+        Format("sexytopo", (".json",), "SexyTopo's calibration JSON",
+               sexytopo.sniff, sexytopo.read, sexytopo.write, frozenset({"raw"})),
     )
 }
 """Formats by name, in the order :func:`load` tries them."""

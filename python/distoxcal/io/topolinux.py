@@ -1,0 +1,110 @@
+"""TopoLinux's calibration file: the readings in 16-bit hex, then group and ignore flag.
+
+A first line ``#`` (every line starting with ``#`` is a comment), then one shot a line::
+
+    Gx Gy Gz Mx My Mz group ignore
+
+The six readings are 16-bit two's complement words in hex (``0x03e6``); group and ignore are
+decimal. TopoLinux numbers groups from 0, where distoxcal numbers them from 1; group -1 is a shot
+with no group, fitted on its own (it gets a group of its own here), -2 a shot not used (group 0);
+ignore 1 leaves the shot out (status deleted).
+
+The word 0x8000 reads as +32768, TopoDroid's saturation marker, so a reading of -32768 is
+written as that same word and reads back as +32768. Groups at or below 0 all read back as 0.
+"""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+
+from distoxcal.errors import ParseError
+from distoxcal.shots import Shots
+
+__all__ = ["read", "sniff", "write"]
+
+NAMES = ("gx", "gy", "gz", "mx", "my", "mz")
+_HEX = re.compile(r"(0[xX])?[0-9a-fA-F]{1,4}")
+_INT = re.compile(r"[+-]?[0-9]+")
+
+
+def _data_lines(text: str) -> list[tuple[int, str]]:
+    # split on newlines only, so that line numbers are an editor's (not str.splitlines)
+    return [(k, ln.strip()) for k, ln in enumerate(text.split("\n"), start=1)
+            if ln.strip() and not ln.lstrip().startswith("#")]
+
+
+def sniff(text: str) -> bool:
+    """Whether the first data line is six hex words and two integers."""
+    lines = _data_lines(text[:4096])
+    if not lines:
+        return False
+    toks = lines[0][1].split()
+    return (len(toks) in (7, 8) and all(t[:2].lower() == "0x" and _HEX.fullmatch(t)
+                                        for t in toks[:6])
+            and all(_INT.fullmatch(t) for t in toks[6:]))
+
+
+def _word(tok: str, path: str, line: int, field: str) -> int:
+    if not _HEX.fullmatch(tok):
+        raise ParseError(f"expected a 16-bit hex word, got {tok!r}", path=path, line=line,
+                         field=field, value=tok)
+    u = int(tok, 16)
+    return u - 65536 if u > 32768 else u
+
+
+def _int(tok: str, path: str, line: int, field: str) -> int:
+    if not _INT.fullmatch(tok):
+        raise ParseError(f"expected an integer, got {tok!r}", path=path, line=line, field=field,
+                         value=tok)
+    return int(tok)
+
+
+def read(path: str, text: str) -> Shots:
+    """Parse a TopoLinux calibration file; ``path`` is for messages only."""
+    rows = _data_lines(text)
+    if not rows:
+        raise ParseError("no shots", path=path, line=text.count("\n") + 1)
+    raw: list[list[int]] = []
+    tl_groups: list[int] = []
+    status: list[int] = []
+    for k, ln in rows:
+        toks = ln.split()
+        if len(toks) not in (7, 8):
+            raise ParseError(f"expected 8 fields (six hex words, group, ignore), got {len(toks)}",
+                             path=path, line=k)
+        raw.append([_word(t, path, k, n) for t, n in zip(toks[:6], NAMES, strict=True)])
+        g = _int(toks[6], path, k, "group")
+        if g < -2:
+            raise ParseError("group must be -2 (not used), -1 (no group) or 0 and up",
+                             path=path, line=k, field="group", value=g)
+        tl_groups.append(g)
+        ign = _int(toks[7], path, k, "ignore") if len(toks) == 8 else 0
+        if ign not in (0, 1):
+            raise ParseError("ignore must be 0 or 1", path=path, line=k, field="ignore",
+                             value=ign)
+        status.append(ign)
+    # -1 shots each get a group of their own, numbered past every group of the file.
+    fresh = max((g + 1 for g in tl_groups), default=0)
+    groups = []
+    for g in tl_groups:
+        if g >= 0:
+            groups.append(g + 1)
+        elif g == -1:
+            fresh += 1
+            groups.append(fresh)
+        else:
+            groups.append(0)
+    return Shots.from_arrays(np.array(raw, dtype=np.int64), groups=groups, status=status,
+                             meta={}, source=path)
+
+
+def write(shots: Shots) -> str:
+    """TopoLinux's text for ``shots`` (the first sensor set)."""
+    out = ["#"]
+    for i in range(len(shots)):
+        words = " ".join(f"0x{int(v) & 0xFFFF:04x}" for v in shots.raw[i])
+        g = int(shots.groups[i])
+        out.append(f"{words} {g - 1 if g > 0 else -2} {int(shots.status[i])}")
+    return "\n".join(out) + "\n"
