@@ -1,0 +1,370 @@
+"""The store as one object: :class:`Store`, what the command line and a script use."""
+
+from __future__ import annotations
+
+import os
+import re
+from collections.abc import Iterable, Iterator, Mapping
+from contextlib import contextmanager
+from typing import Any
+
+import numpy as np
+
+from distoxcal.calibrate import ALGORITHMS, POLICIES, calibrate
+from distoxcal.errors import OptionError
+from distoxcal.io import topodroid_db
+from distoxcal.shots import DELETED, NORMAL, Shots
+from distoxcal.store import calibrations, grouping, instruments, results, shots, topodroid
+from distoxcal.store.calibrations import Calibration
+from distoxcal.store.database import BUSY_TIMEOUT, Database
+from distoxcal.store.errors import NotFoundError, StoreInputError
+from distoxcal.store.instruments import Instrument
+from distoxcal.store.results import StoredResult
+from distoxcal.store.shots import Progress, ShotTable
+
+__all__ = ["Store"]
+
+
+def _firmware_at_least(firmware: str | None, major: int, minor: int) -> bool:
+    m = re.match(r"\s*v?(\d+)\.(\d+)", firmware or "")
+    return bool(m) and (int(m.group(1)), int(m.group(2))) >= (major, minor)  # type: ignore[union-attr]
+
+
+class Store:
+    """A calibration store: instruments, their calibrations, shots and results.
+
+    Every method that writes is one transaction; group several in :meth:`atomic`. A calibration
+    is named by its name, unique per instrument ignoring case; give ``instrument`` where two
+    instruments have one of that name.
+
+    Parameters
+    ----------
+    path : path-like, optional
+        The database file; default ``$DISTOXCAL_DB``, else ``calibrations.sqlite`` in the
+        user's data folder. Made, with its folder, when missing.
+
+    Examples
+    --------
+    >>> import distoxcal
+    >>> from distoxcal.store import Store
+    >>> st = Store(":memory:")
+    >>> _ = st.add_instrument("X310-1", family="X310")
+    >>> cal = st.import_shots(distoxcal.load("tests/data/real/distox2-a.csv"), name="jan",
+    ...                       instrument="X310-1")
+    >>> stored = st.compute("jan", groups="four")
+    >>> stored.figures["iterations"], len(stored.block)
+    (37, 52)
+    >>> st.close()
+
+    """
+
+    def __init__(self, path: str | os.PathLike[str] | None = None, *,
+                 timeout: float = BUSY_TIMEOUT) -> None:
+        self.db = Database(path, timeout=timeout)
+
+    @property
+    def path(self) -> str:
+        """The database file."""
+        return os.fspath(self.db.path)
+
+    def close(self) -> None:
+        """Close the database."""
+        self.db.close()
+
+    def __enter__(self) -> Store:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        return f"<Store {self.path!r}>"
+
+    @contextmanager
+    def atomic(self) -> Iterator[Store]:
+        """Group several changes into one transaction (nested: a savepoint)."""
+        with self.db.atomic():
+            yield self
+
+    # -- instruments ---------------------------------------------------------------------------
+    def add_instrument(self, name: str, *, family: str = "other", address: str | None = None,
+                       firmware: str | None = None, comment: str = "") -> Instrument:
+        """Add an instrument (family one of :data:`~distoxcal.store.instruments.FAMILIES`)."""
+        return instruments.add(self.db, name, family=family, address=address,
+                               firmware=firmware, comment=comment)
+
+    def instruments(self) -> list[Instrument]:
+        """Every instrument, by name."""
+        return instruments.list_all(self.db)
+
+    def instrument(self, name: str) -> Instrument:
+        """The instrument of that name (ignoring case)."""
+        return instruments.find(self.db, name)
+
+    def rename_instrument(self, name: str, new: str) -> Instrument:
+        """Rename an instrument."""
+        return instruments.rename(self.db, name, new)
+
+    def delete_instrument(self, name: str, *, force: bool = False) -> int:
+        """Delete an instrument; with ``force`` its calibrations too (returns how many)."""
+        return instruments.delete(self.db, name, force=force)
+
+    # -- calibrations --------------------------------------------------------------------------
+    def calibration(self, name: str | Calibration, *,
+                    instrument: str | None = None) -> Calibration:
+        """The calibration of that name (on ``instrument``), fresh from the database."""
+        if isinstance(name, Calibration):
+            return calibrations.get(self.db, name.id)
+        return calibrations.find(self.db, name, instrument=instrument)
+
+    def calibrations(self, *, instrument: str | None = None) -> list[Calibration]:
+        """Every calibration, of ``instrument`` if given."""
+        return calibrations.list_all(self.db, instrument=instrument)
+
+    def new_calibration(self, name: str, *, instrument: str, date: str | None = None,
+                        comment: str = "", algorithm: str = "auto", sensors: int = 1,
+                        settings: Mapping[str, Any] | None = None) -> Calibration:
+        """Create an empty calibration; see :func:`distoxcal.store.calibrations.new`."""
+        return calibrations.new(self.db, name, instrument=instrument, date=date,
+                                comment=comment, algorithm=algorithm, sensors=sensors,
+                                settings=settings)
+
+    def rename_calibration(self, name: str | Calibration, new: str, *,
+                           instrument: str | None = None) -> Calibration:
+        """Rename a calibration."""
+        return calibrations.rename(self.db, self.calibration(name, instrument=instrument), new)
+
+    def update_calibration(self, name: str | Calibration, *, instrument: str | None = None,
+                           **changes: Any) -> Calibration:
+        """Change ``algorithm``, ``comment``, ``date`` or ``settings`` of a calibration."""
+        allowed = ("algorithm", "comment", "date", "settings")
+        for k in changes:
+            if k not in allowed:
+                raise OptionError(k, changes[k], allowed)
+        return calibrations.set_settings(self.db, self.calibration(name, instrument=instrument),
+                                         **changes)
+
+    def delete_calibration(self, name: str | Calibration, *,
+                           instrument: str | None = None) -> None:
+        """Delete a calibration with its shots and results."""
+        calibrations.delete(self.db, self.calibration(name, instrument=instrument))
+
+    def import_shots(self, shots_: Shots, *, name: str | None = None,
+                     instrument: str | None = None, append: bool = False,
+                     algorithm: str | None = None, progress: Progress | None = None,
+                     create_instrument: bool = True) -> Calibration:
+        """Store shots read from a file as a new calibration, or append them, in one transaction.
+
+        Parameters
+        ----------
+        shots_ : Shots
+            As :func:`distoxcal.load` gives them; ``meta`` supplies the name, date, device and
+            comment where the file has them.
+        name : str, optional
+            The calibration's name; default the file's, else the file name's stem.
+        instrument : str, optional
+            Default: the instrument with the file's device address, else the only instrument.
+        append : bool
+            Add the shots to the calibration of that name if it exists.
+        algorithm : {"auto", "linear", "nonlinear"}, optional
+            A new calibration's algorithm; default the file's (TopoDroid's algo line), else
+            auto.
+        create_instrument : bool
+            Make the instrument (named ``instrument``, or after the file's device address) when
+            no instrument fits.
+        progress : callable, optional
+            ``progress(done, total)`` after each batch of shots written.
+
+        """
+        meta = shots_.meta
+        nm = name or meta.get("name") or (
+            os.path.splitext(os.path.basename(shots_.source))[0] if shots_.source else None)
+        if not nm:
+            raise OptionError("name", name, "a calibration name (the file has none)")
+        algo = algorithm
+        if algo is None:
+            algo = {1: "linear", 2: "nonlinear"}.get(int(meta.get("topodroid:algo", 0)), "auto")
+        calibrations.check_algorithm(algo)
+        with self.db.atomic():
+            inst = self._instrument_for(instrument, meta.get("device") or None,
+                                        shots_.sensor_sets, create_instrument)
+            cal: Calibration | None = None
+            if append:
+                try:
+                    cal = calibrations.find(self.db, nm, instrument=inst.name)
+                except NotFoundError:
+                    cal = None
+            if cal is None:
+                cal = calibrations.new(self.db, nm, instrument=inst.name,
+                                       date=meta.get("date") or None,
+                                       comment=str(meta.get("comment", "")), algorithm=algo,
+                                       sensors=shots_.sensor_sets,
+                                       origin=f"file:{shots_.source}" if shots_.source else "")
+            shots.add(self.db, cal, shots_, progress=progress)
+            return calibrations.get(self.db, cal.id)
+
+    def _instrument_for(self, name: str | None, address: str | None, sensors: int,
+                        create: bool) -> Instrument:
+        if name is not None:
+            try:
+                return instruments.find(self.db, name)
+            except NotFoundError:
+                if not create:
+                    raise
+                return instruments.add(self.db, name, address=address,
+                                       family="Cavway" if sensors == 2 else "other")
+        if address:
+            found = instruments.find_by_address(self.db, address)
+            if found is not None:
+                return found
+        every = instruments.list_all(self.db)
+        if len(every) == 1 and not address:
+            return every[0]
+        if address and create:
+            return instruments.add(self.db, address, address=address,
+                                   family="Cavway" if sensors == 2 else "other")
+        raise StoreInputError("say which instrument the shots are of (--instrument)"
+                              + ("" if every else "; there is none yet"))
+
+    def import_topodroid(self, path: str | os.PathLike[str], *,
+                         skip_existing: bool = False) -> topodroid.ImportReport:
+        """Import every instrument and calibration of a TopoDroid device database."""
+        return topodroid.import_database(self.db, topodroid_db.read(path),
+                                         skip_existing=skip_existing)
+
+    # -- shots ---------------------------------------------------------------------------------
+    def shots(self, name: str | Calibration, *, instrument: str | None = None,
+              deleted: bool = True) -> ShotTable:
+        """The calibration's shots as stored; without ``deleted``, normal ones only."""
+        return shots.load(self.db, self.calibration(name, instrument=instrument),
+                          deleted=deleted)
+
+    def add_shots(self, name: str | Calibration, shots_: Shots, *,
+                  instrument: str | None = None, progress: Progress | None = None) -> list[int]:
+        """Append shots to a calibration; returns their sequence numbers."""
+        cal = self.calibration(name, instrument=instrument)
+        return shots.add(self.db, cal, shots_, progress=progress)
+
+    def delete_shots(self, name: str | Calibration, seqs: Iterable[int], *,
+                     instrument: str | None = None) -> int:
+        """Delete shots, recoverably (status 1); returns how many changed."""
+        return shots.set_status(self.db, self.calibration(name, instrument=instrument), seqs,
+                                DELETED)
+
+    def undelete_shots(self, name: str | Calibration, seqs: Iterable[int], *,
+                       instrument: str | None = None) -> int:
+        """Bring deleted shots back (status 0); returns how many changed."""
+        return shots.set_status(self.db, self.calibration(name, instrument=instrument), seqs,
+                                NORMAL)
+
+    def set_groups(self, name: str | Calibration, groups: Mapping[int, int], *,
+                   instrument: str | None = None) -> int:
+        """Set groups of shots by sequence number; returns how many changed."""
+        return shots.set_groups(self.db, self.calibration(name, instrument=instrument), groups)
+
+    def regroup(self, name: str | Calibration, policy: str = "four", *,
+                instrument: str | None = None, start: int | None = None,
+                tolerance: float = grouping.DEFAULT_TOLERANCE) -> int:
+        """Assign groups by ``policy`` ("four", "first16", "angle"), or from shot ``start`` on.
+
+        ``start`` is a sequence number: that shot keeps its group, which continues, and later
+        shots are renumbered, keeping negative groups (``calibration.md`` 2.3). Returns how
+        many shots changed group.
+        """
+        if policy not in grouping.GROUP_POLICIES:
+            raise OptionError("policy", policy, grouping.GROUP_POLICIES)
+        grouping.check_tolerance(tolerance)
+        with self.db.atomic():
+            cal = self.calibration(name, instrument=instrument)
+            table = shots.load(self.db, cal)
+            idx = None if start is None else int(table.index([start])[0])
+            new = grouping.regroup(table.shots, policy, start=idx, tolerance=tolerance)
+            return shots.set_groups(self.db, cal, dict(zip(table.seq.tolist(), new.tolist(),
+                                                           strict=True)))
+
+    def reset_groups(self, name: str | Calibration, *, instrument: str | None = None) -> int:
+        """Set the group of every normal shot to 0; returns how many changed."""
+        with self.db.atomic():
+            cal = self.calibration(name, instrument=instrument)
+            table = shots.load(self.db, cal, deleted=False)
+            return shots.set_groups(self.db, cal, dict.fromkeys(table.seq.tolist(), 0))
+
+    def search(self, name: str | Calibration, min_error_deg: float = 1.0, *,
+               instrument: str | None = None) -> list[tuple[int, int, float]]:
+        """Grouped normal shots with an error of at least ``min_error_deg``, worst first."""
+        return shots.search(self.db, self.calibration(name, instrument=instrument),
+                            min_error_deg)
+
+    # -- results -------------------------------------------------------------------------------
+    def resolve_algorithm(self, cal: Calibration) -> str:
+        """The algorithm a computation of ``cal`` uses by default (``calibration.md`` 3.3).
+
+        Two sensor sets: linear. Otherwise the calibration's; ``auto`` is non-linear on an X310
+        with firmware 2.3 or later, linear elsewhere.
+        """
+        if cal.sensors == 2:
+            return "linear"
+        if cal.algorithm != "auto":
+            return cal.algorithm
+        inst = instruments.get(self.db, cal.instrument_id)
+        if inst.family == "X310" and _firmware_at_least(inst.firmware, 2, 3):
+            return "nonlinear"
+        return "linear"
+
+    def compute(self, name: str | Calibration, *, instrument: str | None = None,
+                algorithm: str | None = None, groups: str | None = None,
+                eps: float | None = None, max_iterations: int | None = None,
+                sensor_set: int | None = None) -> StoredResult:
+        """Compute the calibration from its stored shots and store the result and shot errors.
+
+        Options as :func:`distoxcal.calibrate`; those not given come from the calibration's
+        settings, then calibrate's defaults. A calibration with two sensor sets computes both
+        (a 104-byte block) unless ``sensor_set`` picks one. Each shot's stored error becomes its
+        error in this computation (the mean of the two sets' when both).
+        """
+        if algorithm is not None and algorithm not in ALGORITHMS:
+            raise OptionError("algorithm", algorithm, ALGORITHMS)
+        if groups is not None and groups not in POLICIES:
+            raise OptionError("groups", groups, POLICIES)
+        if sensor_set is not None and sensor_set not in (1, 2):
+            raise OptionError("sensor_set", sensor_set, "1 or 2")
+        with self.db.atomic():
+            cal = self.calibration(name, instrument=instrument)
+            if sensor_set == 2 and cal.sensors != 2:
+                raise OptionError("sensor_set", sensor_set, "1: this calibration has one set")
+            table = shots.load(self.db, cal)
+            if len(table) == 0:
+                raise StoreInputError(f"calibration {cal.name!r} has no shots")
+            st = cal.settings
+            opts: dict[str, Any] = {
+                "algorithm": algorithm or self.resolve_algorithm(cal),
+                "groups": groups or st.get("groups"),
+                "eps": eps if eps is not None else st.get("eps", 1e-6),
+                "max_iterations": max_iterations if max_iterations is not None
+                else st.get("max_iterations", 200),
+            }
+            sets = [sensor_set] if sensor_set else ([1, 2] if cal.sensors == 2 else [1])
+            computed = [calibrate(table.shots, sensor_set=s, **opts) for s in sets]
+            stored = results.add(self.db, cal, computed, table.seq.tolist())
+            errs = np.vstack([r.shot_errors_deg for r in computed])
+            have = ~np.isnan(errs)
+            count = have.sum(axis=0)
+            total = np.where(have, errs, 0.0).sum(axis=0)
+            mean = np.where(count > 0, total / np.maximum(count, 1), np.nan)
+            shots.set_errors(self.db, cal, dict(zip(table.seq.tolist(), mean.tolist(),
+                                                    strict=True)))
+            return stored
+
+    def results(self, name: str | Calibration, *,
+                instrument: str | None = None) -> list[StoredResult]:
+        """Every stored result of the calibration, oldest first."""
+        return results.list_for(self.db, self.calibration(name, instrument=instrument))
+
+    def result(self, result_id: int) -> StoredResult:
+        """The stored result with that id."""
+        return results.get(self.db, result_id)
+
+    def latest_result(self, name: str | Calibration, *,
+                      instrument: str | None = None) -> StoredResult | None:
+        """The calibration's latest result, or None."""
+        return results.latest(self.db, self.calibration(name, instrument=instrument))

@@ -1,0 +1,175 @@
+"""The store's schema: ordered, named migration steps, each applied in its own transaction.
+
+A step, once applied, is recorded in ``distoxcal_migrations`` and never changes; a change to the
+schema is a new step at the end. ``PRAGMA user_version`` holds the number of steps applied, for
+other tools. A database that records a step this version does not know was written by a newer
+distoxcal and is refused.
+
+Tables
+------
+``instruments``
+    name (unique ignoring case), family, Bluetooth address, firmware, comment.
+``calibrations``
+    instrument, name (unique per instrument ignoring case), date, comment, algorithm (auto,
+    linear, nonlinear), number of sensor sets, settings (JSON), origin (where it was imported
+    from).
+``shots``
+    calibration, sequence number, six raw counts, the second set's six (NULL with one set), group,
+    status (0 normal, 1 deleted), error of the latest computation in degrees, time (seconds since
+    the epoch).
+``results``
+    every computed or imported result: its settings and figures as indexed columns, the
+    coefficient block (52 or 104 bytes) as a BLOB, the shots it was computed on, and
+    :meth:`distoxcal.CalibrationResult.to_dict` as JSON (``data``; ``data2`` for the second sensor
+    set when both were computed).
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+from distoxcal.store.errors import SchemaError
+
+if TYPE_CHECKING:
+    from distoxcal.store.database import Database
+
+__all__ = ["MIGRATIONS", "Migration", "applied_migrations", "check_is_store", "migrate"]
+
+
+@dataclass(frozen=True)
+class Migration:
+    """One schema step: a name (sorted order is applied order) and its SQL statements."""
+
+    name: str
+    statements: tuple[str, ...]
+
+
+_RAW = ", ".join(f"{c} INTEGER NOT NULL" for c in ("gx", "gy", "gz", "mx", "my", "mz"))
+_RAW2 = ", ".join(f"{c} INTEGER" for c in ("gx2", "gy2", "gz2", "mx2", "my2", "mz2"))
+
+MIGRATIONS: tuple[Migration, ...] = (
+    Migration("0001_instruments", (
+        """CREATE TABLE instruments (
+            id INTEGER PRIMARY KEY,
+            name TEXT NOT NULL COLLATE NOCASE UNIQUE CHECK (name <> ''),
+            family TEXT NOT NULL DEFAULT 'other',
+            address TEXT,
+            firmware TEXT,
+            comment TEXT NOT NULL DEFAULT '',
+            created TEXT NOT NULL
+        )""",
+        "CREATE INDEX instruments_address ON instruments (address COLLATE NOCASE)",
+    )),
+    Migration("0002_calibrations", (
+        """CREATE TABLE calibrations (
+            id INTEGER PRIMARY KEY,
+            instrument_id INTEGER NOT NULL REFERENCES instruments (id) ON DELETE CASCADE,
+            name TEXT NOT NULL COLLATE NOCASE CHECK (name <> ''),
+            day TEXT NOT NULL DEFAULT '',
+            comment TEXT NOT NULL DEFAULT '',
+            algorithm TEXT NOT NULL DEFAULT 'auto'
+                CHECK (algorithm IN ('auto', 'linear', 'nonlinear')),
+            sensors INTEGER NOT NULL DEFAULT 1 CHECK (sensors IN (1, 2)),
+            settings TEXT NOT NULL DEFAULT '{}',
+            origin TEXT NOT NULL DEFAULT '',
+            created TEXT NOT NULL,
+            UNIQUE (instrument_id, name)
+        )""",
+        "CREATE INDEX calibrations_name ON calibrations (name)",
+    )),
+    Migration("0003_shots", (
+        f"""CREATE TABLE shots (
+            calibration_id INTEGER NOT NULL REFERENCES calibrations (id) ON DELETE CASCADE,
+            seq INTEGER NOT NULL CHECK (seq > 0),
+            {_RAW},
+            {_RAW2},
+            grp INTEGER NOT NULL DEFAULT 0,
+            status INTEGER NOT NULL DEFAULT 0 CHECK (status IN (0, 1)),
+            error_deg REAL,
+            time INTEGER,
+            PRIMARY KEY (calibration_id, seq)
+        ) WITHOUT ROWID""",
+    )),
+    Migration("0004_results", (
+        """CREATE TABLE results (
+            id INTEGER PRIMARY KEY,
+            calibration_id INTEGER NOT NULL REFERENCES calibrations (id) ON DELETE CASCADE,
+            created TEXT NOT NULL,
+            origin TEXT NOT NULL DEFAULT 'distoxcal',
+            algorithm TEXT,
+            policy TEXT,
+            sensor_set INTEGER,
+            eps REAL,
+            max_iterations INTEGER,
+            iterations INTEGER,
+            converged INTEGER,
+            delta_deg REAL,
+            delta_stddev_deg REAL,
+            max_error_deg REAL,
+            delta_bh REAL,
+            dip_deg REAL,
+            roll_diff_deg REAL,
+            block BLOB CHECK (block IS NULL OR length(block) IN (52, 104)),
+            shot_seqs TEXT,
+            data TEXT,
+            data2 TEXT
+        )""",
+        "CREATE INDEX results_calibration ON results (calibration_id, id)",
+    )),
+)
+"""Every schema step, in the order applied."""
+
+_LEDGER = "distoxcal_migrations"
+
+
+def applied_migrations(db: Database) -> list[str]:
+    """Names of the steps recorded in the database, in the order applied."""
+    rows = db.conn.execute(f"SELECT name FROM {_LEDGER} ORDER BY rowid").fetchall()
+    return [r[0] for r in rows]
+
+
+def check_is_store(db: Database) -> None:
+    """Raise SchemaError unless the database is empty or a distoxcal store (changing nothing)."""
+    tables = {r[0] for r in db.conn.execute(
+        "SELECT name FROM sqlite_master WHERE type = 'table' AND name NOT LIKE 'sqlite_%'")}
+    if tables and _LEDGER not in tables:
+        hint = " (a TopoDroid database? use import-topodroid)" if "calibs" in tables else ""
+        raise SchemaError(f"{db.path}: not a distoxcal store: it holds other tables{hint}")
+
+
+def migrate(db: Database) -> list[str]:
+    """Apply the steps the database lacks, each in its own transaction; return their names.
+
+    Raises
+    ------
+    SchemaError
+        The file holds tables of another program, or steps this version does not know.
+
+    """
+    conn = db.conn
+    check_is_store(db)
+    conn.execute(f"CREATE TABLE IF NOT EXISTS {_LEDGER} "
+                 "(name TEXT PRIMARY KEY, applied TEXT NOT NULL)")
+    known = [m.name for m in MIGRATIONS]
+    unknown = [n for n in applied_migrations(db) if n not in known]
+    if unknown:
+        raise SchemaError(f"{db.path}: written by a newer distoxcal (schema steps "
+                          f"{', '.join(unknown)}); upgrade distoxcal to open it")
+    applied = set(applied_migrations(db))
+    done: list[str] = []
+    for k, m in enumerate(MIGRATIONS, start=1):
+        if m.name in applied:
+            continue
+        with db.atomic() as c:
+            # Checked again under the write lock: another process may have just applied it.
+            if c.execute(f"SELECT 1 FROM {_LEDGER} WHERE name = ?", (m.name,)).fetchone():
+                continue
+            for stmt in m.statements:
+                c.execute(stmt)
+            c.execute(f"INSERT INTO {_LEDGER} (name, applied) VALUES (?, ?)",
+                      (m.name, _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")))
+            c.execute(f"PRAGMA user_version = {k}")
+            done.append(m.name)
+    return done

@@ -1,0 +1,105 @@
+"""Bringing a TopoDroid device database into the store, in one transaction.
+
+Every device becomes an instrument (found again by its Bluetooth address on a later import), and
+every calibration keeps its name, date, comment, algorithm and sensor sets; its shots keep their
+TopoDroid ids as sequence numbers, with their status, group, error and time; its stored
+coefficient block, byte for byte, and TopoDroid's figures become an imported result.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from distoxcal.io import topodroid_db
+from distoxcal.store import calibrations, instruments, results, shots
+from distoxcal.store.database import Database
+from distoxcal.store.errors import DuplicateNameError
+
+__all__ = ["ImportReport", "import_database"]
+
+_ALGO = {0: "auto", 1: "linear", 2: "nonlinear"}
+
+
+@dataclass
+class ImportReport:
+    """What an import did: instruments made, calibrations imported and skipped (names)."""
+
+    instruments: list[str] = field(default_factory=list)
+    calibrations: list[tuple[str, str]] = field(default_factory=list)
+    skipped: list[tuple[str, str]] = field(default_factory=list)
+    shots: int = 0
+
+
+def _instrument(db: Database, address: str, dev: topodroid_db.Device | None, sensors: int,
+                report: ImportReport) -> instruments.Instrument:
+    if address:
+        found = instruments.find_by_address(db, address)
+        if found is not None:
+            return found
+    name = (dev.name if dev and dev.name else "") or (dev.nickname if dev else "") or address \
+        or "TopoDroid"
+    base, k = name, 1
+    while db.conn.execute("SELECT 1 FROM instruments WHERE name = ?", (name,)).fetchone():
+        k += 1
+        name = f"{base} ({k})"
+    family = instruments.family_of_model(dev.model) if dev else "other"
+    if family == "other" and sensors == 2:
+        family = "Cavway"
+    comment = f"nickname {dev.nickname}" if dev and dev.nickname and dev.nickname != name else ""
+    inst = instruments.add(db, name, family=family, address=address or None, comment=comment)
+    report.instruments.append(inst.name)
+    return inst
+
+
+def import_database(db: Database, td: topodroid_db.Database, *,
+                    skip_existing: bool = False) -> ImportReport:
+    """Import everything of a TopoDroid database read by :func:`distoxcal.io.topodroid_db.read`.
+
+    Raises
+    ------
+    DuplicateNameError
+        A calibration of the same name is on the same instrument already (unless
+        ``skip_existing``, which leaves it as it is). Nothing is imported then.
+
+    """
+    report = ImportReport()
+    origin_file = Path(td.path).name
+    by_address = {d.address.lower(): d for d in td.devices if d.address}
+    with db.atomic():
+        for d in td.devices:
+            _instrument(db, d.address, d, 1, report)
+        for c in td.calibrations:
+            dev = by_address.get(c.device.lower())
+            inst = _instrument(db, c.device, dev, c.sensors, report)
+            clash = db.conn.execute(
+                "SELECT 1 FROM calibrations WHERE instrument_id = ? AND name = ?",
+                (inst.id, c.name)).fetchone()
+            if clash:
+                if skip_existing:
+                    report.skipped.append((inst.name, c.name))
+                    continue
+                raise DuplicateNameError("calibration", c.name, f"on instrument {inst.name!r} "
+                                         "(skip it with --skip-existing)")
+            cal = calibrations.new(db, c.name, instrument=inst.name, date=c.day,
+                                   comment=c.comment, algorithm=_ALGO.get(c.algo, "auto"),
+                                   sensors=c.sensors, origin=f"topodroid:{origin_file}#{c.id}")
+            shots.add(db, cal, c.shots, seqs=[int(i) for i in c.ids],
+                      errors_deg=np.degrees(c.errors_rad), times=c.times.astype(np.float64))
+            report.shots += len(c.shots)
+            if c.block is not None or c.iterations > 0:
+                results.add_imported(
+                    db, cal, block=c.block, origin=f"topodroid:{origin_file}#{c.id}",
+                    algorithm={1: "linear", 2: "nonlinear"}.get(c.algo),
+                    figures={
+                        "iterations": c.iterations, "delta_deg": c.error,
+                        "delta_stddev_deg": c.stddev, "max_error_deg": c.max_error,
+                        "delta_bh": c.delta_bh,
+                        "dip_deg": c.dip if math.isfinite(c.dip) and abs(c.dip) < 180 else None,
+                        "roll_diff_deg": c.roll,
+                    })
+            report.calibrations.append((inst.name, cal.name))
+    return report
