@@ -3,13 +3,22 @@
 from __future__ import annotations
 
 import argparse
+import sqlite3
 import sys
 import warnings
 from collections.abc import Sequence
 from typing import NoReturn
 
 from distoxcal import __version__
-from distoxcal.cli import calibrate_cmd, simulate_cmd
+from distoxcal.cli import (
+    calib_cmd,
+    calibrate_cmd,
+    import_topodroid_cmd,
+    instrument_cmd,
+    shot_cmd,
+    simulate_cmd,
+)
+from distoxcal.cli.store_common import DB_HELP
 from distoxcal.errors import (
     DistoxcalError,
     DistoxcalWarning,
@@ -17,13 +26,14 @@ from distoxcal.errors import (
     ParseError,
     UnknownFormatError,
 )
+from distoxcal.store.errors import StoreInputError
 
 EXIT_OK = 0
 EXIT_FAILED = 1
 EXIT_BAD_INPUT = 2
 EXIT_NOT_CONVERGED = 3
 
-COMMANDS = (calibrate_cmd, simulate_cmd)
+COMMANDS = (calibrate_cmd, simulate_cmd, instrument_cmd, calib_cmd, shot_cmd, import_topodroid_cmd)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -37,6 +47,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The whole command-line parser."""
     p = _Parser(prog="distoxcal", description="Calibration workbench for DistoX instruments.")
     p.add_argument("--version", action="version", version=f"distoxcal {__version__}")
+    p.add_argument("--db", metavar="PATH", default=None, help=DB_HELP)
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
     for mod in COMMANDS:
@@ -58,7 +69,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         warnings.showwarning = show_warning
         try:
             code: int = args.run(args)
-        except (ParseError, OptionError, UnknownFormatError) as e:
+        except (ParseError, OptionError, UnknownFormatError, StoreInputError) as e:
             sys.stderr.write(f"error: {e}\n")
             return EXIT_BAD_INPUT
         except FileNotFoundError as e:
@@ -68,6 +79,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             return EXIT_OK
         except (DistoxcalError, OSError) as e:
             sys.stderr.write(f"error: {e}\n")
+            return EXIT_FAILED
+        except sqlite3.Error as e:
+            sys.stderr.write(f"error: database {getattr(args, 'db', None) or ''}: {e}\n")
             return EXIT_FAILED
     return code
 

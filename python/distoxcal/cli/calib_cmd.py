@@ -1,0 +1,393 @@
+"""``distoxcal calib new|list|show|results|rename|delete|compute|import|export``.
+
+A calibration is named by its name; where two instruments have one of that name, ``--instrument``
+picks one, and without it the command says the name is ambiguous (exit code 2).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import types
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import distoxcal
+from distoxcal.calibrate import ALGORITHMS, POLICIES
+from distoxcal.cli.options import add_json, print_json
+from distoxcal.cli.shot_cmd import format_rows, shot_rows
+from distoxcal.cli.store_common import (
+    add_db,
+    add_instrument,
+    calibration_dict,
+    open_store,
+    table,
+)
+from distoxcal.errors import OptionError
+from distoxcal.io import FORMATS
+from distoxcal.report.text import coefficients_text, histogram_text, stored_text
+from distoxcal.store import Calibration, Store, StoredResult
+from distoxcal.store.calibrations import ALGORITHM_CHOICES
+from distoxcal.store.shots import ShotTable
+
+EXPORT_BY_SUFFIX = {".csv": "topodroid-csv", ".json": "sexytopo"}
+"""Export format by the file's suffix when ``--format`` is not given."""
+
+
+def register(sub: Any) -> None:
+    """Add the command and its verbs to the parser."""
+    p = sub.add_parser("calib", help="the store's calibrations",
+                       description="Create, list, show, compute, import and export "
+                                   "calibrations kept in the store.")
+    verbs = p.add_subparsers(dest="verb", metavar="VERB", required=True, parser_class=type(p))
+
+    new = verbs.add_parser("new", help="create an empty calibration",
+                           description="Create an empty calibration on an instrument.")
+    new.add_argument("name", metavar="NAME", help="unique on its instrument, ignoring case")
+    add_instrument(new, "its instrument (default: the only one)")
+    new.add_argument("--date", help="as you write it (default today, YYYY-MM-DD)")
+    new.add_argument("--comment", default="", help="free text")
+    new.add_argument("--algorithm", choices=ALGORITHM_CHOICES, default="auto",
+                     help="algorithm of its computations: auto (non-linear on an X310 with "
+                          "firmware 2.3 or later, else linear), linear or nonlinear")
+    new.add_argument("--sensors", type=int, choices=(1, 2), default=1,
+                     help="sensor sets (2 for a Cavway X1)")
+    new.set_defaults(run=run_new)
+
+    ls = verbs.add_parser("list", help="list calibrations",
+                          description="List calibrations with their shots and latest result.")
+    add_instrument(ls, "only this instrument's")
+    ls.set_defaults(run=run_list)
+
+    sh = verbs.add_parser("show", help="a calibration and its latest result", description=(
+        "Show a calibration and its latest result as TopoDroid's coefficient dialog does: "
+        "coefficients, figures, the block in hex and the error histogram. --json gives the "
+        "stored block as coeff_hex."))
+    sh.add_argument("name", metavar="NAME")
+    add_instrument(sh)
+    sh.add_argument("--result", type=int, metavar="ID", help="an earlier result (see results)")
+    sh.set_defaults(run=run_show)
+
+    rs = verbs.add_parser("results", help="every stored result of a calibration",
+                          description="List every result of a calibration, to compare them.")
+    rs.add_argument("name", metavar="NAME")
+    add_instrument(rs)
+    rs.set_defaults(run=run_results)
+
+    rn = verbs.add_parser("rename", help="rename a calibration",
+                          description="Rename a calibration.")
+    rn.add_argument("name", metavar="NAME")
+    rn.add_argument("new", metavar="NEW")
+    add_instrument(rn)
+    rn.set_defaults(run=run_rename)
+
+    de = verbs.add_parser("delete", help="delete a calibration",
+                          description="Delete a calibration with its shots and results.")
+    de.add_argument("name", metavar="NAME")
+    add_instrument(de)
+    de.set_defaults(run=run_delete)
+
+    co = verbs.add_parser("compute", help="compute and store a result", description=(
+        "Compute the calibration from its stored shots (deleted ones left out) with calibrate's "
+        "options, store the result with its settings and each shot's error, and print it."))
+    co.add_argument("name", metavar="NAME")
+    add_instrument(co)
+    co.add_argument("--algorithm", choices=ALGORITHMS, default=None,
+                    help="default: the calibration's (auto: by instrument, as TopoDroid)")
+    co.add_argument("--groups", choices=POLICIES, default=None,
+                    help="the stored groups, TopoDroid's fours or PocketTopo's first 16, for "
+                         "this computation (default: the stored groups if any, else four)")
+    co.add_argument("--eps", type=float, default=None, help="exit error (default 1e-6)")
+    co.add_argument("--max-iterations", type=int, default=None, metavar="N",
+                    help="iteration limit (default 200)")
+    co.add_argument("--sensor-set", type=int, choices=(1, 2), default=None,
+                    help="on two-sensor instruments, only this set (default both)")
+    co.add_argument("--shots", action=argparse.BooleanOptionalAction, default=True,
+                    help="print the per-shot table (default: yes)")
+    co.set_defaults(run=run_compute)
+
+    im = verbs.add_parser("import", help="import a file of shots", description=(
+        f"Import a file of shots ({', '.join(FORMATS)}) as a new calibration, in one "
+        "transaction: a bad file changes nothing."))
+    im.add_argument("file", metavar="FILE")
+    im.add_argument("--format", choices=list(FORMATS), help="file format (default: guessed)")
+    im.add_argument("--name", help="the calibration's name (default: the file's, else its stem)")
+    add_instrument(im, "its instrument (default: by the file's device address, else the only "
+                       "one; made if missing)")
+    im.add_argument("--append", action=argparse.BooleanOptionalAction, default=False,
+                    help="add the shots to the calibration of that name if it exists")
+    im.set_defaults(run=run_import)
+
+    ex = verbs.add_parser("export", help="write a calibration to a file", description=(
+        "Write a calibration's shots (and, for topodroid-csv, its latest coefficients) to a "
+        "file. By suffix: .csv is topodroid-csv, .json sexytopo; give --format otherwise."))
+    ex.add_argument("name", metavar="NAME")
+    ex.add_argument("file", metavar="FILE")
+    ex.add_argument("--format", choices=list(FORMATS), help="file format (default: by suffix)")
+    add_instrument(ex)
+    ex.set_defaults(run=run_export)
+
+    for q in (new, ls, sh, rs, rn, de, co, im, ex):
+        add_db(q)
+        add_json(q)
+
+
+# -- helpers -----------------------------------------------------------------------------------
+def result_text(stored: StoredResult, *, histogram: bool = True) -> str:
+    """A stored result as text: how it was made, then each set as the coefficient dialog."""
+    if stored.results:
+        head = (f"Result {stored.id}, computed {stored.created}: {stored.algorithm}, groups "
+                f"{stored.policy}, eps {stored.eps:g}, at most {stored.max_iterations} "
+                f"iterations" + ("" if stored.sensor_set is None
+                                 else f", sensor set {stored.sensor_set}"))
+        parts = [head]
+        for r in stored.results:
+            parts += ["", coefficients_text(r)]
+            if histogram:
+                parts += ["", histogram_text(r.shot_errors_deg)]
+        return "\n".join(parts)
+    head = f"Result {stored.id}, imported {stored.created} from {stored.origin}"
+    if stored.block is None:
+        return head + ": no coefficients"
+    return head + " (stored coefficients, no histogram)\n\n" + stored_text(
+        stored.coefficients(), stored.figures)
+
+
+def _not_converged(stored: StoredResult) -> bool:
+    return any(not r.converged for r in stored.results)
+
+
+def _calibration_head(cal: Calibration) -> str:
+    s = "s" if cal.sensors == 2 else ""
+    lines = [f"{cal.name} on {cal.instrument}: date {cal.date or '-'}, algorithm "
+             f"{cal.algorithm}, {cal.sensors} sensor set{s}, {cal.n_shots} shots "
+             f"({cal.n_deleted} deleted)"]
+    if cal.comment:
+        lines.append(f"comment: {cal.comment}")
+    if cal.origin:
+        lines.append(f"origin: {cal.origin}")
+    return "\n".join(lines)
+
+
+# -- verbs -------------------------------------------------------------------------------------
+def _default_instrument(st: Store, name: str | None) -> str:
+    if name is not None:
+        return name
+    every = st.instruments()
+    if len(every) == 1:
+        return every[0].name
+    raise OptionError("--instrument", None, "an instrument's name"
+                      + (" (add one with: distoxcal instrument add NAME)" if not every
+                         else f" (one of {', '.join(i.name for i in every)})"))
+
+
+def run_new(args: argparse.Namespace) -> int:
+    """Run ``calib new``."""
+    with open_store(args) as st:
+        cal = st.new_calibration(args.name, instrument=_default_instrument(st, args.instrument),
+                                 date=args.date, comment=args.comment,
+                                 algorithm=args.algorithm, sensors=args.sensors)
+    if args.json:
+        print_json(calibration_dict(cal))
+    else:
+        print(f"created calibration {cal.name} on {cal.instrument}")
+    return 0
+
+
+def run_list(args: argparse.Namespace) -> int:
+    """Run ``calib list``."""
+    with open_store(args) as st:
+        cals = st.calibrations(instrument=args.instrument)
+        latest = [st.latest_result(c) for c in cals]
+    if args.json:
+        out = []
+        for c, r in zip(cals, latest, strict=True):
+            d = calibration_dict(c)
+            d["latest_result"] = None if r is None else {
+                k: v for k, v in r.to_dict().items() if k not in ("sets", "shot_seqs")}
+            out.append(d)
+        print_json({"calibrations": out})
+        return 0
+    if not cals:
+        print("no calibrations")
+        return 0
+
+    def fig(r: StoredResult | None) -> str:
+        if r is None:
+            return "-"
+        d = r.figures.get("delta_deg")
+        return "-" if d is None else f"{d:.3f}°"
+
+    print(table([(c.instrument, c.name, c.date, c.n_shots, c.n_deleted, c.algorithm, fig(r))
+                 for c, r in zip(cals, latest, strict=True)],
+                ("instrument", "name", "date", "shots", "deleted", "algorithm", "error")))
+    return 0
+
+
+def run_show(args: argparse.Namespace) -> int:
+    """Run ``calib show``."""
+    with open_store(args) as st:
+        cal = st.calibration(args.name, instrument=args.instrument)
+        if args.result is not None:
+            from distoxcal.store import results
+
+            stored: StoredResult | None = results.get(st.db, args.result, calibration=cal)
+        else:
+            stored = st.latest_result(cal)
+    if args.json:
+        d = calibration_dict(cal)
+        d["coeff_hex"] = None if stored is None else stored.coeff_hex
+        d["result"] = None if stored is None else stored.to_dict()
+        print_json(d)
+        return 0
+    print(_calibration_head(cal))
+    print()
+    print("no result yet (calib compute makes one)" if stored is None else result_text(stored))
+    return 0
+
+
+def run_results(args: argparse.Namespace) -> int:
+    """Run ``calib results``."""
+    with open_store(args) as st:
+        cal = st.calibration(args.name, instrument=args.instrument)
+        every = st.results(cal)
+    if args.json:
+        print_json({"calibration": cal.name, "instrument": cal.instrument,
+                    "results": [{k: v for k, v in r.to_dict().items() if k != "sets"}
+                                for r in every]})
+        return 0
+    if not every:
+        print(f"{cal.name}: no results")
+        return 0
+
+    def num(x: Any, fmt: str = "{:.3f}") -> str:
+        return "-" if x is None or (isinstance(x, float) and math.isnan(x)) else fmt.format(x)
+
+    rows = []
+    for r in every:
+        f = r.figures
+        rows.append((r.id, r.created, r.origin, r.algorithm or "-", r.policy or "-",
+                     num(f.get("delta_deg")), num(f.get("max_error_deg")),
+                     num(f.get("iterations"), "{}"), num(f.get("dip_deg"), "{:.2f}"),
+                     r.coeff_hex[:16] + "…" if r.coeff_hex else "-"))
+    print(table(rows, ("id", "created", "origin", "algorithm", "groups", "error°", "max°",
+                       "iter", "dip°", "block")))
+    return 0
+
+
+def run_rename(args: argparse.Namespace) -> int:
+    """Run ``calib rename``."""
+    with open_store(args) as st:
+        cal = st.rename_calibration(args.name, args.new, instrument=args.instrument)
+    if args.json:
+        print_json(calibration_dict(cal))
+    else:
+        print(f"renamed calibration {args.name} to {cal.name} on {cal.instrument}")
+    return 0
+
+
+def run_delete(args: argparse.Namespace) -> int:
+    """Run ``calib delete``."""
+    with open_store(args) as st:
+        cal = st.calibration(args.name, instrument=args.instrument)
+        st.delete_calibration(cal)
+    if args.json:
+        print_json({"deleted": cal.name, "instrument": cal.instrument, "shots": cal.n_shots})
+    else:
+        print(f"deleted calibration {cal.name} of {cal.instrument} ({cal.n_shots} shots)")
+    return 0
+
+
+def run_compute(args: argparse.Namespace) -> int:
+    """Run ``calib compute``."""
+    from distoxcal.cli.main import EXIT_NOT_CONVERGED, EXIT_OK
+
+    with open_store(args) as st:
+        cal = st.calibration(args.name, instrument=args.instrument)
+        stored = st.compute(cal, algorithm=args.algorithm, groups=args.groups, eps=args.eps,
+                            max_iterations=args.max_iterations, sensor_set=args.sensor_set)
+        cal = st.calibration(cal)
+        shots = st.shots(cal) if args.shots and not args.json else None
+    if args.json:
+        d = calibration_dict(cal)
+        d["coeff_hex"] = stored.coeff_hex
+        d["result"] = stored.to_dict()
+        print_json(d)
+    else:
+        print(_calibration_head(cal))
+        print()
+        print(result_text(stored))
+        if shots is not None:
+            print()
+            print(format_rows(shot_rows(shots)))
+    if _not_converged(stored):
+        r = next(r for r in stored.results if not r.converged)
+        sys.stderr.write(f"warning: {r.message} ({r.iterations} iterations); stored all the "
+                         "same\n")
+        return EXIT_NOT_CONVERGED
+    return EXIT_OK
+
+
+def run_import(args: argparse.Namespace) -> int:
+    """Run ``calib import``."""
+    shots = distoxcal.load(args.file, format=args.format)
+    with open_store(args) as st:
+        cal = st.import_shots(shots, name=args.name, instrument=args.instrument,
+                              append=args.append)
+    if args.json:
+        d = calibration_dict(cal)
+        d["file"] = args.file
+        d["imported"] = len(shots)
+        print_json(d)
+    else:
+        print(f"imported {len(shots)} shots from {args.file} into calibration {cal.name} on "
+              f"{cal.instrument} ({cal.n_shots} shots now)")
+    return 0
+
+
+def _writer_result(stored: StoredResult | None, table_: ShotTable) -> dict[str, Any]:
+    """The ``result``/``second`` options of TopoDroid's writer from a stored result.
+
+    The per-shot errors are those stored with the shots, so that they line up with the shots
+    written even when shots were added after the computation.
+    """
+    if stored is None or stored.block is None or stored.sensor_set == 2:
+        return {}
+    f = stored.figures
+
+    def z(x: Any) -> float:
+        return 0.0 if x is None else float(x)
+
+    out: dict[str, Any] = {}
+    for key, c in zip(("result", "second"), stored.coefficients(), strict=False):
+        nl = np.asarray(c["nL"])
+        out[key] = types.SimpleNamespace(
+            aG=np.asarray(c["aG"]), bG=np.asarray(c["bG"]), aM=np.asarray(c["aM"]),
+            bM=np.asarray(c["bM"]), nL=nl, nonlinear=bool(np.any(nl != 0)),
+            delta_deg=f.get("delta_deg"), delta_stddev_deg=f.get("delta_stddev_deg"),
+            max_error_deg=z(f.get("max_error_deg")), delta_bh=z(f.get("delta_bh")),
+            iterations=int(f.get("iterations") or 0), shot_errors_deg=table_.error_deg)
+    return out
+
+
+def run_export(args: argparse.Namespace) -> int:
+    """Run ``calib export``."""
+    fmt = args.format or EXPORT_BY_SUFFIX.get(Path(args.file).suffix.lower())
+    if fmt is None:
+        raise OptionError("--format", None, f"a format for {args.file!r}: one of "
+                          + ", ".join(FORMATS))
+    with open_store(args) as st:
+        cal = st.calibration(args.name, instrument=args.instrument)
+        tab = st.shots(cal)
+        stored = st.latest_result(cal)
+    opts = _writer_result(stored, tab) if fmt == "topodroid-csv" else {}
+    distoxcal.save(tab.shots, args.file, format=fmt, **opts)
+    if args.json:
+        print_json({"calibration": cal.name, "instrument": cal.instrument, "file": args.file,
+                    "format": fmt, "shots": len(tab), "coefficients": bool(opts)})
+    else:
+        print(f"wrote {len(tab)} shots of {cal.name} to {args.file} ({fmt})")
+    return 0

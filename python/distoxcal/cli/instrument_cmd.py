@@ -1,0 +1,131 @@
+"""``distoxcal instrument add|list|show|rename|delete``: the instruments of the store."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from distoxcal.cli.options import add_json, print_json
+from distoxcal.cli.store_common import (
+    add_db,
+    calibration_dict,
+    instrument_dict,
+    open_store,
+    table,
+)
+from distoxcal.store.instruments import FAMILIES
+
+
+def register(sub: Any) -> None:
+    """Add the command and its verbs to the parser."""
+    p = sub.add_parser("instrument", help="the store's instruments",
+                       description="Add, list, show, rename and delete instruments.")
+    verbs = p.add_subparsers(dest="verb", metavar="VERB", required=True,
+                             parser_class=type(p))
+
+    a = verbs.add_parser("add", help="add an instrument", description="Add an instrument.")
+    a.add_argument("name", metavar="NAME", help="its name, unique ignoring case")
+    a.add_argument("--family", default="other", type=str,
+                   help=f"one of {', '.join(FAMILIES)} (any case; default other)")
+    a.add_argument("--address", metavar="MAC", help="Bluetooth address")
+    a.add_argument("--firmware", metavar="VERSION", help="firmware version, as 2.5")
+    a.add_argument("--comment", default="", help="free text")
+    a.set_defaults(run=run_add)
+
+    ls = verbs.add_parser("list", help="list the instruments",
+                          description="List the instruments with their calibration counts.")
+    ls.set_defaults(run=run_list)
+
+    sh = verbs.add_parser("show", help="an instrument and its calibrations",
+                          description="Show an instrument and its calibrations.")
+    sh.add_argument("name", metavar="NAME")
+    sh.set_defaults(run=run_show)
+
+    rn = verbs.add_parser("rename", help="rename an instrument",
+                          description="Rename an instrument.")
+    rn.add_argument("name", metavar="NAME")
+    rn.add_argument("new", metavar="NEW")
+    rn.set_defaults(run=run_rename)
+
+    de = verbs.add_parser("delete", help="delete an instrument",
+                          description="Delete an instrument. One with calibrations is deleted "
+                                      "only with --force, which deletes them too.")
+    de.add_argument("name", metavar="NAME")
+    de.add_argument("--force", action=argparse.BooleanOptionalAction, default=False,
+                    help="delete its calibrations too")
+    de.set_defaults(run=run_delete)
+
+    for q in (a, ls, sh, rn, de):
+        add_db(q)
+        add_json(q)
+
+
+def run_add(args: argparse.Namespace) -> int:
+    """Run ``instrument add``."""
+    with open_store(args) as st:
+        inst = st.add_instrument(args.name, family=args.family, address=args.address,
+                                 firmware=args.firmware, comment=args.comment)
+    if args.json:
+        print_json(instrument_dict(inst, 0))
+    else:
+        print(f"added instrument {inst.name} ({inst.family})")
+    return 0
+
+
+def run_list(args: argparse.Namespace) -> int:
+    """Run ``instrument list``."""
+    with open_store(args) as st:
+        rows = [(i, len(st.calibrations(instrument=i.name))) for i in st.instruments()]
+    if args.json:
+        print_json({"instruments": [instrument_dict(i, n) for i, n in rows]})
+    elif rows:
+        print(table([(i.name, i.family, i.address or "-", i.firmware or "-", n)
+                     for i, n in rows], ("name", "family", "address", "firmware",
+                                         "calibrations")))
+    else:
+        print("no instruments")
+    return 0
+
+
+def run_show(args: argparse.Namespace) -> int:
+    """Run ``instrument show``."""
+    with open_store(args) as st:
+        inst = st.instrument(args.name)
+        cals = st.calibrations(instrument=inst.name)
+    if args.json:
+        d = instrument_dict(inst, len(cals))
+        d["calibration_list"] = [calibration_dict(c) for c in cals]
+        print_json(d)
+        return 0
+    print(f"{inst.name}: {inst.family}, address {inst.address or '-'}, "
+          f"firmware {inst.firmware or '-'}")
+    if inst.comment:
+        print(f"comment: {inst.comment}")
+    print(f"{len(cals)} calibration(s)")
+    if cals:
+        print(table([(c.name, c.date, c.n_shots, c.n_deleted, c.algorithm) for c in cals],
+                    ("name", "date", "shots", "deleted", "algorithm")))
+    return 0
+
+
+def run_rename(args: argparse.Namespace) -> int:
+    """Run ``instrument rename``."""
+    with open_store(args) as st:
+        inst = st.rename_instrument(args.name, args.new)
+    if args.json:
+        print_json(instrument_dict(inst))
+    else:
+        print(f"renamed instrument {args.name} to {inst.name}")
+    return 0
+
+
+def run_delete(args: argparse.Namespace) -> int:
+    """Run ``instrument delete``."""
+    with open_store(args) as st:
+        inst = st.instrument(args.name)
+        n = st.delete_instrument(inst.name, force=args.force)
+    if args.json:
+        print_json({"deleted": inst.name, "calibrations_deleted": n})
+    else:
+        print(f"deleted instrument {inst.name}" + (f" and {n} calibration(s)" if n else ""))
+    return 0
