@@ -1,0 +1,213 @@
+"""Random, truncated and mutated files fed to every parser: a clean ParseError or a correct
+parse, never another exception, and never a partial write to the store."""
+
+from __future__ import annotations
+
+import shutil
+import sqlite3
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from distoxcal.errors import ParseError, UnknownFormatError
+from distoxcal.io import FORMATS, load, topodroid_db
+from distoxcal.shots import Shots
+from distoxcal.store import Store
+
+from ..conftest import DATA
+
+SAMPLES = {
+    "csv": DATA / "synthetic/two-sensors/calib.csv",
+    "topodroid-csv": DATA / "formats/topodroid-export-two-sensors.csv",
+    "topolinux": DATA / "real/distox1-c.topolinux.txt",
+    "pockettopo": DATA / "formats/pockettopo-export.txt",
+    "sexytopo": DATA / "formats/sexytopo-calibration.json",
+}
+TEXTS = {k: p.read_text() for k, p in SAMPLES.items()}
+PATH = "fuzzed.file"
+
+
+def test_every_format_has_a_sample() -> None:
+    assert set(SAMPLES) == set(FORMATS)
+
+
+def valid(s: Shots) -> None:
+    """What every successful parse must give."""
+    n = len(s)
+    assert n > 0
+    assert s.raw.shape == (n, 6) and s.raw.dtype.kind == "i"
+    assert np.abs(s.raw).max() <= 32768
+    if s.raw2 is not None:
+        assert s.raw2.shape == (n, 6) and np.abs(s.raw2).max() <= 32768
+    assert s.groups.shape == (n,) and set(np.unique(s.status)) <= {0, 1}
+
+
+def parse(fmt: str, text: str) -> Shots | None:
+    try:
+        s = FORMATS[fmt].read(PATH, text)
+    except ParseError as e:
+        assert e.path == PATH
+        assert PATH in str(e)
+        if e.line is not None:
+            assert 1 <= e.line <= max(1, text.count("\n") + 1)
+        return None
+    valid(s)
+    return s
+
+
+# Mutations of a valid file: the kinds of damage files meet.
+NOISE = st.sampled_from(["", " ", ",", "-", "#", "\n", "0x", "A", "99999", "-32769", "nan",
+                         "1e3", "\t", "{", "}", "[", "]", '"', ":", "\x00", "é", "0", "32768"])
+
+
+@st.composite
+def mutated(draw: st.DrawFn, text: str) -> str:
+    lines = text.split("\n")
+    for _ in range(draw(st.integers(1, 6))):
+        kind = draw(st.integers(0, 5))
+        i = draw(st.integers(0, len(lines) - 1))
+        if kind == 0:  # replace a piece of a line
+            ln = lines[i]
+            a = draw(st.integers(0, len(ln)))
+            b = draw(st.integers(a, min(len(ln), a + 8)))
+            lines[i] = ln[:a] + draw(NOISE) + ln[b:]
+        elif kind == 1:
+            del lines[i]
+            if not lines:
+                lines = [""]
+        elif kind == 2:
+            lines.insert(i, lines[i])
+        elif kind == 3:
+            lines[i] = draw(st.text(max_size=30))
+        elif kind == 4:
+            toks = lines[i].split()
+            if len(toks) > 1:
+                j = draw(st.integers(0, len(toks) - 2))
+                toks[j], toks[j + 1] = toks[j + 1], toks[j]
+                lines[i] = " ".join(toks)
+        else:
+            lines.insert(i, draw(NOISE) * draw(st.integers(1, 3)))
+    return "\n".join(lines)
+
+
+@pytest.mark.parametrize("fmt", list(FORMATS))
+@given(data=st.data())
+def test_random_text(fmt: str, data: st.DataObject) -> None:
+    parse(fmt, data.draw(st.text(max_size=400)))
+
+
+@pytest.mark.parametrize("fmt", list(FORMATS))
+@given(data=st.data())
+def test_truncated(fmt: str, data: st.DataObject) -> None:
+    text = TEXTS[fmt]
+    k = data.draw(st.integers(0, len(text)))
+    s = parse(fmt, text[:k])
+    if s is not None:  # a cut file parses only to a prefix of the shots
+        full = FORMATS[fmt].read(PATH, text)
+        assert len(s) <= len(full)
+        np.testing.assert_array_equal(s.raw[:len(s) - 1], full.raw[:len(s) - 1])
+
+
+@pytest.mark.parametrize("fmt", list(FORMATS))
+@given(data=st.data())
+def test_mutated(fmt: str, data: st.DataObject) -> None:
+    parse(fmt, data.draw(mutated(TEXTS[fmt])))
+
+
+@settings(suppress_health_check=[HealthCheck.too_slow], max_examples=40)
+@given(data=st.data())
+def test_load_guessing_the_format(data: st.DataObject) -> None:
+    fmt = data.draw(st.sampled_from(list(FORMATS)))
+    text = data.draw(mutated(TEXTS[fmt]))
+    with tempfile.TemporaryDirectory() as d:
+        p = Path(d) / ("x" + FORMATS[fmt].suffixes[0])
+        p.write_bytes(text.encode("utf-8", errors="surrogatepass"))
+        try:
+            valid(load(p))
+        except (ParseError, UnknownFormatError) as e:
+            assert str(p) in str(e)
+
+
+@settings(max_examples=40, suppress_health_check=[HealthCheck.too_slow])
+@given(data=st.data())
+def test_no_partial_write(data: st.DataObject) -> None:
+    """Importing a damaged file either stores all its shots or changes nothing."""
+    fmt = data.draw(st.sampled_from(list(FORMATS)))
+    text = data.draw(mutated(TEXTS[fmt]))
+    with tempfile.TemporaryDirectory() as d:
+        p = Path(d) / "in.txt"
+        p.write_text(text, encoding="utf-8", errors="surrogatepass")
+        with Store(Path(d) / "s.sqlite") as s:
+            s.add_instrument("I")
+            before = list(s.db.conn.iterdump())
+            try:
+                shots = load(p, format=fmt)
+            except ParseError:
+                assert list(s.db.conn.iterdump()) == before
+                return
+            cal = s.import_shots(shots, name="x", instrument="I")
+            assert cal.n_shots == len(shots)
+            np.testing.assert_array_equal(s.shots(cal).shots.raw, shots.raw)
+
+
+# -- TopoDroid's database ----------------------------------------------------------------------
+DB_BYTES = (DATA / "formats/topodroid-device10.sqlite").read_bytes()
+
+
+@settings(max_examples=60, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(st.tuples(st.integers(0, len(DB_BYTES) - 1), st.integers(0, 255)),
+                min_size=1, max_size=40), st.booleans())
+def test_damaged_topodroid_database(edits: list[tuple[int, int]], cut: bool) -> None:
+    b = bytearray(DB_BYTES)
+    for pos, val in edits:
+        b[pos] = val
+    if cut:
+        b = b[:edits[0][0]]
+    with tempfile.TemporaryDirectory() as d:
+        p = Path(d) / "device10.sqlite"
+        p.write_bytes(bytes(b))
+        try:
+            td = topodroid_db.read(p)
+        except ParseError as e:
+            assert e.path == str(p)
+            return
+        for c in td.calibrations:
+            valid(c.shots) if len(c.shots) else None
+            assert c.block is None or len(c.block) in (52, 104)
+        with Store(Path(d) / "s.sqlite") as s:
+            before = list(s.db.conn.iterdump())
+            try:
+                s.import_topodroid(p)
+            except Exception:
+                assert list(s.db.conn.iterdump()) == before
+                raise
+
+
+@settings(max_examples=40)
+@given(st.sampled_from(["id", "name", "coeff", "algo", "sensors", "dip", "grp", "gx", "mzt",
+                        "status", "time", "error"]),
+       st.one_of(st.none(), st.integers(-2**63, 2**63 - 1), st.floats(allow_nan=True),
+                 st.text(max_size=10), st.binary(max_size=120)))
+def test_odd_values_in_topodroid_columns(col: str, value: object) -> None:
+    """Any value SQLite can hold in any column: read cleanly or a ParseError naming it."""
+    with tempfile.TemporaryDirectory() as d:
+        p = Path(d) / "device10.sqlite"
+        shutil.copy(DATA / "formats/topodroid-device10.sqlite", p)
+        conn = sqlite3.connect(p)
+        table = "calibs" if col in ("id", "name", "coeff", "algo", "sensors", "dip") else "gms"
+        where = "id = 1" if table == "calibs" else "calibId = 1 AND id = 3"
+        conn.execute(f"UPDATE {table} SET {col} = ? WHERE {where}", (value,))
+        conn.commit()
+        conn.close()
+        try:
+            td = topodroid_db.read(p)
+        except ParseError as e:
+            assert e.path == str(p)
+            return
+        for c in td.calibrations:
+            if len(c.shots):
+                valid(c.shots)
