@@ -305,3 +305,22 @@ def test_export_formats(db: str, tmp_path: Path, capsys: pytest.CaptureFixture[s
     assert code == EXIT_BAD_INPUT and "--format" in err
     d = js(capsys, db, "calib", "export", "DX2B", str(tmp_path / "b.txt"), "--format", "topolinux")
     assert d["shots"] == 56
+
+
+def test_set_verbs(db: str, capsys: pytest.CaptureFixture[str]) -> None:
+    run(capsys, db, "instrument", "add", "dx", "--family", "X310")
+    run(capsys, db, "calib", "import", A, "--name", "jan")
+    d = js(capsys, db, "instrument", "set", "dx", "--firmware", "2.4", "--comment", "club's")
+    assert (d["family"], d["firmware"], d["comment"]) == ("X310", "2.4", "club's")
+    d = js(capsys, db, "calib", "set", "jan", "--groups", "first16", "--eps", "1e-5",
+           "--comment", "redo")
+    assert d["settings"] == {"groups": "first16", "eps": 1e-5} and d["comment"] == "redo"
+    r = js(capsys, db, "calib", "compute", "jan")["result"]
+    # auto on an X310 with firmware 2.4 is non-linear; the settings are the defaults
+    assert (r["algorithm"], r["policy"], r["eps"]) == ("nonlinear", "first16", 1e-5)
+    r = js(capsys, db, "calib", "compute", "jan", "--algorithm", "linear", "--groups", "four")
+    assert (r["result"]["algorithm"], r["result"]["policy"]) == ("linear", "four")
+    code, _, err = run(capsys, db, "instrument", "set", "dx", "--family", "theodolite")
+    assert code == EXIT_BAD_INPUT and "family" in err
+    code, _, err = run(capsys, db, "calib", "set", "jan", "--eps", "-1")
+    assert code == EXIT_BAD_INPUT and "eps" in err

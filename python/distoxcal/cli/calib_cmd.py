@@ -1,4 +1,4 @@
-"""``distoxcal calib new|list|show|results|rename|delete|compute|import|export``.
+"""``distoxcal calib new|list|show|results|rename|set|delete|compute|import|export``.
 
 A calibration is named by its name; where two instruments have one of that name, ``--instrument``
 picks one, and without it the command says the name is ambiguous (exit code 2).
@@ -55,7 +55,19 @@ def register(sub: Any) -> None:
                           "firmware 2.3 or later, else linear), linear or nonlinear")
     new.add_argument("--sensors", type=int, choices=(1, 2), default=1,
                      help="sensor sets (2 for a Cavway X1)")
+    _settings_options(new)
     new.set_defaults(run=run_new)
+
+    se = verbs.add_parser("set", help="change a calibration's details and settings",
+                          description="Change a calibration's date, comment, algorithm, or the "
+                                      "defaults of its computations.")
+    se.add_argument("name", metavar="NAME")
+    add_instrument(se)
+    se.add_argument("--date")
+    se.add_argument("--comment")
+    se.add_argument("--algorithm", choices=ALGORITHM_CHOICES)
+    _settings_options(se)
+    se.set_defaults(run=run_set)
 
     ls = verbs.add_parser("list", help="list calibrations",
                           description="List calibrations with their shots and latest result.")
@@ -130,12 +142,26 @@ def register(sub: Any) -> None:
     add_instrument(ex)
     ex.set_defaults(run=run_export)
 
-    for q in (new, ls, sh, rs, rn, de, co, im, ex):
+    for q in (new, ls, sh, rs, rn, se, de, co, im, ex):
         add_db(q)
         add_json(q)
 
 
 # -- helpers -----------------------------------------------------------------------------------
+def _settings_options(p: argparse.ArgumentParser) -> None:
+    """The defaults of a calibration's computations."""
+    p.add_argument("--groups", choices=POLICIES, default=None,
+                   help="default grouping of its computations")
+    p.add_argument("--eps", type=float, default=None, help="default exit error")
+    p.add_argument("--max-iterations", type=int, default=None, metavar="N",
+                   help="default iteration limit")
+
+
+def _settings(args: argparse.Namespace) -> dict[str, Any]:
+    names = {"groups": "groups", "eps": "eps", "max_iterations": "max_iterations"}
+    return {k: getattr(args, a) for k, a in names.items() if getattr(args, a) is not None}
+
+
 def result_text(stored: StoredResult, *, histogram: bool = True) -> str:
     """A stored result as text: how it was made, then each set as the coefficient dialog."""
     if stored.results:
@@ -145,6 +171,8 @@ def result_text(stored: StoredResult, *, histogram: bool = True) -> str:
                                  else f", sensor set {stored.sensor_set}"))
         parts = [head]
         for r in stored.results:
+            if len(stored.results) > 1:
+                parts += ["", f"Sensor set {r.sensor_set}:"]
             parts += ["", coefficients_text(r)]
             if histogram:
                 parts += ["", histogram_text(r.shot_errors_deg)]
@@ -189,7 +217,8 @@ def run_new(args: argparse.Namespace) -> int:
     with open_store(args) as st:
         cal = st.new_calibration(args.name, instrument=_default_instrument(st, args.instrument),
                                  date=args.date, comment=args.comment,
-                                 algorithm=args.algorithm, sensors=args.sensors)
+                                 algorithm=args.algorithm, sensors=args.sensors,
+                                 settings=_settings(args))
     if args.json:
         print_json(calibration_dict(cal))
     else:
@@ -286,6 +315,21 @@ def run_rename(args: argparse.Namespace) -> int:
         print_json(calibration_dict(cal))
     else:
         print(f"renamed calibration {args.name} to {cal.name} on {cal.instrument}")
+    return 0
+
+
+def run_set(args: argparse.Namespace) -> int:
+    """Run ``calib set``."""
+    with open_store(args) as st:
+        cal = st.update_calibration(args.name, instrument=args.instrument,
+                                    algorithm=args.algorithm, comment=args.comment,
+                                    date=args.date, settings=_settings(args))
+    if args.json:
+        print_json(calibration_dict(cal))
+    else:
+        print(_calibration_head(cal))
+        if cal.settings:
+            print("settings: " + ", ".join(f"{k} {v}" for k, v in cal.settings.items()))
     return 0
 
 

@@ -1,4 +1,4 @@
-"""``distoxcal instrument add|list|show|rename|delete``: the instruments of the store."""
+"""``distoxcal instrument add|list|show|rename|set|delete``: the instruments of the store."""
 
 from __future__ import annotations
 
@@ -47,6 +47,16 @@ def register(sub: Any) -> None:
     rn.add_argument("new", metavar="NEW")
     rn.set_defaults(run=run_rename)
 
+    se = verbs.add_parser("set", help="change an instrument's details",
+                          description="Change an instrument's family, address, firmware or "
+                                      "comment.")
+    se.add_argument("name", metavar="NAME")
+    se.add_argument("--family", help=f"one of {', '.join(FAMILIES)}")
+    se.add_argument("--address", metavar="MAC", help="Bluetooth address")
+    se.add_argument("--firmware", metavar="VERSION", help="firmware version, as 2.5")
+    se.add_argument("--comment", help="free text")
+    se.set_defaults(run=run_set)
+
     de = verbs.add_parser("delete", help="delete an instrument",
                           description="Delete an instrument. One with calibrations is deleted "
                                       "only with --force, which deletes them too.")
@@ -55,7 +65,7 @@ def register(sub: Any) -> None:
                     help="delete its calibrations too")
     de.set_defaults(run=run_delete)
 
-    for q in (a, ls, sh, rn, de):
+    for q in (a, ls, sh, rn, se, de):
         add_db(q)
         add_json(q)
 
@@ -116,6 +126,19 @@ def run_rename(args: argparse.Namespace) -> int:
         print_json(instrument_dict(inst))
     else:
         print(f"renamed instrument {args.name} to {inst.name}")
+    return 0
+
+
+def run_set(args: argparse.Namespace) -> int:
+    """Run ``instrument set``."""
+    with open_store(args) as st:
+        inst = st.update_instrument(args.name, family=args.family, address=args.address,
+                                    firmware=args.firmware, comment=args.comment)
+    if args.json:
+        print_json(instrument_dict(inst))
+    else:
+        print(f"{inst.name}: {inst.family}, address {inst.address or '-'}, "
+              f"firmware {inst.firmware or '-'}")
     return 0
 
 

@@ -105,6 +105,13 @@ class Store:
         """Rename an instrument."""
         return instruments.rename(self.db, name, new)
 
+    def update_instrument(self, name: str, *, family: str | None = None,
+                          address: str | None = None, firmware: str | None = None,
+                          comment: str | None = None) -> Instrument:
+        """Change an instrument's family, address, firmware or comment (None: unchanged)."""
+        return instruments.update(self.db, name, family=family, address=address,
+                                  firmware=firmware, comment=comment)
+
     def delete_instrument(self, name: str, *, force: bool = False) -> int:
         """Delete an instrument; with ``force`` its calibrations too (returns how many)."""
         return instruments.delete(self.db, name, force=force)

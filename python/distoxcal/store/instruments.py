@@ -11,7 +11,7 @@ from distoxcal.store.database import Database
 from distoxcal.store.errors import DuplicateNameError, NotEmptyError, NotFoundError
 
 __all__ = ["FAMILIES", "Instrument", "add", "delete", "family_of_model", "find", "find_by_address",
-           "get", "list_all", "rename"]
+           "get", "list_all", "rename", "update"]
 
 FAMILIES = ("A3", "X310", "BLE", "Cavway", "BRIC", "SAP", "other")
 """Instrument families: DistoX A3, DistoX2 (X310), DistoX BLE, Cavway X1, BRIC, SAP, other."""
@@ -132,6 +132,19 @@ def rename(db: Database, name: str, new: str) -> Instrument:
         if other is not None and other[0] != inst.id:
             raise DuplicateNameError("instrument", new)
         c.execute("UPDATE instruments SET name = ? WHERE id = ?", (new, inst.id))
+        return get(db, inst.id)
+
+
+def update(db: Database, name: str, *, family: str | None = None, address: str | None = None,
+           firmware: str | None = None, comment: str | None = None) -> Instrument:
+    """Change an instrument's family, address, firmware or comment (None: unchanged)."""
+    fam = None if family is None else check_family(family)
+    with db.atomic() as c:
+        inst = find(db, name)
+        c.execute("UPDATE instruments SET family = coalesce(?, family), "
+                  "address = coalesce(?, address), firmware = coalesce(?, firmware), "
+                  "comment = coalesce(?, comment) WHERE id = ?",
+                  (fam, address, firmware, comment, inst.id))
         return get(db, inst.id)
 
 
