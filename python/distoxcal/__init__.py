@@ -8,11 +8,12 @@
 """
 
 from distoxcal import errors
-from distoxcal.calibrate import ALGORITHMS, POLICIES, calibrate
+from distoxcal.calibrate import ALGORITHMS, POLICIES, calibrate, cross_validate
 from distoxcal.errors import DistoxcalError, DistoxcalWarning, OptionError, ParseError
 from distoxcal.io import load, save
 from distoxcal.result import CalibrationResult
 from distoxcal.shots import Shots
+from distoxcal.simulate import Simulation, simulate
 
 __version__ = "0.1.0"
 
@@ -25,9 +26,12 @@ __all__ = [
     "OptionError",
     "ParseError",
     "Shots",
+    "Simulation",
     "__version__",
     "calibrate",
+    "cross_validate",
     "errors",
     "load",
     "save",
+    "simulate",
 ]

@@ -158,6 +158,7 @@ fn fit_options(
     settings.ml = MlSettings::default()
         .with_loss(loss, f_scale)
         .with_bound(bound);
+    settings.ml.outlier_threshold = outlier_threshold;
     Ok((alg, settings))
 }
 

@@ -38,7 +38,7 @@ pub fn sphere(count: usize) -> Vec<(f64, f64, f64)> {
 }
 
 /// Orientations the bound is averaged over.
-pub const ORIENTATIONS: usize = 200;
+pub const ORIENTATIONS: usize = 128;
 
 /// The calibrated direction of scaled readings under an inverted calibration.
 fn calibrated(
@@ -84,29 +84,27 @@ pub(crate) fn of_fit(sol: &Solver<'_>, v: &Vars, inliers: &[bool]) -> Option<Bou
         (sf.try_inverse()?, free)
     };
     let base = v.c.to_vec();
-    let inv_of = |c: &Inverse| (c.bg.try_inverse(), c.bm.try_inverse());
-    // One perturbed calibration per free parameter and sign.
+    // One perturbed calibration per free parameter: forward differences, whose relative error
+    // (about the step, 1e-6) is far below what a bound needs.
+    let base_inv = (v.c.bg.try_inverse()?, v.c.bm.try_inverse()?);
     let mut perturbed = Vec::with_capacity(free.len());
     for &p in &free {
         let h = 1e-6 * base[p].abs().max(1.0);
         let mut plus = base;
-        let mut minus = base;
         plus[p] += h;
-        minus[p] -= h;
-        let (cp, cm) = (Inverse::from_vec(&plus), Inverse::from_vec(&minus));
-        let (pa, pb) = inv_of(&cp);
-        let (ma, mb) = inv_of(&cm);
-        perturbed.push((cp, (pa?, pb?), cm, (ma?, mb?), h));
+        let cp = Inverse::from_vec(&plus);
+        let ap = (cp.bg.try_inverse()?, cp.bm.try_inverse()?);
+        perturbed.push((cp, ap, h));
     }
     let (mut sum, mut max) = (0.0, 0.0f64);
     let orient = sphere(ORIENTATIONS);
     for &(az, cl, roll) in &orient {
         let f = frame(az, cl, roll, v.c.dip);
         let (g, m) = predict(&v.c, &f);
+        let d0 = calibrated(&v.c, &base_inv, &g, &m);
         let mut j = SMatrix::<f64, 3, P>::zeros();
-        for (col, (cp, ap, cm, am, h)) in perturbed.iter().enumerate() {
-            let d = (calibrated(cp, ap, &g, &m) - calibrated(cm, am, &g, &m)) / (2.0 * h);
-            j.set_column(col, &d);
+        for (col, (cp, ap, h)) in perturbed.iter().enumerate() {
+            j.set_column(col, &((calibrated(cp, ap, &g, &m) - d0) / *h));
         }
         let jf = j.columns(0, free.len());
         let var = (jf * &cov * jf.transpose()).trace();

@@ -304,7 +304,22 @@ pub fn calibrate(
     sol.estimate_noise(&vars);
     let first = sol.minimise(&mut vars);
     sol.estimate_noise(&vars);
-    let second = sol.minimise(&mut vars);
+    let mut second = sol.minimise(&mut vars);
+    if settings.nonlinear {
+        // The device stores the non-linear terms as bytes, within ±127/2796: round them and fit
+        // the rest again around them, as Heeb's iteration does.
+        let q = quantised_nl(&vars.c.n);
+        if q != vars.c.n {
+            vars.c.n = q;
+            sol.freeze_nl = true;
+            let third = sol.minimise(&mut vars);
+            second = solver::Outcome {
+                iterations: second.iterations + third.iterations,
+                converged: second.converged && third.converged,
+                cost: third.cost,
+            };
+        }
+    }
     let iterations = first.iterations + second.iterations;
     let termination = if first.converged && second.converged {
         Termination::Converged

@@ -191,6 +191,18 @@ pub struct ShotModel {
     pub jl: SMatrix<f64, 6, 3>,
 }
 
+/// The columns of the calibration parameters that row `r` of [`ShotModel::jc`] can be non-zero
+/// in: a G row k depends on row k of Bg, cg_k and n_k; an M row k on row k of Bm, cm_k and the dip.
+#[must_use]
+pub fn row_columns(r: usize) -> [usize; 5] {
+    if r < 3 {
+        [3 * r, 3 * r + 1, 3 * r + 2, CG + r, NL + r]
+    } else {
+        let k = r - 3;
+        [BM + 3 * k, BM + 3 * k + 1, BM + 3 * k + 2, CM + k, DIP]
+    }
+}
+
 /// Prediction and derivatives of one shot.
 #[must_use]
 pub fn shot_model(c: &Inverse, f: &Frame) -> ShotModel {

@@ -3,7 +3,7 @@
 
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 
-use super::model::{frame, shot_model, Inverse, NL, P};
+use super::model::{frame, row_columns, shot_model, Inverse, NL, P};
 use super::{Data, MlSettings, Vars};
 use crate::shot::FV;
 
@@ -29,6 +29,8 @@ pub(crate) struct Solver<'a> {
     pub settings: MlSettings,
     /// Noise of G and M, counts.
     pub sigma: [f64; 2],
+    /// Hold the non-linear terms where they are (after rounding them to the device's bytes).
+    pub freeze_nl: bool,
 }
 
 const MIN_SIGMA: f64 = 0.05;
@@ -39,6 +41,7 @@ impl<'a> Solver<'a> {
             d,
             settings: *settings,
             sigma: [1.0, 1.0],
+            freeze_nl: false,
         }
     }
 
@@ -99,7 +102,7 @@ impl<'a> Solver<'a> {
     }
 
     fn fixed(&self, p: usize) -> bool {
-        !self.settings.nonlinear && p >= NL
+        (!self.settings.nonlinear || self.freeze_nl) && p >= NL
     }
 
     /// Residuals of shot i divided by the noise.
@@ -173,40 +176,40 @@ impl<'a> Solver<'a> {
             let f = frame(v.az[j], v.cl[j], v.roll[i], v.c.dip);
             let sm = shot_model(&v.c, &f);
             let e = self.scaled_residual(v, i, j);
-            let w: [f64; 6] = std::array::from_fn(|r| match plain {
-                Some(inl) => f64::from(u8::from(inl[i])),
-                None => self.settings.loss.weight(e[r] * e[r] / f2),
-            });
-            // Jacobian of the scaled residual: −(FV/σ)·∂pred.
-            let mut jc = sm.jc;
-            let mut jl = sm.jl;
-            let mut we = SVector::<f64, 6>::zeros();
-            for r in 0..6 {
-                let s = -FV / self.sigma[r / 3];
-                jc.row_mut(r).scale_mut(s);
-                jl.row_mut(r).scale_mut(s);
-                we[r] = w[r] * e[r];
-            }
-            let mut wjc = jc;
-            let mut wjl = jl;
-            for (r, &wr) in w.iter().enumerate() {
-                wjc.row_mut(r).scale_mut(wr);
-                wjl.row_mut(r).scale_mut(wr);
-            }
-            nrm.a += jc.transpose() * wjc;
-            nrm.b += jc.transpose() * we;
-            let cross = jc.transpose() * wjl; // P × 3
-            let ll = jl.transpose() * wjl; // 3 × 3
-            let lb = jl.transpose() * we;
             let loc = [0, 1, 2 + k];
-            for (a, &la) in loc.iter().enumerate() {
-                for (b, &lb2) in loc.iter().enumerate() {
-                    nrm.c[j][(la, lb2)] += ll[(a, b)];
+            // Each row of the calibration Jacobian has five non-zero columns (row_columns):
+            // accumulate only those.
+            for r in 0..6 {
+                let w = match plain {
+                    Some(inl) => f64::from(u8::from(inl[i])),
+                    None => self.settings.loss.weight(e[r] * e[r] / f2),
+                };
+                if w == 0.0 {
+                    continue;
                 }
-                for p in 0..P {
-                    nrm.bc[j][(p, la)] += cross[(p, a)];
+                // Jacobian of the scaled residual: −(FV/σ)·∂pred.
+                let s = -FV / self.sigma[r / 3];
+                let cols = row_columns(r);
+                let jc: [f64; 5] = std::array::from_fn(|a| s * sm.jc[(r, cols[a])]);
+                let jl: [f64; 3] = std::array::from_fn(|l| s * sm.jl[(r, l)]);
+                let we = w * e[r];
+                for a in 0..5 {
+                    let wa = w * jc[a];
+                    for b in 0..5 {
+                        nrm.a[(cols[a], cols[b])] += wa * jc[b];
+                    }
+                    nrm.b[cols[a]] += jc[a] * we;
+                    for l in 0..3 {
+                        nrm.bc[j][(cols[a], loc[l])] += wa * jl[l];
+                    }
                 }
-                nrm.bl[j][la] += lb[a];
+                for l in 0..3 {
+                    let wl = w * jl[l];
+                    for m in 0..3 {
+                        nrm.c[j][(loc[l], loc[m])] += wl * jl[m];
+                    }
+                    nrm.bl[j][loc[l]] += jl[l] * we;
+                }
             }
         });
         nrm
@@ -295,7 +298,7 @@ impl<'a> Solver<'a> {
     /// Levenberg-Marquardt to convergence from `v`, in place.
     pub fn minimise(&self, v: &mut Vars) -> Outcome {
         let mut cost = self.cost(v);
-        let mut lambda = 1e-3;
+        let mut lambda = 1e-4;
         let mut it = 0;
         let mut converged = false;
         while it < self.settings.max_iterations {
@@ -319,9 +322,9 @@ impl<'a> Solver<'a> {
                     let rel = (cost - c) / cost.max(1e-300);
                     *v = trial;
                     cost = c;
-                    lambda = (lambda / 3.0).max(1e-12);
+                    lambda = (lambda / 10.0).max(1e-12);
                     accepted = true;
-                    if rel < 1e-12 || small {
+                    if rel < 1e-10 || small {
                         converged = true;
                     }
                     break;
