@@ -48,6 +48,7 @@ test: setup lint rust-test py-test
 bench: setup
 	cargo bench -p distoxcal-core --bench heeb
 	$(PY) benches/python_api.py
+	$(PY) benches/accuracy.py --seeds 100
 
 clean:
 	rm -rf $(STAMPS) target
