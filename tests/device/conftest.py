@@ -18,7 +18,7 @@ TWO_SETS = DATA / "synthetic/two-sensors/calib.csv"
 FAMILIES = ("a3", "x310", "ble", "cavway")
 
 # Short time-outs: the simulator answers in microseconds, a lost reply costs one of these.
-FAST = Settings(read_timeout=0.15, write_timeout=0.15, gap=0.01, retries=4, mode_settle=0.0,
+FAST = Settings(read_timeout=0.15, write_timeout=0.15, gap=0.005, retries=4, mode_settle=0.0,
                 reconnect_delay=0.02, reconnect_attempts=20)
 RETRANSMIT = 0.05  # the instruments' 5 s, shortened
 

@@ -139,3 +139,16 @@ def test_ble_link_unreachable() -> None:
 
     with pytest.raises(DeviceError, match="cannot connect"):
         connect("ble", ble="AA:BB", client_factory=factory, settings=Settings())
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_replies_found_among_data_packets(family: str) -> None:
+    # an instrument with shots waiting keeps sending them, glued to the replies at times
+    sim = SimulatedInstrument(family, shots=shots_file(family), retransmit=0.01,
+                              calibration_mode=True)
+    with served(sim) as dev:
+        for _ in range(5):
+            assert dev.firmware() == DEFAULT_FIRMWARE[family]
+            dev._firmware = None
+        assert dev.calibration_mode()
+    assert sim.acks == 0  # nothing was acknowledged by the requests: no shot lost

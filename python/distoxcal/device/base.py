@@ -197,6 +197,9 @@ class Device:
                 what: str) -> T:
         """Send ``payload`` and return the first ``match(message)`` that is not None.
 
+        ``match`` looks at the start of the bytes it is given only, and must check enough of
+        them (opcode, address, length) not to match by chance.
+
         Unmatched messages (data packets, stale replies) are dropped unacknowledged, so the
         instrument keeps them. Without a match within ``timeout`` the request is sent again,
         ``settings.retries`` times in all; then :class:`DeviceTimeoutError`.
@@ -209,9 +212,16 @@ class Device:
             self.send(payload)
             deadline = time.monotonic() + timeout
             while (remaining := deadline - time.monotonic()) > 0:
-                msgs = self._messages(remaining)
-                if msgs is None:
+                burst = self._burst(remaining)
+                if burst is None:
                     break
+                msgs = self._split(burst)
+                if msgs is None:
+                    # Not whole messages: a data packet glued to the reply, or noise. The reply
+                    # is still there if its header (address and length) is found at any offset;
+                    # the data packets in it are left unacknowledged, so they come again.
+                    self.stats.rejected += 1
+                    msgs = [burst[i:] for i in range(len(burst))]
                 for m in msgs:
                     r = match(m)
                     if r is not None:

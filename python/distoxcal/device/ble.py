@@ -50,8 +50,8 @@ class BlockDevice(Device):
     @staticmethod
     def _block_reply(opcode: int, address: int, n: int) -> Callable[[bytes], bytes | None]:
         def match(m: bytes) -> bytes | None:
-            if len(m) == 4 + n and m[0] == opcode and m[1] | m[2] << 8 == address and m[3] == n:
-                return m[4:]
+            if len(m) >= 4 + n and m[0] == opcode and m[1] | m[2] << 8 == address and m[3] == n:
+                return m[4:4 + n]
             return None
 
         return match

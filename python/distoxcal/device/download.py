@@ -116,6 +116,7 @@ def download(
     idle: float = 10.0,
     on_measurement: Callable[[DataMessage], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
+    last_shot: tuple[int, ...] | None = None,
 ) -> DownloadReport:
     """Download calibration shots into ``sink``.
 
@@ -138,6 +139,10 @@ def download(
         send nothing else) but not stored.
     should_stop : callable, optional
         Polled between packets; a True ends the download.
+    last_shot : tuple of int, optional
+        The raw counts (6, or 12 with the second set) of the last shot the sink holds, when
+        ``state`` may be older than it (a state kept apart from the shots): a first completed
+        shot equal to it is the instrument repeating that shot, and is dropped.
 
     Returns
     -------
@@ -190,9 +195,17 @@ def download(
                     sink(None, st)
                 else:
                     shot = _shot(st, g, msg.m, msg.g2, msg.m2, number)
-                    st = replace(st, count=st.count + 1, last=msg.raw, pending_g=None)
-                    sink(shot, st)
-                    taken += 1
+                    values = shot.raw + (shot.raw2 or ())
+                    if last_shot is not None and taken == 0 and values == tuple(last_shot):
+                        repeats += 1
+                        events.append("the last stored shot came again: dropped")
+                        st = replace(st, last=msg.raw, pending_g=None)
+                        sink(None, st)
+                    else:
+                        st = replace(st, count=st.count + 1, last=msg.raw, pending_g=None)
+                        sink(shot, st)
+                        taken += 1
+                    last_shot = None
             else:
                 measurements += 1
                 st = replace(st, last=msg.raw)

@@ -22,6 +22,16 @@ def _serial() -> Any:
     return serial
 
 
+def _errors() -> tuple[type[BaseException], ...]:
+    """What a port that went away raises (termios.error is no OSError)."""
+    errs: tuple[type[BaseException], ...] = (OSError, _serial().SerialException)
+    try:
+        import termios
+    except ImportError:  # Windows
+        return errs
+    return (*errs, termios.error)
+
+
 class SerialLink:
     """A serial port as a :class:`~distoxcal.device.link.Link`.
 
@@ -69,7 +79,7 @@ class SerialLink:
         if port is not None:
             try:
                 port.close()
-            except (OSError, _serial().SerialException):
+            except _errors():
                 pass
 
     def _require(self) -> Any:
@@ -83,7 +93,7 @@ class SerialLink:
         try:
             port.write(data)
             port.flush()
-        except (OSError, _serial().SerialException) as e:
+        except _errors() as e:
             self.close()
             raise DisconnectedError(f"{self._port_name}: {e}") from None
 
@@ -99,7 +109,7 @@ class SerialLink:
                     return data + port.read(waiting) if waiting else data
                 if time.monotonic() >= deadline:
                     return b""
-        except (OSError, _serial().SerialException) as e:
+        except _errors() as e:
             self.close()
             raise DisconnectedError(f"{self._port_name}: {e}") from None
 
@@ -108,7 +118,7 @@ class SerialLink:
         port = self._require()
         try:
             port.reset_input_buffer()
-        except (OSError, _serial().SerialException) as e:
+        except _errors() as e:
             self.close()
             raise DisconnectedError(f"{self._port_name}: {e}") from None
 

@@ -61,7 +61,7 @@ class SppDevice(Device):
 
     def _reply_to(self, address: int) -> Callable[[bytes], bytes | None]:
         def match(m: bytes) -> bytes | None:
-            p = decode_packet(m)
+            p = decode_packet(m[:PACKET_SIZE])
             return p.data if isinstance(p, MemoryReply) and p.address == address else None
 
         return match

@@ -1,0 +1,262 @@
+"""``distoxcal device ...`` through the command line, against the simulator, for every family."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import pytest
+
+import distoxcal
+from distoxcal.cli import device_cmd
+from distoxcal.cli.main import EXIT_BAD_INPUT, EXIT_FAILED, main
+from distoxcal.device import block_to_image, image_to_block, neutral_block
+from distoxcal.device.sim import Faults, PtyServer, SimulatedInstrument, fake_client_factory
+
+from .conftest import FAMILIES, ONE_SET, OTHER_SET, RETRANSMIT, TWO_SETS, shots_file
+
+try:
+    import distoxcal.store as _store
+except ImportError:  # the store is written in parallel; these tests wait for it
+    _store = None  # type: ignore[assignment]
+
+needs_store = pytest.mark.skipif(_store is None, reason="distoxcal.store has not landed yet")
+
+FAST = ["--timeout", "0.2", "--gap", "0.01", "--settle", "0"]
+
+
+@contextmanager
+def cli_link(sim: SimulatedInstrument, monkeypatch: pytest.MonkeyPatch) -> Iterator[list[str]]:
+    """The link options that reach ``sim``: a pty for the SPP families, the fake GATT link
+    behind ``--ble`` for the BLE ones."""
+    fam = sim.family.name
+    if sim.family.link == "serial":
+        with PtyServer(sim) as server:
+            yield ["--port", server.path, "--family", fam, *FAST]
+    else:
+        monkeypatch.setattr(device_cmd, "CLIENT_FACTORY", fake_client_factory(sim))
+        yield ["--ble", f"SIM-{fam}", "--family", fam, *FAST]
+
+
+def run_json(capsys: pytest.CaptureFixture[str], argv: list[str], code: int = 0) -> dict:
+    got = main(argv)
+    out = capsys.readouterr()
+    assert got == code, out.err
+    return json.loads(out.out) if out.out.strip() else {}
+
+
+def linear_result(family: str) -> tuple[bytes, str]:
+    if family == "cavway":
+        s1 = distoxcal.calibrate(TWO_SETS, algorithm="linear", groups="four", sensor_set=1)
+        s2 = distoxcal.calibrate(TWO_SETS, algorithm="linear", groups="four", sensor_set=2)
+        return s1.block + s2.block, s1.coeff_hex + s2.coeff_hex
+    r = distoxcal.calibrate(ONE_SET, algorithm="linear", groups="four")
+    return r.block, r.coeff_hex
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_info_and_mode(family: str, monkeypatch: pytest.MonkeyPatch,
+                       capsys: pytest.CaptureFixture[str]) -> None:
+    sim = SimulatedInstrument(family)
+    with cli_link(sim, monkeypatch) as link:
+        d = run_json(capsys, ["device", "info", *link, "--json"])
+        assert d["family"] == family and d["calibration_mode"] is False
+        assert d["coeff_hex"] == image_to_block(family, sim.image).hex()
+        assert run_json(capsys, ["device", "mode", "on", *link, "--json"]) == {
+            "calibration_mode": True, "changed": True}
+        assert sim.calibration_mode
+        assert run_json(capsys, ["device", "mode", "status", *link, "--json"])[
+            "calibration_mode"] is True
+        assert main(["device", "mode", "off", *link]) == 0
+        assert "calibration mode off (switched)" in capsys.readouterr().out
+        assert not sim.calibration_mode
+        assert main(["device", "info", *link]) == 0
+        assert "firmware" in capsys.readouterr().out
+
+
+# a result file holds one sensor set: the Cavway's two come from the store (below)
+@pytest.mark.parametrize("family", ["a3", "x310", "ble"])
+def test_write_coeff_from_a_file_then_reset(family: str, tmp_path: Path,
+                                            monkeypatch: pytest.MonkeyPatch,
+                                            capsys: pytest.CaptureFixture[str]) -> None:
+    _, coeff_hex = linear_result(family)
+    old = block_to_image(family, neutral_block(family),
+                         b"\x55\x01" + bytes(14) if family == "cavway" else None)
+    sim = SimulatedInstrument(family, image=old)
+    res = tmp_path / "r.json"
+    res.write_text(distoxcal.calibrate(ONE_SET, algorithm="linear", groups="four").to_json())
+    backup = tmp_path / "backup.json"
+    with cli_link(sim, monkeypatch) as link:
+        # no terminal to confirm on, no --yes: refused, nothing written
+        assert main(["device", "write-coeff", "--file", str(res), *link]) == EXIT_BAD_INPUT
+        assert "--yes" in capsys.readouterr().err and sim.writes == 0
+        d = run_json(capsys, ["device", "write-coeff", "--file", str(res), "--yes", "--backup",
+                              str(backup), *link, "--json"])
+        assert d["holds"] == "new" and d["backup_hex"] == old.hex()
+        assert image_to_block(family, sim.image).hex() == coeff_hex
+        assert json.loads(backup.read_text())["image_hex"] == old.hex()
+        d = run_json(capsys, ["device", "read-coeff", *link, "--json"])
+        assert d["coeff_hex"] == coeff_hex
+        # reset needs somewhere for the backup, and then writes the neutral block
+        assert main(["device", "reset", "--yes", *link]) == EXIT_BAD_INPUT
+        capsys.readouterr()
+        d = run_json(capsys, ["device", "reset", "--yes", "--backup", str(backup), *link,
+                              "--json"])
+        assert d["holds"] == "new" and sim.image == old
+        assert json.loads(backup.read_text())["coeff_hex"] == coeff_hex
+
+
+@pytest.mark.parametrize("family", ["a3", "x310", "ble"])
+def test_write_coeff_says_which_block_after_a_fault(family: str, tmp_path: Path,
+                                                    monkeypatch: pytest.MonkeyPatch,
+                                                    capsys: pytest.CaptureFixture[str]) -> None:
+    old = block_to_image(family, distoxcal.calibrate(OTHER_SET, algorithm="linear",
+                                                     groups="four").block)
+    sim = SimulatedInstrument(family, image=old, faults=Faults(wrong_echo_on_write=1))
+    res = tmp_path / "r.json"
+    r = distoxcal.calibrate(ONE_SET, algorithm="linear", groups="four")
+    d = r.to_dict()
+    d["delta_deg"] = 0.9  # over TopoDroid's 0.5 degrees: a warning first
+    res.write_text(json.dumps(d))
+    with cli_link(sim, monkeypatch) as link:
+        code = main(["device", "write-coeff", "--file", str(res), "--yes", *link])
+    err = capsys.readouterr().err
+    assert code == EXIT_FAILED
+    assert "warning: mean error 0.90° is over 0.5°" in err
+    assert "holds its old block" in err
+    assert sim.image == old
+
+
+def test_nonlinear_refused_through_the_cli(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                           capsys: pytest.CaptureFixture[str]) -> None:
+    res = tmp_path / "nl.json"
+    res.write_text(distoxcal.calibrate(ONE_SET, algorithm="nonlinear", groups="four").to_json())
+    sim = SimulatedInstrument("a3")
+    before = sim.image
+    with cli_link(sim, monkeypatch) as link:
+        assert main(["device", "write-coeff", "--file", str(res), "--yes", *link]) == EXIT_FAILED
+    assert "non-linear" in capsys.readouterr().err
+    assert sim.image == before and sim.writes == 0
+
+
+@pytest.mark.parametrize("family", ["x310", "ble", "cavway"])
+def test_remote_shot(family: str, monkeypatch: pytest.MonkeyPatch,
+                     capsys: pytest.CaptureFixture[str]) -> None:
+    sim = SimulatedInstrument(family, shots=shots_file(family), shot_interval=1000.0,
+                              calibration_mode=True, retransmit=RETRANSMIT)
+    with cli_link(sim, monkeypatch) as link:
+        d = run_json(capsys, ["device", "shot", "--wait", "0", "--idle", "2", *link, "--json"])
+    assert len(d["raw"]) == 6 and sim.shots_taken == 1
+
+
+def test_a3_has_no_remote_shot(monkeypatch: pytest.MonkeyPatch,
+                               capsys: pytest.CaptureFixture[str]) -> None:
+    with cli_link(SimulatedInstrument("a3"), monkeypatch) as link:
+        assert main(["device", "shot", *link]) == EXIT_FAILED
+    assert "no remote" in capsys.readouterr().err
+
+
+def test_family_needed_when_unknown(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    code = main(["device", "info", "--port", "/dev/null", "--db", str(tmp_path / "s.sqlite")])
+    assert code == EXIT_BAD_INPUT and "--family" in capsys.readouterr().err
+
+
+def test_scan_serial_only(capsys: pytest.CaptureFixture[str]) -> None:
+    d = run_json(capsys, ["device", "scan", "--no-ble", "--json"])
+    assert d["ble"] == [] and isinstance(d["serial"], list)
+
+
+def test_every_verb_has_help(capsys: pytest.CaptureFixture[str]) -> None:
+    for verb in ("scan", "info", "mode", "download", "read-coeff", "write-coeff", "reset",
+                 "shot", "simulate"):
+        with pytest.raises(SystemExit) as e:
+            main(["device", verb, "--help"])
+        assert e.value.code == 0
+        assert "usage:" in capsys.readouterr().out
+
+
+def test_simulate_serves_a_pty_for_another_process(tmp_path: Path,
+                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    # the simulator in its own process, as a user would run it; this process talks to it
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "distoxcal.cli.main", "device", "simulate", "--family", "x310",
+         "--retransmit", "0.05", "--for", "30", "--calibration-mode"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        assert proc.stdout is not None
+        path = proc.stdout.readline().strip()
+        assert os.path.islink(path)
+        d = run_json(capsys, ["device", "info", "--port", path, "--family", "x310", *FAST,
+                              "--json"])
+        assert d["firmware"] == "2.5.0" and d["calibration_mode"] is True
+    finally:
+        proc.terminate()
+        proc.communicate(timeout=10)
+
+
+# -- through the store ------------------------------------------------------------------------
+@needs_store
+@pytest.mark.parametrize("family", FAMILIES)
+def test_download_write_read_through_the_store(family: str, tmp_path: Path,
+                                               monkeypatch: pytest.MonkeyPatch,
+                                               capsys: pytest.CaptureFixture[str]) -> None:
+    from distoxcal.device.sim import rows
+    from distoxcal.store import Store
+
+    db = str(tmp_path / "store.sqlite")
+    old = block_to_image(family, neutral_block(family),
+                         b"\x55\x01" + bytes(14) if family == "cavway" else None)
+    sim = SimulatedInstrument(family, shots=shots_file(family), retransmit=RETRANSMIT,
+                              calibration_mode=True, image=old,
+                              faults=Faults(disconnect_after=40))
+    with cli_link(sim, monkeypatch) as link:
+        d = run_json(capsys, ["device", "download", "--calib", "cave", "--idle", "1", "--db", db,
+                              *link, "--json"])
+        assert d["created"] and d["downloaded"] == 56 and d["shots"] == 56
+        # the family of a known instrument comes from the store
+        nofam = [a for a in link if a not in ("--family", family)]
+        d = run_json(capsys, ["device", "info", "--db", db, "--instrument",
+                              d["instrument"], *nofam, "--json"])
+        assert d["family"] == family
+        with Store(db) as st:
+            table = st.shots("cave")
+            want = list(rows(shots_file(family)))
+            assert [tuple(int(v) for v in r) for r in table.shots.raw] == [w[0] for w in want]
+            stored = st.compute("cave", algorithm="linear", groups="four")
+        d = run_json(capsys, ["device", "write-coeff", "cave", "--yes", "--db", db, *link,
+                              "--json"])
+        assert d["holds"] == "new"
+        assert image_to_block(family, sim.image) == stored.block
+        d = run_json(capsys, ["device", "read-coeff", "--store", "readback", "--db", db, *link,
+                              "--json"])
+        assert d["coeff_hex"] == stored.block.hex()
+        with Store(db) as st:
+            backups = [r for r in st.results("cave") if r.origin.startswith("backup:")]
+            assert [r.block for r in backups] == [image_to_block(family, old)]
+            assert st.latest_result("readback").block == stored.block
+
+
+@needs_store
+def test_download_resumes_where_it_stopped(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                           capsys: pytest.CaptureFixture[str]) -> None:
+    from distoxcal.device.sim import rows
+    from distoxcal.store import Store
+
+    db = str(tmp_path / "store.sqlite")
+    sim = SimulatedInstrument("x310", shots=ONE_SET, retransmit=RETRANSMIT, calibration_mode=True)
+    with cli_link(sim, monkeypatch) as link:
+        d = run_json(capsys, ["device", "download", "--calib", "c", "--count", "20", "--db", db,
+                              *link, "--json"])
+        assert d["downloaded"] == 20
+        d = run_json(capsys, ["device", "download", "--calib", "c", "--idle", "0.5", "--db", db,
+                              *link, "--json"])
+        assert not d["created"] and d["downloaded"] == 36 and d["shots"] == 56
+    with Store(db) as st:
+        got = [tuple(int(v) for v in r) for r in st.shots("c").shots.raw]
+    assert got == [r for r, _ in rows(ONE_SET)]
