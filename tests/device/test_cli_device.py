@@ -240,6 +240,11 @@ def test_download_write_read_through_the_store(family: str, tmp_path: Path,
             backups = [r for r in st.results("cave") if r.origin.startswith("backup:")]
             assert [r.block for r in backups] == [image_to_block(family, old)]
             assert st.latest_result("readback").block == stored.block
+        d = run_json(capsys, ["device", "reset", "--store", "before-reset", "--yes", "--db", db,
+                              *link, "--json"])
+        assert d["holds"] == "new" and sim.image == old
+        with Store(db) as st:
+            assert st.latest_result("before-reset").block == stored.block
 
 
 @needs_store

@@ -22,6 +22,7 @@ from distoxcal.device.base import Device
 from distoxcal.device.errors import (
     CoefficientStateError,
     DeviceError,
+    DeviceTimeoutError,
     DisconnectedError,
     UnsupportedError,
 )
@@ -167,13 +168,17 @@ class CoefficientWrite:
 
 
 def read_coefficients(device: Device, *, attempts: int = 3) -> bytes:
-    """The instrument's coefficient image; a dropped link is reconnected, ``attempts`` times."""
+    """The instrument's coefficient image.
+
+    Reading changes nothing, so a dropped link is reconnected and a read that got no answer is
+    tried again, ``attempts`` times in all.
+    """
     for i in range(attempts):
         try:
             if not device.link.is_open:
                 device.reconnect()
             return device.read_image()
-        except DisconnectedError:
+        except (DisconnectedError, DeviceTimeoutError):
             if i == attempts - 1:
                 raise
     raise AssertionError("unreachable")
