@@ -265,3 +265,26 @@ def test_download_resumes_where_it_stopped(tmp_path: Path, monkeypatch: pytest.M
     with Store(db) as st:
         got = [tuple(int(v) for v in r) for r in st.shots("c").shots.raw]
     assert got == [r for r, _ in rows(ONE_SET)]
+
+
+@needs_store
+def test_low_coverage_is_warned_of(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                   capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip("distoxcal.coverage", reason="the coverage figure has not landed yet")
+    from distoxcal.store import Store
+
+    db = str(tmp_path / "store.sqlite")
+    shots = distoxcal.load(ONE_SET)
+    few = shots.replace(raw=shots.raw[:24], groups=shots.groups[:24], status=shots.status[:24])
+    with Store(db) as st:
+        st.add_instrument("X1", family="X310")
+        st.import_shots(few, name="few", instrument="X1")
+        st.compute("few", algorithm="linear", groups="four")
+    sim = SimulatedInstrument("x310")
+    before = sim.image
+    with cli_link(sim, monkeypatch) as link:
+        code = main(["device", "write-coeff", "few", "--db", db, *link])
+    err = capsys.readouterr().err
+    assert code == EXIT_BAD_INPUT  # no terminal to confirm on
+    assert "warning: angle coverage" in err and "below 95%" in err
+    assert sim.image == before and sim.writes == 0

@@ -192,6 +192,10 @@ class StoreSeam:
             raise OptionError("--result", res.id, "a result with a coefficient block")
         return bytes(res.block), dict(res.figures), f"result {res.id} of {cal.name}"
 
+    def shots_of(self, name: str, *, instrument: str | None) -> Any:
+        """The calibration's normal (not deleted) shots, as :class:`~distoxcal.Shots`."""
+        return self.store.shots(name, instrument=instrument, deleted=False).shots
+
     def store_block(self, cal: Any, block: bytes, origin: str) -> int:
         """Keep a coefficient block as an imported result of ``cal``; returns its id."""
         from distoxcal.store import results
@@ -313,8 +317,9 @@ def register(sub: Any) -> None:
                           description="Write the latest result of calibration NAME to the "
                                       "instrument: its block is read and stored first as a "
                                       "backup; non-linear terms are refused where the family "
-                                      "or firmware lacks them; a mean error over 0.5 degrees "
-                                      "asks first (no coverage check yet); the block is read "
+                                      "or firmware lacks them; an angle coverage under 95% or "
+                                      "a mean error over 0.5 degrees is warned of; the block "
+                                      "is read "
                                       "back and, on any mismatch, the backup is written back. "
                                       "The instrument ends with its old block or the new one, "
                                       "and the command says which.")
@@ -452,6 +457,18 @@ def _image_text(family: str, image: bytes) -> str:
         lines.append("NL  " + "  ".join(f"{v:8.4f}" for v in s["nL"]))
     lines.append(f"block {image_to_block(family, image).hex()}")
     return "\n".join(lines)
+
+
+def _coverage_warning(shots: Any) -> str | None:
+    """TopoDroid's warning for an angle coverage under 95%, where distoxcal can compute it."""
+    import importlib
+
+    try:  # by name: the coverage module arrives apart from this one
+        module = importlib.import_module("distoxcal.coverage")
+    except ImportError:  # no coverage figure in this build: the check is not made
+        return None
+    warning: str | None = module.coverage(shots).warning
+    return warning
 
 
 def _write_backup_file(path: str, family: str, image: bytes) -> None:
@@ -665,6 +682,10 @@ def run_write_coeff(args: argparse.Namespace) -> int:
                                             f"{dev.family.title}, not {len(block)} bytes")
         delta = figures.get("delta_deg")
         warnings_: list[str] = []
+        if args.file is None:
+            cov = _coverage_warning(seam.shots_of(args.name, instrument=args.instrument))
+            if cov is not None:
+                warnings_.append(cov)
         if delta is not None and delta > MEAN_ERROR_WARNING_DEG:
             warnings_.append(f"mean error {delta:.2f}° is over {MEAN_ERROR_WARNING_DEG}°")
         for w in warnings_:
