@@ -101,3 +101,49 @@ def apply(
     n_l: npt.NDArray[np.float64],
 ) -> npt.NDArray[np.float64]: ...
 def decode_words(words: npt.NDArray[np.uint16]) -> npt.NDArray[np.int64]: ...
+def coverage_grid() -> tuple[list[int], npt.NDArray[np.float64]]: ...
+def coverage(
+    raw: npt.NDArray[np.float64],
+    groups: npt.NDArray[np.int64],
+    status: npt.NDArray[np.int8],
+    kind: str,
+    coefficients: npt.NDArray[np.float64] | None = None,
+) -> tuple[float, npt.NDArray[np.float64]]: ...
+def validate(
+    raw_a: npt.NDArray[np.float64],
+    groups_a: npt.NDArray[np.int64],
+    status_a: npt.NDArray[np.int8],
+    ca: npt.NDArray[np.float64],
+    raw_b: npt.NDArray[np.float64],
+    groups_b: npt.NDArray[np.int64],
+    status_b: npt.NDArray[np.int8],
+    cb: npt.NDArray[np.float64],
+) -> dict[str, Any]: ...
+def sensor_difference(
+    raw: npt.NDArray[np.float64],
+    raw2: npt.NDArray[np.float64],
+    groups: npt.NDArray[np.int64],
+    status: npt.NDArray[np.int8],
+    c1: npt.NDArray[np.float64],
+    c2: npt.NDArray[np.float64],
+) -> npt.NDArray[np.float64]: ...
+def diagnostics(
+    raw: npt.NDArray[np.float64], coefficients: npt.NDArray[np.float64]
+) -> dict[str, npt.NDArray[np.float64]]: ...
+def check_survey(
+    from_: list[str],
+    to: list[str],
+    length: list[float],
+    azimuth: list[float],
+    clino: list[float],
+    *,
+    roll_spread_deg: float = 0.5,
+    back_deg: float = 1.0,
+) -> dict[str, Any]: ...
+def raw_check(
+    raw: npt.NDArray[np.float64],
+    status: npt.NDArray[np.int8],
+    legs: list[str],
+    back: list[bool],
+    coefficients: npt.NDArray[np.float64],
+) -> dict[str, Any]: ...

@@ -48,7 +48,9 @@
 #![deny(missing_docs)]
 
 pub mod angles;
+pub mod checks;
 pub mod coeff;
+pub mod coverage;
 pub mod crossval;
 mod error;
 pub mod figures;
@@ -58,6 +60,7 @@ pub mod heeb;
 pub mod min;
 pub mod ml;
 pub mod shot;
+pub mod validate;
 
 pub use angles::{angles as angles_of, direction, unit_of, Angles};
 pub use coeff::{Coefficients, BLOCK_LEN};

@@ -599,6 +599,281 @@ fn apply<'py>(
     Ok(out.into_pyarray(py).into_any())
 }
 
+/// Coefficients from a flat vector of 27: aG (9, row-major), bG, aM (9), bM, nL.
+fn coefficients_of_vec(v: &PyReadonlyArray1<'_, f64>) -> PyResult<Coefficients> {
+    let v = v.as_array();
+    if v.len() != 27 {
+        return Err(PyValueError::new_err(format!(
+            "coefficients: expected 27 values (aG, bG, aM, bM, nL), got {}",
+            v.len()
+        )));
+    }
+    Ok(Coefficients {
+        a_g: Matrix3::from_fn(|i, j| v[3 * i + j]),
+        b_g: Vector3::new(v[9], v[10], v[11]),
+        a_m: Matrix3::from_fn(|i, j| v[12 + 3 * i + j]),
+        b_m: Vector3::new(v[21], v[22], v[23]),
+        n_l: Vector3::new(v[24], v[25], v[26]),
+    })
+}
+
+/// The coverage grid: ring sizes (61, from the north pole down) and every cell's unit vector,
+/// shape (4586, 3), in (north, east, up) (`calibration.md` §5.4).
+#[pyfunction]
+fn coverage_grid<'py>(py: Python<'py>) -> (Vec<usize>, Bound<'py, PyAny>) {
+    let g = core::coverage::Grid::new();
+    let cells = Array2::from_shape_fn((g.len(), 3), |(i, k)| g.cells[i][k]);
+    (g.sizes, cells.into_pyarray(py).into_any())
+}
+
+/// Coverage percentage and cell values (1 uncovered ... 0 covered) of shots: `kind` "raw",
+/// "calibrated" (needs `coefficients`), "g", "m" or "roll" (`calibration.md` §5.4).
+#[pyfunction]
+#[pyo3(signature = (raw, groups, status, kind, coefficients=None))]
+fn coverage<'py>(
+    py: Python<'py>,
+    raw: PyReadonlyArray2<'py, f64>,
+    groups: PyReadonlyArray1<'py, i64>,
+    status: PyReadonlyArray1<'py, i8>,
+    kind: &str,
+    coefficients: Option<PyReadonlyArray1<'py, f64>>,
+) -> PyResult<(f64, Bound<'py, PyAny>)> {
+    use core::coverage::{self as cov, Sensor};
+    let shots = shots_from(&raw, &groups, &status, None)?;
+    let grid = cov::Grid::new();
+    let c = match kind {
+        "raw" => cov::raw(&grid, &shots),
+        "calibrated" => {
+            let Some(v) = coefficients.as_ref() else {
+                return Err(PyValueError::new_err(
+                    "calibrated coverage needs coefficients",
+                ));
+            };
+            cov::calibrated(&grid, &shots, &coefficients_of_vec(v)?)
+        }
+        "g" => cov::sensor(&grid, &shots, Sensor::G),
+        "m" => cov::sensor(&grid, &shots, Sensor::M),
+        "roll" => cov::roll(&grid, &shots),
+        other => {
+            return Err(PyValueError::new_err(format!(
+                "kind {other:?}: expected 'raw', 'calibrated', 'g', 'm' or 'roll'"
+            )))
+        }
+    };
+    Ok((c.percent, c.values.into_pyarray(py).into_any()))
+}
+
+fn stats_dict<'py>(
+    py: Python<'py>,
+    s: &core::validate::ErrorStats,
+) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("mean_deg", s.mean_deg)?;
+    d.set_item("stddev_deg", s.stddev_deg)?;
+    d.set_item("max_deg", s.max_deg)?;
+    d.set_item("values_deg", s.values_deg.clone().into_pyarray(py))?;
+    Ok(d)
+}
+
+/// Validation of calibration A (coefficient vector `ca`, fitted on shots A) against B
+/// (`calibration.md` §5.3): `b_on_a`, `a_on_b` and `difference`, each with `mean_deg
+/// stddev_deg max_deg values_deg`.
+#[pyfunction]
+#[allow(clippy::too_many_arguments)]
+fn validate<'py>(
+    py: Python<'py>,
+    raw_a: PyReadonlyArray2<'py, f64>,
+    groups_a: PyReadonlyArray1<'py, i64>,
+    status_a: PyReadonlyArray1<'py, i8>,
+    ca: PyReadonlyArray1<'py, f64>,
+    raw_b: PyReadonlyArray2<'py, f64>,
+    groups_b: PyReadonlyArray1<'py, i64>,
+    status_b: PyReadonlyArray1<'py, i8>,
+    cb: PyReadonlyArray1<'py, f64>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let a = shots_from(&raw_a, &groups_a, &status_a, None)?;
+    let b = shots_from(&raw_b, &groups_b, &status_b, None)?;
+    let v = core::validate::validate(
+        &a,
+        &coefficients_of_vec(&ca)?,
+        &b,
+        &coefficients_of_vec(&cb)?,
+    )
+    .map_err(engine_error)?;
+    let d = PyDict::new(py);
+    d.set_item("b_on_a", stats_dict(py, &v.b_on_a)?)?;
+    d.set_item("a_on_b", stats_dict(py, &v.a_on_b)?)?;
+    d.set_item("difference", stats_dict(py, &v.difference)?)?;
+    Ok(d)
+}
+
+/// Angle, degrees, between the two sensor sets' calibrated directions per shot (NaN where a
+/// shot is not usable).
+#[pyfunction]
+fn sensor_difference<'py>(
+    py: Python<'py>,
+    raw: PyReadonlyArray2<'py, f64>,
+    raw2: PyReadonlyArray2<'py, f64>,
+    groups: PyReadonlyArray1<'py, i64>,
+    status: PyReadonlyArray1<'py, i8>,
+    c1: PyReadonlyArray1<'py, f64>,
+    c2: PyReadonlyArray1<'py, f64>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let shots = shots_from(&raw, &groups, &status, Some(&raw2))?;
+    let d = core::validate::sensor_difference(
+        &shots,
+        &coefficients_of_vec(&c1)?,
+        &coefficients_of_vec(&c2)?,
+    );
+    Ok(optional_errors(py, &d))
+}
+
+/// Calibrated |G|, |M| and G-M angle (degrees) of every shot: a dict of three arrays.
+#[pyfunction]
+fn diagnostics<'py>(
+    py: Python<'py>,
+    raw: PyReadonlyArray2<'py, f64>,
+    coefficients: PyReadonlyArray1<'py, f64>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let v = raw.as_array();
+    check_shape("raw", &v, 6)?;
+    let shots: Vec<Shot> = readings(&v)
+        .into_iter()
+        .map(|r| Shot {
+            first: r,
+            ..Shot::default()
+        })
+        .collect();
+    let dg = core::validate::diagnostics(&shots, &coefficients_of_vec(&coefficients)?);
+    let d = PyDict::new(py);
+    d.set_item("g_norm", dg.g_norm.into_pyarray(py))?;
+    d.set_item("m_norm", dg.m_norm.into_pyarray(py))?;
+    d.set_item("gm_angle_deg", dg.gm_angle_deg.into_pyarray(py))?;
+    Ok(d)
+}
+
+/// Checks of survey shots (`calibration.md` §5.2, done right): a dict with `legs` and
+/// `triangles`, lists of dicts.
+#[pyfunction]
+#[pyo3(signature = (from_, to, length, azimuth, clino, *, roll_spread_deg=0.5, back_deg=1.0))]
+#[allow(clippy::too_many_arguments)]
+fn check_survey<'py>(
+    py: Python<'py>,
+    from_: Vec<String>,
+    to: Vec<String>,
+    length: Vec<f64>,
+    azimuth: Vec<f64>,
+    clino: Vec<f64>,
+    roll_spread_deg: f64,
+    back_deg: f64,
+) -> PyResult<Bound<'py, PyDict>> {
+    use core::checks::{check, CheckSettings, SurveyShot};
+    let n = from_.len();
+    for (what, len) in [
+        ("to", to.len()),
+        ("length", length.len()),
+        ("azimuth", azimuth.len()),
+        ("clino", clino.len()),
+    ] {
+        if len != n {
+            return Err(engine_error(core::Error::LengthMismatch {
+                what,
+                expected: n,
+                found: len,
+            }));
+        }
+    }
+    let shots: Vec<SurveyShot> = (0..n)
+        .map(|i| SurveyShot {
+            from: from_[i].clone(),
+            to: to[i].clone(),
+            length: length[i],
+            azimuth_deg: azimuth[i],
+            clino_deg: clino[i],
+            roll_deg: None,
+        })
+        .collect();
+    let r = check(
+        &shots,
+        &CheckSettings {
+            roll_spread_deg,
+            back_deg,
+        },
+    );
+    let legs = pyo3::types::PyList::empty(py);
+    for l in &r.legs {
+        let d = PyDict::new(py);
+        d.set_item("from", &l.from)?;
+        d.set_item("to", &l.to)?;
+        d.set_item("shots", l.shots)?;
+        d.set_item("length", l.length)?;
+        d.set_item("spread_deg", l.spread_deg.clone())?;
+        d.set_item("spread_rms_deg", l.spread_rms_deg)?;
+        d.set_item("spread_max_deg", l.spread_max_deg)?;
+        d.set_item("roll_flagged", l.roll_flagged)?;
+        d.set_item("back_shots", l.back_shots)?;
+        d.set_item("back_deg", l.back_deg)?;
+        d.set_item("back_flagged", l.back_flagged)?;
+        legs.append(d)?;
+    }
+    let tris = pyo3::types::PyList::empty(py);
+    for t in &r.triangles {
+        let d = PyDict::new(py);
+        d.set_item("stations", t.stations.to_vec())?;
+        d.set_item("closure", t.closure)?;
+        d.set_item("loop_length", t.loop_length)?;
+        d.set_item("percent", t.percent)?;
+        d.set_item("closure_deg", t.closure_deg)?;
+        d.set_item("flagged", t.flagged)?;
+        tris.append(d)?;
+    }
+    let out = PyDict::new(py);
+    out.set_item("legs", legs)?;
+    out.set_item("triangles", tris)?;
+    Ok(out)
+}
+
+/// Raw check shots judged under a calibration: per leg the forward shots' spread and the
+/// forward/back angle, and over legs their RMS and the score calibrations are ranked by.
+#[pyfunction]
+fn raw_check<'py>(
+    py: Python<'py>,
+    raw: PyReadonlyArray2<'py, f64>,
+    status: PyReadonlyArray1<'py, i8>,
+    legs: Vec<String>,
+    back: Vec<bool>,
+    coefficients: PyReadonlyArray1<'py, f64>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let n = raw.as_array().nrows();
+    let groups = Array1::<i64>::zeros(n).into_pyarray(py);
+    let shots = shots_from(&raw, &groups.readonly(), &status, None)?;
+    if legs.len() != n || back.len() != n {
+        return Err(engine_error(core::Error::LengthMismatch {
+            what: "legs",
+            expected: n,
+            found: legs.len().min(back.len()),
+        }));
+    }
+    let tags: Vec<(String, bool)> = legs.into_iter().zip(back).collect();
+    let r = core::checks::raw_check(&shots, &tags, &coefficients_of_vec(&coefficients)?);
+    let list = pyo3::types::PyList::empty(py);
+    for l in &r.legs {
+        let d = PyDict::new(py);
+        d.set_item("leg", &l.leg)?;
+        d.set_item("forward", l.forward)?;
+        d.set_item("back", l.back)?;
+        d.set_item("spread_rms_deg", l.spread_rms_deg)?;
+        d.set_item("back_deg", l.back_deg)?;
+        list.append(d)?;
+    }
+    let out = PyDict::new(py);
+    out.set_item("legs", list)?;
+    out.set_item("spread_rms_deg", r.spread_rms_deg)?;
+    out.set_item("back_rms_deg", r.back_rms_deg)?;
+    out.set_item("score_deg", r.score_deg)?;
+    Ok(out)
+}
+
 /// Decodes 16-bit words as TopoDroid does (`calibration.md` §1.1): above 32768 is negative.
 #[pyfunction]
 fn decode_words<'py>(py: Python<'py>, words: PyReadonlyArray1<'py, u16>) -> Bound<'py, PyAny> {
@@ -624,6 +899,13 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(cross_validate, m)?)?;
     m.add_function(wrap_pyfunction!(min_residuals, m)?)?;
     m.add_function(wrap_pyfunction!(min_params, m)?)?;
+    m.add_function(wrap_pyfunction!(coverage_grid, m)?)?;
+    m.add_function(wrap_pyfunction!(coverage, m)?)?;
+    m.add_function(wrap_pyfunction!(validate, m)?)?;
+    m.add_function(wrap_pyfunction!(sensor_difference, m)?)?;
+    m.add_function(wrap_pyfunction!(diagnostics, m)?)?;
+    m.add_function(wrap_pyfunction!(check_survey, m)?)?;
+    m.add_function(wrap_pyfunction!(raw_check, m)?)?;
     m.add_function(wrap_pyfunction!(assign_groups, m)?)?;
     m.add_function(wrap_pyfunction!(shot_flags, m)?)?;
     m.add_function(wrap_pyfunction!(angles, m)?)?;

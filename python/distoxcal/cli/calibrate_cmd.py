@@ -8,8 +8,10 @@ from typing import Any
 import distoxcal
 from distoxcal.calibrate import ALGORITHMS, FAMILIES, LOSSES, POLICIES
 from distoxcal.cli.options import add_json, print_json
+from distoxcal.coverage import coverage
 from distoxcal.io import FORMATS
 from distoxcal.report.text import coefficients_text, histogram_text, shots_table
+from distoxcal.validation import diagnostics
 
 
 def register(sub: Any) -> None:
@@ -42,8 +44,11 @@ def register(sub: Any) -> None:
     p.add_argument("--eps", type=float, default=1e-6, help="exit error (default 1e-6)")
     p.add_argument("--max-iterations", type=int, default=200, metavar="N",
                    help="iteration limit (default 200)")
-    p.add_argument("--sensor-set", type=int, choices=(1, 2), default=1,
-                   help="sensor set to calibrate on two-sensor instruments (default 1)")
+    p.add_argument("--sensor-set", type=int, choices=(1, 2), default=None,
+                   help="sensor set to calibrate on two-sensor instruments (default: both, "
+                        "with the direction difference between them)")
+    p.add_argument("--report", metavar="OUT", default=None,
+                   help="also write a report of the calibration (.html or .pdf)")
     p.add_argument("--shots", action=argparse.BooleanOptionalAction, default=True,
                    help="print the per-shot table (default: yes)")
     add_json(p)
@@ -53,7 +58,7 @@ def register(sub: Any) -> None:
 def calibrate_options(args: argparse.Namespace) -> dict[str, Any]:
     """The keyword options of :func:`distoxcal.calibrate` from the command line's."""
     return {"algorithm": args.algorithm, "groups": args.groups, "eps": args.eps,
-            "max_iterations": args.max_iterations, "sensor_set": args.sensor_set,
+            "max_iterations": args.max_iterations, "sensor_set": args.sensor_set or 1,
             "nonlinear": args.nonlinear, "loss": args.loss, "f_scale": args.f_scale,
             "beta": args.beta, "gamma": args.gamma, "family": args.family,
             "firmware": args.firmware, "allow_nonlinear": args.allow_nonlinear,
@@ -65,19 +70,48 @@ def run(args: argparse.Namespace) -> int:
     from distoxcal.cli.main import EXIT_NOT_CONVERGED, EXIT_OK
 
     shots = distoxcal.load(args.file, format=args.format)
-    r = distoxcal.calibrate(shots, **calibrate_options(args))
+    opts = calibrate_options(args)
+    r = distoxcal.calibrate(shots, **opts)
+    second = None
+    difference = None
+    if shots.raw2 is not None and args.sensor_set is None:
+        from distoxcal.validation import sensor_difference
+
+        second = distoxcal.calibrate(shots, **{**opts, "sensor_set": 2})
+        difference = sensor_difference(shots, r, second)
+    cov = coverage(shots, r)
+    diag = diagnostics(shots, r)
     if args.json:
         d = r.to_dict()
         d["file"] = args.file
+        d["coverage"] = cov.to_dict()
+        d["diagnostics"] = diag.to_dict()
+        if second is not None and difference is not None:
+            d["second"] = second.to_dict()
+            d["sensor_difference"] = {k: v for k, v in difference.items() if k != "shot_deg"}
+            d["sensor_difference"]["shot_deg"] = [
+                None if v != v else float(v) for v in difference["shot_deg"]]
         print_json(d)
     else:
         print(f"{args.file}: {len(shots)} shots")
         print(coefficients_text(r))
+        print(f"Coverage: raw {cov.raw:.1f}%, calibrated {cov.calibrated:.1f}%, G {cov.g:.1f}%, "
+              f"M {cov.m:.1f}%, roll {cov.roll:.1f}%" + (f" (warning: {cov.warning})"
+                                                         if cov.warning else ""))
+        if second is not None and difference is not None:
+            print("\nSensor set 2:")
+            print(coefficients_text(second))
+            print(f"Dir. diff. {difference['mean_deg']:.3f} ± {difference['stddev_deg']:.3f}° "
+                  f"(max {difference['max_deg']:.3f}°)")
         print()
         print(histogram_text(r.shot_errors_deg))
         if args.shots:
             print()
-            print(shots_table(r, shots))
+            print(shots_table(r, shots, diag.flags()))
+    if args.report:
+        from distoxcal.report.calibration import report_data, write_report
+
+        write_report(report_data(shots, r), args.report)
     if not r.converged:
         import sys
 

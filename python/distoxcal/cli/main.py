@@ -13,6 +13,7 @@ from distoxcal import __version__
 from distoxcal.cli import (
     calib_cmd,
     calibrate_cmd,
+    check_cmd,
     device_cmd,
     import_topodroid_cmd,
     instrument_cmd,
@@ -34,8 +35,8 @@ EXIT_FAILED = 1
 EXIT_BAD_INPUT = 2
 EXIT_NOT_CONVERGED = 3
 
-COMMANDS = (calibrate_cmd, simulate_cmd, instrument_cmd, calib_cmd, shot_cmd, import_topodroid_cmd,
-            device_cmd)
+COMMANDS = (calibrate_cmd, check_cmd, simulate_cmd, instrument_cmd, calib_cmd, shot_cmd,
+            import_topodroid_cmd, device_cmd)
 
 
 class _Parser(argparse.ArgumentParser):

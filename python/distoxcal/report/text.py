@@ -139,10 +139,13 @@ def shot_flags(r: CalibrationResult, shots: Shots) -> list[str]:
     return out
 
 
-def shots_table(r: CalibrationResult, shots: Shots) -> str:
-    """One line per shot: index, group, error, uncalibrated azimuth, clino, roll, flags."""
+def shots_table(r: CalibrationResult, shots: Shots, extra: list[str] | None = None) -> str:
+    """One line per shot: index, group, error, uncalibrated azimuth, clino, roll, flags (and the
+    ``extra`` flags given per shot, such as the diagnostics')."""
     ang = shots.uncalibrated()
     flags = shot_flags(r, shots)
+    if extra is not None:
+        flags = [",".join(x for x in pair if x) for pair in zip(flags, extra, strict=True)]
     out = ["    #  group  error°  azimuth°  clino°   roll°  flags"]
     for i in range(len(shots)):
         err = r.shot_errors_deg[i]

@@ -179,10 +179,10 @@ impl<'a> Solver<'a> {
             let loc = [0, 1, 2 + k];
             // Each row of the calibration Jacobian has five non-zero columns (row_columns):
             // accumulate only those.
-            for r in 0..6 {
+            for (r, &er) in e.iter().enumerate() {
                 let w = match plain {
                     Some(inl) => f64::from(u8::from(inl[i])),
-                    None => self.settings.loss.weight(e[r] * e[r] / f2),
+                    None => self.settings.loss.weight(er * er / f2),
                 };
                 if w == 0.0 {
                     continue;
@@ -192,7 +192,7 @@ impl<'a> Solver<'a> {
                 let cols = row_columns(r);
                 let jc: [f64; 5] = std::array::from_fn(|a| s * sm.jc[(r, cols[a])]);
                 let jl: [f64; 3] = std::array::from_fn(|l| s * sm.jl[(r, l)]);
-                let we = w * e[r];
+                let we = w * er;
                 for a in 0..5 {
                     let wa = w * jc[a];
                     for b in 0..5 {

@@ -1,0 +1,149 @@
+"""Angular coverage of calibration shots (``calibration.md`` 5.4), with the two hemisphere discs.
+
+>>> import distoxcal
+>>> shots = distoxcal.load("tests/data/real/distox2-a.csv")
+>>> c = coverage(shots)
+>>> round(c.raw, 1), c.warning is None
+(98.4, True)
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from distoxcal import _core
+from distoxcal.shots import Shots
+
+if TYPE_CHECKING:
+    from distoxcal.result import CalibrationResult
+
+__all__ = ["WARN_BELOW", "CoverageReport", "coverage", "disc_images", "save_png"]
+
+WARN_BELOW = 95.0
+"""Coverage (percent) below which TopoDroid warns before writing coefficients."""
+
+_sizes, _CELLS = _core.coverage_grid()
+_SIZES = np.asarray(_sizes)
+_STARTS = np.concatenate([[0], np.cumsum(_SIZES)])
+
+
+@dataclass(frozen=True, eq=False)
+class CoverageReport:
+    """Coverage percentages and cell values (1 uncovered ... 0 covered, 4586 cells).
+
+    ``calibrated`` is None without a calibration; it includes the non-linear term, which
+    TopoDroid leaves out.
+    """
+
+    raw: float
+    calibrated: float | None
+    g: float
+    m: float
+    roll: float
+    raw_values: np.ndarray
+    calibrated_values: np.ndarray | None
+
+    @property
+    def warning(self) -> str | None:
+        """TopoDroid's warning when the raw coverage is under 95%, else None."""
+        if self.raw < WARN_BELOW:
+            return f"angle coverage {self.raw:.1f}% is below {WARN_BELOW:.0f}%"
+        return None
+
+    def to_dict(self) -> dict[str, float | None]:
+        """The percentages."""
+        return {"raw": self.raw, "calibrated": self.calibrated, "g": self.g, "m": self.m,
+                "roll": self.roll}
+
+
+def _coefficients(r: CalibrationResult) -> np.ndarray:
+    return np.concatenate([r.aG.ravel(), r.bG, r.aM.ravel(), r.bM, r.nL])
+
+
+def coverage(shots: Shots, result: CalibrationResult | None = None) -> CoverageReport:
+    """Raw, G, M and roll coverage of the shots, and calibrated coverage under ``result``."""
+    args = (shots.raw_f64, shots.groups, shots.status)
+    raw, raw_v = _core.coverage(*args, "raw")
+    cal, cal_v = (None, None) if result is None else _core.coverage(
+        *args, "calibrated", _coefficients(result))
+    g, _ = _core.coverage(*args, "g")
+    m, _ = _core.coverage(*args, "m")
+    roll, _ = _core.coverage(*args, "roll")
+    return CoverageReport(raw=raw, calibrated=cal, g=g, m=m, roll=roll, raw_values=raw_v,
+                          calibrated_values=cal_v)
+
+
+def _ring_value(values: np.ndarray, ring: np.ndarray, frac: np.ndarray) -> np.ndarray:
+    """Values interpolated in azimuth within each ring."""
+    t = _SIZES[ring]
+    x = frac * t
+    x0 = np.floor(x).astype(int)
+    w = x - x0
+    a = values[_STARTS[ring] + x0 % t]
+    b = values[_STARTS[ring] + (x0 + 1) % t]
+    out: np.ndarray = (1 - w) * a + w * b
+    return out
+
+
+def disc_images(values: np.ndarray, size: int = 181) -> tuple[np.ndarray, np.ndarray]:
+    """The upper and lower hemisphere discs as TopoDroid draws them, seen from above (north up,
+    east right): arrays (size, size) of cell values, NaN outside the disc."""
+    half = size // 2
+    j, i = np.mgrid[-half:half + 1, -half:half + 1].astype(float)
+    rho = np.hypot(i, j)
+    inside = rho < 90 * half / 90
+    p = np.floor(rho * 90 / half)
+    frac = (np.arctan2(i, -j) + np.pi) / (2 * np.pi)
+    r1 = np.minimum((p // 3).astype(int), 30)
+    r2 = np.minimum(r1 + 1, 30)
+    w = (p % 3) / 3
+    out = []
+    for lower in (False, True):
+        a1 = 60 - r1 if lower else r1
+        a2 = 60 - r2 if lower else r2
+        v = (1 - w) * _ring_value(values, a1, frac) + w * _ring_value(values, a2, frac)
+        out.append(np.where(inside, v, np.nan))
+    return out[0], out[1]
+
+
+def save_png(report: CoverageReport, path: str | os.PathLike[str], *,
+             calibrated: bool = False) -> None:
+    """Draw the two discs (green covered, red uncovered) into a PNG file, atomically."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import LinearSegmentedColormap
+
+    values = report.raw_values
+    pct = report.raw
+    if calibrated:
+        if report.calibrated_values is None or report.calibrated is None:
+            raise ValueError("no calibrated coverage: pass a result to coverage()")
+        values, pct = report.calibrated_values, report.calibrated
+    cmap = LinearSegmentedColormap.from_list("cover", [(0, 1, 0), (1, 0, 0)])
+    upper, lower = disc_images(values)
+    fig, axes = plt.subplots(1, 2, figsize=(7, 3.8))
+    for ax, img, title in zip(axes, (upper, lower), ("upper hemisphere", "lower hemisphere"),
+                              strict=True):
+        ax.imshow(img, cmap=cmap, vmin=0, vmax=1)
+        ax.set_title(title)
+        ax.text(90, 2, "N", ha="center", va="top")
+        ax.text(178, 90, "E", ha="right", va="center")
+        ax.set_axis_off()
+    kind = "calibrated" if calibrated else "raw"
+    fig.suptitle(f"{kind} coverage {pct:.1f}%" + ("  (below 95%)" if pct < WARN_BELOW else ""))
+    from pathlib import Path
+
+    p = Path(path)
+    tmp = p.with_name(f".{p.name}.{os.getpid()}.tmp.png")
+    try:
+        fig.savefig(tmp, dpi=100)
+        os.replace(tmp, p)
+    finally:
+        plt.close(fig)
+        tmp.unlink(missing_ok=True)
