@@ -7,8 +7,10 @@ import json
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
+import distoxcal
 from distoxcal.cli.main import (
     EXIT_BAD_INPUT,
     EXIT_FAILED,
@@ -324,3 +326,19 @@ def test_set_verbs(db: str, capsys: pytest.CaptureFixture[str]) -> None:
     assert code == EXIT_BAD_INPUT and "family" in err
     code, _, err = run(capsys, db, "calib", "set", "jan", "--eps", "-1")
     assert code == EXIT_BAD_INPUT and "eps" in err
+
+
+def test_export_writes_the_computed_coefficients(db: str, tmp_path: Path,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    run(capsys, db, "calib", "import", A, "--name", "jan", "--instrument", "dx")
+    js(capsys, db, "calib", "compute", "jan", "--algorithm", "linear", "--groups", "four")
+    out = tmp_path / "jan.csv"
+    js(capsys, db, "calib", "export", "jan", str(out))
+    back = distoxcal.load(out)
+    r = distoxcal.calibrate(distoxcal.load(A), algorithm="linear", groups="four")
+    res = back.meta["topodroid:result"]
+    assert res["figures"]["iter"] == 37
+    np.testing.assert_allclose(res["sets"][0]["aM"], r.aM, atol=5e-5)  # not the rounded words
+    errs = [float(ln.split(", ")[11]) for ln in out.read_text().splitlines()
+            if ln and ln[0].isdigit()]
+    np.testing.assert_allclose(errs, np.radians(r.shot_errors_deg), atol=1e-4)

@@ -395,8 +395,9 @@ def run_import(args: argparse.Namespace) -> int:
 def _writer_result(stored: StoredResult | None, table_: ShotTable) -> dict[str, Any]:
     """The ``result``/``second`` options of TopoDroid's writer from a stored result.
 
-    The per-shot errors are those stored with the shots, so that they line up with the shots
-    written even when shots were added after the computation.
+    A computed result gives its own coefficients; an imported one its block, decoded. The
+    per-shot errors are those stored with the shots, so that they line up with the shots written
+    even when shots were added after the computation.
     """
     if stored is None or stored.block is None or stored.sensor_set == 2:
         return {}
@@ -405,8 +406,11 @@ def _writer_result(stored: StoredResult | None, table_: ShotTable) -> dict[str, 
     def z(x: Any) -> float:
         return 0.0 if x is None else float(x)
 
+    sets: list[dict[str, Any]] = (
+        [{k: getattr(r, k) for k in ("aG", "bG", "aM", "bM", "nL")} for r in stored.results]
+        or stored.coefficients())
     out: dict[str, Any] = {}
-    for key, c in zip(("result", "second"), stored.coefficients(), strict=False):
+    for key, c in zip(("result", "second"), sets, strict=False):
         nl = np.asarray(c["nL"])
         out[key] = types.SimpleNamespace(
             aG=np.asarray(c["aG"]), bG=np.asarray(c["bG"]), aM=np.asarray(c["aM"]),

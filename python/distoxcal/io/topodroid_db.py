@@ -238,7 +238,8 @@ def read(path: str | os.PathLike[str]) -> Database:
     conn.row_factory = sqlite3.Row
     try:
         return _read(conn, p)
-    except sqlite3.Error as e:
+    except (sqlite3.Error, UnicodeDecodeError) as e:
+        # a damaged file can give SQLite an error message that is not UTF-8 itself
         raise ParseError(f"not a readable TopoDroid database ({e})", path=p) from None
     finally:
         conn.close()
@@ -318,9 +319,10 @@ def _shots(conn: sqlite3.Connection, q: str, want: list[str], cid: int, sensors:
     for row in rows:
         d = {k: row[k] for k in row.keys()}  # noqa: SIM118
         gid = _num(d["id"], int, None, p, f"gms calibId {cid}: ", "gms.id")
-        if gid is None or gid in seen:
-            raise ParseError(f"gms calibId {cid}: a row has {'a repeated' if gid else 'no'} id",
-                             path=p, field="gms.id", value=gid)
+        if gid is None or gid in seen or gid < 1:
+            what = "no" if gid is None else "a repeated" if gid in seen else "a non-positive"
+            raise ParseError(f"gms calibId {cid}: a row has {what} id", path=p, field="gms.id",
+                             value=gid)
         seen.add(gid)
         where = f"gms calibId {cid} id {gid}: "
 

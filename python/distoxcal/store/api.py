@@ -27,7 +27,7 @@ __all__ = ["Store"]
 
 def _firmware_at_least(firmware: str | None, major: int, minor: int) -> bool:
     m = re.match(r"\s*v?(\d+)\.(\d+)", firmware or "")
-    return bool(m) and (int(m.group(1)), int(m.group(2))) >= (major, minor)  # type: ignore[union-attr]
+    return m is not None and (int(m.group(1)), int(m.group(2))) >= (major, minor)
 
 
 class Store:

@@ -75,7 +75,7 @@ class Database:
             if not memory:
                 self._use_wal(timeout)
             migrate(self)
-        except sqlite3.DatabaseError as e:
+        except (sqlite3.DatabaseError, UnicodeDecodeError) as e:
             self.conn.close()
             raise SchemaError(f"{self.path}: not a usable distoxcal database ({e})") from None
         except BaseException:
