@@ -14,7 +14,8 @@ from distoxcal.calibrate import ALGORITHMS, POLICIES, calibrate
 from distoxcal.errors import OptionError
 from distoxcal.io import topodroid_db
 from distoxcal.shots import DELETED, NORMAL, Shots
-from distoxcal.store import calibrations, grouping, instruments, results, shots, topodroid
+from distoxcal.store import calibrations, grouping, instruments, results, topodroid
+from distoxcal.store import shots as stored_shots
 from distoxcal.store.calibrations import Calibration
 from distoxcal.store.database import BUSY_TIMEOUT, Database
 from distoxcal.store.errors import NotFoundError, StoreInputError
@@ -156,7 +157,7 @@ class Store:
         """Delete a calibration with its shots and results."""
         calibrations.delete(self.db, self.calibration(name, instrument=instrument))
 
-    def import_shots(self, shots_: Shots, *, name: str | None = None,
+    def import_shots(self, shots: Shots, *, name: str | None = None,
                      instrument: str | None = None, append: bool = False,
                      algorithm: str | None = None, progress: Progress | None = None,
                      create_instrument: bool = True) -> Calibration:
@@ -164,7 +165,7 @@ class Store:
 
         Parameters
         ----------
-        shots_ : Shots
+        shots : Shots
             As :func:`distoxcal.load` gives them; ``meta`` supplies the name, date, device and
             comment where the file has them.
         name : str, optional
@@ -183,9 +184,9 @@ class Store:
             ``progress(done, total)`` after each batch of shots written.
 
         """
-        meta = shots_.meta
+        meta = shots.meta
         nm = name or meta.get("name") or (
-            os.path.splitext(os.path.basename(shots_.source))[0] if shots_.source else None)
+            os.path.splitext(os.path.basename(shots.source))[0] if shots.source else None)
         if not nm:
             raise OptionError("name", name, "a calibration name (the file has none)")
         algo = algorithm
@@ -194,7 +195,7 @@ class Store:
         calibrations.check_algorithm(algo)
         with self.db.atomic():
             inst = self._instrument_for(instrument, meta.get("device") or None,
-                                        shots_.sensor_sets, create_instrument)
+                                        shots.sensor_sets, create_instrument)
             cal: Calibration | None = None
             if append:
                 try:
@@ -205,9 +206,9 @@ class Store:
                 cal = calibrations.new(self.db, nm, instrument=inst.name,
                                        date=meta.get("date") or None,
                                        comment=str(meta.get("comment", "")), algorithm=algo,
-                                       sensors=shots_.sensor_sets,
-                                       origin=f"file:{shots_.source}" if shots_.source else "")
-            shots.add(self.db, cal, shots_, progress=progress)
+                                       sensors=shots.sensor_sets,
+                                       origin=f"file:{shots.source}" if shots.source else "")
+            stored_shots.add(self.db, cal, shots, progress=progress)
             return calibrations.get(self.db, cal.id)
 
     def _instrument_for(self, name: str | None, address: str | None, sensors: int,
@@ -243,31 +244,32 @@ class Store:
     def shots(self, name: str | Calibration, *, instrument: str | None = None,
               deleted: bool = True) -> ShotTable:
         """The calibration's shots as stored; without ``deleted``, normal ones only."""
-        return shots.load(self.db, self.calibration(name, instrument=instrument),
-                          deleted=deleted)
+        return stored_shots.load(self.db, self.calibration(name, instrument=instrument),
+                                 deleted=deleted)
 
-    def add_shots(self, name: str | Calibration, shots_: Shots, *,
+    def add_shots(self, name: str | Calibration, shots: Shots, *,
                   instrument: str | None = None, progress: Progress | None = None) -> list[int]:
         """Append shots to a calibration; returns their sequence numbers."""
         cal = self.calibration(name, instrument=instrument)
-        return shots.add(self.db, cal, shots_, progress=progress)
+        return stored_shots.add(self.db, cal, shots, progress=progress)
 
     def delete_shots(self, name: str | Calibration, seqs: Iterable[int], *,
                      instrument: str | None = None) -> int:
         """Delete shots, recoverably (status 1); returns how many changed."""
-        return shots.set_status(self.db, self.calibration(name, instrument=instrument), seqs,
-                                DELETED)
+        cal = self.calibration(name, instrument=instrument)
+        return stored_shots.set_status(self.db, cal, seqs, DELETED)
 
     def undelete_shots(self, name: str | Calibration, seqs: Iterable[int], *,
                        instrument: str | None = None) -> int:
         """Bring deleted shots back (status 0); returns how many changed."""
-        return shots.set_status(self.db, self.calibration(name, instrument=instrument), seqs,
-                                NORMAL)
+        cal = self.calibration(name, instrument=instrument)
+        return stored_shots.set_status(self.db, cal, seqs, NORMAL)
 
     def set_groups(self, name: str | Calibration, groups: Mapping[int, int], *,
                    instrument: str | None = None) -> int:
         """Set groups of shots by sequence number; returns how many changed."""
-        return shots.set_groups(self.db, self.calibration(name, instrument=instrument), groups)
+        cal = self.calibration(name, instrument=instrument)
+        return stored_shots.set_groups(self.db, cal, groups)
 
     def regroup(self, name: str | Calibration, policy: str = "four", *,
                 instrument: str | None = None, start: int | None = None,
@@ -283,24 +285,24 @@ class Store:
         grouping.check_tolerance(tolerance)
         with self.db.atomic():
             cal = self.calibration(name, instrument=instrument)
-            table = shots.load(self.db, cal)
+            table = stored_shots.load(self.db, cal)
             idx = None if start is None else int(table.index([start])[0])
             new = grouping.regroup(table.shots, policy, start=idx, tolerance=tolerance)
-            return shots.set_groups(self.db, cal, dict(zip(table.seq.tolist(), new.tolist(),
-                                                           strict=True)))
+            return stored_shots.set_groups(self.db, cal, dict(zip(table.seq.tolist(),
+                                                                  new.tolist(), strict=True)))
 
     def reset_groups(self, name: str | Calibration, *, instrument: str | None = None) -> int:
         """Set the group of every normal shot to 0; returns how many changed."""
         with self.db.atomic():
             cal = self.calibration(name, instrument=instrument)
-            table = shots.load(self.db, cal, deleted=False)
-            return shots.set_groups(self.db, cal, dict.fromkeys(table.seq.tolist(), 0))
+            table = stored_shots.load(self.db, cal, deleted=False)
+            return stored_shots.set_groups(self.db, cal, dict.fromkeys(table.seq.tolist(), 0))
 
     def search(self, name: str | Calibration, min_error_deg: float = 1.0, *,
                instrument: str | None = None) -> list[tuple[int, int, float]]:
         """Grouped normal shots with an error of at least ``min_error_deg``, worst first."""
-        return shots.search(self.db, self.calibration(name, instrument=instrument),
-                            min_error_deg)
+        return stored_shots.search(self.db, self.calibration(name, instrument=instrument),
+                                   min_error_deg)
 
     # -- results -------------------------------------------------------------------------------
     def resolve_algorithm(self, cal: Calibration) -> str:
@@ -339,7 +341,7 @@ class Store:
             cal = self.calibration(name, instrument=instrument)
             if sensor_set == 2 and cal.sensors != 2:
                 raise OptionError("sensor_set", sensor_set, "1: this calibration has one set")
-            table = shots.load(self.db, cal)
+            table = stored_shots.load(self.db, cal)
             if len(table) == 0:
                 raise StoreInputError(f"calibration {cal.name!r} has no shots")
             st = cal.settings
@@ -358,8 +360,8 @@ class Store:
             count = have.sum(axis=0)
             total = np.where(have, errs, 0.0).sum(axis=0)
             mean = np.where(count > 0, total / np.maximum(count, 1), np.nan)
-            shots.set_errors(self.db, cal, dict(zip(table.seq.tolist(), mean.tolist(),
-                                                    strict=True)))
+            stored_shots.set_errors(self.db, cal, dict(zip(table.seq.tolist(), mean.tolist(),
+                                                           strict=True)))
             return stored
 
     def results(self, name: str | Calibration, *,
