@@ -12,7 +12,7 @@ use crate::angles::direction;
 use crate::coeff::Coefficients;
 use crate::error::Error;
 use crate::grouping::runs;
-use crate::shot::{Shot, FN, FV, FM};
+use crate::shot::{Shot, FM, FN, FV};
 
 /// Smallest exit error TopoDroid accepts; a smaller one is raised to it.
 pub const MIN_EPS: f64 = 1e-6;
@@ -36,7 +36,11 @@ pub struct HeebSettings {
 
 impl Default for HeebSettings {
     fn default() -> Self {
-        Self { eps: MIN_EPS, max_iterations: 200, nonlinear: false }
+        Self {
+            eps: MIN_EPS,
+            max_iterations: 200,
+            nonlinear: false,
+        }
     }
 }
 
@@ -67,7 +71,11 @@ impl HeebSettings {
     #[must_use]
     pub fn effective(self) -> Self {
         Self {
-            eps: if self.eps >= MIN_EPS { self.eps } else { MIN_EPS },
+            eps: if self.eps >= MIN_EPS {
+                self.eps
+            } else {
+                MIN_EPS
+            },
             max_iterations: self.max_iterations.max(MIN_MAX_ITERATIONS),
             nonlinear: self.nonlinear,
         }
@@ -159,10 +167,16 @@ fn prepare(shots: &[Shot], set: u8) -> Result<Work, Error> {
         grouped += usize::from(s.in_fit());
     }
     if usable < MIN_SHOTS {
-        return Err(Error::TooFewShots { found: usable, needed: MIN_SHOTS });
+        return Err(Error::TooFewShots {
+            found: usable,
+            needed: MIN_SHOTS,
+        });
     }
     if grouped < MIN_SHOTS {
-        return Err(Error::TooFewGrouped { found: grouped, needed: MIN_SHOTS });
+        return Err(Error::TooFewGrouped {
+            found: grouped,
+            needed: MIN_SHOTS,
+        });
     }
     let groups: Vec<i32> = shots.iter().map(|s| s.group).collect();
     let mut w = Work {
@@ -241,7 +255,9 @@ fn mean_and_inverse_scatter(
         let d = x - mean;
         scatter += d * d.transpose();
     }
-    let inv = scatter.try_inverse().filter(|m| m.iter().all(|x| x.is_finite()));
+    let inv = scatter
+        .try_inverse()
+        .filter(|m| m.iter().all(|x| x.is_finite()));
     inv.map(|p| (mean, p)).ok_or(Error::Singular { what })
 }
 
@@ -369,7 +385,9 @@ fn nonlinear_step(w: &Work, st: &mut State) -> Result<(), Error> {
         ptp += p.transpose() * p;
         ptq += p.transpose() * q;
     }
-    let inv = ptp.try_inverse().ok_or(Error::Singular { what: "non-linear normal matrix" })?;
+    let inv = ptp.try_inverse().ok_or(Error::Singular {
+        what: "non-linear normal matrix",
+    })?;
     let n = (inv * ptq).map(|v| {
         let t = (v * FN).trunc();
         // A NaN stays NaN through clamp; treat it as no correction.
@@ -412,7 +430,13 @@ fn enforce_max2(b: &mut Vector3<f64>, a: &mut Matrix3<f64>) {
 }
 
 /// Per-shot errors (§3.1.5 step 5), in radians as chords, in run order, for calibrated `G`, `M`.
-fn chord_errors(w: &Work, big_g: &[Vector3<f64>], big_m: &[Vector3<f64>], s: f64, c: f64) -> Vec<f64> {
+fn chord_errors(
+    w: &Work,
+    big_g: &[Vector3<f64>],
+    big_m: &[Vector3<f64>],
+    s: f64,
+    c: f64,
+) -> Vec<f64> {
     let mut err = vec![0.0; w.g.len()];
     let mut start = 0;
     for &end in &w.ends {
@@ -435,7 +459,9 @@ fn chord_errors(w: &Work, big_g: &[Vector3<f64>], big_m: &[Vector3<f64>], s: f64
 
 /// Roll about the laser axis from `v0` to `v`, degrees in [0, 360) (§3.1.7).
 fn roll_between(v0: &Vector3<f64>, v: &Vector3<f64>) -> f64 {
-    let r = (v0.y * v.z - v0.z * v.y).atan2(v0.y * v.y + v0.z * v.z).to_degrees();
+    let r = (v0.y * v.z - v0.z * v.y)
+        .atan2(v0.y * v.y + v0.z * v.z)
+        .to_degrees();
     r.rem_euclid(360.0)
 }
 
@@ -452,7 +478,9 @@ pub fn roll_difference(
     let mut start = 0;
     for &end in ends {
         for i in start + 1..end {
-            let x = (roll_between(&big_g[start], &big_g[i]) - roll_between(&big_m[start], &big_m[i])).abs();
+            let x = (roll_between(&big_g[start], &big_g[i])
+                - roll_between(&big_m[start], &big_m[i]))
+            .abs();
             raw += x;
             fixed += x.min(360.0 - x);
             count += 1;
@@ -486,12 +514,22 @@ pub fn calibrate(shots: &[Shot], set: u8, settings: &HeebSettings) -> Result<Hee
             break;
         }
     }
-    let termination = if it < settings.max_iterations { Termination::Converged } else { Termination::MaxIterations };
+    let termination = if it < settings.max_iterations {
+        Termination::Converged
+    } else {
+        Termination::MaxIterations
+    };
     Ok(finish(&w, st, it, termination, settings))
 }
 
 /// Post-processing (§3.1.5): rescaling, statistics, EnforceMax2, roll difference.
-fn finish(w: &Work, mut st: State, iterations: u32, termination: Termination, settings: HeebSettings) -> HeebReport {
+fn finish(
+    w: &Work,
+    mut st: State,
+    iterations: u32,
+    termination: Termination,
+    settings: HeebSettings,
+) -> HeebReport {
     let n = w.g.len() as f64;
     let mut c = st.c;
     check_overflow(&mut c.b_g, &mut c.a_g);
@@ -553,15 +591,26 @@ mod tests {
 
     #[test]
     fn settings_are_raised_as_topodroid_does() {
-        let s = HeebSettings::default().with_eps(1e-9).with_max_iterations(3).effective();
+        let s = HeebSettings::default()
+            .with_eps(1e-9)
+            .with_max_iterations(3)
+            .effective();
         assert_eq!(s.eps, MIN_EPS);
         assert_eq!(s.max_iterations, MIN_MAX_ITERATIONS);
-        assert_eq!(HeebSettings::default().with_eps(f64::NAN).effective().eps, MIN_EPS);
+        assert_eq!(
+            HeebSettings::default().with_eps(f64::NAN).effective().eps,
+            MIN_EPS
+        );
     }
 
     #[test]
     fn opt_imposes_the_angle() {
-        let (g, m) = opt(&Vector3::new(0.1, 0.2, 0.9), &Vector3::new(0.7, 0.1, 0.5), 0.6, 0.8);
+        let (g, m) = opt(
+            &Vector3::new(0.1, 0.2, 0.9),
+            &Vector3::new(0.7, 0.1, 0.5),
+            0.6,
+            0.8,
+        );
         assert!((g.norm() - 1.0).abs() < 1e-12);
         assert!((m.norm() - 1.0).abs() < 1e-12);
         assert!((g.dot(&m) - 0.8).abs() < 1e-12);
