@@ -295,7 +295,10 @@ def _choose(shots: Shots, g: np.ndarray, opts: Mapping[str, Any], family: str | 
     best = next(n for n, r in rated if r <= best_rms * _SIMPLER_WITHIN)
     engine, nl = next((e, n) for name, e, n in _CANDIDATES if name == best)
     others = ", ".join(f"{n} {r:.3f}°" for n, r in rated if n != best)
-    reason = (f"{best}: leave-one-group-out RMS {dict(rated)[best]:.3f}°"
+    lowest = min(rated, key=lambda x: x[1])[0]
+    simpler = (f", within {100 * (_SIMPLER_WITHIN - 1):.0f}% of {lowest}'s and simpler"
+               if lowest != best else "")
+    reason = (f"{best}: leave-one-group-out RMS {dict(rated)[best]:.3f}°{simpler}"
               + (f" (against {others})" if others else "") + f"; {why}")
     chosen = scores[best]
     return engine, nl, {"choice": reason, "candidates": scores,

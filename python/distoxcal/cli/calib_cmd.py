@@ -119,6 +119,9 @@ def register(sub: Any) -> None:
                     help="on two-sensor instruments, only this set (default both)")
     co.add_argument("--shots", action=argparse.BooleanOptionalAction, default=True,
                     help="print the per-shot table (default: yes)")
+    from distoxcal.cli.calibrate_cmd import add_algorithm_options
+
+    add_algorithm_options(co)
     co.set_defaults(run=run_compute)
 
     im = verbs.add_parser("import", help="import a file of shots", description=(
@@ -132,6 +135,10 @@ def register(sub: Any) -> None:
     im.add_argument("--append", action=argparse.BooleanOptionalAction, default=False,
                     help="add the shots to the calibration of that name if it exists")
     im.set_defaults(run=run_import)
+
+    from distoxcal.cli import calib_judge
+
+    calib_judge.register_verbs(verbs)
 
     ex = verbs.add_parser("export", help="write a calibration to a file", description=(
         "Write a calibration's shots (and, for topodroid-csv, its latest coefficients) to a "
@@ -351,8 +358,11 @@ def run_compute(args: argparse.Namespace) -> int:
 
     with open_store(args) as st:
         cal = st.calibration(args.name, instrument=args.instrument)
+        from distoxcal.cli.calibrate_cmd import algorithm_options
+
         stored = st.compute(cal, algorithm=args.algorithm, groups=args.groups, eps=args.eps,
-                            max_iterations=args.max_iterations, sensor_set=args.sensor_set)
+                            max_iterations=args.max_iterations, sensor_set=args.sensor_set,
+                            **algorithm_options(args))
         cal = st.calibration(cal)
         shots = st.shots(cal) if args.shots and not args.json else None
     if args.json:

@@ -24,18 +24,10 @@ def register(sub: Any) -> None:
                    help="auto (default: chosen by cross-validated error and what the instrument "
                         "accepts), Heeb's linear or non-linear, TopoDroid's min, or robust "
                         "maximum likelihood (ml)")
-    p.add_argument("--nonlinear", action=argparse.BooleanOptionalAction, default=False,
-                   help="with --algorithm ml: fit the quadratic G term too")
-    p.add_argument("--loss", choices=LOSSES, default="soft_l1",
-                   help="ml's robust loss (default soft_l1)")
-    p.add_argument("--f-scale", type=float, default=3.0,
-                   help="ml's loss scale in units of the noise (default 3)")
-    p.add_argument("--beta", type=float, default=3.0, help="min's G·M weight (default 3.0)")
-    p.add_argument("--gamma", type=float, default=0.05, help="min's group weight (default 0.05)")
-    p.add_argument("--family", choices=FAMILIES, help="instrument family, for auto")
-    p.add_argument("--firmware", help="instrument firmware such as 2.4, for auto")
-    p.add_argument("--allow-nonlinear", action=argparse.BooleanOptionalAction, default=False,
-                   help="auto without --family: allow non-linear terms")
+    add_algorithm_options(p)
+    p.add_argument("--instrument", metavar="NAME", default=None,
+                   help="an instrument of the store: its family and firmware decide, for auto, "
+                        "whether non-linear terms may be chosen")
     p.add_argument("--crossval", action=argparse.BooleanOptionalAction, default=True,
                    help="also compute the cross-validated figures (default: yes)")
     p.add_argument("--groups", choices=POLICIES, default=None,
@@ -55,14 +47,45 @@ def register(sub: Any) -> None:
     p.set_defaults(run=run)
 
 
+def add_algorithm_options(p: argparse.ArgumentParser) -> None:
+    """The options of the algorithms beyond Heeb's, shared with ``calib compute``."""
+    p.add_argument("--nonlinear", action=argparse.BooleanOptionalAction, default=False,
+                   help="with --algorithm ml: fit the quadratic G term too")
+    p.add_argument("--loss", choices=LOSSES, default="soft_l1",
+                   help="ml's robust loss (default soft_l1)")
+    p.add_argument("--f-scale", type=float, default=3.0,
+                   help="ml's loss scale in units of the noise (default 3)")
+    p.add_argument("--beta", type=float, default=3.0, help="min's G·M weight (default 3.0)")
+    p.add_argument("--gamma", type=float, default=0.05, help="min's group weight (default 0.05)")
+    p.add_argument("--family", choices=FAMILIES, help="instrument family, for auto")
+    p.add_argument("--firmware", help="instrument firmware such as 2.4, for auto")
+    p.add_argument("--allow-nonlinear", action=argparse.BooleanOptionalAction, default=False,
+                   help="auto without --family: allow non-linear terms")
+
+
+def algorithm_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The keyword options of :func:`distoxcal.calibrate` for the algorithms beyond Heeb's."""
+    opts = {"nonlinear": args.nonlinear, "loss": args.loss, "f_scale": args.f_scale,
+            "beta": args.beta, "gamma": args.gamma, "allow_nonlinear": args.allow_nonlinear}
+    if args.family is not None:
+        opts.update(family=args.family, firmware=args.firmware)
+    return opts
+
+
 def calibrate_options(args: argparse.Namespace) -> dict[str, Any]:
     """The keyword options of :func:`distoxcal.calibrate` from the command line's."""
-    return {"algorithm": args.algorithm, "groups": args.groups, "eps": args.eps,
+    opts = {"algorithm": args.algorithm, "groups": args.groups, "eps": args.eps,
             "max_iterations": args.max_iterations, "sensor_set": args.sensor_set or 1,
-            "nonlinear": args.nonlinear, "loss": args.loss, "f_scale": args.f_scale,
-            "beta": args.beta, "gamma": args.gamma, "family": args.family,
-            "firmware": args.firmware, "allow_nonlinear": args.allow_nonlinear,
-            "crossval": args.crossval}
+            "crossval": args.crossval, **algorithm_options(args)}
+    if args.instrument is not None and args.family is None:
+        from distoxcal.cli.store_common import open_store
+        from distoxcal.store.api import _version
+
+        with open_store(args) as st:
+            inst = st.instrument(args.instrument)
+        if inst.family.lower() in FAMILIES:
+            opts.update(family=inst.family.lower(), firmware=_version(inst.firmware))
+    return opts
 
 
 def run(args: argparse.Namespace) -> int:

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from distoxcal.calibrate import ALGORITHMS, POLICIES, calibrate
+from distoxcal.calibrate import ALGORITHMS, FAMILIES, POLICIES, calibrate
 from distoxcal.errors import OptionError
 from distoxcal.io import topodroid_db
 from distoxcal.shots import DELETED, NORMAL, Shots
@@ -24,6 +24,12 @@ from distoxcal.store.results import StoredResult
 from distoxcal.store.shots import Progress, ShotTable
 
 __all__ = ["Store"]
+
+
+def _version(firmware: str | None) -> str | None:
+    """``major.minor`` of a firmware string such as ``v2.4`` or ``2.4.1``, or None."""
+    m = re.match(r"\s*v?(\d+)\.(\d+)", firmware or "")
+    return None if m is None else f"{m.group(1)}.{m.group(2)}"
 
 
 def _firmware_at_least(firmware: str | None, major: int, minor: int) -> bool:
@@ -323,11 +329,13 @@ class Store:
     def compute(self, name: str | Calibration, *, instrument: str | None = None,
                 algorithm: str | None = None, groups: str | None = None,
                 eps: float | None = None, max_iterations: int | None = None,
-                sensor_set: int | None = None) -> StoredResult:
+                sensor_set: int | None = None, **options: Any) -> StoredResult:
         """Compute the calibration from its stored shots and store the result and shot errors.
 
-        Options as :func:`distoxcal.calibrate`; those not given come from the calibration's
-        settings, then calibrate's defaults. A calibration with two sensor sets computes both
+        Options as :func:`distoxcal.calibrate` (``options`` takes the rest of them); those not
+        given come from the calibration's settings, then calibrate's defaults. With
+        ``algorithm="auto"`` the instrument's family and firmware decide whether non-linear
+        terms may be chosen. A calibration with two sensor sets computes both
         (a 104-byte block) unless ``sensor_set`` picks one. Each shot's stored error becomes its
         error in this computation (the mean of the two sets' when both).
         """
@@ -352,6 +360,13 @@ class Store:
                 "max_iterations": max_iterations if max_iterations is not None
                 else st.get("max_iterations", 200),
             }
+            if opts["algorithm"] == "auto" and "family" not in options:
+                inst = instruments.get(self.db, cal.instrument_id)
+                family = inst.family.lower()
+                if family in FAMILIES:
+                    opts["family"] = family
+                    opts["firmware"] = _version(inst.firmware)
+            opts.update(options)
             sets = [sensor_set] if sensor_set else ([1, 2] if cal.sensors == 2 else [1])
             computed = [calibrate(table.shots, sensor_set=s, **opts) for s in sets]
             stored = results.add(self.db, cal, computed, table.seq.tolist())
