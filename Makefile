@@ -27,8 +27,18 @@ $(STAMPS)/build: $(STAMPS)/venv $(RUST_SOURCES)
 
 build: $(STAMPS)/build
 
+DEMO_NAME := demo-distox2-a
+
+# The main job on bundled data: calibrate a file, then keep it in the default database (the
+# user's data folder, or $$DISTOXCAL_DB), compute it there and show it.
 demo: setup
-	$(VENV)/bin/distoxcal calibrate $(DEMO_FILE) --groups four
+	$(VENV)/bin/distoxcal calibrate $(DEMO_FILE) --groups four --no-shots
+	-$(VENV)/bin/distoxcal calib delete $(DEMO_NAME) --instrument demo-X310 >/dev/null 2>&1
+	$(VENV)/bin/distoxcal instrument show demo-X310 >/dev/null 2>&1 || \
+		$(VENV)/bin/distoxcal instrument add demo-X310 --family X310 --firmware 2.4
+	$(VENV)/bin/distoxcal calib import $(DEMO_FILE) --name $(DEMO_NAME) --instrument demo-X310
+	$(VENV)/bin/distoxcal calib compute $(DEMO_NAME) --instrument demo-X310 --algorithm auto --no-shots
+	$(VENV)/bin/distoxcal calib show $(DEMO_NAME) --instrument demo-X310
 
 lint: setup
 	cargo fmt --all --check
