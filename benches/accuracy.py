@@ -46,12 +46,16 @@ def run_scenario(seeds: range, sim_kw: dict[str, Any], groups: str | None,
     """Scores of every algorithm and the bound over the seeds, and the outlier counts."""
     scores: dict[str, list[float]] = {k: [] for k in ALGORITHMS}
     bounds: list[float] = []
+    bounds_nl: list[float] = []
     named = false = injected = 0
     for seed in seeds:
         sim: Simulation = simulate(seed, **sim_kw)
         for name, kw in ALGORITHMS.items():
             r = distoxcal.calibrate(sim.shots, groups=groups, **kw)
             scores[name].append(sim.score(r.angles(sim.test_raw)))
+            if name == "ml non-linear":
+                assert r.bound_rms_deg is not None
+                bounds_nl.append(r.bound_rms_deg)
             if name == "ml":
                 assert r.bound_rms_deg is not None and r.outliers is not None
                 bounds.append(r.bound_rms_deg)
@@ -61,6 +65,7 @@ def run_scenario(seeds: range, sim_kw: dict[str, Any], groups: str | None,
                 injected += len(truth)
         bar()
     return {"scores": {k: rms(v) for k, v in scores.items()}, "bound": rms(bounds),
+            "bound_nl": rms(bounds_nl),
             "named": named, "injected": injected, "false_per_set": false / len(seeds)}
 
 
@@ -89,11 +94,14 @@ def main() -> None:
             results[name] = run_scenario(seeds, kw, groups, lambda: pbar.update(1))
     print(f"\nAccuracy over {len(seeds)} seeds per scenario (RMS direction error on the test "
           f"set, degrees); {datetime.date.today().isoformat()}\n")
-    print("| scenario | bound (CRB) | " + " | ".join(ALGORITHMS) + " | ml / bound |")
-    print("|---" * (len(ALGORITHMS) + 3) + "|")
+    print("| scenario | bound (CRB), linear model | bound, non-linear model | "
+          + " | ".join(ALGORITHMS) + " | ml / bound | ml non-linear / its bound |")
+    print("|---" * (len(ALGORITHMS) + 5) + "|")
     for name, res in results.items():
         row = " | ".join(f"{res['scores'][a]:.3f}" for a in ALGORITHMS)
-        print(f"| {name} | {res['bound']:.3f} | {row} | {res['scores']['ml'] / res['bound']:.2f} |")
+        print(f"| {name} | {res['bound']:.3f} | {res['bound_nl']:.3f} | {row} | "
+              f"{res['scores']['ml'] / res['bound']:.2f} | "
+              f"{res['scores']['ml non-linear'] / res['bound_nl']:.2f} |")
     out = results["2 outliers in 56"]
     print(f"\nOutliers named by ml: {out['named']} of {out['injected']} injected "
           f"({100 * out['named'] / max(out['injected'], 1):.0f}%); false names per set: "

@@ -56,17 +56,28 @@ fn calibrated(
 /// The bound of a fitted calibration, or `None` if its information matrix is singular.
 pub(crate) fn of_fit(sol: &Solver<'_>, v: &Vars, inliers: &[bool]) -> Option<Bound> {
     let nrm = sol.normal(v, Some(inliers));
+    // The roll gauge must sit on a shot that is counted: the first inlier's roll is held fixed
+    // (an outlier's roll carries no information, so fixing it would fix nothing).
+    let first = inliers.iter().position(|&x| x)?;
+    let (gj, &(gs, _)) = sol
+        .d
+        .runs
+        .iter()
+        .enumerate()
+        .find(|(_, &(s, e))| (s..e).contains(&first))?;
+    let gauge = (gj, 2 + first - gs);
     // Information of the calibration with the local unknowns eliminated (λ = 0).
     let (cov, free) = {
         let mut s = DMatrix::from_iterator(P, P, nrm.a.iter().copied());
         for (j, c) in nrm.c.iter().enumerate() {
             let mut cd = c.clone();
             let mut bc = nrm.bc[j].clone();
-            if j == 0 {
-                cd.row_mut(2).fill(0.0);
-                cd.column_mut(2).fill(0.0);
-                cd[(2, 2)] = 1.0;
-                bc.column_mut(2).fill(0.0);
+            if j == gauge.0 {
+                let q = gauge.1;
+                cd.row_mut(q).fill(0.0);
+                cd.column_mut(q).fill(0.0);
+                cd[(q, q)] = 1.0;
+                bc.column_mut(q).fill(0.0);
             }
             // A shot left out (an outlier) leaves its roll unconstrained and uncoupled.
             for q in 0..cd.nrows() {
