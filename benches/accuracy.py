@@ -125,9 +125,9 @@ def main() -> None:
                lambda: _core.fit(raw, g, st, algorithm="ml", bound=False), 50),
         timing("min on 56 shots", lambda: _core.fit(raw, g, st, algorithm="min"), 50),
         timing("LOGO of Heeb linear (14 refits)",
-               lambda: _core.cross_validate(raw, g, st, algorithm="linear"), 50),
-        timing("LOGO of ml (14 refits)", lambda: _core.cross_validate(raw, g, st, algorithm="ml"),
-               5),
+               lambda: _core.fit(raw, g, st, algorithm="linear", crossval=True), 50),
+        timing("LOGO of ml (14 refits)",
+               lambda: _core.fit(raw, g, st, algorithm="ml", crossval=True, bound=False), 5),
     ]
     print("\n| engine call (distox2-a) | milliseconds |")
     print("|---|---|")

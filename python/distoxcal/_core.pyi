@@ -37,22 +37,7 @@ def fit(
     f_scale: float = 3.0,
     bound: bool = True,
     outlier_threshold: float = 25.0,
-    raw2: npt.NDArray[np.float64] | None = None,
-    sensor_set: int = 1,
-) -> dict[str, Any]: ...
-def cross_validate(
-    raw: npt.NDArray[np.float64],
-    groups: npt.NDArray[np.int64],
-    status: npt.NDArray[np.int8],
-    *,
-    algorithm: str = "linear",
-    nonlinear: bool = False,
-    eps: float = 1e-6,
-    max_iterations: int = 200,
-    beta: float = 3.0,
-    gamma: float = 0.05,
-    loss: str = "soft_l1",
-    f_scale: float = 3.0,
+    crossval: bool = False,
     raw2: npt.NDArray[np.float64] | None = None,
     sensor_set: int = 1,
 ) -> dict[str, Any]: ...

@@ -124,13 +124,13 @@ def _check_options(algorithm: str, eps: float, max_iterations: int, sensor_set: 
 
 
 def _engine_kw(shots: Shots, engine: str, nonlinear: bool,
-               opts: Mapping[str, Any], *, fit: bool = False) -> dict[str, Any]:
+               opts: Mapping[str, Any]) -> dict[str, Any]:
     return {
         "algorithm": engine, "nonlinear": nonlinear, "eps": float(opts["eps"]),
         "max_iterations": int(min(opts["max_iterations"], 2**32 - 1)),
         "beta": float(opts["beta"]), "gamma": float(opts["gamma"]), "loss": opts["loss"],
         "f_scale": float(opts["f_scale"]), "raw2": shots.raw2_f64,
-        **({"outlier_threshold": float(opts["outlier_threshold"])} if fit else {}),
+        "outlier_threshold": float(opts["outlier_threshold"]),
         "sensor_set": opts["sensor_set"],
     }
 
@@ -234,29 +234,26 @@ def calibrate(
     opts = {"eps": eps, "max_iterations": max_iterations, "beta": beta, "gamma": gamma,
             "loss": loss, "f_scale": f_scale, "sensor_set": sensor_set,
             "outlier_threshold": outlier_threshold}
-    extra: dict[str, Any] = {}
     engine, nl = algorithm, nonlinear and algorithm == "ml"
     if algorithm == "auto":
-        engine, nl, extra = _choose(shots, g, opts, family, firmware, allow_nonlinear)
-    elif algorithm == "nonlinear" and family is not None:
-        ok, why = nonlinear_allowed(family, firmware)
-        if not ok:
-            warnings.warn(f"{why}: the instrument will ignore or misread the non-linear terms",
-                          DistoxcalWarning, stacklevel=2)
-    d: dict[str, Any] = _core.fit(shots.raw_f64, g, shots.status,
-                                  **_engine_kw(shots, engine, nl, opts, fit=True))
+        engine, nl, d = _choose(shots, g, opts, family, firmware, allow_nonlinear)
+    else:
+        if algorithm == "nonlinear" and family is not None:
+            ok, why = nonlinear_allowed(family, firmware)
+            if not ok:
+                warnings.warn(f"{why}: the instrument will ignore or misread the non-linear "
+                              "terms", DistoxcalWarning, stacklevel=2)
+        d = _core.fit(shots.raw_f64, g, shots.status, crossval=crossval,
+                      **_engine_kw(shots, engine, nl, opts))
     if d["eps"] != eps:
         warnings.warn(f"eps={eps!r} is below {_core.MIN_EPS}: raised to {d['eps']}",
                       DistoxcalWarning, stacklevel=2)
     if d["max_iterations"] != max_iterations:
         warnings.warn(f"max_iterations={max_iterations!r} is below {_core.MIN_MAX_ITERATIONS}: "
                       f"raised to {d['max_iterations']}", DistoxcalWarning, stacklevel=2)
-    d.update(extra)
-    if crossval and "crossval" not in d:
-        cv = _core.cross_validate(shots.raw_f64, g, shots.status,
-                                  **_engine_kw(shots, engine, nl, opts))
-        d["in_sample"] = _spread(cv["in_sample"])
-        d["crossval"] = _spread(cv["logo"])
+    if "logo" in d:
+        d["in_sample"] = _spread(d["in_sample"])
+        d["crossval"] = _spread(d.pop("logo"))
     settings: dict[str, Any] = {"nonlinear": nl or engine == "nonlinear"}
     if engine == "ml":
         settings.update(loss=loss, f_scale=float(f_scale),
@@ -268,25 +265,29 @@ def calibrate(
 
 
 def _choose(shots: Shots, g: np.ndarray, opts: Mapping[str, Any], family: str | None,
-            firmware: str | None, allow_nonlinear: bool) -> tuple[str, bool, dict[str, Any]]:
+            firmware: str | None, allow_nonlinear: bool
+            ) -> tuple[str, bool, dict[str, Any]]:
     """``auto``: the candidate with the lowest leave-one-group-out RMS.
 
-    Only candidates the instrument accepts are weighed; a simpler one within 2% wins.
+    Only candidates the instrument accepts are weighed; a simpler one within 2% wins. Returns the
+    chosen algorithm and its fit, with the choice and the candidates' figures.
     """
     ok, why = nonlinear_allowed(family, firmware, allow_nonlinear=allow_nonlinear)
     scores: dict[str, dict[str, Any]] = {}
+    fits: dict[str, dict[str, Any]] = {}
     failures: list[DistoxcalError] = []
     for name, engine, nl in _CANDIDATES:
         if nl and not ok:
             continue
         try:
-            cv = _core.cross_validate(shots.raw_f64, g, shots.status,
-                                      **_engine_kw(shots, engine, nl, opts))
+            d = _core.fit(shots.raw_f64, g, shots.status, crossval=True,
+                          **_engine_kw(shots, engine, nl, opts))
         except DistoxcalError as e:
             scores[name] = {"error": str(e)}
             failures.append(e)
             continue
-        scores[name] = {"in_sample": _spread(cv["in_sample"]), "crossval": _spread(cv["logo"])}
+        fits[name] = d
+        scores[name] = {"in_sample": _spread(d["in_sample"]), "crossval": _spread(d["logo"])}
     rated = [(n, s["crossval"]["rms_deg"]) for n, s in scores.items() if "crossval" in s]
     if not rated:
         # The shots cannot be calibrated at all: say why, as the algorithms do.
@@ -300,9 +301,10 @@ def _choose(shots: Shots, g: np.ndarray, opts: Mapping[str, Any], family: str | 
                if lowest != best else "")
     reason = (f"{best}: leave-one-group-out RMS {dict(rated)[best]:.3f}°{simpler}"
               + (f" (against {others})" if others else "") + f"; {why}")
-    chosen = scores[best]
-    return engine, nl, {"choice": reason, "candidates": scores,
-                        "in_sample": chosen["in_sample"], "crossval": chosen["crossval"]}
+    d = fits[best]
+    d["choice"] = reason
+    d["candidates"] = scores
+    return engine, nl, d
 
 
 def cross_validate(shots: Shots | str | os.PathLike[str], **options: Any) -> dict[str, Any]:

@@ -113,37 +113,17 @@ def disc_images(values: np.ndarray, size: int = 181) -> tuple[np.ndarray, np.nda
 def save_png(report: CoverageReport, path: str | os.PathLike[str], *,
              calibrated: bool = False) -> None:
     """Draw the two discs (green covered, red uncovered) into a PNG file, atomically."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.colors import LinearSegmentedColormap
-
-    values = report.raw_values
-    pct = report.raw
-    if calibrated:
-        if report.calibrated_values is None or report.calibrated is None:
-            raise ValueError("no calibrated coverage: pass a result to coverage()")
-        values, pct = report.calibrated_values, report.calibrated
-    cmap = LinearSegmentedColormap.from_list("cover", [(0, 1, 0), (1, 0, 0)])
-    upper, lower = disc_images(values)
-    fig, axes = plt.subplots(1, 2, figsize=(7, 3.8))
-    for ax, img, title in zip(axes, (upper, lower), ("upper hemisphere", "lower hemisphere"),
-                              strict=True):
-        ax.imshow(img, cmap=cmap, vmin=0, vmax=1)
-        ax.set_title(title)
-        ax.text(90, 2, "N", ha="center", va="top")
-        ax.text(178, 90, "E", ha="right", va="center")
-        ax.set_axis_off()
-    kind = "calibrated" if calibrated else "raw"
-    fig.suptitle(f"{kind} coverage {pct:.1f}%" + ("  (below 95%)" if pct < WARN_BELOW else ""))
     from pathlib import Path
 
+    from distoxcal.report.plots import coverage_figure, png_bytes
+
+    if calibrated and report.calibrated_values is None:
+        raise ValueError("no calibrated coverage: pass a result to coverage()")
+    data = png_bytes(coverage_figure(report, calibrated=calibrated))
     p = Path(path)
-    tmp = p.with_name(f".{p.name}.{os.getpid()}.tmp.png")
+    tmp = p.with_name(f".{p.name}.{os.getpid()}.tmp")
     try:
-        fig.savefig(tmp, dpi=100)
+        tmp.write_bytes(data)
         os.replace(tmp, p)
     finally:
-        plt.close(fig)
         tmp.unlink(missing_ok=True)

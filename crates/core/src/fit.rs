@@ -172,17 +172,18 @@ pub fn fit(
     }
 }
 
-/// In-sample and leave-one-group-out figures of `algorithm` on `shots` (`beyond.md` §2).
+/// In-sample and leave-one-group-out figures of `algorithm` on `shots` (`beyond.md` §2), given
+/// the coefficients of its fit of all shots.
 pub fn cross_validate(
     shots: &[Shot],
     set: u8,
     algorithm: Algorithm,
     settings: &FitSettings,
+    full: &Coefficients,
 ) -> Result<(Spread, Spread), Error> {
     let mut quiet = *settings;
     quiet.ml.bound = false;
-    let full = fit(shots, set, algorithm, &quiet)?;
-    let ins = crossval::in_sample(shots, set, &full.coefficients)?;
+    let ins = crossval::in_sample(shots, set, full)?;
     let logo = crossval::leave_one_group_out(shots, set, |w| {
         fit(w, set, algorithm, &quiet).map(|r| r.coefficients)
     })?;

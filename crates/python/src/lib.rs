@@ -178,11 +178,13 @@ fn optional_errors<'py>(py: Python<'py>, v: &[Option<f64>]) -> Bound<'py, PyAny>
 /// `block`), `iterations`, `converged`, `message`, the effective `eps` and `max_iterations`, the
 /// figures and `shot_errors_deg` (NaN for shots not in the fit), the `saturated` and `g_zero`
 /// flags, and what only the algorithm reports (min: `objective`, `gradient_max`, `d`; ml:
-/// `sigma_g`, `sigma_m`, `weights`, `outliers`, `bound_rms_deg`, `bound_max_deg`).
+/// `sigma_g`, `sigma_m`, `weights`, `outliers`, `bound_rms_deg`, `bound_max_deg`). With
+/// `crossval`, also `in_sample` and `logo` (`beyond.md` §2), each `mean_deg rms_deg max_deg
+/// shot_deg`.
 #[pyfunction]
 #[pyo3(signature = (raw, groups, status, *, algorithm="linear", nonlinear=false, eps=1e-6,
     max_iterations=200, beta=3.0, gamma=0.05, loss="soft_l1", f_scale=3.0, bound=true,
-    outlier_threshold=25.0, raw2=None, sensor_set=1))]
+    outlier_threshold=25.0, crossval=false, raw2=None, sensor_set=1))]
 #[allow(clippy::too_many_arguments)]
 fn fit<'py>(
     py: Python<'py>,
@@ -199,6 +201,7 @@ fn fit<'py>(
     f_scale: f64,
     bound: bool,
     outlier_threshold: f64,
+    crossval: bool,
     raw2: Option<PyReadonlyArray2<'py, f64>>,
     sensor_set: u8,
 ) -> PyResult<Bound<'py, PyDict>> {
@@ -216,8 +219,22 @@ fn fit<'py>(
         bound,
         outlier_threshold,
     )?;
-    let rep = py
-        .detach(|| core::fit::fit(&shots, sensor_set, alg, &settings))
+    let (rep, cv) = py
+        .detach(|| {
+            let rep = core::fit::fit(&shots, sensor_set, alg, &settings)?;
+            let cv = if crossval {
+                Some(core::fit::cross_validate(
+                    &shots,
+                    sensor_set,
+                    alg,
+                    &settings,
+                    &rep.coefficients,
+                )?)
+            } else {
+                None
+            };
+            Ok((rep, cv))
+        })
         .map_err(engine_error)?;
     let d = PyDict::new(py);
     coefficients_dict(py, &rep.coefficients, &d)?;
@@ -282,6 +299,10 @@ fn fit<'py>(
             d.set_item("start_iterations", start_iterations)?;
         }
     }
+    if let Some((ins, logo)) = cv {
+        d.set_item("in_sample", spread_dict(py, &ins)?)?;
+        d.set_item("logo", spread_dict(py, &logo)?)?;
+    }
     Ok(d)
 }
 
@@ -300,52 +321,6 @@ fn spread_dict<'py>(py: Python<'py>, s: &core::crossval::Spread) -> PyResult<Bou
     d.set_item("rms_deg", s.rms_deg)?;
     d.set_item("max_deg", s.max_deg)?;
     d.set_item("shot_deg", optional_errors(py, &s.shot_deg))?;
-    Ok(d)
-}
-
-/// In-sample and leave-one-group-out figures of an algorithm (`beyond.md` §2): a dict with
-/// `in_sample` and `logo`, each `mean_deg rms_deg max_deg shot_deg`. Options as [`fit`].
-#[pyfunction]
-#[pyo3(signature = (raw, groups, status, *, algorithm="linear", nonlinear=false, eps=1e-6,
-    max_iterations=200, beta=3.0, gamma=0.05, loss="soft_l1", f_scale=3.0, raw2=None,
-    sensor_set=1))]
-#[allow(clippy::too_many_arguments)]
-fn cross_validate<'py>(
-    py: Python<'py>,
-    raw: PyReadonlyArray2<'py, f64>,
-    groups: PyReadonlyArray1<'py, i64>,
-    status: PyReadonlyArray1<'py, i8>,
-    algorithm: &str,
-    nonlinear: bool,
-    eps: f64,
-    max_iterations: u32,
-    beta: f64,
-    gamma: f64,
-    loss: &str,
-    f_scale: f64,
-    raw2: Option<PyReadonlyArray2<'py, f64>>,
-    sensor_set: u8,
-) -> PyResult<Bound<'py, PyDict>> {
-    let shots = shots_from(&raw, &groups, &status, raw2.as_ref())?;
-    check_set(sensor_set, raw2.is_some())?;
-    let (alg, settings) = fit_options(
-        algorithm,
-        nonlinear,
-        eps,
-        max_iterations,
-        beta,
-        gamma,
-        loss,
-        f_scale,
-        false,
-        25.0,
-    )?;
-    let (ins, logo) = py
-        .detach(|| core::fit::cross_validate(&shots, sensor_set, alg, &settings))
-        .map_err(engine_error)?;
-    let d = PyDict::new(py);
-    d.set_item("in_sample", spread_dict(py, &ins)?)?;
-    d.set_item("logo", spread_dict(py, &logo)?)?;
     Ok(d)
 }
 
@@ -896,7 +871,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("MIN_MAX_ITERATIONS", core::heeb::MIN_MAX_ITERATIONS)?;
     m.add("MIN_SHOTS", core::heeb::MIN_SHOTS)?;
     m.add_function(wrap_pyfunction!(fit, m)?)?;
-    m.add_function(wrap_pyfunction!(cross_validate, m)?)?;
     m.add_function(wrap_pyfunction!(min_residuals, m)?)?;
     m.add_function(wrap_pyfunction!(min_params, m)?)?;
     m.add_function(wrap_pyfunction!(coverage_grid, m)?)?;
