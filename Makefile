@@ -12,7 +12,15 @@ DEMO_FILE := tests/data/real/distox2-a.csv
 
 .PHONY: setup build demo test lint rust-test py-test bench clean
 
-setup: $(STAMPS)/build
+CHROMIUM := /usr/bin/chromium
+
+setup: $(STAMPS)/build $(CHROMIUM)
+
+# Debian's chromium, which the workbench's browser tests drive through Playwright (no browser
+# download: Playwright's own fetch cannot reach the internet here). CI runs as root.
+$(CHROMIUM):
+	apt-get update -q
+	DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium
 
 $(STAMPS)/venv: pyproject.toml
 	@mkdir -p $(STAMPS)

@@ -19,6 +19,7 @@ from distoxcal.cli import (
     instrument_cmd,
     shot_cmd,
     simulate_cmd,
+    ui_cmd,
 )
 from distoxcal.cli.store_common import DB_HELP
 from distoxcal.errors import (
@@ -36,7 +37,7 @@ EXIT_BAD_INPUT = 2
 EXIT_NOT_CONVERGED = 3
 
 COMMANDS = (calibrate_cmd, check_cmd, simulate_cmd, instrument_cmd, calib_cmd, shot_cmd,
-            import_topodroid_cmd, device_cmd)
+            import_topodroid_cmd, device_cmd, ui_cmd)
 
 
 class _Parser(argparse.ArgumentParser):

@@ -1,0 +1,199 @@
+"""The bodies the JSON API takes, as pydantic models: the OpenAPI schema is made from them.
+
+Every field is checked here, before the store is touched: bad input is refused with 422 and the
+field named in ``detail[].loc``, which the pages show next to the field.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Literal
+
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field
+
+from distoxcal.calibrate import ALGORITHMS, POLICIES
+from distoxcal.store.calibrations import ALGORITHM_CHOICES
+from distoxcal.store.grouping import GROUP_POLICIES
+from distoxcal.store.instruments import FAMILIES
+
+__all__ = [
+    "MAX_ID",
+    "MAX_ITERATIONS",
+    "CalibrationChange",
+    "CalibrationNew",
+    "Compute",
+    "Connect",
+    "Download",
+    "GroupEdit",
+    "InstrumentChange",
+    "InstrumentNew",
+    "Mode",
+    "Regroup",
+    "SeqList",
+    "Upload",
+    "UploadCheck",
+]
+
+MAX_ID = 2**63 - 1
+"""The largest id or shot number SQLite holds."""
+MAX_ITERATIONS = 100_000
+"""The largest iteration limit the workbench takes (a run is synchronous)."""
+MAX_GROUP = 2**31 - 1
+"""Groups are 32-bit signed integers, as in TopoDroid."""
+
+
+def _text(value: str) -> str:
+    try:
+        value.encode("utf-8")
+    except UnicodeEncodeError:
+        raise ValueError("text must be valid Unicode (no lone surrogates)") from None
+    if "\x00" in value:
+        raise ValueError("text must not contain NUL characters")
+    return value
+
+
+def _finite(value: float) -> float:
+    if not math.isfinite(value):
+        raise ValueError("must be a finite number")
+    return value
+
+
+Text = Annotated[str, Field(max_length=2000), AfterValidator(_text)]
+Name = Annotated[str, Field(min_length=1, max_length=200), AfterValidator(_text)]
+Id = Annotated[int, Field(ge=1, le=MAX_ID)]
+Group = Annotated[int, Field(ge=-MAX_GROUP - 1, le=MAX_GROUP)]
+Eps = Annotated[float, Field(gt=0, le=1.0), AfterValidator(_finite)]
+Iterations = Annotated[int, Field(ge=1, le=MAX_ITERATIONS)]
+Tolerance = Annotated[float, Field(ge=0, le=180), AfterValidator(_finite)]
+Family = Literal[FAMILIES]  # type: ignore[valid-type]
+StoreAlgorithm = Literal[ALGORITHM_CHOICES]  # type: ignore[valid-type]
+Algorithm = Literal[ALGORITHMS]  # type: ignore[valid-type]
+Policy = Literal[POLICIES]  # type: ignore[valid-type]
+GroupPolicy = Literal[GROUP_POLICIES]  # type: ignore[valid-type]
+DeviceFamily = Literal["a3", "x310", "ble", "cavway"]
+
+
+class _Body(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class InstrumentNew(_Body):
+    """A new instrument."""
+
+    name: Name
+    family: Family = "other"
+    address: Text | None = None
+    firmware: Text | None = None
+    comment: Text = ""
+
+
+class InstrumentChange(_Body):
+    """Changes to an instrument; fields left out stay as they are."""
+
+    name: Name | None = None
+    family: Family | None = None
+    address: Text | None = None
+    firmware: Text | None = None
+    comment: Text | None = None
+
+
+class CalibrationNew(_Body):
+    """A new, empty calibration."""
+
+    name: Name
+    instrument_id: Id
+    date: Text | None = None
+    comment: Text = ""
+    algorithm: StoreAlgorithm = "auto"
+    sensors: Literal[1, 2] = 1
+    groups: Policy | None = None
+    eps: Eps | None = None
+    max_iterations: Iterations | None = None
+
+
+class CalibrationChange(_Body):
+    """Changes to a calibration; fields left out stay as they are."""
+
+    name: Name | None = None
+    date: Text | None = None
+    comment: Text | None = None
+    algorithm: StoreAlgorithm | None = None
+    groups: Policy | None = None
+    eps: Eps | None = None
+    max_iterations: Iterations | None = None
+
+
+class SeqList(_Body):
+    """Shot numbers."""
+
+    seqs: list[Id] = Field(min_length=1, max_length=100_000)
+
+
+class GroupEdit(_Body):
+    """The datum dialog: a shot's new group, then optionally a regroup from that shot on."""
+
+    group: Group
+    regroup: Literal["none", "four", "first16", "angle"] = "none"
+    tolerance: Tolerance = 40.0
+
+
+class Regroup(_Body):
+    """Groups by policy, from the beginning or from a shot; or every group reset to 0."""
+
+    policy: GroupPolicy | Literal["reset"] = "four"
+    from_seq: Id | None = None
+    start_group: Group | None = None
+    tolerance: Tolerance = 40.0
+
+
+class Compute(_Body):
+    """A computation; options left out come from the calibration, then the defaults."""
+
+    algorithm: Algorithm | None = None
+    groups: Policy | None = None
+    eps: Eps | None = None
+    max_iterations: Iterations | None = None
+    sensor_set: Literal[1, 2] | None = None
+
+
+class Connect(_Body):
+    """Connect to an instrument: a serial port, a BLE address, or a simulated instrument."""
+
+    family: DeviceFamily
+    transport: Literal["serial", "ble", "simulated"]
+    port: Text | None = None
+    address: Text | None = None
+    instrument_id: Id | None = None
+    shot_interval: Annotated[float, Field(gt=0, le=60)] | None = 1.0
+    """Simulated instrument: seconds between shots in calibration mode (None: all at once)."""
+    seed: Annotated[int, Field(ge=0, le=2**31)] = 1
+    """Simulated instrument: the seed of its shots."""
+
+
+class Mode(_Body):
+    """Calibration mode on or off."""
+
+    on: bool
+
+
+class Download(_Body):
+    """Download calibration shots into a calibration, or into a new one of that name."""
+
+    calibration_id: Id | None = None
+    new_name: Name | None = None
+    count: Annotated[int, Field(ge=1, le=10_000)] | None = None
+    idle: Annotated[float, Field(ge=0, le=3600)] = 0.0
+    """Stop after this many seconds without a shot; 0: until stopped."""
+
+
+class UploadCheck(_Body):
+    """The result whose coefficients would be written to the instrument."""
+
+    result_id: Id
+
+
+class Upload(_Body):
+    """Write a result's coefficients: the confirmation that :class:`UploadCheck` gave."""
+
+    result_id: Id
+    confirm: Annotated[str, Field(min_length=1, max_length=200), AfterValidator(_text)]

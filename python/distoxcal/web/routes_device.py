@@ -1,0 +1,141 @@
+"""The JSON API of the instrument: connect, calibration mode, live download, coefficients."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+from collections.abc import AsyncIterator
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Header, Query, Request
+from fastapi.responses import StreamingResponse
+from starlette.concurrency import run_in_threadpool
+
+from distoxcal.device import scan_ble
+from distoxcal.web.device_session import DeviceManager
+from distoxcal.web.models import MAX_ID, Connect, Download, Mode, Upload, UploadCheck
+
+__all__ = ["router"]
+
+router = APIRouter(prefix="/api/device", tags=["instrument"])
+
+
+def _dm(request: Request) -> DeviceManager:
+    dm: DeviceManager = request.app.state.workbench.device
+    return dm
+
+
+@router.get("", summary="The connected instrument")
+def status(request: Request) -> dict[str, Any]:
+    """Whether an instrument is connected, its family, link, firmware, mode and download."""
+    return _dm(request).status()
+
+
+@router.get("/ports", summary="Serial ports")
+def ports(request: Request) -> dict[str, Any]:
+    """The serial ports that may be instruments (Bluetooth SPP, USB)."""
+    return _dm(request).ports()
+
+
+@router.post("/scan", summary="Look for BLE instruments")
+def scan(timeout: Annotated[float, Query(gt=0, le=30)] = 5.0) -> dict[str, Any]:
+    """The BLE instruments in range (needs a Bluetooth adapter)."""
+    return {"ble": scan_ble(timeout)}
+
+
+@router.post("/connect", summary="Connect to an instrument")
+def connect(request: Request, body: Connect) -> dict[str, Any]:
+    """Connect to an instrument on a serial port, a BLE address, or a simulated one.
+
+    The connection before, if any, is closed. A simulated instrument holds simulated shots
+    and, in calibration mode, takes one every ``shot_interval`` seconds.
+    """
+    return _dm(request).connect(body)
+
+
+@router.post("/disconnect", summary="Disconnect")
+def disconnect(request: Request) -> dict[str, Any]:
+    """Close the connection (a running download stops)."""
+    return _dm(request).disconnect()
+
+
+@router.post("/mode", summary="Calibration mode on or off")
+def mode(request: Request, body: Mode) -> dict[str, Any]:
+    """Switch calibration mode on or off; the mode is read back from the instrument."""
+    return _dm(request).set_mode(body.on)
+
+
+@router.post("/coefficients", summary="Read the instrument's coefficients")
+def coefficients(request: Request,
+                 store_in: Annotated[int | None, Query(ge=1, le=MAX_ID)] = None
+                 ) -> dict[str, Any]:
+    """The coefficients the instrument holds; ``store_in`` keeps them as a result of that
+    calibration."""
+    return _dm(request).read_coefficients(store_in)
+
+
+@router.post("/download", summary="Start a download", status_code=202)
+def start_download(request: Request, body: Download) -> dict[str, Any]:
+    """Download calibration shots into a calibration (or a new one), each stored as it arrives.
+
+    Runs until ``count`` shots, ``idle`` seconds without one, or a stop; follow it with the
+    event stream.
+    """
+    return _dm(request).start_download(body)
+
+
+@router.post("/download/stop", summary="Stop the download")
+def stop_download(request: Request) -> dict[str, Any]:
+    """Stop the running download."""
+    return _dm(request).stop_download()
+
+
+@router.post("/upload/check", summary="What speaks against writing a result")
+def check_upload(request: Request, body: UploadCheck) -> dict[str, Any]:
+    """The errors that stop a write and the warnings that ask for a confirmation, with the
+    one-time code that the write then takes."""
+    return _dm(request).check_upload(body.result_id)
+
+
+@router.post("/upload", summary="Write a result's coefficients")
+def upload(request: Request, body: Upload) -> dict[str, Any]:
+    """Write a result's coefficients to the instrument after a backup (kept as a result of the
+    calibration); read back, and the backup written back on any mismatch. ``holds`` says which
+    block the instrument holds: ``new`` or ``old``."""
+    return _dm(request).upload(body.result_id, body.confirm)
+
+
+@router.get("/events", summary="The instrument's events, as server-sent events",
+            response_class=StreamingResponse,
+            responses={200: {"content": {"text/event-stream": {}}}})
+async def events(
+    request: Request,
+    after: Annotated[int, Query(ge=0, le=MAX_ID)] = 0,
+    wait: Annotated[float, Query(ge=0, le=60)] = 20.0,
+    last_event_id: Annotated[str | None, Header(max_length=30)] = None,
+) -> StreamingResponse:
+    """Events after id ``after`` (or the ``Last-Event-ID`` of a reconnecting page): shots as
+    they arrive, the end of a download, mode changes, connections. The stream closes after
+    ``wait`` seconds; an ``EventSource`` reconnects and goes on where it left off."""
+    dm = _dm(request)
+    start = after
+    if last_event_id is not None and last_event_id.strip().isdigit():
+        start = max(start, int(last_event_id.strip()))
+
+    async def stream() -> AsyncIterator[bytes]:
+        cursor = start
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + wait
+        yield b"retry: 500\n\n"
+        while True:
+            left = deadline - loop.time()
+            got = await run_in_threadpool(dm.events_after, cursor, max(0.0, min(0.5, left)))
+            for ev in got:
+                cursor = ev.id
+                yield (f"id: {ev.id}\nevent: {ev.kind}\ndata: "
+                       f"{json.dumps(ev.data, allow_nan=False)}\n\n").encode()
+            if loop.time() >= deadline or await request.is_disconnected():
+                return
+
+    return StreamingResponse(stream(), media_type="text/event-stream",
+                             headers={"Cache-Control": "no-store"})

@@ -1,0 +1,175 @@
+"""The JSON API of computations: compute, the results, their figures, plots and quality."""
+
+from __future__ import annotations
+
+import warnings
+from typing import Annotated, Any
+
+from fastapi import APIRouter, File, Form, Query, Request, UploadFile
+from fastapi.responses import HTMLResponse
+from starlette.concurrency import run_in_threadpool
+
+from distoxcal.store import StoredResult, calibrations, results
+from distoxcal.store.grouping import DEFAULT_TOLERANCE
+from distoxcal.web import quality
+from distoxcal.web.errors import ApiError
+from distoxcal.web.models import MAX_ID, Compute
+from distoxcal.web.routes_store import _calibration, _check_id, _wb
+from distoxcal.web.views import calibration_dict, crossval_figures, result_dict, result_summary
+
+__all__ = ["router"]
+
+router = APIRouter(prefix="/api")
+
+
+@router.post("/calibrations/{calibration_id}/compute", tags=["results"], status_code=201,
+             summary="Compute and store a result")
+def compute(request: Request, calibration_id: int, body: Compute) -> dict[str, Any]:
+    """Compute the calibration from its stored shots (deleted ones left out) and store it.
+
+    Options left out come from the calibration's settings, then the defaults (``auto`` for the
+    algorithm is TopoDroid's choice by instrument). A result that did not converge is stored
+    all the same, and says so. ``warnings`` lists what was adjusted (an exit error below 1e-6
+    is raised to it).
+    """
+    with _wb(request).store() as st, warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        cal = _calibration(st, calibration_id)
+        stored = st.compute(cal, algorithm=body.algorithm, groups=body.groups, eps=body.eps,
+                            max_iterations=body.max_iterations, sensor_set=body.sensor_set)
+        cal = st.calibration(cal)
+    notes = [str(w.message) for w in caught]
+    if stored.converged is False:
+        notes.append(f"not converged: {stored.results[0].message}; stored all the same")
+    return {"result": result_summary(stored), "calibration": calibration_dict(cal, stored),
+            "warnings": notes}
+
+
+@router.get("/calibrations/{calibration_id}/results", tags=["results"],
+            summary="Every result of a calibration")
+def list_results(request: Request, calibration_id: int) -> dict[str, Any]:
+    """Every stored result, oldest first, with its settings and figures: to set side by side."""
+    with _wb(request).store() as st:
+        cal = _calibration(st, calibration_id)
+        return {"calibration_id": cal.id, "results": [result_summary(r) for r in st.results(cal)]}
+
+
+def _result(request: Request, result_id: int) -> tuple[StoredResult, Any, Any]:
+    with _wb(request).store() as st:
+        stored = results.get(st.db, _check_id(result_id, "result"))
+        cal = calibrations.get(st.db, stored.calibration_id)
+        table = st.shots(cal)
+    return stored, cal, table
+
+
+def _fingerprint(stored: StoredResult) -> tuple[Any, ...]:
+    return (stored.calibration_id, stored.created, stored.coeff_hex)
+
+
+@router.get("/results/{result_id}", tags=["results"], summary="A result in full")
+def get_result(request: Request, result_id: int,
+               tolerance: Annotated[float, Query(ge=0, le=180)] = DEFAULT_TOLERANCE
+               ) -> dict[str, Any]:
+    """A result: each sensor set's coefficients and figures, the error histogram (0.1° bins),
+    per-group errors, flagged shots, per-shot calibrated |G|, |M| and G-M angle, and the
+    calibrated direction of each shot for the sphere."""
+    stored, cal, table = _result(request, result_id)
+    d = result_dict(stored, table, tolerance=tolerance)
+    d["calibration"] = calibration_dict(cal)
+    d["coverage"] = quality.coverage_for(stored, table)
+    return d
+
+
+@router.get("/results/{result_id}/crossval", tags=["results"],
+            summary="In-sample and cross-validated errors")
+def get_crossval(request: Request, result_id: int) -> dict[str, Any]:
+    """The in-sample and leave-one-group-out spread of each set (``beyond.md`` 2)."""
+    stored, _, table = _result(request, result_id)
+    wb = _wb(request)
+    hit = wb.cached("crossval", stored.id, _fingerprint(stored))
+    if hit is None:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            hit = crossval_figures(stored, table)
+        wb.keep("crossval", stored.id, _fingerprint(stored), hit)
+    out: dict[str, Any] = {"result_id": stored.id, **hit}
+    return out
+
+
+@router.get("/quality", tags=["quality"], summary="Which quality tools this build has")
+def get_quality() -> dict[str, Any]:
+    """Coverage, validation, checks and the report: which of them this build offers."""
+    return quality.available()
+
+
+@router.get("/validate", tags=["quality"], summary="Validate two calibrations")
+def validate(request: Request,
+             a: Annotated[int, Query(ge=1, le=MAX_ID, description="the current calibration")],
+             b: Annotated[int, Query(ge=1, le=MAX_ID, description="the other calibration")]
+             ) -> dict[str, Any]:
+    """Each calibration's latest coefficients on the other's shots, and the direction
+    differences (``calibration.md`` 5.3), with both calibrations' figures side by side."""
+    with _wb(request).store() as st:
+        cal_a, cal_b = _calibration(st, a), _calibration(st, b)
+        ra, rb = st.latest_result(cal_a), st.latest_result(cal_b)
+        ta, tb = st.shots(cal_a), st.shots(cal_b)
+    for cal, r, field in ((cal_a, ra, "a"), (cal_b, rb, "b")):
+        if r is None or r.block is None:
+            raise ApiError(422, f"calibration {cal.name!r} has no coefficients yet: compute it "
+                                "first", field, where="query")
+    assert ra is not None and rb is not None
+    return {"a": calibration_dict(cal_a, ra), "b": calibration_dict(cal_b, rb),
+            "validation": quality.validation_for(ra, ta, rb, tb)}
+
+
+@router.get("/calibrations/{calibration_id}/report", tags=["quality"],
+            summary="The report of a calibration", response_class=HTMLResponse,
+            responses={200: {"content": {"text/html": {}}}})
+def report(request: Request, calibration_id: int) -> HTMLResponse:
+    """The calibration's report (HTML) of its latest computed result: instrument, settings,
+    coefficients, in-sample and cross-validated errors, histogram, coverage discs, shots."""
+    with _wb(request).store() as st:
+        cal = _calibration(st, calibration_id)
+        return HTMLResponse(quality.report_for(st, cal))
+
+
+Degrees = Annotated[float, Form(gt=0, le=90)]
+
+
+@router.post("/checks/survey", tags=["quality"], summary="Check survey shots")
+async def check_survey(
+    file: Annotated[UploadFile, File(description="survey shots: CSV from,to,length,azimuth,"
+                                                 "clino,roll, or Survex .svx")],
+    roll_spread_deg: Degrees = 0.5, back_deg: Degrees = 1.0,
+) -> dict[str, Any]:
+    """Legs shot at several rolls and forward and back, and triangle closures (5.2, done
+    right); a leg is flagged when a shot is more than ``roll_spread_deg`` from its mean, or its
+    forward and back disagree by more than ``back_deg``."""
+    data = await file.read()
+    out: dict[str, Any] = await run_in_threadpool(
+        quality.check_survey_file, data, file.filename or "upload",
+        roll_spread_deg=roll_spread_deg, back_deg=back_deg)
+    return out
+
+
+@router.post("/checks/raw", tags=["quality"], summary="Judge raw check shots")
+async def check_raw(
+    request: Request,
+    file: Annotated[UploadFile, File(description="raw check shots: the simple CSV with two more "
+                                                 "columns, leg and back")],
+    calibration_ids: Annotated[list[int], Form(description="calibrations to judge")],
+    roll_spread_deg: Degrees = 0.5, back_deg: Degrees = 1.0,
+) -> dict[str, Any]:
+    """Raw check shots (taken in calibration mode) judged under each calibration's latest
+    result, best first: the spread of each leg's forward shots and its forward-back angle."""
+    data = await file.read()
+    wb = _wb(request)
+
+    def work() -> dict[str, Any]:
+        with wb.store() as st:
+            cals = [_calibration(st, i) for i in dict.fromkeys(calibration_ids)]
+            return quality.check_raw_file(st, data, file.filename or "upload", cals,
+                                          roll_spread_deg=roll_spread_deg, back_deg=back_deg)
+
+    out: dict[str, Any] = await run_in_threadpool(work)
+    return out

@@ -1,0 +1,348 @@
+"""The JSON API of the store: instruments, calibrations, their shots, import and export."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import warnings
+from typing import Annotated, Any, Literal
+
+from fastapi import APIRouter, File, Form, Query, Request, UploadFile
+from fastapi.responses import Response
+
+from distoxcal.io import FORMATS
+from distoxcal.store import Calibration, Store, calibrations, instruments
+from distoxcal.store.grouping import DEFAULT_TOLERANCE
+from distoxcal.web.errors import ApiError
+from distoxcal.web.exporting import SUFFIX, export_text, read_upload
+from distoxcal.web.models import (
+    MAX_ID,
+    CalibrationChange,
+    CalibrationNew,
+    GroupEdit,
+    InstrumentChange,
+    InstrumentNew,
+    Regroup,
+    SeqList,
+)
+from distoxcal.web.state import Workbench
+from distoxcal.web.views import calibration_dict, instrument_dict, shot_rows
+
+__all__ = ["router"]
+
+router = APIRouter(prefix="/api")
+
+Format = Literal["topodroid-csv", "csv", "topolinux", "pockettopo", "sexytopo"]
+"""The formats of :data:`distoxcal.io.FORMATS` (a test keeps the two the same)."""
+SQLITE_MAGIC = b"SQLite format 3\x00"
+
+
+def _wb(request: Request) -> Workbench:
+    wb: Workbench = request.app.state.workbench
+    return wb
+
+
+def _check_id(value: int, what: str = "id") -> int:
+    if not 1 <= value <= MAX_ID:
+        raise ApiError(404, f"no {what} {value}")
+    return value
+
+
+def _calibration(st: Store, cid: int) -> Calibration:
+    return calibrations.get(st.db, _check_id(cid, "calibration"))
+
+
+# -- instruments --------------------------------------------------------------------------------
+@router.get("/instruments", tags=["instruments"], summary="Every instrument")
+def list_instruments(request: Request) -> dict[str, Any]:
+    """Every instrument, with how many calibrations it has."""
+    with _wb(request).store() as st:
+        cals = st.calibrations()
+        return {"instruments": [
+            instrument_dict(i, sum(c.instrument_id == i.id for c in cals))
+            for i in st.instruments()]}
+
+
+@router.post("/instruments", tags=["instruments"], status_code=201, summary="Add an instrument")
+def add_instrument(request: Request, body: InstrumentNew) -> dict[str, Any]:
+    """Add an instrument; its name is unique, ignoring case."""
+    with _wb(request).store() as st:
+        inst = st.add_instrument(body.name, family=body.family, address=body.address,
+                                 firmware=body.firmware, comment=body.comment)
+        return instrument_dict(inst, 0)
+
+
+@router.get("/instruments/{instrument_id}", tags=["instruments"], summary="An instrument")
+def get_instrument(request: Request, instrument_id: int) -> dict[str, Any]:
+    """An instrument and its calibrations."""
+    with _wb(request).store() as st:
+        inst = instruments.get(st.db, _check_id(instrument_id, "instrument"))
+        cals = st.calibrations(instrument=inst.name)
+        d = instrument_dict(inst, len(cals))
+        d["calibration_list"] = [calibration_dict(c, st.latest_result(c)) for c in cals]
+        return d
+
+
+@router.patch("/instruments/{instrument_id}", tags=["instruments"],
+              summary="Rename or change an instrument")
+def change_instrument(request: Request, instrument_id: int,
+                      body: InstrumentChange) -> dict[str, Any]:
+    """Rename an instrument, or change its family, address, firmware or comment."""
+    with _wb(request).store() as st, st.atomic():
+        inst = instruments.get(st.db, _check_id(instrument_id, "instrument"))
+        if body.name is not None and body.name != inst.name:
+            inst = st.rename_instrument(inst.name, body.name)
+        inst = st.update_instrument(inst.name, family=body.family, address=body.address,
+                                    firmware=body.firmware, comment=body.comment)
+        return instrument_dict(inst)
+
+
+@router.delete("/instruments/{instrument_id}", tags=["instruments"],
+               summary="Delete an instrument")
+def delete_instrument(request: Request, instrument_id: int,
+                      force: bool = False) -> dict[str, Any]:
+    """Delete an instrument; one with calibrations only with ``force`` (and them with it)."""
+    with _wb(request).store() as st, st.atomic():
+        inst = instruments.get(st.db, _check_id(instrument_id, "instrument"))
+        n = st.delete_instrument(inst.name, force=force)
+        return {"deleted": inst.name, "calibrations": n}
+
+
+# -- calibrations -------------------------------------------------------------------------------
+@router.get("/calibrations", tags=["calibrations"], summary="Every calibration")
+def list_calibrations(request: Request,
+                      instrument_id: Annotated[int | None, Query(ge=1, le=MAX_ID)] = None
+                      ) -> dict[str, Any]:
+    """Every calibration (of one instrument, if given), with its latest result's figures."""
+    with _wb(request).store() as st:
+        name = None if instrument_id is None else instruments.get(st.db, instrument_id).name
+        return {"calibrations": [calibration_dict(c, st.latest_result(c))
+                                 for c in st.calibrations(instrument=name)]}
+
+
+def _settings(body: CalibrationNew | CalibrationChange) -> dict[str, Any]:
+    return {k: getattr(body, k) for k in ("groups", "eps", "max_iterations")
+            if getattr(body, k) is not None}
+
+
+@router.post("/calibrations", tags=["calibrations"], status_code=201,
+             summary="Create an empty calibration")
+def new_calibration(request: Request, body: CalibrationNew) -> dict[str, Any]:
+    """Create an empty calibration on an instrument (to download shots into, say)."""
+    with _wb(request).store() as st:
+        inst = instruments.get(st.db, body.instrument_id)
+        cal = st.new_calibration(body.name, instrument=inst.name, date=body.date,
+                                 comment=body.comment, algorithm=body.algorithm,
+                                 sensors=body.sensors, settings=_settings(body))
+        return calibration_dict(cal)
+
+
+@router.get("/calibrations/{calibration_id}", tags=["calibrations"], summary="A calibration")
+def get_calibration(request: Request, calibration_id: int) -> dict[str, Any]:
+    """A calibration, with the summary of every result (oldest first)."""
+    with _wb(request).store() as st:
+        cal = _calibration(st, calibration_id)
+        every = st.results(cal)
+        d = calibration_dict(cal, every[-1] if every else None)
+        from distoxcal.web.views import result_summary
+
+        d["results"] = [result_summary(r) for r in every]
+        d["default_algorithm"] = st.resolve_algorithm(cal)
+        return d
+
+
+@router.patch("/calibrations/{calibration_id}", tags=["calibrations"],
+              summary="Rename or change a calibration")
+def change_calibration(request: Request, calibration_id: int,
+                       body: CalibrationChange) -> dict[str, Any]:
+    """Rename a calibration, or change its date, comment, algorithm or computation defaults."""
+    with _wb(request).store() as st, st.atomic():
+        cal = _calibration(st, calibration_id)
+        if body.name is not None and body.name != cal.name:
+            cal = st.rename_calibration(cal, body.name)
+        cal = st.update_calibration(cal, algorithm=body.algorithm, comment=body.comment,
+                                    date=body.date, settings=_settings(body))
+        return calibration_dict(cal, st.latest_result(cal))
+
+
+@router.delete("/calibrations/{calibration_id}", tags=["calibrations"],
+               summary="Delete a calibration")
+def delete_calibration(request: Request, calibration_id: int) -> dict[str, Any]:
+    """Delete a calibration with its shots and results (not recoverable)."""
+    with _wb(request).store() as st:
+        cal = _calibration(st, calibration_id)
+        st.delete_calibration(cal)
+        return {"deleted": cal.name, "instrument": cal.instrument, "shots": cal.n_shots}
+
+
+@router.post("/import", tags=["calibrations"], status_code=201, summary="Import a file")
+async def import_file(
+    request: Request,
+    file: Annotated[UploadFile, File(description="a calibration file, or TopoDroid's "
+                                                 "device10.sqlite")],
+    format: Annotated[Format | None, Form()] = None,
+    name: Annotated[str | None, Form(max_length=200)] = None,
+    instrument_id: Annotated[int | None, Form(ge=1, le=MAX_ID)] = None,
+    instrument: Annotated[str | None, Form(max_length=200)] = None,
+    append: Annotated[bool, Form()] = False,
+) -> dict[str, Any]:
+    """Import a file of shots as a new calibration, in one transaction.
+
+    The format is found from the file unless given. The instrument is ``instrument_id``, else
+    the one named ``instrument`` (made if new), else the file's device address, else the only
+    one. A TopoDroid device database brings every instrument and calibration it holds.
+    """
+    data = await file.read()
+    filename = file.filename or "upload"
+    for field, v in (("name", name), ("instrument", instrument)):
+        if v is not None:
+            try:
+                v.encode("utf-8")
+            except UnicodeEncodeError:
+                raise ApiError(422, "text must be valid Unicode", field) from None
+            if "\x00" in v:
+                raise ApiError(422, "text must not contain NUL characters", field)
+    wb = _wb(request)
+
+    def work() -> dict[str, Any]:
+        if data.startswith(SQLITE_MAGIC):
+            return _import_topodroid(wb, data)
+        shots_, notes = read_upload(data, filename, format)
+        with wb.store() as st:
+            inst = None
+            if instrument_id is not None:
+                inst = instruments.get(st.db, instrument_id).name
+            elif instrument and instrument.strip():
+                inst = instrument.strip()
+            elif not shots_.meta.get("device") and len(st.instruments()) != 1:
+                raise ApiError(422, "say which instrument the shots are of: pick one, or name "
+                                    "a new one", "instrument_id")
+            cal = st.import_shots(shots_, name=name.strip() if name and name.strip() else None,
+                                  instrument=inst, append=append)
+            d = calibration_dict(cal)
+            d.update(file=filename, imported=len(shots_), warnings=notes)
+            return {"calibration": d, "calibrations": [d], "warnings": notes}
+
+    from starlette.concurrency import run_in_threadpool
+
+    result: dict[str, Any] = await run_in_threadpool(work)
+    return result
+
+
+def _import_topodroid(wb: Workbench, data: bytes) -> dict[str, Any]:
+    with tempfile.TemporaryDirectory(prefix="distoxcal-upload-") as tmp:
+        path = os.path.join(tmp, "device10.sqlite")
+        with open(path, "wb") as f:
+            f.write(data)
+        with wb.store() as st, warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            report = st.import_topodroid(path)
+            cals = [calibration_dict(c) for c in st.calibrations()]
+    made = {(i.lower(), n.lower()) for i, n in report.calibrations}
+    picked = [c for c in cals if (c["instrument"].lower(), c["name"].lower()) in made]
+    notes = [str(w.message) for w in caught]
+    notes += [f"{n} of {i} is in the store already: left as it is" for i, n in report.skipped]
+    return {"calibration": picked[0] if picked else None, "calibrations": picked,
+            "warnings": notes}
+
+
+@router.get("/formats", tags=["calibrations"], summary="The file formats")
+def list_formats() -> dict[str, Any]:
+    """The formats of import and export, with what each file carries."""
+    return {"formats": [{"name": f.name, "description": f.description,
+                         "suffixes": list(f.suffixes), "carries": sorted(f.carries)}
+                        for f in FORMATS.values()]}
+
+
+@router.get("/calibrations/{calibration_id}/export", tags=["calibrations"],
+            summary="Export a calibration as a file",
+            responses={200: {"content": {"text/plain": {}}}})
+def export_calibration(request: Request, calibration_id: int,
+                       format: Format = "topodroid-csv") -> Response:
+    """The calibration's shots as a file; TopoDroid's CSV also has the latest coefficients.
+
+    The writer's warnings (shots a format cannot hold are left out) are in the
+    ``X-Distoxcal-Warnings`` header, one per line.
+    """
+    with _wb(request).store() as st:
+        cal = _calibration(st, calibration_id)
+        table = st.shots(cal)
+        latest = st.latest_result(cal)
+    text, notes = export_text(table, latest, format)
+    safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in cal.name) or "calibration"
+    media = "application/json" if format == "sexytopo" else "text/plain; charset=utf-8"
+    headers = {"Content-Disposition": f'attachment; filename="{safe}{SUFFIX[format]}"',
+               "X-Distoxcal-Warnings": " | ".join(notes).encode("ascii", "replace").decode()}
+    return Response(text.encode("utf-8"), media_type=media, headers=headers)
+
+
+# -- shots --------------------------------------------------------------------------------------
+@router.get("/calibrations/{calibration_id}/shots", tags=["shots"], summary="The shot list")
+def list_shots(request: Request, calibration_id: int,
+               tolerance: Annotated[float, Query(ge=0, le=180)] = DEFAULT_TOLERANCE,
+               min_error: Annotated[float | None, Query(ge=0, le=180)] = None
+               ) -> dict[str, Any]:
+    """Every shot (deleted ones too) as TopoDroid's list shows it, with its colours and flags.
+
+    ``tolerance`` is the far-from-group angle; ``min_error`` marks the shots of a search.
+    """
+    with _wb(request).store() as st:
+        cal = _calibration(st, calibration_id)
+        table = st.shots(cal)
+    return {"calibration_id": cal.id, "sensors": cal.sensors,
+            "shots": shot_rows(table, tolerance=tolerance, min_error=min_error)}
+
+
+@router.post("/calibrations/{calibration_id}/shots/delete", tags=["shots"],
+             summary="Delete shots (recoverable)")
+def delete_shots(request: Request, calibration_id: int, body: SeqList) -> dict[str, Any]:
+    """Delete shots: they keep everything, and undelete brings them back as they were."""
+    with _wb(request).store() as st:
+        cal = _calibration(st, calibration_id)
+        return {"changed": st.delete_shots(cal, body.seqs)}
+
+
+@router.post("/calibrations/{calibration_id}/shots/undelete", tags=["shots"],
+             summary="Bring deleted shots back")
+def undelete_shots(request: Request, calibration_id: int, body: SeqList) -> dict[str, Any]:
+    """Bring deleted shots back, as they were."""
+    with _wb(request).store() as st:
+        cal = _calibration(st, calibration_id)
+        return {"changed": st.undelete_shots(cal, body.seqs)}
+
+
+@router.patch("/calibrations/{calibration_id}/shots/{seq}", tags=["shots"],
+              summary="Edit a shot's group")
+def edit_group(request: Request, calibration_id: int, seq: int,
+               body: GroupEdit) -> dict[str, Any]:
+    """Set a shot's group; then, if asked, regroup the shots after it by a policy.
+
+    As TopoDroid's datum dialog (``calibration.md`` 2.3): the shot keeps the group just set,
+    which goes on for the next three shots, and the shots after are numbered on.
+    """
+    with _wb(request).store() as st, st.atomic():
+        cal = _calibration(st, calibration_id)
+        _check_id(seq, "shot")
+        changed = st.set_groups(cal, {seq: body.group})
+        if body.regroup != "none":
+            changed += st.regroup(cal, body.regroup, start=seq, tolerance=body.tolerance)
+        return {"changed": changed}
+
+
+@router.post("/calibrations/{calibration_id}/regroup", tags=["shots"],
+             summary="Assign groups by policy")
+def regroup(request: Request, calibration_id: int, body: Regroup) -> dict[str, Any]:
+    """Assign groups: ``four``, ``first16`` or ``angle``, from the beginning or from a shot
+    (which keeps its group, or takes ``start_group``); ``reset`` sets every group to 0."""
+    with _wb(request).store() as st, st.atomic():
+        cal = _calibration(st, calibration_id)
+        if body.policy == "reset":
+            return {"changed": st.reset_groups(cal)}
+        changed = 0
+        if body.from_seq is not None and body.start_group is not None:
+            changed += st.set_groups(cal, {body.from_seq: body.start_group})
+        elif body.start_group is not None:
+            raise ApiError(422, "a start group needs the shot to start from", "start_group")
+        changed += st.regroup(cal, body.policy, start=body.from_seq, tolerance=body.tolerance)
+        return {"changed": changed}
+

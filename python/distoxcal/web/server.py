@@ -1,0 +1,127 @@
+"""Serving the workbench with uvicorn on 127.0.0.1, on a free port unless one is given."""
+
+from __future__ import annotations
+
+import os
+import socket
+import threading
+import time
+from typing import Any
+
+import uvicorn
+
+from distoxcal.device import Settings
+from distoxcal.errors import OptionError
+from distoxcal.web.app import create_app
+from distoxcal.web.security import new_token
+
+__all__ = ["HOST", "WorkbenchServer"]
+
+HOST = "127.0.0.1"
+"""The only address the workbench listens on."""
+
+
+def _socket(port: int) -> socket.socket:
+    sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    if os.name != "nt":
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    try:
+        sock.bind((HOST, port))
+    except OSError:
+        sock.close()
+        raise
+    sock.listen(128)
+    sock.set_inheritable(True)
+    return sock
+
+
+class WorkbenchServer:
+    """The workbench served in a background thread.
+
+    Parameters
+    ----------
+    db : path-like, optional
+        The store's database, as the command line's ``--db``.
+    port : int, optional
+        The port on 127.0.0.1; by default a free one.
+    token : str, optional
+        The token (default: a fresh random one).
+    device_settings : Settings, optional
+        Time-outs and retries for the instrument.
+
+    Examples
+    --------
+    >>> import tempfile, os, urllib.request
+    >>> with WorkbenchServer(os.path.join(tempfile.mkdtemp(), "s.sqlite")) as server:
+    ...     server.url.startswith("http://127.0.0.1:") and "?token=" in server.url
+    True
+
+    """
+
+    def __init__(self, db: str | os.PathLike[str] | None = None, *, port: int | None = None,
+                 token: str | None = None, device_settings: Settings | None = None,
+                 log_level: str = "warning") -> None:
+        if port is not None and (isinstance(port, bool) or not isinstance(port, int)
+                                 or not 0 <= port <= 65535):
+            raise OptionError("port", port, "a port number from 1 to 65535")
+        self.token = token or new_token()
+        self.app = create_app(db, token=self.token, device_settings=device_settings)
+        self._sock = _socket(port or 0)
+        self.port: int = self._sock.getsockname()[1]
+        config = uvicorn.Config(self.app, log_level=log_level, lifespan="on",
+                                timeout_graceful_shutdown=2)
+        self._server = uvicorn.Server(config)
+        self._thread: threading.Thread | None = None
+
+    @property
+    def base(self) -> str:
+        """``http://127.0.0.1:PORT``."""
+        return f"http://{HOST}:{self.port}"
+
+    @property
+    def url(self) -> str:
+        """The URL to open: the address with the token."""
+        return f"{self.base}/?token={self.token}"
+
+    @property
+    def db_path(self) -> str:
+        """The database the workbench uses."""
+        path: str = self.app.state.workbench.db_path
+        return path
+
+    def start(self, timeout: float = 20.0) -> WorkbenchServer:
+        """Start serving in a background thread; returns once the server accepts requests."""
+        def run() -> None:
+            self._server.run(sockets=[self._sock])
+
+        self._thread = threading.Thread(target=run, name="distoxcal-ui", daemon=True)
+        self._thread.start()
+        end = time.monotonic() + timeout
+        while not self._server.started:
+            if not self._thread.is_alive():
+                raise RuntimeError("the workbench server stopped while starting")
+            if time.monotonic() > end:
+                raise TimeoutError("the workbench server did not start")
+            time.sleep(0.02)
+        return self
+
+    def wait(self) -> None:
+        """Block until the server stops (a KeyboardInterrupt stops it)."""
+        try:
+            while self._thread is not None and self._thread.is_alive():
+                self._thread.join(0.5)
+        except KeyboardInterrupt:
+            self.stop()
+
+    def stop(self) -> None:
+        """Stop serving and disconnect the instrument."""
+        self._server.should_exit = True
+        if self._thread is not None:
+            self._thread.join(10)
+        self._sock.close()
+
+    def __enter__(self) -> WorkbenchServer:
+        return self.start()
+
+    def __exit__(self, *exc: Any) -> None:
+        self.stop()

@@ -1,0 +1,192 @@
+"""The JSON API: what the pages do, through the same requests; bad input changes nothing."""
+
+from __future__ import annotations
+
+import re
+import typing
+from pathlib import Path
+
+import httpx
+import pytest
+
+from distoxcal.cli.main import main as cli
+from distoxcal.io import FORMATS
+from distoxcal.web import WorkbenchServer
+from distoxcal.web.routes_store import Format
+
+from .conftest import DATA, ONE_SET, dump, imported
+
+README = Path(__file__).parents[2] / "README.md"
+
+
+def test_import_compute_and_the_figures(client: httpx.Client) -> None:
+    inst = client.post("/api/instruments", json={"name": "X310-1", "family": "X310",
+                                                 "firmware": "2.5"}).json()
+    cal = imported(client, instrument_id=str(inst["id"]))
+    assert (cal["name"], cal["shots"], cal["instrument"]) == ("distox2-a", 56, "X310-1")
+    r = client.post(f"/api/calibrations/{cal['id']}/compute",
+                    json={"algorithm": "linear", "groups": "file"})
+    assert r.status_code == 201, r.text
+    res = r.json()["result"]
+    assert res["iterations"] == 37 and res["converged"] is True
+    full = client.get(f"/api/results/{res['id']}").json()
+    assert full["histogram"]["shots"] == 56 and sum(full["histogram"]["counts"]) == 56
+    assert full["groups"][0]["seqs"] == [1, 2, 3, 4]
+    assert len(full["plot_shots"]) == 56
+    assert set(full["diagnostics"]) >= {"g_abs", "m_abs", "gm_angle_deg", "seqs"}
+    # beyond.md 2: Heeb linear on distox2-a, in-sample 0.478 and leave-one-group-out 0.552
+    cv = client.get(f"/api/results/{res['id']}/crossval").json()
+    assert cv["reproduced"] is True
+    s = cv["sets"][0]
+    assert s["in_sample"]["rms_deg"] == pytest.approx(0.478, abs=0.002)
+    assert s["crossval"]["rms_deg"] == pytest.approx(0.552, abs=0.002)
+    assert s["crossval"]["max_deg"] == pytest.approx(1.174, abs=0.002)
+
+
+def test_delete_recompute_undelete(client: httpx.Client) -> None:
+    cal = imported(client)
+    cid = cal["id"]
+    first = client.post(f"/api/calibrations/{cid}/compute", json={"groups": "four",
+                                                                   "algorithm": "linear"})
+    before = client.get(f"/api/calibrations/{cid}/shots").json()["shots"]
+    assert client.post(f"/api/calibrations/{cid}/shots/delete",
+                       json={"seqs": [4]}).json() == {"changed": 1}
+    second = client.post(f"/api/calibrations/{cid}/compute",
+                         json={"groups": "four", "algorithm": "linear"}).json()["result"]
+    assert second["delta_deg"] != first.json()["result"]["delta_deg"]
+    rows = client.get(f"/api/calibrations/{cid}/shots").json()["shots"]
+    assert rows[3]["status"] == 1 and rows[3]["data_colour"] == "deleted"
+    assert client.post(f"/api/calibrations/{cid}/shots/undelete",
+                       json={"seqs": [4]}).json() == {"changed": 1}
+    after = client.get(f"/api/calibrations/{cid}/shots").json()["shots"]
+    assert [(r["seq"], r["raw"], r["group"], r["status"]) for r in after] == \
+        [(r["seq"], r["raw"], r["group"], r["status"]) for r in before]
+    history = client.get(f"/api/calibrations/{cid}/results").json()["results"]
+    assert [h["id"] for h in history] == [first.json()["result"]["id"], second["id"]]
+
+
+def test_row_colours_follow_topodroid(client: httpx.Client) -> None:
+    cid = imported(client)["id"]
+    client.post(f"/api/calibrations/{cid}/compute", json={"algorithm": "linear"})
+    client.patch(f"/api/calibrations/{cid}/shots/1", json={"group": 0})
+    client.post(f"/api/calibrations/{cid}/shots/delete", json={"seqs": [9]})
+    rows = {r["seq"]: r for r in client.get(f"/api/calibrations/{cid}/shots",
+                                            params={"min_error": 0.8}).json()["shots"]}
+    assert rows[1]["group_colour"] == "none"          # group 0: light gray
+    assert rows[2]["group_colour"] == "odd"           # group 1: light blue
+    assert rows[5]["group_colour"] == "even"          # group 2: light pink
+    assert rows[9]["data_colour"] == "deleted"
+    assert rows[4]["data_colour"] == "error"          # 1.05 degrees
+    assert rows[4]["found"] and not rows[3]["found"]  # the search of 8.1
+
+
+def test_edit_a_group_then_regroup_from_that_shot(client: httpx.Client) -> None:
+    cid = imported(client)["id"]
+    r = client.patch(f"/api/calibrations/{cid}/shots/5", json={"group": 7, "regroup": "four"})
+    assert r.status_code == 200, r.text
+    groups = [s["group"] for s in client.get(f"/api/calibrations/{cid}/shots").json()["shots"]]
+    assert groups[:12] == [1, 1, 1, 1, 7, 7, 7, 7, 8, 8, 8, 8]
+    r = client.post(f"/api/calibrations/{cid}/regroup", json={"policy": "reset"})
+    assert r.json()["changed"] == 56
+    client.post(f"/api/calibrations/{cid}/regroup", json={"policy": "angle", "tolerance": 40})
+    groups = [s["group"] for s in client.get(f"/api/calibrations/{cid}/shots").json()["shots"]]
+    assert max(groups) == 14
+
+
+def test_export_gives_back_the_file_and_the_command_lines_export(
+        client: httpx.Client, server: WorkbenchServer, tmp_path: Path) -> None:
+    cal = imported(client)
+    r = client.get(f"/api/calibrations/{cal['id']}/export", params={"format": "csv"})
+    assert r.status_code == 200
+    assert r.content == ONE_SET.read_bytes()
+    assert 'filename="distox2-a.csv"' in r.headers["content-disposition"]
+    client.post(f"/api/calibrations/{cal['id']}/compute", json={"algorithm": "linear"})
+    ui = client.get(f"/api/calibrations/{cal['id']}/export",
+                    params={"format": "topodroid-csv"}).content
+    out = tmp_path / "cli.csv"
+    assert cli(["--db", server.db_path, "calib", "export", "distox2-a", str(out)]) == 0
+    assert ui == out.read_bytes()
+
+
+def test_the_command_line_and_the_workbench_share_the_store(
+        client: httpx.Client, server: WorkbenchServer) -> None:
+    assert cli(["--db", server.db_path, "instrument", "add", "from-cli", "--family", "A3"]) == 0
+    names = [i["name"] for i in client.get("/api/instruments").json()["instruments"]]
+    assert names == ["from-cli"]
+
+
+def test_a_topodroid_database_imports_every_calibration(client: httpx.Client) -> None:
+    r = client.post("/api/import", files={"file": ("device10.sqlite", (
+        DATA / "formats/topodroid-device10.sqlite").read_bytes())})
+    assert r.status_code == 201, r.text
+    assert r.json()["calibrations"]
+    again = client.post("/api/import", files={"file": ("device10.sqlite", (
+        DATA / "formats/topodroid-device10.sqlite").read_bytes())})
+    assert again.status_code in (201, 409)
+
+
+BAD = [
+    ("post", "/api/instruments", {"name": ""}, "name"),
+    ("post", "/api/instruments", {"name": "a", "family": "Leica"}, "family"),
+    ("post", "/api/instruments", {"name": "X310-1"}, "name"),  # taken, ignoring case: 409
+    ("post", "/api/calibrations", {"name": "c", "instrument_id": 1, "eps": "abc"}, "eps"),
+    ("post", "/api/calibrations", {"name": "c", "instrument_id": 1, "max_iterations": 0},
+     "max_iterations"),
+    ("post", "/api/calibrations", {"name": "distox2-a", "instrument_id": 1}, "name"),
+    ("post", "/api/calibrations", {"name": "c", "instrument_id": 99}, None),
+    ("patch", "/api/calibrations/{cid}", {"name": "  "}, "name"),
+    ("patch", "/api/calibrations/{cid}/shots/3", {"group": "x"}, "group"),
+    ("patch", "/api/calibrations/{cid}/shots/3", {"group": 2.5}, "group"),
+    ("patch", "/api/calibrations/{cid}/shots/999", {"group": 2}, None),
+    ("post", "/api/calibrations/{cid}/compute", {"eps": "-1"}, "eps"),
+    ("post", "/api/calibrations/{cid}/compute", {"algorithm": "magic"}, "algorithm"),
+    ("post", "/api/calibrations/{cid}/compute", {"max_iterations": "ten"}, "max_iterations"),
+    ("post", "/api/calibrations/{cid}/regroup", {"policy": "angle", "tolerance": 200},
+     "tolerance"),
+    ("post", "/api/calibrations/{cid}/shots/delete", {"seqs": [1, 999]}, None),
+]
+
+
+@pytest.mark.parametrize(("method", "url", "body", "field"), BAD)
+def test_bad_input_names_its_field_and_stores_nothing(
+        client: httpx.Client, server: WorkbenchServer, method: str, url: str,
+        body: dict[str, typing.Any], field: str | None) -> None:
+    client.post("/api/instruments", json={"name": "X310-1", "family": "X310"})
+    cid = imported(client, instrument_id="1")["id"]
+    before = dump(server.db_path)
+    r = client.request(method.upper(), url.format(cid=cid), json=body)
+    assert 400 <= r.status_code < 500, r.text
+    detail = r.json()["detail"]
+    if field is not None:
+        fields = [d["loc"][-1] for d in detail] if isinstance(detail, list) \
+            else [r.json()["field"]]
+        assert field in fields, detail
+    assert dump(server.db_path) == before
+
+
+def test_a_bad_file_names_file_line_and_field(client: httpx.Client,
+                                              server: WorkbenchServer) -> None:
+    before = dump(server.db_path)
+    r = client.post("/api/import", files={"file": (
+        "bad.csv", b"gx,gy,gz,mx,my,mz,group\n1,2,3,4,5,6,1\n1,2,x,4,5,6,1\n")})
+    assert r.status_code == 422
+    d = r.json()["detail"][0]
+    assert d["loc"] == ["body", "file"]
+    assert d["msg"] == "bad.csv:3: field gz: expected an integer, got 'x'"
+    r = client.post("/api/import", files={"file": ("x.bin", bytes(range(256)))})
+    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "file"]
+    assert dump(server.db_path) == before
+
+
+def test_the_formats_of_the_api_are_those_of_io() -> None:
+    assert list(typing.get_args(Format)) == list(FORMATS)
+
+
+def test_every_path_of_the_api_is_in_the_readme(client: httpx.Client) -> None:
+    paths = client.get("/openapi.json").json()["paths"]
+    text = README.read_text()
+    section = text[text.index("## The workbench"):]
+    for path, ops in paths.items():
+        for method in ops:
+            shown = re.sub(r"\{[a-z_]+\}", "ID", path)
+            assert f"{method.upper()} {shown}" in section, f"{method.upper()} {path}"
