@@ -112,13 +112,9 @@ fn nonlinear_model_recovers_the_quadratic_term() {
         .iter()
         .map(|x| x.as_f64().unwrap())
         .collect();
-    for k in 0..3 {
-        assert!(
-            (r.coefficients.n_l[k] - nl[k]).abs() < 0.01,
-            "nL[{k}] {} vs {}",
-            r.coefficients.n_l[k],
-            nl[k]
-        );
+    for (k, want) in nl.iter().enumerate() {
+        let got = r.coefficients.n_l[k];
+        assert!((got - want).abs() < 0.01, "nL[{k}] {got} vs {want}");
     }
     assert!(em < 1.1 * eh);
 }

@@ -150,15 +150,17 @@ fn fit_options(
             )))
         }
     };
-    let mut settings = FitSettings::default();
-    settings.heeb = HeebSettings::default()
-        .with_eps(eps)
-        .with_max_iterations(max_iterations);
-    settings.min = MinSettings::default().with_beta(beta).with_gamma(gamma);
-    settings.ml = MlSettings::default()
+    let mut ml = MlSettings::default()
         .with_loss(loss, f_scale)
         .with_bound(bound);
-    settings.ml.outlier_threshold = outlier_threshold;
+    ml.outlier_threshold = outlier_threshold;
+    let settings = FitSettings {
+        heeb: HeebSettings::default()
+            .with_eps(eps)
+            .with_max_iterations(max_iterations),
+        min: MinSettings::default().with_beta(beta).with_gamma(gamma),
+        ml,
+    };
     Ok((alg, settings))
 }
 
