@@ -142,3 +142,29 @@ def test_instruments_and_calibrations_page(page: Any, server: WorkbenchServer) -
     token = {"X-Distoxcal-Token": server.token}
     cals = httpx.get(server.base + "/api/calibrations", headers=token).json()["calibrations"]
     assert cals == []
+
+
+def test_checks_and_validation_pages(page: Any, server: WorkbenchServer) -> None:
+    from .conftest import DATA
+
+    go(page, server, "/checks")
+    page.set_input_files("#f-survey-file", str(DATA / "checks/survey-bad.csv"))
+    page.click("#survey-form button.primary")
+    page.wait_for_selector("#survey-flagged")
+    assert "Flagged" in page.text_content("#survey-flagged")
+    assert page.locator("#legs tr.flagged").count() >= 1
+    shot(page, "10-checks")
+    token = {"X-Distoxcal-Token": server.token}
+    ids = []
+    for name in ("distox2-a.csv", "distox2-b.csv"):
+        with open(DATA / "real" / name, "rb") as f:
+            r = httpx.post(server.base + "/api/import", headers=token,
+                           files={"file": (name, f)}, data={"instrument": "X310-1"})
+        cid = r.json()["calibration"]["id"]
+        httpx.post(f"{server.base}/api/calibrations/{cid}/compute", headers=token,
+                   json={"algorithm": "linear"})
+        ids.append(cid)
+    go(page, server, f"/validate?a={ids[0]}&b={ids[1]}")
+    page.wait_for_selector("#validation-result table")
+    page.wait_for_function("document.getElementById('hist-diff')?.data !== undefined")
+    shot(page, "11-validate")

@@ -288,12 +288,14 @@ class DeviceManager:
     def _instrument_for(self, st: Any, s: DeviceSession) -> Any:
         if s.instrument_id is not None:
             return instruments.get(st.db, s.instrument_id)
-        if s.transport == "ble":
-            name = s.link
+        if s.family in ("a3", "x310"):
+            # as the command line names it, so that both find the same instrument
+            serial = int.from_bytes(s.device.read_memory(0x8008, 4)[:2], "little")
+            name = f"DistoX-{serial:04d}"
         elif s.transport == "simulated":
             name = f"Simulated {get_family(s.family).title}"
         else:
-            name = s.link.rsplit("/", 1)[-1]
+            name = s.link
         try:
             inst = st.instrument(name)
         except NotFoundError:

@@ -489,8 +489,8 @@ async function validatePage(params) {
 
 function legTable(legs) {
   return `<table id="legs"><tr><th>leg</th><th class="num">shots</th><th class="num">length</th><th class="num">roll spread (RMS / max)</th><th class="num">forward-back</th><th>flags</th></tr>
-    ${legs.map((l) => `<tr class="${l.roll_flagged || l.back_flagged ? "flagged" : ""}"><td>${esc(l.from)}–${esc(l.to)}</td><td class="num">${l.shots}</td><td class="num">${fmt(l.length, 2)}</td>
-      <td class="num">${fmt(l.spread_rms_deg, 2, "°")} / ${fmt(l.spread_max_deg, 2, "°")}</td><td class="num">${l.back ? fmt(l.back_deg, 2, "°") : "–"}</td>
+    ${legs.map((l) => `<tr class="${l.roll_flagged || l.back_flagged ? "flagged" : ""}"><td class="nowrap">${esc(l.from)}–${esc(l.to)}</td><td class="num">${l.shots}</td><td class="num">${fmt(l.length, 2)}</td>
+      <td class="num">${fmt(l.spread_rms_deg, 2, "°")} / ${fmt(l.spread_max_deg, 2, "°")}</td><td class="num">${fmt(l.back_deg, 2, "°")}</td>
       <td class="error">${[l.roll_flagged ? "roll spread" : "", l.back_flagged ? "forward and back disagree" : ""].filter(Boolean).join(", ")}</td></tr>`).join("")}</table>`;
 }
 
@@ -553,14 +553,15 @@ async function instrumentPage(params) {
   const preInst = ins.instruments.find((i) => String(i.id) === params.get("instrument"));
   const famOf = { A3: "a3", X310: "x310", BLE: "ble", Cavway: "cavway" };
   const fam = preInst ? famOf[preInst.family] || "x310" : status.family || "x310";
+  const transport = status.connected ? status.transport : (preInst && preInst.address && ["ble", "cavway"].includes(fam) ? "ble" : "serial");
   const resultParam = params.get("result");
   main.innerHTML = `<h1>Instrument</h1>
   <div class="grid">
     <section class="panel" id="connect"><h2>Connection</h2><div id="device-status"></div>
       <form id="connect-form" class="row" autocomplete="off">
         ${select("family", "family", [["a3", "DistoX A3"], ["x310", "DistoX2 (X310)"], ["ble", "DistoX BLE"], ["cavway", "Cavway X1"]], fam)}
-        ${select("transport", "by", [["serial", "serial port (Bluetooth SPP)"], ["ble", "Bluetooth LE"], ["simulated", "a simulated instrument"]], preInst && preInst.address ? (famOf[preInst.family] === "ble" || famOf[preInst.family] === "cavway" ? "ble" : "serial") : "serial")}
-        ${text("port", "serial port", "", `list="port-list" placeholder="/dev/rfcomm0"`)}<datalist id="port-list">${ports.serial.map((p) => `<option value="${esc(p.port)}">${esc(p.description)}</option>`).join("")}</datalist>
+        ${select("transport", "by", [["serial", "serial port (Bluetooth SPP)"], ["ble", "Bluetooth LE"], ["simulated", "a simulated instrument"]], transport)}
+        ${text("port", "serial port", status.connected && status.transport === "serial" ? status.link : "", `list="port-list" placeholder="/dev/rfcomm0"`)}<datalist id="port-list">${ports.serial.map((p) => `<option value="${esc(p.port)}">${esc(p.description)}</option>`).join("")}</datalist>
         ${text("address", "BLE address", preInst && preInst.address ? preInst.address : "")}
         ${text("shot_interval", "simulator: seconds per shot", "1.0", 'size="4"')}
         ${select("instrument_id", "instrument in the store", [["", "by its name or address"], ...ins.instruments.map((i) => [i.id, i.name])], preInst ? preInst.id : "", "data-int")}

@@ -1,0 +1,171 @@
+"""The instrument through the workbench, against the simulated instrument: connect, mode, a live
+download (server-sent events), coefficients read and written with the warnings and a
+confirmation."""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from collections.abc import Iterator
+from typing import Any
+
+import httpx
+import pytest
+
+from distoxcal.device.coefficients import block_to_image
+from distoxcal.device.sim import PtyServer, SimulatedInstrument
+from distoxcal.web import WorkbenchServer
+
+from .conftest import ONE_SET, dump, go, shot
+
+
+@pytest.fixture
+def pty() -> Iterator[tuple[PtyServer, SimulatedInstrument]]:
+    sim = SimulatedInstrument("x310", shots=ONE_SET, shot_interval=0.05, retransmit=0.3)
+    with PtyServer(sim) as server:
+        yield server, sim
+        assert server.error is None
+
+
+def _wait(cond: Any, timeout: float = 20.0) -> None:
+    end = time.monotonic() + timeout
+    while not cond():
+        assert time.monotonic() < end, "timed out"
+        time.sleep(0.05)
+
+
+def _events(server: WorkbenchServer, after: int, out: list[tuple[str, dict[str, Any]]],
+            wait: float) -> None:
+    with httpx.stream("GET", server.base + "/api/device/events",
+                      params={"after": after, "wait": wait},
+                      headers={"X-Distoxcal-Token": server.token}, timeout=wait + 10) as r:
+        kind = None
+        for line in r.iter_lines():
+            if line.startswith("event: "):
+                kind = line[7:]
+            elif line.startswith("data: ") and kind:
+                out.append((kind, json.loads(line[6:])))
+
+
+def test_a_session_over_the_serial_transport(client: httpx.Client, server: WorkbenchServer,
+                                             pty: tuple[PtyServer, SimulatedInstrument]) -> None:
+    port, sim = pty
+    assert client.get("/api/device").json()["connected"] is False
+    assert client.post("/api/device/mode", json={"on": True}).status_code == 409
+    r = client.post("/api/device/connect", json={"family": "x310", "transport": "serial",
+                                                 "port": port.path})
+    assert r.status_code == 200, r.text
+    st = r.json()
+    assert (st["firmware"], st["calibration_mode"], st["nonlinear_supported"]) == \
+        ("2.5.0", False, True)
+    assert client.post("/api/device/mode", json={"on": True}).json()["calibration_mode"] is True
+    assert sim.calibration_mode
+
+    got: list[tuple[str, dict[str, Any]]] = []
+    listener = threading.Thread(target=_events, args=(server, st["last_event"], got, 8.0))
+    listener.start()
+    r = client.post("/api/device/download", json={"new_name": "field", "count": 24})
+    assert r.status_code == 202, r.text
+    assert client.post("/api/device/mode", json={"on": False}).status_code == 409  # busy
+    _wait(lambda: any(k == "done" for k, _ in got))
+    listener.join()
+    shots = [d for k, d in got if k == "shot"]
+    assert [d["seq"] for d in shots] == list(range(1, 25))
+    cal = client.get("/api/calibrations").json()["calibrations"][0]
+    assert (cal["name"], cal["shots"], cal["instrument"]) == ("field", 24, "DistoX-10783")
+
+    # compute it, check the write: the coverage of six groups is under 95 %
+    res = client.post(f"/api/calibrations/{cal['id']}/compute",
+                      json={"algorithm": "linear"}).json()["result"]
+    before = dump(server.db_path)
+    refused = client.post("/api/device/upload", json={"result_id": res["id"], "confirm": "x"})
+    assert refused.status_code == 409 and dump(server.db_path) == before
+    check = client.post("/api/device/upload/check", json={"result_id": res["id"]}).json()
+    assert check["errors"] == [] and check["confirm"]
+    assert any("coverage" in w for w in check["warnings"]), check["warnings"]
+    w = client.post("/api/device/upload", json={"result_id": res["id"],
+                                                "confirm": check["confirm"]}).json()
+    assert (w["ok"], w["holds"], w["written"]) == (True, "new", True)
+    assert sim.image == block_to_image("x310", bytes.fromhex(res["coeff_hex"]))
+    backup = client.get(f"/api/results/{w['backup_result_id']}").json()
+    assert backup["origin"].startswith("backup:")
+    # the code is good once
+    again = client.post("/api/device/upload", json={"result_id": res["id"],
+                                                    "confirm": check["confirm"]})
+    assert again.status_code == 409
+    read = client.post("/api/device/coefficients").json()
+    assert read["coeff_hex"] == res["coeff_hex"]
+    assert client.post("/api/device/disconnect").json() == {"connected": False}
+
+
+def test_a_simulated_ble_instrument(client: httpx.Client) -> None:
+    r = client.post("/api/device/connect", json={"family": "ble", "transport": "simulated",
+                                                 "shot_interval": None})
+    assert r.status_code == 200, r.text
+    assert r.json()["title"] == "DistoX BLE"
+    r = client.post("/api/device/download", json={"new_name": "ble-1", "count": 8})
+    assert r.status_code == 202
+    _wait(lambda: not client.get("/api/device").json()["download"]["running"])
+    st = client.get("/api/device").json()["download"]
+    assert (st["taken"], st["reason"]) == (8, "count")
+
+
+def test_a_port_that_is_no_instrument(client: httpx.Client, server: WorkbenchServer) -> None:
+    before = dump(server.db_path)
+    r = client.post("/api/device/connect", json={"family": "x310", "transport": "serial",
+                                                 "port": "/nonexistent/rfcomm9"})
+    assert r.status_code == 424
+    r = client.post("/api/device/connect", json={"family": "x310", "transport": "serial"})
+    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "port"]
+    assert dump(server.db_path) == before
+
+
+def test_the_instrument_page(page: Any, server: WorkbenchServer,
+                             pty: tuple[PtyServer, SimulatedInstrument]) -> None:
+    port, sim = pty
+    go(page, server, "/instrument")
+    page.select_option("#connect-form [name=family]", "x310")
+    page.select_option("#connect-form [name=transport]", "serial")
+    page.fill("#connect-form [name=port]", port.path)
+    page.click("#connect-button")
+    page.wait_for_selector("#connected")
+    assert "firmware 2.5.0" in page.text_content("#connected")
+    page.click("#mode-on")
+    page.wait_for_selector("#mode-pill.on")
+
+    # each shot shows as it arrives
+    page.fill("#download-form [name=new_name]", "field")
+    page.fill("#download-form [name=count]", "24")
+    page.click("#download-start")
+    seen = set()
+    end = time.monotonic() + 20
+    while time.monotonic() < end:
+        n = page.locator("#live-shots tr.live-shot").count()
+        seen.add(n)
+        if n == 24:
+            break
+        page.wait_for_timeout(40)
+    assert 24 in seen
+    assert any(0 < n < 24 for n in seen), seen
+    page.wait_for_selector("#event-log div:has-text('done')")
+    shot(page, "07-instrument-downloaded")
+
+    # compute it, then write it: the warnings, a confirmation, the instrument holds it
+    token = {"X-Distoxcal-Token": server.token}
+    cal = httpx.get(server.base + "/api/calibrations", headers=token).json()["calibrations"][0]
+    res = httpx.post(f"{server.base}/api/calibrations/{cal['id']}/compute", headers=token,
+                     json={"algorithm": "linear"}).json()["result"]
+    go(page, server, f"/instrument?result={res['id']}")
+    page.wait_for_selector("#connected")
+    page.click("#upload-check")
+    page.wait_for_selector("#upload-confirm")
+    assert "coverage" in page.text_content("dialog")
+    shot(page, "08-instrument-confirm")
+    page.click("#upload-confirm")
+    page.wait_for_selector("#upload-done")
+    assert "holds the new coefficients" in page.text_content("#upload-done")
+    assert sim.image == block_to_image("x310", bytes.fromhex(res["coeff_hex"]))
+    shot(page, "09-instrument-written")
+    page.click("#disconnect")
+    page.wait_for_selector("#not-connected")
