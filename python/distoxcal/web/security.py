@@ -17,7 +17,7 @@ import secrets
 from collections.abc import Awaitable, Callable, MutableMapping
 from http.cookies import SimpleCookie
 from typing import Any
-from urllib.parse import parse_qsl, urlencode, urlsplit
+from urllib.parse import parse_qsl, quote, urlencode, urlsplit
 
 __all__ = ["ALLOWED_HOSTS", "COOKIE", "HEADER", "TokenGuard", "host_allowed", "new_token"]
 
@@ -114,7 +114,8 @@ class TokenGuard:
         if self._matches(query.get("token")) and not api and method in ("GET", "HEAD"):
             # The printed URL: keep the token as a cookie, and drop it from the address.
             rest = urlencode([(k, v) for k, v in query.items() if k != "token"])
-            await _redirect_with_cookie(send, path + (f"?{rest}" if rest else ""), self.token)
+            await _redirect_with_cookie(send, quote(path, safe="/") + (f"?{rest}" if rest else ""),
+                                        self.token)
             return
         cookie = SimpleCookie()
         try:
