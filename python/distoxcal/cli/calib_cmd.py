@@ -9,11 +9,8 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-import types
 from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 import distoxcal
 from distoxcal.calibrate import ALGORITHMS, POLICIES
@@ -31,7 +28,7 @@ from distoxcal.io import FORMATS
 from distoxcal.report.text import coefficients_text, histogram_text, stored_text
 from distoxcal.store import Calibration, Store, StoredResult
 from distoxcal.store.calibrations import ALGORITHM_CHOICES
-from distoxcal.store.shots import ShotTable
+from distoxcal.store.results import export_options
 
 EXPORT_BY_SUFFIX = {".csv": "topodroid-csv", ".json": "sexytopo"}
 """Export format by the file's suffix when ``--format`` is not given."""
@@ -402,35 +399,6 @@ def run_import(args: argparse.Namespace) -> int:
     return 0
 
 
-def _writer_result(stored: StoredResult | None, table_: ShotTable) -> dict[str, Any]:
-    """The ``result``/``second`` options of TopoDroid's writer from a stored result.
-
-    A computed result gives its own coefficients; an imported one its block, decoded. The
-    per-shot errors are those stored with the shots, so that they line up with the shots written
-    even when shots were added after the computation.
-    """
-    if stored is None or stored.block is None or stored.sensor_set == 2:
-        return {}
-    f = stored.figures
-
-    def z(x: Any) -> float:
-        return 0.0 if x is None else float(x)
-
-    sets: list[dict[str, Any]] = (
-        [{k: getattr(r, k) for k in ("aG", "bG", "aM", "bM", "nL")} for r in stored.results]
-        or stored.coefficients())
-    out: dict[str, Any] = {}
-    for key, c in zip(("result", "second"), sets, strict=False):
-        nl = np.asarray(c["nL"])
-        out[key] = types.SimpleNamespace(
-            aG=np.asarray(c["aG"]), bG=np.asarray(c["bG"]), aM=np.asarray(c["aM"]),
-            bM=np.asarray(c["bM"]), nL=nl, nonlinear=bool(np.any(nl != 0)),
-            delta_deg=f.get("delta_deg"), delta_stddev_deg=f.get("delta_stddev_deg"),
-            max_error_deg=z(f.get("max_error_deg")), delta_bh=z(f.get("delta_bh")),
-            iterations=int(f.get("iterations") or 0), shot_errors_deg=table_.error_deg)
-    return out
-
-
 def run_export(args: argparse.Namespace) -> int:
     """Run ``calib export``."""
     fmt = args.format or EXPORT_BY_SUFFIX.get(Path(args.file).suffix.lower())
@@ -441,7 +409,7 @@ def run_export(args: argparse.Namespace) -> int:
         cal = st.calibration(args.name, instrument=args.instrument)
         tab = st.shots(cal)
         stored = st.latest_result(cal)
-    opts = _writer_result(stored, tab) if fmt == "topodroid-csv" else {}
+    opts = export_options(stored, tab.error_deg) if fmt == "topodroid-csv" else {}
     distoxcal.save(tab.shots, args.file, format=fmt, **opts)
     if args.json:
         print_json({"calibration": cal.name, "instrument": cal.instrument, "file": args.file,

@@ -12,10 +12,13 @@ from __future__ import annotations
 import json
 import math
 import sqlite3
+import types
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any
+
+import numpy as np
 
 from distoxcal import _core
 from distoxcal.errors import OptionError
@@ -172,3 +175,32 @@ def list_for(db: Database, cal: Calibration) -> list[StoredResult]:
     """Every result of the calibration, oldest first."""
     return [_row(r) for r in db.conn.execute(
         "SELECT * FROM results WHERE calibration_id = ? ORDER BY id", (cal.id,))]
+
+def export_options(stored: StoredResult | None, shot_errors_deg: np.ndarray) -> dict[str, Any]:
+    """The ``result`` and ``second`` options of TopoDroid's CSV writer from a stored result.
+
+    A computed result gives its own coefficients, an imported one its block decoded; the
+    per-shot errors are those given (the ones stored with the shots), so that they line up with
+    the shots written even when shots were added after the computation. A result of only the
+    second sensor set gives none.
+    """
+    if stored is None or stored.block is None or stored.sensor_set == 2:
+        return {}
+    f = stored.figures
+
+    def z(x: Any) -> float:
+        return 0.0 if x is None else float(x)
+
+    sets: list[dict[str, Any]] = (
+        [{k: getattr(r, k) for k in ("aG", "bG", "aM", "bM", "nL")} for r in stored.results]
+        or stored.coefficients())
+    out: dict[str, Any] = {}
+    for key, c in zip(("result", "second"), sets, strict=False):
+        nl = np.asarray(c["nL"])
+        out[key] = types.SimpleNamespace(
+            aG=np.asarray(c["aG"]), bG=np.asarray(c["bG"]), aM=np.asarray(c["aM"]),
+            bM=np.asarray(c["bM"]), nL=nl, nonlinear=bool(np.any(nl != 0)),
+            delta_deg=f.get("delta_deg"), delta_stddev_deg=f.get("delta_stddev_deg"),
+            max_error_deg=z(f.get("max_error_deg")), delta_bh=z(f.get("delta_bh")),
+            iterations=int(f.get("iterations") or 0), shot_errors_deg=shot_errors_deg)
+    return out
