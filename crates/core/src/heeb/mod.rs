@@ -1,18 +1,39 @@
 //! Beat Heeb's calibration algorithm, linear and non-linear, as TopoDroid runs it
 //! (`calibration.md` §3.1), in f64.
 //!
-//! The iteration is TopoDroid's, step for step, rearranged only where algebra allows: the matrix
-//! update `(S_XG − X̄·Σgᵀ)·P_G` is accumulated as `Σ X_j·(P_G·(g_j − ḡ))ᵀ`, whose right-hand
-//! vectors are fixed for a linear fit, so one pass over the shots per iteration does all the work
-//! and nothing is allocated inside the loop.
+//! The iteration is TopoDroid's, step for step, with the same convergence test; it is rearranged
+//! only where algebra allows, so results differ from a literal transcription by rounding only:
+//!
+//! * The matrix update `(S_XG − X̄·Σglᵀ)·P_Gᵀ` (§3.1.4 steps 4–5) is `Σ X_j·(P_G·(gl_j − ḡl))ᵀ`,
+//!   and with `gl = g + D(g)·nL` that is `(Σ X_j gc_jᵀ + Σ X_j dc_jᵀ·diag(nL))·P_Gᵀ`, where
+//!   `gc = g − ḡ` and `dc = d − d̄` are centred over the raw g and `d = g∘g − ½`, fixed for the
+//!   whole fit. The same holds for M, without the non-linear term.
+//! * The non-linear fit (§3.1.4 step 8) follows from sums as well: `Σ PᵢᵀPᵢ` is `a_Gᵀa_G` times
+//!   `Σ d dᵀ` entry by entry, `Σ Pᵢᵀqᵢ` comes from `Σ X dᵀ`, `Σ d gᵀ` and `Σ d`, and the mean
+//!   and scatter of gl from those of g and d. Only steps 1 and 2 need the shots one by one.
+//! * Normalising takes one square root and one division; the per-shot errors (§3.1.5 step 5)
+//!   take the laser direction of §4.5 with two roots instead of four; the roll difference
+//!   (§3.1.7) takes one `atan2` per shot instead of two.
+//!
+//! Sums over many shots are added in a fixed order of partial sums rather than one by one; sums
+//! over a run and over the runs keep TopoDroid's order.
+//!
+//! So an iteration is one pass over the shots, in vector code compiled for the CPU's instruction
+//! set (the private `pass` module), and nothing is allocated inside the loop. No fused
+//! multiply-adds are used and every instruction set adds in the same order, so which one the
+//! CPU has does not change a bit of the results.
 
 use nalgebra::{Matrix3, Vector3};
 
-use crate::angles::direction;
 use crate::coeff::Coefficients;
 use crate::error::Error;
-use crate::grouping::runs;
 use crate::shot::{Shot, FM, FN, FV};
+
+mod lanes;
+mod pass;
+
+use lanes::{add, cross, scale, unit, Real, V3};
+use pass::{Initial, NonlinearSums, Pass, Sums};
 
 /// Smallest exit error TopoDroid accepts; a smaller one is raised to it.
 pub const MIN_EPS: f64 = 1e-6;
@@ -137,21 +158,56 @@ pub struct HeebReport {
     pub shot_errors_deg: Vec<Option<f64>>,
 }
 
-/// The fitted shots of one sensor set, scaled, in run order, with the runs' bounds.
-#[derive(Debug, Clone)]
-struct Work {
-    g: Vec<Vector3<f64>>,
-    m: Vec<Vector3<f64>>,
-    /// End (exclusive) of each run in `g` and `m`.
-    ends: Vec<usize>,
-    /// Shot index of each fitted shot.
-    index: Vec<usize>,
-    /// Shots given.
-    total: usize,
+/// Turns the pair `(vg, vm)` about the X axis onto the reference pair `(rg, rm)`, least squares
+/// in the YZ plane (`calibration.md` §3.1.3, "Turn").
+#[must_use]
+pub fn turn(
+    vg: &Vector3<f64>,
+    vm: &Vector3<f64>,
+    rg: &Vector3<f64>,
+    rm: &Vector3<f64>,
+) -> (Vector3<f64>, Vector3<f64>) {
+    let (g, m) = turned(arr(vg), arr(vm), arr(rg), arr(rm));
+    (g.into(), m.into())
+}
+
+/// [`turn`] for one shot or for lanes of shots.
+#[inline(always)]
+fn turned<T: Real>(vg: V3<T>, vm: V3<T>, rg: V3<T>, rm: V3<T>) -> (V3<T>, V3<T>) {
+    let s = rg[2] * vg[1] - rg[1] * vg[2] + rm[2] * vm[1] - rm[1] * vm[2];
+    let c = rg[1] * vg[1] + rg[2] * vg[2] + rm[1] * vm[1] + rm[2] * vm[2];
+    let r = T::splat(1.0) / (s * s + c * c).sqrt();
+    let (s, c) = (s * r, c * r);
+    (
+        [vg[0], c * vg[1] - s * vg[2], c * vg[2] + s * vg[1]],
+        [vm[0], c * vm[1] - s * vm[2], c * vm[2] + s * vm[1]],
+    )
+}
+
+/// The ideal unit pair for summed G and M, with the G–M angle whose sine and cosine are `s`, `c`
+/// (`calibration.md` §3.1.3, "Opt").
+#[must_use]
+pub fn opt(gs: &Vector3<f64>, ms: &Vector3<f64>, s: f64, c: f64) -> (Vector3<f64>, Vector3<f64>) {
+    let (g, m) = ideal(arr(gs), arr(ms), s, c);
+    (g.into(), m.into())
+}
+
+/// The components of `v`.
+fn arr(v: &Vector3<f64>) -> V3<f64> {
+    [v.x, v.y, v.z]
+}
+
+/// [`opt`] for one run or for lanes of runs.
+#[inline(always)]
+fn ideal<T: Real>(gs: V3<T>, ms: V3<T>, s: T, c: T) -> (V3<T>, V3<T>) {
+    let n = unit(cross(gs, ms));
+    let g = unit(add(add(scale(c, ms), scale(s, cross(ms, n))), gs));
+    let m = add(scale(c, g), scale(s, cross(n, g)));
+    (g, m)
 }
 
 /// Checks the input (`calibration.md` §3.1.1) and lays out the fitted shots of sensor set `set`.
-fn prepare(shots: &[Shot], set: u8) -> Result<Work, Error> {
+fn prepare(shots: &[Shot], set: u8) -> Result<Pass, Error> {
     let mut usable = 0;
     let mut grouped = 0;
     for (i, s) in shots.iter().enumerate() {
@@ -178,94 +234,46 @@ fn prepare(shots: &[Shot], set: u8) -> Result<Work, Error> {
             needed: MIN_SHOTS,
         });
     }
-    let groups: Vec<i32> = shots.iter().map(|s| s.group).collect();
-    let mut w = Work {
-        g: Vec::with_capacity(grouped),
-        m: Vec::with_capacity(grouped),
-        ends: Vec::new(),
-        index: Vec::with_capacity(grouped),
-        total: shots.len(),
-    };
-    for run in runs(&groups, |i| shots[i].in_fit()) {
-        for i in run {
-            let r = shots[i].reading(set).expect("checked above");
-            w.g.push(r.g_scaled());
-            w.m.push(r.m_scaled());
-            w.index.push(i);
+    let (index, ends) = fitted_runs(shots, grouped);
+    Ok(Pass::new(index, ends, |i| {
+        let r = shots[i].reading(set).expect("checked above");
+        (r.g, r.m)
+    }))
+}
+
+/// The runs of [`crate::grouping::runs`] over the fitted shots, flat: the shot indices in run
+/// order, and the end (exclusive) of each run among them. `grouped` is the number of fitted
+/// shots.
+fn fitted_runs(shots: &[Shot], grouped: usize) -> (Vec<usize>, Vec<usize>) {
+    let (mut index, mut ends) = (Vec::with_capacity(grouped), Vec::with_capacity(grouped));
+    let mut current = None;
+    for (i, s) in shots.iter().enumerate().filter(|(_, s)| s.in_fit()) {
+        if current != Some(s.group) {
+            if !index.is_empty() {
+                ends.push(index.len());
+            }
+            current = Some(s.group);
         }
-        w.ends.push(w.g.len());
+        index.push(i);
     }
-    Ok(w)
-}
-
-/// Turns the pair `(vg, vm)` about the X axis onto the reference pair `(rg, rm)`, least squares
-/// in the YZ plane (`calibration.md` §3.1.3, "Turn").
-#[must_use]
-#[inline]
-pub fn turn(
-    vg: &Vector3<f64>,
-    vm: &Vector3<f64>,
-    rg: &Vector3<f64>,
-    rm: &Vector3<f64>,
-) -> (Vector3<f64>, Vector3<f64>) {
-    let s = rg.z * vg.y - rg.y * vg.z + rm.z * vm.y - rm.y * vm.z;
-    let c = rg.y * vg.y + rg.z * vg.z + rm.y * vm.y + rm.z * vm.z;
-    let r = 1.0 / s.hypot(c);
-    let (s, c) = (s * r, c * r);
-    let rot = |v: &Vector3<f64>| Vector3::new(v.x, c * v.y - s * v.z, c * v.z + s * v.y);
-    (rot(vg), rot(vm))
-}
-
-/// The ideal unit pair for summed G and M, with the G–M angle whose sine and cosine are `s`, `c`
-/// (`calibration.md` §3.1.3, "Opt").
-#[must_use]
-#[inline]
-pub fn opt(gs: &Vector3<f64>, ms: &Vector3<f64>, s: f64, c: f64) -> (Vector3<f64>, Vector3<f64>) {
-    let n = gs.cross(ms).normalize();
-    let g = (c * ms + s * ms.cross(&n) + gs).normalize();
-    let m = c * g + s * n.cross(&g);
-    (g, m)
-}
-
-/// Sine and cosine of the initial G–M angle from the raw scaled vectors (§3.1.2 step 1).
-fn initial_angle(w: &Work) -> (f64, f64) {
-    let (mut sa, mut ca) = (0.0, 0.0);
-    for (g, m) in w.g.iter().zip(&w.m) {
-        sa += g.cross(m).norm();
-        ca += g.dot(m);
+    if !index.is_empty() {
+        ends.push(index.len());
     }
-    normalise_pair(sa, ca)
+    (index, ends)
 }
 
+/// Sine and cosine from sums of sines and cosines.
 fn normalise_pair(s: f64, c: f64) -> (f64, f64) {
-    let r = s.hypot(c);
+    let r = (s * s + c * c).sqrt();
     (s / r, c / r)
 }
 
-/// Mean and inverse scatter matrix `(Σvvᵀ − Σv·v̄ᵀ)⁻¹` of a set of vectors (§3.1.2 steps 2–4).
-fn mean_and_inverse_scatter(
-    v: &[Vector3<f64>],
-    what: &'static str,
-) -> Result<(Vector3<f64>, Matrix3<f64>), Error> {
-    let n = v.len() as f64;
-    let sum: Vector3<f64> = v.iter().sum();
-    let mean = sum / n;
-    let mut scatter = Matrix3::zeros();
-    for x in v {
-        let d = x - mean;
-        scatter += d * d.transpose();
-    }
+/// The inverse of a scatter matrix (§3.1.2 step 4), refused if singular.
+fn inverse_scatter(scatter: &Matrix3<f64>, what: &'static str) -> Result<Matrix3<f64>, Error> {
     let inv = scatter
         .try_inverse()
         .filter(|m| m.iter().all(|x| x.is_finite()));
-    inv.map(|p| (mean, p)).ok_or(Error::Singular { what })
-}
-
-/// `P·(v − v̄)` for every vector: the right-hand factors of the matrix update (§3.1.4 step 5).
-fn projected(v: &[Vector3<f64>], mean: &Vector3<f64>, p: &Matrix3<f64>, out: &mut [Vector3<f64>]) {
-    for (o, x) in out.iter_mut().zip(v) {
-        *o = p * (x - mean);
-    }
+    inv.ok_or(Error::Singular { what })
 }
 
 /// The iteration's state.
@@ -273,118 +281,136 @@ struct State {
     c: Coefficients,
     s: f64,
     cos: f64,
-    /// g with the non-linear term (the "linearised" g): equal to g for a linear fit.
-    gl: Vec<Vector3<f64>>,
+    /// Means of the linearised g (equal to g for a linear fit) and of m.
     g_mean: Vector3<f64>,
     m_mean: Vector3<f64>,
-    /// `P_G·(gl_i − ḡ)` and `P_M·(m_i − m̄)`.
-    hg: Vec<Vector3<f64>>,
-    hm: Vec<Vector3<f64>>,
-    /// Calibrated G and M of the current pass, and the target G (X) of each shot.
-    big_g: Vec<Vector3<f64>>,
-    big_m: Vec<Vector3<f64>>,
-    x: Vec<Vector3<f64>>,
-    /// Σ(|X − G|² + |Y − M|²) of the last pass, for Heeb's delta.
-    residual: f64,
+    /// Inverse scatter matrices of the linearised g and of m.
+    pg: Matrix3<f64>,
+    pm: Matrix3<f64>,
+    /// Mean of the raw g.
+    g_raw_mean: Vector3<f64>,
+    /// Sums of the non-linear fit; `None` for a linear fit.
+    nonlinear: Option<NonlinearSums>,
 }
 
 /// Initialisation (§3.1.2).
-fn initialise(w: &Work, nonlinear: bool) -> Result<State, Error> {
-    let n = w.g.len();
-    let (s, cos) = initial_angle(w);
-    let (g_mean, pg) = mean_and_inverse_scatter(&w.g, "G scatter matrix")?;
-    let (m_mean, pm) = mean_and_inverse_scatter(&w.m, "M scatter matrix")?;
+fn initialise(p: &mut Pass, nonlinear: bool) -> Result<State, Error> {
+    let Initial {
+        sa,
+        ca,
+        g_mean,
+        g_scatter,
+        m_mean,
+        m_scatter,
+        nonlinear: sums,
+    } = p.initial(nonlinear);
+    let (s, cos) = normalise_pair(sa, ca);
+    let pg = inverse_scatter(&g_scatter, "G scatter matrix")?;
+    let pm = inverse_scatter(&m_scatter, "M scatter matrix")?;
     let mut c = Coefficients::default();
     if nonlinear {
         c.b_g = -g_mean;
         c.b_m = -m_mean;
     }
-    let mut hg = vec![Vector3::zeros(); n];
-    let mut hm = vec![Vector3::zeros(); n];
-    projected(&w.g, &g_mean, &pg, &mut hg);
-    projected(&w.m, &m_mean, &pm, &mut hm);
+    let nonlinear = sums;
     Ok(State {
         c,
         s,
         cos,
-        gl: w.g.clone(),
         g_mean,
         m_mean,
-        hg,
-        hm,
-        big_g: vec![Vector3::zeros(); n],
-        big_m: vec![Vector3::zeros(); n],
-        x: vec![Vector3::zeros(); n],
-        residual: 0.0,
+        pg,
+        pm,
+        g_raw_mean: g_mean,
+        nonlinear,
     })
 }
 
-/// One pass over the groups (§3.1.4 steps 1–7): ideal pairs, targets, new aG, aM, bG, bM and
-/// dip angle. Returns the largest change of an aG or aM entry.
-fn iterate_once(w: &Work, st: &mut State) -> f64 {
-    let c = &st.c;
-    let (mut sa, mut ca) = (0.0, 0.0);
-    let mut sum_x = Vector3::zeros();
-    let mut sum_y = Vector3::zeros();
-    let mut acc_g = Matrix3::zeros();
-    let mut acc_m = Matrix3::zeros();
-    let mut residual = 0.0;
-    let mut start = 0;
-    for &end in &w.ends {
-        for i in start..end {
-            st.big_g[i] = c.b_g + c.a_g * st.gl[i];
-            st.big_m[i] = c.b_m + c.a_m * w.m[i];
-        }
-        let (gf, mf) = (st.big_g[start], st.big_m[start]);
-        let (mut gs, mut ms) = (gf, mf);
-        for i in start + 1..end {
-            let (tg, tm) = turn(&st.big_g[i], &st.big_m[i], &gf, &mf);
-            gs += tg;
-            ms += tm;
-        }
-        let (gi, mi) = opt(&gs, &ms, st.s, st.cos);
-        sa += ms.cross(&gi).norm();
-        ca += ms.dot(&gi);
-        for i in start..end {
-            let (bg, bm) = (&st.big_g[i], &st.big_m[i]);
-            let (x, y) = turn(&gi, &mi, bg, bm);
-            sum_x += x;
-            sum_y += y;
-            acc_g += x * st.hg[i].transpose();
-            acc_m += y * st.hm[i].transpose();
-            residual += (x - bg).norm_squared() + (y - bm).norm_squared();
-            st.x[i] = x;
-        }
-        start = end;
+/// One iteration (§3.1.4 steps 1–7): the pass over the groups (steps 1, 2, and the sums of step
+/// 4), then the update. Returns the pass's sums and the largest change of an aG or aM entry.
+fn iterate_once(p: &mut Pass, st: &mut State) -> (Sums, f64) {
+    let sums = p.pass(&st.c, st.s, st.cos, st.nonlinear.is_some());
+    let change = update(st, &sums, p.len() as f64);
+    (sums, change)
+}
+
+/// §3.1.4 steps 3–7 from the pass's sums over `n` shots: the new dip angle, aG, aM (with the
+/// symmetric constraint), bG and bM. Returns the largest change of an aG or aM entry.
+fn update(st: &mut State, sums: &Sums, n: f64) -> f64 {
+    (st.s, st.cos) = normalise_pair(sums.sa, sums.ca);
+    // Σ X·(P_G·(gl − ḡl))ᵀ and Σ Y·(P_M·(m − m̄))ᵀ (steps 4 and 5).
+    let mut xg = sums.xg;
+    if st.nonlinear.is_some() {
+        let n_l = st.c.n_l;
+        xg += Matrix3::from_fn(|i, j| sums.xd[(i, j)] * n_l[j]);
     }
-    (st.s, st.cos) = normalise_pair(sa, ca);
-    st.residual = residual;
-    let n = w.g.len() as f64;
-    // Symmetric constraint on aG(y, z): it fixes the roll about the laser axis (§3.1.4 step 6).
+    let mut acc_g = mul_transpose(&xg, &st.pg);
+    let acc_m = mul_transpose(&sums.ym, &st.pm);
+    // Symmetric constraint on aG(y, z): it fixes the roll about the laser axis (step 6).
     let yz = 0.5 * (acc_g[(1, 2)] + acc_g[(2, 1)]);
     acc_g[(1, 2)] = yz;
     acc_g[(2, 1)] = yz;
-    let change = (acc_g - st.c.a_g).amax().max((acc_m - st.c.a_m).amax());
+    let change = amax_difference(&acc_g, &st.c.a_g).max(amax_difference(&acc_m, &st.c.a_m));
     st.c.a_g = acc_g;
     st.c.a_m = acc_m;
-    st.c.b_g = sum_x / n - acc_g * st.g_mean;
-    st.c.b_m = sum_y / n - acc_m * st.m_mean;
+    st.c.b_g = offset(&sums.sx, n, &acc_g, &st.g_mean);
+    st.c.b_m = offset(&sums.sy, n, &acc_m, &st.m_mean);
     change
 }
 
-/// The non-linear step (§3.1.4 step 8): fit nL to the targets, saturate it to the device's
-/// bytes, and update the linearised g with its mean and inverse scatter.
-fn nonlinear_step(w: &Work, st: &mut State) -> Result<(), Error> {
-    let a = st.c.a_g;
-    let mut ptp = Matrix3::zeros();
-    let mut ptq = Vector3::zeros();
-    for (i, g) in w.g.iter().enumerate() {
-        let d = Vector3::new(g.x * g.x - 0.5, g.y * g.y - 0.5, g.z * g.z - 0.5);
-        let p = a * Matrix3::from_diagonal(&d);
-        let q = st.x[i] - a * g - st.c.b_g;
-        ptp += p.transpose() * p;
-        ptq += p.transpose() * q;
+/// `a·bᵀ`, written out: it runs once per iteration.
+fn mul_transpose(a: &Matrix3<f64>, b: &Matrix3<f64>) -> Matrix3<f64> {
+    let e =
+        |i: usize, j: usize| a[(i, 0)] * b[(j, 0)] + a[(i, 1)] * b[(j, 1)] + a[(i, 2)] * b[(j, 2)];
+    Matrix3::new(
+        e(0, 0),
+        e(0, 1),
+        e(0, 2),
+        e(1, 0),
+        e(1, 1),
+        e(1, 2),
+        e(2, 0),
+        e(2, 1),
+        e(2, 2),
+    )
+}
+
+/// `(a − b).amax()`, written out, with the same treatment of NaN.
+fn amax_difference(a: &Matrix3<f64>, b: &Matrix3<f64>) -> f64 {
+    let mut m = (a[0] - b[0]).abs();
+    for k in 1..9 {
+        m = m.max((a[k] - b[k]).abs());
     }
+    m
+}
+
+/// `s/n − a·mean`, written out (§3.1.4 step 7).
+fn offset(s: &Vector3<f64>, n: f64, a: &Matrix3<f64>, mean: &Vector3<f64>) -> Vector3<f64> {
+    let e = |i: usize| s[i] / n - (a[(i, 0)] * mean.x + a[(i, 1)] * mean.y + a[(i, 2)] * mean.z);
+    Vector3::new(e(0), e(1), e(2))
+}
+
+/// The non-linear step (§3.1.4 step 8), from the pass's sums: fit nL to the targets, saturate it
+/// to the device's bytes, and update the mean and inverse scatter of the linearised g.
+///
+/// With `a = a_G`, `b = b_G`, `Pᵢ = a·diag(dᵢ)` and `qᵢ = Xᵢ − a·gᵢ − b`:
+/// `(Σ PᵢᵀPᵢ)_kl = (aᵀa)_kl·(Σ d dᵀ)_kl` and
+/// `(Σ Pᵢᵀqᵢ)_k = Σ_l a_lk·(Σ X dᵀ)_lk − Σ_l (aᵀa)_kl·(Σ d gᵀ)_kl − (Σd)_k·(aᵀb)_k`.
+fn nonlinear_step(st: &mut State, sums: &Sums) -> Result<(), Error> {
+    let nl = st.nonlinear.as_ref().expect("a non-linear fit");
+    let (a, b) = (st.c.a_g, st.c.b_g);
+    let ata = a.transpose() * a;
+    let xd = sums.xd + sums.sx * nl.d_mean.transpose();
+    let atb = a.transpose() * b;
+    let ptp = ata.component_mul(&nl.dd);
+    let ptq = Vector3::from_fn(|k, _| {
+        let (mut t1, mut t2) = (0.0, 0.0);
+        for l in 0..3 {
+            t1 += a[(l, k)] * xd[(l, k)];
+            t2 += ata[(k, l)] * nl.dg[(k, l)];
+        }
+        t1 - t2 - nl.d_sum[k] * atb[k]
+    });
     let inv = ptp.try_inverse().ok_or(Error::Singular {
         what: "non-linear normal matrix",
     })?;
@@ -398,12 +424,12 @@ fn nonlinear_step(w: &Work, st: &mut State) -> Result<(), Error> {
         }
     });
     st.c.n_l = n;
-    for (gl, g) in st.gl.iter_mut().zip(&w.g) {
-        *gl = g + crate::coeff::nonlinear_term(g, &n);
-    }
-    let (mean, pg) = mean_and_inverse_scatter(&st.gl, "G scatter matrix")?;
-    st.g_mean = mean;
-    projected(&st.gl, &mean, &pg, &mut st.hg);
+    // gl − ḡl = gc + diag(n)·dc.
+    let dn = Matrix3::from_diagonal(&n);
+    let gd = nl.gcdc * dn;
+    let scatter = nl.gcgc + gd + gd.transpose() + dn * nl.dcdc * dn;
+    st.pg = inverse_scatter(&scatter, "G scatter matrix")?;
+    st.g_mean = st.g_raw_mean + nl.d_mean.component_mul(&n);
     Ok(())
 }
 
@@ -429,40 +455,31 @@ fn enforce_max2(b: &mut Vector3<f64>, a: &mut Matrix3<f64>) {
     }
 }
 
-/// Per-shot errors (§3.1.5 step 5), in radians as chords, in run order, for calibrated `G`, `M`.
-fn chord_errors(
-    w: &Work,
-    big_g: &[Vector3<f64>],
-    big_m: &[Vector3<f64>],
-    s: f64,
-    c: f64,
-) -> Vec<f64> {
-    let mut err = vec![0.0; w.g.len()];
-    let mut start = 0;
-    for &end in &w.ends {
-        let (gf, mf) = (big_g[start], big_m[start]);
-        let (mut gs, mut ms) = (gf, mf);
-        for i in start + 1..end {
-            let (tg, tm) = turn(&big_g[i], &big_m[i], &gf, &mf);
-            gs += tg;
-            ms += tm;
-        }
-        let (gi, mi) = opt(&gs, &ms, s, c);
-        let v0 = direction(&gi, &mi);
-        for i in start..end {
-            err[i] = (v0.into_inner() - direction(&big_g[i], &big_m[i]).into_inner()).norm();
-        }
-        start = end;
-    }
-    err
+/// The roll about the laser axis from `v0` to `v` (§3.1.7) as a plane vector `(x, y)`:
+/// TopoDroid's roll is `atan2(y, x)` in degrees, mapped to [0, 360).
+fn roll_vector(v0: &Vector3<f64>, v: &Vector3<f64>) -> (f64, f64) {
+    (v0.y * v.y + v0.z * v.z, v0.y * v.z - v0.z * v.y)
 }
 
-/// Roll about the laser axis from `v0` to `v`, degrees in [0, 360) (§3.1.7).
-fn roll_between(v0: &Vector3<f64>, v: &Vector3<f64>) -> f64 {
-    let r = (v0.y * v.z - v0.z * v.y)
-        .atan2(v0.y * v.y + v0.z * v.z)
-        .to_degrees();
-    r.rem_euclid(360.0)
+/// Whether the roll of plane vector `(x, y)` lies in [180, 360), that is `atan2(y, x) < 0` or
+/// `= ±π`.
+fn lower_half((x, y): (f64, f64)) -> bool {
+    y < 0.0 || (y == 0.0 && x < 0.0)
+}
+
+/// TopoDroid's `roll_G − roll_M` (§3.1.7), both rolls in [0, 360), from their plane vectors,
+/// with one `atan2`: the difference is, modulo 360°, the angle `δ` of `z_G·conj(z_M)`, in
+/// [−180°, 180°]; it is `δ` itself when both rolls lie in the same half of the circle, and
+/// otherwise `δ − 360°` or `δ + 360°` as the sign of the true difference requires.
+fn roll_gap(zg: (f64, f64), zm: (f64, f64)) -> f64 {
+    let (xg, yg) = zg;
+    let (xm, ym) = zm;
+    let d = (yg * xm - xg * ym).atan2(xg * xm + yg * ym).to_degrees();
+    match (lower_half(zg), lower_half(zm)) {
+        (false, true) if d > 0.0 => d - 360.0,
+        (true, false) if d < 0.0 => d + 360.0,
+        _ => d,
+    }
 }
 
 /// Roll difference (§3.1.7): the mean, over the second and later shots of each group, of the
@@ -474,13 +491,21 @@ pub fn roll_difference(
     big_g: &[Vector3<f64>],
     big_m: &[Vector3<f64>],
 ) -> (Option<f64>, Option<f64>) {
+    roll_difference_by(ends, |i| (big_g[i], big_m[i]))
+}
+
+/// [`roll_difference`] with shot `i`'s G and M given by `gm(i)`.
+fn roll_difference_by(
+    ends: &[usize],
+    gm: impl Fn(usize) -> (Vector3<f64>, Vector3<f64>),
+) -> (Option<f64>, Option<f64>) {
     let (mut fixed, mut raw, mut count) = (0.0, 0.0, 0usize);
     let mut start = 0;
     for &end in ends {
+        let (g0, m0) = gm(start);
         for i in start + 1..end {
-            let x = (roll_between(&big_g[start], &big_g[i])
-                - roll_between(&big_m[start], &big_m[i]))
-            .abs();
+            let (g, m) = gm(i);
+            let x = roll_gap(roll_vector(&g0, &g), roll_vector(&m0, &m)).abs();
             raw += x;
             fixed += x.min(360.0 - x);
             count += 1;
@@ -501,15 +526,16 @@ pub fn roll_difference(
 /// matrix); not converging is reported in [`HeebReport::termination`].
 pub fn calibrate(shots: &[Shot], set: u8, settings: &HeebSettings) -> Result<HeebReport, Error> {
     let settings = settings.effective();
-    let w = prepare(shots, set)?;
-    let mut st = initialise(&w, settings.nonlinear)?;
+    let mut p = prepare(shots, set)?;
+    let mut st = initialise(&mut p, settings.nonlinear)?;
     let mut it = 0;
     loop {
-        let change = iterate_once(&w, &mut st);
+        let (sums, change) = iterate_once(&mut p, &mut st);
         if settings.nonlinear {
-            nonlinear_step(&w, &mut st)?;
+            nonlinear_step(&mut st, &sums)?;
         }
         it += 1;
+        // The convergence test (§3.1.4 steps 9–10).
         if !(it < settings.max_iterations && change > settings.eps) {
             break;
         }
@@ -519,38 +545,41 @@ pub fn calibrate(shots: &[Shot], set: u8, settings: &HeebSettings) -> Result<Hee
     } else {
         Termination::MaxIterations
     };
-    Ok(finish(&w, st, it, termination, settings))
+    Ok(finish(&mut p, &st, it, termination, settings, shots.len()))
 }
 
-/// Post-processing (§3.1.5): rescaling, statistics, EnforceMax2, roll difference.
+/// Post-processing (§3.1.5): rescaling, statistics, EnforceMax2, roll difference, for `total`
+/// shots given.
 fn finish(
-    w: &Work,
-    mut st: State,
+    p: &mut Pass,
+    st: &State,
     iterations: u32,
     termination: Termination,
     settings: HeebSettings,
+    total: usize,
 ) -> HeebReport {
-    let n = w.g.len() as f64;
+    let n = p.len() as f64;
     let mut c = st.c;
     check_overflow(&mut c.b_g, &mut c.a_g);
     check_overflow(&mut c.b_m, &mut c.a_m);
-    let delta_bh = 100.0 * (st.residual / n).sqrt();
-    for i in 0..w.g.len() {
-        st.big_g[i] = c.apply_g(&w.g[i]);
-        st.big_m[i] = c.apply_m(&w.m[i]);
-    }
+    // Steps 2, 3 and 5: the last pass's residual, then the calibrated shots and their errors.
+    let residual = p.evaluate(&c, st.s, st.cos);
+    let p = &*p;
+    let delta_bh = 100.0 * (residual / n).sqrt();
     let dip_deg = 90.0 - st.s.atan2(st.cos).to_degrees();
-    let chords = chord_errors(w, &st.big_g, &st.big_m, st.s, st.cos);
     let (mut sum, mut sum2, mut cnt, mut max) = (0.0, 0.0, 0usize, 0.0f64);
+    let mut shot_errors_deg = vec![None; total];
     let mut start = 0;
-    for &end in &w.ends {
-        for &e in &chords[start..end] {
+    for &end in p.ends() {
+        for k in start..end {
+            let e = p.error(k);
             max = max.max(e);
             if end - start > 1 {
                 sum += e;
                 sum2 += e * e;
                 cnt += 1;
             }
+            shot_errors_deg[p.index()[k]] = Some(e.to_degrees());
         }
         start = end;
     }
@@ -561,13 +590,10 @@ fn finish(
         let var = (sum2 / cnt as f64 - mean * mean).max(0.0);
         (Some(mean.to_degrees()), Some(var.sqrt().to_degrees()))
     };
-    let (roll_diff_deg, roll_diff_topodroid_deg) = roll_difference(&w.ends, &st.big_g, &st.big_m);
+    let (roll_diff_deg, roll_diff_topodroid_deg) =
+        roll_difference_by(p.ends(), |i| p.calibrated(i));
     enforce_max2(&mut c.b_g, &mut c.a_g);
     enforce_max2(&mut c.b_m, &mut c.a_m);
-    let mut shot_errors_deg = vec![None; w.total];
-    for (k, &i) in w.index.iter().enumerate() {
-        shot_errors_deg[i] = Some(chords[k].to_degrees());
-    }
     HeebReport {
         coefficients: c,
         iterations,
@@ -604,6 +630,26 @@ mod tests {
     }
 
     #[test]
+    fn roll_gap_on_the_axes() {
+        let (e, n, w, s) = ((1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0));
+        for (zg, zm, want) in [
+            (e, e, 0.0),
+            (n, e, 90.0),
+            (e, n, -90.0),
+            (w, e, 180.0),
+            (e, w, -180.0),
+            (s, e, 270.0),
+            (e, s, -270.0),
+            (s, n, 180.0),
+            (n, s, -180.0),
+            (w, s, -90.0),
+            ((1.0, -1e-300), e, 360.0),
+        ] {
+            assert_eq!(roll_gap(zg, zm), want, "{zg:?} {zm:?}");
+        }
+    }
+
+    #[test]
     fn opt_imposes_the_angle() {
         let (g, m) = opt(
             &Vector3::new(0.1, 0.2, 0.9),
@@ -629,6 +675,45 @@ mod tests {
     }
 
     proptest! {
+        #[test]
+        fn fitted_runs_are_the_grouping_runs(
+            shots in proptest::collection::vec((-2i32..5, proptest::bool::weighted(0.9)), 0..40),
+        ) {
+            let shots: Vec<Shot> = shots
+                .into_iter()
+                .map(|(group, normal)| Shot {
+                    group,
+                    status: if normal { crate::shot::Status::Normal } else { crate::shot::Status::Deleted },
+                    ..Shot::default()
+                })
+                .collect();
+            let groups: Vec<i32> = shots.iter().map(|s| s.group).collect();
+            let want = crate::grouping::runs(&groups, |i| shots[i].in_fit());
+            let grouped = shots.iter().filter(|s| s.in_fit()).count();
+            let (index, ends) = fitted_runs(&shots, grouped);
+            prop_assert_eq!(index, want.concat());
+            let want_ends: Vec<usize> =
+                want.iter().scan(0, |n, r| { *n += r.len(); Some(*n) }).collect();
+            prop_assert_eq!(ends, want_ends);
+        }
+
+        #[test]
+        fn roll_gap_is_the_difference_of_the_rolls(
+            ag in -3.2f64..3.2, am in -3.2f64..3.2, rg in 0.1f64..10.0, rm in 0.1f64..10.0,
+        ) {
+            // TopoDroid's two rolls, each in [0, 360).
+            let roll = |(x, y): (f64, f64)| {
+                let r = y.atan2(x).to_degrees();
+                if r < 0.0 { r + 360.0 } else { r }
+            };
+            let (zg, zm) = ((rg * ag.cos(), rg * ag.sin()), (rm * am.cos(), rm * am.sin()));
+            let want = roll(zg) - roll(zm);
+            // Away from the wrap at 0°, where a rounding flips a roll by 360°.
+            prop_assume!(roll(zg).min(360.0 - roll(zg)) > 1e-6);
+            prop_assume!(roll(zm).min(360.0 - roll(zm)) > 1e-6);
+            prop_assert!((roll_gap(zg, zm) - want).abs() < 1e-9, "{} {}", roll_gap(zg, zm), want);
+        }
+
         #[test]
         fn turn_is_a_roll_that_fits(az in -3.0f64..3.0, vy in -1.0f64..1.0, vz in -1.0f64..1.0) {
             let g = Vector3::new(0.3, vy, vz + 1.5);
