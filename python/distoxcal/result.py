@@ -22,7 +22,6 @@ FORMAT_VERSION = 1
 
 _ARRAYS = ("aG", "bG", "aM", "bM", "nL")
 _FIGURES = ("bound_rms_deg", "bound_max_deg", "sigma_g", "sigma_m", "objective", "gradient_max")
-_OPTIONAL = ("outliers", "weights", *_FIGURES, "choice", "candidates", "in_sample", "crossval")
 
 
 def _opt_float(x: Any) -> float | None:
@@ -105,10 +104,10 @@ class CalibrationResult:
         if "weights" in d:
             d["weights"].setflags(write=False)
             d["outliers"] = tuple(d["outliers"])
-        for k in _OPTIONAL:
-            d.setdefault(k, None)
-        for k in ("start_iterations", "d", "reason"):
-            d.pop(k, None)
+            del d["start_iterations"]
+        if "reason" in d:
+            del d["reason"], d["d"]
+        # Optional fields the engine did not give fall back to their class-level default (None).
         d["settings"] = MappingProxyType(dict(settings))
         # The engine's dict has every field but these; taking it as __dict__ skips the
         # frozen dataclass's per-field object.__setattr__, which dominates a fast calibration.
