@@ -90,19 +90,6 @@ pub struct FitReport {
     pub extras: Extras,
 }
 
-fn heeb_figures(r: &heeb::HeebReport) -> Figures {
-    Figures {
-        delta_deg: r.delta_deg,
-        delta_stddev_deg: r.delta_stddev_deg,
-        max_error_deg: r.max_error_deg,
-        delta_bh: r.delta_bh,
-        dip_deg: r.dip_deg,
-        roll_diff_deg: r.roll_diff_deg,
-        roll_diff_topodroid_deg: r.roll_diff_topodroid_deg,
-        shot_errors_deg: r.shot_errors_deg.clone(),
-    }
-}
-
 /// Fits sensor set `set` of `shots` with `algorithm`.
 pub fn fit(
     shots: &[Shot],
@@ -119,7 +106,7 @@ pub fn fit(
                 iterations: r.iterations,
                 termination: r.termination,
                 heeb_settings: r.settings,
-                figures: heeb_figures(&r),
+                figures: r.figures,
                 extras: Extras::Heeb,
             })
         }
@@ -148,7 +135,7 @@ pub fn fit(
                 shots,
                 set,
                 &start.coefficients,
-                start.dip_deg,
+                start.figures.dip_deg,
                 &settings.ml.with_nonlinear(nonlinear),
             )?;
             let figures = evaluate(shots, set, &r.coefficients, Some(r.dip_deg))?;

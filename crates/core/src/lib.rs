@@ -39,8 +39,8 @@
 //! }
 //! let report = calibrate_heeb(&shots, 1, &HeebSettings::default()).unwrap();
 //! assert!(report.termination.is_success());
-//! assert!((report.dip_deg - 60.0).abs() < 1e-6);
-//! assert!(report.max_error_deg < 1e-6);
+//! assert!((report.figures.dip_deg - 60.0).abs() < 1e-6);
+//! assert!(report.figures.max_error_deg < 1e-6);
 //! let block = report.coefficients.to_block();
 //! assert_eq!(block.len(), 52);
 //! ```

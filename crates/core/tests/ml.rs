@@ -51,7 +51,7 @@ fn fit(name: &str, settings: &MlSettings) -> (ml::MlReport, f64, f64) {
         &HeebSettings::default().with_nonlinear(settings.nonlinear),
     )
     .unwrap();
-    let r = ml::calibrate(&s, 1, &h.coefficients, h.dip_deg, settings).unwrap();
+    let r = ml::calibrate(&s, 1, &h.coefficients, h.figures.dip_deg, settings).unwrap();
     let (eh, em) = (
         test_error(name, &h.coefficients),
         test_error(name, &r.coefficients),

@@ -102,49 +102,49 @@ fn check(file: &Path) {
     }
     close(
         "delta_deg",
-        rep.delta_deg.unwrap(),
+        rep.figures.delta_deg.unwrap(),
         r["delta_deg"].as_f64().unwrap(),
         1e-3,
         &name,
     );
     close(
         "stddev",
-        rep.delta_stddev_deg.unwrap(),
+        rep.figures.delta_stddev_deg.unwrap(),
         r["delta_stddev_deg"].as_f64().unwrap(),
         1e-3,
         &name,
     );
     close(
         "max_error",
-        rep.max_error_deg,
+        rep.figures.max_error_deg,
         r["max_error_deg"].as_f64().unwrap(),
         1e-3,
         &name,
     );
     close(
         "delta_bh",
-        rep.delta_bh,
+        rep.figures.delta_bh,
         r["delta_bh"].as_f64().unwrap(),
         1e-3,
         &name,
     );
     close(
         "dip",
-        rep.dip_deg,
+        rep.figures.dip_deg,
         r["dip_deg"].as_f64().unwrap(),
         0.01,
         &name,
     );
     close(
         "roll_diff",
-        rep.roll_diff_deg.unwrap(),
+        rep.figures.roll_diff_deg.unwrap(),
         r["roll_diff_deg"].as_f64().unwrap(),
         0.01,
         &name,
     );
     close(
         "roll_diff_td",
-        rep.roll_diff_topodroid_deg.unwrap(),
+        rep.figures.roll_diff_topodroid_deg.unwrap(),
         r["roll_diff_topodroid_deg"].as_f64().unwrap(),
         0.01,
         &name,
@@ -152,7 +152,7 @@ fn check(file: &Path) {
     for (k, want) in r["shot_errors_deg"].as_array().unwrap().iter().enumerate() {
         close(
             &format!("shot {k} error"),
-            rep.shot_errors_deg[k].unwrap(),
+            rep.figures.shot_errors_deg[k].unwrap(),
             want.as_f64().unwrap(),
             1e-3,
             &name,
@@ -244,21 +244,21 @@ fn figures_of_heeb_results_match_heeb_own() {
             close(
                 "delta",
                 f.delta_deg.unwrap(),
-                r.delta_deg.unwrap(),
+                r.figures.delta_deg.unwrap(),
                 2e-3,
                 name,
             );
-            close("max", f.max_error_deg, r.max_error_deg, 5e-3, name);
-            close("dip", f.dip_deg, r.dip_deg, 0.01, name);
+            close("max", f.max_error_deg, r.figures.max_error_deg, 5e-3, name);
+            close("dip", f.dip_deg, r.figures.dip_deg, 0.01, name);
             close(
                 "roll",
                 f.roll_diff_deg.unwrap(),
-                r.roll_diff_deg.unwrap(),
+                r.figures.roll_diff_deg.unwrap(),
                 1e-6,
                 name,
             );
             if r.termination.is_success() {
-                close("delta_bh", f.delta_bh, r.delta_bh, 2e-3, name);
+                close("delta_bh", f.delta_bh, r.figures.delta_bh, 2e-3, name);
             }
         }
     }

@@ -27,6 +27,7 @@ use nalgebra::{Matrix3, Vector3};
 
 use crate::coeff::Coefficients;
 use crate::error::Error;
+use crate::figures::Figures;
 use crate::shot::{Shot, FM, FN, FV};
 
 mod lanes;
@@ -140,22 +141,9 @@ pub struct HeebReport {
     pub termination: Termination,
     /// The settings as applied.
     pub settings: HeebSettings,
-    /// Mean per-shot error over groups of two or more shots, degrees; `None` without such groups.
-    pub delta_deg: Option<f64>,
-    /// Population standard deviation of those errors, degrees.
-    pub delta_stddev_deg: Option<f64>,
-    /// Largest per-shot error over all fitted shots, degrees.
-    pub max_error_deg: f64,
-    /// Heeb's delta: 100 × the RMS residual of the unit vectors (not degrees).
-    pub delta_bh: f64,
-    /// Magnetic dip, degrees.
-    pub dip_deg: f64,
-    /// Mean G/M roll discrepancy within groups, degrees, with the 360° wrap fixed.
-    pub roll_diff_deg: Option<f64>,
-    /// The same as TopoDroid computes it, without the wrap.
-    pub roll_diff_topodroid_deg: Option<f64>,
-    /// Per-shot error in degrees, in shot order; `None` for shots not in the fit.
-    pub shot_errors_deg: Vec<Option<f64>>,
+    /// The figures of §3.1.5–§3.1.7: errors, Heeb's delta (from the last pass), dip, roll
+    /// difference.
+    pub figures: Figures,
 }
 
 /// Turns the pair `(vg, vm)` about the X axis onto the reference pair `(rg, rm)`, least squares
@@ -599,14 +587,16 @@ fn finish(
         iterations,
         termination,
         settings,
-        delta_deg,
-        delta_stddev_deg,
-        max_error_deg: max.to_degrees(),
-        delta_bh,
-        dip_deg,
-        roll_diff_deg,
-        roll_diff_topodroid_deg,
-        shot_errors_deg,
+        figures: Figures {
+            delta_deg,
+            delta_stddev_deg,
+            max_error_deg: max.to_degrees(),
+            delta_bh,
+            dip_deg,
+            roll_diff_deg,
+            roll_diff_topodroid_deg,
+            shot_errors_deg,
+        },
     }
 }
 
