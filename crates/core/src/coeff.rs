@@ -71,6 +71,22 @@ impl Coefficients {
         self.b_m + self.a_m * m
     }
 
+    /// The same calibration scaled so that calibrated G and M of the scaled readings `g`, `m`
+    /// have unit length on average (Heeb's coefficients may have been rescaled for the
+    /// device's words). Directions do not change.
+    #[must_use]
+    pub fn unit_scaled(&self, g: &[Vector3<f64>], m: &[Vector3<f64>]) -> Self {
+        let sg = g.iter().map(|x| self.apply_g(x).norm()).sum::<f64>() / g.len() as f64;
+        let sm = m.iter().map(|x| self.apply_m(x).norm()).sum::<f64>() / m.len() as f64;
+        Self {
+            a_g: self.a_g / sg,
+            b_g: self.b_g / sg,
+            a_m: self.a_m / sm,
+            b_m: self.b_m / sm,
+            n_l: self.n_l,
+        }
+    }
+
     /// Encodes the 52-byte block as TopoDroid writes it (`calibration.md` §4.1), with one fix:
     /// a word is clamped to ±32767, so that −32768 can no longer be written as 0x8000 and read
     /// back as +32768.

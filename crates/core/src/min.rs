@@ -310,20 +310,6 @@ impl LeastSquaresProblem<f64, Dyn, Dyn> for MinProblem {
     }
 }
 
-/// Scales coefficients so that calibrated G and M have unit length on average.
-fn unit_scaled(c: &Coefficients, g: &[Vector3<f64>], m: &[Vector3<f64>]) -> Coefficients {
-    let n = g.len() as f64;
-    let sg: f64 = g.iter().map(|x| c.apply_g(x).norm()).sum::<f64>() / n;
-    let sm: f64 = m.iter().map(|x| c.apply_m(x).norm()).sum::<f64>() / n;
-    Coefficients {
-        a_g: c.a_g / sg,
-        b_g: c.b_g / sg,
-        a_m: c.a_m / sm,
-        b_m: c.b_m / sm,
-        n_l: Vector3::zeros(),
-    }
-}
-
 /// Gauss-Newton steps from Levenberg-Marquardt's result, solved by SVD, while they lower E: the
 /// minimiser stops once E no longer changes in the 15th digit, and these take the gradient on
 /// down to rounding.
@@ -358,7 +344,11 @@ pub fn calibrate(
     settings: &MinSettings,
 ) -> Result<MinReport, Error> {
     let mut problem = MinProblem::new(shots, set, settings, start, 0.0)?;
-    let c0 = unit_scaled(start, &problem.g, &problem.m);
+    // The min algorithm has no non-linear term.
+    let c0 = Coefficients {
+        n_l: Vector3::zeros(),
+        ..start.unit_scaled(&problem.g, &problem.m)
+    };
     let d0 = problem
         .g
         .iter()

@@ -220,21 +220,6 @@ fn data(shots: &[Shot], set: u8) -> Result<Data, Error> {
     Ok(d)
 }
 
-/// Scales the start's G and M coefficients so that calibrated vectors have unit length on
-/// average (Heeb's coefficients may have been rescaled for the device's words).
-fn normalised(c: &Coefficients, d: &Data) -> Coefficients {
-    let n = d.g.len() as f64;
-    let sg: f64 = d.g.iter().map(|g| c.apply_g(g).norm()).sum::<f64>() / n;
-    let sm: f64 = d.m.iter().map(|m| c.apply_m(m).norm()).sum::<f64>() / n;
-    Coefficients {
-        a_g: c.a_g / sg,
-        b_g: c.b_g / sg,
-        a_m: c.a_m / sm,
-        b_m: c.b_m / sm,
-        n_l: c.n_l,
-    }
-}
-
 /// Starting unknowns from a calibration: each shot's angles under it, each group's direction
 /// the mean of its shots'.
 fn start_vars(c: &Coefficients, dip: f64, d: &Data) -> Result<Vars, Error> {
@@ -295,7 +280,7 @@ pub fn calibrate(
     settings: &MlSettings,
 ) -> Result<MlReport, Error> {
     let d = data(shots, set)?;
-    let c0 = normalised(start, &d);
+    let c0 = start.unit_scaled(&d.g, &d.m);
     let mut vars = start_vars(&c0, start_dip_deg.to_radians(), &d)?;
     if !settings.nonlinear {
         vars.c.n = Vector3::zeros();
