@@ -10,17 +10,25 @@ export PATH := $(abspath $(VENV))/bin:$(PATH)
 RUST_SOURCES := $(shell find crates -name '*.rs' -o -name Cargo.toml) Cargo.toml
 DEMO_FILE := tests/data/real/distox2-a.csv
 
-.PHONY: setup build demo test lint rust-test py-test bench clean
+.PHONY: setup browser build demo test lint rust-test py-test bench clean wheel
 
-CHROMIUM := /usr/bin/chromium
+# Debian's chromium, which only the workbench's browser tests drive through Playwright (no
+# browser download: Playwright's own fetch cannot reach the internet here). `make demo` needs
+# neither it nor root; `make test` installs it with apt where it can (as root), and otherwise
+# stops at once with one line saying what to install. No test is skipped for want of it.
+CHROMIUM ?= /usr/bin/chromium
+export CHROMIUM
 
-setup: $(STAMPS)/build $(CHROMIUM)
+setup: $(STAMPS)/build
 
-# Debian's chromium, which the workbench's browser tests drive through Playwright (no browser
-# download: Playwright's own fetch cannot reach the internet here). CI runs as root.
-$(CHROMIUM):
-	apt-get update -q
-	DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium
+browser:
+	@if [ -x "$(CHROMIUM)" ]; then :; \
+	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+		apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium; \
+	else \
+		echo "make test needs Debian's chromium for the browser tests: install it (sudo apt-get install chromium) or set CHROMIUM=/path/to/chromium" >&2; \
+		exit 1; \
+	fi
 
 $(STAMPS)/venv: pyproject.toml
 	@mkdir -p $(STAMPS)
@@ -58,15 +66,20 @@ lint: setup
 rust-test:
 	cargo test -p distoxcal-core
 
-py-test: setup
+py-test: setup browser
 	$(PY) -m pytest -q tests python/distoxcal
 
-test: setup lint rust-test py-test
+test: setup browser lint rust-test py-test
 
 bench: setup
 	cargo bench -p distoxcal-core --bench heeb
 	$(PY) benches/python_api.py
 	$(PY) benches/accuracy.py --seeds 100
+
+# An abi3 wheel for someone who only wants the tool: it installs with pip or pipx and runs
+# without Rust.
+wheel: $(STAMPS)/venv
+	$(VENV)/bin/maturin build --release --out dist
 
 clean:
 	rm -rf $(STAMPS) target

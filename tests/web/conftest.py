@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sqlite3
 import tempfile
 from collections.abc import Iterator
@@ -17,7 +18,8 @@ from distoxcal.web import WorkbenchServer
 DATA = Path(__file__).parents[1] / "data"
 ONE_SET = DATA / "real/distox2-a.csv"
 ARTIFACTS = Path(__file__).parents[1] / "artifacts" / "web"
-CHROMIUM = "/usr/bin/chromium"
+# `make test` passes CHROMIUM on; Debian's path otherwise.
+CHROMIUM = os.environ.get("CHROMIUM") or "/usr/bin/chromium"
 # Debian's chromium, headless, with nothing that reaches for the network (polyglot.md)
 CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
                   "--no-first-run", "--disable-background-networking",
@@ -66,7 +68,7 @@ def browser_context() -> Iterator[Any]:
     from playwright.sync_api import sync_playwright
 
     if not Path(CHROMIUM).exists():
-        pytest.fail(f"{CHROMIUM} is missing: 'make setup' installs Debian's chromium")
+        pytest.fail(f"{CHROMIUM} is missing: 'make test' installs Debian's chromium")
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="distoxcal-chromium-") as profile, \
             sync_playwright() as p:
