@@ -12,6 +12,7 @@ import numpy as np
 import numpy.typing as npt
 
 from distoxcal import _core
+from distoxcal.axes import Axes, apply_axes, parse_optional
 from distoxcal.errors import DistoxcalError, DistoxcalWarning, OptionError
 from distoxcal.result import CalibrationResult
 from distoxcal.shots import Shots
@@ -157,6 +158,8 @@ def calibrate(
     firmware: str | None = None,
     allow_nonlinear: bool = False,
     crossval: bool = False,
+    axes: str | Axes | None = None,
+    axes2: str | Axes | None = None,
 ) -> CalibrationResult:
     """Compute a calibration.
 
@@ -197,6 +200,10 @@ def calibrate(
         For ``auto`` without a family: allow non-linear terms.
     crossval : bool
         Also compute the in-sample and leave-one-group-out figures (``beyond.md`` 2).
+    axes, axes2 : str or Axes, optional
+        A map of the raw axes of the first and the second sensor set, applied before anything
+        else, such as ``"gx,-gy,gz,mx,my,mz"`` (see :class:`distoxcal.axes.Axes`). The result's
+        ``settings`` record a map that changes something.
 
     Returns
     -------
@@ -224,10 +231,12 @@ def calibrate(
     _check_options(algorithm, eps, max_iterations, sensor_set, loss, f_scale, beta, gamma)
     if not isinstance(outlier_threshold, (int, float)) or not outlier_threshold > 0:
         raise OptionError("outlier_threshold", outlier_threshold, "a positive number")
+    ax, ax2 = parse_optional(axes, "axes"), parse_optional(axes2, "axes2")
     if not isinstance(shots, Shots):
         from distoxcal.io import load
 
         shots = load(shots)
+    shots = apply_axes(shots, ax, ax2)
     if sensor_set == 2 and shots.raw2 is None:
         raise OptionError("sensor_set", sensor_set, "1: these shots have one sensor set")
     policy, g = resolve_groups(shots, groups)
@@ -255,6 +264,8 @@ def calibrate(
         d["in_sample"] = _spread(d["in_sample"])
         d["crossval"] = _spread(d.pop("logo"))
     settings: dict[str, Any] = {"nonlinear": nl or engine == "nonlinear"}
+    settings.update({k: str(a) for k, a in (("axes", ax), ("axes2", ax2))
+                     if a is not None and not a.is_identity})
     if engine == "ml":
         settings.update(loss=loss, f_scale=float(f_scale),
                         outlier_threshold=float(outlier_threshold))
