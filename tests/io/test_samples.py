@@ -105,8 +105,8 @@ def test_topodroid_database_keeps_everything(st: Store) -> None:
     rep = st.import_topodroid(TD_DB)
     assert rep.shots == 224 and len(rep.calibrations) == 4
     assert {i.name: (i.family, i.address) for i in st.instruments()} == {
-        "DistoX-1234": ("X310", "00:13:43:0B:2A:1F"),
-        "CavwayX1-0042": ("Cavway", "F4:12:FA:33:44:55"),
+        "DistoX-1234": ("x310", "00:13:43:0B:2A:1F"),
+        "CavwayX1-0042": ("cavway", "F4:12:FA:33:44:55"),
     }
     raw_db = sqlite3.connect(TD_DB)
     for e in EXPECT["topodroid-device10.sqlite"]["calibrations"]:

@@ -18,6 +18,7 @@ import warnings
 import numpy as np
 
 from distoxcal.errors import DistoxcalWarning, OptionError, ParseError
+from distoxcal.io._fields import integer, short
 from distoxcal.shots import Shots
 
 __all__ = ["read", "sniff", "write"]
@@ -51,8 +52,8 @@ def read(path: str, text: str) -> Shots:
         if len(toks) == 7:
             letter = toks[0]
             if len(letter) != 1 or not letter.isascii() or not letter.isalpha():
-                raise ParseError(f"expected a group letter, got {letter!r}", path=path, line=k,
-                                 field="group", value=letter)
+                raise ParseError(f"expected a group letter, got {short(letter)}", path=path,
+                                 line=k, field="group", value=short(letter))
             toks = toks[1:]
         elif len(toks) != 6:
             raise ParseError(f"expected an optional group letter and 6 readings, got "
@@ -60,13 +61,9 @@ def read(path: str, text: str) -> Shots:
         vals = []
         for t, name in zip(toks, NAMES, strict=True):
             if not _INT.fullmatch(t):
-                raise ParseError(f"expected an integer, got {t!r}", path=path, line=k,
-                                 field=name, value=t)
-            v = int(t)
-            if not -LIMIT <= v <= LIMIT:
-                raise ParseError(f"{v} is outside the 16-bit range", path=path, line=k,
-                                 field=name, value=v)
-            vals.append(v)
+                raise ParseError(f"expected an integer, got {short(t)}", path=path, line=k,
+                                 field=name, value=short(t))
+            vals.append(integer(t, path=path, line=k, field=name))
         if letter is None or letter.upper() != last:
             group += 1
         last = None if letter is None else letter.upper()

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from distoxcal.errors import DistoxcalWarning, OptionError, ParseError
+from distoxcal.io._fields import MAX_CHARS, short
 from distoxcal.shots import Shots
 
 __all__ = ["read", "sniff", "write"]
@@ -29,8 +30,41 @@ def sniff(text: str) -> bool:
     return head.startswith("[") and (head[1:].lstrip()[:1] in ("{", "]"))
 
 
-def _line(text: str, pos: int) -> int:
-    return text.count("\n", 0, pos) + 1
+class _Lines:
+    """Line numbers of positions met in increasing order, counting each character once.
+
+    ``scanned`` is how many characters were counted: at most the text's length, so that the
+    reader is linear in its input however many elements the file has.
+    """
+
+    def __init__(self, text: str) -> None:
+        self.text = text
+        self.pos = 0
+        self.line = 1
+        self.scanned = 0
+
+    def at(self, pos: int) -> int:
+        """The 1-based line of ``pos`` (at or after the last position asked)."""
+        if pos < self.pos:  # not met in reading order: count afresh (only on errors)
+            return self.text.count("\n", 0, pos) + 1
+        self.line += self.text.count("\n", self.pos, pos)
+        self.scanned += pos - self.pos
+        self.pos = pos
+        return self.line
+
+
+class _Big:
+    """An integer too long to convert (Python refuses over 4300 digits): kept as its text."""
+
+    def __init__(self, text: str) -> None:
+        self.text = text
+
+    def __repr__(self) -> str:
+        return short(self.text)
+
+
+def _parse_int(text: str) -> int | _Big:
+    return _Big(text) if len(text) > MAX_CHARS else int(text)
 
 
 def _skip_ws(text: str, pos: int) -> int:
@@ -39,12 +73,13 @@ def _skip_ws(text: str, pos: int) -> int:
     return pos
 
 
-def _elements(path: str, text: str) -> list[tuple[int, Any]]:
+def _elements(path: str, text: str, lines: _Lines | None = None) -> list[tuple[int, Any]]:
     """The array's elements with the line each starts on (``json`` alone gives no lines)."""
-    dec = json.JSONDecoder()
+    dec = json.JSONDecoder(parse_int=_parse_int)
+    at = (lines or _Lines(text)).at
     pos = _skip_ws(text, 0)
     if pos >= len(text) or text[pos] != "[":
-        raise ParseError("expected a JSON array", path=path, line=_line(text, pos))
+        raise ParseError("expected a JSON array", path=path, line=at(pos))
     pos = _skip_ws(text, pos + 1)
     out: list[tuple[int, Any]] = []
     if pos < len(text) and text[pos] == "]":
@@ -57,9 +92,8 @@ def _elements(path: str, text: str) -> list[tuple[int, Any]]:
                 raise ParseError(f"bad JSON: {e.msg}", path=path, line=e.lineno,
                                  value=text[e.pos:e.pos + 20]) from None
             except RecursionError:
-                raise ParseError("JSON nested too deeply", path=path,
-                                 line=_line(text, pos)) from None
-            out.append((_line(text, pos), value))
+                raise ParseError("JSON nested too deeply", path=path, line=at(pos)) from None
+            out.append((at(pos), value))
             pos = _skip_ws(text, end)
             if pos < len(text) and text[pos] == ",":
                 pos = _skip_ws(text, pos + 1)
@@ -67,10 +101,10 @@ def _elements(path: str, text: str) -> list[tuple[int, Any]]:
             if pos < len(text) and text[pos] == "]":
                 pos += 1
                 break
-            raise ParseError("expected ',' or ']' in the array", path=path,
-                             line=_line(text, pos), value=text[pos:pos + 20])
+            raise ParseError("expected ',' or ']' in the array", path=path, line=at(pos),
+                             value=text[pos:pos + 20])
     if _skip_ws(text, pos) != len(text):
-        raise ParseError("text after the array", path=path, line=_line(text, pos))
+        raise ParseError("text after the array", path=path, line=at(pos))
     return out
 
 
@@ -86,9 +120,12 @@ def read(path: str, text: str) -> Shots:
             if name not in obj:
                 raise ParseError(f"missing key {name!r}", path=path, line=line, field=name)
             v = obj[name]
+            if isinstance(v, _Big):
+                raise ParseError(f"{v!r} is outside the 16-bit range", path=path, line=line,
+                                 field=name, value=repr(v))
             if not isinstance(v, int) or isinstance(v, bool):
-                raise ParseError(f"expected an integer, got {v!r}", path=path, line=line,
-                                 field=name, value=v)
+                raise ParseError(f"expected an integer, got {short(v)}", path=path, line=line,
+                                 field=name, value=short(v))
             if not -LIMIT <= v <= LIMIT:
                 raise ParseError(f"{v} is outside the 16-bit range", path=path, line=line,
                                  field=name, value=v)

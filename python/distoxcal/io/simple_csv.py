@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from distoxcal.errors import ParseError
+from distoxcal.io._fields import integer
 from distoxcal.shots import Shots
 
 __all__ = ["read", "sniff", "write"]
@@ -27,15 +28,7 @@ def sniff(text: str) -> bool:
 
 
 def _int(s: str, path: str, line: int, field: str, limit: int | None = LIMIT) -> int:
-    try:
-        v = int(s)
-    except ValueError:
-        raise ParseError(f"expected an integer, got {s!r}", path=path, line=line, field=field,
-                         value=s) from None
-    if limit is not None and not -limit <= v <= limit:
-        raise ParseError(f"{v} is outside the 16-bit range", path=path, line=line, field=field,
-                         value=v)
-    return v
+    return integer(s, path=path, line=line, field=field, limit=limit)
 
 
 def read(path: str, text: str) -> Shots:

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from distoxcal.errors import ParseError
+from distoxcal.io._fields import integer
 from distoxcal.shots import Shots
 
 __all__ = ["RawChecks", "Survey", "read_raw_checks", "read_survey"]
@@ -196,15 +197,7 @@ def read_raw_checks(path: str | os.PathLike[str]) -> RawChecks:
             raise ParseError(f"expected {len(head)} fields, got {len(v)}", path=p, line=k)
         row = []
         for c in need[:6]:
-            try:
-                x = int(v[idx[c]])
-            except ValueError:
-                raise ParseError(f"expected an integer, got {v[idx[c]]!r}", path=p, line=k,
-                                 field=c, value=v[idx[c]]) from None
-            if not -32768 <= x <= 32768:
-                raise ParseError(f"{x} is outside the 16-bit range", path=p, line=k, field=c,
-                                 value=x)
-            row.append(x)
+            row.append(integer(v[idx[c]], path=p, line=k, field=c))
         if not v[idx["leg"]]:
             raise ParseError("empty leg name", path=p, line=k, field="leg")
         if v[idx["back"]] not in ("0", "1"):

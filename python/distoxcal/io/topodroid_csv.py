@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from distoxcal.errors import ParseError
+from distoxcal.io._fields import integer
 from distoxcal.shots import Shots
 
 __all__ = ["read", "sniff", "write"]
@@ -42,27 +43,12 @@ def _version(head: str, path: str) -> int:
 
 
 def _header_int(line: str, path: str, k: int, field: str) -> int:
-    s = line[1:].strip()
-    try:
-        return int(s)
-    except ValueError:
-        raise ParseError(f"expected an integer, got {s!r}", path=path, line=k, field=field,
-                         value=s) from None
+    return integer(line[1:], path=path, line=k, field=field, limit=None)
 
 
 def _ints(vals: list[str], path: str, k: int, names: tuple[str, ...]) -> list[int]:
-    out = []
-    for v, name in zip(vals, names, strict=True):
-        try:
-            x = int(v)
-        except ValueError:
-            raise ParseError(f"expected an integer, got {v!r}", path=path, line=k, field=name,
-                             value=v) from None
-        if name != "group" and not -LIMIT <= x <= LIMIT:
-            raise ParseError(f"{x} is outside the 16-bit range", path=path, line=k, field=name,
-                             value=x)
-        out.append(x)
-    return out
+    return [integer(v, path=path, line=k, field=name, limit=None if name == "group" else LIMIT)
+            for v, name in zip(vals, names, strict=True)]
 
 
 def _floats(line: str, path: str, k: int, field: str, count: int) -> list[float]:
@@ -173,11 +159,8 @@ def read(path: str, text: str) -> Shots:
         groups.append(v[6])
         st = 0
         if len(vals) > 12:
-            try:
-                st = 1 if int(vals[12]) == 1 else 0
-            except ValueError:
-                raise ParseError("expected 0 or 1", path=path, line=i + 1, field="status",
-                                 value=vals[12]) from None
+            st = 1 if integer(vals[12], path=path, line=i + 1, field="status",
+                              limit=None) == 1 else 0
         status.append(st)
         need_second = sensors == 2
     if need_second:

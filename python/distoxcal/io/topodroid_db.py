@@ -12,11 +12,15 @@ value is read as bytes, never through SQLite's text functions. A BLOB of the blo
 or its hex, as another program may store it, is read too.
 
 Any problem with the file is a :class:`~distoxcal.errors.ParseError` naming the table, the row
-and the column.
+and the column. Two kinds of damage are read as unknown instead, with a warning in
+:attr:`Database.warnings`, so that the shots can still be imported and nothing non-finite leaves
+the reader: a figure (``calibs.error``, ``gms.error``, ...) that is infinite or NaN reads as NaN,
+and a shot time before 1970 or after the year 9999 reads as NaN.
 """
 
 from __future__ import annotations
 
+import math
 import os
 import sqlite3
 from collections.abc import Mapping
@@ -52,6 +56,8 @@ DEVICES_DEFAULTS: Mapping[str, Any] = MappingProxyType({
 _RAW1 = ("gx", "gy", "gz", "mx", "my", "mz")
 _RAW2 = ("gxt", "gyt", "gzt", "mxt", "myt", "mzt")
 LIMIT = 32768
+MAX_TIME = 253402300799
+"""The last second of the year 9999: a later (or negative) ``gms.time`` reads as unknown."""
 
 
 @dataclass(frozen=True)
@@ -70,9 +76,10 @@ class Calibration:
 
     ``shots`` holds every row of ``gms`` in ``id`` order, deleted ones included; ``ids`` their
     TopoDroid ids, ``errors_rad`` their stored errors (radians), ``times`` their times (seconds
-    since the epoch). ``block`` is the stored coefficient block (52 or 104 bytes), or None.
-    ``error``, ``max_error``, ``stddev``, ``dip`` and ``roll`` are degrees as TopoDroid stores
-    them (``dip`` 999 means unknown).
+    since the epoch, float64). ``block`` is the stored coefficient block (52 or 104 bytes), or
+    None. ``error``, ``max_error``, ``stddev``, ``dip`` and ``roll`` are degrees as TopoDroid
+    stores them (``dip`` 999 means unknown). NaN in a figure, an error or a time means the
+    database held no usable value there (see :attr:`Database.warnings`).
     """
 
     id: int
@@ -103,12 +110,16 @@ class Calibration:
 
 @dataclass(frozen=True)
 class Database:
-    """Everything read from one TopoDroid device database."""
+    """Everything read from one TopoDroid device database.
+
+    ``warnings`` says which values were read as unknown (non-finite figures, impossible times).
+    """
 
     path: str
     devices: tuple[Device, ...]
     calibrations: tuple[Calibration, ...]
     missing_columns: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
+    warnings: tuple[str, ...] = ()
 
 
 def decode_coeff(value: bytes | str | None, *, stored_as: str = "text", path: str = "",
@@ -278,6 +289,11 @@ def _read(conn: sqlite3.Connection, p: str) -> Database:
     qc = _select(have_c, want_c, CALIBS_DEFAULTS, blob=("coeff",))
     qg = _select(have_g, want_g, GMS_DEFAULTS)
 
+    # one pass over gms for all calibrations (a query each would scan the table each time)
+    by_calib: dict[Any, list[sqlite3.Row]] = {}
+    for row in conn.execute(f"SELECT calibId AS calib_id_, {qg} FROM gms ORDER BY id"):
+        by_calib.setdefault(row["calib_id_"], []).append(row)
+    notes: list[str] = []
     calibs: list[Calibration] = []
     for row in conn.execute(f"SELECT {qc} FROM calibs ORDER BY id").fetchall():
         d = {k: row[k] for k in row.keys()}  # noqa: SIM118 - sqlite3.Row has no items()
@@ -294,11 +310,15 @@ def _read(conn: sqlite3.Connection, p: str) -> Database:
                              value=sensors)
 
         def num(col: str, kind: type, _d: dict[str, Any] = d, _w: str = where) -> Any:
-            return _num(_d[col], kind, CALIBS_DEFAULTS[col], p, _w, f"calibs.{col}")
+            v = _num(_d[col], kind, CALIBS_DEFAULTS[col], p, _w, f"calibs.{col}")
+            if kind is float and not math.isfinite(v):
+                notes.append(f"{p}: {_w}calibs.{col} is {v}: read as unknown")
+                return math.nan
+            return v
 
         block = decode_coeff(d["coeff"], stored_as=str(d["coeff_type"]), path=p,
                              where=f"calibs id {cid}: calibs.")
-        shots, ids, errs, times = _shots(conn, qg, want_g, cid, sensors, p, name)
+        shots, ids, errs, times = _shots(by_calib.get(cid, []), cid, sensors, p, name, notes)
         calibs.append(Calibration(
             id=cid, name=name, day=_text(d["day"]), device=_text(d["device"]),
             comment=_text(d["comment"]), algo=num("algo", int), sensors=sensors,
@@ -308,14 +328,15 @@ def _read(conn: sqlite3.Connection, p: str) -> Database:
             block=block, shots=shots, ids=ids, errors_rad=errs, times=times,
         ))
     return Database(path=p, devices=tuple(devices), calibrations=tuple(calibs),
-                    missing_columns=MappingProxyType(missing))
+                    missing_columns=MappingProxyType(missing), warnings=tuple(notes))
 
 
-def _shots(conn: sqlite3.Connection, q: str, want: list[str], cid: int, sensors: int, p: str,
-           name: str) -> tuple[Shots, np.ndarray, np.ndarray, np.ndarray]:
+def _shots(rows: list[sqlite3.Row], cid: int, sensors: int, p: str, name: str,
+           notes: list[str]) -> tuple[Shots, np.ndarray, np.ndarray, np.ndarray]:
     raw, raw2, groups, status, ids, errs, times = [], [], [], [], [], [], []
     seen: set[int] = set()
-    rows = conn.execute(f"SELECT {q} FROM gms WHERE calibId = ? ORDER BY id", (cid,)).fetchall()
+    bad_errors: list[int] = []
+    bad_times: list[int] = []
     for row in rows:
         d = {k: row[k] for k in row.keys()}  # noqa: SIM118
         gid = _num(d["id"], int, None, p, f"gms calibId {cid}: ", "gms.id")
@@ -352,8 +373,21 @@ def _shots(conn: sqlite3.Connection, q: str, want: list[str], cid: int, sensors:
                              value=st)
         status.append(st)
         ids.append(gid)
-        errs.append(val("error", float, 0.0))
-        times.append(val("time", int, 0))
+        e = val("error", float, 0.0)
+        if not math.isfinite(e):
+            bad_errors.append(gid)
+            e = math.nan
+        errs.append(e)
+        t = val("time", int, 0)
+        if not 0 <= t <= MAX_TIME:
+            bad_times.append(gid)
+            t = math.nan
+        times.append(t)
+    for what, bad, col in (("a non-finite error", bad_errors, "gms.error"),
+                           ("a time before 1970 or after 9999", bad_times, "gms.time")):
+        if bad:
+            notes.append(f"{p}: gms calibId {cid}: {len(bad)} shot(s) have {what} ({col}, "
+                         f"ids {_ids(bad)}): read as unknown")
     n = len(raw)
     shots = Shots.from_arrays(
         np.array(raw, dtype=np.int64).reshape(n, 6), groups=groups, status=status,
@@ -361,4 +395,8 @@ def _shots(conn: sqlite3.Connection, q: str, want: list[str], cid: int, sensors:
         meta={"name": name}, source=f"{p}#calibs.id={cid}",
     )
     return (shots, np.array(ids, dtype=np.int64), np.array(errs, dtype=np.float64),
-            np.array(times, dtype=np.int64))
+            np.array(times, dtype=np.float64))
+
+
+def _ids(ids: list[int]) -> str:
+    return ", ".join(map(str, ids[:5])) + (f", ... ({len(ids)} in all)" if len(ids) > 5 else "")

@@ -20,6 +20,7 @@ import re
 import numpy as np
 
 from distoxcal.errors import ParseError
+from distoxcal.io._fields import integer, short
 from distoxcal.shots import Shots
 
 __all__ = ["read", "sniff", "write"]
@@ -48,17 +49,17 @@ def sniff(text: str) -> bool:
 
 def _word(tok: str, path: str, line: int, field: str) -> int:
     if not _HEX.fullmatch(tok):
-        raise ParseError(f"expected a 16-bit hex word, got {tok!r}", path=path, line=line,
-                         field=field, value=tok)
+        raise ParseError(f"expected a 16-bit hex word, got {short(tok)}", path=path,
+                         line=line, field=field, value=short(tok))
     u = int(tok, 16)
     return u - 65536 if u > 32768 else u
 
 
 def _int(tok: str, path: str, line: int, field: str) -> int:
     if not _INT.fullmatch(tok):
-        raise ParseError(f"expected an integer, got {tok!r}", path=path, line=line, field=field,
-                         value=tok)
-    return int(tok)
+        raise ParseError(f"expected an integer, got {short(tok)}", path=path, line=line,
+                         field=field, value=short(tok))
+    return integer(tok, path=path, line=line, field=field, limit=None)
 
 
 def read(path: str, text: str) -> Shots:

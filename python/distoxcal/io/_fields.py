@@ -1,0 +1,75 @@
+"""Integer fields of the text formats, read the same way by every reader.
+
+An integer of any length in any field is answered with a :class:`ParseError` naming the file,
+line and field: a reading must fit 16 bits, a group 32 bits, and a number of more than
+:data:`MAX_CHARS` characters is refused before Python converts it (Python refuses to convert
+integers of over 4300 digits, and a group above 64 bits does not fit the shots' arrays).
+"""
+
+from __future__ import annotations
+
+import re
+
+from distoxcal.errors import ParseError
+
+__all__ = ["GROUP_LIMIT", "MAX_CHARS", "READING_LIMIT", "integer", "short"]
+
+READING_LIMIT = 32768
+"""A raw reading lies within -32768..32768 (+32768 is TopoDroid's saturation marker)."""
+GROUP_LIMIT = 2**31 - 1
+"""A group number lies within -GROUP_LIMIT..GROUP_LIMIT (a 32-bit integer, as the tools keep)."""
+MAX_CHARS = 40
+"""An integer field longer than this is out of range whatever it holds."""
+_DIGITS = re.compile(r"[+-]?[0-9]+")
+
+
+def short(value: object, width: int = 24) -> str:
+    """``repr(value)``, cut to about ``width`` characters for a message.
+
+    >>> short("7" * 5000)
+    "'7777777777777...777' (5000 characters)"
+    """
+    s = repr(value)
+    if len(s) <= width:
+        return s
+    n = f" ({len(value)} characters)" if isinstance(value, str) else ""
+    return f"{s[:width - 10]}...{s[-4:]}{n}"
+
+
+def integer(text: str, *, path: str, line: int | None, field: str,
+            limit: int | None = READING_LIMIT, what: str = "the 16-bit range") -> int:
+    """The integer of ``text``, within ``-limit..limit`` (``None``: :data:`GROUP_LIMIT`).
+
+    Raises
+    ------
+    ParseError
+        ``text`` is not an integer, or is outside the range; it names file, line and field.
+
+    Examples
+    --------
+    >>> integer(" -12 ", path="f", line=3, field="gx")
+    -12
+    >>> integer("9" * 5000, path="f", line=3, field="group", limit=None)
+    Traceback (most recent call last):
+    ...
+    distoxcal.errors.ParseError: f:3: field group: '9999999999999...999' (5000 characters) \
+is outside -2147483647..2147483647
+
+    """
+    s = text.strip()
+    lim = GROUP_LIMIT if limit is None else limit
+    rng = f"-{lim}..{lim}" if limit is None else what
+    if len(s) > MAX_CHARS:
+        if _DIGITS.fullmatch(s):
+            raise ParseError(f"{short(s)} is outside {rng}", path=path, line=line, field=field,
+                             value=short(s))
+        raise ParseError(f"expected an integer, got {short(s)}", path=path, line=line,
+                         field=field, value=short(s))
+    try:
+        v = int(s)
+    except ValueError:
+        raise ParseError(f"expected an integer, got {s!r}", path=path, line=line, field=field,
+                         value=s) from None
+    if not -lim <= v <= lim:
+        raise ParseError(f"{v} is outside {rng}", path=path, line=line, field=field, value=v)
+    return v

@@ -1,0 +1,88 @@
+"""The inputs that broke the readers (tests/data/repro, issue 13): each is a ParseError naming
+file, line and field, or reads with its bad values as unknown and a warning, never a traceback."""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import distoxcal
+from distoxcal.errors import ParseError
+from distoxcal.io import topodroid_db
+from distoxcal.store import Store
+
+from ..conftest import DATA
+
+R = DATA / "repro"
+
+
+@pytest.mark.parametrize(("name", "line", "field", "says"), [
+    ("csv-huge-group.csv", 2, "group", "99999999999999999999 is outside -2147483647..2147483647"),
+    ("topodroid-huge-group.csv", 10, "group", "is outside -2147483647..2147483647"),
+    ("topolinux-huge-group.txt", 2, "group", "is outside -2147483647..2147483647"),
+    ("sexytopo-5000-digit-int.json", 1, "gx", "(5000 characters) is outside the 16-bit range"),
+    ("pockettopo-5965-digit-int.txt", 43, "gx", "(5965 characters) is outside the 16-bit"),
+    ("topolinux-5000-digit-group.txt", 2, "group", "(5000 characters) is outside -2147483647"),
+])
+def test_huge_and_long_integers(name: str, line: int, field: str, says: str) -> None:
+    with pytest.raises(ParseError) as e:
+        distoxcal.load(R / name)
+    assert (e.value.path, e.value.line, e.value.field) == (str(R / name), line, field)
+    assert says in str(e.value)
+    assert len(str(e.value)) < 300  # the 5000 digits are not echoed
+
+
+def test_the_cli_exits_2_on_them(capsys: pytest.CaptureFixture[str]) -> None:
+    from distoxcal.cli.main import main
+
+    for name in ("csv-huge-group.csv", "sexytopo-5000-digit-int.json"):
+        assert main(["calibrate", str(R / name)]) == 2
+        err = capsys.readouterr().err
+        assert f"{R / name}:" in err and "field" in err and "Traceback" not in err
+
+
+def test_huge_time_reads_as_unknown_and_imports(tmp_path: Path) -> None:
+    p = R / "topodroid-huge-time.sqlite"
+    td = topodroid_db.read(p)
+    c = td.calibrations[0]
+    assert np.isnan(c.times).all() and len(c.times) == 56
+    assert td.warnings == (f"{p}: gms calibId 1: 56 shot(s) have a time before 1970 or after "
+                           "9999 (gms.time, ids 1, 2, 3, 4, 5, ... (56 in all)): read as unknown",)
+    with Store(tmp_path / "s.sqlite") as st:
+        st.import_topodroid(p)
+        cals = {c.name: c for c in st.calibrations()}
+        assert len(cals) == len(td.calibrations)
+        assert st.shots(cals[c.name]).shots.raw.tolist() == c.shots.raw.tolist()
+
+
+@pytest.mark.parametrize("name", ["topodroid-inf-figures.sqlite",
+                                  "topodroid-inf-shot-error.sqlite"])
+def test_infinite_figures_read_as_unknown(name: str, tmp_path: Path) -> None:
+    td = topodroid_db.read(R / name)
+    for c in td.calibrations:
+        for v in (c.error, c.max_error, c.stddev, c.delta_bh, c.dip, c.roll):
+            assert math.isnan(v) or math.isfinite(v)
+        assert not np.isinf(c.errors_rad).any() and not np.isinf(c.times).any()
+    assert td.warnings and all("read as unknown" in w for w in td.warnings)
+    if name == "topodroid-inf-figures.sqlite":
+        c = td.calibrations[0]
+        assert [math.isnan(v) for v in (c.error, c.max_error, c.stddev, c.roll)] == [True] * 4
+        assert c.dip == pytest.approx(67.775452)
+    else:
+        assert np.isnan(td.calibrations[0].errors_rad[:3]).all()
+    # nothing non-finite reaches the store: its JSON is strict JSON
+    db = tmp_path / name
+    shutil.copy(R / name, db)
+    with Store(tmp_path / "s.sqlite") as st:
+        st.import_topodroid(db)
+        for cal in st.calibrations():
+            table = st.shots(cal)
+            assert not np.isinf(table.error_deg).any()
+            for r in st.results(cal):
+                json.dumps(r.to_dict() if hasattr(r, "to_dict") else vars(r), allow_nan=False,
+                           default=str)
