@@ -55,7 +55,7 @@ def test_report(db: str, capsys: pytest.CaptureFixture[str], tmp_path: Path) -> 
     out = tmp_path / "r.html"
     assert run(db, capsys, "calib", "report", "DX2B", "-o", str(out))["report"] == str(out)
     text = out.read_text()
-    assert "DistoX-1234 (X310" in text and "leave one group out" in text
+    assert "DistoX-1234 (DistoX2 (X310)" in text and "leave one group out" in text
 
 
 def test_compute_takes_calibrates_options(db: str, capsys: pytest.CaptureFixture[str]) -> None:

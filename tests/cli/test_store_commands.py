@@ -96,7 +96,7 @@ def test_db_before_or_after_the_command_and_from_the_environment(
 def test_instrument_verbs(db: str, capsys: pytest.CaptureFixture[str]) -> None:
     d = js(capsys, db, "instrument", "add", "X310-1", "--family", "x310", "--address",
            "00:11:22:33:44:55", "--firmware", "2.5")
-    assert (d["name"], d["family"], d["firmware"]) == ("X310-1", "X310", "2.5")
+    assert (d["name"], d["family"], d["firmware"]) == ("X310-1", "x310", "2.5")
     code, _, err = run(capsys, db, "instrument", "add", "x310-1")
     assert code == EXIT_BAD_INPUT and "already exists" in err
     code, _, err = run(capsys, db, "instrument", "add", "y", "--family", "theodolite")
@@ -313,7 +313,7 @@ def test_set_verbs(db: str, capsys: pytest.CaptureFixture[str]) -> None:
     run(capsys, db, "instrument", "add", "dx", "--family", "X310")
     run(capsys, db, "calib", "import", A, "--name", "jan")
     d = js(capsys, db, "instrument", "set", "dx", "--firmware", "2.4", "--comment", "club's")
-    assert (d["family"], d["firmware"], d["comment"]) == ("X310", "2.4", "club's")
+    assert (d["family"], d["firmware"], d["comment"]) == ("x310", "2.4", "club's")
     d = js(capsys, db, "calib", "set", "jan", "--groups", "first16", "--eps", "1e-5",
            "--comment", "redo")
     assert d["settings"] == {"groups": "first16", "eps": 1e-5} and d["comment"] == "redo"

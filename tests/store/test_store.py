@@ -48,7 +48,7 @@ def compare(r: Any, ref: dict[str, Any]) -> None:
 
 
 def test_instrument_names_are_unique_ignoring_case(st: Store) -> None:
-    assert st.instrument("x310-1").family == "X310"
+    assert st.instrument("x310-1").family == "x310"
     with pytest.raises(DuplicateNameError):
         st.add_instrument("X310-1".lower())
     with pytest.raises(OptionError) as ei:
@@ -122,7 +122,7 @@ def test_import_keeps_every_shot_and_reads_back(st: Store) -> None:
 def test_import_two_sensor_sets(st: Store) -> None:
     s = distoxcal.load(DATA / "synthetic/two-sensors/calib.csv")
     cal = st.import_shots(s, name="cw", instrument="cavway")  # the instrument is made
-    assert cal.sensors == 2 and st.instrument("cavway").family == "Cavway"
+    assert cal.sensors == 2 and st.instrument("cavway").family == "cavway"
     t = st.shots(cal)
     assert t.shots.raw2 is not None and s.raw2 is not None
     np.testing.assert_array_equal(t.shots.raw2, s.raw2)
@@ -234,15 +234,18 @@ def test_two_sensor_compute_stores_a_104_byte_block(st: Store) -> None:
         st.compute("cw", sensor_set=3)
 
 
-def test_auto_algorithm_follows_the_instrument(st: Store) -> None:
-    st.add_instrument("new-x310", family="X310", firmware="2.5")
-    st.add_instrument("old-x310", family="X310", firmware="2.2")
-    st.add_instrument("a3", family="A3", firmware="9.9")
-    for inst in ("new-x310", "old-x310", "a3"):
-        st.new_calibration("c", instrument=inst)
-    got = [st.resolve_algorithm(st.calibration("c", instrument=i))
-           for i in ("new-x310", "old-x310", "a3")]
-    assert got == ["nonlinear", "linear", "linear"]
+def test_stored_auto_is_calibrates_auto(st: Store) -> None:
+    """Issue 10 finding 4: a stored ``auto`` computes what ``calibrate --algorithm auto`` does
+    with the same instrument (it was TopoDroid's firmware rule: nonlinear on a new X310)."""
+    shots = distoxcal.load(A)
+    for inst, fw in (("new-x310", "2.5"), ("old-x310", "2.2")):
+        st.add_instrument(inst, family="X310", firmware=fw)
+        st.import_shots(shots, name="c", instrument=inst, algorithm="auto")
+        stored = st.compute("c", instrument=inst).results[0]
+        direct = distoxcal.calibrate(shots, algorithm="auto", family="x310", firmware=fw)
+        assert (stored.algorithm, stored.coeff_hex) == (direct.algorithm, direct.coeff_hex)
+        assert stored.choice == direct.choice
+    assert st.calibrate_options("new-x310") == {"family": "x310", "firmware": "2.5"}
 
 
 def test_settings_are_the_defaults_of_compute(st: Store) -> None:

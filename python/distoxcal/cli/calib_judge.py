@@ -173,7 +173,7 @@ def run_report(args: argparse.Namespace) -> int:
     with open_store(args) as st:
         cal, shots, r = latest(st, args.name, args.instrument)
         inst = st.instrument(cal.instrument)
-    info = {"calibration": cal.name, "instrument": f"{inst.name} ({inst.family}"
+    info = {"calibration": cal.name, "instrument": f"{inst.name} ({inst.family_title}"
             + (f", firmware {inst.firmware}" if inst.firmware else "") + ")",
             "date": cal.date or "-"}
     if cal.comment:

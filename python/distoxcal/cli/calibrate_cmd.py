@@ -6,9 +6,10 @@ import argparse
 from typing import Any
 
 import distoxcal
-from distoxcal.calibrate import ALGORITHMS, FAMILIES, LOSSES, POLICIES
+from distoxcal.calibrate import ALGORITHMS, LOSSES, POLICIES
 from distoxcal.cli.options import add_json, print_json
 from distoxcal.coverage import coverage
+from distoxcal.instruments import FAMILY_KEYS
 from distoxcal.io import FORMATS
 from distoxcal.report.text import coefficients_text, histogram_text, shots_table
 from distoxcal.validation import diagnostics
@@ -57,7 +58,8 @@ def add_algorithm_options(p: argparse.ArgumentParser) -> None:
                    help="ml's loss scale in units of the noise (default 3)")
     p.add_argument("--beta", type=float, default=3.0, help="min's G·M weight (default 3.0)")
     p.add_argument("--gamma", type=float, default=0.05, help="min's group weight (default 0.05)")
-    p.add_argument("--family", choices=FAMILIES, help="instrument family, for auto")
+    p.add_argument("--family", choices=[k for k in FAMILY_KEYS if k != "other"],
+                   help="instrument family: auto picks among what it accepts")
     p.add_argument("--firmware", help="instrument firmware such as 2.4, for auto")
     p.add_argument("--allow-nonlinear", action=argparse.BooleanOptionalAction, default=False,
                    help="auto without --family: allow non-linear terms")
@@ -79,12 +81,9 @@ def calibrate_options(args: argparse.Namespace) -> dict[str, Any]:
             "crossval": args.crossval, **algorithm_options(args)}
     if args.instrument is not None and args.family is None:
         from distoxcal.cli.store_common import open_store
-        from distoxcal.store.api import _version
 
         with open_store(args) as st:
-            inst = st.instrument(args.instrument)
-        if inst.family.lower() in FAMILIES:
-            opts.update(family=inst.family.lower(), firmware=_version(inst.firmware))
+            opts.update(st.calibrate_options(args.instrument))
     return opts
 
 

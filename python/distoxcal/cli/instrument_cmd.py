@@ -13,7 +13,7 @@ from distoxcal.cli.store_common import (
     open_store,
     table,
 )
-from distoxcal.store.instruments import FAMILIES
+from distoxcal.instruments import FAMILY_KEYS
 
 
 def register(sub: Any) -> None:
@@ -26,7 +26,8 @@ def register(sub: Any) -> None:
     a = verbs.add_parser("add", help="add an instrument", description="Add an instrument.")
     a.add_argument("name", metavar="NAME", help="its name, unique ignoring case")
     a.add_argument("--family", default="other", type=str,
-                   help=f"one of {', '.join(FAMILIES)} (any case; default other)")
+                   help=f"one of {', '.join(FAMILY_KEYS)}, or a name such as DistoX2 "
+                   "(default other)")
     a.add_argument("--address", metavar="MAC", help="Bluetooth address")
     a.add_argument("--firmware", metavar="VERSION", help="firmware version, as 2.5")
     a.add_argument("--comment", default="", help="free text")
@@ -51,7 +52,7 @@ def register(sub: Any) -> None:
                           description="Change an instrument's family, address, firmware or "
                                       "comment.")
     se.add_argument("name", metavar="NAME")
-    se.add_argument("--family", help=f"one of {', '.join(FAMILIES)}")
+    se.add_argument("--family", help=f"one of {', '.join(FAMILY_KEYS)}")
     se.add_argument("--address", metavar="MAC", help="Bluetooth address")
     se.add_argument("--firmware", metavar="VERSION", help="firmware version, as 2.5")
     se.add_argument("--comment", help="free text")

@@ -9,6 +9,7 @@ device database).
 """
 
 from distoxcal.store.api import Store
+from distoxcal.store.backups import Backup
 from distoxcal.store.calibrations import Calibration
 from distoxcal.store.database import Database
 from distoxcal.store.errors import (
@@ -20,14 +21,14 @@ from distoxcal.store.errors import (
     StoreError,
     StoreInputError,
 )
-from distoxcal.store.instruments import FAMILIES, Instrument
+from distoxcal.store.instruments import Instrument
 from distoxcal.store.paths import default_path, resolve_path
 from distoxcal.store.results import StoredResult
 from distoxcal.store.shots import ShotTable
 
 __all__ = [
-    "FAMILIES",
     "AmbiguousNameError",
+    "Backup",
     "Calibration",
     "Database",
     "DuplicateNameError",

@@ -2,20 +2,30 @@
 
 from __future__ import annotations
 
+import datetime as _dt
 import os
-import re
 from collections.abc import Iterable, Iterator, Mapping
 from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
 
-from distoxcal.calibrate import ALGORITHMS, FAMILIES, POLICIES, calibrate
+from distoxcal import instruments as registry
+from distoxcal.calibrate import ALGORITHMS, POLICIES, calibrate
 from distoxcal.errors import OptionError
 from distoxcal.io import topodroid_db
 from distoxcal.shots import DELETED, NORMAL, Shots
-from distoxcal.store import calibrations, grouping, instruments, results, topodroid
+from distoxcal.store import (
+    backups,
+    calibrations,
+    downloads,
+    grouping,
+    instruments,
+    results,
+    topodroid,
+)
 from distoxcal.store import shots as stored_shots
+from distoxcal.store.backups import Backup
 from distoxcal.store.calibrations import Calibration
 from distoxcal.store.database import BUSY_TIMEOUT, Database
 from distoxcal.store.errors import NotFoundError, StoreInputError
@@ -25,16 +35,10 @@ from distoxcal.store.shots import Progress, ShotTable
 
 __all__ = ["Store"]
 
-
-def _version(firmware: str | None) -> str | None:
-    """``major.minor`` of a firmware string such as ``v2.4`` or ``2.4.1``, or None."""
-    m = re.match(r"\s*v?(\d+)\.(\d+)", firmware or "")
-    return None if m is None else f"{m.group(1)}.{m.group(2)}"
-
-
-def _firmware_at_least(firmware: str | None, major: int, minor: int) -> bool:
-    m = re.match(r"\s*v?(\d+)\.(\d+)", firmware or "")
-    return m is not None and (int(m.group(1)), int(m.group(2))) >= (major, minor)
+InstrumentRef = str | int | Instrument
+"""An instrument by name (ignoring case), by id (an int), or as the object."""
+CalibrationRef = str | int | Calibration
+"""A calibration by name (ignoring case), by id (an int), or as the object."""
 
 
 class Store:
@@ -96,7 +100,8 @@ class Store:
     # -- instruments ---------------------------------------------------------------------------
     def add_instrument(self, name: str, *, family: str = "other", address: str | None = None,
                        firmware: str | None = None, comment: str = "") -> Instrument:
-        """Add an instrument (family one of :data:`~distoxcal.store.instruments.FAMILIES`)."""
+        """Add an instrument; ``family`` is a key, name or alias of the registry's families
+        (:data:`distoxcal.instruments.FAMILIES`), stored as its key."""
         return instruments.add(self.db, name, family=family, address=address,
                                firmware=firmware, comment=comment)
 
@@ -104,38 +109,49 @@ class Store:
         """Every instrument, by name."""
         return instruments.list_all(self.db)
 
-    def instrument(self, name: str) -> Instrument:
-        """The instrument of that name (ignoring case)."""
-        return instruments.find(self.db, name)
+    def instrument(self, name_or_id: InstrumentRef) -> Instrument:
+        """The instrument of that name (ignoring case), or with that id (an int)."""
+        return instruments.lookup(self.db, name_or_id)
 
-    def rename_instrument(self, name: str, new: str) -> Instrument:
+    def instrument_by_address(self, address: str) -> Instrument | None:
+        """The first instrument with that Bluetooth address (ignoring case), or None."""
+        return instruments.find_by_address(self.db, address)
+
+    def calibrate_options(self, instrument: InstrumentRef) -> dict[str, Any]:
+        """``family`` and ``firmware`` of an instrument, as :func:`distoxcal.calibrate` takes
+        them: what restricts ``auto`` to the algorithms the instrument accepts."""
+        inst = self.instrument(instrument)
+        fw = registry.Version.parse(inst.firmware)
+        return {"family": None if inst.family == "other" else inst.family,
+                "firmware": None if fw is None else fw.short}
+
+    def rename_instrument(self, name: InstrumentRef, new: str) -> Instrument:
         """Rename an instrument."""
-        return instruments.rename(self.db, name, new)
+        return instruments.rename(self.db, self.instrument(name).name, new)
 
-    def update_instrument(self, name: str, *, family: str | None = None,
+    def update_instrument(self, name: InstrumentRef, *, family: str | None = None,
                           address: str | None = None, firmware: str | None = None,
                           comment: str | None = None) -> Instrument:
         """Change an instrument's family, address, firmware or comment (None: unchanged)."""
-        return instruments.update(self.db, name, family=family, address=address,
-                                  firmware=firmware, comment=comment)
+        return instruments.update(self.db, self.instrument(name).name, family=family,
+                                  address=address, firmware=firmware, comment=comment)
 
-    def delete_instrument(self, name: str, *, force: bool = False) -> int:
+    def delete_instrument(self, name: InstrumentRef, *, force: bool = False) -> int:
         """Delete an instrument; with ``force`` its calibrations too (returns how many)."""
-        return instruments.delete(self.db, name, force=force)
+        return instruments.delete(self.db, self.instrument(name).name, force=force)
 
     # -- calibrations --------------------------------------------------------------------------
-    def calibration(self, name: str | Calibration, *,
-                    instrument: str | None = None) -> Calibration:
-        """The calibration of that name (on ``instrument``), fresh from the database."""
-        if isinstance(name, Calibration):
-            return calibrations.get(self.db, name.id)
-        return calibrations.find(self.db, name, instrument=instrument)
+    def calibration(self, name_or_id: CalibrationRef, *,
+                    instrument: str | int | None = None) -> Calibration:
+        """The calibration of that name (on ``instrument``) or with that id, fresh from the
+        database."""
+        return calibrations.lookup(self.db, name_or_id, instrument=instrument)
 
-    def calibrations(self, *, instrument: str | None = None) -> list[Calibration]:
+    def calibrations(self, *, instrument: str | int | None = None) -> list[Calibration]:
         """Every calibration, of ``instrument`` if given."""
         return calibrations.list_all(self.db, instrument=instrument)
 
-    def new_calibration(self, name: str, *, instrument: str, date: str | None = None,
+    def new_calibration(self, name: str, *, instrument: str | int, date: str | None = None,
                         comment: str = "", algorithm: str = "auto", sensors: int = 1,
                         settings: Mapping[str, Any] | None = None) -> Calibration:
         """Create an empty calibration; see :func:`distoxcal.store.calibrations.new`."""
@@ -164,7 +180,7 @@ class Store:
         calibrations.delete(self.db, self.calibration(name, instrument=instrument))
 
     def import_shots(self, shots: Shots, *, name: str | None = None,
-                     instrument: str | None = None, append: bool = False,
+                     instrument: InstrumentRef | None = None, append: bool = False,
                      algorithm: str | None = None, progress: Progress | None = None,
                      create_instrument: bool = True) -> Calibration:
         """Store shots read from a file as a new calibration, or append them, in one transaction.
@@ -205,11 +221,11 @@ class Store:
             cal: Calibration | None = None
             if append:
                 try:
-                    cal = calibrations.find(self.db, nm, instrument=inst.name)
+                    cal = calibrations.find(self.db, nm, instrument=inst.id)
                 except NotFoundError:
                     cal = None
             if cal is None:
-                cal = calibrations.new(self.db, nm, instrument=inst.name,
+                cal = calibrations.new(self.db, nm, instrument=inst.id,
                                        date=meta.get("date") or None,
                                        comment=str(meta.get("comment", "")), algorithm=algo,
                                        sensors=shots.sensor_sets,
@@ -217,16 +233,16 @@ class Store:
             stored_shots.add(self.db, cal, shots, progress=progress)
             return calibrations.get(self.db, cal.id)
 
-    def _instrument_for(self, name: str | None, address: str | None, sensors: int,
+    def _instrument_for(self, name: InstrumentRef | None, address: str | None, sensors: int,
                         create: bool) -> Instrument:
         if name is not None:
             try:
-                return instruments.find(self.db, name)
+                return instruments.lookup(self.db, name)
             except NotFoundError:
-                if not create:
+                if not create or not isinstance(name, str):
                     raise
                 return instruments.add(self.db, name, address=address,
-                                       family="Cavway" if sensors == 2 else "other")
+                                       family="cavway" if sensors == 2 else "other")
         if address:
             found = instruments.find_by_address(self.db, address)
             if found is not None:
@@ -236,7 +252,7 @@ class Store:
             return every[0]
         if address and create:
             return instruments.add(self.db, address, address=address,
-                                   family="Cavway" if sensors == 2 else "other")
+                                   family="cavway" if sensors == 2 else "other")
         raise StoreInputError("say which instrument the shots are of (--instrument)"
                               + ("" if every else "; there is none yet"))
 
@@ -311,21 +327,6 @@ class Store:
                                    min_error_deg)
 
     # -- results -------------------------------------------------------------------------------
-    def resolve_algorithm(self, cal: Calibration) -> str:
-        """The algorithm a computation of ``cal`` uses by default (``calibration.md`` 3.3).
-
-        Two sensor sets: linear. Otherwise the calibration's; ``auto`` is non-linear on an X310
-        with firmware 2.3 or later, linear elsewhere.
-        """
-        if cal.sensors == 2:
-            return "linear"
-        if cal.algorithm != "auto":
-            return cal.algorithm
-        inst = instruments.get(self.db, cal.instrument_id)
-        if inst.family == "X310" and _firmware_at_least(inst.firmware, 2, 3):
-            return "nonlinear"
-        return "linear"
-
     def compute(self, name: str | Calibration, *, instrument: str | None = None,
                 algorithm: str | None = None, groups: str | None = None,
                 eps: float | None = None, max_iterations: int | None = None,
@@ -334,10 +335,12 @@ class Store:
 
         Options as :func:`distoxcal.calibrate` (``options`` takes the rest of them); those not
         given come from the calibration's settings, then calibrate's defaults. With
-        ``algorithm="auto"`` the instrument's family and firmware decide whether non-linear
-        terms may be chosen. A calibration with two sensor sets computes both
-        (a 104-byte block) unless ``sensor_set`` picks one. Each shot's stored error becomes its
-        error in this computation (the mean of the two sets' when both).
+        ``algorithm="auto"`` (a calibration's default) this is exactly
+        ``calibrate(shots, algorithm="auto", **calibrate_options(instrument))``: the
+        cross-validated choice among the algorithms the instrument accepts. A calibration with
+        two sensor sets computes both (a 104-byte block) unless ``sensor_set`` picks one. Each
+        shot's stored error becomes its error in this computation (the mean of the two sets'
+        when both).
         """
         if algorithm is not None and algorithm not in ALGORITHMS:
             raise OptionError("algorithm", algorithm, ALGORITHMS)
@@ -354,18 +357,14 @@ class Store:
                 raise StoreInputError(f"calibration {cal.name!r} has no shots")
             st = cal.settings
             opts: dict[str, Any] = {
-                "algorithm": algorithm or self.resolve_algorithm(cal),
+                "algorithm": algorithm or cal.algorithm,
                 "groups": groups or st.get("groups"),
                 "eps": eps if eps is not None else st.get("eps", 1e-6),
                 "max_iterations": max_iterations if max_iterations is not None
                 else st.get("max_iterations", 200),
             }
             if opts["algorithm"] == "auto" and "family" not in options:
-                inst = instruments.get(self.db, cal.instrument_id)
-                family = inst.family.lower()
-                if family in FAMILIES:
-                    opts["family"] = family
-                    opts["firmware"] = _version(inst.firmware)
+                opts.update(self.calibrate_options(cal.instrument_id))
             opts.update(options)
             sets = [sensor_set] if sensor_set else ([1, 2] if cal.sensors == 2 else [1])
             computed = [calibrate(table.shots, sensor_set=s, **opts) for s in sets]
@@ -384,11 +383,65 @@ class Store:
         """Every stored result of the calibration, oldest first."""
         return results.list_for(self.db, self.calibration(name, instrument=instrument))
 
-    def result(self, result_id: int) -> StoredResult:
-        """The stored result with that id."""
-        return results.get(self.db, result_id)
+    def result(self, result_id: int, *,
+               calibration: CalibrationRef | None = None) -> StoredResult:
+        """The stored result with that id (of ``calibration``, if given)."""
+        cal = None if calibration is None else self.calibration(calibration)
+        return results.get(self.db, result_id, calibration=cal)
 
-    def latest_result(self, name: str | Calibration, *,
-                      instrument: str | None = None) -> StoredResult | None:
-        """The calibration's latest result, or None."""
-        return results.latest(self.db, self.calibration(name, instrument=instrument))
+    def latest_result(self, name: CalibrationRef, *, instrument: str | int | None = None,
+                      computed: bool = False) -> StoredResult | None:
+        """The calibration's latest result (with ``computed``, the latest computed here), or
+        None. A block read from an instrument is a :class:`Backup`, never a result."""
+        return results.latest(self.db, self.calibration(name, instrument=instrument),
+                              computed=computed)
+
+    # -- backups -------------------------------------------------------------------------------
+    def add_backup(self, instrument: InstrumentRef, block: bytes, *,
+                   calibration: CalibrationRef | None = None, origin: str,
+                   read_at: str | float | _dt.datetime | None = None) -> Backup:
+        """Keep a coefficient block read from an instrument (before a write, or on request).
+
+        ``read_at`` is when it was read (a datetime, seconds since the epoch, or ISO text;
+        default now); ``calibration`` the one it was read for, if any. A backup is never a
+        result of the calibration.
+        """
+        with self.db.atomic():
+            inst = self.instrument(instrument)
+            cal = None if calibration is None else self.calibration(calibration,
+                                                                    instrument=inst.id)
+            return backups.add(self.db, inst.id, block, calibration_id=None if cal is None
+                               else cal.id, origin=origin, read_at=read_at)
+
+    def backups(self, *, instrument: InstrumentRef | None = None,
+                calibration: CalibrationRef | None = None) -> list[Backup]:
+        """Backups of an instrument, or read for a calibration (or every one), oldest first."""
+        inst = None if instrument is None else self.instrument(instrument)
+        cal = None if calibration is None else self.calibration(
+            calibration, instrument=None if inst is None else inst.id)
+        return backups.list_for(self.db, instrument_id=None if inst is None else inst.id,
+                                calibration_id=None if cal is None else cal.id)
+
+    def backup(self, backup_id: int) -> Backup:
+        """The backup with that id."""
+        return backups.get(self.db, backup_id)
+
+    # -- downloads -----------------------------------------------------------------------------
+    def add_downloaded_shots(self, cal: CalibrationRef, shots: Shots,
+                             times: Iterable[float | None] | None,
+                             state: Mapping[str, Any]) -> list[int]:
+        """Append downloaded shots and remember where the download stands, in one transaction.
+
+        Returns the shots' sequence numbers. ``state`` (a JSON-ready dict) is what
+        :meth:`download_state` gives back; ``times`` are seconds since the epoch per shot.
+        """
+        t = None if times is None else [None if x is None else float(x) for x in times]
+        with self.db.atomic():
+            c = self.calibration(cal)
+            seqs = stored_shots.add(self.db, c, shots, times=t) if len(shots) else []
+            downloads.put(self.db, c.id, state)
+            return seqs
+
+    def download_state(self, cal: CalibrationRef) -> dict[str, Any] | None:
+        """Where the last download into the calibration stopped, or None."""
+        return downloads.get(self.db, self.calibration(cal).id)

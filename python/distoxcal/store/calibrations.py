@@ -15,7 +15,13 @@ from distoxcal.calibrate import POLICIES
 from distoxcal.errors import OptionError
 from distoxcal.store import instruments
 from distoxcal.store.database import Database
-from distoxcal.store.errors import AmbiguousNameError, DuplicateNameError, NotFoundError
+from distoxcal.store.errors import (
+    AmbiguousNameError,
+    DuplicateNameError,
+    NotFoundError,
+    StoreError,
+)
+from distoxcal.store.jsonable import FORMAT_VERSION, finite
 
 __all__ = ["ALGORITHM_CHOICES", "SETTINGS", "Calibration", "check_settings", "delete", "find",
            "get", "list_all", "new", "rename", "set_settings"]
@@ -49,14 +55,38 @@ class Calibration:
     n_shots: int = 0
     n_deleted: int = 0
 
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dict, the same for ``--json`` and the web API."""
+        return {"format_version": FORMAT_VERSION, "id": self.id, "name": self.name,
+                "instrument_id": self.instrument_id, "instrument": self.instrument,
+                "date": self.date, "comment": self.comment, "algorithm": self.algorithm,
+                "sensors": self.sensors, "settings": finite(dict(self.settings)),
+                "origin": self.origin, "created": self.created, "shots": self.n_shots,
+                "deleted": self.n_deleted}
+
+
+def _settings(r: sqlite3.Row) -> Mapping[str, Any]:
+    try:
+        s = json.loads(r["settings"] or "{}")
+    except (TypeError, ValueError, RecursionError):
+        s = None
+    if not isinstance(s, dict):
+        raise StoreError(f"calibration {r['name']!r} (id {r['id']}): its stored settings are "
+                         "damaged (not a JSON object); reset them with calib set")
+    return MappingProxyType(s)
+
 
 def _row(r: sqlite3.Row) -> Calibration:
-    return Calibration(
-        id=r["id"], instrument_id=r["instrument_id"], instrument=r["instrument"], name=r["name"],
-        date=r["day"], comment=r["comment"], algorithm=r["algorithm"], sensors=r["sensors"],
-        settings=MappingProxyType(json.loads(r["settings"] or "{}")), origin=r["origin"],
-        created=r["created"], n_shots=r["n_shots"], n_deleted=r["n_deleted"],
-    )
+    try:
+        return Calibration(
+            id=int(r["id"]), instrument_id=int(r["instrument_id"]),
+            instrument=str(r["instrument"]), name=str(r["name"]), date=str(r["day"]),
+            comment=str(r["comment"]), algorithm=str(r["algorithm"]),
+            sensors=int(r["sensors"]), settings=_settings(r), origin=str(r["origin"]),
+            created=str(r["created"]), n_shots=int(r["n_shots"]),
+            n_deleted=int(r["n_deleted"]))
+    except (TypeError, ValueError) as e:
+        raise StoreError(f"calibration {r['name']!r}: a stored value is damaged ({e})") from None
 
 
 def check_settings(settings: Mapping[str, Any]) -> dict[str, Any]:
@@ -94,7 +124,22 @@ def get(db: Database, calibration_id: int) -> Calibration:
     return _row(r)
 
 
-def find(db: Database, name: str, *, instrument: str | None = None) -> Calibration:
+def lookup(db: Database, name_or_id: str | int | Calibration, *,
+           instrument: str | int | None = None) -> Calibration:
+    """The calibration with that id (an int), or of that name (on ``instrument`` if given)."""
+    if isinstance(name_or_id, Calibration):
+        return get(db, name_or_id.id)
+    if isinstance(name_or_id, bool) or not isinstance(name_or_id, (int, str)):
+        raise OptionError("calibration", name_or_id, "a name or an id")
+    if isinstance(name_or_id, int):
+        cal = get(db, name_or_id)
+        if instrument is not None and instruments.lookup(db, instrument).id != cal.instrument_id:
+            raise NotFoundError("calibration", name_or_id, f"on instrument {instrument!r}")
+        return cal
+    return find(db, name_or_id, instrument=instrument)
+
+
+def find(db: Database, name: str, *, instrument: str | int | None = None) -> Calibration:
     """The calibration of that name (ignoring case), on ``instrument`` if given.
 
     Raises
@@ -106,7 +151,7 @@ def find(db: Database, name: str, *, instrument: str | None = None) -> Calibrati
 
     """
     if instrument is not None:
-        inst = instruments.find(db, instrument)
+        inst = instruments.lookup(db, instrument)
         r = db.conn.execute(f"{_SELECT} WHERE c.name = ? AND c.instrument_id = ?",
                             (name, inst.id)).fetchone()
         if r is None:
@@ -120,18 +165,18 @@ def find(db: Database, name: str, *, instrument: str | None = None) -> Calibrati
     return _row(rows[0])
 
 
-def list_all(db: Database, *, instrument: str | None = None) -> list[Calibration]:
+def list_all(db: Database, *, instrument: str | int | None = None) -> list[Calibration]:
     """Every calibration, of ``instrument`` if given, by instrument then date then name."""
     if instrument is None:
         rows = db.conn.execute(f"{_SELECT} ORDER BY i.name, c.day, c.name").fetchall()
     else:
-        inst = instruments.find(db, instrument)
+        inst = instruments.lookup(db, instrument)
         rows = db.conn.execute(f"{_SELECT} WHERE c.instrument_id = ? ORDER BY c.day, c.name",
                                (inst.id,)).fetchall()
     return [_row(r) for r in rows]
 
 
-def new(db: Database, name: str, *, instrument: str, date: str | None = None,
+def new(db: Database, name: str, *, instrument: str | int, date: str | None = None,
         comment: str = "", algorithm: str = "auto", sensors: int = 1,
         settings: Mapping[str, Any] | None = None, origin: str = "") -> Calibration:
     """Create an empty calibration on ``instrument``.
@@ -147,8 +192,8 @@ def new(db: Database, name: str, *, instrument: str, date: str | None = None,
     date : str, optional
         As the user writes it; default today (``YYYY-MM-DD``).
     algorithm : {"auto", "linear", "nonlinear"}
-        The algorithm its computations use by default; ``auto`` is TopoDroid's choice by
-        instrument (non-linear on an X310 with firmware 2.3 or later, linear elsewhere).
+        The algorithm its computations use by default; ``auto`` is :func:`distoxcal.calibrate`'s
+        cross-validated choice among the algorithms the instrument accepts.
     sensors : {1, 2}
         Sensor sets of its shots.
     comment : str
@@ -171,7 +216,7 @@ def new(db: Database, name: str, *, instrument: str, date: str | None = None,
     s = check_settings(settings or {})
     day = date if date is not None else _dt.date.today().isoformat()
     with db.atomic() as c:
-        inst = instruments.find(db, instrument)
+        inst = instruments.lookup(db, instrument)
         if c.execute("SELECT 1 FROM calibrations WHERE instrument_id = ? AND name = ?",
                      (inst.id, name)).fetchone():
             raise DuplicateNameError("calibration", name, f"on instrument {inst.name!r}")

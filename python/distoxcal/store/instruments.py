@@ -4,22 +4,23 @@ from __future__ import annotations
 
 import datetime as _dt
 import sqlite3
+import unicodedata
 from dataclasses import dataclass
+from typing import Any
 
+from distoxcal import instruments as registry
 from distoxcal.errors import OptionError
 from distoxcal.store.database import Database
-from distoxcal.store.errors import DuplicateNameError, NotEmptyError, NotFoundError
+from distoxcal.store.errors import DuplicateNameError, NotEmptyError, NotFoundError, StoreError
+from distoxcal.store.jsonable import FORMAT_VERSION
 
-__all__ = ["FAMILIES", "Instrument", "add", "delete", "family_of_model", "find", "find_by_address",
-           "get", "list_all", "rename", "update"]
-
-FAMILIES = ("A3", "X310", "BLE", "Cavway", "BRIC", "SAP", "other")
-"""Instrument families: DistoX A3, DistoX2 (X310), DistoX BLE, Cavway X1, BRIC, SAP, other."""
+__all__ = ["Instrument", "add", "delete", "find", "find_by_address", "get", "list_all",
+           "lookup", "rename", "update"]
 
 
 @dataclass(frozen=True)
 class Instrument:
-    """An instrument of the store."""
+    """An instrument of the store; ``family`` is a key of :data:`distoxcal.instruments.FAMILIES`."""
 
     id: int
     name: str
@@ -29,6 +30,19 @@ class Instrument:
     comment: str
     created: str
 
+    @property
+    def family_title(self) -> str:
+        """The family's name as a caver knows it (``DistoX2 (X310)``)."""
+        f = registry.FAMILIES.get(self.family)
+        return self.family if f is None else f.title
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dict, the same for ``--json`` and the web API."""
+        return {"format_version": FORMAT_VERSION, "id": self.id, "name": self.name,
+                "family": self.family, "family_title": self.family_title,
+                "address": self.address, "firmware": self.firmware, "comment": self.comment,
+                "created": self.created}
+
 
 def now() -> str:
     """The time now, UTC, ISO 8601 to the second."""
@@ -36,48 +50,27 @@ def now() -> str:
 
 
 def check_family(family: str) -> str:
-    """The canonical spelling of ``family`` (any case); raises OptionError if unknown."""
-    for f in FAMILIES:
-        if isinstance(family, str) and family.lower() == f.lower():
-            return f
-    raise OptionError("family", family, FAMILIES)
-
-
-def family_of_model(model: str) -> str:
-    """The family of a TopoDroid model name (``DistoX``, ``DistoX2``, ``DistoXBLE``, ...).
-
-    Examples
-    --------
-    >>> family_of_model("DistoX2"), family_of_model("CavwayX1"), family_of_model("DistoX")
-    ('X310', 'Cavway', 'A3')
-
-    """
-    m = model.strip().lower().replace("_", "").replace("-", "").replace(" ", "")
-    if m.startswith("cavway"):
-        return "Cavway"
-    if "ble" in m:
-        return "BLE"
-    if m in ("distox2", "x310", "distoxx310") or m.endswith("x310"):
-        return "X310"
-    if m in ("distox", "a3", "distoxa3", "distox1"):
-        return "A3"
-    if m.startswith("bric"):
-        return "BRIC"
-    if m.startswith("sap"):
-        return "SAP"
-    return "other"
+    """The registry's key for ``family`` (a key, name or alias); raises OptionError if unknown."""
+    return registry.family(family).key
 
 
 def check_name(name: str, what: str = "name") -> str:
-    """``name`` stripped; raises OptionError when it is empty."""
+    """``name`` stripped; raises OptionError when it is empty or holds control characters."""
     if not isinstance(name, str) or not name.strip():
         raise OptionError(what, name, "a non-empty name")
+    if any(unicodedata.category(ch) in ("Cc", "Cs") for ch in name):
+        raise OptionError(what, name, "a name without control characters (NUL, tab, newline)")
     return name.strip()
 
 
 def _row(r: sqlite3.Row) -> Instrument:
-    return Instrument(id=r["id"], name=r["name"], family=r["family"], address=r["address"],
-                      firmware=r["firmware"], comment=r["comment"], created=r["created"])
+    try:
+        return Instrument(id=int(r["id"]), name=str(r["name"]), family=str(r["family"]),
+                          address=None if r["address"] is None else str(r["address"]),
+                          firmware=None if r["firmware"] is None else str(r["firmware"]),
+                          comment=str(r["comment"]), created=str(r["created"]))
+    except (TypeError, ValueError) as e:
+        raise StoreError(f"instrument {r['name']!r}: a stored value is damaged ({e})") from None
 
 
 def add(db: Database, name: str, *, family: str = "other", address: str | None = None,
@@ -101,6 +94,17 @@ def get(db: Database, instrument_id: int) -> Instrument:
     if r is None:
         raise NotFoundError("instrument", instrument_id)
     return _row(r)
+
+
+def lookup(db: Database, name_or_id: str | int | Instrument) -> Instrument:
+    """The instrument with that id (an int), or of that name (ignoring case)."""
+    if isinstance(name_or_id, Instrument):
+        return get(db, name_or_id.id)
+    if isinstance(name_or_id, bool) or not isinstance(name_or_id, (int, str)):
+        raise OptionError("instrument", name_or_id, "a name or an id")
+    if isinstance(name_or_id, int):
+        return get(db, name_or_id)
+    return find(db, name_or_id)
 
 
 def find(db: Database, name: str) -> Instrument:

@@ -164,9 +164,13 @@ def get(db: Database, result_id: int, *, calibration: Calibration | None = None)
     return _row(r)
 
 
-def latest(db: Database, cal: Calibration) -> StoredResult | None:
-    """The calibration's latest result, or None."""
-    r = db.conn.execute("SELECT * FROM results WHERE calibration_id = ? ORDER BY id DESC "
+def latest(db: Database, cal: Calibration, *, computed: bool = False) -> StoredResult | None:
+    """The calibration's latest result (with ``computed``, the latest computed here), or None."""
+    # Before the backups table, blocks read from an instrument were stored as imported results
+    # with these origins; schema step 0006 moves them out, and none is ever the latest result.
+    only = (" AND data IS NOT NULL" if computed else
+            " AND origin NOT LIKE 'backup:%' AND origin NOT LIKE 'device:%'")
+    r = db.conn.execute(f"SELECT * FROM results WHERE calibration_id = ?{only} ORDER BY id DESC "
                         "LIMIT 1", (cal.id,)).fetchone()
     return None if r is None else _row(r)
 

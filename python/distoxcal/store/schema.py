@@ -21,12 +21,20 @@ Tables
     every computed or imported result: its settings and figures as indexed columns, the
     coefficient block (52 or 104 bytes) as a BLOB, the shots it was computed on, and
     :meth:`distoxcal.CalibrationResult.to_dict` as JSON (``data``; ``data2`` for the second sensor
-    set when both were computed).
+    set when both were computed). A block read from an instrument is never a result.
+``backups``
+    coefficient blocks read from an instrument (before a write, or on request): the instrument,
+    the calibration it was read for (if any), when it was read, where from, and the block.
+``downloads``
+    where the last download into a calibration stopped (JSON), written in the same transaction
+    as the shots it brought.
 """
 
 from __future__ import annotations
 
 import datetime as _dt
+import sqlite3
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -40,10 +48,26 @@ __all__ = ["MIGRATIONS", "Migration", "applied_migrations", "check_is_store", "m
 
 @dataclass(frozen=True)
 class Migration:
-    """One schema step: a name (sorted order is applied order) and its SQL statements."""
+    """One schema step: a name (sorted order is applied order), its SQL statements, and an
+    optional step in Python run after them in the same transaction."""
 
     name: str
     statements: tuple[str, ...]
+    run: Callable[[sqlite3.Connection], None] | None = None
+
+
+def _canonical_families(conn: sqlite3.Connection) -> None:
+    """Stored families become the registry's keys (``X310`` -> ``x310``; unknown -> ``other``)."""
+    from distoxcal.instruments import family_of_model
+
+    rows = conn.execute("SELECT id, family FROM instruments").fetchall()
+    conn.executemany("UPDATE instruments SET family = ? WHERE id = ?",
+                     [(family_of_model(str(r[1] or "")), r[0]) for r in rows])
+
+
+# Blocks read from an instrument were kept as imported results before 0006 (origins
+# "backup:LINK before ..." and "device:LINK"): they move to backups, and out of the results.
+_WAS_BACKUP = "(r.origin LIKE 'backup:%' OR r.origin LIKE 'device:%') AND r.block IS NOT NULL"
 
 
 _RAW = ", ".join(f"{c} INTEGER NOT NULL" for c in ("gx", "gy", "gz", "mx", "my", "mz"))
@@ -118,6 +142,32 @@ MIGRATIONS: tuple[Migration, ...] = (
         )""",
         "CREATE INDEX results_calibration ON results (calibration_id, id)",
     )),
+    Migration("0005_canonical_families", (), run=_canonical_families),
+    Migration("0006_backups", (
+        """CREATE TABLE backups (
+            id INTEGER PRIMARY KEY,
+            instrument_id INTEGER NOT NULL REFERENCES instruments (id) ON DELETE CASCADE,
+            calibration_id INTEGER REFERENCES calibrations (id) ON DELETE SET NULL,
+            read_at TEXT NOT NULL,
+            created TEXT NOT NULL,
+            origin TEXT NOT NULL DEFAULT '',
+            block BLOB NOT NULL CHECK (length(block) IN (52, 104))
+        )""",
+        "CREATE INDEX backups_instrument ON backups (instrument_id, id)",
+        f"""INSERT INTO backups (instrument_id, calibration_id, read_at, created, origin, block)
+            SELECT c.instrument_id, r.calibration_id, r.created, r.created, r.origin, r.block
+            FROM results r JOIN calibrations c ON c.id = r.calibration_id
+            WHERE {_WAS_BACKUP} ORDER BY r.id""",
+        f"DELETE FROM results WHERE id IN (SELECT r.id FROM results r WHERE {_WAS_BACKUP})",
+    )),
+    Migration("0007_downloads", (
+        """CREATE TABLE downloads (
+            calibration_id INTEGER PRIMARY KEY
+                REFERENCES calibrations (id) ON DELETE CASCADE,
+            state TEXT NOT NULL,
+            updated TEXT NOT NULL
+        )""",
+    )),
 )
 """Every schema step, in the order applied."""
 
@@ -168,6 +218,8 @@ def migrate(db: Database) -> list[str]:
                 continue
             for stmt in m.statements:
                 c.execute(stmt)
+            if m.run is not None:
+                m.run(c)
             c.execute(f"INSERT INTO {_LEDGER} (name, applied) VALUES (?, ?)",
                       (m.name, _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")))
             c.execute(f"PRAGMA user_version = {k}")

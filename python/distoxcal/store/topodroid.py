@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from distoxcal.instruments import family_of_model
 from distoxcal.io import topodroid_db
 from distoxcal.store import calibrations, instruments, results, shots
 from distoxcal.store.database import Database
@@ -46,9 +47,9 @@ def _instrument(db: Database, address: str, dev: topodroid_db.Device | None, sen
     while db.conn.execute("SELECT 1 FROM instruments WHERE name = ?", (name,)).fetchone():
         k += 1
         name = f"{base} ({k})"
-    family = instruments.family_of_model(dev.model) if dev else "other"
+    family = family_of_model(dev.model) if dev else "other"
     if family == "other" and sensors == 2:
-        family = "Cavway"
+        family = "cavway"
     comment = f"nickname {dev.nickname}" if dev and dev.nickname and dev.nickname != name else ""
     inst = instruments.add(db, name, family=family, address=address or None, comment=comment)
     report.instruments.append(inst.name)

@@ -12,9 +12,11 @@ from typing import Annotated, Literal
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field
 
 from distoxcal.calibrate import ALGORITHMS, POLICIES
+from distoxcal.errors import OptionError
+from distoxcal.instruments import FAMILY_KEYS
+from distoxcal.instruments import family as family_of
 from distoxcal.store.calibrations import ALGORITHM_CHOICES
 from distoxcal.store.grouping import GROUP_POLICIES
-from distoxcal.store.instruments import FAMILIES
 
 __all__ = [
     "MAX_ID",
@@ -52,6 +54,13 @@ def _text(value: str) -> str:
     return value
 
 
+def _family(value: str) -> str:
+    try:
+        return family_of(value).key
+    except OptionError:
+        raise ValueError(f"not a family: one of {', '.join(FAMILY_KEYS)}") from None
+
+
 def _finite(value: float) -> float:
     if not math.isfinite(value):
         raise ValueError("must be a finite number")
@@ -65,7 +74,7 @@ Group = Annotated[int, Field(ge=-MAX_GROUP - 1, le=MAX_GROUP)]
 Eps = Annotated[float, Field(gt=0, le=1.0), AfterValidator(_finite)]
 Iterations = Annotated[int, Field(ge=1, le=MAX_ITERATIONS)]
 Tolerance = Annotated[float, Field(ge=0, le=180), AfterValidator(_finite)]
-Family = Literal[FAMILIES]  # type: ignore[valid-type]
+Family = Annotated[str, Field(max_length=40), AfterValidator(_family)]
 StoreAlgorithm = Literal[ALGORITHM_CHOICES]  # type: ignore[valid-type]
 Algorithm = Literal[ALGORITHMS]  # type: ignore[valid-type]
 Policy = Literal[POLICIES]  # type: ignore[valid-type]

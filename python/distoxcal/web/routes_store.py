@@ -12,6 +12,7 @@ from fastapi.responses import Response
 
 from distoxcal.io import FORMATS
 from distoxcal.store import Calibration, Store, calibrations, instruments
+from distoxcal.store.errors import DuplicateNameError
 from distoxcal.store.grouping import DEFAULT_TOLERANCE
 from distoxcal.web.errors import ApiError
 from distoxcal.web.exporting import SUFFIX, export_text, read_upload
@@ -147,7 +148,7 @@ def get_calibration(request: Request, calibration_id: int) -> dict[str, Any]:
         from distoxcal.web.views import result_summary
 
         d["results"] = [result_summary(r) for r in every]
-        d["default_algorithm"] = st.resolve_algorithm(cal)
+        d["default_algorithm"] = cal.algorithm
         return d
 
 
@@ -185,12 +186,14 @@ async def import_file(
     instrument_id: Annotated[int | None, Form(ge=1, le=MAX_ID)] = None,
     instrument: Annotated[str | None, Form(max_length=200)] = None,
     append: Annotated[bool, Form()] = False,
+    skip_existing: Annotated[bool, Form()] = False,
 ) -> dict[str, Any]:
     """Import a file of shots as a new calibration, in one transaction.
 
     The format is found from the file unless given. The instrument is ``instrument_id``, else
     the one named ``instrument`` (made if new), else the file's device address, else the only
-    one. A TopoDroid device database brings every instrument and calibration it holds.
+    one. A TopoDroid device database brings every instrument and calibration it holds; one
+    already in the store is refused, or left as it is with ``skip_existing``.
     """
     data = await file.read()
     filename = file.filename or "upload"
@@ -206,7 +209,7 @@ async def import_file(
 
     def work() -> dict[str, Any]:
         if data.startswith(SQLITE_MAGIC):
-            return _import_topodroid(wb, data)
+            return _import_topodroid(wb, data, skip_existing)
         shots_, notes = read_upload(data, filename, format)
         with wb.store() as st:
             inst = None
@@ -229,14 +232,19 @@ async def import_file(
     return result
 
 
-def _import_topodroid(wb: Workbench, data: bytes) -> dict[str, Any]:
+def _import_topodroid(wb: Workbench, data: bytes, skip_existing: bool) -> dict[str, Any]:
     with tempfile.TemporaryDirectory(prefix="distoxcal-upload-") as tmp:
         path = os.path.join(tmp, "device10.sqlite")
         with open(path, "wb") as f:
             f.write(data)
         with wb.store() as st, warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            report = st.import_topodroid(path)
+            try:
+                report = st.import_topodroid(path, skip_existing=skip_existing)
+            except DuplicateNameError as e:
+                raise ApiError(409, f"{e.kind} {e.name!r} is in the store already: tick "
+                                    "\"skip what is in the store already\" to import the rest",
+                               "skip_existing") from None
             cals = [calibration_dict(c) for c in st.calibrations()]
     made = {(i.lower(), n.lower()) for i, n in report.calibrations}
     picked = [c for c in cals if (c["instrument"].lower(), c["name"].lower()) in made]
