@@ -3,6 +3,11 @@
 Every exception derives from :class:`DistoxcalError`. Those that come from the engine carry the
 failing values as attributes (``found``, ``needed``, ``index``, ``value``, ...); a
 :class:`ParseError` names the file, line and field.
+
+Every class carries ``exit_code`` (what the command line exits with) and ``http_status`` (what
+the web answers), so a failure is the same failure in both front ends; the front ends read these
+two attributes and nothing else. The defaults, from :class:`DistoxcalError`: exit 1 and HTTP 422
+(input the engine refuses). Bad options and unreadable files exit 2; a subclass sets its own.
 """
 
 from __future__ import annotations
@@ -11,7 +16,9 @@ from collections.abc import Sequence
 from typing import Any
 
 from distoxcal._core import (
+    ArgumentError,
     BlockLengthError,
+    DegenerateInputError,
     DistoxcalError,
     EngineError,
     LengthMismatchError,
@@ -23,7 +30,9 @@ from distoxcal._core import (
 )
 
 __all__ = [
+    "ArgumentError",
     "BlockLengthError",
+    "DegenerateInputError",
     "DistoxcalError",
     "DistoxcalWarning",
     "EngineError",
@@ -45,6 +54,9 @@ class DistoxcalWarning(UserWarning):
 
 class ParseError(DistoxcalError, ValueError):
     """A file could not be read: ``path``, ``line`` (1-based), ``field`` and ``value`` say where."""
+
+    exit_code = 2
+    http_status = 422
 
     def __init__(
         self,
@@ -74,6 +86,9 @@ class ParseError(DistoxcalError, ValueError):
 class OptionError(DistoxcalError, ValueError):
     """A keyword option has a bad value: ``option``, ``value`` and ``choices`` say which."""
 
+    exit_code = 2
+    http_status = 400
+
     def __init__(self, option: str, value: Any, expected: str | Sequence[str]) -> None:
         self.option = option
         self.value = value
@@ -84,6 +99,9 @@ class OptionError(DistoxcalError, ValueError):
 
 class UnknownFormatError(DistoxcalError, ValueError):
     """No reader recognised a file; ``tried`` lists the formats tried."""
+
+    exit_code = 2
+    http_status = 422
 
     def __init__(self, path: str, tried: Sequence[str], reason: str = "") -> None:
         self.path = path

@@ -62,4 +62,11 @@ pub enum Error {
         /// Which matrix.
         what: &'static str,
     },
+    /// The shots admit no finite calibration (for example G parallel to M in every shot), or
+    /// the fit of them came out non-finite.
+    #[error("degenerate input: {what}")]
+    Degenerate {
+        /// What is degenerate.
+        what: &'static str,
+    },
 }

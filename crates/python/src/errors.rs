@@ -1,4 +1,8 @@
 //! The engine's errors as Python exceptions: one class per variant, all under `DistoxcalError`.
+//!
+//! This is the one place where the bindings make a Python exception: the engine's refusals
+//! through [`engine_error`], bad arguments (shapes, names) through [`argument_error`]. Every class
+//! carries `exit_code` and `http_status`, set once in [`register_errors`].
 
 use distoxcal_core::Error;
 use pyo3::create_exception;
@@ -16,6 +20,18 @@ create_exception!(
     EngineError,
     DistoxcalError,
     "The engine refused its input."
+);
+create_exception!(
+    distoxcal._core,
+    ArgumentError,
+    DistoxcalError,
+    "An argument of an engine function has a bad shape or value; `what` names it."
+);
+create_exception!(
+    distoxcal._core,
+    DegenerateInputError,
+    EngineError,
+    "The shots are degenerate (for example G parallel to M): no finite calibration exists; `what` says which."
 );
 create_exception!(
     distoxcal._core,
@@ -59,6 +75,16 @@ create_exception!(
     EngineError,
     "The shots do not cover enough directions."
 );
+
+/// A bad argument (a shape, a name, a length), naming the argument in `what`.
+pub fn argument_error(what: &str, msg: impl Into<String>) -> PyErr {
+    Python::attach(|py| {
+        let err = ArgumentError::new_err(msg.into());
+        // Setting an attribute on a fresh exception instance cannot fail.
+        let _ = err.value(py).setattr("what", what);
+        err
+    })
+}
 
 /// Converts an engine error to its Python exception, with the failing values as attributes.
 pub fn engine_error(e: Error) -> PyErr {
@@ -143,6 +169,10 @@ pub fn engine_error(e: Error) -> PyErr {
                 SingularMatrixError::new_err(msg),
                 vec![("what", what.into_pyobject(py).unwrap().into_any().unbind())],
             ),
+            Error::Degenerate { what } => (
+                DegenerateInputError::new_err(msg),
+                vec![("what", what.into_pyobject(py).unwrap().into_any().unbind())],
+            ),
             _ => (EngineError::new_err(msg), vec![]),
         };
         let value = err.value(py);
@@ -154,9 +184,24 @@ pub fn engine_error(e: Error) -> PyErr {
     })
 }
 
-/// Adds the exception classes to the module.
+/// Adds the exception classes to the module, each with its `exit_code` and `http_status`.
+///
+/// The engine refusing its input exits 1 and answers 422; a bad argument exits 2 and answers 400.
+/// Subclasses inherit these unless they set their own.
 pub fn register_errors(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
+    for (t, exit, http) in [
+        (py.get_type::<DistoxcalError>(), 1, 422),
+        (py.get_type::<ArgumentError>(), 2, 400),
+    ] {
+        t.setattr("exit_code", exit)?;
+        t.setattr("http_status", http)?;
+    }
+    m.add("ArgumentError", py.get_type::<ArgumentError>())?;
+    m.add(
+        "DegenerateInputError",
+        py.get_type::<DegenerateInputError>(),
+    )?;
     m.add("DistoxcalError", py.get_type::<DistoxcalError>())?;
     m.add("EngineError", py.get_type::<EngineError>())?;
     m.add("TooFewShotsError", py.get_type::<TooFewShotsError>())?;

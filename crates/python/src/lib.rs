@@ -11,19 +11,21 @@ use distoxcal_core::{self as core, Coefficients, HeebSettings, Reading, Shot, St
 use nalgebra::{Matrix3, Vector3};
 use numpy::ndarray::{Array1, Array2, ArrayView2};
 use numpy::{IntoPyArray, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
-use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
 
 mod errors;
-use errors::{engine_error, register_errors};
+use errors::{argument_error, engine_error, register_errors};
 
 fn check_shape(what: &str, view: &ArrayView2<'_, f64>, cols: usize) -> PyResult<()> {
     if view.ncols() != cols {
-        return Err(PyValueError::new_err(format!(
-            "{what}: expected an array of shape (n, {cols}), got {:?}",
-            view.shape()
-        )));
+        return Err(argument_error(
+            what,
+            format!(
+                "{what}: expected an array of shape (n, {cols}), got {:?}",
+                view.shape()
+            ),
+        ));
     }
     Ok(())
 }
@@ -134,9 +136,10 @@ fn fit_options(
         "min" => Algorithm::Min,
         "ml" => Algorithm::Ml { nonlinear },
         other => {
-            return Err(PyValueError::new_err(format!(
-                "algorithm {other:?}: expected 'linear', 'nonlinear', 'min' or 'ml'"
-            )))
+            return Err(argument_error(
+                "algorithm",
+                format!("algorithm {other:?}: expected 'linear', 'nonlinear', 'min' or 'ml'"),
+            ))
         }
     };
     let loss = match loss {
@@ -145,9 +148,10 @@ fn fit_options(
         "huber" => Loss::Huber,
         "cauchy" => Loss::Cauchy,
         other => {
-            return Err(PyValueError::new_err(format!(
-                "loss {other:?}: expected 'linear', 'soft_l1', 'huber' or 'cauchy'"
-            )))
+            return Err(argument_error(
+                "loss",
+                format!("loss {other:?}: expected 'linear', 'soft_l1', 'huber' or 'cauchy'"),
+            ))
         }
     };
     let mut ml = MlSettings::default()
@@ -310,9 +314,10 @@ fn fit<'py>(
 
 fn check_set(sensor_set: u8, has_second: bool) -> PyResult<()> {
     if !(1..=2).contains(&sensor_set) || (sensor_set == 2 && !has_second) {
-        return Err(PyValueError::new_err(format!(
-            "sensor_set {sensor_set}: the shots have no such sensor set"
-        )));
+        return Err(argument_error(
+            "sensor_set",
+            format!("sensor_set {sensor_set}: the shots have no such sensor set"),
+        ));
     }
     Ok(())
 }
@@ -344,11 +349,14 @@ fn min_residuals<'py>(
     let shots = shots_from(&raw, &groups, &status, None)?;
     let p = params.as_array();
     if p.len() != core::min::PARAMS {
-        return Err(PyValueError::new_err(format!(
-            "params: expected {} values, got {}",
-            core::min::PARAMS,
-            p.len()
-        )));
+        return Err(argument_error(
+            "params",
+            format!(
+                "params: expected {} values, got {}",
+                core::min::PARAMS,
+                p.len()
+            ),
+        ));
     }
     let pv = nalgebra::DVector::from_iterator(p.len(), p.iter().copied());
     let (c, d) = core::min::coefficients_of(&pv);
@@ -384,9 +392,10 @@ fn parse_policy(policy: &str) -> PyResult<Policy> {
     match policy {
         "four" => Ok(Policy::Four),
         "first16" => Ok(Policy::First16),
-        other => Err(PyValueError::new_err(format!(
-            "policy {other:?}: expected 'four' or 'first16'"
-        ))),
+        other => Err(argument_error(
+            "policy",
+            format!("policy {other:?}: expected 'four' or 'first16'"),
+        )),
     }
 }
 
@@ -496,20 +505,20 @@ fn coefficients_from(
     let mat = |what: &str, a: &PyReadonlyArray2<'_, f64>| -> PyResult<Matrix3<f64>> {
         let v = a.as_array();
         if v.shape() != [3, 3] {
-            return Err(PyValueError::new_err(format!(
-                "{what}: expected shape (3, 3), got {:?}",
-                v.shape()
-            )));
+            return Err(argument_error(
+                what,
+                format!("{what}: expected shape (3, 3), got {:?}", v.shape()),
+            ));
         }
         Ok(Matrix3::from_fn(|i, j| v[(i, j)]))
     };
     let vec = |what: &str, a: &PyReadonlyArray1<'_, f64>| -> PyResult<Vector3<f64>> {
         let v = a.as_array();
         if v.len() != 3 {
-            return Err(PyValueError::new_err(format!(
-                "{what}: expected shape (3,), got {:?}",
-                v.shape()
-            )));
+            return Err(argument_error(
+                what,
+                format!("{what}: expected shape (3,), got {:?}", v.shape()),
+            ));
         }
         Ok(Vector3::new(v[0], v[1], v[2]))
     };
@@ -580,10 +589,13 @@ fn apply<'py>(
 fn coefficients_of_vec(v: &PyReadonlyArray1<'_, f64>) -> PyResult<Coefficients> {
     let v = v.as_array();
     if v.len() != 27 {
-        return Err(PyValueError::new_err(format!(
-            "coefficients: expected 27 values (aG, bG, aM, bM, nL), got {}",
-            v.len()
-        )));
+        return Err(argument_error(
+            "coefficients",
+            format!(
+                "coefficients: expected 27 values (aG, bG, aM, bM, nL), got {}",
+                v.len()
+            ),
+        ));
     }
     Ok(Coefficients {
         a_g: Matrix3::from_fn(|i, j| v[3 * i + j]),
@@ -622,7 +634,8 @@ fn coverage<'py>(
         "raw" => cov::raw(&grid, &shots),
         "calibrated" => {
             let Some(v) = coefficients.as_ref() else {
-                return Err(PyValueError::new_err(
+                return Err(argument_error(
+                    "coefficients",
                     "calibrated coverage needs coefficients",
                 ));
             };
@@ -632,9 +645,10 @@ fn coverage<'py>(
         "m" => cov::sensor(&grid, &shots, Sensor::M),
         "roll" => cov::roll(&grid, &shots),
         other => {
-            return Err(PyValueError::new_err(format!(
-                "kind {other:?}: expected 'raw', 'calibrated', 'g', 'm' or 'roll'"
-            )))
+            return Err(argument_error(
+                "kind",
+                format!("kind {other:?}: expected 'raw', 'calibrated', 'g', 'm' or 'roll'"),
+            ))
         }
     };
     Ok((c.percent, c.values.into_pyarray(py).into_any()))
