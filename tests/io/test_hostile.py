@@ -86,3 +86,19 @@ def test_infinite_figures_read_as_unknown(name: str, tmp_path: Path) -> None:
             for r in st.results(cal):
                 json.dumps(r.to_dict() if hasattr(r, "to_dict") else vars(r), allow_nan=False,
                            default=str)
+
+
+def test_sexytopo_counts_each_character_once() -> None:
+    """The SexyTopo reader is linear: it counted lines from the file's start for every element
+    (a 3.4 MB file took 33 s); the line counter now scans each character at most once."""
+    from distoxcal.io import sexytopo
+
+    n = 20_000
+    raw = np.arange(6 * n).reshape(n, 6) % 30000
+    text = sexytopo.write(distoxcal.Shots.from_arrays(raw))
+    lines = sexytopo._Lines(text)
+    elements = sexytopo._elements("big.json", text, lines)
+    assert len(elements) == n
+    assert lines.scanned <= len(text)
+    # the line of each element is still right: one object of 8 lines per shot after "["
+    assert [e[0] for e in elements[:3]] == [2, 10, 18] and elements[-1][0] == 2 + 8 * (n - 1)
