@@ -14,6 +14,7 @@ from distoxcal.io import load, save
 from distoxcal.result import CalibrationResult
 from distoxcal.shots import Shots
 from distoxcal.simulate import Simulation, simulate
+from distoxcal.targets import TargetCheck, Targets, check_targets
 
 __version__ = "0.1.0"
 
@@ -27,8 +28,11 @@ __all__ = [
     "ParseError",
     "Shots",
     "Simulation",
+    "TargetCheck",
+    "Targets",
     "__version__",
     "calibrate",
+    "check_targets",
     "cross_validate",
     "errors",
     "load",
