@@ -11,7 +11,8 @@ import pytest
 import distoxcal
 from distoxcal.errors import OptionError
 from distoxcal.shots import Shots
-from distoxcal.store import NotFoundError, Store, StoreError, schema
+from distoxcal.store import NotFoundError, Store, StoreError
+from distoxcal.store import _schema as schema
 
 from ..conftest import DATA
 
@@ -64,11 +65,11 @@ def _old_store(path: Path) -> None:
     schema.MIGRATIONS = every[:4]
     try:
         with Store(path) as old:
-            old.db.conn.execute("INSERT INTO instruments (name, family, firmware, created) "
+            old._db.conn.execute("INSERT INTO instruments (name, family, firmware, created) "
                                 "VALUES ('X1', 'X310', '2.5', '')")
             old.import_shots(distoxcal.load(A), name="jan", instrument="X1")
             old.compute("jan", algorithm="linear")
-            old.db.conn.execute(
+            old._db.conn.execute(
                 "INSERT INTO results (calibration_id, created, origin, block) SELECT id, "
                 "'2025-01-02T03:04:05+00:00', 'backup:serial before result 1', "
                 "randomblob(52) FROM calibrations")
@@ -88,7 +89,7 @@ def test_migration_makes_families_keys_and_moves_backups(tmp_path: Path) -> None
         (b,) = st.backups(calibration="jan")
         assert (b.block, b.read_at, b.origin) == (backup_block, "2025-01-02T03:04:05+00:00",
                                                   "backup:serial before result 1")
-        names = schema.applied_migrations(st.db)
+        names = schema.applied_migrations(st._db)
         assert names[4:] == ["0005_canonical_families", "0006_backups", "0007_downloads"]
 
 
@@ -120,6 +121,6 @@ def test_names_with_control_characters_are_refused(st: Store) -> None:
 def test_tampered_values_give_clear_errors(st: Store) -> None:
     """Issue 13 defect 12: settings that are a JSON list gave TypeError."""
     st.new_calibration("c", instrument="X310-1")
-    st.db.conn.execute("UPDATE calibrations SET settings = '[1, 2]'")
+    st._db.conn.execute("UPDATE calibrations SET settings = '[1, 2]'")
     with pytest.raises(StoreError, match="settings are damaged"):
         st.calibrations()

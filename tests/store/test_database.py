@@ -7,8 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from distoxcal.store import Database, SchemaError, default_path, resolve_path
-from distoxcal.store.schema import MIGRATIONS, applied_migrations
+from distoxcal.store import SchemaError, default_path, resolve_path
+from distoxcal.store._database import Database
+from distoxcal.store._schema import MIGRATIONS, applied_migrations
 
 from ..conftest import DATA
 
@@ -57,7 +58,7 @@ def test_every_migration_is_recorded_once(tmp_path: Path) -> None:
 def test_migration_steps_are_separate_transactions(tmp_path: Path,
                                                    monkeypatch: pytest.MonkeyPatch) -> None:
     """A step that fails leaves the earlier steps applied and itself not at all."""
-    from distoxcal.store import schema
+    from distoxcal.store import _schema as schema
 
     bad = schema.Migration("0099_broken", ("CREATE TABLE half (x)", "THIS IS NOT SQL"))
     monkeypatch.setattr(schema, "MIGRATIONS", (*MIGRATIONS, bad))

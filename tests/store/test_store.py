@@ -34,7 +34,7 @@ def st(tmp_path: Path) -> Store:
 
 
 def dump(st: Store) -> list[str]:
-    return list(st.db.conn.iterdump())
+    return st.dump()
 
 
 def compare(r: Any, ref: dict[str, Any]) -> None:
@@ -68,7 +68,7 @@ def test_instrument_with_calibrations_is_deleted_only_by_force(st: Store) -> Non
         st.delete_instrument("X310-1")
     assert st.delete_instrument("X310-1", force=True) == 1
     assert st.calibrations() == []
-    assert st.db.conn.execute("SELECT count(*) FROM shots").fetchone()[0] == 0
+    assert st._db.conn.execute("SELECT count(*) FROM shots").fetchone()[0] == 0
 
 
 def test_calibration_names_unique_per_instrument_and_ambiguity(st: Store) -> None:

@@ -17,8 +17,7 @@ import numpy as np
 from distoxcal.cli.options import add_json, print_json
 from distoxcal.cli.store_common import add_db, add_instrument, open_store, parse_shots
 from distoxcal.errors import OptionError
-from distoxcal.store import grouping
-from distoxcal.store.shots import ShotTable
+from distoxcal.store import ShotTable, grouping
 
 RAW_MODES = ("none", "gm", "g", "m")
 

@@ -1,18 +1,15 @@
 """The calibration store: instruments, calibrations, shots and results in one SQLite file.
 
-:class:`Store` is the whole of it as one object. The file is ``--db PATH``, else
-``$DISTOXCAL_DB``, else ``calibrations.sqlite`` in the user's data folder. The modules are small:
-``paths`` (where), ``database`` (connection and :meth:`~Database.atomic` transactions),
-``schema`` (migrations), ``instruments``, ``calibrations``, ``shots``, ``results``, ``grouping``
-(``shot group``'s policies and the far-from-group flag) and ``topodroid`` (importing TopoDroid's
-device database).
+:class:`Store` is the whole of it as one object, and the only door to the database: the command
+line, the workbench and scripts use it and the value types below, never the private modules
+(``_database``, ``_schema``, ...). The file is ``--db PATH``, else ``$DISTOXCAL_DB``, else
+``calibrations.sqlite`` in the user's data folder. ``grouping`` holds ``shot group``'s policies.
 """
 
-from distoxcal.store.api import Store
-from distoxcal.store.backups import Backup
-from distoxcal.store.calibrations import Calibration
-from distoxcal.store.database import Database
-from distoxcal.store.errors import (
+from distoxcal.store._api import Store
+from distoxcal.store._backups import Backup
+from distoxcal.store._calibrations import ALGORITHM_CHOICES, Calibration
+from distoxcal.store._errors import (
     AmbiguousNameError,
     DuplicateNameError,
     NotEmptyError,
@@ -21,17 +18,25 @@ from distoxcal.store.errors import (
     StoreError,
     StoreInputError,
 )
-from distoxcal.store.instruments import Instrument
-from distoxcal.store.paths import default_path, resolve_path
-from distoxcal.store.results import StoredResult
-from distoxcal.store.shots import ShotTable
+from distoxcal.store._instruments import Instrument
+from distoxcal.store._jsonable import FORMAT_VERSION
+from distoxcal.store._paths import default_path, resolve_path
+from distoxcal.store._results import FIGURES, StoredResult, export_options
+from distoxcal.store._shots import ShotTable
+from distoxcal.store._topodroid import ImportReport
+from distoxcal.store.grouping import DEFAULT_TOLERANCE, GROUP_POLICIES
 
 __all__ = [
+    "ALGORITHM_CHOICES",
+    "DEFAULT_TOLERANCE",
+    "FIGURES",
+    "FORMAT_VERSION",
+    "GROUP_POLICIES",
     "AmbiguousNameError",
     "Backup",
     "Calibration",
-    "Database",
     "DuplicateNameError",
+    "ImportReport",
     "Instrument",
     "NotEmptyError",
     "NotFoundError",
@@ -42,5 +47,6 @@ __all__ = [
     "StoreInputError",
     "StoredResult",
     "default_path",
+    "export_options",
     "resolve_path",
 ]

@@ -1,69 +1,8 @@
-"""Exceptions of the store.
+"""Deprecated old name of the private module ``_errors``: use :mod:`distoxcal.store`.
 
-Every one derives from :class:`StoreError` and so from :class:`distoxcal.DistoxcalError`. Those
-that mean the request named something wrong (:class:`NotFoundError`, :class:`AmbiguousNameError`,
-:class:`DuplicateNameError`, :class:`NotEmptyError`) also derive from :class:`StoreInputError`,
-which the command line reports as bad input.
+Deprecated: import the public names from :mod:`distoxcal.store` (the layering test refuses new
+imports of this module outside the store).
 """
 
-from __future__ import annotations
-
-from collections.abc import Sequence
-
-from distoxcal.errors import DistoxcalError
-
-__all__ = [
-    "AmbiguousNameError",
-    "DuplicateNameError",
-    "NotEmptyError",
-    "NotFoundError",
-    "SchemaError",
-    "StoreError",
-    "StoreInputError",
-]
-
-
-class StoreError(DistoxcalError):
-    """Something went wrong in the calibration store."""
-
-
-class SchemaError(StoreError):
-    """The database was written by a newer distoxcal, or is not a distoxcal store."""
-
-
-class StoreInputError(StoreError, ValueError):
-    """The request names something that does not fit the store's contents."""
-
-
-class NotFoundError(StoreInputError, LookupError):
-    """No instrument, calibration, shot or result has that name or number: ``kind``, ``name``."""
-
-    def __init__(self, kind: str, name: object, where: str = "") -> None:
-        self.kind = kind
-        self.name = name
-        super().__init__(f"no {kind} {name!r}" + (f" {where}" if where else ""))
-
-
-class AmbiguousNameError(StoreInputError):
-    """A calibration name exists on several instruments; ``instruments`` lists them."""
-
-    def __init__(self, name: str, instruments: Sequence[str]) -> None:
-        self.name = name
-        self.instruments = tuple(instruments)
-        super().__init__(
-            f"calibration name {name!r} is ambiguous: it exists on instruments "
-            f"{', '.join(map(repr, self.instruments))}; pick one with --instrument"
-        )
-
-
-class DuplicateNameError(StoreInputError):
-    """The name is taken (names are compared ignoring case): ``kind``, ``name``."""
-
-    def __init__(self, kind: str, name: str, where: str = "") -> None:
-        self.kind = kind
-        self.name = name
-        super().__init__(f"{kind} {name!r} already exists" + (f" {where}" if where else ""))
-
-
-class NotEmptyError(StoreInputError):
-    """Deleting this would delete what it holds; ask for it explicitly (``force``)."""
+from distoxcal.store._errors import *  # noqa: F403
+from distoxcal.store._errors import __all__  # noqa: F401

@@ -15,8 +15,7 @@ from distoxcal.calibrate import ALGORITHMS, POLICIES
 from distoxcal.errors import OptionError
 from distoxcal.instruments import FAMILY_KEYS
 from distoxcal.instruments import family as family_of
-from distoxcal.store.calibrations import ALGORITHM_CHOICES
-from distoxcal.store.grouping import GROUP_POLICIES
+from distoxcal.store import ALGORITHM_CHOICES, GROUP_POLICIES
 
 __all__ = [
     "MAX_ID",

@@ -11,9 +11,12 @@ from fastapi import APIRouter, File, Form, Query, Request, UploadFile
 from fastapi.responses import Response
 
 from distoxcal.io import FORMATS
-from distoxcal.store import Calibration, Store, calibrations, instruments
-from distoxcal.store.errors import DuplicateNameError
-from distoxcal.store.grouping import DEFAULT_TOLERANCE
+from distoxcal.store import (
+    DEFAULT_TOLERANCE,
+    Calibration,
+    DuplicateNameError,
+    Store,
+)
 from distoxcal.web.errors import ApiError
 from distoxcal.web.exporting import SUFFIX, export_text, read_upload
 from distoxcal.web.models import (
@@ -50,7 +53,7 @@ def _check_id(value: int, what: str = "id") -> int:
 
 
 def _calibration(st: Store, cid: int) -> Calibration:
-    return calibrations.get(st.db, _check_id(cid, "calibration"))
+    return st.calibration(_check_id(cid, "calibration"))
 
 
 # -- instruments --------------------------------------------------------------------------------
@@ -77,7 +80,7 @@ def add_instrument(request: Request, body: InstrumentNew) -> dict[str, Any]:
 def get_instrument(request: Request, instrument_id: int) -> dict[str, Any]:
     """An instrument and its calibrations."""
     with _wb(request).store() as st:
-        inst = instruments.get(st.db, _check_id(instrument_id, "instrument"))
+        inst = st.instrument(_check_id(instrument_id, "instrument"))
         cals = st.calibrations(instrument=inst.name)
         d = instrument_dict(inst, len(cals))
         d["calibration_list"] = [calibration_dict(c, st.latest_result(c)) for c in cals]
@@ -90,7 +93,7 @@ def change_instrument(request: Request, instrument_id: int,
                       body: InstrumentChange) -> dict[str, Any]:
     """Rename an instrument, or change its family, address, firmware or comment."""
     with _wb(request).store() as st, st.atomic():
-        inst = instruments.get(st.db, _check_id(instrument_id, "instrument"))
+        inst = st.instrument(_check_id(instrument_id, "instrument"))
         if body.name is not None and body.name != inst.name:
             inst = st.rename_instrument(inst.name, body.name)
         inst = st.update_instrument(inst.name, family=body.family, address=body.address,
@@ -104,7 +107,7 @@ def delete_instrument(request: Request, instrument_id: int,
                       force: bool = False) -> dict[str, Any]:
     """Delete an instrument; one with calibrations only with ``force`` (and them with it)."""
     with _wb(request).store() as st, st.atomic():
-        inst = instruments.get(st.db, _check_id(instrument_id, "instrument"))
+        inst = st.instrument(_check_id(instrument_id, "instrument"))
         n = st.delete_instrument(inst.name, force=force)
         return {"deleted": inst.name, "calibrations": n}
 
@@ -116,7 +119,7 @@ def list_calibrations(request: Request,
                       ) -> dict[str, Any]:
     """Every calibration (of one instrument, if given), with its latest result's figures."""
     with _wb(request).store() as st:
-        name = None if instrument_id is None else instruments.get(st.db, instrument_id).name
+        name = None if instrument_id is None else st.instrument(instrument_id).name
         return {"calibrations": [calibration_dict(c, st.latest_result(c))
                                  for c in st.calibrations(instrument=name)]}
 
@@ -131,7 +134,7 @@ def _settings(body: CalibrationNew | CalibrationChange) -> dict[str, Any]:
 def new_calibration(request: Request, body: CalibrationNew) -> dict[str, Any]:
     """Create an empty calibration on an instrument (to download shots into, say)."""
     with _wb(request).store() as st:
-        inst = instruments.get(st.db, body.instrument_id)
+        inst = st.instrument(body.instrument_id)
         cal = st.new_calibration(body.name, instrument=inst.name, date=body.date,
                                  comment=body.comment, algorithm=body.algorithm,
                                  sensors=body.sensors, settings=_settings(body))
@@ -214,7 +217,7 @@ async def import_file(
         with wb.store() as st:
             inst = None
             if instrument_id is not None:
-                inst = instruments.get(st.db, instrument_id).name
+                inst = st.instrument(instrument_id).name
             elif instrument and instrument.strip():
                 inst = instrument.strip()
             elif not shots_.meta.get("device") and len(st.instruments()) != 1:

@@ -18,10 +18,8 @@ import numpy as np
 import distoxcal
 from distoxcal.result import CalibrationResult
 from distoxcal.shots import DELETED, NORMAL, Shots
-from distoxcal.store import Calibration, Instrument, StoredResult
+from distoxcal.store import FIGURES, Calibration, Instrument, ShotTable, StoredResult
 from distoxcal.store import grouping as grouping_
-from distoxcal.store.results import FIGURES
-from distoxcal.store.shots import ShotTable
 
 __all__ = [
     "HISTOGRAM_BINS",

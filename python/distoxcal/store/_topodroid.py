@@ -16,9 +16,12 @@ import numpy as np
 
 from distoxcal.instruments import family_of_model
 from distoxcal.io import topodroid_db
-from distoxcal.store import calibrations, instruments, results, shots
-from distoxcal.store.database import Database
-from distoxcal.store.errors import DuplicateNameError
+from distoxcal.store import _calibrations as calibrations
+from distoxcal.store import _instruments as instruments
+from distoxcal.store import _results as results
+from distoxcal.store import _shots as shots
+from distoxcal.store._database import Database
+from distoxcal.store._errors import DuplicateNameError
 
 __all__ = ["ImportReport", "import_database"]
 

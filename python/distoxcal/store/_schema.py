@@ -38,10 +38,10 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from distoxcal.store.errors import SchemaError
+from distoxcal.store._errors import SchemaError
 
 if TYPE_CHECKING:
-    from distoxcal.store.database import Database
+    from distoxcal.store._database import Database
 
 __all__ = ["MIGRATIONS", "Migration", "applied_migrations", "check_is_store", "migrate"]
 

@@ -11,8 +11,8 @@ from collections.abc import Mapping
 from typing import Any
 
 from distoxcal.errors import OptionError
-from distoxcal.store.database import Database
-from distoxcal.store.instruments import now
+from distoxcal.store._database import Database
+from distoxcal.store._instruments import now
 
 __all__ = ["get", "put"]
 

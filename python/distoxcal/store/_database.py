@@ -17,8 +17,8 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
-from distoxcal.store.errors import SchemaError
-from distoxcal.store.paths import resolve_path
+from distoxcal.store._errors import SchemaError
+from distoxcal.store._paths import resolve_path
 
 __all__ = ["BUSY_TIMEOUT", "Database"]
 
@@ -32,7 +32,7 @@ class Database:
     Parameters
     ----------
     path : path-like, optional
-        The file; see :func:`distoxcal.store.paths.resolve_path` for the default. Its folder is
+        The file; see :func:`distoxcal.store._paths.resolve_path` for the default. Its folder is
         made when missing. ``":memory:"`` gives a private in-memory store.
     timeout : float
         Seconds to wait for another process's write to finish.
@@ -56,7 +56,7 @@ class Database:
 
     def __init__(self, path: str | os.PathLike[str] | None = None, *,
                  timeout: float = BUSY_TIMEOUT) -> None:
-        from distoxcal.store.schema import check_is_store, migrate
+        from distoxcal.store._schema import check_is_store, migrate
 
         memory = path is not None and os.fspath(path) == ":memory:"
         self.path: Path = Path(":memory:") if memory else resolve_path(path)

@@ -13,10 +13,10 @@ from dataclasses import dataclass
 from typing import Any
 
 from distoxcal.errors import OptionError
-from distoxcal.store.database import Database
-from distoxcal.store.errors import NotFoundError
-from distoxcal.store.instruments import now
-from distoxcal.store.jsonable import FORMAT_VERSION
+from distoxcal.store._database import Database
+from distoxcal.store._errors import NotFoundError
+from distoxcal.store._instruments import now
+from distoxcal.store._jsonable import FORMAT_VERSION
 
 __all__ = ["Backup", "add", "get", "list_for", "read_time"]
 

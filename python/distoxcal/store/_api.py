@@ -15,23 +15,21 @@ from distoxcal.calibrate import ALGORITHMS, POLICIES, calibrate
 from distoxcal.errors import OptionError
 from distoxcal.io import topodroid_db
 from distoxcal.shots import DELETED, NORMAL, Shots
-from distoxcal.store import (
-    backups,
-    calibrations,
-    downloads,
-    grouping,
-    instruments,
-    results,
-    topodroid,
-)
-from distoxcal.store import shots as stored_shots
-from distoxcal.store.backups import Backup
-from distoxcal.store.calibrations import Calibration
-from distoxcal.store.database import BUSY_TIMEOUT, Database
-from distoxcal.store.errors import NotFoundError, StoreInputError
-from distoxcal.store.instruments import Instrument
-from distoxcal.store.results import StoredResult
-from distoxcal.store.shots import Progress, ShotTable
+from distoxcal.store import _backups as backups
+from distoxcal.store import _calibrations as calibrations
+from distoxcal.store import _downloads as downloads
+from distoxcal.store import _instruments as instruments
+from distoxcal.store import _results as results
+from distoxcal.store import _shots as stored_shots
+from distoxcal.store import _topodroid as topodroid
+from distoxcal.store import grouping
+from distoxcal.store._backups import Backup
+from distoxcal.store._calibrations import Calibration
+from distoxcal.store._database import BUSY_TIMEOUT, Database
+from distoxcal.store._errors import NotFoundError, StoreInputError
+from distoxcal.store._instruments import Instrument
+from distoxcal.store._results import StoredResult
+from distoxcal.store._shots import Progress, ShotTable
 
 __all__ = ["Store"]
 
@@ -71,16 +69,22 @@ class Store:
 
     def __init__(self, path: str | os.PathLike[str] | None = None, *,
                  timeout: float = BUSY_TIMEOUT) -> None:
-        self.db = Database(path, timeout=timeout)
+        self._db = Database(path, timeout=timeout)
+
+    @property
+    def db(self) -> Database:
+        """Deprecated: the connection, for callers not yet moved onto :class:`Store`'s methods;
+        goes when none is left."""
+        return self._db
 
     @property
     def path(self) -> str:
         """The database file."""
-        return os.fspath(self.db.path)
+        return os.fspath(self._db.path)
 
     def close(self) -> None:
         """Close the database."""
-        self.db.close()
+        self._db.close()
 
     def __enter__(self) -> Store:
         return self
@@ -94,7 +98,7 @@ class Store:
     @contextmanager
     def atomic(self) -> Iterator[Store]:
         """Group several changes into one transaction (nested: a savepoint)."""
-        with self.db.atomic():
+        with self._db.atomic():
             yield self
 
     # -- instruments ---------------------------------------------------------------------------
@@ -102,20 +106,20 @@ class Store:
                        firmware: str | None = None, comment: str = "") -> Instrument:
         """Add an instrument; ``family`` is a key, name or alias of the registry's families
         (:data:`distoxcal.instruments.FAMILIES`), stored as its key."""
-        return instruments.add(self.db, name, family=family, address=address,
+        return instruments.add(self._db, name, family=family, address=address,
                                firmware=firmware, comment=comment)
 
     def instruments(self) -> list[Instrument]:
         """Every instrument, by name."""
-        return instruments.list_all(self.db)
+        return instruments.list_all(self._db)
 
     def instrument(self, name_or_id: InstrumentRef) -> Instrument:
         """The instrument of that name (ignoring case), or with that id (an int)."""
-        return instruments.lookup(self.db, name_or_id)
+        return instruments.lookup(self._db, name_or_id)
 
     def instrument_by_address(self, address: str) -> Instrument | None:
         """The first instrument with that Bluetooth address (ignoring case), or None."""
-        return instruments.find_by_address(self.db, address)
+        return instruments.find_by_address(self._db, address)
 
     def calibrate_options(self, instrument: InstrumentRef) -> dict[str, Any]:
         """``family`` and ``firmware`` of an instrument, as :func:`distoxcal.calibrate` takes
@@ -127,42 +131,42 @@ class Store:
 
     def rename_instrument(self, name: InstrumentRef, new: str) -> Instrument:
         """Rename an instrument."""
-        return instruments.rename(self.db, self.instrument(name).name, new)
+        return instruments.rename(self._db, self.instrument(name).name, new)
 
     def update_instrument(self, name: InstrumentRef, *, family: str | None = None,
                           address: str | None = None, firmware: str | None = None,
                           comment: str | None = None) -> Instrument:
         """Change an instrument's family, address, firmware or comment (None: unchanged)."""
-        return instruments.update(self.db, self.instrument(name).name, family=family,
+        return instruments.update(self._db, self.instrument(name).name, family=family,
                                   address=address, firmware=firmware, comment=comment)
 
     def delete_instrument(self, name: InstrumentRef, *, force: bool = False) -> int:
         """Delete an instrument; with ``force`` its calibrations too (returns how many)."""
-        return instruments.delete(self.db, self.instrument(name).name, force=force)
+        return instruments.delete(self._db, self.instrument(name).name, force=force)
 
     # -- calibrations --------------------------------------------------------------------------
     def calibration(self, name_or_id: CalibrationRef, *,
                     instrument: str | int | None = None) -> Calibration:
         """The calibration of that name (on ``instrument``) or with that id, fresh from the
         database."""
-        return calibrations.lookup(self.db, name_or_id, instrument=instrument)
+        return calibrations.lookup(self._db, name_or_id, instrument=instrument)
 
     def calibrations(self, *, instrument: str | int | None = None) -> list[Calibration]:
         """Every calibration, of ``instrument`` if given."""
-        return calibrations.list_all(self.db, instrument=instrument)
+        return calibrations.list_all(self._db, instrument=instrument)
 
     def new_calibration(self, name: str, *, instrument: str | int, date: str | None = None,
                         comment: str = "", algorithm: str = "auto", sensors: int = 1,
                         settings: Mapping[str, Any] | None = None) -> Calibration:
-        """Create an empty calibration; see :func:`distoxcal.store.calibrations.new`."""
-        return calibrations.new(self.db, name, instrument=instrument, date=date,
+        """Create an empty calibration; see :func:`distoxcal.store._calibrations.new`."""
+        return calibrations.new(self._db, name, instrument=instrument, date=date,
                                 comment=comment, algorithm=algorithm, sensors=sensors,
                                 settings=settings)
 
     def rename_calibration(self, name: str | Calibration, new: str, *,
                            instrument: str | None = None) -> Calibration:
         """Rename a calibration."""
-        return calibrations.rename(self.db, self.calibration(name, instrument=instrument), new)
+        return calibrations.rename(self._db, self.calibration(name, instrument=instrument), new)
 
     def update_calibration(self, name: str | Calibration, *, instrument: str | None = None,
                            **changes: Any) -> Calibration:
@@ -171,13 +175,13 @@ class Store:
         for k in changes:
             if k not in allowed:
                 raise OptionError(k, changes[k], allowed)
-        return calibrations.set_settings(self.db, self.calibration(name, instrument=instrument),
+        return calibrations.set_settings(self._db, self.calibration(name, instrument=instrument),
                                          **changes)
 
     def delete_calibration(self, name: str | Calibration, *,
                            instrument: str | None = None) -> None:
         """Delete a calibration with its shots and results."""
-        calibrations.delete(self.db, self.calibration(name, instrument=instrument))
+        calibrations.delete(self._db, self.calibration(name, instrument=instrument))
 
     def import_shots(self, shots: Shots, *, name: str | None = None,
                      instrument: InstrumentRef | None = None, append: bool = False,
@@ -215,43 +219,43 @@ class Store:
         if algo is None:
             algo = {1: "linear", 2: "nonlinear"}.get(int(meta.get("topodroid:algo", 0)), "auto")
         calibrations.check_algorithm(algo)
-        with self.db.atomic():
+        with self._db.atomic():
             inst = self._instrument_for(instrument, meta.get("device") or None,
                                         shots.sensor_sets, create_instrument)
             cal: Calibration | None = None
             if append:
                 try:
-                    cal = calibrations.find(self.db, nm, instrument=inst.id)
+                    cal = calibrations.find(self._db, nm, instrument=inst.id)
                 except NotFoundError:
                     cal = None
             if cal is None:
-                cal = calibrations.new(self.db, nm, instrument=inst.id,
+                cal = calibrations.new(self._db, nm, instrument=inst.id,
                                        date=meta.get("date") or None,
                                        comment=str(meta.get("comment", "")), algorithm=algo,
                                        sensors=shots.sensor_sets,
                                        origin=f"file:{shots.source}" if shots.source else "")
-            stored_shots.add(self.db, cal, shots, progress=progress)
-            return calibrations.get(self.db, cal.id)
+            stored_shots.add(self._db, cal, shots, progress=progress)
+            return calibrations.get(self._db, cal.id)
 
     def _instrument_for(self, name: InstrumentRef | None, address: str | None, sensors: int,
                         create: bool) -> Instrument:
         if name is not None:
             try:
-                return instruments.lookup(self.db, name)
+                return instruments.lookup(self._db, name)
             except NotFoundError:
                 if not create or not isinstance(name, str):
                     raise
-                return instruments.add(self.db, name, address=address,
+                return instruments.add(self._db, name, address=address,
                                        family="cavway" if sensors == 2 else "other")
         if address:
-            found = instruments.find_by_address(self.db, address)
+            found = instruments.find_by_address(self._db, address)
             if found is not None:
                 return found
-        every = instruments.list_all(self.db)
+        every = instruments.list_all(self._db)
         if len(every) == 1 and not address:
             return every[0]
         if address and create:
-            return instruments.add(self.db, address, address=address,
+            return instruments.add(self._db, address, address=address,
                                    family="cavway" if sensors == 2 else "other")
         raise StoreInputError("say which instrument the shots are of (--instrument)"
                               + ("" if every else "; there is none yet"))
@@ -259,39 +263,47 @@ class Store:
     def import_topodroid(self, path: str | os.PathLike[str], *,
                          skip_existing: bool = False) -> topodroid.ImportReport:
         """Import every instrument and calibration of a TopoDroid device database."""
-        return topodroid.import_database(self.db, topodroid_db.read(path),
+        return topodroid.import_database(self._db, topodroid_db.read(path),
                                          skip_existing=skip_existing)
 
     # -- shots ---------------------------------------------------------------------------------
     def shots(self, name: str | Calibration, *, instrument: str | None = None,
               deleted: bool = True) -> ShotTable:
         """The calibration's shots as stored; without ``deleted``, normal ones only."""
-        return stored_shots.load(self.db, self.calibration(name, instrument=instrument),
+        return stored_shots.load(self._db, self.calibration(name, instrument=instrument),
                                  deleted=deleted)
 
-    def add_shots(self, name: str | Calibration, shots: Shots, *,
-                  instrument: str | None = None, progress: Progress | None = None) -> list[int]:
-        """Append shots to a calibration; returns their sequence numbers."""
+    def add_shots(self, name: CalibrationRef, shots: Shots, *,
+                  instrument: str | int | None = None,
+                  times: Iterable[float | None] | None = None,
+                  progress: Progress | None = None) -> list[int]:
+        """Append shots to a calibration (``times``: seconds since the epoch, per shot);
+        returns their sequence numbers."""
         cal = self.calibration(name, instrument=instrument)
-        return stored_shots.add(self.db, cal, shots, progress=progress)
+        t = None if times is None else [np.nan if x is None else float(x) for x in times]
+        return stored_shots.add(self._db, cal, shots, times=t, progress=progress)
+
+    def dump(self) -> list[str]:
+        """The whole database as SQL statements (to compare two states of it)."""
+        return list(self._db.conn.iterdump())
 
     def delete_shots(self, name: str | Calibration, seqs: Iterable[int], *,
                      instrument: str | None = None) -> int:
         """Delete shots, recoverably (status 1); returns how many changed."""
         cal = self.calibration(name, instrument=instrument)
-        return stored_shots.set_status(self.db, cal, seqs, DELETED)
+        return stored_shots.set_status(self._db, cal, seqs, DELETED)
 
     def undelete_shots(self, name: str | Calibration, seqs: Iterable[int], *,
                        instrument: str | None = None) -> int:
         """Bring deleted shots back (status 0); returns how many changed."""
         cal = self.calibration(name, instrument=instrument)
-        return stored_shots.set_status(self.db, cal, seqs, NORMAL)
+        return stored_shots.set_status(self._db, cal, seqs, NORMAL)
 
     def set_groups(self, name: str | Calibration, groups: Mapping[int, int], *,
                    instrument: str | None = None) -> int:
         """Set groups of shots by sequence number; returns how many changed."""
         cal = self.calibration(name, instrument=instrument)
-        return stored_shots.set_groups(self.db, cal, groups)
+        return stored_shots.set_groups(self._db, cal, groups)
 
     def regroup(self, name: str | Calibration, policy: str = "four", *,
                 instrument: str | None = None, start: int | None = None,
@@ -305,25 +317,25 @@ class Store:
         if policy not in grouping.GROUP_POLICIES:
             raise OptionError("policy", policy, grouping.GROUP_POLICIES)
         grouping.check_tolerance(tolerance)
-        with self.db.atomic():
+        with self._db.atomic():
             cal = self.calibration(name, instrument=instrument)
-            table = stored_shots.load(self.db, cal)
+            table = stored_shots.load(self._db, cal)
             idx = None if start is None else int(table.index([start])[0])
             new = grouping.regroup(table.shots, policy, start=idx, tolerance=tolerance)
-            return stored_shots.set_groups(self.db, cal, dict(zip(table.seq.tolist(),
+            return stored_shots.set_groups(self._db, cal, dict(zip(table.seq.tolist(),
                                                                   new.tolist(), strict=True)))
 
     def reset_groups(self, name: str | Calibration, *, instrument: str | None = None) -> int:
         """Set the group of every normal shot to 0; returns how many changed."""
-        with self.db.atomic():
+        with self._db.atomic():
             cal = self.calibration(name, instrument=instrument)
-            table = stored_shots.load(self.db, cal, deleted=False)
-            return stored_shots.set_groups(self.db, cal, dict.fromkeys(table.seq.tolist(), 0))
+            table = stored_shots.load(self._db, cal, deleted=False)
+            return stored_shots.set_groups(self._db, cal, dict.fromkeys(table.seq.tolist(), 0))
 
     def search(self, name: str | Calibration, min_error_deg: float = 1.0, *,
                instrument: str | None = None) -> list[tuple[int, int, float]]:
         """Grouped normal shots with an error of at least ``min_error_deg``, worst first."""
-        return stored_shots.search(self.db, self.calibration(name, instrument=instrument),
+        return stored_shots.search(self._db, self.calibration(name, instrument=instrument),
                                    min_error_deg)
 
     # -- results -------------------------------------------------------------------------------
@@ -348,11 +360,11 @@ class Store:
             raise OptionError("groups", groups, POLICIES)
         if sensor_set is not None and sensor_set not in (1, 2):
             raise OptionError("sensor_set", sensor_set, "1 or 2")
-        with self.db.atomic():
+        with self._db.atomic():
             cal = self.calibration(name, instrument=instrument)
             if sensor_set == 2 and cal.sensors != 2:
                 raise OptionError("sensor_set", sensor_set, "1: this calibration has one set")
-            table = stored_shots.load(self.db, cal)
+            table = stored_shots.load(self._db, cal)
             if len(table) == 0:
                 raise StoreInputError(f"calibration {cal.name!r} has no shots")
             st = cal.settings
@@ -368,32 +380,32 @@ class Store:
             opts.update(options)
             sets = [sensor_set] if sensor_set else ([1, 2] if cal.sensors == 2 else [1])
             computed = [calibrate(table.shots, sensor_set=s, **opts) for s in sets]
-            stored = results.add(self.db, cal, computed, table.seq.tolist())
+            stored = results.add(self._db, cal, computed, table.seq.tolist())
             errs = np.vstack([r.shot_errors_deg for r in computed])
             have = ~np.isnan(errs)
             count = have.sum(axis=0)
             total = np.where(have, errs, 0.0).sum(axis=0)
             mean = np.where(count > 0, total / np.maximum(count, 1), np.nan)
-            stored_shots.set_errors(self.db, cal, dict(zip(table.seq.tolist(), mean.tolist(),
+            stored_shots.set_errors(self._db, cal, dict(zip(table.seq.tolist(), mean.tolist(),
                                                            strict=True)))
             return stored
 
     def results(self, name: str | Calibration, *,
                 instrument: str | None = None) -> list[StoredResult]:
         """Every stored result of the calibration, oldest first."""
-        return results.list_for(self.db, self.calibration(name, instrument=instrument))
+        return results.list_for(self._db, self.calibration(name, instrument=instrument))
 
     def result(self, result_id: int, *,
                calibration: CalibrationRef | None = None) -> StoredResult:
         """The stored result with that id (of ``calibration``, if given)."""
         cal = None if calibration is None else self.calibration(calibration)
-        return results.get(self.db, result_id, calibration=cal)
+        return results.get(self._db, result_id, calibration=cal)
 
     def latest_result(self, name: CalibrationRef, *, instrument: str | int | None = None,
                       computed: bool = False) -> StoredResult | None:
         """The calibration's latest result (with ``computed``, the latest computed here), or
         None. A block read from an instrument is a :class:`Backup`, never a result."""
-        return results.latest(self.db, self.calibration(name, instrument=instrument),
+        return results.latest(self._db, self.calibration(name, instrument=instrument),
                               computed=computed)
 
     # -- backups -------------------------------------------------------------------------------
@@ -406,11 +418,11 @@ class Store:
         default now); ``calibration`` the one it was read for, if any. A backup is never a
         result of the calibration.
         """
-        with self.db.atomic():
+        with self._db.atomic():
             inst = self.instrument(instrument)
             cal = None if calibration is None else self.calibration(calibration,
                                                                     instrument=inst.id)
-            return backups.add(self.db, inst.id, block, calibration_id=None if cal is None
+            return backups.add(self._db, inst.id, block, calibration_id=None if cal is None
                                else cal.id, origin=origin, read_at=read_at)
 
     def backups(self, *, instrument: InstrumentRef | None = None,
@@ -419,12 +431,12 @@ class Store:
         inst = None if instrument is None else self.instrument(instrument)
         cal = None if calibration is None else self.calibration(
             calibration, instrument=None if inst is None else inst.id)
-        return backups.list_for(self.db, instrument_id=None if inst is None else inst.id,
+        return backups.list_for(self._db, instrument_id=None if inst is None else inst.id,
                                 calibration_id=None if cal is None else cal.id)
 
     def backup(self, backup_id: int) -> Backup:
         """The backup with that id."""
-        return backups.get(self.db, backup_id)
+        return backups.get(self._db, backup_id)
 
     # -- downloads -----------------------------------------------------------------------------
     def add_downloaded_shots(self, cal: CalibrationRef, shots: Shots,
@@ -435,13 +447,13 @@ class Store:
         Returns the shots' sequence numbers. ``state`` (a JSON-ready dict) is what
         :meth:`download_state` gives back; ``times`` are seconds since the epoch per shot.
         """
-        t = None if times is None else [None if x is None else float(x) for x in times]
-        with self.db.atomic():
+        t = None if times is None else [np.nan if x is None else float(x) for x in times]
+        with self._db.atomic():
             c = self.calibration(cal)
-            seqs = stored_shots.add(self.db, c, shots, times=t) if len(shots) else []
-            downloads.put(self.db, c.id, state)
+            seqs = stored_shots.add(self._db, c, shots, times=t) if len(shots) else []
+            downloads.put(self._db, c.id, state)
             return seqs
 
     def download_state(self, cal: CalibrationRef) -> dict[str, Any] | None:
         """Where the last download into the calibration stopped, or None."""
-        return downloads.get(self.db, self.calibration(cal).id)
+        return downloads.get(self._db, self.calibration(cal).id)

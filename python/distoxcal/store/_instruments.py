@@ -1,0 +1,172 @@
+"""Instruments: name (unique ignoring case), family, Bluetooth address, firmware, comment."""
+
+from __future__ import annotations
+
+import datetime as _dt
+import sqlite3
+import unicodedata
+from dataclasses import dataclass
+from typing import Any
+
+from distoxcal import instruments as registry
+from distoxcal.errors import OptionError
+from distoxcal.store._database import Database
+from distoxcal.store._errors import DuplicateNameError, NotEmptyError, NotFoundError, StoreError
+from distoxcal.store._jsonable import FORMAT_VERSION
+
+__all__ = ["Instrument", "add", "delete", "find", "find_by_address", "get", "list_all",
+           "lookup", "rename", "update"]
+
+
+@dataclass(frozen=True)
+class Instrument:
+    """An instrument of the store; ``family`` is a key of :data:`distoxcal.instruments.FAMILIES`."""
+
+    id: int
+    name: str
+    family: str
+    address: str | None
+    firmware: str | None
+    comment: str
+    created: str
+
+    @property
+    def family_title(self) -> str:
+        """The family's name as a caver knows it (``DistoX2 (X310)``)."""
+        f = registry.FAMILIES.get(self.family)
+        return self.family if f is None else f.title
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dict, the same for ``--json`` and the web API."""
+        return {"format_version": FORMAT_VERSION, "id": self.id, "name": self.name,
+                "family": self.family, "family_title": self.family_title,
+                "address": self.address, "firmware": self.firmware, "comment": self.comment,
+                "created": self.created}
+
+
+def now() -> str:
+    """The time now, UTC, ISO 8601 to the second."""
+    return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
+
+
+def check_family(family: str) -> str:
+    """The registry's key for ``family`` (a key, name or alias); raises OptionError if unknown."""
+    return registry.family(family).key
+
+
+def check_name(name: str, what: str = "name") -> str:
+    """``name`` stripped; raises OptionError when it is empty or holds control characters."""
+    if not isinstance(name, str) or not name.strip():
+        raise OptionError(what, name, "a non-empty name")
+    if any(unicodedata.category(ch) in ("Cc", "Cs") for ch in name):
+        raise OptionError(what, name, "a name without control characters (NUL, tab, newline)")
+    return name.strip()
+
+
+def _row(r: sqlite3.Row) -> Instrument:
+    try:
+        return Instrument(id=int(r["id"]), name=str(r["name"]), family=str(r["family"]),
+                          address=None if r["address"] is None else str(r["address"]),
+                          firmware=None if r["firmware"] is None else str(r["firmware"]),
+                          comment=str(r["comment"]), created=str(r["created"]))
+    except (TypeError, ValueError) as e:
+        raise StoreError(f"instrument {r['name']!r}: a stored value is damaged ({e})") from None
+
+
+def add(db: Database, name: str, *, family: str = "other", address: str | None = None,
+        firmware: str | None = None, comment: str = "") -> Instrument:
+    """Add an instrument; raises DuplicateNameError when the name is taken (ignoring case)."""
+    name = check_name(name)
+    family = check_family(family)
+    with db.atomic() as c:
+        if c.execute("SELECT 1 FROM instruments WHERE name = ?", (name,)).fetchone():
+            raise DuplicateNameError("instrument", name)
+        cur = c.execute(
+            "INSERT INTO instruments (name, family, address, firmware, comment, created) "
+            "VALUES (?, ?, ?, ?, ?, ?)", (name, family, address or None, firmware or None,
+                                          comment or "", now()))
+        return get(db, int(cur.lastrowid or 0))
+
+
+def get(db: Database, instrument_id: int) -> Instrument:
+    """The instrument with that id."""
+    r = db.conn.execute("SELECT * FROM instruments WHERE id = ?", (instrument_id,)).fetchone()
+    if r is None:
+        raise NotFoundError("instrument", instrument_id)
+    return _row(r)
+
+
+def lookup(db: Database, name_or_id: str | int | Instrument) -> Instrument:
+    """The instrument with that id (an int), or of that name (ignoring case)."""
+    if isinstance(name_or_id, Instrument):
+        return get(db, name_or_id.id)
+    if isinstance(name_or_id, bool) or not isinstance(name_or_id, (int, str)):
+        raise OptionError("instrument", name_or_id, "a name or an id")
+    if isinstance(name_or_id, int):
+        return get(db, name_or_id)
+    return find(db, name_or_id)
+
+
+def find(db: Database, name: str) -> Instrument:
+    """The instrument of that name (ignoring case); raises NotFoundError."""
+    r = db.conn.execute("SELECT * FROM instruments WHERE name = ?", (name,)).fetchone()
+    if r is None:
+        raise NotFoundError("instrument", name)
+    return _row(r)
+
+
+def find_by_address(db: Database, address: str) -> Instrument | None:
+    """The first instrument with that Bluetooth address (ignoring case), or None."""
+    r = db.conn.execute("SELECT * FROM instruments WHERE address = ? COLLATE NOCASE "
+                        "ORDER BY id LIMIT 1", (address,)).fetchone()
+    return None if r is None else _row(r)
+
+
+def list_all(db: Database) -> list[Instrument]:
+    """Every instrument, by name."""
+    return [_row(r) for r in db.conn.execute("SELECT * FROM instruments ORDER BY name, id")]
+
+
+def rename(db: Database, name: str, new: str) -> Instrument:
+    """Rename an instrument; a change of case only is allowed."""
+    new = check_name(new, "new name")
+    with db.atomic() as c:
+        inst = find(db, name)
+        other = c.execute("SELECT id FROM instruments WHERE name = ?", (new,)).fetchone()
+        if other is not None and other[0] != inst.id:
+            raise DuplicateNameError("instrument", new)
+        c.execute("UPDATE instruments SET name = ? WHERE id = ?", (new, inst.id))
+        return get(db, inst.id)
+
+
+def update(db: Database, name: str, *, family: str | None = None, address: str | None = None,
+           firmware: str | None = None, comment: str | None = None) -> Instrument:
+    """Change an instrument's family, address, firmware or comment (None: unchanged)."""
+    fam = None if family is None else check_family(family)
+    with db.atomic() as c:
+        inst = find(db, name)
+        c.execute("UPDATE instruments SET family = coalesce(?, family), "
+                  "address = coalesce(?, address), firmware = coalesce(?, firmware), "
+                  "comment = coalesce(?, comment) WHERE id = ?",
+                  (fam, address, firmware, comment, inst.id))
+        return get(db, inst.id)
+
+
+def delete(db: Database, name: str, *, force: bool = False) -> int:
+    """Delete an instrument; with ``force`` its calibrations too. Returns how many went with it.
+
+    Raises
+    ------
+    NotEmptyError
+        The instrument has calibrations and ``force`` is not set.
+
+    """
+    with db.atomic() as c:
+        inst = find(db, name)
+        n = c.execute("SELECT count(*) FROM calibrations WHERE instrument_id = ?",
+                      (inst.id,)).fetchone()[0]
+        if n and not force:
+            raise NotEmptyError(f"instrument {inst.name!r} has {n} calibration(s); "
+                                "delete them first, or force it (--force)")
+        c.execute("DELETE FROM instruments WHERE id = ?", (inst.id,))
+        return int(n)
