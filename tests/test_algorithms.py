@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -196,3 +197,24 @@ def test_simulator_designs() -> None:
     assert np.any(nl.truth.nL != 0)
     with pytest.raises(distoxcal.OptionError):
         simulate(1, rolls=0)
+
+
+@pytest.mark.parametrize("algorithm", distoxcal.ALGORITHMS)
+def test_g_parallel_to_m_is_refused_not_converged(algorithm: str) -> None:
+    # issue 13 defect 2: NaN coefficients were "converged" and written as an all-zero block
+    shots = distoxcal.load(DATA / "repro/g-equals-m.csv")
+    with pytest.raises(distoxcal.errors.DegenerateInputError, match="G is parallel to M") as e:
+        distoxcal.calibrate(shots, algorithm=algorithm)
+    assert e.value.exit_code == 1 and e.value.http_status == 422
+
+
+def test_a_non_finite_result_is_never_converged_and_its_json_is_strict() -> None:
+    r = distoxcal.calibrate(DATA / "real/distox2-a.csv", algorithm="linear")
+    d = r.to_dict()
+    d["aG"][1][1] = float("nan")
+    d["dip_deg"] = float("inf")
+    bad = distoxcal.CalibrationResult.from_dict(d)
+    assert not bad.converged
+    back = json.loads(bad.to_json(allow_nan=False))
+    assert back["aG"][1][1] is None and back["dip_deg"] is None and not back["converged"]
+    assert json.loads(r.to_json(allow_nan=False))["converged"]

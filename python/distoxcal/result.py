@@ -14,6 +14,7 @@ import numpy.typing as npt
 
 from distoxcal import _core
 from distoxcal.errors import ParseError
+from distoxcal.verdict import Verdict
 
 __all__ = ["FORMAT_VERSION", "CalibrationResult"]
 
@@ -28,7 +29,17 @@ def _opt_float(x: Any) -> float | None:
     if x is None:
         return None
     f = float(x)
-    return None if math.isnan(f) else f
+    return f if math.isfinite(f) else None
+
+
+def _nan(x: Any) -> float:
+    return math.nan if x is None else float(x)
+
+
+def _opt_floats(a: np.ndarray) -> list[Any]:
+    """Nested lists of an array, a non-finite number as None (JSON has no NaN)."""
+    out: list[Any] = np.where(np.isfinite(a), a.astype(object), np.array(None)).tolist()
+    return out
 
 
 def _ro(a: npt.ArrayLike, dtype: Any = np.float64) -> np.ndarray:
@@ -91,6 +102,7 @@ class CalibrationResult:
     candidates: Mapping[str, Any] | None = None
     in_sample: Mapping[str, float] | None = None
     crossval: Mapping[str, float] | None = None
+    verdict: Verdict | None = None
     format_version: int = FORMAT_VERSION
 
     @classmethod
@@ -176,13 +188,13 @@ class CalibrationResult:
             "message": self.message,
             "eps": self.eps,
             "max_iterations": self.max_iterations,
-            **{k: getattr(self, k).tolist() for k in _ARRAYS},
+            **{k: _opt_floats(getattr(self, k)) for k in _ARRAYS},
             "coeff_hex": self.coeff_hex,
             "delta_deg": _opt_float(self.delta_deg),
             "delta_stddev_deg": _opt_float(self.delta_stddev_deg),
-            "max_error_deg": self.max_error_deg,
-            "delta_bh": self.delta_bh,
-            "dip_deg": self.dip_deg,
+            "max_error_deg": _opt_float(self.max_error_deg),
+            "delta_bh": _opt_float(self.delta_bh),
+            "dip_deg": _opt_float(self.dip_deg),
             "roll_diff_deg": _opt_float(self.roll_diff_deg),
             "roll_diff_topodroid_deg": _opt_float(self.roll_diff_topodroid_deg),
             "shot_errors_deg": [_opt_float(e) for e in self.shot_errors_deg],
@@ -198,6 +210,7 @@ class CalibrationResult:
             "candidates": None if self.candidates is None else dict(self.candidates),
             "in_sample": None if self.in_sample is None else dict(self.in_sample),
             "crossval": None if self.crossval is None else dict(self.crossval),
+            "verdict": None if self.verdict is None else self.verdict.to_dict(),
         }
 
     @classmethod
@@ -218,18 +231,20 @@ class CalibrationResult:
             if len(block) != 52:
                 raise ParseError("a coefficient block has 52 bytes", field="coeff_hex",
                                  value=d["coeff_hex"])
-            arrays = {k: _ro(d[k]) for k in _ARRAYS}
+            arrays = {k: _ro(np.array(d[k], dtype=np.float64)) for k in _ARRAYS}
+            # A result with a non-finite coefficient is never a converged calibration.
+            finite = all(bool(np.all(np.isfinite(a))) for a in arrays.values())
             return cls(
                 algorithm=d["algorithm"], policy=d["policy"], groups=_ro(d["groups"], np.int64),
                 sensor_set=int(d.get("sensor_set", 1)), iterations=int(d["iterations"]),
-                converged=bool(d["converged"]),
+                converged=bool(d["converged"]) and finite,
                 message=d.get("message", "converged" if d["converged"] else "not converged"),
                 eps=float(d["eps"]), max_iterations=int(d["max_iterations"]),
                 aG=arrays["aG"], bG=arrays["bG"], aM=arrays["aM"], bM=arrays["bM"],
                 nL=arrays["nL"], block=block, delta_deg=_opt_float(d["delta_deg"]),
                 delta_stddev_deg=_opt_float(d["delta_stddev_deg"]),
-                max_error_deg=float(d["max_error_deg"]), delta_bh=float(d["delta_bh"]),
-                dip_deg=float(d["dip_deg"]), roll_diff_deg=_opt_float(d["roll_diff_deg"]),
+                max_error_deg=_nan(d["max_error_deg"]), delta_bh=_nan(d["delta_bh"]),
+                dip_deg=_nan(d["dip_deg"]), roll_diff_deg=_opt_float(d["roll_diff_deg"]),
                 roll_diff_topodroid_deg=_opt_float(d.get("roll_diff_topodroid_deg")),
                 shot_errors_deg=_ro([np.nan if e is None else e for e in d["shot_errors_deg"]]),
                 saturated=_ro(sat, bool), g_zero=_ro(gz, bool),
@@ -244,6 +259,7 @@ class CalibrationResult:
                 gradient_max=_opt_float(d.get("gradient_max")),
                 choice=d.get("choice"), candidates=d.get("candidates"),
                 in_sample=d.get("in_sample"), crossval=d.get("crossval"),
+                verdict=None if d.get("verdict") is None else Verdict.from_dict(d["verdict"]),
             )
         except KeyError as e:
             raise ParseError(f"missing key {e.args[0]!r}", field=str(e.args[0])) from None

@@ -51,6 +51,18 @@ pub fn nonlinear_term(g: &Vector3<f64>, n: &Vector3<f64>) -> Vector3<f64> {
 }
 
 impl Coefficients {
+    /// Whether every coefficient is a finite number.
+    #[must_use]
+    pub fn is_finite(&self) -> bool {
+        self.a_g
+            .iter()
+            .chain(self.b_g.iter())
+            .chain(self.a_m.iter())
+            .chain(self.b_m.iter())
+            .chain(self.n_l.iter())
+            .all(|x| x.is_finite())
+    }
+
     /// Whether any non-linear term is set.
     #[must_use]
     pub fn is_nonlinear(&self) -> bool {

@@ -90,8 +90,47 @@ pub struct FitReport {
     pub extras: Extras,
 }
 
+/// Refuses a calibration with a non-finite coefficient or figure: such a result is never a
+/// calibration (it would be written as zeros), whatever its termination says.
+pub fn refuse_non_finite(c: &Coefficients, f: &Figures) -> Result<(), Error> {
+    let figures = [
+        Some(f.max_error_deg),
+        Some(f.delta_bh),
+        Some(f.dip_deg),
+        f.delta_deg,
+        f.delta_stddev_deg,
+    ];
+    let errors = f.shot_errors_deg.iter().copied();
+    if !c.is_finite()
+        || !figures
+            .into_iter()
+            .chain(errors)
+            .flatten()
+            .all(f64::is_finite)
+    {
+        return Err(Error::Degenerate {
+            what: "the fit came out non-finite: the shots do not determine a calibration",
+        });
+    }
+    Ok(())
+}
+
 /// Fits sensor set `set` of `shots` with `algorithm`.
+///
+/// Degenerate shots (G parallel to M, or any that make the fit non-finite) are refused with
+/// [`Error::Degenerate`]: a result always has finite coefficients and figures.
 pub fn fit(
+    shots: &[Shot],
+    set: u8,
+    algorithm: Algorithm,
+    settings: &FitSettings,
+) -> Result<FitReport, Error> {
+    let report = fit_unchecked(shots, set, algorithm, settings)?;
+    refuse_non_finite(&report.coefficients, &report.figures)?;
+    Ok(report)
+}
+
+fn fit_unchecked(
     shots: &[Shot],
     set: u8,
     algorithm: Algorithm,

@@ -198,6 +198,7 @@ fn ideal<T: Real>(gs: V3<T>, ms: V3<T>, s: T, c: T) -> (V3<T>, V3<T>) {
 fn prepare(shots: &[Shot], set: u8) -> Result<Pass, Error> {
     let mut usable = 0;
     let mut grouped = 0;
+    let mut with_dip = 0;
     for (i, s) in shots.iter().enumerate() {
         let r = s.reading(set).ok_or(Error::LengthMismatch {
             what: "second sensor set",
@@ -209,6 +210,7 @@ fn prepare(shots: &[Shot], set: u8) -> Result<Pass, Error> {
         }
         usable += usize::from(s.usable());
         grouped += usize::from(s.in_fit());
+        with_dip += usize::from(s.in_fit() && !parallel(&r.g, &r.m));
     }
     if usable < MIN_SHOTS {
         return Err(Error::TooFewShots {
@@ -222,11 +224,22 @@ fn prepare(shots: &[Shot], set: u8) -> Result<Pass, Error> {
             needed: MIN_SHOTS,
         });
     }
+    if with_dip == 0 {
+        return Err(Error::Degenerate {
+            what: "G is parallel to M in every shot of the fit, so there is no magnetic dip to \
+                   calibrate against",
+        });
+    }
     let (index, ends) = fitted_runs(shots, grouped);
     Ok(Pass::new(index, ends, |i| {
         let r = shots[i].reading(set).expect("checked above");
         (r.g, r.m)
     }))
+}
+
+/// Whether raw `g` and `m` are parallel (or one is zero): the shot carries no dip.
+fn parallel(g: &Vector3<f64>, m: &Vector3<f64>) -> bool {
+    g.cross(m).norm() <= 1e-9 * g.norm() * m.norm()
 }
 
 /// The runs of [`crate::grouping::runs`] over the fitted shots, flat: the shot indices in run
@@ -533,7 +546,9 @@ pub fn calibrate(shots: &[Shot], set: u8, settings: &HeebSettings) -> Result<Hee
     } else {
         Termination::MaxIterations
     };
-    Ok(finish(&mut p, &st, it, termination, settings, shots.len()))
+    let report = finish(&mut p, &st, it, termination, settings, shots.len());
+    crate::fit::refuse_non_finite(&report.coefficients, &report.figures)?;
+    Ok(report)
 }
 
 /// Post-processing (§3.1.5): rescaling, statistics, EnforceMax2, roll difference, for `total`
