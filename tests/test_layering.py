@@ -1,4 +1,15 @@
-"""The package's layers: io/ knows neither the store nor the command line; store/ not the latter."""
+"""The package's layers, as the developers' guide states them, checked on every module's imports.
+
+- ``io``, ``store`` and ``device`` import neither ``cli`` nor ``web``;
+- ``io`` and ``device`` do not import ``store``;
+- the top-level API (the modules directly in ``distoxcal/``) imports ``io`` and none of ``cli``,
+  ``web``, ``store``, ``device`` or ``report``;
+- ``web`` imports nothing from ``cli``;
+- outside ``store``, nothing reaches into the store's private modules: :class:`Store` and the
+  names ``distoxcal.store`` exports are the only door to the database.
+
+Imports inside functions count as much as those at the top.
+"""
 
 from __future__ import annotations
 
@@ -8,27 +19,78 @@ from pathlib import Path
 import pytest
 
 import distoxcal
+import distoxcal.store
 
 PKG = Path(distoxcal.__file__).parent
 
+# Deprecated old module names of the store, kept only while callers move (see their docstrings).
+_STORE_SHIMS = ("calibrations", "errors", "instruments", "paths", "results", "shots")
+
+
+# Known breaches, each to go (the test fails once one is fixed, so that the list only shrinks):
+# the result's text summary and the coverage plot render from the top level.
+_KNOWN = {"result.py: distoxcal.report.text", "coverage.py: distoxcal.report.plots"}
+
 
 def imported(path: Path) -> set[str]:
+    """Every module a file imports, ``from distoxcal.store import x`` giving
+    ``distoxcal.store.x`` when ``x`` is a submodule."""
     out = set()
     for node in ast.walk(ast.parse(path.read_text())):
         if isinstance(node, ast.Import):
             out |= {a.name for a in node.names}
         elif isinstance(node, ast.ImportFrom) and node.module:
             out.add(node.module)
+            for a in node.names:
+                sub = PKG.joinpath(*node.module.split(".")[1:], a.name)
+                if node.module.startswith("distoxcal") and (
+                        sub.with_suffix(".py").exists() or sub.is_dir()):
+                    out.add(f"{node.module}.{a.name}")
     return out
 
 
+def files_of(layer: str) -> list[Path]:
+    if layer == "top":
+        return sorted(PKG.glob("*.py"))
+    return sorted((PKG / layer).rglob("*.py"))
+
+
+def _forbidden(m: str, prefixes: tuple[str, ...]) -> bool:
+    return any(m == p or m.startswith(p + ".") for p in prefixes)
+
+
 @pytest.mark.parametrize(("layer", "forbidden"), [
-    ("io", ("distoxcal.store", "distoxcal.cli")),
-    ("store", ("distoxcal.cli",)),
+    ("io", ("distoxcal.cli", "distoxcal.web", "distoxcal.store", "distoxcal.device")),
+    ("store", ("distoxcal.cli", "distoxcal.web")),
+    ("device", ("distoxcal.cli", "distoxcal.web", "distoxcal.store")),
+    ("top", ("distoxcal.cli", "distoxcal.web", "distoxcal.store", "distoxcal.device",
+             "distoxcal.report")),
+    ("web", ("distoxcal.cli",)),
 ])
 def test_layers(layer: str, forbidden: tuple[str, ...]) -> None:
-    files = sorted((PKG / layer).glob("*.py"))
+    files = files_of(layer)
     assert files
-    for f in files:
-        bad = [m for m in imported(f) if m.startswith(forbidden)]
-        assert not bad, f"{f.name} imports {bad}"
+    bad = {f"{f.relative_to(PKG)}: {m}" for f in files for m in imported(f)
+           if _forbidden(m, forbidden)}
+    assert not bad - _KNOWN, sorted(bad - _KNOWN)
+    here = {str(f.relative_to(PKG)) for f in files}
+    fixed = {k for k in _KNOWN if k.split(":")[0] in here} - bad
+    assert not fixed, f"fixed: delete {sorted(fixed)} from _KNOWN"
+
+
+def test_only_store_reaches_into_the_store() -> None:
+    """Nothing outside ``store/`` imports its private modules (nor the deprecated names)."""
+    private = tuple(f"distoxcal.store.{p.stem}" for p in (PKG / "store").glob("_*.py")
+                    if p.stem != "__init__")
+    shims = tuple(f"distoxcal.store.{s}" for s in _STORE_SHIMS)
+    bad = {f"{f.relative_to(PKG)}: {m}" for f in PKG.rglob("*.py")
+           if "store" not in f.relative_to(PKG).parts[:1]
+           for m in imported(f) if _forbidden(m, private + shims)}
+    assert not bad, sorted(bad)
+
+
+def test_the_layer_test_sees_imports_inside_functions(tmp_path: Path) -> None:
+    f = tmp_path / "m.py"
+    f.write_text("def f():\n    from distoxcal.store import _shots\n    import distoxcal.cli\n")
+    assert {"distoxcal.store._shots", "distoxcal.cli"} <= imported(f)
+    assert distoxcal.store.Store is not None
