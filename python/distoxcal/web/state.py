@@ -14,8 +14,7 @@ from contextlib import contextmanager
 from typing import Any
 
 from distoxcal.device import Settings
-from distoxcal.store import Store
-from distoxcal.store.paths import resolve_path
+from distoxcal.store import Store, resolve_path
 
 __all__ = ["Workbench"]
 
