@@ -83,3 +83,67 @@ def test_a_request_from_another_site_changes_nothing(server: WorkbenchServer) ->
 def test_host_allowed() -> None:
     assert host_allowed("localhost:1") and host_allowed("127.0.0.1")
     assert not host_allowed(None) and not host_allowed("127.0.0.2")
+
+
+def _post_instrument(server: WorkbenchServer, origin: str | None, name: str,
+                     cookie: bool = False) -> httpx.Response:
+    headers = {} if origin is None else {"Origin": origin}
+    if cookie:
+        return httpx.post(server.base + "/api/instruments", json={"name": name},
+                          headers=headers, cookies={COOKIE: server.token})
+    headers["X-Distoxcal-Token"] = server.token
+    return httpx.post(server.base + "/api/instruments", json={"name": name}, headers=headers)
+
+
+@pytest.mark.parametrize("origin", ["http://127.0.0.1:9999", "http://localhost:9999",
+                                    "http://127.0.0.1", "null", "https://127.0.0.1:{port}",
+                                    "http://evil.example:{port}", "http://[::1]:{port}",
+                                    "http://127.0.0.1:{port}.evil.example", "file://",
+                                    "http://user@127.0.0.1:{port}", ""])
+def test_only_the_workbench_s_own_origin_may_write(server: WorkbenchServer, origin: str) -> None:
+    # a page served on another local port is another site: with the cookie, or the header
+    before = dump(server.db_path)
+    origin = origin.format(port=server.port)
+    for cookie in (True, False):
+        r = _post_instrument(server, origin, "sneaky", cookie=cookie)
+        assert r.status_code == 403, (origin, cookie, r.text)
+        assert "another site" in r.json()["detail"]
+    assert dump(server.db_path) == before
+
+
+@pytest.mark.parametrize("host", ["127.0.0.1", "localhost", "LOCALHOST"])
+def test_the_workbench_s_own_origins_may_write(server: WorkbenchServer, host: str) -> None:
+    r = _post_instrument(server, f"http://{host}:{server.port}", f"mine-{host}", cookie=True)
+    assert r.status_code == 201, r.text
+
+
+def test_scripts_with_the_token_and_no_origin_may_write(server: WorkbenchServer) -> None:
+    assert _post_instrument(server, None, "script").status_code == 201
+
+
+def test_a_multipart_import_from_another_port_is_refused(server: WorkbenchServer) -> None:
+    # a form post needs no preflight: the Origin check alone keeps it out
+    from .conftest import ONE_SET
+
+    before = dump(server.db_path)
+    r = httpx.post(server.base + "/api/import", cookies={COOKIE: server.token},
+                   headers={"Origin": "http://127.0.0.1:9999"},
+                   files={"file": ("a.csv", ONE_SET.read_bytes())}, data={"instrument": "X"})
+    assert r.status_code == 403
+    assert dump(server.db_path) == before
+
+
+@pytest.mark.parametrize("path", ["//evil.example/x", "///evil.example/x", "/\\evil.example/x",
+                                  "//evil.example", "/%2F%2Fevil.example/x"])
+def test_the_redirect_that_drops_the_token_stays_on_the_workbench(server: WorkbenchServer,
+                                                                  path: str) -> None:
+    with httpx.Client(base_url=server.base) as c:
+        r = c.get(f"{path}?token={server.token}", follow_redirects=False)
+    assert r.status_code == 303
+    location = r.headers["location"]
+    assert location.startswith("/") and not location.startswith("//")
+    assert not location.startswith("/\\")
+    # a browser resolves it against the workbench, and stays there
+    from urllib.parse import urljoin, urlsplit
+
+    assert urlsplit(urljoin(server.base + "/", location)).netloc == f"127.0.0.1:{server.port}"

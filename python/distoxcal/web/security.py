@@ -5,8 +5,12 @@ As Jupyter does, the server makes a random token and prints a URL that carries i
 ``SameSite=Strict``) and is sent on to the same address without it; later requests carry the
 cookie, or the token in an ``X-Distoxcal-Token`` or ``Authorization: Bearer`` header. Without the
 token every request is refused (403), and so is one whose ``Host`` header is not ``localhost`` or
-``127.0.0.1`` (a page of some other site reaching the server through DNS rebinding), or a request
-that changes something with an ``Origin`` of another site. So no other web page can drive it.
+``127.0.0.1`` (a page of some other site reaching the server through DNS rebinding). A request
+that changes something and names an ``Origin`` must come from the workbench's own pages:
+``http://127.0.0.1:PORT`` or ``http://localhost:PORT`` on the workbench's own port; any other
+origin, ``null`` too, is refused (a page served on another local port is another site). Scripts,
+which send the token header and no ``Origin``, are let through. So no other web page can drive it.
+The redirect that drops the token stays on the workbench.
 """
 
 from __future__ import annotations
@@ -19,7 +23,8 @@ from http.cookies import SimpleCookie
 from typing import Any
 from urllib.parse import parse_qsl, quote, urlencode, urlsplit
 
-__all__ = ["ALLOWED_HOSTS", "COOKIE", "HEADER", "TokenGuard", "host_allowed", "new_token"]
+__all__ = ["ALLOWED_HOSTS", "COOKIE", "HEADER", "TokenGuard", "host_allowed", "new_token",
+           "origin_allowed"]
 
 ALLOWED_HOSTS = ("localhost", "127.0.0.1")
 """Host names a request may carry in its ``Host`` header."""
@@ -68,6 +73,31 @@ def host_allowed(value: str | None) -> bool:
     return value is not None and _hostname(value) in ALLOWED_HOSTS
 
 
+def origin_allowed(origin: str, port: int | None) -> bool:
+    """Whether an ``Origin`` header is one of the workbench's own on ``port``.
+
+    Examples
+    --------
+    >>> origin_allowed("http://127.0.0.1:8888", 8888), origin_allowed("http://LOCALHOST:8888", 8888)
+    (True, True)
+    >>> origin_allowed("http://127.0.0.1:9999", 8888), origin_allowed("null", 8888)
+    (False, False)
+
+    """
+    try:
+        parts = urlsplit(origin.strip())
+        given = parts.port if parts.port is not None else (80 if parts.scheme == "http" else None)
+    except ValueError:
+        return False
+    return (parts.scheme == "http" and parts.hostname in ALLOWED_HOSTS and given == port
+            and not parts.path and not parts.query and not parts.username)
+
+
+def _on_site(path: str) -> str:
+    """A path to redirect to that stays on this server: one leading slash, never ``//host``."""
+    return "/" + quote(path, safe="/").lstrip("/")
+
+
 class TokenGuard:
     """ASGI middleware that refuses requests without the token or with a foreign ``Host``.
 
@@ -105,16 +135,17 @@ class TokenGuard:
             return
         method = str(scope.get("method", "GET")).upper()
         origin = headers.get("origin")
-        if method not in _SAFE_METHODS and origin is not None and origin != "null" \
-                and not host_allowed(urlsplit(origin).netloc):
-            await _refuse(send, api, 403, "refused: a request from another site")
+        if method not in _SAFE_METHODS and origin is not None \
+                and not origin_allowed(origin, _own_port(scope)):
+            await _refuse(send, api, 403, "refused: a request from another site (only the "
+                                          "workbench's own pages may change something)")
             return
         query = dict(parse_qsl(scope.get("query_string", b"").decode("latin-1"),
                                keep_blank_values=True))
         if self._matches(query.get("token")) and not api and method in ("GET", "HEAD"):
             # The printed URL: keep the token as a cookie, and drop it from the address.
             rest = urlencode([(k, v) for k, v in query.items() if k != "token"])
-            await _redirect_with_cookie(send, quote(path, safe="/") + (f"?{rest}" if rest else ""),
+            await _redirect_with_cookie(send, _on_site(path) + (f"?{rest}" if rest else ""),
                                         self.token)
             return
         cookie = SimpleCookie()
@@ -131,6 +162,13 @@ class TokenGuard:
                                           "'distoxcal ui' printed")
             return
         await self.app(scope, receive, send)
+
+
+def _own_port(scope: Scope) -> int | None:
+    server = scope.get("server")
+    if isinstance(server, (tuple, list)) and len(server) == 2 and isinstance(server[1], int):
+        return server[1]
+    return None
 
 
 async def _refuse(send: Send, api: bool, status: int, message: str) -> None:
