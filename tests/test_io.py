@@ -182,3 +182,48 @@ def test_save_is_atomic(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None
         save(s, p)
     assert p.read_text() == "old\n"
     assert [q.name for q in tmp_path.iterdir()] == ["out.csv"]
+
+
+@pytest.mark.parametrize(("suffix", "fmt"), [(".json", "sexytopo"), (".csv", "topodroid-csv"),
+                                             (".CSV", "topodroid-csv"), (".txt", "topolinux")])
+def test_save_picks_the_writer_by_suffix(suffix: str, fmt: str, tmp_path: Path) -> None:
+    """x.json used to get the simple CSV whatever the suffix said."""
+    s = load(DATA / "real/distox2-a.csv")
+    p = tmp_path / f"out{suffix}"
+    assert save(s, p) == ()
+    assert p.read_text() == FORMATS[fmt].write(s) or fmt == "topodroid-csv"
+    back = load(p)
+    np.testing.assert_array_equal(back.raw, s.raw)
+    with pytest.raises(distoxcal.errors.OptionError, match=r"out\.dat"):
+        save(s, tmp_path / "out.dat")
+
+
+def test_load_takes_bytes_and_open_files(tmp_path: Path) -> None:
+    """The web reads an upload without a temporary file: bytes, binary or text file, a name."""
+    src = DATA / "formats/sexytopo-calibration.json"
+    ref = load(src)
+    data = src.read_bytes()
+    with open(src, "rb") as fb, open(src, encoding="utf-8") as ft:
+        for s in (load(data, name="up.json"), load(fb, name="up.json"),
+                  load(ft, name="up.json"), load(bytearray(b"\xef\xbb\xbf" + data), name="up")):
+            np.testing.assert_array_equal(s.raw, ref.raw)
+            assert s.source in ("up.json", "up") and s.warnings == ()
+    with open(src, "rb") as fb:
+        assert load(fb).source == str(src)  # an open file is named after its own name
+    with pytest.raises(ParseError) as ei:
+        load(b'[{"gx": 1,\n "gy": x}]', name="upload.json")
+    assert (ei.value.path, ei.value.line) == ("upload.json", 2)
+    with pytest.raises(ParseError) as ei:
+        load(b"gx,gy,gz,mx,my,mz,group\n\xff\n", name="bad.csv")
+    assert (ei.value.path, ei.value.line) == ("bad.csv", 2) and "UTF-8" in str(ei.value)
+    with pytest.raises(UnknownFormatError, match="<bytes>"):
+        load(b"hello")
+
+
+def test_writers_say_what_they_leave_out_as_data(tmp_path: Path) -> None:
+    s = load(DATA / "formats/topodroid-export.csv")  # has deleted shots
+    text, notes = distoxcal.io.dumps(s, "sexytopo")
+    assert text.startswith("[")
+    assert len(notes) == 1 and f"{int(s.status.sum())} deleted shots left out" in notes[0]
+    assert save(s, tmp_path / "x.json") == notes
+    assert load(tmp_path / "x.json").raw.shape[0] == len(s) - int(s.status.sum())

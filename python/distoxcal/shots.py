@@ -48,6 +48,9 @@ class Shots:
         fields are namespaced, as ``topodroid:algo``.
     source : str, optional
         The file the shots came from.
+    warnings : tuple of str
+        What the reader noticed in the file and read anyway, as data (no ``warnings.warn``, so
+        that readers are safe in threads).
 
     Examples
     --------
@@ -63,6 +66,7 @@ class Shots:
     raw2: np.ndarray | None = None
     meta: Mapping[str, Any] = field(default_factory=dict)
     source: str | None = None
+    warnings: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         n = len(self.raw)
@@ -74,6 +78,7 @@ class Shots:
         if self.raw2 is not None and self.raw2.shape != (n, 6):
             raise OptionError("raw2", self.raw2.shape, f"shape ({n}, 6)")
         object.__setattr__(self, "meta", MappingProxyType(dict(self.meta)))
+        object.__setattr__(self, "warnings", tuple(str(w) for w in self.warnings))
         # The engine takes float64; keep one contiguous copy so that calibrating converts nothing.
         object.__setattr__(self, "_raw_f64", np.ascontiguousarray(self.raw, dtype=np.float64))
         object.__setattr__(
@@ -92,6 +97,7 @@ class Shots:
         raw2: npt.ArrayLike | None = None,
         meta: Mapping[str, Any] | None = None,
         source: str | None = None,
+        warnings: tuple[str, ...] | list[str] = (),
     ) -> Shots:
         """Build shots from array-likes; groups default to 0 and status to normal."""
         r = np.asarray(raw)
@@ -105,7 +111,8 @@ class Shots:
             a2 = np.asarray(raw2)
             r2 = _frozen(a2, np.int64 if np.issubdtype(a2.dtype, np.integer) else np.float64,
                          "raw2", 2)
-        return cls(raw=r, groups=g, status=s, raw2=r2, meta=meta or {}, source=source)
+        return cls(raw=r, groups=g, status=s, raw2=r2, meta=meta or {}, source=source,
+                   warnings=tuple(warnings))
 
     def __len__(self) -> int:
         return len(self.raw)
@@ -139,10 +146,10 @@ class Shots:
         return out
 
     def replace(self, **changes: Any) -> Shots:
-        """A copy with some of ``raw groups status raw2 meta source`` replaced."""
+        """A copy with some of ``raw groups status raw2 meta source warnings`` replaced."""
         kw: dict[str, Any] = {
             "raw": self.raw, "groups": self.groups, "status": self.status, "raw2": self.raw2,
-            "meta": self.meta, "source": self.source,
+            "meta": self.meta, "source": self.source, "warnings": self.warnings,
         }
         unknown = set(changes) - set(kw)
         if unknown:

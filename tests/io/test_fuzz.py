@@ -13,7 +13,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from distoxcal.errors import ParseError, UnknownFormatError
+from distoxcal.errors import DistoxcalError, ParseError, UnknownFormatError
 from distoxcal.io import FORMATS, load, topodroid_db
 from distoxcal.shots import Shots
 from distoxcal.store import Store
@@ -143,11 +143,11 @@ def test_no_partial_write(data: st.DataObject) -> None:
         p.write_text(text, encoding="utf-8", errors="surrogatepass")
         with Store(Path(d) / "s.sqlite") as s:
             s.add_instrument("I")
-            before = list(s.db.conn.iterdump())
+            before = s.dump()
             try:
                 shots = load(p, format=fmt)
             except ParseError:
-                assert list(s.db.conn.iterdump()) == before
+                assert s.dump() == before
                 return
             cal = s.import_shots(shots, name="x", instrument="I")
             assert cal.n_shots == len(shots)
@@ -179,11 +179,13 @@ def test_damaged_topodroid_database(edits: list[tuple[int, int]], cut: bool) -> 
             valid(c.shots) if len(c.shots) else None
             assert c.block is None or len(c.block) in (52, 104)
         with Store(Path(d) / "s.sqlite") as s:
-            before = list(s.db.conn.iterdump())
+            before = s.dump()
             try:
                 s.import_topodroid(p)
+            except DistoxcalError:  # refused cleanly (a name the store does not take): no trace
+                assert s.dump() == before
             except Exception:
-                assert list(s.db.conn.iterdump()) == before
+                assert s.dump() == before
                 raise
 
 

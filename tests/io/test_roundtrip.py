@@ -84,10 +84,12 @@ def write_read(shots: Shots, d: Path, fmt: str) -> Shots:
         assert not p.exists()
         return shots
     dropped = kept < len(shots)
-    with warnings.catch_warnings(record=True) as w:
-        warnings.simplefilter("always", DistoxcalWarning)
-        save(shots, p, format=fmt)
-    assert bool(w) == dropped  # leaving shots out is said, never silent
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # said as data, not as a warning
+        notes = save(shots, p, format=fmt)
+    assert bool(notes) == dropped  # leaving shots out is said, never silent
+    if dropped:
+        assert str(len(shots) - kept) in notes[0]
     return load(p, format=fmt)
 
 

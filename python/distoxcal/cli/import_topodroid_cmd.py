@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from typing import Any
 
 from distoxcal.cli.options import add_json, print_json
@@ -34,9 +35,11 @@ def run(args: argparse.Namespace) -> int:
             "file": args.database, "instruments_created": rep.instruments,
             "calibrations": [{"instrument": i, "name": n} for i, n in rep.calibrations],
             "skipped": [{"instrument": i, "name": n} for i, n in rep.skipped],
-            "shots": rep.shots,
+            "shots": rep.shots, "warnings": rep.warnings,
         })
         return 0
+    for note in rep.warnings:
+        sys.stderr.write(f"warning: {note}\n")
     print(f"imported {len(rep.calibrations)} calibration(s), {rep.shots} shots, from "
           f"{args.database}" + (f"; new instruments: {', '.join(rep.instruments)}"
                                 if rep.instruments else ""))

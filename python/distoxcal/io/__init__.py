@@ -1,7 +1,10 @@
 """Calibration file formats: one module per format, each with ``read`` and ``write``.
 
-:func:`load` picks the format by name, else by the file's suffix and content, and says which
-formats it tried when none fits. :func:`save` writes atomically.
+:func:`load` reads a path, an open file or bytes; it picks the format by name, else by the
+file's suffix and content, and says which formats it tried when none fits. :func:`save` picks
+the writer by the suffix (:func:`format_for`) and writes atomically; :func:`dumps` gives the
+text. What a reader or a writer noticed and got past comes back as data (``Shots.warnings``, the
+tuple :func:`save` and :func:`dumps` return), never through ``warnings.warn``.
 """
 
 from __future__ import annotations
@@ -10,13 +13,13 @@ import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 from distoxcal.errors import OptionError, ParseError, UnknownFormatError
 from distoxcal.io import pockettopo, sexytopo, simple_csv, topodroid_csv, topolinux
 from distoxcal.shots import Shots
 
-__all__ = ["FORMATS", "Format", "load", "save"]
+__all__ = ["FORMATS", "Format", "Source", "dumps", "format_for", "load", "save", "writable"]
 
 
 @dataclass(frozen=True)
@@ -33,10 +36,15 @@ class Format:
     name: str
     suffixes: tuple[str, ...]
     description: str
-    sniff: Callable[[str], bool]
-    read: Callable[[str, str], Shots]
-    write: Callable[..., str]
+    sniff: Callable[[Any], bool]
+    read: Callable[..., Shots]
+    write: Callable[..., str] | None
     carries: frozenset[str] = frozenset({"raw"})
+    binary: bool = False
+    """Whether ``sniff`` and ``read`` take the file's bytes (else its text)."""
+    beside: bool = False
+    """Whether ``read`` takes a third argument: the file's folder (None when not a path), where
+    a companion file may be."""
 
 
 FORMATS: dict[str, Format] = {
@@ -62,21 +70,57 @@ FORMATS: dict[str, Format] = {
 """Formats by name, in the order :func:`load` tries them."""
 
 
-def _read_text(path: str) -> str:
+Source = str | os.PathLike[str] | bytes | bytearray | memoryview | IO[bytes] | IO[str]
+"""What :func:`load` reads: a path, bytes, or a file open in binary or text mode."""
+
+
+def _bytes(source: Source, name: str | None) -> tuple[bytes | str, str, str | None]:
+    """The content, the name for messages, and the real path (None unless a path was given)."""
+    if isinstance(source, (str, os.PathLike)):
+        p = os.fspath(source)
+        with open(p, "rb") as f:
+            return f.read(), name or p, p
+    if isinstance(source, (bytes, bytearray, memoryview)):
+        return bytes(source), name or "<bytes>", None
+    if hasattr(source, "read"):
+        data = source.read()
+        own = getattr(source, "name", None)
+        label = name or (own if isinstance(own, str) else "<file>")
+        if isinstance(data, (str, bytes)):
+            return data, label, None
+    raise OptionError("source", type(source).__name__,
+                      "a path, bytes, or a file open for reading")
+
+
+def _text(data: bytes | str, name: str) -> str:
+    """The text of ``data``: UTF-8 with an optional byte-order mark, valid Unicode only."""
+    if isinstance(data, bytes):
+        try:
+            return data.decode("utf-8-sig")
+        except UnicodeDecodeError as e:
+            line = data.count(b"\n", 0, e.start) + 1
+            raise ParseError(f"not a UTF-8 text file ({e.reason})", path=name, line=line,
+                             value=data[e.start:e.start + 4].hex()) from None
+    text = data[1:] if data.startswith("\ufeff") else data
     try:
-        with open(path, encoding="utf-8-sig", newline="") as f:
-            return f.read()
-    except UnicodeDecodeError as e:
-        raise ParseError(f"not a text file ({e.reason})", path=path) from None
+        text.encode("utf-8")
+    except UnicodeEncodeError as e:  # a lone surrogate, from a text file or a str
+        raise ParseError(f"not valid Unicode ({e.reason})", path=name,
+                         line=text.count("\n", 0, e.start) + 1,
+                         value=f"U+{ord(text[e.start]):04X}") from None
+    return text
 
 
-def load(path: str | os.PathLike[str], format: str | None = None) -> Shots:
-    """Read calibration shots from a file.
+def load(source: Source, *, name: str | None = None, format: str | None = None) -> Shots:
+    r"""Read calibration shots from a file, an open file or bytes.
 
     Parameters
     ----------
-    path : path-like
-        The file.
+    source : path-like, bytes, or a file open in binary or text mode
+        What to read.
+    name : str, optional
+        The file's name for messages, ``Shots.source`` and the suffix that orders the formats
+        tried (default: the path, or the open file's name).
     format : str, optional
         One of :data:`FORMATS`; by default chosen by suffix and content.
 
@@ -87,19 +131,57 @@ def load(path: str | os.PathLike[str], format: str | None = None) -> Shots:
     UnknownFormatError
         No format recognises the file.
 
+    Examples
+    --------
+    >>> s = load(b"gx,gy,gz,mx,my,mz,group\n1,2,3,4,5,6,1\n", name="upload.csv")
+    >>> len(s), s.source, s.warnings
+    (1, 'upload.csv', ())
+
     """
-    p = os.fspath(path)
+    if format is not None and format not in FORMATS:
+        raise OptionError("format", format, list(FORMATS))
+    data, label, path = _bytes(source, name)
+    folder = None if path is None else Path(path).parent
+    suffix = Path(label).suffix.lower()
     if format is not None:
-        if format not in FORMATS:
-            raise OptionError("format", format, list(FORMATS))
-        return FORMATS[format].read(p, _read_text(p))
-    text = _read_text(p)
-    suffix = Path(p).suffix.lower()
-    candidates = sorted(FORMATS.values(), key=lambda f: suffix not in f.suffixes)
+        candidates = [FORMATS[format]]
+    else:
+        candidates = sorted(FORMATS.values(), key=lambda f: suffix not in f.suffixes)
+    text: str | None = None
     for f in candidates:
-        if f.sniff(text):
-            return f.read(p, text)
-    raise UnknownFormatError(p, [f.name for f in candidates])
+        if f.binary:
+            content: Any = data.encode("utf-8", "surrogatepass") if isinstance(data, str) \
+                else data
+        else:
+            if text is None:
+                text = _text(data, label)
+            content = text
+        if format is None and not f.sniff(content):
+            continue
+        shots = f.read(label, content, folder) if f.beside else f.read(label, content)
+        return shots if shots.source == label else shots.replace(source=label)
+    raise UnknownFormatError(label, [f.name for f in candidates])
+
+
+def format_for(path: str | os.PathLike[str]) -> str:
+    """The format :func:`save` writes for ``path``: the first in :data:`FORMATS` that lists its
+    suffix (``.csv`` TopoDroid's CSV, ``.txt`` TopoLinux's, ``.json`` SexyTopo's, ...).
+
+    >>> format_for("jan.json"), format_for("jan.CSV")
+    ('sexytopo', 'topodroid-csv')
+
+    """
+    suffix = Path(path).suffix.lower()
+    for f in FORMATS.values():
+        if suffix in f.suffixes and f.write is not None:
+            return f.name
+    raise OptionError("format", None, f"a format for {os.fspath(path)!r} (no writer for the "
+                      f"suffix {suffix or 'none'!r}): one of " + ", ".join(writable()))
+
+
+def writable() -> list[str]:
+    """The formats that have a writer."""
+    return [f.name for f in FORMATS.values() if f.write is not None]
 
 
 def atomic_write(path: str | os.PathLike[str], text: str) -> None:
@@ -117,10 +199,27 @@ def atomic_write(path: str | os.PathLike[str], text: str) -> None:
         raise
 
 
+def dumps(shots: Shots, format: str, **options: Any) -> tuple[str, tuple[str, ...]]:
+    """The text of ``shots`` in ``format``, and what the writer said (shots left out).
+
+    ``options`` go to the format's writer (TopoDroid's CSV takes ``result`` and ``second``).
+    """
+    if format not in FORMATS or FORMATS[format].write is None:
+        raise OptionError("format", format, writable())
+    notes: list[str] = []
+    writer = FORMATS[format].write
+    assert writer is not None
+    text = writer(shots, notes=notes, **options)
+    return text, tuple(notes)
+
+
 def save(shots: Shots, path: str | os.PathLike[str], format: str | None = None,
-         **options: Any) -> None:
-    """Write shots to a file atomically, in ``format`` (default: by suffix, the simple CSV)."""
-    name = format or "csv"
-    if name not in FORMATS:
-        raise OptionError("format", name, list(FORMATS))
-    atomic_write(path, FORMATS[name].write(shots, **options))
+         **options: Any) -> tuple[str, ...]:
+    """Write shots to a file atomically, in ``format`` (default: by suffix, :func:`format_for`).
+
+    Returns what the writer said, as :func:`dumps` does: the shots a format could not hold and
+    left out.
+    """
+    text, notes = dumps(shots, format or format_for(path), **options)
+    atomic_write(path, text)
+    return notes

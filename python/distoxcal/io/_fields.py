@@ -9,10 +9,11 @@ integers of over 4300 digits, and a group above 64 bits does not fit the shots' 
 from __future__ import annotations
 
 import re
+import warnings
 
-from distoxcal.errors import ParseError
+from distoxcal.errors import DistoxcalWarning, ParseError
 
-__all__ = ["GROUP_LIMIT", "MAX_CHARS", "READING_LIMIT", "integer", "short"]
+__all__ = ["GROUP_LIMIT", "MAX_CHARS", "READING_LIMIT", "integer", "note", "short"]
 
 READING_LIMIT = 32768
 """A raw reading lies within -32768..32768 (+32768 is TopoDroid's saturation marker)."""
@@ -73,3 +74,11 @@ is outside -2147483647..2147483647
     if not -lim <= v <= lim:
         raise ParseError(f"{v} is outside {rng}", path=path, line=line, field=field, value=v)
     return v
+
+
+def note(notes: list[str] | None, text: str) -> None:
+    """Add ``text`` to ``notes``, or warn with it when there is no list to add to."""
+    if notes is None:
+        warnings.warn(text, DistoxcalWarning, stacklevel=4)
+    else:
+        notes.append(text)

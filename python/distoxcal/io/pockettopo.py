@@ -13,12 +13,12 @@ group at or below 0, with a warning (and refuses when that leaves none).
 from __future__ import annotations
 
 import re
-import warnings
 
 import numpy as np
 
-from distoxcal.errors import DistoxcalWarning, OptionError, ParseError
+from distoxcal.errors import OptionError, ParseError
 from distoxcal.io._fields import integer, short
+from distoxcal.io._fields import note as _note
 from distoxcal.shots import Shots
 
 __all__ = ["read", "sniff", "write"]
@@ -75,16 +75,19 @@ def read(path: str, text: str) -> Shots:
                              source=path)
 
 
-def write(shots: Shots) -> str:
-    """PocketTopo's text for the normal shots with a group above 0 (first sensor set)."""
+def write(shots: Shots, *, notes: list[str] | None = None) -> str:
+    """PocketTopo's text for the normal shots with a group above 0 (first sensor set).
+
+    What is left out is said in ``notes`` when given, else as a warning.
+    """
     keep = np.flatnonzero((shots.status == 0) & (shots.groups > 0))
     if not len(keep):
         raise OptionError("shots", f"{len(shots)} shots, none grouped",
                           "grouped shots (PocketTopo's format would hold none)")
     dropped = len(shots) - len(keep)
     if dropped:
-        warnings.warn(f"{dropped} deleted or ungrouped shots left out: PocketTopo's format "
-                      "cannot mark them", DistoxcalWarning, stacklevel=3)
+        _note(notes, f"{dropped} deleted or ungrouped shots left out: PocketTopo's format "
+              "cannot mark them")
     g = shots.groups[keep]
     # runs of one group number; a run of one shot is written without a letter
     starts = [0] + [i for i in range(1, len(g)) if g[i] != g[i - 1]]

@@ -9,13 +9,13 @@ object are ignored.
 from __future__ import annotations
 
 import json
-import warnings
 from typing import Any
 
 import numpy as np
 
-from distoxcal.errors import DistoxcalWarning, OptionError, ParseError
+from distoxcal.errors import OptionError, ParseError
 from distoxcal.io._fields import MAX_CHARS, short
+from distoxcal.io._fields import note as _note
 from distoxcal.shots import Shots
 
 __all__ = ["read", "sniff", "write"]
@@ -136,13 +136,16 @@ def read(path: str, text: str) -> Shots:
     return Shots.from_arrays(np.array(raw, dtype=np.int64), meta={}, source=path)
 
 
-def write(shots: Shots) -> str:
-    """SexyTopo's JSON for the shots not deleted (first sensor set)."""
+def write(shots: Shots, *, notes: list[str] | None = None) -> str:
+    """SexyTopo's JSON for the shots not deleted (first sensor set).
+
+    What is left out is said in ``notes`` when given, else as a warning.
+    """
     keep = np.flatnonzero(shots.status == 0)
     if not len(keep):
         raise OptionError("shots", f"{len(shots)} shots, all deleted", "shots not deleted")
     if len(keep) < len(shots):
-        warnings.warn(f"{len(shots) - len(keep)} deleted shots left out: SexyTopo's format "
-                      "cannot mark them", DistoxcalWarning, stacklevel=3)
+        _note(notes, f"{len(shots) - len(keep)} deleted shots left out: SexyTopo's format "
+              "cannot mark them")
     rows = [{n: int(v) for n, v in zip(NAMES, shots.raw[i], strict=True)} for i in keep]
     return json.dumps(rows, indent=4) + "\n"

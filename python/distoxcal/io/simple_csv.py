@@ -78,10 +78,11 @@ def read(path: str, text: str) -> Shots:
     )
 
 
-def write(shots: Shots, *, status: bool | None = None) -> str:
+def write(shots: Shots, *, status: bool | None = None, notes: list[str] | None = None) -> str:
     """The simple CSV text of ``shots``.
 
     A ``status`` column is written when any shot is deleted, or as ``status`` says.
+    It leaves nothing out, so it adds nothing to ``notes``.
     """
     with_status = bool(np.any(shots.status)) if status is None else status
     cols = [*FIRST, *(SECOND if shots.raw2 is not None else ()), "group",

@@ -190,11 +190,11 @@ def _coeff_lines(r: Any) -> list[str]:
 
 
 def write(shots: Shots, *, result: Any = None, second: Any = None,
-          today: _dt.date | None = None) -> str:
+          today: _dt.date | None = None, notes: list[str] | None = None) -> str:
     """TopoDroid's export text of ``shots``.
 
     The coefficient lines of ``result``, and of ``second`` (the second sensor set's result), are
-    written when given.
+    written when given. It leaves nothing out, so it adds nothing to ``notes``.
     """
     from distoxcal import __version__
 

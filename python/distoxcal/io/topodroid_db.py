@@ -227,8 +227,12 @@ def _num(v: Any, kind: type, default: Any, path: str, where: str, col: str) -> A
                          f"got {v!r}", path=path, field=col, value=v) from None
 
 
-def read(path: str | os.PathLike[str]) -> Database:
+def read(source: str | os.PathLike[str] | bytes, *, name: str | None = None) -> Database:
     """Read a TopoDroid device database (read-only; the file is not changed).
+
+    ``source`` is the file's path or its bytes (an upload: read in memory, no file is written);
+    ``name`` names it in messages and in :attr:`Database.path` (default: the path, or
+    ``<bytes>``).
 
     Raises
     ------
@@ -237,14 +241,27 @@ def read(path: str | os.PathLike[str]) -> Database:
         wrong: the error names table, row and column.
 
     """
-    p = os.fspath(path)
-    if not Path(p).is_file():
-        raise FileNotFoundError(2, "no such file", p)
-    uri = Path(p).resolve().as_uri() + "?mode=ro"
-    try:
-        conn = sqlite3.connect(uri, uri=True)
-    except sqlite3.Error as e:
-        raise ParseError(f"cannot open as SQLite ({e})", path=p) from None
+    if isinstance(source, (bytes, bytearray, memoryview)):
+        p = name or "<bytes>"
+        data = bytearray(source)
+        if data[18:20] == b"\x02\x02":  # WAL mode: SQLite opens the bytes in memory only as
+            data[18:20] = b"\x01\x01"  # a rollback-journal database, the same pages else
+        conn = sqlite3.connect(":memory:")
+        try:
+            conn.deserialize(bytes(data))
+        except sqlite3.Error as e:
+            conn.close()
+            raise ParseError(f"cannot open as SQLite ({e})", path=p) from None
+    else:
+        p = name or os.fspath(source)
+        path = os.fspath(source)
+        if not Path(path).is_file():
+            raise FileNotFoundError(2, "no such file", path)
+        uri = Path(path).resolve().as_uri() + "?mode=ro"
+        try:
+            conn = sqlite3.connect(uri, uri=True)
+        except sqlite3.Error as e:
+            raise ParseError(f"cannot open as SQLite ({e})", path=p) from None
     conn.text_factory = lambda b: b.decode("utf-8", errors="replace")
     conn.row_factory = sqlite3.Row
     try:

@@ -101,8 +101,11 @@ def read(path: str, text: str) -> Shots:
                              meta={}, source=path)
 
 
-def write(shots: Shots) -> str:
-    """TopoLinux's text for ``shots`` (the first sensor set)."""
+def write(shots: Shots, *, notes: list[str] | None = None) -> str:
+    """TopoLinux's text for ``shots`` (the first sensor set).
+
+    It leaves nothing out, so it adds nothing to ``notes``.
+    """
     out = ["#"]
     for i in range(len(shots)):
         words = " ".join(f"0x{int(v) & 0xFFFF:04x}" for v in shots.raw[i])

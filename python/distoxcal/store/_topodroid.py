@@ -36,6 +36,8 @@ class ImportReport:
     calibrations: list[tuple[str, str]] = field(default_factory=list)
     skipped: list[tuple[str, str]] = field(default_factory=list)
     shots: int = 0
+    warnings: list[str] = field(default_factory=list)
+    """The reader's warnings: values of the database read as unknown."""
 
 
 def _instrument(db: Database, address: str, dev: topodroid_db.Device | None, sensors: int,
@@ -70,7 +72,7 @@ def import_database(db: Database, td: topodroid_db.Database, *,
         ``skip_existing``, which leaves it as it is). Nothing is imported then.
 
     """
-    report = ImportReport()
+    report = ImportReport(warnings=list(td.warnings))
     origin_file = Path(td.path).name
     by_address = {d.address.lower(): d for d in td.devices if d.address}
     with db.atomic():
