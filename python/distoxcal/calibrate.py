@@ -16,6 +16,7 @@ from distoxcal.axes import Axes, apply_axes, parse_optional
 from distoxcal.errors import DistoxcalError, DistoxcalWarning, OptionError
 from distoxcal.result import CalibrationResult
 from distoxcal.shots import Shots
+from distoxcal.verdict import fit_reasons, judge
 
 __all__ = [
     "ALGORITHMS",
@@ -271,8 +272,11 @@ def calibrate(
                         outlier_threshold=float(outlier_threshold))
     if engine == "min":
         settings.update(beta=float(beta), gamma=float(gamma))
-    return CalibrationResult._from_engine(d, algorithm=engine, policy=policy, groups=g,
-                                          sensor_set=sensor_set, settings=settings)
+    result = CalibrationResult._from_engine(d, algorithm=engine, policy=policy, groups=g,
+                                            sensor_set=sensor_set, settings=settings)
+    # Every result carries its verdict (distoxcal.verdict): what to trust, and why not.
+    object.__setattr__(result, "verdict", judge(shots, result))
+    return result
 
 
 def _choose(shots: Shots, g: np.ndarray, opts: Mapping[str, Any], family: str | None,
@@ -300,6 +304,13 @@ def _choose(shots: Shots, g: np.ndarray, opts: Mapping[str, Any], family: str | 
         fits[name] = d
         scores[name] = {"in_sample": _spread(d["in_sample"]), "crossval": _spread(d["logo"])}
     rated = [(n, s["crossval"]["rms_deg"]) for n, s in scores.items() if "crossval" in s]
+    # Never choose a candidate judged bad from its own fit when another is not.
+    bad = {n for n, _ in rated if any(
+        x.level == "bad" for x in fit_reasons(fits[n], float(fits[n]["dip_deg"]), True))}
+    for n in bad:
+        scores[n]["verdict"] = "bad"
+    if bad and len(bad) < len(rated):
+        rated = [(n, r) for n, r in rated if n not in bad]
     if not rated:
         # The shots cannot be calibrated at all: say why, as the algorithms do.
         raise failures[0]

@@ -22,9 +22,12 @@ import numpy.typing as npt
 from distoxcal.errors import OptionError
 from distoxcal.shots import Shots
 
-__all__ = ["STANDARD_DESIGN", "Simulation", "Truth", "simulate"]
+__all__ = ["AXES", "STANDARD_DESIGN", "Simulation", "Truth", "simulate"]
 
 FV = 24000.0
+
+AXES = ("gx", "gy", "gz", "mx", "my", "mz")
+"""The raw axes, in the order of a shot's six readings."""
 
 STANDARD_DESIGN: tuple[tuple[float, float], ...] = (
     (0, 0), (90, 0), (180, 0), (270, 0),
@@ -96,6 +99,17 @@ def _fibonacci(n: int) -> list[tuple[float, float]]:
     return [(float(a), float(np.degrees(np.arcsin(c)))) for a, c in zip(az, z, strict=True)]
 
 
+def _miswire(raw: np.ndarray, flip: tuple[str, ...], swap: tuple[str, str] | None) -> np.ndarray:
+    """Raw readings with the axes ``flip`` negated, then the two of ``swap`` exchanged."""
+    out = raw.copy()
+    for a in flip:
+        out[:, AXES.index(a)] *= -1
+    if swap is not None:
+        i, j = AXES.index(swap[0]), AXES.index(swap[1])
+        out[:, [i, j]] = out[:, [j, i]]
+    return out
+
+
 @dataclass(frozen=True)
 class Simulation:
     """A simulated calibration: the shots, the truth and a noise-free test set."""
@@ -160,6 +174,10 @@ def simulate(
     two_sensors: bool = False,
     test_shots: int = 400,
     truth: Truth | None = None,
+    flip: tuple[str, ...] = (),
+    swap: tuple[str, str] | None = None,
+    roll_span: float = 360.0,
+    clino_span: float = 180.0,
 ) -> Simulation:
     """Simulate a calibration.
 
@@ -185,6 +203,18 @@ def simulate(
         Noise-free test shots in uniformly random orientations.
     truth : Truth, optional
         Use this truth instead of drawing one (for many calibrations of one instrument).
+    flip : tuple of str
+        Raw axes of sensor set 1 (``gx`` ... ``mz``) to negate, as a miswired sensor would. The
+        truth stays that of the correct wiring; the test set's raw readings are miswired alike, so
+        :meth:`Simulation.score` measures what the calibration does to real directions.
+    swap : (str, str), optional
+        Two raw axes of one sensor of set 1 to exchange, after ``flip``.
+    roll_span : float
+        Degrees the rolls of each direction span: 360 (default) spreads them around the circle
+        with scatter; less puts them evenly from a random start over that arc, without scatter.
+    clino_span : float
+        Degrees the clinos span: 180 (default) is the design as it is; less scales every clino
+        into +-span/2 (0: all shots level).
 
     """
     for name, v in (("sigma_g", sigma_g), ("sigma_m", sigma_m), ("point", point), ("nl", nl)):
@@ -194,6 +224,14 @@ def simulate(
                          ("test_shots", test_shots, 1), ("outliers", outliers, 0)):
         if not isinstance(iv, (int, np.integer)) or iv < lo:
             raise OptionError(name, iv, f"an integer >= {lo}")
+    for name, fv, hi in (("roll_span", roll_span, 360.0), ("clino_span", clino_span, 180.0)):
+        if not np.isfinite(fv) or not 0 <= fv <= hi:
+            raise OptionError(name, fv, f"degrees from 0 to {hi:.0f}")
+    for a in (*flip, *(swap or ())):
+        if a not in AXES:
+            raise OptionError("flip" if a in flip else "swap", a, AXES)
+    if swap is not None and (len(swap) != 2 or swap[0] == swap[1] or swap[0][0] != swap[1][0]):
+        raise OptionError("swap", ",".join(swap), "two different axes of one sensor, e.g. mx,my")
     if outliers > directions * rolls:
         raise OptionError("outliers", outliers, f"at most {directions * rolls} (the shots)")
     rng = np.random.default_rng(seed)
@@ -201,12 +239,17 @@ def simulate(
     t2 = _truth(rng, nl) if two_sensors else None
     design = list(STANDARD_DESIGN) if directions == 14 else _fibonacci(directions)
     az, cl, roll, grp = [], [], [], []
+    scale = clino_span / 180.0
     for k, (a, c) in enumerate(design):
         turn = rng.uniform(-20, 20)
+        start = rng.uniform(0, 360) if roll_span < 360 else 0.0
         for r in range(rolls):
             az.append(a + turn)
-            cl.append(c)
-            roll.append(360.0 * r / rolls + rng.uniform(-15, 15))
+            cl.append(c * scale)
+            if roll_span < 360:
+                roll.append(start + (roll_span * r / (rolls - 1) if rolls > 1 else 0.0))
+            else:
+                roll.append(360.0 * r / rolls + rng.uniform(-15, 15))
             grp.append(k + 1)
     n = len(az)
     az_a = np.radians(np.array(az) + rng.normal(0, point, n) if point > 0 else np.array(az))
@@ -221,6 +264,7 @@ def simulate(
     bad = np.sort(rng.choice(n, size=outliers, replace=False)) if outliers else np.array([], int)
     for i in bad:
         raw[i, 3:] += rng.normal(0, 1500, 3)
+    raw = _miswire(raw, flip, swap)
     raw2 = None
     if t2 is not None:
         g2, m2 = _rot(az_a, cl_a, roll_a, np.radians(t2.dip))
@@ -237,7 +281,10 @@ def simulate(
     tg, tm = _rot(taz, tcl, troll, dip)
     settings = {"seed": seed, "sigma_g": float(sigma_g), "sigma_m": float(sigma_m),
                 "point": float(point), "outliers": outliers, "nl": float(nl),
-                "directions": directions, "rolls": rolls, "two_sensors": two_sensors}
-    return Simulation(shots=shots, truth=t1, second=t2, test_raw=t1.raw(tg, tm),
+                "directions": directions, "rolls": rolls, "two_sensors": two_sensors,
+                "flip": list(flip), "swap": None if swap is None else list(swap),
+                "roll_span": float(roll_span), "clino_span": float(clino_span)}
+    return Simulation(shots=shots, truth=t1, second=t2,
+                      test_raw=_miswire(t1.raw(tg, tm), flip, swap),
                       test_angles=np.degrees(np.stack([taz, tcl, troll], axis=1)),
                       outlier_shots=tuple(int(i) for i in bad), settings=settings)

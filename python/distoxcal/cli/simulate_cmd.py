@@ -6,7 +6,8 @@ import argparse
 from typing import Any
 
 from distoxcal.cli.options import add_json, print_json
-from distoxcal.simulate import simulate
+from distoxcal.errors import OptionError
+from distoxcal.simulate import AXES, simulate
 
 
 def register(sub: Any) -> None:
@@ -32,6 +33,16 @@ def register(sub: Any) -> None:
                    help="14: the standard design; otherwise N directions spread evenly")
     p.add_argument("--rolls", type=int, default=4, metavar="R",
                    help="rolls per direction, evenly spaced plus scatter (default 4)")
+    p.add_argument("--flip", action="append", default=[], metavar="AXIS", choices=AXES,
+                   help="negate this raw axis of sensor set 1, as a miswired sensor would "
+                        "(gx gy gz mx my mz; may be given more than once)")
+    p.add_argument("--swap", metavar="A,B", default=None,
+                   help="exchange two raw axes of one sensor of set 1, e.g. mx,my")
+    p.add_argument("--roll-span", type=float, default=360.0, metavar="DEG",
+                   help="degrees the rolls of each direction span (default 360: all round; "
+                        "less puts them evenly over that arc)")
+    p.add_argument("--clino-span", type=float, default=180.0, metavar="DEG",
+                   help="degrees the clinos span (default 180; 0: every shot level)")
     p.add_argument("--two-sensors", action=argparse.BooleanOptionalAction, default=False,
                    help="a second sensor set with its own truth (Cavway X1)")
     add_json(p)
@@ -40,16 +51,25 @@ def register(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the command."""
+    swap = None
+    if args.swap is not None:
+        parts = tuple(p.strip().lower() for p in args.swap.split(","))
+        if len(parts) != 2:
+            raise OptionError("--swap", args.swap, "two axes of one sensor, e.g. mx,my")
+        swap = (parts[0], parts[1])
     sim = simulate(args.seed, sigma_g=args.sigma_g, sigma_m=args.sigma_m, point=args.point,
                    outliers=args.outliers, nl=args.nl, directions=args.directions,
-                   rolls=args.rolls, two_sensors=args.two_sensors)
+                   rolls=args.rolls, two_sensors=args.two_sensors, flip=tuple(args.flip),
+                   swap=swap, roll_span=args.roll_span, clino_span=args.clino_span)
     files = sim.save(args.outdir)
     if args.json:
         print_json({"files": [str(f) for f in files], "shots": len(sim.shots),
                     "settings": sim.settings, "truth": sim.truth_dict()})
     else:
+        # Shots are numbered from 1, as ml's outliers and every shot table name them.
+        named = ", ".join(str(i + 1) for i in sim.outlier_shots) or "none"
         print(f"{len(sim.shots)} shots in {sim.settings['directions']} directions; "
-              f"outliers {list(sim.outlier_shots)}; dip {sim.truth.dip:.2f}°")
+              f"outlier shots {named}; dip {sim.truth.dip:.2f}°")
         for f in files:
             print(f)
     return 0

@@ -68,6 +68,9 @@ def coefficients_text(r: CalibrationResult) -> str:
     if r.objective is not None:
         lines.append(f"Error function E: {r.objective:.6g} (largest gradient component "
                      f"{_num(r.gradient_max, '{:.2e}')})")
+    verdict = getattr(r, "verdict", None)
+    if verdict is not None:
+        lines += ["", verdict.text()]
     return "\n".join(lines)
 
 

@@ -1,0 +1,211 @@
+"""The verdict: real sets are good and clear of every limit, broken ones are judged right.
+
+The simulated sets use seeds of this file's own (4100 on), never those of the benchmark.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+import distoxcal
+from distoxcal.result import CalibrationResult
+from distoxcal.simulate import AXES, simulate
+from distoxcal.verdict import (
+    ANGLE_LIMIT,
+    BAD_ROTATION_DEG,
+    DESIGN_DOUBTFUL,
+    FIELD_ANGLE_DEG,
+    FIELD_SHOTS,
+    FIELD_STRENGTH,
+    SINGULAR_CONDITION,
+    Verdict,
+    angle_consistency,
+    design_bound,
+    frame_rotation_deg,
+    judge,
+    turn_agreement,
+)
+
+calibrate_module = importlib.import_module("distoxcal.calibrate")
+DATA = Path(__file__).parent.parent / "data"
+EXT = DATA / "external"
+GOOD = [DATA / "real/distox2-a.csv", DATA / "real/distox2-b.csv",
+        *sorted((DATA / "synthetic").glob("*/calib.csv")),
+        EXT / "topolinux-log-2012/tl2012-a.csv", EXT / "topolinux-log-2012/tl2012-b.csv",
+        EXT / "ponycal-lwb-rr1/LWB-RR1-gyflip.csv"]
+ALGORITHMS = ("auto", "linear", "ml")
+
+
+def _calibrate(shots: Any, algorithm: str, **kw: Any) -> CalibrationResult:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return distoxcal.calibrate(shots, algorithm=algorithm, **kw)
+
+
+@pytest.mark.parametrize("path", GOOD, ids=lambda p: f"{p.parent.name}/{p.name}")
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
+def test_real_and_clean_sets_are_good(path: Path, algorithm: str) -> None:
+    r = _calibrate(path, algorithm)
+    assert r.verdict is not None
+    assert r.verdict.level == "good", r.verdict.text()
+
+
+@pytest.mark.parametrize("path", GOOD, ids=lambda p: f"{p.parent.name}/{p.name}")
+def test_real_sets_stay_clear_of_the_limits(path: Path) -> None:
+    """Each limit with the margin the module's docs claim, on every good set."""
+    shots = distoxcal.load(path)
+    r = _calibrate(shots, "linear")
+    assert turn_agreement(shots.raw_f64, r.groups) > 0.99
+    assert angle_consistency(shots.raw_f64) < 0.4 < ANGLE_LIMIT
+    angle, det = frame_rotation_deg(r.aG, r.aM)
+    assert det > 0 and angle < 3.0 < BAD_ROTATION_DEG
+    assert np.linalg.det(r.aG) > 0 and np.linalg.det(r.aM) > 0
+    assert max(np.linalg.cond(r.aG), np.linalg.cond(r.aM)) < 1.2 < SINGULAR_CONDITION
+    assert design_bound(shots, r.groups, r).ratio < 1.25 < DESIGN_DOUBTFUL
+    gm = r.apply(shots.raw_f64[r.groups > 0])
+    mag = np.linalg.norm(gm[:, 3:], axis=1)
+    ang = np.degrees(np.arccos(np.sum(gm[:, :3] * gm[:, 3:], axis=1)
+                               / np.linalg.norm(gm[:, :3], axis=1) / mag))
+    off = (np.abs(mag / np.median(mag) - 1) > FIELD_STRENGTH) \
+        | (np.abs(ang - np.median(ang)) > FIELD_ANGLE_DEG)
+    # Only the outliers set's two planted outliers are off, and two are fewer than several.
+    assert off.sum() <= (2 if path.parent.name == "outliers" else 0) < FIELD_SHOTS
+
+
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
+def test_ponycal_as_published_is_bad_with_mirrored_axes(algorithm: str) -> None:
+    r = _calibrate(EXT / "ponycal-lwb-rr1/LWB-RR1.csv", algorithm)
+    assert r.verdict is not None and r.verdict.level == "bad"
+    reason = next(x for x in r.verdict.reasons if x.code == "mirrored-axes")
+    # The two single-axis fixes: G_y (the right one, as the targets show) or M_y.
+    assert "--axes gx,-gy,gz,mx,my,mz" in reason.text
+    assert "--axes gx,gy,gz,mx,-my,mz" in reason.text
+
+
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
+def test_pufine_is_underdetermined(algorithm: str) -> None:
+    r = _calibrate(EXT / "sap5-calibration-tests/pufine.csv", algorithm)
+    assert r.verdict is not None and r.verdict.level != "good"
+    assert "underdetermined" in r.verdict.codes
+
+
+@pytest.mark.parametrize("name", ["pu", "will2", "will4"])
+def test_sap_24_shot_layout_is_doubtful_by_its_design(name: str) -> None:
+    """8 single shots and two groups of 8 rolls: twice the standard's uncertainty or a little
+    more, and two groups. Doubtful, not bad: no limit was chosen to fit these files."""
+    shots = distoxcal.load(EXT / f"sap5-calibration-tests/{name}.csv")
+    r = _calibrate(shots, "ml")
+    assert r.verdict is not None and r.verdict.level == "doubtful"
+    assert {"underdetermined", "few-groups"} <= set(r.verdict.codes)
+    assert 2.0 < design_bound(shots, r.groups, r).ratio < 2.5
+
+
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
+def test_random_readings_are_a_degenerate_fit(algorithm: str) -> None:
+    # Before the verdict these came out at about 0.01 degrees with a dip of -90, exit 0.
+    r = _calibrate(DATA / "verdict/random-readings.csv", algorithm)
+    assert r.verdict is not None and r.verdict.level == "bad"
+    assert "degenerate-fit" in r.verdict.codes
+
+
+MIRRORS = [{"flip": (a,)} for a in AXES] + [{"swap": ("mx", "my")}, {"swap": ("gx", "gz")},
+                                            {"swap": ("gy", "gz")}]
+
+
+@pytest.mark.parametrize("case", MIRRORS, ids=lambda c: "-".join(next(iter(c.values()))))
+@pytest.mark.parametrize("seed", [4101, 4102])
+def test_simulated_mirrored_sets_are_bad_whether_or_not_the_fit_compensated(
+        case: dict[str, Any], seed: int) -> None:
+    sim = simulate(seed, **case)
+    for algorithm in ALGORITHMS:
+        r = _calibrate(sim.shots, algorithm)
+        assert r.verdict is not None and r.verdict.level == "bad", (algorithm, r.verdict)
+        assert "mirrored-axes" in r.verdict.codes, (algorithm, r.verdict.codes)
+
+
+@pytest.mark.parametrize("design", [{"roll_span": 120, "clino_span": 0},
+                                    {"directions": 4, "clino_span": 0}],
+                         ids=["third-of-a-turn-level", "four-level-directions"])
+@pytest.mark.parametrize("seed", [4201, 4202, 4203])
+def test_poorly_determined_designs_are_not_good(design: dict[str, Any], seed: int) -> None:
+    sim = simulate(seed, **design)
+    for algorithm in ("linear", "ml"):
+        r = _calibrate(sim.shots, algorithm)
+        assert r.verdict is not None and r.verdict.level != "good"
+        assert "underdetermined" in r.verdict.codes
+
+
+def test_sixteen_shots_in_four_groups_are_judged_by_their_design() -> None:
+    sim = simulate(4301, directions=4)
+    r = _calibrate(sim.shots, "linear")
+    assert len(sim.shots) == 16 and r.verdict is not None
+    assert r.verdict.level == "doubtful" and "few-groups" in r.verdict.codes
+
+
+def test_noisy_instrument_with_a_good_design_is_not_underdetermined() -> None:
+    sim = simulate(4401, sigma_g=200, sigma_m=200)
+    r = _calibrate(sim.shots, "linear")
+    assert r.verdict is not None and "underdetermined" not in r.verdict.codes
+
+
+def test_clean_simulated_sets_are_good_and_their_error_small() -> None:
+    for seed in range(4501, 4506):
+        sim = simulate(seed)
+        r = _calibrate(sim.shots, "auto")
+        assert r.verdict is not None and r.verdict.level == "good"
+        assert sim.score(r.angles(sim.test_raw)) < 0.5
+
+
+def test_dip_mismatch_only_with_a_known_site() -> None:
+    sim = simulate(4601)
+    r = _calibrate(sim.shots, "linear")
+    assert "dip-mismatch" not in judge(sim.shots, r).codes
+    assert "dip-mismatch" not in judge(sim.shots, r, expected_dip=sim.truth.dip + 1).codes
+    v = judge(sim.shots, r, expected_dip=sim.truth.dip - 12)
+    assert v.level == "doubtful" and v.codes == ("dip-mismatch",)
+
+
+def test_field_anomaly_from_iron_near_several_shots() -> None:
+    sim = simulate(4701)
+    raw = sim.shots.raw.copy()
+    raw[10:16, 3:] = (raw[10:16, 3:] * 1.15).astype(raw.dtype)
+    shots = sim.shots.replace(raw=raw)
+    r = _calibrate(shots, "ml")
+    assert r.verdict is not None and "field-anomaly" in r.verdict.codes
+    reason = next(x for x in r.verdict.reasons if x.code == "field-anomaly")
+    assert "11, 12, 13, 14, 15, 16" in reason.text
+
+
+def test_verdict_round_trips_in_the_result_json() -> None:
+    r = _calibrate(EXT / "ponycal-lwb-rr1/LWB-RR1.csv", "linear")
+    d = json.loads(r.to_json())
+    assert d["verdict"]["level"] == "bad"
+    assert {"code", "level", "text", "value", "limit"} <= set(d["verdict"]["reasons"][0])
+    back = CalibrationResult.from_json(r.to_json())
+    assert back.verdict == r.verdict and back == r
+    assert Verdict.from_dict(d["verdict"]) == r.verdict
+
+
+def test_auto_never_chooses_a_bad_candidate(monkeypatch: pytest.MonkeyPatch) -> None:
+    """With every candidate but ml judged bad from its fit, auto takes ml."""
+    real = calibrate_module.fit_reasons
+
+    def only_ml_sound(d: Any, dip: float, converged: bool, *a: Any) -> Any:
+        out = real(d, dip, converged, *a)
+        if "sigma_g" not in d:
+            from distoxcal.verdict import Reason
+
+            out.append(Reason("mirrored-axes", "bad", "test"))
+        return out
+
+    monkeypatch.setattr(calibrate_module, "fit_reasons", only_ml_sound)
+    r = _calibrate(DATA / "real/distox2-a.csv", "auto")
+    assert r.algorithm == "ml"
+    assert r.candidates is not None and r.candidates["linear"]["verdict"] == "bad"
