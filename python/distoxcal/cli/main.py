@@ -14,6 +14,7 @@ from distoxcal.cli import (
     calib_cmd,
     calibrate_cmd,
     check_cmd,
+    check_targets_cmd,
     device_cmd,
     import_topodroid_cmd,
     instrument_cmd,
@@ -29,15 +30,16 @@ from distoxcal.errors import (
     ParseError,
     UnknownFormatError,
 )
-from distoxcal.store.errors import StoreInputError
+from distoxcal.store import StoreInputError
 
 EXIT_OK = 0
 EXIT_FAILED = 1
 EXIT_BAD_INPUT = 2
 EXIT_NOT_CONVERGED = 3
+EXIT_BAD_VERDICT = 4
 
-COMMANDS = (calibrate_cmd, check_cmd, simulate_cmd, instrument_cmd, calib_cmd, shot_cmd,
-            import_topodroid_cmd, device_cmd, ui_cmd)
+COMMANDS = (calibrate_cmd, check_cmd, check_targets_cmd, simulate_cmd, instrument_cmd, calib_cmd,
+            shot_cmd, import_topodroid_cmd, device_cmd, ui_cmd)
 
 
 class _Parser(argparse.ArgumentParser):
