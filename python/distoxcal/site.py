@@ -26,7 +26,7 @@ from typing import Any
 from distoxcal.errors import OptionError
 
 __all__ = ["MODELS", "ExpectedField", "Site", "decimal_year", "expected_field",
-           "field_at", "parse_date"]
+           "field_at", "file_date", "parse_date"]
 
 #: The World Magnetic Model's releases: (first year, last year, coefficient file of pygeomag).
 MODELS = ((2010.0, 2015.0, "wmm/WMM_2010.COF"), (2015.0, 2020.0, "wmm/WMM_2015v2.COF"),
@@ -111,6 +111,12 @@ class ExpectedField:
         return {**self.to_dict(), "calibrated_dip_deg": float(calibrated_dip_deg),
                 "dip_difference_deg": float(calibrated_dip_deg) - self.dip_deg}
 
+    def describe(self, calibrated_dip_deg: float) -> str:
+        """One line for a caver: the calibrated dip against this one, and the declination."""
+        return (f"Dip {calibrated_dip_deg:.2f}° against {self.dip_deg:.2f}° expected at "
+                f"{self.site} ({self.model}, {self.date:.2f}; field {self.total_nT / 1000:.1f} "
+                f"µT); declination for the survey {self.declination_deg:+.2f}°")
+
 
 def parse_date(value: str | _dt.date | float | None, *, option: str = "date") -> float:
     """A date as a decimal year: ``YYYY-MM-DD``, ``YYYY-MM``, a date, or a year such as 2022.5.
@@ -139,6 +145,16 @@ def parse_date(value: str | _dt.date | float | None, *, option: str = "date") ->
         except ValueError:
             pass
     raise OptionError(option, value, "a date such as 2022-07-01, 2022-07 or 2022.5")
+
+
+def file_date(value: Any) -> float | None:
+    """A file's date as a decimal year, or None where it has none the models can read."""
+    if value is None or value == "":
+        return None
+    try:
+        return parse_date(value if isinstance(value, (str, _dt.date, float, int)) else str(value))
+    except OptionError:
+        return None
 
 
 def decimal_year(d: _dt.date) -> float:

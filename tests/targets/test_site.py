@@ -69,3 +69,15 @@ def test_comparison_with_a_calibrated_dip() -> None:
     c = f.compare(66.0)
     assert c["dip_difference_deg"] == pytest.approx(66.0 - f.dip_deg)
     assert c["model"] == "WMM-2020" and c["site"]["altitude_m"] == 1600.0
+
+
+
+def test_file_dates_and_the_line_for_a_caver() -> None:
+    from distoxcal.site import file_date
+
+    assert file_date("2022-07-02") == pytest.approx(2022.5, abs=0.002)
+    assert file_date(None) is None and file_date("") is None and file_date("garbage") is None
+    f = field_at("47.5,13.6,1600", "2022-07-01")
+    line = f.describe(66.0)
+    assert line.startswith("Dip 66.00° against 63.91° expected at 47.5,13.6,1600 (WMM-2020")
+    assert line.endswith("declination for the survey +4.31°")
