@@ -25,6 +25,7 @@ import numpy as np
 from distoxcal.simulate import AXES, STANDARD_DESIGN, _rot
 
 if TYPE_CHECKING:
+    from distoxcal.coefficients import Coefficients
     from distoxcal.result import CalibrationResult
     from distoxcal.shots import Shots
 
@@ -117,6 +118,13 @@ has 14."""
 _RANK = {lv: i for i, lv in enumerate(LEVELS)}
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product (numpy's is slow on small arrays)."""
+    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
+                     a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
+
+
 @dataclass(frozen=True)
 class Reason:
     """One thing wrong with a calibration: a code, its level, what to tell the caver, the measured
@@ -143,10 +151,16 @@ def _num(x: float | None) -> float | None:
 
 @dataclass(frozen=True)
 class Verdict:
-    """Whether a calibration may be trusted: ``level`` (good, doubtful or bad) and the reasons."""
+    """Whether a calibration may be trusted: ``level`` (good, doubtful or bad) and the reasons.
+
+    ``design_ratio`` is the Cramér-Rao bound of the shots' design over that of the standard
+    14 x 4 design at the same noise (:func:`design_bound`): every result carries it, whatever its
+    algorithm. None where it was not computed.
+    """
 
     level: str
     reasons: tuple[Reason, ...] = ()
+    design_ratio: float | None = None
 
     @property
     def codes(self) -> tuple[str, ...]:
@@ -154,8 +168,10 @@ class Verdict:
         return tuple(r.code for r in self.reasons)
 
     def to_dict(self) -> dict[str, Any]:
-        """``{"level", "reasons": [{"code", "level", "text", "value", "limit"}]}``."""
-        return {"level": self.level, "reasons": [r.to_dict() for r in self.reasons]}
+        """``{"level", "reasons": [{"code", "level", "text", "value", "limit"}],
+        "design_ratio"}``."""
+        return {"level": self.level, "reasons": [r.to_dict() for r in self.reasons],
+                "design_ratio": _num(self.design_ratio)}
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> Verdict:
@@ -163,19 +179,23 @@ class Verdict:
         return cls(level=str(d["level"]), reasons=tuple(
             Reason(code=str(r["code"]), level=str(r.get("level", d["level"])),
                    text=str(r["text"]), value=r.get("value"), limit=r.get("limit"))
-            for r in d.get("reasons", ())))
+            for r in d.get("reasons", ())), design_ratio=d.get("design_ratio"))
 
     @classmethod
-    def of(cls, reasons: Sequence[Reason]) -> Verdict:
+    def of(cls, reasons: Sequence[Reason], design_ratio: float | None = None) -> Verdict:
         """The verdict of these reasons: the worst of their levels, worst reasons first."""
         rs = tuple(sorted(reasons, key=lambda r: -_RANK[r.level]))
-        return cls(level=rs[0].level if rs else "good", reasons=rs)
+        return cls(level=rs[0].level if rs else "good", reasons=rs,
+                   design_ratio=_num(design_ratio))
 
     def text(self) -> str:
         """The verdict as lines for a terminal."""
         head = {"good": "Verdict: good", "doubtful": "Verdict: DOUBTFUL",
                 "bad": "Verdict: BAD - do not write this calibration to the instrument"}
         lines = [head[self.level]]
+        if self.design_ratio is not None:
+            lines[0] += (f" (the shots' design: {self.design_ratio:.2f} x the uncertainty of the "
+                         "standard 14 x 4)")
         lines += [f"  {r.code} ({r.level}): {r.text}" for r in self.reasons]
         return "\n".join(lines)
 
@@ -200,8 +220,8 @@ def turn_agreement(raw: np.ndarray, groups: np.ndarray) -> float | None:
         g = raw[idx, :3] - raw[idx, :3].mean(axis=0)
         m = raw[idx, 3:6] - raw[idx, 3:6].mean(axis=0)
         a, b = np.triu_indices(len(idx), 1)
-        cg = np.cross(g[a], g[b])
-        cm = np.cross(m[a], m[b])
+        cg = _cross(g[a], g[b])
+        cm = _cross(m[a], m[b])
         num += float(np.sum(cg * cm))
         den += float(np.sum(np.linalg.norm(cg, axis=1) * np.linalg.norm(cm, axis=1)))
     return num / den if den > 0 else None
@@ -278,6 +298,7 @@ def axis_fixes(shots: Shots, groups: np.ndarray) -> list[str]:
     shots keeps the two frames in line (same handedness, turned less than 45 degrees).
     """
     from distoxcal import _core
+    from distoxcal.coefficients import Coefficients
 
     raw = shots.raw_f64
     found: list[tuple[float, str]] = []
@@ -291,9 +312,10 @@ def axis_fixes(shots: Shots, groups: np.ndarray) -> list[str]:
                           bound=False)
         except Exception:
             continue
-        if not (np.all(np.isfinite(d["aG"])) and np.all(np.isfinite(d["aM"]))):
+        c = Coefficients.from_vector(d["coefficients"])
+        if not np.all(np.isfinite(c.vector)):
             continue
-        angle, det = frame_rotation_deg(d["aG"], d["aM"])
+        angle, det = frame_rotation_deg(c.aG, c.aM)
         if det > 0 and angle < 45.0:
             found.append((float(d["delta_deg"] or 0.0), _axes_text(perm, signs)))
     return [t for _, t in sorted(found)]
@@ -321,9 +343,9 @@ def _orientations(gm: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, f
     """Azimuth, clino, roll (radians) of each shot and the dip, from G and M in the device frame."""
     g = gm[:, :3] / np.linalg.norm(gm[:, :3], axis=1, keepdims=True)
     m = gm[:, 3:] / np.linalg.norm(gm[:, 3:], axis=1, keepdims=True)
-    w = np.cross(m, g)
+    w = _cross(m, g)
     w /= np.linalg.norm(w, axis=1, keepdims=True)
-    n = np.cross(g, w)
+    n = _cross(g, w)
     az = np.arctan2(-w[:, 0], n[:, 0])
     cl = -np.arctan2(g[:, 0], np.hypot(n[:, 0], w[:, 0]))
     roll = np.arctan2(g[:, 1], g[:, 2])
@@ -334,9 +356,9 @@ def _orientations(gm: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, f
 def _laser(g: np.ndarray, m: np.ndarray) -> np.ndarray:
     """The laser's direction in the world (north, west, down) from G and M in the device frame."""
     g = g / np.linalg.norm(g, axis=-1, keepdims=True)
-    w = np.cross(m, g)
+    w = _cross(m, g)
     w /= np.linalg.norm(w, axis=-1, keepdims=True)
-    n = np.cross(g, w)
+    n = _cross(g, w)
     return np.stack([n[..., 0], w[..., 0], g[..., 0]], axis=-1)
 
 
@@ -391,7 +413,17 @@ def _bound(az: np.ndarray, cl: np.ndarray, roll: np.ndarray, member: np.ndarray,
         return math.inf
     if not np.all(np.isfinite(cov)) or np.linalg.cond(s) > 1e12:
         return math.inf
-    # Propagate to the calibrated laser direction of shots spread over the sphere.
+    jd = _propagation(round(math.degrees(dip), 6))
+    var = np.einsum("nij,jk,nik->n", jd, cov, jd)
+    return float(math.sqrt(max(float(np.mean(var)), 0.0)))
+
+
+@lru_cache(maxsize=64)
+def _propagation(dip_deg: float) -> np.ndarray:
+    """How the 24 coefficients move the calibrated laser direction of 128 orientations spread
+    over the sphere, at the nominal calibration (identity, no offsets): shape (128, 3, 24)."""
+    dip = math.radians(dip_deg)
+    h = 1e-6
     k = np.arange(128)
     taz = (k * math.pi * (3 - math.sqrt(5))) % (2 * math.pi)
     tcl = np.arcsin(1 - (2 * k + 1) / 128)
@@ -411,8 +443,8 @@ def _bound(az: np.ndarray, cl: np.ndarray, roll: np.ndarray, member: np.ndarray,
         else:
             mq[:, q - 21] -= h
         jd[:, :, q] = (_laser(gq, mq) - base) / h
-    var = np.einsum("nij,jk,nik->n", jd, cov, jd)
-    return float(math.sqrt(max(float(np.mean(var)), 0.0)))
+    jd.setflags(write=False)
+    return jd
 
 
 @lru_cache(maxsize=64)
@@ -458,11 +490,11 @@ def _sane(a_g: np.ndarray, a_m: np.ndarray) -> bool:
 
 
 # -- the fit -------------------------------------------------------------------------------------
-def fit_reasons(coefficients: Mapping[str, Any], dip_deg: float, converged: bool,
+def fit_reasons(coefficients: Mapping[str, Any] | Coefficients, dip_deg: float, converged: bool,
                 iterations: int | None = None) -> list[Reason]:
     """The reasons that come from a fit alone (its coefficients, dip and convergence).
 
-    ``coefficients`` maps ``aG bG aM bM nL`` to arrays, as a result or the engine's dict does.
+    ``coefficients`` gives ``aG bG aM bM nL`` by name, as a result's coefficients or a dict do.
     ``auto`` uses these to pass over a candidate that is bad.
     """
     out: list[Reason] = []
@@ -602,14 +634,14 @@ def judge(shots: Shots, result: CalibrationResult, *, expected_dip: float | None
             advice += " Check the instrument's axis map (--axes) and its wiring."
         reasons = [Reason(r.code, r.level, r.text + advice, r.value, r.limit)
                    if r.code == "mirrored-axes" else r for r in reasons]
-    from distoxcal.coverage import coverage
-
-    try:
-        cov = coverage(shots.with_groups(groups))
-        cov_txt = f", with {cov.raw:.0f}% of the directions covered"
-    except Exception:
-        cov_txt = ""
     if design.ratio > DESIGN_DOUBTFUL:
+        from distoxcal import _core
+
+        try:
+            cov, _ = _core.coverage(shots.raw_f64, groups, shots.status, "raw")
+            cov_txt = f", with {cov:.0f}% of the directions covered"
+        except Exception:  # coverage is a comment here, never a failure
+            cov_txt = ""
         level = "bad" if design.ratio > DESIGN_BAD else "doubtful"
         how = ("cannot determine some coefficients at all" if not math.isfinite(design.ratio)
                else f"leave directions {design.ratio:.1f} times as uncertain as the standard "
@@ -651,4 +683,4 @@ def judge(shots: Shots, result: CalibrationResult, *, expected_dip: float | None
                 f"{expected_dip:.1f}°: the calibration or the site is off. Check the site and "
                 "the date, then look for iron near where the shots were taken.",
                 diff, DIP_MISMATCH_DEG))
-    return Verdict.of(reasons)
+    return Verdict.of(reasons, design.ratio)

@@ -194,18 +194,22 @@ def test_verdict_round_trips_in_the_result_json() -> None:
 
 
 def test_auto_never_chooses_a_bad_candidate(monkeypatch: pytest.MonkeyPatch) -> None:
-    """With every candidate but ml judged bad from its fit, auto takes ml."""
+    """With linear (the first candidate weighed, and auto's usual choice here) judged bad from
+    its fit, auto takes ml."""
     real = calibrate_module.fit_reasons
+    calls: list[int] = []
 
-    def only_ml_sound(d: Any, dip: float, converged: bool, *a: Any) -> Any:
-        out = real(d, dip, converged, *a)
-        if "sigma_g" not in d:
+    def first_bad(*a: Any) -> Any:
+        out = list(real(*a))
+        if not calls:
             from distoxcal.verdict import Reason
 
             out.append(Reason("mirrored-axes", "bad", "test"))
+        calls.append(1)
         return out
 
-    monkeypatch.setattr(calibrate_module, "fit_reasons", only_ml_sound)
+    assert _calibrate(DATA / "real/distox2-a.csv", "auto").algorithm == "linear"
+    monkeypatch.setattr(calibrate_module, "fit_reasons", first_bad)
     r = _calibrate(DATA / "real/distox2-a.csv", "auto")
     assert r.algorithm == "ml"
     assert r.candidates is not None and r.candidates["linear"]["verdict"] == "bad"
