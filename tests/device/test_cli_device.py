@@ -20,13 +20,6 @@ from distoxcal.device.sim import Faults, PtyServer, SimulatedInstrument, fake_cl
 
 from .conftest import FAMILIES, ONE_SET, OTHER_SET, RETRANSMIT, TWO_SETS, shots_file
 
-try:
-    import distoxcal.store as _store
-except ImportError:  # the store is written in parallel; these tests wait for it
-    _store = None  # type: ignore[assignment]
-
-needs_store = pytest.mark.skipif(_store is None, reason="distoxcal.store has not landed yet")
-
 FAST = ["--timeout", "0.2", "--gap", "0.01", "--settle", "0"]
 
 
@@ -201,7 +194,6 @@ def test_simulate_serves_a_pty_for_another_process(tmp_path: Path,
 
 
 # -- through the store ------------------------------------------------------------------------
-@needs_store
 @pytest.mark.parametrize("family", FAMILIES)
 def test_download_write_read_through_the_store(family: str, tmp_path: Path,
                                                monkeypatch: pytest.MonkeyPatch,
@@ -217,7 +209,7 @@ def test_download_write_read_through_the_store(family: str, tmp_path: Path,
                               faults=Faults(disconnect_after=40))
     with cli_link(sim, monkeypatch) as link:
         d = run_json(capsys, ["device", "download", "--calib", "cave", "--idle", "1", "--db", db,
-                              *link, "--json"])
+                              "--add-instrument", *link, "--json"])
         assert d["created"] and d["downloaded"] == 56 and d["shots"] == 56
         # the family of a known instrument comes from the store
         nofam = [a for a in link if a not in ("--family", family)]
@@ -233,21 +225,23 @@ def test_download_write_read_through_the_store(family: str, tmp_path: Path,
                               "--json"])
         assert d["holds"] == "new"
         assert image_to_block(family, sim.image) == stored.block
-        d = run_json(capsys, ["device", "read-coeff", "--store", "readback", "--db", db, *link,
-                              "--json"])
+        d = run_json(capsys, ["device", "read-coeff", "--store", "--calib", "cave", "--db", db,
+                              *nofam, "--json"])
         assert d["coeff_hex"] == stored.block.hex()
         with Store(db) as st:
-            backups = [r for r in st.results("cave") if r.origin.startswith("backup:")]
-            assert [r.block for r in backups] == [image_to_block(family, old)]
-            assert st.latest_result("readback").block == stored.block
-        d = run_json(capsys, ["device", "reset", "--store", "before-reset", "--yes", "--db", db,
-                              *link, "--json"])
+            # the block read before the write, then the one read on request: backups, never
+            # results of the calibration
+            assert [b.block for b in st.backups(calibration="cave")] == [
+                image_to_block(family, old), stored.block]
+            assert [r.id for r in st.results("cave")] == [stored.id]
+            assert st.latest_result("cave").block == stored.block
+        d = run_json(capsys, ["device", "reset", "--store", "--yes", "--db", db, *link,
+                              "--json"])
         assert d["holds"] == "new" and sim.image == old
         with Store(db) as st:
-            assert st.latest_result("before-reset").block == stored.block
+            assert st.backups()[-1].block == stored.block
 
 
-@needs_store
 def test_download_resumes_where_it_stopped(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
                                            capsys: pytest.CaptureFixture[str]) -> None:
     from distoxcal.device.sim import rows
@@ -257,7 +251,7 @@ def test_download_resumes_where_it_stopped(tmp_path: Path, monkeypatch: pytest.M
     sim = SimulatedInstrument("x310", shots=ONE_SET, retransmit=RETRANSMIT, calibration_mode=True)
     with cli_link(sim, monkeypatch) as link:
         d = run_json(capsys, ["device", "download", "--calib", "c", "--count", "20", "--db", db,
-                              *link, "--json"])
+                              "--add-instrument", *link, "--json"])
         assert d["downloaded"] == 20
         d = run_json(capsys, ["device", "download", "--calib", "c", "--idle", "0.5", "--db", db,
                               *link, "--json"])
@@ -267,10 +261,8 @@ def test_download_resumes_where_it_stopped(tmp_path: Path, monkeypatch: pytest.M
     assert got == [r for r, _ in rows(ONE_SET)]
 
 
-@needs_store
 def test_low_coverage_is_warned_of(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
                                    capsys: pytest.CaptureFixture[str]) -> None:
-    pytest.importorskip("distoxcal.coverage", reason="the coverage figure has not landed yet")
     from distoxcal.store import Store
 
     db = str(tmp_path / "store.sqlite")

@@ -15,6 +15,7 @@ import pytest
 
 from distoxcal.device.coefficients import block_to_image
 from distoxcal.device.sim import PtyServer, SimulatedInstrument
+from distoxcal.store import Store
 from distoxcal.web import WorkbenchServer
 
 from .conftest import ONE_SET, dump, go, shot
@@ -84,12 +85,17 @@ def test_a_session_over_the_serial_transport(client: httpx.Client, server: Workb
     check = client.post("/api/device/upload/check", json={"result_id": res["id"]}).json()
     assert check["errors"] == [] and check["confirm"]
     assert any("coverage" in w for w in check["warnings"]), check["warnings"]
+    old_block = sim.image
     w = client.post("/api/device/upload", json={"result_id": res["id"],
                                                 "confirm": check["confirm"]}).json()
     assert (w["ok"], w["holds"], w["written"]) == (True, "new", True)
     assert sim.image == block_to_image("x310", bytes.fromhex(res["coeff_hex"]))
-    backup = client.get(f"/api/results/{w['backup_result_id']}").json()
-    assert backup["origin"].startswith("backup:")
+    # the instrument's old block is kept as a backup of the instrument, never as a result
+    with Store(server.db_path) as st:
+        backup = st.backup(w["backup_id"])
+        assert backup.block == old_block
+        assert [r.id for r in st.results(cal["id"])] == [res["id"]]
+        assert st.latest_result(cal["id"]).id == res["id"]
     # the code is good once
     again = client.post("/api/device/upload", json={"result_id": res["id"],
                                                     "confirm": check["confirm"]})
@@ -115,7 +121,7 @@ def test_a_port_that_is_no_instrument(client: httpx.Client, server: WorkbenchSer
     before = dump(server.db_path)
     r = client.post("/api/device/connect", json={"family": "x310", "transport": "serial",
                                                  "port": "/nonexistent/rfcomm9"})
-    assert r.status_code == 424
+    assert r.status_code == 502  # the instrument behind the workbench is unreachable
     r = client.post("/api/device/connect", json={"family": "x310", "transport": "serial"})
     assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "port"]
     assert dump(server.db_path) == before
@@ -148,7 +154,7 @@ def test_the_instrument_page(page: Any, server: WorkbenchServer,
         page.wait_for_timeout(40)
     assert 24 in seen
     assert any(0 < n < 24 for n in seen), seen
-    page.wait_for_selector("#event-log div:has-text('done')")
+    page.wait_for_selector("#event-log div:has-text('Download finished')")
     shot(page, "07-instrument-downloaded")
 
     # compute it, then write it: the warnings, a confirmation, the instrument holds it

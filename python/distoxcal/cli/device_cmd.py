@@ -1,208 +1,48 @@
 """``distoxcal device scan|info|mode|download|read-coeff|write-coeff|reset|shot|simulate``.
 
 Each verb that talks to an instrument takes ``--port PATH`` (Bluetooth SPP, or a simulator's
-pseudo-terminal) or ``--ble ADDRESS``, and ``--family``. What needs the calibration store
-(``download --calib``, ``write-coeff NAME``, ``read-coeff --store``, the backups, the family of a
-known instrument) goes through :class:`StoreSeam`, the one place that touches the store.
+pseudo-terminal) or ``--ble ADDRESS``, and ``--family`` (default: the store's, for the
+calibration or instrument named). The instrument is identified before anything else. The flows
+themselves (download, coefficient write) are :mod:`distoxcal.workflow`'s, which the workbench
+calls too; this module only reads options and prints.
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
-import json
-import os
 import sys
 import time
 from collections.abc import Iterator
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from distoxcal.cli.options import add_json, print_json
 from distoxcal.device import (
     FAMILIES,
     CalibrationShot,
-    CoefficientWrite,
     Device,
     DeviceError,
-    DownloadState,
     Settings,
     connect,
     decode_image,
-    download,
     image_to_block,
     list_serial_ports,
     read_coefficients,
-    reset_coefficients,
     scan_ble,
-    write_coefficients,
 )
 from distoxcal.device.ble_link import ClientFactory
+from distoxcal.device.identity import Identity, IdentityError, identify
 from distoxcal.device.settings import CAVWAY_MODES
-from distoxcal.errors import DistoxcalError, OptionError
+from distoxcal.errors import OptionError
 
-__all__ = ["CLIENT_FACTORY", "StoreSeam", "StoreUnavailableError", "register"]
+if TYPE_CHECKING:
+    from distoxcal.store import Store
+    from distoxcal.workflow import Preflight, WriteOutcome
+
+__all__ = ["CLIENT_FACTORY", "register"]
 
 CLIENT_FACTORY: ClientFactory | None = None
 """The GATT client behind ``--ble`` (None: bleak's). Tests put the simulator's fake here."""
-
-MEAN_ERROR_WARNING_DEG = 0.5
-"""TopoDroid warns before writing a calibration whose mean error is larger."""
-
-# the store spells families its own way
-_STORE_FAMILY = {"a3": "A3", "x310": "X310", "ble": "BLE", "cavway": "Cavway"}
-
-
-class StoreUnavailableError(DistoxcalError):
-    """The calibration store is not part of this build."""
-
-
-# -- the store seam -----------------------------------------------------------------------------
-class StoreSeam:
-    """Everything the device commands need from the calibration store, and nothing else.
-
-    Opened lazily: verbs that need no store never import it. The resume state of a download
-    lives beside the database (``<db>.downloads.json``), written after each shot is stored; a
-    shot stored just before a crash is recognised by its values when it comes again.
-    """
-
-    def __init__(self, db: str | None) -> None:
-        self._path = db
-        self._store: Any = None
-
-    @property
-    def store(self) -> Any:
-        """The open :class:`distoxcal.store.Store`."""
-        if self._store is None:
-            try:
-                from distoxcal.store import Store
-            except ImportError as e:
-                raise StoreUnavailableError(
-                    f"the calibration store is not available ({e}): this needs it") from None
-            self._store = Store(self._path)
-        return self._store
-
-    def close(self) -> None:
-        """Close the store if it was opened."""
-        if self._store is not None:
-            self._store.close()
-            self._store = None
-
-    def known_family(self, instrument: str | None, address: str | None) -> str | None:
-        """The family the store has for an instrument (by name, else by address), or None."""
-        if instrument is None and address is None:
-            return None
-        try:
-            st = self.store
-        except StoreUnavailableError:
-            return None
-        inst = None
-        if instrument is not None:
-            with contextlib.suppress(DistoxcalError):
-                inst = st.instrument(instrument)
-        if inst is None and address is not None:
-            inst = next((i for i in st.instruments()
-                         if (i.address or "").lower() == address.lower()), None)
-        if inst is None:
-            return None
-        back = {v.lower(): k for k, v in _STORE_FAMILY.items()}
-        return back.get(str(inst.family).lower())
-
-    def _instrument(self, name: str, family: str, address: str | None,
-                    firmware: str | None) -> Any:
-        st = self.store
-        try:
-            return st.instrument(name)
-        except DistoxcalError:
-            return st.add_instrument(name, family=_STORE_FAMILY[family], address=address,
-                                     firmware=firmware)
-
-    def calibration(self, name: str, *, instrument: str, family: str, address: str | None,
-                    firmware: str | None, create: bool) -> tuple[Any, bool]:
-        """The calibration ``name`` of ``instrument``; made (and the instrument) if new."""
-        st = self.store
-        inst = self._instrument(instrument, family, address, firmware)
-        try:
-            return st.calibration(name, instrument=inst.name), False
-        except DistoxcalError:
-            if not create:
-                raise
-        sensors = 2 if family == "cavway" else 1
-        algorithm = "linear" if family in ("a3", "cavway") else "auto"
-        return st.new_calibration(name, instrument=inst.name, algorithm=algorithm,
-                                  sensors=sensors), True
-
-    def last_shot(self, cal: Any) -> tuple[int, ...] | None:
-        """The raw counts of the calibration's last stored shot."""
-        table = self.store.shots(cal)
-        if len(table) == 0:
-            return None
-        s = table.shots
-        row = tuple(int(v) for v in s.raw[-1])
-        if s.raw2 is not None:
-            row += tuple(int(v) for v in s.raw2[-1])
-        return row
-
-    def add_shot(self, cal: Any, shot: CalibrationShot) -> None:
-        """Append one downloaded shot to the calibration."""
-        from distoxcal.shots import Shots
-        from distoxcal.store import shots as stored_shots
-
-        s = Shots.from_arrays([shot.raw], raw2=None if shot.raw2 is None else [shot.raw2])
-        stored_shots.add(self.store.db, self.store.calibration(cal), s, times=[shot.received])
-
-    def _state_file(self) -> str | None:
-        path = self.store.path
-        return None if path in (":memory:", "") else path + ".downloads.json"
-
-    def load_state(self, cal: Any) -> DownloadState | None:
-        """Where the last download into ``cal`` stopped, if one did."""
-        f = self._state_file()
-        if f is None or not os.path.exists(f):
-            return None
-        with open(f, encoding="utf-8") as fh:
-            d = json.load(fh).get(str(cal.id))
-        return None if d is None else DownloadState.from_dict(d)
-
-    def save_state(self, cal: Any, state: DownloadState) -> None:
-        """Remember where a download into ``cal`` is."""
-        f = self._state_file()
-        if f is None:
-            return
-        try:
-            with open(f, encoding="utf-8") as fh:
-                every = json.load(fh)
-        except (FileNotFoundError, json.JSONDecodeError):
-            every = {}
-        every[str(cal.id)] = state.to_dict()
-        tmp = f"{f}.{os.getpid()}.tmp"
-        with open(tmp, "w", encoding="utf-8") as fh:
-            json.dump(every, fh)
-        os.replace(tmp, f)
-
-    def result_to_write(self, name: str, *, instrument: str | None,
-                        result_id: int | None) -> tuple[bytes, dict[str, Any], str]:
-        """The block to write for calibration ``name``: (block, figures, description)."""
-        st = self.store
-        cal = st.calibration(name, instrument=instrument)
-        res = st.result(result_id) if result_id is not None else st.latest_result(cal)
-        if res is None or res.calibration_id != cal.id:
-            raise OptionError("NAME", name, "a calibration with a computed result "
-                                            "(distoxcal calib compute NAME)")
-        if res.block is None:
-            raise OptionError("--result", res.id, "a result with a coefficient block")
-        return bytes(res.block), dict(res.figures), f"result {res.id} of {cal.name}"
-
-    def shots_of(self, name: str, *, instrument: str | None) -> Any:
-        """The calibration's normal (not deleted) shots, as :class:`~distoxcal.Shots`."""
-        return self.store.shots(name, instrument=instrument, deleted=False).shots
-
-    def store_block(self, cal: Any, block: bytes, origin: str) -> int:
-        """Keep a coefficient block as an imported result of ``cal``; returns its id."""
-        from distoxcal.store import results
-
-        r = results.add_imported(self.store.db, self.store.calibration(cal), block=block,
-                                 origin=origin)
-        return int(r.id)
 
 
 # -- options ------------------------------------------------------------------------------------
@@ -226,7 +66,8 @@ def _add_link(p: argparse.ArgumentParser) -> None:
                    help="a3 (DistoX A3), x310 (DistoX2), ble (DistoX BLE), cavway (Cavway X1); "
                         "default: the store's, for a known --instrument or address")
     p.add_argument("--instrument", metavar="NAME",
-                   help="the instrument's name in the store (default: its address or serial)")
+                   help="the instrument's name in the store (default: the one that matches: "
+                        "the calibration's, then its serial's DistoX-nnnn, then its address)")
     p.add_argument("--timeout", type=_seconds, default=None, metavar="SECONDS",
                    help="wait for each reply (default 2; 5 for writes)")
     p.add_argument("--gap", type=_seconds, default=0.05, metavar="SECONDS",
@@ -247,6 +88,12 @@ def _add_db(p: argparse.ArgumentParser) -> None:
     p.add_argument("--db", metavar="PATH", default=argparse.SUPPRESS,
                    help="the store's database file (default: $DISTOXCAL_DB, else the user's "
                         "data folder)")
+
+
+def _add_new_instrument(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--add-instrument", action="store_true",
+                   help="add the instrument to the store if it does not know it (named "
+                        "--instrument, else DistoX-nnnn after its serial, else its address)")
 
 
 def _add_yes(p: argparse.ArgumentParser) -> None:
@@ -290,11 +137,13 @@ def register(sub: Any) -> None:
 
     dl = verbs.add_parser("download", help="download calibration shots into the store",
                           description="Download calibration shots (G then M) into a "
-                                      "calibration of the store, created and bound to the "
-                                      "instrument if new, as they arrive, with a live count. "
+                                      "calibration of the store, created on the instrument "
+                                      "that matches if new, as they arrive, with a live count. "
                                       "Shots the instrument kept come too; nothing is lost or "
                                       "doubled across retransmissions and reconnections, and a "
-                                      "stopped download resumes where it stopped.")
+                                      "stopped download resumes where it stopped. An "
+                                      "instrument the store does not know is added only with "
+                                      "--add-instrument.")
     dl.add_argument("--calib", metavar="NAME", required=True, help="the calibration")
     dl.add_argument("--count", type=int, metavar="N", help="stop after N shots")
     dl.add_argument("--idle", type=_seconds, default=10.0, metavar="SECONDS",
@@ -302,32 +151,45 @@ def register(sub: Any) -> None:
                          "interrupted)")
     dl.add_argument("--mode", action=argparse.BooleanOptionalAction, default=False,
                     help="switch calibration mode on first (default: no)")
+    _add_new_instrument(dl)
     _add_link(dl)
     dl.set_defaults(run=run_download)
 
     rc = verbs.add_parser("read-coeff", help="show the instrument's coefficients",
                           description="Read and show the instrument's coefficients; --store "
-                                      "keeps them as a result of a calibration.")
-    rc.add_argument("--store", metavar="NAME", help="keep them as a result of calibration NAME "
-                                                    "(created and bound if new)")
+                                      "keeps them in the store as a backup of the instrument "
+                                      "(a block read from it, with its time; never a result).")
+    rc.add_argument("--store", action="store_true",
+                    help="keep them as a backup of the instrument in the store")
+    rc.add_argument("--calib", metavar="NAME", help="with --store: note the backup as read for "
+                                                    "this calibration")
+    _add_new_instrument(rc)
     _add_link(rc)
     rc.set_defaults(run=run_read_coeff)
 
     wc = verbs.add_parser("write-coeff", help="write a calibration's coefficients safely",
-                          description="Write the latest result of calibration NAME to the "
-                                      "instrument: its block is read and stored first as a "
-                                      "backup; non-linear terms are refused where the family "
-                                      "or firmware lacks them; an angle coverage under 95% or "
-                                      "a mean error over 0.5 degrees is warned of; the block "
-                                      "is read "
-                                      "back and, on any mismatch, the backup is written back. "
-                                      "The instrument ends with its old block or the new one, "
-                                      "and the command says which.")
+                          description="Write the latest result of calibration NAME to its "
+                                      "instrument. The instrument connected is identified "
+                                      "first and must be the one the store has; its block is "
+                                      "read and kept as a backup; a block of the wrong size, "
+                                      "non-linear terms the instrument does not take and a "
+                                      "'bad' verdict are refused; an angle coverage under 95%, "
+                                      "a mean error over 0.5 degrees and a 'doubtful' verdict "
+                                      "ask first. The block is read back and, on any mismatch, "
+                                      "the backup is written back. The instrument ends with "
+                                      "its old block or the new one, and the command says "
+                                      "which; if the link stays gone it says what the "
+                                      "instrument may hold and how to write the backup back.")
     wc.add_argument("name", metavar="NAME", nargs="?",
                     help="the calibration in the store")
     wc.add_argument("--result", type=int, metavar="ID", help="this result, not the latest")
     wc.add_argument("--file", metavar="FILE",
-                    help="instead of NAME: a result saved as JSON (CalibrationResult.to_json)")
+                    help="instead of NAME: a result saved as JSON (CalibrationResult.to_json), "
+                         "or a backup file written by --backup")
+    wc.add_argument("--restore", type=int, metavar="BACKUP",
+                    help="instead of NAME: write back the backup with this id")
+    wc.add_argument("--force", action="store_true",
+                    help="write a calibration whose verdict is 'bad'")
     _add_yes(wc)
     _add_link(wc)
     wc.set_defaults(run=run_write_coeff)
@@ -335,10 +197,10 @@ def register(sub: Any) -> None:
     rs = verbs.add_parser("reset", help="write the neutral (factory) block, after a backup",
                           description="Write the neutral coefficients (a factory reset of the "
                                       "calibration), after backing up the instrument's block "
-                                      "to the store (--store NAME) or a file (--backup FILE) "
+                                      "to the store (--store) or a file (--backup FILE) "
                                       "and a confirmation.")
-    rs.add_argument("--store", metavar="NAME",
-                    help="keep the backup as a result of calibration NAME")
+    rs.add_argument("--store", action="store_true",
+                    help="keep the backup in the store, as a backup of the instrument")
     _add_yes(rs)
     _add_link(rs)
     rs.set_defaults(run=run_reset)
@@ -351,6 +213,7 @@ def register(sub: Any) -> None:
                     help="between laser on and the shot (default 0.5)")
     sh.add_argument("--idle", type=_seconds, default=10.0, metavar="SECONDS",
                     help="how long to wait for the shot (default 10)")
+    _add_new_instrument(sh)
     _add_link(sh)
     sh.set_defaults(run=run_shot)
 
@@ -391,40 +254,63 @@ def _settings(args: argparse.Namespace) -> Settings:
                     cavway_mode=args.cavway_mode)
 
 
-def _family(args: argparse.Namespace, seam: StoreSeam) -> str:
-    if args.family:
-        return str(args.family)
-    known = seam.known_family(args.instrument, args.ble)
-    if known is None:
-        raise OptionError("--family", None, "one of " + ", ".join(FAMILIES)
-                                            + " (the store does not know this instrument)")
-    return known
+class _Session:
+    """One verb's instrument (identified) and, opened when first needed, the store."""
+
+    def __init__(self, args: argparse.Namespace) -> None:
+        self.args = args
+        self._store: Store | None = None
+        self.device: Device | None = None
+        self.identity: Identity | None = None
+
+    @property
+    def store(self) -> Store:
+        """The store of ``--db`` (opened on first use: verbs that need none never import it)."""
+        if self._store is None:
+            from distoxcal.store import Store
+
+            self._store = Store(getattr(self.args, "db", None))
+        return self._store
+
+    def family(self, calibration: str | None) -> str:
+        """``--family``, checked against the store's family for what is named; else the
+        store's."""
+        from distoxcal.workflow import known_family
+
+        a = self.args
+        known = None
+        if a.instrument is not None or calibration is not None or a.ble is not None:
+            known = known_family(self.store, instrument=a.instrument, calibration=calibration,
+                                 address=a.ble)
+        if a.family and known is not None and known.key != a.family:
+            raise IdentityError(f"--family {a.family}, but the store has this instrument as a "
+                                f"{known.title}: nothing was done")
+        if a.family:
+            return str(a.family)
+        if known is None:
+            raise OptionError("--family", None, "one of " + ", ".join(FAMILIES)
+                                                + " (the store does not know this instrument)")
+        return known.key
+
+    def close(self) -> None:
+        if self.device is not None:
+            self.device.close()
+        if self._store is not None:
+            self._store.close()
 
 
 @contextlib.contextmanager
-def _session(args: argparse.Namespace) -> Iterator[tuple[Device, StoreSeam]]:
-    seam = StoreSeam(getattr(args, "db", None))
+def _session(args: argparse.Namespace, *,
+             calibration: str | None = None) -> Iterator[tuple[Device, Identity, _Session]]:
+    s = _Session(args)
     try:
-        family = _family(args, seam)
-        dev = connect(family, port=args.port, ble=args.ble, settings=_settings(args),
-                      client_factory=CLIENT_FACTORY)
-        try:
-            yield dev, seam
-        finally:
-            dev.close()
+        family = s.family(calibration)
+        s.device = connect(family, port=args.port, ble=args.ble, settings=_settings(args),
+                           client_factory=CLIENT_FACTORY)
+        s.identity = identify(s.device)
+        yield s.device, s.identity, s
     finally:
-        seam.close()
-
-
-def _instrument_name(args: argparse.Namespace, dev: Device) -> str:
-    if args.instrument:
-        return str(args.instrument)
-    if args.ble:
-        return str(args.ble)
-    if dev.family.name in ("a3", "x310"):
-        serial = int.from_bytes(dev.read_memory(0x8008, 4)[:2], "little")
-        return f"DistoX-{serial:04d}"
-    return os.path.basename(str(args.port))
+        s.close()
 
 
 def _confirm(args: argparse.Namespace, question: str) -> None:
@@ -459,36 +345,27 @@ def _image_text(family: str, image: bytes) -> str:
     return "\n".join(lines)
 
 
-def _coverage_warning(shots: Any) -> str | None:
-    """TopoDroid's warning for an angle coverage under 95%, where distoxcal can compute it."""
-    import importlib
-
-    try:  # by name: the coverage module arrives apart from this one
-        module = importlib.import_module("distoxcal.coverage")
-    except ImportError:  # no coverage figure in this build: the check is not made
-        return None
-    warning: str | None = module.coverage(shots).warning
-    return warning
+def _matched(inst: Any, identity: Identity, made: bool) -> None:
+    what = "added" if made else "matched"
+    sys.stderr.write(f"instrument {inst.name} {what}: {identity.describe()}\n")
 
 
-def _write_backup_file(path: str, family: str, image: bytes) -> None:
-    d = {"family": family, "time": time.time(), **_image_dict(family, image)}
-    tmp = f"{path}.{os.getpid()}.tmp"
-    with open(tmp, "w", encoding="utf-8") as fh:
-        json.dump(d, fh, indent=1)
-    os.replace(tmp, path)
+def _restore_hint(args: argparse.Namespace) -> str:
+    link = f"--port {args.port}" if args.port else f"--ble {args.ble}"
+    db = f" --db {args.db}" if getattr(args, "db", None) else ""
+    return f"distoxcal device write-coeff --restore {{id}} {link}{db}"
 
 
-def _write_report(args: argparse.Namespace, r: CoefficientWrite, what: str,
-                  extra: dict[str, Any]) -> int:
+def _write_report(args: argparse.Namespace, pf: Preflight | None, r: WriteOutcome) -> int:
     from distoxcal.cli.main import EXIT_FAILED, EXIT_OK
 
     if args.json:
-        print_json({"holds": r.holds, "written": r.written, "restored": r.restored,
-                    "message": r.message, "error": r.error, "image_hex": r.image.hex(),
-                    "backup_hex": r.backup.hex(), **extra})
+        print_json({**r.to_dict(), "source": None if pf is None else pf.source.what,
+                    "warnings": [] if pf is None else list(pf.warnings)})
     elif r.ok:
-        print(f"the instrument holds the new block ({what}): {r.message}")
+        what = "the neutral block" if pf is None else pf.source.what
+        print(f"the instrument holds the new block ({what}): {r.message}"
+              + ("" if r.backup_id is None else f"; backup {r.backup_id} kept"))
     if not r.ok:
         sys.stderr.write(f"error: {r.message}\n")
         return EXIT_FAILED
@@ -522,23 +399,19 @@ def run_scan(args: argparse.Namespace) -> int:
 
 def run_info(args: argparse.Namespace) -> int:
     """Run ``device info``."""
-    with _session(args) as (dev, _):
-        fw, hw = dev.firmware(), dev.hardware()
+    with _session(args) as (dev, ident, _):
         mode = dev.calibration_mode()
         image = read_coefficients(dev)
         fam = dev.family
-        d: dict[str, Any] = {"family": fam.name, "title": fam.title, "link": dev.link.name,
-                             "firmware": str(fw), "hardware": str(hw), "calibration_mode": mode,
-                             "nonlinear_supported": fam.supports_nonlinear(fw),
+        d: dict[str, Any] = {**ident.to_dict(), "link": dev.link.name,
+                             "calibration_mode": mode,
+                             "nonlinear_supported": fam.supports_nonlinear(ident.firmware),
                              "coeff_hex": image_to_block(fam, image).hex()}
-        if fam.name in ("a3", "x310"):
-            d["serial"] = int.from_bytes(dev.read_memory(0x8008, 4)[:2], "little")
     if args.json:
         print_json(d)
     else:
-        print(f"{d['title']} on {d['link']}")
-        print(f"firmware {d['firmware']}, hardware {d['hardware']}"
-              + (f", serial {d['serial']}" if "serial" in d else ""))
+        print(f"{ident.describe()} on {d['link']}")
+        print(f"identified: {ident.how}")
         print(f"calibration mode {'on' if mode else 'off'}; non-linear term "
               f"{'supported' if d['nonlinear_supported'] else 'not supported'}")
         print(_image_text(fam.name, image))
@@ -547,7 +420,7 @@ def run_info(args: argparse.Namespace) -> int:
 
 def run_mode(args: argparse.Namespace) -> int:
     """Run ``device mode on|off|status``."""
-    with _session(args) as (dev, _):
+    with _session(args) as (dev, _, _s):
         before = dev.calibration_mode()
         state = before if args.state == "status" else dev.set_calibration_mode(args.state == "on")
     if args.json:
@@ -561,15 +434,17 @@ def run_mode(args: argparse.Namespace) -> int:
 class _Progress:
     """The live count of a download, on standard error."""
 
-    def __init__(self, quiet: bool) -> None:
+    def __init__(self, quiet: bool, total: int) -> None:
         self.tty = sys.stderr.isatty()
         self.quiet = quiet
         self.n = 0
+        self.total = total
 
-    def shot(self, total: int) -> None:
+    def shot(self, _: CalibrationShot, __: int) -> None:
         self.n += 1
+        self.total += 1
         if self.tty:
-            sys.stderr.write(f"\rdownloaded {self.n} shot(s), {total} in the calibration")
+            sys.stderr.write(f"\rdownloaded {self.n} shot(s), {self.total} in the calibration")
         elif not self.quiet:
             sys.stderr.write(f"downloaded {self.n}\n")
         sys.stderr.flush()
@@ -581,180 +456,180 @@ class _Progress:
 
 def run_download(args: argparse.Namespace) -> int:
     """Run ``device download``."""
+    from distoxcal.workflow import download_into, open_calibration
+
     if args.count is not None and args.count < 1:
         raise OptionError("--count", args.count, "a positive number")
-    with _session(args) as (dev, seam):
-        fw = dev.firmware()
-        cal, created = seam.calibration(
-            args.calib, instrument=_instrument_name(args, dev), family=dev.family.name,
-            address=args.ble, firmware=f"{fw.major}.{fw.minor}", create=True)
-        state = None if created else seam.load_state(cal)
-        last = None if created else seam.last_shot(cal)
-        total = int(cal.n_shots)
-        progress = _Progress(args.json)
+    with _session(args, calibration=args.calib) as (dev, ident, s):
+        st = s.store
+        cal, inst, created, made = open_calibration(
+            st, ident, args.calib, instrument=args.instrument, address=args.ble,
+            add_instrument=args.add_instrument)
+        _matched(inst, ident, made)
         if args.mode:
             dev.set_calibration_mode(True)
-
-        def sink(shot: CalibrationShot | None, st: DownloadState) -> None:
-            nonlocal total
-            if shot is not None:
-                seam.add_shot(cal, shot)
-                total += 1
-            seam.save_state(cal, st)
-            if shot is not None:
-                progress.shot(total)
-
-        try:
-            report = download(dev, sink, state=state, count=args.count, idle=args.idle,
-                              last_shot=last)
-            reason = report.reason
-            taken = report.shots
-            events = report.events
-        except KeyboardInterrupt:
-            reason, taken, events = "interrupted", progress.n, []
+        progress = _Progress(args.json, int(cal.n_shots))
+        out = download_into(st, dev, cal, count=args.count, idle=args.idle,
+                            on_shot=progress.shot)
         progress.done()
-    d = {"calibration": cal.name, "instrument": cal.instrument, "created": created,
-         "downloaded": taken, "shots": total, "reason": reason, "events": events}
+    for note in out.notes:
+        sys.stderr.write(f"warning: {note}\n")
     if args.json:
-        print_json(d)
+        print_json({**out.to_dict(), "created": created, "instrument_added": made,
+                    "identity": ident.to_dict()})
     else:
         why = {"count": "as many as asked", "idle": f"nothing new for {args.idle:g} s",
                "interrupted": "interrupted; run again to resume",
-               "stopped": "stopped"}[reason]
-        print(f"{taken} shot(s) downloaded into {cal.name} ({cal.instrument}), {total} in all; "
-              f"{why}")
+               "stopped": "stopped"}[out.reason]
+        print(f"{out.downloaded} shot(s) downloaded into {out.calibration} ({out.instrument}), "
+              f"{out.total} in all; {why}")
     return 0
 
 
 def run_read_coeff(args: argparse.Namespace) -> int:
     """Run ``device read-coeff``."""
-    with _session(args) as (dev, seam):
+    from distoxcal.workflow import match_instrument
+
+    if args.calib and not args.store:
+        raise OptionError("--calib", args.calib, "--store as well")
+    with _session(args, calibration=args.calib) as (dev, ident, s):
         image = read_coefficients(dev)
         fam = dev.family.name
         stored = None
         if args.store:
-            fw = dev.firmware()
-            cal, _ = seam.calibration(args.store, instrument=_instrument_name(args, dev),
-                                      family=fam, address=args.ble,
-                                      firmware=f"{fw.major}.{fw.minor}", create=True)
-            stored = seam.store_block(cal, image_to_block(fam, image),
-                                      f"device:{dev.link.name}")
+            st = s.store
+            cal = None if args.calib is None else st.calibration(args.calib,
+                                                                 instrument=args.instrument)
+            inst, made = match_instrument(st, ident, name=args.instrument, calibration=cal,
+                                          address=args.ble, create=args.add_instrument)
+            _matched(inst, ident, made)
+            stored = st.add_backup(inst.id, image_to_block(fam, image),
+                                   calibration=None if cal is None else cal.id,
+                                   origin=f"read from {dev.link.name}",
+                                   read_at=time.time()).id
     if args.json:
-        print_json({"family": fam, **_image_dict(fam, image), "stored_result": stored})
+        print_json({"family": fam, **_image_dict(fam, image), "backup_id": stored})
     else:
         print(_image_text(fam, image))
         if stored is not None:
-            print(f"stored as result {stored} of {args.store}")
+            print(f"kept as backup {stored}")
     return 0
 
 
-def _backup_hook(args: argparse.Namespace, seam: StoreSeam, dev: Device, cal: Any,
-                 what: str) -> Any:
-    fam = dev.family.name
+def _checked(pf: Preflight, args: argparse.Namespace, link: str) -> None:
+    from distoxcal.workflow import WriteRefusedError
 
-    def keep(image: bytes) -> None:
-        if cal is not None:
-            seam.store_block(cal, image_to_block(fam, image),
-                             f"backup:{dev.link.name} before {what}")
-        if args.backup:
-            _write_backup_file(args.backup, fam, image)
-
-    return keep
+    for w in pf.warnings:
+        sys.stderr.write(f"warning: {w}\n")
+    if pf.errors:
+        raise WriteRefusedError(pf.errors)
+    _confirm(args, pf.question(link))
 
 
 def run_write_coeff(args: argparse.Namespace) -> int:
     """Run ``device write-coeff``."""
-    if (args.name is None) == (args.file is None):
-        raise OptionError("NAME/--file", None, "a calibration NAME or --file FILE")
-    with _session(args) as (dev, seam):
-        if args.file:
-            from distoxcal.result import CalibrationResult
+    from distoxcal.workflow import (
+        match_instrument,
+        preflight,
+        source_from_backup,
+        source_from_file,
+        source_from_store,
+        write,
+    )
 
-            with open(args.file, encoding="utf-8") as fh:
-                res = CalibrationResult.from_json(fh.read())
-            block, figures, what, cal = res.block, res.to_dict(), args.file, None
-        else:
-            block, figures, what = seam.result_to_write(args.name, instrument=args.instrument,
-                                                        result_id=args.result)
-            cal = seam.store.calibration(args.name, instrument=args.instrument)
-        if len(block) != dev.family.block_length:
-            raise OptionError("NAME", what, f"a {dev.family.block_length}-byte block for the "
-                                            f"{dev.family.title}, not {len(block)} bytes")
-        delta = figures.get("delta_deg")
-        warnings_: list[str] = []
-        if args.file is None:
-            cov = _coverage_warning(seam.shots_of(args.name, instrument=args.instrument))
-            if cov is not None:
-                warnings_.append(cov)
-        if delta is not None and delta > MEAN_ERROR_WARNING_DEG:
-            warnings_.append(f"mean error {delta:.2f}° is over {MEAN_ERROR_WARNING_DEG}°")
-        for w in warnings_:
-            sys.stderr.write(f"warning: {w}\n")
-        _confirm(args, f"write {what} to the {dev.family.title} on {dev.link.name}"
-                       + (", despite the warning" if warnings_ else "") + "?")
-        info = None
-        if dev.family.name == "cavway" and args.file is None:
-            from distoxcal.device.coefficients import cavway_info
+    given = [x for x in (args.name, args.file, args.restore) if x is not None]
+    if len(given) != 1:
+        raise OptionError("NAME/--file/--restore", None,
+                          "one of a calibration NAME, --file FILE, --restore BACKUP")
+    source = source_from_file(args.file) if args.file else None
+    with _session(args, calibration=args.name) as (dev, ident, s):
+        inst = None
+        if args.name is not None:
+            source = source_from_store(s.store, args.name, instrument=args.instrument,
+                                       result_id=args.result)
+            inst, _ = match_instrument(s.store, ident, calibration=source.calibration)
+        elif args.restore is not None:
+            source = source_from_backup(s.store, args.restore, instrument=args.instrument)
+            inst = s.store.instrument(s.store.backup(args.restore).instrument_id)
+            from distoxcal.workflow.matching import check_family
 
-            info = cavway_info(time_s=int(time.time()), delta_deg=delta,
-                               stddev_deg=figures.get("delta_stddev_deg"),
-                               max_error_deg=figures.get("max_error_deg"),
-                               dip_deg=figures.get("dip_deg"))
-        r = write_coefficients(dev, block, info=info,
-                               on_backup=_backup_hook(args, seam, dev, cal, what))
-    return _write_report(args, r, what, {"source": what, "warnings": warnings_})
+            check_family(inst, ident.family)
+        elif args.instrument is not None:
+            inst, _ = match_instrument(s.store, ident, name=args.instrument)
+        assert source is not None
+        pf = preflight(source, dev.family, ident.firmware, force=args.force)
+        _checked(pf, args, dev.link.name)
+        r = write(dev, pf, store=s.store if inst is not None else None,
+                  instrument=None if inst is None else inst.id, backup_file=args.backup,
+                  restore_hint=_restore_hint(args))
+    return _write_report(args, pf, r)
 
 
 def run_reset(args: argparse.Namespace) -> int:
     """Run ``device reset``."""
+    from distoxcal.device import neutral_block
+    from distoxcal.workflow import WriteSource, match_instrument, preflight, write
+
     if not args.store and not args.backup:
         raise OptionError("--store/--backup", None,
-                          "somewhere to keep the backup: --store NAME or --backup FILE")
-    with _session(args) as (dev, seam):
-        cal = None
+                          "somewhere to keep the backup: --store or --backup FILE")
+    with _session(args) as (dev, ident, s):
+        inst = None
         if args.store:
-            fw = dev.firmware()
-            cal, _ = seam.calibration(args.store, instrument=_instrument_name(args, dev),
-                                      family=dev.family.name, address=args.ble,
-                                      firmware=f"{fw.major}.{fw.minor}", create=True)
+            inst, made = match_instrument(s.store, ident, name=args.instrument, address=args.ble)
+            _matched(inst, ident, made)
+        source = WriteSource(neutral_block(dev.family), "the neutral block", is_backup=True)
+        pf = preflight(source, dev.family, ident.firmware)
         _confirm(args, f"reset the coefficients of the {dev.family.title} on {dev.link.name} "
                        "to neutral?")
-        r = reset_coefficients(dev, on_backup=_backup_hook(args, seam, dev, cal, "reset"))
-    return _write_report(args, r, "the neutral block", {"source": "neutral"})
+        from distoxcal.device.coefficients import CAVWAY_RESET_INFO
+
+        r = write(dev, pf, store=s.store if inst else None,
+                  instrument=None if inst is None else inst.id, backup_file=args.backup,
+                  restore_hint=_restore_hint(args),
+                  info=CAVWAY_RESET_INFO if dev.family.key == "cavway" else None)
+    return _write_report(args, None, r)
 
 
 def run_shot(args: argparse.Namespace) -> int:
     """Run ``device shot``."""
-    with _session(args) as (dev, seam):
-        cal = None
-        if args.calib:
-            fw = dev.firmware()
-            cal, _ = seam.calibration(args.calib, instrument=_instrument_name(args, dev),
-                                      family=dev.family.name, address=args.ble,
-                                      firmware=f"{fw.major}.{fw.minor}", create=True)
+    from distoxcal.device import download
+
+    with _session(args, calibration=args.calib) as (dev, ident, s):
         got: list[CalibrationShot] = []
-
-        def sink(shot: CalibrationShot | None, _: DownloadState) -> None:
-            if shot is not None:
-                if cal is not None:
-                    seam.add_shot(cal, shot)
-                got.append(shot)
-
         dev.laser(True)
         time.sleep(args.wait)
-        dev.trigger()
-        download(dev, sink, count=1, idle=args.idle)
+        if args.calib:
+            from distoxcal.workflow import download_into, open_calibration
+
+            cal, inst, _, made = open_calibration(
+                s.store, ident, args.calib, instrument=args.instrument, address=args.ble,
+                add_instrument=args.add_instrument)
+            _matched(inst, ident, made)
+            dev.trigger()
+            download_into(s.store, dev, cal, count=1, idle=args.idle,
+                          on_shot=lambda shot, _: got.append(shot))
+        else:
+            dev.trigger()
+            download(dev, lambda shot, _: None if shot is None else got.append(shot), count=1,
+                     idle=args.idle)
+        mode = dev.calibration_mode() if not got else None
     if not got:
-        raise DeviceError("no calibration shot came (is the instrument in calibration mode?)")
-    s = got[0]
-    d = {"raw": list(s.raw), "raw2": None if s.raw2 is None else list(s.raw2),
-         "number": s.number, "stored_in": None if cal is None else cal.name}
+        if mode is False:
+            raise DeviceError("no calibration shot came: the instrument is not in calibration "
+                              "mode (distoxcal device mode on)")
+        raise DeviceError(f"no calibration shot came within {args.idle:g} s, though the "
+                          "instrument is in calibration mode: it took none (it may have run "
+                          "out of shots, or the laser did not fire)")
+    shot = got[0]
+    d = {"raw": list(shot.raw), "raw2": None if shot.raw2 is None else list(shot.raw2),
+         "number": shot.number, "stored_in": args.calib}
     if args.json:
         print_json(d)
     else:
-        print("shot " + " ".join(str(v) for v in s.raw)
-              + ("" if s.raw2 is None else " | " + " ".join(str(v) for v in s.raw2))
-              + ("" if cal is None else f" -> {cal.name}"))
+        print("shot " + " ".join(str(v) for v in shot.raw)
+              + ("" if shot.raw2 is None else " | " + " ".join(str(v) for v in shot.raw2))
+              + ("" if args.calib is None else f" -> {args.calib}"))
     return 0
 
 

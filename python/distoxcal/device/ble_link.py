@@ -25,6 +25,11 @@ class GattClient(Protocol):
     """The part of ``bleak.BleakClient`` the link uses."""
 
     @property
+    def name(self) -> str:
+        """The name the peripheral advertises (bleak: its address when it has none)."""
+        ...
+
+    @property
     def is_connected(self) -> bool:
         """Whether the client is connected."""
         ...
@@ -107,6 +112,14 @@ class BleLink:
     def is_open(self) -> bool:
         """Whether the link is connected."""
         return self._up
+
+    @property
+    def advertised_name(self) -> str | None:
+        """The name the instrument advertises, once connected (None if it gives none)."""
+        if self._client is None:
+            return None
+        name = self._client.name
+        return None if not name or name == self._address else str(name)
 
     def _run(self, coro: Awaitable[T], timeout: float) -> T:
         if self._loop is None:

@@ -15,9 +15,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
-
-from distoxcal import _core
+from distoxcal.coefficients import NAMES, Coefficients
 from distoxcal.device.base import Device
 from distoxcal.device.errors import (
     CoefficientStateError,
@@ -35,6 +33,7 @@ __all__ = [
     "block_to_image",
     "cavway_info",
     "decode_image",
+    "describe_image",
     "image_info",
     "image_to_block",
     "is_nonlinear",
@@ -105,14 +104,13 @@ def image_info(family: str | Family, image: bytes) -> bytes | None:
 def neutral_block(family: str | Family) -> bytes:
     """The factory-reset block: identity matrices, zero offsets, no non-linear term."""
     fam = get_family(family)
-    eye, zero = np.eye(3), np.zeros(3)
-    one = _core.encode_block(eye, zero, eye, zero, zero)
-    return one * fam.sensor_sets
+    return Coefficients.identity().block * fam.sensor_sets
 
 
 def decode_image(family: str | Family, image: bytes) -> list[dict[str, Any]]:
-    """The coefficients in an image, one dict (``aG bG aM bM nL block``) per sensor set."""
-    return _core.decode_block(image_to_block(family, image))
+    """The coefficients in an image, one dict (``aG bG aM bM nL`` arrays) per sensor set."""
+    return [{n: c[n] for n in NAMES}
+            for c in Coefficients.from_blocks(image_to_block(family, image))]
 
 
 def cavway_info(*, time_s: int, delta_deg: float | None, stddev_deg: float | None,
@@ -200,6 +198,64 @@ def _first_difference(a: bytes, b: bytes) -> int:
     return next((i for i, (x, y) in enumerate(zip(a, b, strict=True)) if x != y), len(a))
 
 
+def describe_image(family: str | Family, found: bytes | None, new: bytes, old: bytes, *,
+                   since: bool = False) -> str:
+    """What an image read after a failed write holds, address by address, in words.
+
+    ``since``: writes were sent after ``found`` was read, which may or may not have arrived.
+
+    >>> old, new = bytes(8), bytes([1] * 8)
+    >>> describe_image("x310", None, new, old)
+    'it could not be read back: it may hold the old block, the new one, or a mix of the two'
+    """
+    if found is None:
+        return ("it could not be read back: it may hold the old block, the new one, or a mix "
+                "of the two")
+    if since:
+        return ("it was last read back holding "
+                + describe_image(family, found, new, old).removeprefix("it holds ")
+                + ", and the old block was being written back after that: where that arrived "
+                "it holds the old coefficients")
+    if found == new:
+        return "it holds the new block"
+    if found == old:
+        return "it holds the old block"
+    fam = get_family(family)
+    runs: list[list[Any]] = []  # [kind, first address, last address]
+    i = 0
+    for address, n in fam.coefficient_regions:
+        for k in range(n):
+            f, a, b = found[i + k], new[i + k], old[i + k]
+            kind = "either" if f == a == b else "new" if f == a else "old" if f == b else "neither"
+            if runs and (kind == "either" or runs[-1][0] in (kind, "either")) \
+                    and runs[-1][2] == address + k - 1:
+                if runs[-1][0] == "either":
+                    runs[-1][0] = kind
+                runs[-1][2] = address + k
+            else:
+                runs.append([kind, address + k, address + k])
+        i += n
+    words = {"new": "the new coefficients", "old": "the old coefficients",
+             "neither": "bytes of neither", "either": "bytes equal in both"}
+    parts = [f"0x{a:04X}-0x{b:04X} {words[k]}" for k, a, b in runs]
+    return "it holds a mix: " + ", ".join(parts)
+
+
+def _read_within(device: Device, deadline: float, attempts: int) -> bytes:
+    """The image, read again (reconnecting) until it is read or the deadline has passed."""
+    tries = 0
+    while True:
+        tries += 1
+        try:
+            if not device.link.is_open:
+                device.reconnect()
+            return device.read_image()
+        except DeviceError:
+            if tries >= attempts and time.monotonic() >= deadline:
+                raise
+            time.sleep(min(device.settings.reconnect_delay, 0.2))
+
+
 def write_coefficients(
     device: Device,
     block: bytes,
@@ -207,6 +263,7 @@ def write_coefficients(
     info: bytes | None = None,
     on_backup: Callable[[bytes], None] | None = None,
     attempts: int = 3,
+    window: float | None = None,
 ) -> CoefficientWrite:
     """Write a coefficient block so that the instrument ends with the old one or the new one.
 
@@ -215,7 +272,8 @@ def write_coefficients(
     2. Read the instrument's image: the backup. ``on_backup(backup)`` is called before any
        write (store it there); if it raises, nothing is written.
     3. Write, read back, compare. On a wrong echo, a time-out, a lost link or a difference,
-       write the backup back and read it back, ``attempts`` times at most.
+       keep reconnecting, reading back and writing the backup's differing regions back, for
+       ``window`` seconds, until the instrument holds one whole block, old or new.
 
     Parameters
     ----------
@@ -228,7 +286,9 @@ def write_coefficients(
     on_backup : callable, optional
         Called with the backup image before the first write.
     attempts : int
-        Restores tried before giving up.
+        Reads tried at least, however short the window.
+    window : float, optional
+        Seconds to go on trying after a failure (default ``settings.restore_window``).
 
     Returns
     -------
@@ -242,15 +302,23 @@ def write_coefficients(
     DeviceError
         The backup could not be read (nothing was written).
     CoefficientStateError
-        The write failed and the backup could not be restored: the instrument holds neither.
+        The write failed and within the window the instrument could not be brought back to one
+        whole block: the message says what it was last seen to hold, address by address.
 
     """
     fam = device.family
     block = _check_block(fam, block)
     if not isinstance(attempts, int) or attempts < 1:
         raise OptionError("attempts", attempts, "a positive integer")
+    span = device.settings.restore_window if window is None else window
+    if not isinstance(span, (int, float)) or not span >= 0:
+        raise OptionError("window", window, "a non-negative number of seconds")
     _check_nonlinear(device, block)
-    backup = read_coefficients(device, attempts=attempts)
+    try:
+        backup = _read_within(device, time.monotonic() + span, attempts)
+    except DeviceError as e:
+        raise DeviceError(f"could not read the instrument's coefficients before writing ({e}): "
+                          "nothing was written, the instrument holds its old block") from e
     if fam.name == "cavway" and info is None:
         info = image_info(fam, backup)
     new = block_to_image(fam, block, info)
@@ -261,54 +329,67 @@ def write_coefficients(
                                 message="the instrument already holds this block")
     try:
         device.write_image(new)
-        got = read_coefficients(device, attempts=attempts)
+        got = device.read_image()
         if got == new:
             return CoefficientWrite("new", new, backup, written=True, restored=False,
                                     message="written and read back")
         error = f"read back differs from what was written at byte {_first_difference(got, new)}"
     except DeviceError as e:
         error = str(e)
-    return _restore(device, new, backup, error, attempts)
+    return _settle(device, new, backup, error, time.monotonic() + span, attempts)
 
 
-def _restore(device: Device, new: bytes, backup: bytes, error: str,
-             attempts: int) -> CoefficientWrite:
+def _settle(device: Device, new: bytes, backup: bytes, error: str, deadline: float,
+            attempts: int) -> CoefficientWrite:
+    """Bring the instrument back to one whole block after a failed write: the new one if it
+    holds it after all, else the backup, region by region."""
+    fam = device.family
     seen: bytes | None = None
     last = error
-    for _ in range(attempts):
+    tries = 0
+    restored = False
+    since = False  # writes were sent after the last read
+    while tries < attempts or time.monotonic() < deadline:
+        tries += 1
         try:
             if not device.link.is_open:
                 device.reconnect()
             seen = device.read_image()
+            since = False
             if seen == new:
                 return CoefficientWrite("new", new, backup, written=True, restored=False,
                                         message="written and read back (after: " + error + ")",
                                         error=error)
-            if seen != backup:
-                device.write_image(backup)
-                seen = device.read_image()
             if seen == backup:
                 return CoefficientWrite(
-                    "old", new, backup, written=True, restored=True, error=error,
-                    message=f"write failed ({error}); the backup was written back and read back: "
-                            "the instrument holds its old block")
+                    "old", new, backup, written=True, restored=restored, error=error,
+                    message=f"write failed ({error}); "
+                            + ("the backup was written back and read back"
+                               if restored else "nothing of it stayed")
+                            + ": the instrument holds its old block")
+            i = 0
+            for address, n in fam.coefficient_regions:
+                if seen[i:i + n] != backup[i:i + n]:
+                    restored = since = True
+                    device.write_memory(address, backup[i:i + n])
+                i += n
         except DisconnectedError as e:
             last = str(e)
-            time.sleep(device.settings.reconnect_delay)
+            time.sleep(min(device.settings.reconnect_delay, 0.2))
         except DeviceError as e:
             last = str(e)
     raise CoefficientStateError(
-        f"write failed ({error}) and restoring the backup failed too ({last}): the instrument "
-        "may hold a mix of old and new coefficients; write the backup back", backup=backup,
+        f"write failed ({error}) and the instrument could not be brought back to one whole "
+        f"block ({last}): {describe_image(fam, seen, new, backup, since=since)}", backup=backup,
         found=seen)
 
 
-def reset_coefficients(device: Device, *,
-                       on_backup: Callable[[bytes], None] | None = None) -> CoefficientWrite:
+def reset_coefficients(device: Device, *, on_backup: Callable[[bytes], None] | None = None,
+                       window: float | None = None) -> CoefficientWrite:
     """Write the neutral (factory-reset) block safely, after a backup.
 
     See :func:`write_coefficients`.
     """
     info = CAVWAY_RESET_INFO if device.family.name == "cavway" else None
     return write_coefficients(device, neutral_block(device.family), info=info,
-                              on_backup=on_backup)
+                              on_backup=on_backup, window=window)

@@ -3,10 +3,12 @@
 Across retransmissions, repeats, noise, disconnects and reconnects; a stopped download resumes.
 The instrument sends one packet at a time and repeats it until it is acknowledged. The host
 acknowledges a packet only after the sink has taken it (with the state that makes the download
-resumable), so a shot is either taken and acknowledged, or not taken and sent again; a packet
-equal to the last one taken is a repeat, acknowledged and dropped. The state (the last packet
+resumable), so a shot is either taken and acknowledged, or not taken and sent again. A repeat is
+recognised by the protocol, never by equal readings: a packet with the same bytes as the last one
+taken (its sequence bit included) is the instrument sending it again, acknowledged and dropped;
+two real shots with equal readings differ in their sequence bits. The state (the last packet
 taken and a G waiting for its M) persists across reconnections, and across runs through the
-sink.
+sink, which stores it with each shot.
 """
 
 from __future__ import annotations
@@ -67,12 +69,26 @@ class DownloadState:
                 "pending_g": None if self.pending_g is None else self.pending_g.hex()}
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> DownloadState:
-        """Read :meth:`to_dict`'s form."""
-        def b(v: Any) -> bytes | None:
-            return None if v is None else bytes.fromhex(v)
+    def from_dict(cls, d: Any) -> DownloadState:
+        """Read :meth:`to_dict`'s form; raises :class:`OptionError` on anything else."""
+        want = "a download state: {count, last, pending_g} with hex bytes or null"
+        if not isinstance(d, dict):
+            raise OptionError("download state", type(d).__name__, want)
 
-        return cls(int(d.get("count", 0)), b(d.get("last")), b(d.get("pending_g")))
+        def b(v: Any) -> bytes | None:
+            if v is None:
+                return None
+            if not isinstance(v, str) or len(v) > 256:
+                raise OptionError("download state", v, want)
+            try:
+                return bytes.fromhex(v)
+            except ValueError:
+                raise OptionError("download state", v, want) from None
+
+        count = d.get("count", 0)
+        if not isinstance(count, int) or isinstance(count, bool) or count < 0:
+            raise OptionError("download state", count, want)
+        return cls(count, b(d.get("last")), b(d.get("pending_g")))
 
 
 Sink = Callable[[CalibrationShot | None, DownloadState], None]
@@ -116,7 +132,6 @@ def download(
     idle: float = 10.0,
     on_measurement: Callable[[DataMessage], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
-    last_shot: tuple[int, ...] | None = None,
 ) -> DownloadReport:
     """Download calibration shots into ``sink``.
 
@@ -139,10 +154,6 @@ def download(
         send nothing else) but not stored.
     should_stop : callable, optional
         Polled between packets; a True ends the download.
-    last_shot : tuple of int, optional
-        The raw counts (6, or 12 with the second set) of the last shot the sink holds, when
-        ``state`` may be older than it (a state kept apart from the shots): a first completed
-        shot equal to it is the instrument repeating that shot, and is dropped.
 
     Returns
     -------
@@ -195,17 +206,9 @@ def download(
                     sink(None, st)
                 else:
                     shot = _shot(st, g, msg.m, msg.g2, msg.m2, number)
-                    values = shot.raw + (shot.raw2 or ())
-                    if last_shot is not None and taken == 0 and values == tuple(last_shot):
-                        repeats += 1
-                        events.append("the last stored shot came again: dropped")
-                        st = replace(st, last=msg.raw, pending_g=None)
-                        sink(None, st)
-                    else:
-                        st = replace(st, count=st.count + 1, last=msg.raw, pending_g=None)
-                        sink(shot, st)
-                        taken += 1
-                    last_shot = None
+                    st = replace(st, count=st.count + 1, last=msg.raw, pending_g=None)
+                    sink(shot, st)
+                    taken += 1
             else:
                 measurements += 1
                 st = replace(st, last=msg.raw)

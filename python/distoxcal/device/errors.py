@@ -15,7 +15,10 @@ __all__ = [
 
 
 class DeviceError(DistoxcalError):
-    """Talking to an instrument failed."""
+    """Talking to an instrument failed (exit 1; HTTP 502: the instrument behind the server)."""
+
+    exit_code = 1
+    http_status = 502
 
 
 class DisconnectedError(DeviceError):
@@ -44,6 +47,8 @@ class EchoMismatchError(DeviceError):
 
 class UnsupportedError(DeviceError):
     """The family or its firmware cannot do what was asked (``family``, ``what``)."""
+
+    http_status = 422
 
     def __init__(self, family: str, what: str) -> None:
         self.family = family

@@ -22,7 +22,8 @@ TRIGGERS = (0x38, 0x35)
 """Remote-shot opcodes: 0x38 (TopoDroid, SexyTopo, the DistoX-BLE notes) or 0x35 (Heeb's DistoX2
 notes, firmware 2.3 on)."""
 
-_SECONDS = ("read_timeout", "write_timeout", "gap", "mode_settle", "reconnect_delay")
+_SECONDS = ("read_timeout", "write_timeout", "gap", "mode_settle", "reconnect_delay",
+            "restore_window")
 _COUNTS = {"retries": 1, "reconnect_attempts": 0}
 
 
@@ -58,6 +59,9 @@ class Settings:
         Reconnections tried after the link drops, before giving up.
     reconnect_delay : float
         Seconds between reconnection attempts.
+    restore_window : float
+        After a coefficient write went wrong, how long to keep trying (reconnect, read back,
+        write the backup back) until the instrument holds one whole block, old or new.
 
     """
 
@@ -73,6 +77,7 @@ class Settings:
     mode_settle: float = 0.7
     reconnect_attempts: int = 5
     reconnect_delay: float = 1.0
+    restore_window: float = 30.0
 
     def __post_init__(self) -> None:
         for f in fields(self):

@@ -20,36 +20,33 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 from distoxcal.device import (
-    CalibrationShot,
     Device,
-    DeviceError,
-    DownloadState,
     Settings,
     connect,
-    download,
+    decode_image,
     image_to_block,
     list_serial_ports,
     read_coefficients,
-    write_coefficients,
 )
-from distoxcal.device.coefficients import cavway_info, decode_image, is_nonlinear
-from distoxcal.device.family import get_family
-from distoxcal.shots import Shots
-from distoxcal.store import calibrations, instruments, results
-from distoxcal.store import shots as stored_shots
-from distoxcal.store.errors import NotFoundError
-from distoxcal.web import quality
+from distoxcal.device.family import FAMILIES, get_family
+from distoxcal.device.identity import Identity, identify
 from distoxcal.web.errors import ApiError
 from distoxcal.web.models import Connect, Download
+from distoxcal.workflow import (
+    download_into,
+    match_instrument,
+    open_calibration,
+    preflight,
+    source_from_store,
+    write,
+)
+from distoxcal.workflow.matching import check_family
 
 if TYPE_CHECKING:
     from distoxcal.web.state import Workbench
 
-__all__ = ["MEAN_ERROR_WARNING_DEG", "DeviceManager", "DeviceSession", "Event"]
+__all__ = ["DeviceManager", "DeviceSession", "Event"]
 
-MEAN_ERROR_WARNING_DEG = 0.5
-"""TopoDroid asks before writing a calibration whose average error is larger (5.1)."""
-_STORE_FAMILY = {"a3": "A3", "x310": "X310", "ble": "BLE", "cavway": "Cavway"}
 _EVENTS_KEPT = 5000
 
 
@@ -83,12 +80,12 @@ class DeviceSession:
     link: str
     firmware: str
     instrument_id: int | None
+    identity: Identity
     server: Any = None
     simulator: Any = None
     calibration_mode: bool = False
     lock: threading.Lock = field(default_factory=threading.Lock)
     download: _Download | None = None
-    states: dict[int, DownloadState] = field(default_factory=dict)
     pending: dict[str, int] = field(default_factory=dict)
 
     def close(self) -> None:
@@ -152,6 +149,7 @@ class DeviceManager:
             "link": s.link, "firmware": s.firmware, "calibration_mode": s.calibration_mode,
             "nonlinear_supported": fam.supports_nonlinear(s.device.firmware()),
             "sensor_sets": fam.sensor_sets, "instrument_id": s.instrument_id,
+            "identity": s.identity.to_dict(),
             "download": None if dl is None else {
                 "calibration_id": dl.calibration_id, "name": dl.name,
                 "running": dl.thread.is_alive(), "taken": dl.taken, "reason": dl.reason,
@@ -162,15 +160,16 @@ class DeviceManager:
     @staticmethod
     def ports() -> dict[str, Any]:
         """The serial ports that may be instruments."""
-        return {"serial": list_serial_ports(), "families": list(_STORE_FAMILY)}
+        return {"serial": list_serial_ports(), "families": list(FAMILIES)}
 
     def connect(self, req: Connect) -> dict[str, Any]:
         """Open a connection (closing the one before) and read firmware and mode."""
         with self._lock:
             self.disconnect()
+            inst = None
             if req.instrument_id is not None:
                 with self.workbench.store() as st:
-                    instruments.get(st.db, req.instrument_id)
+                    inst = st.instrument(req.instrument_id)
             server = sim = None
             if req.transport == "serial":
                 if not req.port:
@@ -183,7 +182,10 @@ class DeviceManager:
             else:
                 dev, server, sim = self._simulated(req)
             try:
-                fw = dev.firmware()
+                ident = identify(dev)
+                if inst is not None:
+                    check_family(inst, ident.family)
+                fw = ident.firmware
                 mode = dev.calibration_mode()
             except BaseException:
                 dev.close()
@@ -192,10 +194,10 @@ class DeviceManager:
                 raise
             self.session = DeviceSession(
                 family=req.family, transport=req.transport, device=dev, link=dev.link.name,
-                firmware=str(fw), instrument_id=req.instrument_id, server=server,
-                simulator=sim, calibration_mode=mode)
+                firmware=str(fw), instrument_id=req.instrument_id, identity=ident,
+                server=server, simulator=sim, calibration_mode=mode)
             self.emit("connected", family=req.family, link=dev.link.name, firmware=str(fw),
-                      calibration_mode=mode)
+                      calibration_mode=mode, identity=ident.to_dict())
             return self.status()
 
     def _simulated(self, req: Connect) -> tuple[Device, Any, Any]:
@@ -261,51 +263,23 @@ class DeviceManager:
         return self.status()
 
     def read_coefficients(self, store_in: int | None = None) -> dict[str, Any]:
-        """The instrument's coefficients; with ``store_in``, kept as a result of that
-        calibration."""
+        """The instrument's coefficients; with ``store_in``, kept as a backup of the instrument,
+        read for that calibration."""
         with self._exclusive() as s:
             image = read_coefficients(s.device)
         block = image_to_block(s.family, image)
         stored = None
         if store_in is not None:
             with self.workbench.store() as st:
-                cal = calibrations.get(st.db, store_in)
-                self._check_sensors(cal.sensors, s.family)
-                stored = results.add_imported(st.db, cal, block=block,
-                                              origin=f"device:{s.link}").id
+                cal = st.calibration(store_in)
+                inst, _ = match_instrument(st, s.identity, calibration=cal)
+                stored = st.add_backup(inst.id, block, calibration=cal.id,
+                                       origin=f"read from {s.link}", read_at=time.time()).id
         sets = decode_image(s.family, image)
-        return {"image_hex": image.hex(), "coeff_hex": block.hex(), "stored_result": stored,
+        return {"image_hex": image.hex(), "coeff_hex": block.hex(), "backup_id": stored,
                 "sets": [{k: v.tolist() for k, v in c.items() if k != "block"} for c in sets]}
 
-    @staticmethod
-    def _check_sensors(sensors: int, family: str) -> None:
-        want = get_family(family).sensor_sets
-        if sensors != want:
-            raise ApiError(422, f"the calibration has {sensors} sensor set(s), the "
-                                f"{get_family(family).title} {want}", "calibration_id")
-
     # -- download -------------------------------------------------------------------------------
-    def _instrument_for(self, st: Any, s: DeviceSession) -> Any:
-        if s.instrument_id is not None:
-            return instruments.get(st.db, s.instrument_id)
-        if s.family in ("a3", "x310"):
-            # as the command line names it, so that both find the same instrument
-            serial = int.from_bytes(s.device.read_memory(0x8008, 4)[:2], "little")
-            name = f"DistoX-{serial:04d}"
-        elif s.transport == "simulated":
-            name = f"Simulated {get_family(s.family).title}"
-        else:
-            name = s.link
-        try:
-            inst = st.instrument(name)
-        except NotFoundError:
-            fw = s.firmware.split(".")
-            inst = st.add_instrument(name, family=_STORE_FAMILY[s.family],
-                                     address=s.link if s.transport == "ble" else None,
-                                     firmware=".".join(fw[:2]))
-        s.instrument_id = inst.id
-        return inst
-
     def start_download(self, req: Download) -> dict[str, Any]:
         """Start downloading into a calibration (made, on the instrument, when new)."""
         with self._exclusive() as s:
@@ -313,53 +287,44 @@ class DeviceManager:
                 raise ApiError(422, "pick a calibration, or name a new one", "calibration_id")
             with self.workbench.store() as st, st.atomic():
                 if req.calibration_id is not None:
-                    cal = calibrations.get(st.db, req.calibration_id)
-                    self._check_sensors(cal.sensors, s.family)
+                    cal = st.calibration(req.calibration_id)
+                    check_family(st.instrument(cal.instrument_id), s.identity.family)
+                    made = False
                 else:
                     assert req.new_name is not None
-                    inst = self._instrument_for(st, s)
-                    algorithm = "linear" if s.family in ("a3", "cavway") else "auto"
-                    cal = st.new_calibration(req.new_name, instrument=inst.name,
-                                             algorithm=algorithm,
-                                             sensors=get_family(s.family).sensor_sets)
-                table = st.shots(cal)
-            last: tuple[int, ...] | None = None
-            if len(table):
-                last = tuple(int(v) for v in table.shots.raw[-1])
-                if table.shots.raw2 is not None:
-                    last += tuple(int(v) for v in table.shots.raw2[-1])
+                    # a new calibration in the workbench is on the connected instrument, which
+                    # is added (and named in the event) when the store does not know it
+                    cal, inst, _, made = open_calibration(
+                        st, s.identity, req.new_name,
+                        instrument=None if s.instrument_id is None else str(
+                            st.instrument(s.instrument_id).name),
+                        address=s.link if s.transport == "ble" else None, add_instrument=True)
+                    s.instrument_id = inst.id
             stop = threading.Event()
             dl = _Download(cal.id, cal.name, threading.Thread(), stop)
-            dl.thread = threading.Thread(target=self._run_download,
-                                         args=(s, dl, cal, req, last),
+            dl.thread = threading.Thread(target=self._run_download, args=(s, dl, cal, req),
                                          name="distoxcal-download", daemon=True)
             s.download = dl
-            self.emit("download", calibration_id=cal.id, name=cal.name, running=True)
+            self.emit("download", calibration_id=cal.id, name=cal.name, running=True,
+                      instrument=cal.instrument, instrument_added=made,
+                      identity=s.identity.to_dict())
             dl.thread.start()
         return self.status()
 
-    def _run_download(self, s: DeviceSession, dl: _Download, cal: Any, req: Download,
-                      last: tuple[int, ...] | None) -> None:
+    def _run_download(self, s: DeviceSession, dl: _Download, cal: Any, req: Download) -> None:
         with s.lock, self.workbench.store() as st:
-            def sink(shot: CalibrationShot | None, state: DownloadState) -> None:
-                s.states[cal.id] = state
-                if shot is None:
-                    return
-                one = Shots.from_arrays([shot.raw],
-                                        raw2=None if shot.raw2 is None else [shot.raw2])
-                seq = stored_shots.add(st.db, calibrations.get(st.db, cal.id), one,
-                                       times=[shot.received])[0]
+            def shot(one: Any, seq: int) -> None:
                 dl.taken += 1
-                self.emit("shot", calibration_id=cal.id, seq=seq, raw=list(shot.raw),
-                          raw2=None if shot.raw2 is None else list(shot.raw2),
-                          number=shot.number, taken=dl.taken)
+                self.emit("shot", calibration_id=cal.id, seq=seq, raw=list(one.raw),
+                          raw2=None if one.raw2 is None else list(one.raw2),
+                          number=one.number, taken=dl.taken)
 
             try:
-                report = download(s.device, sink, state=s.states.get(cal.id), count=req.count,
-                                  idle=req.idle, should_stop=dl.stop.is_set, last_shot=last)
-                dl.reason = report.reason
-                self.emit("done", calibration_id=cal.id, taken=dl.taken, reason=report.reason,
-                          events=report.events)
+                out = download_into(st, s.device, cal, count=req.count, idle=req.idle,
+                                    should_stop=dl.stop.is_set, on_shot=shot)
+                dl.reason = out.reason
+                self.emit("done", calibration_id=cal.id, taken=dl.taken, reason=out.reason,
+                          events=out.events, notes=out.notes, rejected=out.rejected)
             except Exception as e:
                 dl.reason, dl.error = "error", str(e)
                 self.emit("error", calibration_id=cal.id, taken=dl.taken, message=str(e))
@@ -375,91 +340,46 @@ class DeviceManager:
         return self.status()
 
     # -- coefficients ---------------------------------------------------------------------------
-    def _block_for(self, result_id: int) -> tuple[Any, Any, Any]:
+    def _preflight(self, s: DeviceSession, result_id: int) -> tuple[Any, Any, Any]:
         with self.workbench.store() as st:
-            res = results.get(st.db, result_id)
-            cal = calibrations.get(st.db, res.calibration_id)
-            cov = quality.coverage_for(res, st.shots(cal))
-        if res.block is None:
-            raise ApiError(422, f"result {res.id} has no coefficient block", "result_id")
-        return res, cal, cov
+            res = st.result(result_id)
+            cal = st.calibration(res.calibration_id)
+            source = source_from_store(st, cal.id, result_id=res.id)
+        return preflight(source, s.family, s.identity.firmware), cal, res
 
     def check_upload(self, result_id: int) -> dict[str, Any]:
         """What speaks against writing a result to the instrument, and a confirmation code.
 
-        ``errors`` stop the write (a block the instrument cannot hold); ``warnings`` ask for
-        the confirmation TopoDroid asks for (coverage under 95 %, an average error over 0.5°),
-        and more: not converged, an imported block, another instrument's calibration.
+        The pre-flight is the command line's (:func:`distoxcal.workflow.preflight`): ``errors``
+        stop the write, ``warnings`` ask for the confirmation; one more warning here, when the
+        calibration is another instrument's than the one connected.
         """
         s = self._session()
-        res, cal, cov = self._block_for(result_id)
-        fam = get_family(s.family)
-        errors: list[str] = []
-        notes: list[str] = []
-        block = bytes(res.block)
-        if len(block) != fam.block_length:
-            errors.append(f"the {fam.title} takes a {fam.block_length}-byte block; this result "
-                          f"has {len(block)} bytes"
-                          + (" (compute both sensor sets)" if fam.sensor_sets == 2 else ""))
-        elif is_nonlinear(block) and not fam.supports_nonlinear(s.device.firmware()):
-            errors.append(f"the block has a non-linear term and the {fam.title} with firmware "
-                          f"{s.firmware} cannot take one: compute a linear calibration")
-        delta = res.figures.get("delta_deg")
-        if delta is not None and delta > MEAN_ERROR_WARNING_DEG:
-            notes.append(f"average error {delta:.2f}° is above {MEAN_ERROR_WARNING_DEG}°")
-        if cov and cov.get("available") and cov.get("raw_percent") is not None \
-                and cov["raw_percent"] < 95:
-            notes.append(f"angle coverage {cov['raw_percent']:.1f} % is below 95 %")
-        elif not cov or not cov.get("available"):
-            notes.append("coverage not checked: this build has no coverage function yet")
-        if res.converged is False:
-            notes.append("the computation did not converge")
-        if not res.results:
-            notes.append(f"an imported block ({res.origin}), not computed here")
+        pf, cal, res = self._preflight(s, result_id)
+        notes = list(pf.warnings)
         if s.instrument_id is not None and cal.instrument_id != s.instrument_id:
             notes.append(f"calibration {cal.name!r} is of instrument {cal.instrument!r}, not "
                          "of the one connected")
         code = None
-        if not errors:
+        if not pf.errors:
             code = secrets.token_hex(8)
             s.pending = {code: res.id}
-        return {"result_id": res.id, "calibration": cal.name, "coeff_hex": block.hex(),
-                "errors": errors, "warnings": notes, "confirm": code,
-                "question": f"Write result {res.id} of {cal.name} to the {fam.title} on "
-                            f"{s.link}?"}
+        return {"result_id": res.id, "calibration": cal.name, "coeff_hex": res.block.hex(),
+                "errors": list(pf.errors), "warnings": notes, "confirm": code,
+                "verdict": pf.source.verdict, "question": pf.question(s.link)}
 
     def upload(self, result_id: int, confirm: str) -> dict[str, Any]:
-        """Write a result's block, after a backup kept as a result; read back; restore on a
-        mismatch. Needs the code :meth:`check_upload` gave for this result."""
+        """Write a result's block, after a backup of the instrument's own; read back; restore on
+        a mismatch. Needs the code :meth:`check_upload` gave for this result."""
         s = self._session()
         if s.pending.get(confirm) != result_id:
             raise ApiError(409, "confirm the write first (the warnings were not seen for this "
                                 "result)", "confirm")
         s.pending = {}
-        res, cal, _ = self._block_for(result_id)
-        block = bytes(res.block)
-        info = None
-        if s.family == "cavway":
-            f = res.figures
-            info = cavway_info(time_s=int(time.time()), delta_deg=f.get("delta_deg"),
-                               stddev_deg=f.get("delta_stddev_deg"),
-                               max_error_deg=f.get("max_error_deg"), dip_deg=f.get("dip_deg"))
-        backup_id: list[int] = []
-
-        def keep(image: bytes) -> None:
-            with self.workbench.store() as st:
-                r = results.add_imported(st.db, calibrations.get(st.db, cal.id),
-                                         block=image_to_block(s.family, image),
-                                         origin=f"backup:{s.link} before result {res.id}")
-                backup_id.append(r.id)
-
-        with self._exclusive():
-            try:
-                w = write_coefficients(s.device, block, info=info, on_backup=keep)
-            except DeviceError as e:
-                self.emit("upload", result_id=res.id, ok=False, message=str(e))
-                raise
-        self.emit("upload", result_id=res.id, ok=w.ok, message=w.message)
-        return {"holds": w.holds, "written": w.written, "restored": w.restored,
-                "message": w.message, "error": w.error, "ok": w.ok,
-                "backup_result_id": backup_id[0] if backup_id else None}
+        pf, cal, res = self._preflight(s, result_id)
+        with self._exclusive(), self.workbench.store() as st:
+            inst, _ = match_instrument(st, s.identity, calibration=cal)
+            w = write(s.device, pf, store=st, instrument=inst.id,
+                      restore_hint="the workbench's restore of backup {id}")
+        self.emit("upload", result_id=res.id, ok=w.ok, holds=w.holds, message=w.message)
+        return {**w.to_dict(), "ok": w.ok}

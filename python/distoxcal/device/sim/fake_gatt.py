@@ -36,6 +36,11 @@ class FakeGattClient:
         self.reachable = True
 
     @property
+    def name(self) -> str:
+        """The name the instrument advertises (its address when it advertises none)."""
+        return self.instrument.ble_name or self.address
+
+    @property
     def is_connected(self) -> bool:
         """Whether it is connected."""
         return self._connected

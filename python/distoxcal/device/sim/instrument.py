@@ -36,16 +36,29 @@ __all__ = ["DEFAULT_FIRMWARE", "SimulatedInstrument"]
 
 DEFAULT_FIRMWARE = {"a3": Version(1, 4), "x310": Version(2, 5), "ble": Version(2, 7, 0),
                     "cavway": Version(1, 0, 0)}
-"""Firmware a simulated instrument reports unless told otherwise."""
+"""Firmware a simulated instrument reports unless told otherwise: the A3's and the DistoX2's
+last documented versions, the DistoX BLE's seen in the field (2.7.0). No document gives a Cavway
+version; 1.0.0 stands for one and tells nothing."""
 _HARDWARE = {"a3": Version(1, 0), "x310": Version(2, 1), "ble": Version(1, 3),
              "cavway": Version(1, 0)}
+DEFAULT_SERIAL = {"a3": 2601, "x310": 10783, "ble": 3402, "cavway": 1207}
+"""The serial number each simulated family reports: a different one per family, so that two
+simulated instruments are never taken for one. The A3 and the DistoX2 keep it at 0x8008; the
+BLE families only in their advertised name."""
+_SERIAL_AT_8008 = ("a3", "x310")
+_WRITABLE_BY_FAMILY = {
+    # the PIC EEPROM (mode byte, serial, coefficients) and the RAM, as documented
+    "a3": ((0x8000, 0x8100), (0xC000, 0xE000)),
+    "x310": ((0x8000, 0x8100), (0xC000, 0xE000)),
+    "ble": ((0x8000, 0x8100), (0xC000, 0xE000)),
+    # the Cavway keeps its coefficients and cali-info at 0x9000 on
+    "cavway": ((0x8000, 0x8100), (0x9000, 0x9100), (0xC000, 0xE000)),
+}
 
 
 def _xyz(raw: tuple[int, ...], i: int) -> tuple[int, int, int]:
     return raw[i], raw[i + 1], raw[i + 2]
 
-
-_WRITABLE = ((0x8000, 0x8100), (0x9000, 0x9100), (0xC000, 0xE000))
 
 
 class SimulatedInstrument:
@@ -76,6 +89,12 @@ class SimulatedInstrument:
         Which of the disputed Cavway opcodes it obeys (0x32 always toggles).
     input_gap : float
         Silence after a lone 0x38 on SPP that makes it a trigger rather than a memory read.
+    serial : int, optional
+        Its serial number (:data:`DEFAULT_SERIAL` by family): at 0x8008 on the A3 and the
+        DistoX2, in the advertised name ``DistoX-nnnn`` of a DistoX BLE.
+    ble_name : str, optional
+        The name it advertises over BLE: ``DistoX-nnnn`` for a DistoX BLE; none for a Cavway,
+        whose name no document gives.
 
     """
 
@@ -93,7 +112,8 @@ class SimulatedInstrument:
         faults: Faults | None = None,
         cavway_dialect: str = "sexytopo",
         input_gap: float = 0.01,
-        serial: int = 0x2A1F,
+        serial: int | None = None,
+        ble_name: str | None = None,
     ) -> None:
         self.family = get_family(family)
         if cavway_dialect not in ("sexytopo", "cavwayassistant"):
@@ -137,7 +157,12 @@ class SimulatedInstrument:
                                             self.firmware.patch, 0])
         self.memory[0xE004:0xE008] = bytes([self.hardware.major, self.hardware.minor,
                                             self.hardware.patch, 0])
-        struct.pack_into("<H", self.memory, 0x8008, serial)
+        self.serial = DEFAULT_SERIAL[self.family.name] if serial is None else serial
+        if self.family.name in _SERIAL_AT_8008:
+            struct.pack_into("<H", self.memory, 0x8008, self.serial)
+        self.ble_name = ble_name
+        if ble_name is None and self.family.name == "ble":
+            self.ble_name = f"DistoX-{self.serial:04d}"
         if self.family.name == "a3":
             self.memory[0x8000] = 0x06  # BT and compass on
         if image is None:
@@ -385,7 +410,8 @@ class SimulatedInstrument:
             buf[len(buf) // 2] ^= 0x5A
             self.log.append(f"fault: write {self.writes} stores a wrong byte")
         end = address + len(buf)
-        if end <= 0x10000 and any(lo <= address and end <= hi for lo, hi in _WRITABLE):
+        writable = _WRITABLE_BY_FAMILY[self.family.name]
+        if end <= 0x10000 and any(lo <= address and end <= hi for lo, hi in writable):
             self.memory[address:end] = buf
         stored = bytes(self.memory[address:end])
         if spp:
