@@ -386,28 +386,35 @@ def _bound(az: np.ndarray, cl: np.ndarray, roll: np.ndarray, member: np.ndarray,
     dg_roll, dm_roll = d("roll")
     _, m_dip = _rot(az, cl, roll, dip + h)
     dm_dip = (m_dip - m) / h
-    cols = 25 + 2 * ng + n
-    j = np.zeros((n, 6, cols))
-    for a in range(3):
-        j[:, a, 3 * a:3 * a + 3] = g           # C_G row a
-        j[:, a, 9 + a] = 1.0                   # c_G
-        j[:, 3 + a, 12 + 3 * a:15 + 3 * a] = m  # C_M row a
-        j[:, 3 + a, 21 + a] = 1.0              # c_M
-    j[:, 3:, 24] = dm_dip
-    rows = np.arange(n)
-    j[rows, 3:, 25 + 2 * member] = dm_az
-    j[rows, :3, 26 + 2 * member] = dg_cl
-    j[rows, 3:, 26 + 2 * member] = dm_cl
-    j[rows, :3, 25 + 2 * ng + rows] = dg_roll
-    j[rows, 3:, 25 + 2 * ng + rows] = dm_roll
-    keep = np.ones(cols, dtype=bool)
-    keep[25 + 2 * ng] = False  # the roll gauge
-    jj = j.reshape(6 * n, cols)[:, keep]
-    f = jj.T @ jj
-    p = 25
-    a_, b_, c_ = f[:p, :p], f[:p, p:], f[p:, p:]
+    # Each shot's Jacobian is nonzero in 25 columns of the calibration and dip, 2 of its group
+    # (azimuth, clino) and 1 of its own roll: the information is built from these blocks, the
+    # roll and then the group unknowns eliminated in closed form (a Schur complement each).
+    a = np.zeros((n, 6, 25))
+    for k in range(3):
+        a[:, k, 3 * k:3 * k + 3] = g            # C_G row k
+        a[:, k, 9 + k] = 1.0                    # c_G
+        a[:, 3 + k, 12 + 3 * k:15 + 3 * k] = m  # C_M row k
+        a[:, 3 + k, 21 + k] = 1.0               # c_M
+    a[:, 3:, 24] = dm_dip
+    q = np.zeros((n, 6, 2))
+    q[:, 3:, 0] = dm_az
+    q[:, :3, 1] = dg_cl
+    q[:, 3:, 1] = dm_cl
+    r = np.concatenate([dg_roll, dm_roll], axis=1)  # (n, 6)
+    rr = np.sum(r * r, axis=1)
+    rr[0] = np.inf  # the roll gauge: the first shot's roll is held
+    ra = np.einsum("ni,nij->nj", r, a) / np.sqrt(rr)[:, None]
+    rq = np.einsum("ni,nij->nj", r, q) / np.sqrt(rr)[:, None]
+    ra[0], rq[0] = 0.0, 0.0
+    aa = np.einsum("nia,nib->ab", a, a) - ra.T @ ra
+    aq = np.einsum("nia,nib->nab", a, q) - ra[:, :, None] * rq[:, None, :]
+    qq = np.einsum("nia,nib->nab", q, q) - rq[:, :, None] * rq[:, None, :]
+    aq_k = np.zeros((ng, 25, 2))
+    qq_k = np.zeros((ng, 2, 2))
+    np.add.at(aq_k, member, aq)
+    np.add.at(qq_k, member, qq)
     try:
-        s = a_ - b_ @ np.linalg.solve(c_, b_.T)
+        s = aa - np.einsum("kab,kbc,kdc->ad", aq_k, np.linalg.pinv(qq_k), aq_k)
         cov = np.linalg.inv(s[:24, :24] - np.outer(s[:24, 24], s[24, :24]) / s[24, 24])
     except np.linalg.LinAlgError:
         return math.inf
