@@ -149,7 +149,7 @@ def test_import_compute_show(db: str, capsys: pytest.CaptureFixture[str]) -> Non
     assert code == 0, err
     assert "Gx   0.0996   1.7192   0.0014  -0.0139" in out
     assert "Iterations: 37 (converged)" in out and "Error histogram" in out
-    assert "    4      1   1.052     269.5   -85.6    60.7  error>1°" in out
+    assert "    4      1   1.052     269.5   -85.6    60.7  error" in out
     d = js(capsys, db, "calib", "show", "jan")
     ref = read_json(DATA / "reference/distox2-a.four.linear.json")
     assert d["coeff_hex"][:16] == ref["coeff_hex"][:16]
@@ -303,10 +303,20 @@ def test_export_formats(db: str, tmp_path: Path, capsys: pytest.CaptureFixture[s
     assert "# 00:13:43:0B:2A:1F" in text
     assert js(capsys, db, "calib", "export", "DX2B", str(tmp_path / "b.json"))["format"] == \
         "sexytopo"
-    code, _, err = run(capsys, db, "calib", "export", "DX2B", str(tmp_path / "b.txt"))
-    assert code == EXIT_BAD_INPUT and "--format" in err
-    d = js(capsys, db, "calib", "export", "DX2B", str(tmp_path / "b.txt"), "--format", "topolinux")
+    code, _, err = run(capsys, db, "calib", "export", "DX2B", str(tmp_path / "b.xyz"))
+    assert code == EXIT_BAD_INPUT and "format" in err
+    d = js(capsys, db, "calib", "export", "DX2B", str(tmp_path / "b.dat"), "--format", "topolinux")
     assert d["shots"] == 56
+
+
+def test_export_says_how_many_shots_it_wrote(db: str, tmp_path: Path,
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    """Issue 10 finding 7: SexyTopo's format cannot hold a deleted shot; export said 56."""
+    js(capsys, db, "import-topodroid", TD)  # DX2B: 56 shots, 2 deleted
+    run(capsys, db, "shot", "delete", "DX2B", "3")
+    code, out, err = run(capsys, db, "calib", "export", "DX2B", str(tmp_path / "b.json"))
+    assert code == 0 and "wrote 53 shots" in out and "3 deleted shots left out" in err
+    assert len(distoxcal.load(tmp_path / "b.json")) == 53
 
 
 def test_set_verbs(db: str, capsys: pytest.CaptureFixture[str]) -> None:

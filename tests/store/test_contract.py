@@ -90,7 +90,8 @@ def test_migration_makes_families_keys_and_moves_backups(tmp_path: Path) -> None
         assert (b.block, b.read_at, b.origin) == (backup_block, "2025-01-02T03:04:05+00:00",
                                                   "backup:serial before result 1")
         names = schema.applied_migrations(st._db)
-        assert names[4:] == ["0005_canonical_families", "0006_backups", "0007_downloads"]
+        assert names[4:8] == ["0005_canonical_families", "0006_backups", "0007_downloads",
+                              "0008_axes_and_site"]
 
 
 def test_downloaded_shots_and_their_state_in_one_transaction(st: Store) -> None:
@@ -124,3 +125,22 @@ def test_tampered_values_give_clear_errors(st: Store) -> None:
     st._db.conn.execute("UPDATE calibrations SET settings = '[1, 2]'")
     with pytest.raises(StoreError, match="settings are damaged"):
         st.calibrations()
+
+
+def test_topodroid_names_differing_in_case_both_come_in(tmp_path: Path) -> None:
+    """Issue 13 defect 13: two TopoDroid calibrations "DX2A" and "dx2a" could not be imported
+    together; the second is renamed with a suffix, and the import says so."""
+    td = tmp_path / "device10.sqlite"
+    td.write_bytes((DATA / "formats/topodroid-device10.sqlite").read_bytes())
+    conn = sqlite3.connect(td)
+    with conn:
+        conn.execute("UPDATE calibs SET name = 'dx2a' WHERE id = 2")
+    conn.close()
+    with Store(tmp_path / "s.sqlite") as st:
+        rep = st.import_topodroid(td)
+        assert [r[1:] for r in rep.renamed] == [("dx2a", "dx2a (2)")]
+        assert any("dx2a (2)" in w for w in rep.warnings)
+        names = [c.name for c in st.calibrations(instrument=rep.renamed[0][0])]
+        assert "DX2A" in names and "dx2a (2)" in names
+        again = st.import_topodroid(td, skip_existing=True)
+        assert again.calibrations == [] and not again.renamed

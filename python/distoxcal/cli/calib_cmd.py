@@ -9,29 +9,17 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-from pathlib import Path
 from typing import Any
 
 import distoxcal
 from distoxcal.calibrate import ALGORITHMS, POLICIES
 from distoxcal.cli.options import add_json, print_json
-from distoxcal.cli.shot_cmd import format_rows, shot_rows
-from distoxcal.cli.store_common import (
-    add_db,
-    add_instrument,
-    calibration_dict,
-    open_store,
-    table,
-)
+from distoxcal.cli.shot_cmd import format_rows
+from distoxcal.cli.store_common import add_db, add_instrument, open_store, table
 from distoxcal.errors import OptionError
-from distoxcal.io import FORMATS
+from distoxcal.io import FORMATS, format_for
 from distoxcal.report.text import coefficients_text, histogram_text, stored_text
-from distoxcal.store import Calibration, Store, StoredResult
-from distoxcal.store.calibrations import ALGORITHM_CHOICES
-from distoxcal.store.results import export_options
-
-EXPORT_BY_SUFFIX = {".csv": "topodroid-csv", ".json": "sexytopo"}
-"""Export format by the file's suffix when ``--format`` is not given."""
+from distoxcal.store import ALGORITHM_CHOICES, Calibration, Store, StoredResult, export_options
 
 
 def register(sub: Any) -> None:
@@ -63,6 +51,10 @@ def register(sub: Any) -> None:
     se.add_argument("--date")
     se.add_argument("--comment")
     se.add_argument("--algorithm", choices=ALGORITHM_CHOICES)
+    se.add_argument("--site", metavar="LAT,LON[,ALT]",
+                    help="where it was taken (degrees north and east, metres; none removes it): "
+                         "compute then shows the dip and declination the World Magnetic Model "
+                         "expects there on its date")
     _settings_options(se)
     se.set_defaults(run=run_set)
 
@@ -139,7 +131,8 @@ def register(sub: Any) -> None:
 
     ex = verbs.add_parser("export", help="write a calibration to a file", description=(
         "Write a calibration's shots (and, for topodroid-csv, its latest coefficients) to a "
-        "file. By suffix: .csv is topodroid-csv, .json sexytopo; give --format otherwise."))
+        "file. By suffix: .csv is topodroid-csv, .txt topolinux, .json sexytopo; give --format "
+        "otherwise."))
     ex.add_argument("name", metavar="NAME")
     ex.add_argument("file", metavar="FILE")
     ex.add_argument("--format", choices=list(FORMATS), help="file format (default: by suffix)")
@@ -201,6 +194,8 @@ def _calibration_head(cal: Calibration) -> str:
         lines.append(f"comment: {cal.comment}")
     if cal.origin:
         lines.append(f"origin: {cal.origin}")
+    if cal.site:
+        lines.append(f"site: {cal.site}")
     return "\n".join(lines)
 
 
@@ -223,8 +218,9 @@ def run_new(args: argparse.Namespace) -> int:
                                  date=args.date, comment=args.comment,
                                  algorithm=args.algorithm, sensors=args.sensors,
                                  settings=_settings(args))
+        d = st.calibration_dict(cal)
     if args.json:
-        print_json(calibration_dict(cal))
+        print_json(d)
     else:
         print(f"created calibration {cal.name} on {cal.instrument}")
     return 0
@@ -235,13 +231,8 @@ def run_list(args: argparse.Namespace) -> int:
     with open_store(args) as st:
         cals = st.calibrations(instrument=args.instrument)
         latest = [st.latest_result(c) for c in cals]
+        out = [st.calibration_dict(c) for c in cals] if args.json else []
     if args.json:
-        out = []
-        for c, r in zip(cals, latest, strict=True):
-            d = calibration_dict(c)
-            d["latest_result"] = None if r is None else {
-                k: v for k, v in r.to_dict().items() if k not in ("sets", "shot_seqs")}
-            out.append(d)
         print_json({"calibrations": out})
         return 0
     if not cals:
@@ -265,13 +256,11 @@ def run_show(args: argparse.Namespace) -> int:
     with open_store(args) as st:
         cal = st.calibration(args.name, instrument=args.instrument)
         if args.result is not None:
-            from distoxcal.store import results
-
-            stored: StoredResult | None = results.get(st.db, args.result, calibration=cal)
+            stored: StoredResult | None = st.result(args.result, calibration=cal)
         else:
             stored = st.latest_result(cal)
+        d = st.calibration_dict(cal)
     if args.json:
-        d = calibration_dict(cal)
         d["coeff_hex"] = None if stored is None else stored.coeff_hex
         d["result"] = None if stored is None else stored.to_dict()
         print_json(d)
@@ -289,8 +278,7 @@ def run_results(args: argparse.Namespace) -> int:
         every = st.results(cal)
     if args.json:
         print_json({"calibration": cal.name, "instrument": cal.instrument,
-                    "results": [{k: v for k, v in r.to_dict().items() if k != "sets"}
-                                for r in every]})
+                    "results": [r.to_dict(sets=False) for r in every]})
         return 0
     if not every:
         print(f"{cal.name}: no results")
@@ -315,8 +303,9 @@ def run_rename(args: argparse.Namespace) -> int:
     """Run ``calib rename``."""
     with open_store(args) as st:
         cal = st.rename_calibration(args.name, args.new, instrument=args.instrument)
+        d = st.calibration_dict(cal)
     if args.json:
-        print_json(calibration_dict(cal))
+        print_json(d)
     else:
         print(f"renamed calibration {args.name} to {cal.name} on {cal.instrument}")
     return 0
@@ -327,9 +316,10 @@ def run_set(args: argparse.Namespace) -> int:
     with open_store(args) as st:
         cal = st.update_calibration(args.name, instrument=args.instrument,
                                     algorithm=args.algorithm, comment=args.comment,
-                                    date=args.date, settings=_settings(args))
+                                    date=args.date, settings=_settings(args), site=args.site)
+        d = st.calibration_dict(cal)
     if args.json:
-        print_json(calibration_dict(cal))
+        print_json(d)
     else:
         print(_calibration_head(cal))
         if cal.settings:
@@ -349,9 +339,22 @@ def run_delete(args: argparse.Namespace) -> int:
     return 0
 
 
+def _expected_field(cal: Calibration) -> Any:
+    """The field the World Magnetic Model expects at the calibration's site on its date."""
+    if not cal.site:
+        return None
+    from distoxcal.site import field_at, parse_date
+
+    try:
+        when: float | None = parse_date(cal.date or None)
+    except OptionError:
+        when = None  # a date the model cannot read: today's field
+    return field_at(cal.site, when)
+
+
 def run_compute(args: argparse.Namespace) -> int:
     """Run ``calib compute``."""
-    from distoxcal.cli.main import EXIT_NOT_CONVERGED, EXIT_OK
+    from distoxcal.cli.main import EXIT_BAD_VERDICT, EXIT_NOT_CONVERGED, EXIT_OK
 
     with open_store(args) as st:
         cal = st.calibration(args.name, instrument=args.instrument)
@@ -362,22 +365,37 @@ def run_compute(args: argparse.Namespace) -> int:
                             **algorithm_options(args))
         cal = st.calibration(cal)
         shots = st.shots(cal) if args.shots and not args.json else None
+        d = st.calibration_dict(cal)
+    expected = _expected_field(cal)
+    dip = stored.results[0].dip_deg if stored.results else None
     if args.json:
-        d = calibration_dict(cal)
         d["coeff_hex"] = stored.coeff_hex
         d["result"] = stored.to_dict()
+        if expected is not None and dip is not None:
+            d["site"] = expected.compare(dip)
         print_json(d)
     else:
         print(_calibration_head(cal))
         print()
         print(result_text(stored))
+        if expected is not None and dip is not None:
+            print(expected.describe(dip))
         if shots is not None:
             print()
-            print(format_rows(shot_rows(shots)))
+            print(format_rows(shots.rows()))
     if _not_converged(stored):
         r = next(r for r in stored.results if not r.converged)
         sys.stderr.write(f"warning: {r.message} ({r.iterations} iterations); stored all the "
                          "same\n")
+    bad = [r.verdict for r in stored.results if r.verdict is not None and r.verdict.level == "bad"]
+    if bad:
+        # A bad verdict wins over not converged: stored, but not to be written.
+        codes = ", ".join(dict.fromkeys(c.code for v in bad for c in v.reasons
+                                        if c.level == "bad"))
+        sys.stderr.write(f"warning: verdict bad ({codes}): stored, but do not write it to the "
+                         "instrument\n")
+        return EXIT_BAD_VERDICT
+    if _not_converged(stored):
         return EXIT_NOT_CONVERGED
     return EXIT_OK
 
@@ -385,11 +403,13 @@ def run_compute(args: argparse.Namespace) -> int:
 def run_import(args: argparse.Namespace) -> int:
     """Run ``calib import``."""
     shots = distoxcal.load(args.file, format=args.format)
+    for note in shots.warnings:
+        sys.stderr.write(f"warning: {note}\n")
     with open_store(args) as st:
         cal = st.import_shots(shots, name=args.name, instrument=args.instrument,
                               append=args.append)
+        d = st.calibration_dict(cal)
     if args.json:
-        d = calibration_dict(cal)
         d["file"] = args.file
         d["imported"] = len(shots)
         print_json(d)
@@ -401,19 +421,18 @@ def run_import(args: argparse.Namespace) -> int:
 
 def run_export(args: argparse.Namespace) -> int:
     """Run ``calib export``."""
-    fmt = args.format or EXPORT_BY_SUFFIX.get(Path(args.file).suffix.lower())
-    if fmt is None:
-        raise OptionError("--format", None, f"a format for {args.file!r}: one of "
-                          + ", ".join(FORMATS))
+    fmt = args.format or format_for(args.file)
     with open_store(args) as st:
         cal = st.calibration(args.name, instrument=args.instrument)
         tab = st.shots(cal)
         stored = st.latest_result(cal)
     opts = export_options(stored, tab.error_deg) if fmt == "topodroid-csv" else {}
-    distoxcal.save(tab.shots, args.file, format=fmt, **opts)
+    for note in distoxcal.save(tab.shots, args.file, format=fmt, **opts):
+        sys.stderr.write(f"warning: {note}\n")
+    written = len(distoxcal.load(args.file, format=fmt))  # what the file really holds
     if args.json:
         print_json({"calibration": cal.name, "instrument": cal.instrument, "file": args.file,
-                    "format": fmt, "shots": len(tab), "coefficients": bool(opts)})
+                    "format": fmt, "shots": written, "coefficients": bool(opts)})
     else:
-        print(f"wrote {len(tab)} shots of {cal.name} to {args.file} ({fmt})")
+        print(f"wrote {written} shots of {cal.name} to {args.file} ({fmt})")
     return 0

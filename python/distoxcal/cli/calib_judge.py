@@ -16,8 +16,9 @@ from distoxcal.store import Store
 def register_verbs(verbs: Any) -> None:
     """Add the verbs to ``calib``'s parser."""
     cv = verbs.add_parser("coverage", help="angular coverage of a calibration's shots",
-                          description="Raw, calibrated (under the latest result), G, M and roll "
-                                      "coverage (calibration.md 5.4); a warning under 95%.")
+                          description="How much of the sphere of directions the shots cover: "
+                                      "raw, calibrated (under the latest computed result), G, "
+                                      "M and roll, in percent; a warning under 95%.")
     cv.add_argument("name", metavar="NAME")
     add_instrument(cv)
     cv.add_argument("--png", metavar="FILE", help="draw the two hemisphere discs into FILE")
@@ -29,8 +30,8 @@ def register_verbs(verbs: Any) -> None:
 
     va = verbs.add_parser("validate", help="validate two calibrations against each other",
                           description="Each calibration's accuracy on the other's shots, and "
-                                      "the direction difference of the two (calibration.md "
-                                      "5.3), from their latest results.")
+                                      "the difference of the directions the two give for the "
+                                      "same shots, from their latest computed results.")
     va.add_argument("a", metavar="A")
     va.add_argument("b", metavar="B")
     add_instrument(va, "the instrument of A and B, where two have calibrations of those names")
@@ -41,15 +42,16 @@ def register_verbs(verbs: Any) -> None:
     cr = verbs.add_parser("crossval", help="in-sample and leave-one-group-out figures",
                           description="The spread of each group's calibrated directions under "
                                       "the fit of all shots, and with each group of two or "
-                                      "more shots left out in turn (beyond.md 2), with the "
-                                      "latest result's algorithm and settings.")
+                                      "more shots left out in turn and computed from the "
+                                      "others, with the latest computed result's algorithm "
+                                      "and settings.")
     cr.add_argument("name", metavar="NAME")
     add_instrument(cr)
     add_json(cr)
     add_db(cr)
     cr.set_defaults(run=run_crossval)
 
-    rp = verbs.add_parser("report", help="write a report of the latest result",
+    rp = verbs.add_parser("report", help="write a report of the latest computed result",
                           description="An HTML or PDF report (by the suffix of FILE): "
                                       "instrument, date, settings, coefficients, in-sample and "
                                       "cross-validated errors, error histogram, coverage discs, "
@@ -68,8 +70,8 @@ def latest(st: Store, name: str, instrument: str | None) -> tuple[Any, Shots,
     belong to the shots as they are now."""
     cal = st.calibration(name, instrument=instrument)
     table = st.shots(cal)
-    stored = st.latest_result(cal)
-    if stored is None or not stored.results:
+    stored = st.latest_result(cal, computed=True)
+    if stored is None:
         raise OptionError("NAME", name, "a calibration with a computed result "
                           "(distoxcal calib compute NAME)")
     if stored.shot_seqs is not None and tuple(stored.shot_seqs) != tuple(table.seq.tolist()):
@@ -86,10 +88,10 @@ def run_coverage(args: argparse.Namespace) -> int:
 
     with open_store(args) as st:
         cal = st.calibration(args.name, instrument=args.instrument)
-        stored = st.latest_result(cal)
+        stored = st.latest_result(cal, computed=True)
         shots = st.shots(cal).shots
         result = None
-        if stored is not None and stored.results and (
+        if stored is not None and (
                 stored.shot_seqs is None or len(stored.shot_seqs) == len(shots)):
             result = stored.results[0]
             shots = shots.with_groups(result.groups)
@@ -120,7 +122,7 @@ def run_validate(args: argparse.Namespace) -> int:
     if args.json:
         print_json(v.to_dict())
         return 0
-    print(f"Validation of {args.b} against {args.a}")
+    print(f"Validation of {args.a} against {args.b}")
     print(f"Accuracy of {args.b} on {args.a}'s shots: {v.b_on_a['mean_deg']:.3f} ± "
           f"{v.b_on_a['stddev_deg']:.3f}° (max {v.b_on_a['max_deg']:.3f}°)")
     print(f"Accuracy of {args.a} on {args.b}'s shots: {v.a_on_b['mean_deg']:.3f} ± "

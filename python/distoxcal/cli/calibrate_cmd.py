@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from typing import Any
 
 import distoxcal
@@ -44,6 +45,12 @@ def register(sub: Any) -> None:
                    help="also write a report of the calibration (.html or .pdf)")
     p.add_argument("--shots", action=argparse.BooleanOptionalAction, default=True,
                    help="print the per-shot table (default: yes)")
+    p.add_argument("--site", metavar="LAT,LON[,ALT]", default=None,
+                   help="where the calibration was taken (degrees north and east, metres): "
+                        "shows the dip, field strength and declination the World Magnetic "
+                        "Model expects there, against the calibrated dip")
+    p.add_argument("--date", metavar="YYYY-MM-DD", default=None,
+                   help="when it was taken, for --site (default: the file's date, else today)")
     add_json(p)
     p.set_defaults(run=run)
 
@@ -63,6 +70,12 @@ def add_algorithm_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--firmware", help="instrument firmware such as 2.4, for auto")
     p.add_argument("--allow-nonlinear", action=argparse.BooleanOptionalAction, default=False,
                    help="auto without --family: allow non-linear terms")
+    p.add_argument("--axes", metavar="MAP", default=None,
+                   help="negate or permute the raw axes before anything else, e.g. "
+                        "gx,-gy,gz,mx,my,mz (each axis once, G first; default: the "
+                        "instrument's map, else none). The stored shots stay as read")
+    p.add_argument("--axes2", metavar="MAP", default=None,
+                   help="the same for the second sensor set")
 
 
 def algorithm_options(args: argparse.Namespace) -> dict[str, Any]:
@@ -71,6 +84,12 @@ def algorithm_options(args: argparse.Namespace) -> dict[str, Any]:
             "beta": args.beta, "gamma": args.gamma, "allow_nonlinear": args.allow_nonlinear}
     if args.family is not None:
         opts.update(family=args.family, firmware=args.firmware)
+    from distoxcal.axes import parse_optional
+
+    for name in ("axes", "axes2"):
+        value = parse_optional(getattr(args, name, None), name)  # validated up front
+        if value is not None:
+            opts[name] = str(value)
     return opts
 
 
@@ -79,27 +98,49 @@ def calibrate_options(args: argparse.Namespace) -> dict[str, Any]:
     opts = {"algorithm": args.algorithm, "groups": args.groups, "eps": args.eps,
             "max_iterations": args.max_iterations, "sensor_set": args.sensor_set or 1,
             "crossval": args.crossval, **algorithm_options(args)}
-    if args.instrument is not None and args.family is None:
+    if args.instrument is not None:
         from distoxcal.cli.store_common import open_store
 
         with open_store(args) as st:
-            opts.update(st.calibrate_options(args.instrument))
+            stored = st.calibrate_options(args.instrument)
+        if args.family is not None:  # --family and --firmware win over the instrument's
+            stored.pop("family", None)
+            stored.pop("firmware", None)
+        for name in ("axes", "axes2"):  # so does --axes over the instrument's map
+            if name in opts:
+                stored.pop(name, None)
+        opts.update(stored)
     return opts
 
 
 def run(args: argparse.Namespace) -> int:
     """Run the command."""
-    from distoxcal.cli.main import EXIT_NOT_CONVERGED, EXIT_OK
+    from distoxcal.cli.main import EXIT_BAD_VERDICT, EXIT_NOT_CONVERGED, EXIT_OK
 
     shots = distoxcal.load(args.file, format=args.format)
+    for note in shots.warnings:
+        sys.stderr.write(f"warning: {note}\n")
     opts = calibrate_options(args)
+    expected = None
+    if args.site is not None or args.date is not None:
+        from distoxcal.site import field_at, file_date
+
+        opts.update(site=args.site, date=args.date or file_date(shots.meta.get("date")))
+        if args.site is not None:
+            expected = field_at(args.site, opts["date"])  # the field the verdict weighs
     r = distoxcal.calibrate(shots, **opts)
+    # What the calibration saw: the shots after the axis map (the file stays as read).
+    from distoxcal.axes import apply_axes
+
+    read = shots
+    shots = apply_axes(read, opts.get("axes"), opts.get("axes2") if read.raw2 is not None
+                       else None)
     second = None
     difference = None
     if shots.raw2 is not None and args.sensor_set is None:
         from distoxcal.validation import sensor_difference
 
-        second = distoxcal.calibrate(shots, **{**opts, "sensor_set": 2})
+        second = distoxcal.calibrate(read, **{**opts, "sensor_set": 2})
         difference = sensor_difference(shots, r, second)
     cov = coverage(shots, r)
     diag = diagnostics(shots, r)
@@ -108,6 +149,8 @@ def run(args: argparse.Namespace) -> int:
         d["file"] = args.file
         d["coverage"] = cov.to_dict()
         d["diagnostics"] = diag.to_dict()
+        if expected is not None:
+            d["site"] = expected.compare(r.dip_deg)
         if second is not None and difference is not None:
             d["second"] = second.to_dict()
             d["sensor_difference"] = {k: v for k, v in difference.items() if k != "shot_deg"}
@@ -125,6 +168,8 @@ def run(args: argparse.Namespace) -> int:
             print(coefficients_text(second))
             print(f"Dir. diff. {difference['mean_deg']:.3f} ± {difference['stddev_deg']:.3f}° "
                   f"(max {difference['max_deg']:.3f}°)")
+        if expected is not None:
+            print(expected.describe(r.dip_deg))
         print()
         print(histogram_text(r.shot_errors_deg))
         if args.shots:
@@ -134,9 +179,19 @@ def run(args: argparse.Namespace) -> int:
         from distoxcal.report.calibration import report_data, write_report
 
         write_report(report_data(shots, r), args.report)
-    if not r.converged:
-        import sys
 
+    if not r.converged:
         sys.stderr.write(f"warning: {r.message} ({r.iterations} iterations)\n")
+    bad = [x for x in (r, second) if x is not None and x.verdict is not None
+           and x.verdict.level == "bad"]
+    if bad:
+        # A bad verdict wins over not converged: this calibration must not be written.
+        codes = ", ".join(dict.fromkeys(
+            c.code for x in bad for c in x.verdict.reasons  # type: ignore[union-attr]
+            if c.level == "bad"))
+        sys.stderr.write(f"warning: verdict bad ({codes}): do not write this calibration to "
+                         "the instrument\n")
+        return EXIT_BAD_VERDICT
+    if not r.converged:
         return EXIT_NOT_CONVERGED
     return EXIT_OK

@@ -35,6 +35,7 @@ def run(args: argparse.Namespace) -> int:
             "file": args.database, "instruments_created": rep.instruments,
             "calibrations": [{"instrument": i, "name": n} for i, n in rep.calibrations],
             "skipped": [{"instrument": i, "name": n} for i, n in rep.skipped],
+            "renamed": [{"instrument": i, "name": n, "as": new} for i, n, new in rep.renamed],
             "shots": rep.shots, "warnings": rep.warnings,
         })
         return 0

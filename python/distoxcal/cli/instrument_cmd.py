@@ -6,14 +6,11 @@ import argparse
 from typing import Any
 
 from distoxcal.cli.options import add_json, print_json
-from distoxcal.cli.store_common import (
-    add_db,
-    calibration_dict,
-    instrument_dict,
-    open_store,
-    table,
-)
+from distoxcal.cli.store_common import add_db, open_store, table
 from distoxcal.instruments import FAMILY_KEYS
+
+_AXES_HELP = ("an axis map that every computation of its calibrations applies unless given its "
+              "own, e.g. gx,-gy,gz,mx,my,mz (as calibrate --axes; none removes it)")
 
 
 def register(sub: Any) -> None:
@@ -31,6 +28,9 @@ def register(sub: Any) -> None:
     a.add_argument("--address", metavar="MAC", help="Bluetooth address")
     a.add_argument("--firmware", metavar="VERSION", help="firmware version, as 2.5")
     a.add_argument("--comment", default="", help="free text")
+    a.add_argument("--axes", metavar="MAP", default=None, help=_AXES_HELP)
+    a.add_argument("--axes2", metavar="MAP", default=None,
+                   help="the same for the second sensor set")
     a.set_defaults(run=run_add)
 
     ls = verbs.add_parser("list", help="list the instruments",
@@ -56,6 +56,9 @@ def register(sub: Any) -> None:
     se.add_argument("--address", metavar="MAC", help="Bluetooth address")
     se.add_argument("--firmware", metavar="VERSION", help="firmware version, as 2.5")
     se.add_argument("--comment", help="free text")
+    se.add_argument("--axes", metavar="MAP", default=None, help=_AXES_HELP)
+    se.add_argument("--axes2", metavar="MAP", default=None,
+                    help="the same for the second sensor set")
     se.set_defaults(run=run_set)
 
     de = verbs.add_parser("delete", help="delete an instrument",
@@ -75,24 +78,26 @@ def run_add(args: argparse.Namespace) -> int:
     """Run ``instrument add``."""
     with open_store(args) as st:
         inst = st.add_instrument(args.name, family=args.family, address=args.address,
-                                 firmware=args.firmware, comment=args.comment)
+                                 firmware=args.firmware, comment=args.comment, axes=args.axes,
+                                 axes2=args.axes2)
+        d = st.instrument_dict(inst)
     if args.json:
-        print_json(instrument_dict(inst, 0))
+        print_json(d)
     else:
-        print(f"added instrument {inst.name} ({inst.family})")
+        print(f"added instrument {inst.name} ({inst.family_title})")
     return 0
 
 
 def run_list(args: argparse.Namespace) -> int:
     """Run ``instrument list``."""
     with open_store(args) as st:
-        rows = [(i, len(st.calibrations(instrument=i.name))) for i in st.instruments()]
+        rows = [st.instrument_dict(i) for i in st.instruments()]
     if args.json:
-        print_json({"instruments": [instrument_dict(i, n) for i, n in rows]})
+        print_json({"instruments": rows})
     elif rows:
-        print(table([(i.name, i.family, i.address or "-", i.firmware or "-", n)
-                     for i, n in rows], ("name", "family", "address", "firmware",
-                                         "calibrations")))
+        print(table([(d["name"], d["family"], d["address"] or "-", d["firmware"] or "-",
+                      d["calibrations"]) for d in rows],
+                    ("name", "family", "address", "firmware", "calibrations")))
     else:
         print("no instruments")
     return 0
@@ -102,16 +107,19 @@ def run_show(args: argparse.Namespace) -> int:
     """Run ``instrument show``."""
     with open_store(args) as st:
         inst = st.instrument(args.name)
-        cals = st.calibrations(instrument=inst.name)
+        cals = st.calibrations(instrument=inst.id)
+        d = st.instrument_dict(inst)
+        d["calibration_list"] = [st.calibration_dict(c) for c in cals]
     if args.json:
-        d = instrument_dict(inst, len(cals))
-        d["calibration_list"] = [calibration_dict(c) for c in cals]
         print_json(d)
         return 0
-    print(f"{inst.name}: {inst.family}, address {inst.address or '-'}, "
+    print(f"{inst.name}: {inst.family_title}, address {inst.address or '-'}, "
           f"firmware {inst.firmware or '-'}")
     if inst.comment:
         print(f"comment: {inst.comment}")
+    if inst.axes or inst.axes2:
+        print(f"axes: {inst.axes or 'as read'}" + (f", second set: {inst.axes2}"
+                                                    if inst.axes2 else ""))
     print(f"{len(cals)} calibration(s)")
     if cals:
         print(table([(c.name, c.date, c.n_shots, c.n_deleted, c.algorithm) for c in cals],
@@ -123,8 +131,9 @@ def run_rename(args: argparse.Namespace) -> int:
     """Run ``instrument rename``."""
     with open_store(args) as st:
         inst = st.rename_instrument(args.name, args.new)
+        d = st.instrument_dict(inst)
     if args.json:
-        print_json(instrument_dict(inst))
+        print_json(d)
     else:
         print(f"renamed instrument {args.name} to {inst.name}")
     return 0
@@ -134,11 +143,13 @@ def run_set(args: argparse.Namespace) -> int:
     """Run ``instrument set``."""
     with open_store(args) as st:
         inst = st.update_instrument(args.name, family=args.family, address=args.address,
-                                    firmware=args.firmware, comment=args.comment)
+                                    firmware=args.firmware, comment=args.comment,
+                                    axes=args.axes, axes2=args.axes2)
+        d = st.instrument_dict(inst)
     if args.json:
-        print_json(instrument_dict(inst))
+        print_json(d)
     else:
-        print(f"{inst.name}: {inst.family}, address {inst.address or '-'}, "
+        print(f"{inst.name}: {inst.family_title}, address {inst.address or '-'}, "
               f"firmware {inst.firmware or '-'}")
     return 0
 

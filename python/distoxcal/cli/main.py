@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import importlib
 import sqlite3
 import sys
 import warnings
@@ -10,27 +11,8 @@ from collections.abc import Sequence
 from typing import NoReturn
 
 from distoxcal import __version__
-from distoxcal.cli import (
-    calib_cmd,
-    calibrate_cmd,
-    check_cmd,
-    check_targets_cmd,
-    device_cmd,
-    import_topodroid_cmd,
-    instrument_cmd,
-    shot_cmd,
-    simulate_cmd,
-    ui_cmd,
-)
-from distoxcal.cli.store_common import DB_HELP
-from distoxcal.errors import (
-    DistoxcalError,
-    DistoxcalWarning,
-    OptionError,
-    ParseError,
-    UnknownFormatError,
-)
-from distoxcal.store import StoreInputError
+from distoxcal.cli.options import DB_HELP
+from distoxcal.errors import DistoxcalError, DistoxcalWarning
 
 EXIT_OK = 0
 EXIT_FAILED = 1
@@ -38,8 +20,14 @@ EXIT_BAD_INPUT = 2
 EXIT_NOT_CONVERGED = 3
 EXIT_BAD_VERDICT = 4
 
-COMMANDS = (calibrate_cmd, check_cmd, check_targets_cmd, simulate_cmd, instrument_cmd, calib_cmd,
-            shot_cmd, import_topodroid_cmd, device_cmd, ui_cmd)
+
+COMMANDS = {"calibrate": "calibrate_cmd", "check": "check_cmd", "check-raw": "check_cmd",
+            "check-targets": "check_targets_cmd", "simulate": "simulate_cmd",
+            "instrument": "instrument_cmd", "calib": "calib_cmd", "shot": "shot_cmd",
+            "import-topodroid": "import_topodroid_cmd", "device": "device_cmd", "ui": "ui_cmd"}
+"""Each command and the module of ``distoxcal.cli`` that registers it. A module is imported
+only when its command runs (or for the help of them all), so that a command pays for its own
+modules and not for the others' (the device layer, the store, the web)."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -49,21 +37,35 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(EXIT_BAD_INPUT)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The whole command-line parser."""
+def _command_of(argv: Sequence[str]) -> str | None:
+    """The command named in ``argv`` (after the global options), or None."""
+    it = iter(argv)
+    for a in it:
+        if a == "--db":
+            next(it, None)
+        elif not a.startswith("-"):
+            return a
+    return None
+
+
+def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
+    """The command-line parser: with ``argv`` naming a command, that command's only."""
     p = _Parser(prog="distoxcal", description="Calibration workbench for DistoX instruments.")
     p.add_argument("--version", action="version", version=f"distoxcal {__version__}")
     p.add_argument("--db", metavar="PATH", default=None, help=DB_HELP)
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
-    for mod in COMMANDS:
-        mod.register(sub)
+    name = None if argv is None else _command_of(argv)
+    chosen = [COMMANDS[name]] if name in COMMANDS else list(COMMANDS.values())
+    for module in dict.fromkeys(chosen):
+        importlib.import_module(f"distoxcal.cli.{module}").register(sub)
     return p
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit code."""
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(argv)
     args = parser.parse_args(argv)
 
     def show_warning(message: Warning | str, category: type[Warning], *_: object,
@@ -75,19 +77,23 @@ def main(argv: Sequence[str] | None = None) -> int:
         warnings.showwarning = show_warning
         try:
             code: int = args.run(args)
-        except (ParseError, OptionError, UnknownFormatError, StoreInputError) as e:
+        except DistoxcalError as e:
+            # Every error class carries its exit code; nothing else decides it.
             sys.stderr.write(f"error: {e}\n")
-            return EXIT_BAD_INPUT
+            return int(e.exit_code)
         except FileNotFoundError as e:
             sys.stderr.write(f"error: {e.filename}: no such file\n")
             return EXIT_BAD_INPUT
         except BrokenPipeError:
             return EXIT_OK
-        except (DistoxcalError, OSError) as e:
+        except OSError as e:
             sys.stderr.write(f"error: {e}\n")
             return EXIT_FAILED
         except sqlite3.Error as e:
-            sys.stderr.write(f"error: database {getattr(args, 'db', None) or ''}: {e}\n")
+            from distoxcal.store import resolve_path
+
+            sys.stderr.write(f"error: database {resolve_path(getattr(args, 'db', None))}: "
+                             f"{e}\n")
             return EXIT_FAILED
     return code
 

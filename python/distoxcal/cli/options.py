@@ -18,3 +18,8 @@ def print_json(obj: Any) -> None:
     """Print ``obj`` as indented JSON on standard output."""
     json.dump(obj, sys.stdout, indent=1, allow_nan=False)
     sys.stdout.write("\n")
+
+
+DB_HELP = ("the store's database file (default: $DISTOXCAL_DB, else calibrations.sqlite in "
+           "the user's data folder)")
+"""The help of ``--db``, before the command and after it."""

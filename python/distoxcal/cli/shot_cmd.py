@@ -1,15 +1,14 @@
 """``distoxcal shot list|delete|undelete|group|search``: a calibration's shots.
 
-``list`` shows each shot as TopoDroid's list does (``calibration.md`` 8): number, group, error,
-the uncalibrated azimuth, clino and roll, optionally the raw G and/or M (decimal or 16-bit hex,
-8.2), and the flags of 8: ``saturated``, ``g-zero``, ``deleted``, ``error>1°`` and ``far`` (from
-its group, 2.5).
+``list`` shows each shot as TopoDroid's list does: number, group, error, the uncalibrated
+azimuth, clino and roll, optionally the raw G and/or M (decimal or 16-bit hex), and the flags
+``saturated``, ``g-zero``, ``deleted``, ``error`` (over 1°) and ``far`` (from its group's
+direction). The rows are :meth:`distoxcal.store.ShotTable.rows`, as the workbench shows them.
 """
 
 from __future__ import annotations
 
 import argparse
-import math
 from typing import Any
 
 import numpy as np
@@ -17,7 +16,7 @@ import numpy as np
 from distoxcal.cli.options import add_json, print_json
 from distoxcal.cli.store_common import add_db, add_instrument, open_store, parse_shots
 from distoxcal.errors import OptionError
-from distoxcal.store import ShotTable, grouping
+from distoxcal.store import DEFAULT_TOLERANCE, GROUP_POLICIES, grouping
 
 RAW_MODES = ("none", "gm", "g", "m")
 
@@ -31,7 +30,7 @@ def register(sub: Any) -> None:
     ls = verbs.add_parser("list", help="list the shots", description=(
         "List a calibration's shots: number, group, error of the latest computation, "
         "uncalibrated azimuth, clino and roll, and flags (saturated, g-zero, deleted, "
-        "error>1°, far from its group)."))
+        "error over 1°, far from its group)."))
     ls.add_argument("name", metavar="NAME", help="the calibration")
     ls.add_argument("--deleted", action=argparse.BooleanOptionalAction, default=False,
                     help="show deleted shots too")
@@ -39,7 +38,7 @@ def register(sub: Any) -> None:
                     help="show the raw readings: G and M, G only, M only (default none)")
     ls.add_argument("--hex", action=argparse.BooleanOptionalAction, default=False,
                     help="raw readings as 16-bit hex (two's complement) instead of decimal")
-    ls.add_argument("--tolerance", type=float, default=grouping.DEFAULT_TOLERANCE,
+    ls.add_argument("--tolerance", type=float, default=DEFAULT_TOLERANCE,
                     metavar="DEG", help="angle for the far-from-group flag (default 40)")
     ls.set_defaults(run=run_list)
 
@@ -50,7 +49,7 @@ def register(sub: Any) -> None:
     for q, fn in ((de, run_delete), (un, run_undelete)):
         q.add_argument("name", metavar="NAME", help="the calibration")
         q.add_argument("shots", metavar="SHOT", nargs="+",
-                       help="shot numbers: 7, 3-6 or 1,4,9")
+                       help="shot numbers: 7, 3-6 or 1,4,9 (a range takes the shots in it)")
         q.set_defaults(run=fn)
 
     gr = verbs.add_parser("group", help="assign groups", description=(
@@ -59,12 +58,13 @@ def register(sub: Any) -> None:
         "--tolerance degrees of their group's mean laser direction; the roll does not count). "
         "--from SHOT renumbers from that shot on: it keeps its group (or takes --start-group), "
         "which continues, and shots with a negative group keep it. --reset sets every group "
-        "to 0; --set G SHOT... sets the group of some shots. Deleted shots keep their group."))
+        "to 0; --set G SHOT... (or SHOT... --set G) sets the group of some shots. Deleted "
+        "shots keep their group."))
     gr.add_argument("name", metavar="NAME", help="the calibration")
     gr.add_argument("shots", metavar="SHOT", nargs="*", help="with --set: the shots")
-    gr.add_argument("--policy", choices=grouping.GROUP_POLICIES, default="four",
+    gr.add_argument("--policy", choices=GROUP_POLICIES, default="four",
                     help="grouping policy (default four)")
-    gr.add_argument("--tolerance", type=float, default=grouping.DEFAULT_TOLERANCE,
+    gr.add_argument("--tolerance", type=float, default=DEFAULT_TOLERANCE,
                     metavar="DEG", help="the angle policy's tolerance (default 40 degrees)")
     gr.add_argument("--from", dest="start", type=int, metavar="SHOT",
                     help="renumber from this shot on")
@@ -72,8 +72,8 @@ def register(sub: Any) -> None:
                     help="with --from: the group of that shot, set first")
     mode = gr.add_mutually_exclusive_group()
     mode.add_argument("--reset", action="store_true", help="set every group to 0")
-    mode.add_argument("--set", dest="set_group", type=int, metavar="G",
-                      help="set the group of the SHOTs given")
+    mode.add_argument("--set", dest="set_group", nargs="+", metavar=("G", "SHOT"),
+                      help="set the group of the SHOTs given (before or after --set G)")
     gr.set_defaults(run=run_group)
 
     se = verbs.add_parser("search", help="shots with a large error, worst first",
@@ -92,35 +92,6 @@ def register(sub: Any) -> None:
 
 def _word(v: int, hexa: bool) -> str:
     return f"{int(v) & 0xFFFF:04x}" if hexa else str(int(v))
-
-
-def shot_rows(table: ShotTable, *, tolerance: float = grouping.DEFAULT_TOLERANCE
-              ) -> list[dict[str, Any]]:
-    """Each shot as a dict: seq, group, status, error, uncalibrated angles, raw, flags."""
-    s = table.shots
-    ang = s.uncalibrated()
-    flags = s.flags()
-    far = grouping.far_from_group(s, tolerance=tolerance)
-    out = []
-    for i in range(len(table)):
-        err = float(table.error_deg[i])
-        f = [name for name, on in (
-            ("saturated", flags["saturated"][i]), ("g-zero", flags["g_zero"][i]),
-            ("deleted", flags["deleted"][i]), ("error>1°", not math.isnan(err) and err > 1.0),
-            ("far", far[i])) if on]
-        t = float(table.time[i])
-
-        def num(x: float) -> float | None:
-            return None if math.isnan(x) else round(float(x), 6)
-
-        out.append({
-            "seq": int(table.seq[i]), "group": int(s.groups[i]), "status": int(s.status[i]),
-            "error_deg": num(err), "azimuth_deg": num(ang[i, 0]), "clino_deg": num(ang[i, 1]),
-            "roll_deg": num(ang[i, 2]), "raw": [int(v) for v in s.raw[i]],
-            "raw2": None if s.raw2 is None else [int(v) for v in s.raw2[i]],
-            "time": None if math.isnan(t) else int(t), "flags": f,
-        })
-    return out
 
 
 def format_rows(rows: list[dict[str, Any]], *, raw: str = "none", hexa: bool = False) -> str:
@@ -153,10 +124,10 @@ def run_list(args: argparse.Namespace) -> int:
     with open_store(args) as st:
         cal = st.calibration(args.name, instrument=args.instrument)
         table = st.shots(cal, deleted=args.deleted)
-    rows = shot_rows(table, tolerance=args.tolerance)
     if args.json:
-        print_json({"calibration": cal.name, "instrument": cal.instrument, "shots": rows})
+        print_json(table.to_dict(tolerance=args.tolerance))
         return 0
+    rows = table.rows(tolerance=args.tolerance)
     saturated = sum("saturated" in r["flags"] for r in rows)
     print(f"{cal.name} on {cal.instrument}: {cal.n_shots} shots, {cal.n_deleted} deleted"
           + ("" if args.deleted or not cal.n_deleted else " (not shown; --deleted shows them)")
@@ -166,9 +137,9 @@ def run_list(args: argparse.Namespace) -> int:
 
 
 def _set_status(args: argparse.Namespace, delete: bool) -> int:
-    seqs = parse_shots(args.shots)
     with open_store(args) as st:
         cal = st.calibration(args.name, instrument=args.instrument)
+        seqs = parse_shots(args.shots, existing=st.shot_numbers(cal))
         n = (st.delete_shots if delete else st.undelete_shots)(cal, seqs)
     verb = "deleted" if delete else "undeleted"
     if args.json:
@@ -193,6 +164,13 @@ def run_undelete(args: argparse.Namespace) -> int:
 def run_group(args: argparse.Namespace) -> int:
     """Run ``shot group``."""
     grouping.check_tolerance(args.tolerance)
+    if args.set_group is not None:
+        group, *after = args.set_group
+        try:
+            args.set_group = int(group)
+        except ValueError:
+            raise OptionError("--set", group, "a group number, then the shots") from None
+        args.shots = [*args.shots, *after]
     if args.set_group is None and args.shots:
         raise OptionError("SHOT", " ".join(args.shots), "shots only with --set G")
     if args.set_group is not None and not args.shots:
@@ -207,7 +185,7 @@ def run_group(args: argparse.Namespace) -> int:
             n = st.reset_groups(cal)
             what = "reset to group 0"
         elif args.set_group is not None:
-            seqs = parse_shots(args.shots)
+            seqs = parse_shots(args.shots, existing=st.shot_numbers(cal))
             n = st.set_groups(cal, dict.fromkeys(seqs, args.set_group))
             what = f"set to group {args.set_group}"
         else:

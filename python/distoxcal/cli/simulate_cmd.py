@@ -14,7 +14,8 @@ def register(sub: Any) -> None:
     """Add the command to the parser."""
     p = sub.add_parser(
         "simulate", help="write simulated calibration shots, their truth and a test set",
-        description="Simulate a calibration from the benchmark model (beyond.md 4): writes "
+        description="Simulate a calibration from the benchmark model (a known instrument "
+                    "error, noise in every reading, four shots in each of 14 directions): writes "
                     "calib.csv (the shots), truth.json and test.csv (noise-free shots in random "
                     "orientations with their true azimuth, clino and roll).")
     p.add_argument("outdir", metavar="OUTDIR", help="folder to write into (made if missing)")

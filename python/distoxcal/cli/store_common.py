@@ -1,18 +1,20 @@
-"""What the store's commands share: ``--db``, ``--instrument``, shot numbers, JSON views."""
+"""What the store's commands share: ``--db``, ``--instrument``, shot numbers, tables."""
 
 from __future__ import annotations
 
 import argparse
+import bisect
 import re
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
+from distoxcal.cli.options import DB_HELP
 from distoxcal.errors import OptionError
-from distoxcal.store import Calibration, Instrument, Store
 
-DB_HELP = ("the store's database file (default: $DISTOXCAL_DB, else calibrations.sqlite in "
-           "the user's data folder)")
+if TYPE_CHECKING:
+    from distoxcal.store import Store
+
 
 
 def add_db(p: argparse.ArgumentParser) -> None:
@@ -29,6 +31,8 @@ def add_instrument(p: argparse.ArgumentParser, help: str | None = None) -> None:
 @contextmanager
 def open_store(args: argparse.Namespace) -> Iterator[Store]:
     """The store of ``--db`` (or its default), closed afterwards."""
+    from distoxcal.store import Store
+
     st = Store(getattr(args, "db", None))
     try:
         yield st
@@ -36,48 +40,51 @@ def open_store(args: argparse.Namespace) -> Iterator[Store]:
         st.close()
 
 
-_RANGE = re.compile(r"\s*(\d+)\s*(?:-\s*(\d+)\s*)?")
+_RANGE = re.compile(r"\s*(\d{1,18})\s*(?:-\s*(\d{1,18})\s*)?")
 
 
-def parse_shots(specs: Sequence[str], option: str = "SHOT") -> list[int]:
+def parse_shots(specs: Sequence[str], option: str = "SHOT", *,
+                existing: Sequence[int] | None = None) -> list[int]:
     """Shot numbers from ``7``, ``3-6`` and ``1,4,9``, in order, without repeats.
+
+    With ``existing`` (the calibration's shot numbers), a range gives the shots in it that
+    exist, however wide it is, and a single number is kept as given (the store says when it
+    does not exist); without, a range of more than :data:`MAX_RANGE` numbers is refused.
 
     Examples
     --------
     >>> parse_shots(["3-5", "9,1"])
     [3, 4, 5, 9, 1]
+    >>> parse_shots(["1-99999999999"], existing=[2, 5, 8])
+    [2, 5, 8]
 
     """
-    out: list[int] = []
+    have = None if existing is None else sorted({int(s) for s in existing})
+    out: dict[int, None] = {}
     for spec in specs:
         for part in spec.split(","):
             m = _RANGE.fullmatch(part)
             if not m:
                 raise OptionError(option, part, "a shot number, or a range such as 3-6")
             a = int(m.group(1))
-            b = int(m.group(2)) if m.group(2) else a
+            if m.group(2) is None:
+                out[a] = None
+                continue
+            b = int(m.group(2))
             if b < a:
                 raise OptionError(option, part, "a range from low to high")
-            out += [s for s in range(a, b + 1) if s not in out]
-    return out
+            if have is not None:
+                out.update(dict.fromkeys(have[bisect.bisect_left(have, a):
+                                              bisect.bisect_right(have, b)]))
+            elif b - a >= MAX_RANGE:
+                raise OptionError(option, part, f"a range of at most {MAX_RANGE} shots")
+            else:
+                out.update(dict.fromkeys(range(a, b + 1)))
+    return list(out)
 
 
-def instrument_dict(inst: Instrument, calibrations: int | None = None) -> dict[str, Any]:
-    """An instrument as JSON."""
-    d: dict[str, Any] = {"name": inst.name, "family": inst.family, "address": inst.address,
-                         "firmware": inst.firmware, "comment": inst.comment,
-                         "created": inst.created}
-    if calibrations is not None:
-        d["calibrations"] = calibrations
-    return d
-
-
-def calibration_dict(cal: Calibration) -> dict[str, Any]:
-    """A calibration as JSON."""
-    return {"name": cal.name, "instrument": cal.instrument, "date": cal.date,
-            "comment": cal.comment, "algorithm": cal.algorithm, "sensors": cal.sensors,
-            "settings": dict(cal.settings), "origin": cal.origin, "created": cal.created,
-            "shots": cal.n_shots, "deleted": cal.n_deleted}
+MAX_RANGE = 100_000
+"""The widest range :func:`parse_shots` spells out when it does not know the shots."""
 
 
 def table(rows: Sequence[Sequence[Any]], header: Sequence[str]) -> str:

@@ -19,7 +19,7 @@ from distoxcal.store._errors import (
     StoreInputError,
 )
 from distoxcal.store._instruments import Instrument
-from distoxcal.store._jsonable import FORMAT_VERSION
+from distoxcal.store._jsonable import FORMAT_VERSION, finite
 from distoxcal.store._paths import default_path, resolve_path
 from distoxcal.store._results import FIGURES, StoredResult, export_options
 from distoxcal.store._shots import ShotTable
@@ -48,5 +48,6 @@ __all__ = [
     "StoredResult",
     "default_path",
     "export_options",
+    "finite",
     "resolve_path",
 ]

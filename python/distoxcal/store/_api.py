@@ -103,11 +103,14 @@ class Store:
 
     # -- instruments ---------------------------------------------------------------------------
     def add_instrument(self, name: str, *, family: str = "other", address: str | None = None,
-                       firmware: str | None = None, comment: str = "") -> Instrument:
+                       firmware: str | None = None, comment: str = "", axes: str | None = None,
+                       axes2: str | None = None) -> Instrument:
         """Add an instrument; ``family`` is a key, name or alias of the registry's families
-        (:data:`distoxcal.instruments.FAMILIES`), stored as its key."""
+        (:data:`distoxcal.instruments.FAMILIES`), stored as its key. ``axes`` and ``axes2``
+        are axis maps (:class:`distoxcal.axes.Axes`) that every computation of its
+        calibrations applies unless given its own."""
         return instruments.add(self._db, name, family=family, address=address,
-                               firmware=firmware, comment=comment)
+                               firmware=firmware, comment=comment, axes=axes, axes2=axes2)
 
     def instruments(self) -> list[Instrument]:
         """Every instrument, by name."""
@@ -116,6 +119,13 @@ class Store:
     def instrument(self, name_or_id: InstrumentRef) -> Instrument:
         """The instrument of that name (ignoring case), or with that id (an int)."""
         return instruments.lookup(self._db, name_or_id)
+
+    def instrument_dict(self, name_or_id: InstrumentRef) -> dict[str, Any]:
+        """:meth:`Instrument.to_dict` with ``calibrations``, how many it has: what ``--json``
+        and the web API show of an instrument."""
+        inst = self.instrument(name_or_id)
+        return {**inst.to_dict(), "calibrations": instruments.count_calibrations(self._db,
+                                                                                 inst.id)}
 
     def instrument_by_address(self, address: str) -> Instrument | None:
         """The first instrument with that Bluetooth address (ignoring case), or None."""
@@ -126,8 +136,11 @@ class Store:
         them: what restricts ``auto`` to the algorithms the instrument accepts."""
         inst = self.instrument(instrument)
         fw = registry.Version.parse(inst.firmware)
-        return {"family": None if inst.family == "other" else inst.family,
-                "firmware": None if fw is None else fw.short}
+        out: dict[str, Any] = {"family": None if inst.family == "other" else inst.family,
+                               "firmware": None if fw is None else fw.short}
+        # The instrument's axis maps, where it has them.
+        out.update({k: v for k, v in (("axes", inst.axes), ("axes2", inst.axes2)) if v})
+        return out
 
     def rename_instrument(self, name: InstrumentRef, new: str) -> Instrument:
         """Rename an instrument."""
@@ -135,10 +148,13 @@ class Store:
 
     def update_instrument(self, name: InstrumentRef, *, family: str | None = None,
                           address: str | None = None, firmware: str | None = None,
-                          comment: str | None = None) -> Instrument:
-        """Change an instrument's family, address, firmware or comment (None: unchanged)."""
+                          comment: str | None = None, axes: str | None = None,
+                          axes2: str | None = None) -> Instrument:
+        """Change an instrument's family, address, firmware, comment or axis maps (None:
+        unchanged; a map "" or "none" removes it)."""
         return instruments.update(self._db, self.instrument(name).name, family=family,
-                                  address=address, firmware=firmware, comment=comment)
+                                  address=address, firmware=firmware, comment=comment,
+                                  axes=axes, axes2=axes2)
 
     def delete_instrument(self, name: InstrumentRef, *, force: bool = False) -> int:
         """Delete an instrument; with ``force`` its calibrations too (returns how many)."""
@@ -150,6 +166,16 @@ class Store:
         """The calibration of that name (on ``instrument``) or with that id, fresh from the
         database."""
         return calibrations.lookup(self._db, name_or_id, instrument=instrument)
+
+    def calibration_dict(self, name_or_id: CalibrationRef, *,
+                         instrument: str | int | None = None) -> dict[str, Any]:
+        """:meth:`Calibration.to_dict` with ``latest_result``, the summary of its latest result
+        (:meth:`StoredResult.to_dict` without sets) or None: what ``--json`` and the web API
+        show of a calibration."""
+        cal = self.calibration(name_or_id, instrument=instrument)
+        latest = results.latest(self._db, cal)
+        return {**cal.to_dict(),
+                "latest_result": None if latest is None else latest.to_dict(sets=False)}
 
     def calibrations(self, *, instrument: str | int | None = None) -> list[Calibration]:
         """Every calibration, of ``instrument`` if given."""
@@ -163,23 +189,24 @@ class Store:
                                 comment=comment, algorithm=algorithm, sensors=sensors,
                                 settings=settings)
 
-    def rename_calibration(self, name: str | Calibration, new: str, *,
-                           instrument: str | None = None) -> Calibration:
+    def rename_calibration(self, name: CalibrationRef, new: str, *,
+                           instrument: str | int | None = None) -> Calibration:
         """Rename a calibration."""
         return calibrations.rename(self._db, self.calibration(name, instrument=instrument), new)
 
-    def update_calibration(self, name: str | Calibration, *, instrument: str | None = None,
+    def update_calibration(self, name: CalibrationRef, *, instrument: str | int | None = None,
                            **changes: Any) -> Calibration:
-        """Change ``algorithm``, ``comment``, ``date`` or ``settings`` of a calibration."""
-        allowed = ("algorithm", "comment", "date", "settings")
+        """Change ``algorithm``, ``comment``, ``date``, ``settings`` or ``site`` of a calibration
+        (the site as ``LAT,LON[,ALT]``, "" or "none" to remove it)."""
+        allowed = ("algorithm", "comment", "date", "settings", "site")
         for k in changes:
             if k not in allowed:
                 raise OptionError(k, changes[k], allowed)
         return calibrations.set_settings(self._db, self.calibration(name, instrument=instrument),
                                          **changes)
 
-    def delete_calibration(self, name: str | Calibration, *,
-                           instrument: str | None = None) -> None:
+    def delete_calibration(self, name: CalibrationRef, *,
+                           instrument: str | int | None = None) -> None:
         """Delete a calibration with its shots and results."""
         calibrations.delete(self._db, self.calibration(name, instrument=instrument))
 
@@ -260,14 +287,16 @@ class Store:
         raise StoreInputError("say which instrument the shots are of (--instrument)"
                               + ("" if every else "; there is none yet"))
 
-    def import_topodroid(self, path: str | os.PathLike[str], *,
-                         skip_existing: bool = False) -> topodroid.ImportReport:
-        """Import every instrument and calibration of a TopoDroid device database."""
-        return topodroid.import_database(self._db, topodroid_db.read(path),
+    def import_topodroid(self, path: str | os.PathLike[str] | bytes, *,
+                         skip_existing: bool = False,
+                         name: str | None = None) -> topodroid.ImportReport:
+        """Import every instrument and calibration of a TopoDroid device database (a path, or
+        the file's bytes with a ``name`` for messages)."""
+        return topodroid.import_database(self._db, topodroid_db.read(path, name=name),
                                          skip_existing=skip_existing)
 
     # -- shots ---------------------------------------------------------------------------------
-    def shots(self, name: str | Calibration, *, instrument: str | None = None,
+    def shots(self, name: CalibrationRef, *, instrument: str | int | None = None,
               deleted: bool = True) -> ShotTable:
         """The calibration's shots as stored; without ``deleted``, normal ones only."""
         return stored_shots.load(self._db, self.calibration(name, instrument=instrument),
@@ -283,30 +312,35 @@ class Store:
         t = None if times is None else [np.nan if x is None else float(x) for x in times]
         return stored_shots.add(self._db, cal, shots, times=t, progress=progress)
 
+    def shot_numbers(self, name: CalibrationRef, *,
+                     instrument: str | int | None = None) -> list[int]:
+        """The sequence numbers of the calibration's shots (deleted ones too), in order."""
+        return stored_shots.numbers(self._db, self.calibration(name, instrument=instrument))
+
     def dump(self) -> list[str]:
         """The whole database as SQL statements (to compare two states of it)."""
         return list(self._db.conn.iterdump())
 
-    def delete_shots(self, name: str | Calibration, seqs: Iterable[int], *,
-                     instrument: str | None = None) -> int:
+    def delete_shots(self, name: CalibrationRef, seqs: Iterable[int], *,
+                     instrument: str | int | None = None) -> int:
         """Delete shots, recoverably (status 1); returns how many changed."""
         cal = self.calibration(name, instrument=instrument)
         return stored_shots.set_status(self._db, cal, seqs, DELETED)
 
-    def undelete_shots(self, name: str | Calibration, seqs: Iterable[int], *,
-                       instrument: str | None = None) -> int:
+    def undelete_shots(self, name: CalibrationRef, seqs: Iterable[int], *,
+                       instrument: str | int | None = None) -> int:
         """Bring deleted shots back (status 0); returns how many changed."""
         cal = self.calibration(name, instrument=instrument)
         return stored_shots.set_status(self._db, cal, seqs, NORMAL)
 
-    def set_groups(self, name: str | Calibration, groups: Mapping[int, int], *,
-                   instrument: str | None = None) -> int:
+    def set_groups(self, name: CalibrationRef, groups: Mapping[int, int], *,
+                   instrument: str | int | None = None) -> int:
         """Set groups of shots by sequence number; returns how many changed."""
         cal = self.calibration(name, instrument=instrument)
         return stored_shots.set_groups(self._db, cal, groups)
 
-    def regroup(self, name: str | Calibration, policy: str = "four", *,
-                instrument: str | None = None, start: int | None = None,
+    def regroup(self, name: CalibrationRef, policy: str = "four", *,
+                instrument: str | int | None = None, start: int | None = None,
                 tolerance: float = grouping.DEFAULT_TOLERANCE) -> int:
         """Assign groups by ``policy`` ("four", "first16", "angle"), or from shot ``start`` on.
 
@@ -325,21 +359,21 @@ class Store:
             return stored_shots.set_groups(self._db, cal, dict(zip(table.seq.tolist(),
                                                                   new.tolist(), strict=True)))
 
-    def reset_groups(self, name: str | Calibration, *, instrument: str | None = None) -> int:
+    def reset_groups(self, name: CalibrationRef, *, instrument: str | int | None = None) -> int:
         """Set the group of every normal shot to 0; returns how many changed."""
         with self._db.atomic():
             cal = self.calibration(name, instrument=instrument)
             table = stored_shots.load(self._db, cal, deleted=False)
             return stored_shots.set_groups(self._db, cal, dict.fromkeys(table.seq.tolist(), 0))
 
-    def search(self, name: str | Calibration, min_error_deg: float = 1.0, *,
-               instrument: str | None = None) -> list[tuple[int, int, float]]:
+    def search(self, name: CalibrationRef, min_error_deg: float = 1.0, *,
+               instrument: str | int | None = None) -> list[tuple[int, int, float]]:
         """Grouped normal shots with an error of at least ``min_error_deg``, worst first."""
         return stored_shots.search(self._db, self.calibration(name, instrument=instrument),
                                    min_error_deg)
 
     # -- results -------------------------------------------------------------------------------
-    def compute(self, name: str | Calibration, *, instrument: str | None = None,
+    def compute(self, name: CalibrationRef, *, instrument: str | int | None = None,
                 algorithm: str | None = None, groups: str | None = None,
                 eps: float | None = None, max_iterations: int | None = None,
                 sensor_set: int | None = None, **options: Any) -> StoredResult:
@@ -377,6 +411,16 @@ class Store:
             }
             if opts["algorithm"] == "auto" and "family" not in options:
                 opts.update(self.calibrate_options(cal.instrument_id))
+            # The instrument's axis maps apply unless the options give their own.
+            inst = self.instrument(cal.instrument_id)
+            maps = (("axes", inst.axes), ("axes2", inst.axes2 if cal.sensors == 2 else None))
+            opts.pop("axes", None)
+            opts.pop("axes2", None)
+            opts.update({k: v for k, v in maps if v and k not in options})
+            if cal.site and "site" not in options:  # its verdict weighs the site's dip
+                from distoxcal.site import file_date
+
+                opts.update(site=cal.site, date=file_date(cal.date))
             opts.update(options)
             sets = [sensor_set] if sensor_set else ([1, 2] if cal.sensors == 2 else [1])
             computed = [calibrate(table.shots, sensor_set=s, **opts) for s in sets]
@@ -390,8 +434,8 @@ class Store:
                                                            strict=True)))
             return stored
 
-    def results(self, name: str | Calibration, *,
-                instrument: str | None = None) -> list[StoredResult]:
+    def results(self, name: CalibrationRef, *,
+                instrument: str | int | None = None) -> list[StoredResult]:
         """Every stored result of the calibration, oldest first."""
         return results.list_for(self._db, self.calibration(name, instrument=instrument))
 

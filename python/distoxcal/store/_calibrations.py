@@ -54,6 +54,7 @@ class Calibration:
     created: str = ""
     n_shots: int = 0
     n_deleted: int = 0
+    site: str | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dict, the same for ``--json`` and the web API."""
@@ -62,7 +63,7 @@ class Calibration:
                 "date": self.date, "comment": self.comment, "algorithm": self.algorithm,
                 "sensors": self.sensors, "settings": finite(dict(self.settings)),
                 "origin": self.origin, "created": self.created, "shots": self.n_shots,
-                "deleted": self.n_deleted}
+                "deleted": self.n_deleted, "site": self.site}
 
 
 def _settings(r: sqlite3.Row) -> Mapping[str, Any]:
@@ -84,7 +85,10 @@ def _row(r: sqlite3.Row) -> Calibration:
             comment=str(r["comment"]), algorithm=str(r["algorithm"]),
             sensors=int(r["sensors"]), settings=_settings(r), origin=str(r["origin"]),
             created=str(r["created"]), n_shots=int(r["n_shots"]),
-            n_deleted=int(r["n_deleted"]))
+            n_deleted=int(r["n_deleted"]),
+            # A store of an older schema, while it is migrated, has no site column yet.
+            site=None if "site" not in r.keys() or r["site"] is None  # noqa: SIM118
+            else str(r["site"]))
     except (TypeError, ValueError) as e:
         raise StoreError(f"calibration {r['name']!r}: a stored value is damaged ({e})") from None
 
@@ -243,15 +247,24 @@ def rename(db: Database, cal: Calibration, new_name: str) -> Calibration:
 
 def set_settings(db: Database, cal: Calibration, *, algorithm: str | None = None,
                  comment: str | None = None, date: str | None = None,
-                 settings: Mapping[str, Any] | None = None) -> Calibration:
-    """Change a calibration's algorithm, comment, date or settings (merged into the old)."""
+                 settings: Mapping[str, Any] | None = None,
+                 site: str | None = None) -> Calibration:
+    """Change a calibration's algorithm, comment, date, settings (merged into the old) or site
+    (``LAT,LON[,ALT]``; "" or "none" removes it)."""
     if algorithm is not None:
         check_algorithm(algorithm)
     merged = check_settings({**cal.settings, **(settings or {})})
+    where = None
+    if site is not None and site.strip().lower() not in ("", "none"):
+        from distoxcal.site import Site
+
+        where = str(Site.parse(site))
     with db.atomic() as c:
         c.execute("UPDATE calibrations SET algorithm = coalesce(?, algorithm), "
                   "comment = coalesce(?, comment), day = coalesce(?, day), settings = ? "
                   "WHERE id = ?", (algorithm, comment, date, json.dumps(merged), cal.id))
+        if site is not None:
+            c.execute("UPDATE calibrations SET site = ? WHERE id = ?", (where, cal.id))
         return get(db, cal.id)
 
 

@@ -24,7 +24,11 @@ __all__ = [
 
 
 class StoreError(DistoxcalError):
-    """Something went wrong in the calibration store."""
+    """Something went wrong in the calibration store (a damaged file, a stored value that does
+    not parse): exit 1, HTTP 500."""
+
+    exit_code = 1
+    http_status = 500
 
 
 class SchemaError(StoreError):
@@ -32,11 +36,17 @@ class SchemaError(StoreError):
 
 
 class StoreInputError(StoreError, ValueError):
-    """The request names something that does not fit the store's contents."""
+    """The request names something that does not fit the store's contents: exit 2, HTTP 422."""
+
+    exit_code = 2
+    http_status = 422
 
 
 class NotFoundError(StoreInputError, LookupError):
-    """No instrument, calibration, shot or result has that name or number: ``kind``, ``name``."""
+    """No instrument, calibration, shot or result has that name or number: ``kind``, ``name``
+    (exit 2, HTTP 404)."""
+
+    http_status = 404
 
     def __init__(self, kind: str, name: object, where: str = "") -> None:
         self.kind = kind
@@ -57,7 +67,9 @@ class AmbiguousNameError(StoreInputError):
 
 
 class DuplicateNameError(StoreInputError):
-    """The name is taken (names are compared ignoring case): ``kind``, ``name``."""
+    """The name is taken (names are compared ignoring case): ``kind``, ``name`` (HTTP 409)."""
+
+    http_status = 409
 
     def __init__(self, kind: str, name: str, where: str = "") -> None:
         self.kind = kind
@@ -66,4 +78,6 @@ class DuplicateNameError(StoreInputError):
 
 
 class NotEmptyError(StoreInputError):
-    """Deleting this would delete what it holds; ask for it explicitly (``force``)."""
+    """Deleting this would delete what it holds; ask for it explicitly (``force``; HTTP 409)."""
+
+    http_status = 409

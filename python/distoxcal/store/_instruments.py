@@ -29,6 +29,8 @@ class Instrument:
     firmware: str | None
     comment: str
     created: str
+    axes: str | None = None
+    axes2: str | None = None
 
     @property
     def family_title(self) -> str:
@@ -41,7 +43,7 @@ class Instrument:
         return {"format_version": FORMAT_VERSION, "id": self.id, "name": self.name,
                 "family": self.family, "family_title": self.family_title,
                 "address": self.address, "firmware": self.firmware, "comment": self.comment,
-                "created": self.created}
+                "created": self.created, "axes": self.axes, "axes2": self.axes2}
 
 
 def now() -> str:
@@ -63,28 +65,54 @@ def check_name(name: str, what: str = "name") -> str:
     return name.strip()
 
 
+def check_axes(axes: str | None, option: str = "axes") -> str | None:
+    """An axis map in its canonical text, or None for none (None, "" or "none")."""
+    if axes is None or axes.strip().lower() in ("", "none"):
+        return None
+    from distoxcal.axes import Axes
+
+    a = Axes.parse(axes, option=option)
+    return None if a.is_identity else str(a)
+
+
+def _stored_axes(r: sqlite3.Row, key: str) -> str | None:
+    # A store of an older schema, while it is migrated, has no such column yet (``in`` on a
+    # row looks at its values, not its keys).
+    v = r[key] if key in r.keys() else None  # noqa: SIM118
+    if v is None:
+        return None
+    try:
+        return check_axes(str(v), key)
+    except OptionError:
+        raise StoreError(f"instrument {r['name']!r}: its stored {key} map {v!r} is damaged; "
+                         f"set it again with instrument set --{key}") from None
+
+
 def _row(r: sqlite3.Row) -> Instrument:
     try:
         return Instrument(id=int(r["id"]), name=str(r["name"]), family=str(r["family"]),
                           address=None if r["address"] is None else str(r["address"]),
                           firmware=None if r["firmware"] is None else str(r["firmware"]),
-                          comment=str(r["comment"]), created=str(r["created"]))
+                          comment=str(r["comment"]), created=str(r["created"]),
+                          axes=_stored_axes(r, "axes"), axes2=_stored_axes(r, "axes2"))
     except (TypeError, ValueError) as e:
         raise StoreError(f"instrument {r['name']!r}: a stored value is damaged ({e})") from None
 
 
 def add(db: Database, name: str, *, family: str = "other", address: str | None = None,
-        firmware: str | None = None, comment: str = "") -> Instrument:
+        firmware: str | None = None, comment: str = "", axes: str | None = None,
+        axes2: str | None = None) -> Instrument:
     """Add an instrument; raises DuplicateNameError when the name is taken (ignoring case)."""
     name = check_name(name)
     family = check_family(family)
+    maps = (check_axes(axes, "axes"), check_axes(axes2, "axes2"))
     with db.atomic() as c:
         if c.execute("SELECT 1 FROM instruments WHERE name = ?", (name,)).fetchone():
             raise DuplicateNameError("instrument", name)
         cur = c.execute(
-            "INSERT INTO instruments (name, family, address, firmware, comment, created) "
-            "VALUES (?, ?, ?, ?, ?, ?)", (name, family, address or None, firmware or None,
-                                          comment or "", now()))
+            "INSERT INTO instruments (name, family, address, firmware, comment, created, axes, "
+            "axes2) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+            (name, family, address or None, firmware or None, comment or "", now(), *maps))
         return get(db, int(cur.lastrowid or 0))
 
 
@@ -115,6 +143,12 @@ def find(db: Database, name: str) -> Instrument:
     return _row(r)
 
 
+def count_calibrations(db: Database, instrument_id: int) -> int:
+    """How many calibrations the instrument has."""
+    return int(db.conn.execute("SELECT count(*) FROM calibrations WHERE instrument_id = ?",
+                               (instrument_id,)).fetchone()[0])
+
+
 def find_by_address(db: Database, address: str) -> Instrument | None:
     """The first instrument with that Bluetooth address (ignoring case), or None."""
     r = db.conn.execute("SELECT * FROM instruments WHERE address = ? COLLATE NOCASE "
@@ -140,15 +174,20 @@ def rename(db: Database, name: str, new: str) -> Instrument:
 
 
 def update(db: Database, name: str, *, family: str | None = None, address: str | None = None,
-           firmware: str | None = None, comment: str | None = None) -> Instrument:
-    """Change an instrument's family, address, firmware or comment (None: unchanged)."""
+           firmware: str | None = None, comment: str | None = None, axes: str | None = None,
+           axes2: str | None = None) -> Instrument:
+    """Change an instrument's family, address, firmware, comment or axis maps (None: unchanged;
+    an axis map of "" or "none" removes it)."""
     fam = None if family is None else check_family(family)
+    maps = {k: check_axes(v, k) for k, v in (("axes", axes), ("axes2", axes2)) if v is not None}
     with db.atomic() as c:
         inst = find(db, name)
         c.execute("UPDATE instruments SET family = coalesce(?, family), "
                   "address = coalesce(?, address), firmware = coalesce(?, firmware), "
                   "comment = coalesce(?, comment) WHERE id = ?",
                   (fam, address, firmware, comment, inst.id))
+        for k, v in maps.items():
+            c.execute(f"UPDATE instruments SET {k} = ? WHERE id = ?", (v, inst.id))
         return get(db, inst.id)
 
 

@@ -36,6 +36,21 @@ FIGURES = ("iterations", "converged", "delta_deg", "delta_stddev_deg", "max_erro
 """The figures kept as columns."""
 
 
+def _decode(block: bytes) -> list[dict[str, Any]]:
+    # The engine's decode gives each set's dict, or (as the bindings move to one shape) its
+    # vector of 27: aG row by row, bG, aM row by row, bM, nL.
+    out = []
+    for i, c in enumerate(_core.decode_block(bytes(block))):
+        one = block[52 * i:52 * (i + 1)]
+        if isinstance(c, Mapping):
+            out.append({**c, "block": bytes(c.get("block", one))})
+            continue
+        v = np.asarray(c, dtype=np.float64)
+        out.append({"aG": v[:9].reshape(3, 3), "bG": v[9:12], "aM": v[12:21].reshape(3, 3),
+                    "bM": v[21:24], "nL": v[24:27], "block": bytes(one)})
+    return out
+
+
 def _opt(x: Any) -> Any:
     if isinstance(x, float) and math.isnan(x):
         return None
@@ -78,8 +93,9 @@ class StoredResult:
         return None if c is None else bool(c)
 
     def coefficients(self) -> list[dict[str, Any]]:
-        """The block decoded: for each set, ``aG bG aM bM nL`` arrays and its 52 bytes."""
-        return [] if self.block is None else list(_core.decode_block(self.block))
+        """The block decoded: for each set, ``aG bG aM bM nL`` arrays and its 52 bytes
+        (``block``)."""
+        return [] if self.block is None else _decode(self.block)
 
     @property
     def imported(self) -> bool:
@@ -96,10 +112,13 @@ class StoredResult:
                 d["nonlinear"] = bool(np.any(np.asarray(r.nL) != 0))
                 out.append(d)
             return out
+        # An imported block: its coefficients, and the figures the other tool gave.
         return [{"sensor_set": i + 1, **{k: np.asarray(c[k]).tolist()
                                          for k in ("aG", "bG", "aM", "bM", "nL")},
                  "nonlinear": bool(np.any(np.asarray(c["nL"]) != 0)),
-                 "coeff_hex": bytes(c["block"]).hex() if "block" in c else None}
+                 "coeff_hex": bytes(c["block"]).hex(),
+                 **{k: self.figures.get(k) for k in FIGURES},
+                 "in_sample": None, "crossval": None}
                 for i, c in enumerate(self.coefficients())]
 
     def to_dict(self, *, sets: bool = True) -> dict[str, Any]:

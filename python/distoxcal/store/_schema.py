@@ -168,6 +168,13 @@ MIGRATIONS: tuple[Migration, ...] = (
             updated TEXT NOT NULL
         )""",
     )),
+    # An instrument's axis maps (as calibrate's --axes, NULL: none) and a calibration's site
+    # (LAT,LON,ALT; NULL: unknown).
+    Migration("0008_axes_and_site", (
+        "ALTER TABLE instruments ADD COLUMN axes TEXT",
+        "ALTER TABLE instruments ADD COLUMN axes2 TEXT",
+        "ALTER TABLE calibrations ADD COLUMN site TEXT",
+    )),
 )
 """Every schema step, in the order applied."""
 

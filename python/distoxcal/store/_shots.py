@@ -58,6 +58,7 @@ class ShotTable:
     shots: Shots
     error_deg: np.ndarray
     time: np.ndarray
+    calibration_id: int | None = None
 
     def __len__(self) -> int:
         return len(self.seq)
@@ -107,7 +108,10 @@ class ShotTable:
                 min_error: float | None = None) -> dict[str, Any]:
         """A JSON-ready dict, the same for ``--json`` and the web API: ``shots`` are
         :meth:`rows`."""
-        return {"format_version": FORMAT_VERSION, "sensors": self.shots.sensor_sets,
+        meta = self.shots.meta
+        return {"format_version": FORMAT_VERSION, "calibration_id": self.calibration_id,
+                "calibration": meta.get("name"), "instrument": meta.get("instrument"),
+                "sensors": self.shots.sensor_sets,
                 "shots": self.rows(tolerance=tolerance, min_error=min_error)}
 
     def index(self, seqs: Iterable[int]) -> np.ndarray:
@@ -239,7 +243,13 @@ def _table(db: Database, cal: Calibration, rows: list[sqlite3.Row]) -> ShotTable
         return np.array([np.nan if v is None else float(v) for v in col], dtype=np.float64)
 
     return ShotTable(seq=a[:, 0].astype(np.int64), shots=shots, error_deg=floats(a[:, 15]),
-                     time=floats(a[:, 16]))
+                     time=floats(a[:, 16]), calibration_id=cal.id)
+
+
+def numbers(db: Database, cal: Calibration) -> list[int]:
+    """The calibration's shot sequence numbers, in order."""
+    return [int(r[0]) for r in db.conn.execute(
+        "SELECT seq FROM shots WHERE calibration_id = ? ORDER BY seq", (cal.id,))]
 
 
 def _check_seqs(db: Database, cal: Calibration, seqs: Iterable[int]) -> list[int]:

@@ -35,9 +35,23 @@ class ImportReport:
     instruments: list[str] = field(default_factory=list)
     calibrations: list[tuple[str, str]] = field(default_factory=list)
     skipped: list[tuple[str, str]] = field(default_factory=list)
+    renamed: list[tuple[str, str, str]] = field(default_factory=list)
+    """``(instrument, name, new name)`` of calibrations renamed because another of the same
+    database has the name but for case."""
     shots: int = 0
     warnings: list[str] = field(default_factory=list)
     """The reader's warnings: values of the database read as unknown."""
+
+
+def _free_name(db: Database, instrument_id: int, name: str) -> str:
+    """``name``, else ``name (2)``, ``name (3)``, ...: the first not taken on the instrument
+    (names are unique per instrument ignoring case)."""
+    new, k = name, 1
+    while db.conn.execute("SELECT 1 FROM calibrations WHERE instrument_id = ? AND name = ?",
+                          (instrument_id, new)).fetchone():
+        k += 1
+        new = f"{name} ({k})"
+    return new
 
 
 def _instrument(db: Database, address: str, dev: topodroid_db.Device | None, sensors: int,
@@ -75,6 +89,7 @@ def import_database(db: Database, td: topodroid_db.Database, *,
     report = ImportReport(warnings=list(td.warnings))
     origin_file = Path(td.path).name
     by_address = {d.address.lower(): d for d in td.devices if d.address}
+    here: set[tuple[int, str]] = set()  # (instrument, name ignoring case) imported just now
     with db.atomic():
         for d in td.devices:
             _instrument(db, d.address, d, 1, report)
@@ -84,13 +99,22 @@ def import_database(db: Database, td: topodroid_db.Database, *,
             clash = db.conn.execute(
                 "SELECT 1 FROM calibrations WHERE instrument_id = ? AND name = ?",
                 (inst.id, c.name)).fetchone()
-            if clash:
+            name = c.name
+            if clash and (inst.id, c.name.lower()) in here:
+                # TopoDroid tells "Jan" from "jan", the store does not: the second gets a suffix.
+                name = _free_name(db, inst.id, c.name)
+                report.renamed.append((inst.name, c.name, name))
+                report.warnings.append(f"calibration {c.name!r} of {inst.name} imported as "
+                                       f"{name!r}: another of this database has its name "
+                                       "but for case")
+            elif clash:
                 if skip_existing:
                     report.skipped.append((inst.name, c.name))
                     continue
                 raise DuplicateNameError("calibration", c.name, f"on instrument {inst.name!r} "
                                          "(skip it with --skip-existing)")
-            cal = calibrations.new(db, c.name, instrument=inst.name, date=c.day,
+            here.add((inst.id, c.name.lower()))
+            cal = calibrations.new(db, name, instrument=inst.id, date=c.day,
                                    comment=c.comment, algorithm=_ALGO.get(c.algo, "auto"),
                                    sensors=c.sensors, origin=f"topodroid:{origin_file}#{c.id}")
             shots.add(db, cal, c.shots, seqs=[int(i) for i in c.ids],

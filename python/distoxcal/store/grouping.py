@@ -1,11 +1,12 @@
 """Group assignment for the store's ``shot group``, and the "far from its group" flag.
 
-``four`` and ``first16`` are the engine's (``calibration.md`` 2.2, 2.3). ``angle`` is the policy
-"by angular distance" that TopoDroid dropped, made to work: consecutive shots whose uncalibrated
-laser direction stays within ``tolerance`` degrees of their group's running mean direction form
-one group, and a shot further away starts the next group. The direction is that of the laser axis
-(from the uncalibrated azimuth and clino), so the roll about the laser axis, which a calibration
-group is made of, does not count.
+Every policy is the engine's: ``four`` and ``first16`` (TopoDroid's and PocketTopo's), and
+``angle``, the policy "by angular distance" that TopoDroid dropped, made to work: consecutive
+shots whose uncalibrated laser direction stays within ``tolerance`` degrees of their group's
+running mean direction form one group, and a shot further away starts the next group. The
+direction is that of the laser axis, so the roll about it, which a calibration group is made of,
+does not count. This module adds the store's rules (from a shot, negative groups keep theirs)
+and the "far from its group" flag.
 
 Pure functions of :class:`distoxcal.Shots`; nothing here touches the database.
 """
@@ -20,7 +21,8 @@ from distoxcal import _core
 from distoxcal.errors import OptionError
 from distoxcal.shots import NORMAL, Shots
 
-__all__ = ["GROUP_POLICIES", "angle_groups", "directions", "far_from_group", "regroup", "runs"]
+__all__ = ["GROUP_POLICIES", "angle_groups", "directions", "far_from_group", "regroup", "runs",
+           "unit_vectors"]
 
 GROUP_POLICIES = ("four", "first16", "angle")
 """Policies of :func:`regroup`."""
@@ -36,30 +38,37 @@ def check_tolerance(tolerance: float) -> float:
     return float(tolerance)
 
 
+def unit_vectors(angles_deg: np.ndarray) -> np.ndarray:
+    """Unit vectors (east, north, up) of azimuth and clino in degrees (columns 0 and 1 of
+    ``angles_deg``), shape (n, 3): the one axis order of every direction distoxcal shows.
+
+    Examples
+    --------
+    >>> (unit_vectors(np.array([[90.0, 0.0, 0.0], [0.0, 90.0, 0.0]])).round(3) + 0.0).tolist()
+    [[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]
+
+    """
+    a = np.asarray(angles_deg, dtype=np.float64).reshape(-1, np.shape(angles_deg)[-1])
+    b, c = np.radians(a[:, 0]), np.radians(a[:, 1])
+    return np.column_stack([np.cos(c) * np.sin(b), np.cos(c) * np.cos(b), np.sin(c)])
+
+
 def directions(shots: Shots) -> np.ndarray:
-    """Unit vectors of the uncalibrated laser direction, shape (n, 3); NaN where undefined.
+    """Unit vectors (east, north, up) of the uncalibrated laser direction, shape (n, 3); NaN
+    where undefined.
 
     Examples
     --------
     >>> s = Shots.from_arrays([[0, 0, 16000, 8000, 0, 14000]])
     >>> (directions(s).round(3) + 0.0).tolist()
-    [[1.0, 0.0, 0.0]]
+    [[0.0, 1.0, 0.0]]
 
     """
-    ang = np.radians(shots.uncalibrated())
-    b, c = ang[:, 0], ang[:, 1]
-    return np.column_stack([np.cos(c) * np.cos(b), np.cos(c) * np.sin(b), np.sin(c)])
-
-
-def _angle_deg(u: np.ndarray, v: np.ndarray) -> float:
-    nu, nv = float(np.linalg.norm(u)), float(np.linalg.norm(v))
-    if nu == 0 or nv == 0:
-        return 0.0
-    return math.degrees(math.acos(max(-1.0, min(1.0, float(u @ v) / (nu * nv)))))
+    return unit_vectors(shots.uncalibrated())
 
 
 def runs(groups: np.ndarray, in_fit: np.ndarray) -> list[list[int]]:
-    """The groups as the fit sees them (``calibration.md`` 2.4): shot indices of each run.
+    """The groups as the fit sees them (the engine's runs): shot indices of each run.
 
     A run is the shots that share a positive group number, contiguous in shot order; shots with
     group <= 0, or not in the fit, between members do not break it; a number that comes back after
@@ -71,22 +80,14 @@ def runs(groups: np.ndarray, in_fit: np.ndarray) -> list[list[int]]:
     [[0, 2], [3], [4]]
 
     """
-    out: list[list[int]] = []
-    cur: int | None = None
-    for i, g in enumerate(groups):
-        if g <= 0 or not in_fit[i]:
-            continue
-        if cur == g:
-            out[-1].append(i)
-        else:
-            out.append([i])
-            cur = int(g)
-    return out
+    return _core.group_runs(np.asarray(groups, dtype=np.int64), np.asarray(in_fit, dtype=bool))
 
 
 def angle_groups(shots: Shots, *, tolerance: float = DEFAULT_TOLERANCE,
                  start: int | None = None, skip: np.ndarray | None = None) -> np.ndarray:
     """Groups by angular distance to the running mean direction of the group being built.
+
+    The engine's ``angle`` policy (:func:`distoxcal.calibrate.resolve_groups` offers it too).
 
     Parameters
     ----------
@@ -108,37 +109,14 @@ def angle_groups(shots: Shots, *, tolerance: float = DEFAULT_TOLERANCE,
     """
     tol = check_tolerance(tolerance)
     n = len(shots)
-    groups = np.array(shots.groups, dtype=np.int64)
-    keep = shots.status != NORMAL
+    if start is not None and not 0 <= start < n:
+        raise OptionError("start", start, f"a shot index from 0 to {n - 1}")
+    status = shots.status
     if skip is not None:
-        keep = keep | np.asarray(skip, dtype=bool)
-    dirs = directions(shots)
-    ok = np.all(np.isfinite(dirs), axis=1)
-    total: np.ndarray | None = None
-    if start is None:
-        group, first = 1, 0
-    else:
-        if not 0 <= start < n:
-            raise OptionError("start", start, f"a shot index from 0 to {n - 1}")
-        group, first = int(groups[start]), start + 1
-        # the running mean starts from the start shot's group as it stands
-        for r in runs(groups, ~keep & ok):
-            if start in r:
-                total = dirs[[i for i in r if i <= start]].sum(axis=0)
-        if total is None and ok[start]:
-            total = dirs[start].copy()
-    for k in range(first, n):
-        if keep[k]:
-            continue
-        if not ok[k]:
-            groups[k] = 0
-            continue
-        if total is not None and _angle_deg(total, dirs[k]) > tol:
-            group += 1
-            total = None
-        groups[k] = group
-        total = dirs[k].copy() if total is None else total + dirs[k]
-    return groups
+        status = np.where(np.asarray(skip, dtype=bool), 1, status).astype(np.int8)
+    out: np.ndarray = _core.assign_groups(shots.raw_f64, shots.groups, status, "angle",
+                                          start=start, tolerance=tol)
+    return np.asarray(out, dtype=np.int64)
 
 
 def regroup(shots: Shots, policy: str, *, start: int | None = None,
@@ -166,11 +144,10 @@ def regroup(shots: Shots, policy: str, *, start: int | None = None,
     skip = shots.groups < 0 if start is not None else np.zeros(len(shots), dtype=bool)
     if start is not None:
         skip[start] = False
-    if policy == "angle":
-        return angle_groups(shots, tolerance=tolerance, start=start, skip=skip)
     status = np.where(skip, 1, shots.status).astype(np.int8)
     out: np.ndarray = _core.assign_groups(shots.raw_f64, shots.groups, status, policy,
-                                          start=None if start is None else int(start))
+                                          start=None if start is None else int(start),
+                                          tolerance=float(tolerance))
     return np.asarray(out, dtype=np.int64)
 
 

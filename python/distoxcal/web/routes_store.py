@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
-import warnings
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, File, Form, Query, Request, UploadFile
@@ -30,13 +27,13 @@ from distoxcal.web.models import (
     SeqList,
 )
 from distoxcal.web.state import Workbench
-from distoxcal.web.views import calibration_dict, instrument_dict, shot_rows
 
 __all__ = ["router"]
 
 router = APIRouter(prefix="/api")
 
-Format = Literal["topodroid-csv", "csv", "topolinux", "pockettopo", "sexytopo"]
+Format = Literal["topodroid-csv", "csv", "topolinux", "pockettopo", "sexytopo", "sap6", "sap5-cal",
+                 "sap5-npz"]
 """The formats of :data:`distoxcal.io.FORMATS` (a test keeps the two the same)."""
 SQLITE_MAGIC = b"SQLite format 3\x00"
 
@@ -61,10 +58,7 @@ def _calibration(st: Store, cid: int) -> Calibration:
 def list_instruments(request: Request) -> dict[str, Any]:
     """Every instrument, with how many calibrations it has."""
     with _wb(request).store() as st:
-        cals = st.calibrations()
-        return {"instruments": [
-            instrument_dict(i, sum(c.instrument_id == i.id for c in cals))
-            for i in st.instruments()]}
+        return {"instruments": [st.instrument_dict(i) for i in st.instruments()]}
 
 
 @router.post("/instruments", tags=["instruments"], status_code=201, summary="Add an instrument")
@@ -73,7 +67,7 @@ def add_instrument(request: Request, body: InstrumentNew) -> dict[str, Any]:
     with _wb(request).store() as st:
         inst = st.add_instrument(body.name, family=body.family, address=body.address,
                                  firmware=body.firmware, comment=body.comment)
-        return instrument_dict(inst, 0)
+        return st.instrument_dict(inst)
 
 
 @router.get("/instruments/{instrument_id}", tags=["instruments"], summary="An instrument")
@@ -81,9 +75,9 @@ def get_instrument(request: Request, instrument_id: int) -> dict[str, Any]:
     """An instrument and its calibrations."""
     with _wb(request).store() as st:
         inst = st.instrument(_check_id(instrument_id, "instrument"))
-        cals = st.calibrations(instrument=inst.name)
-        d = instrument_dict(inst, len(cals))
-        d["calibration_list"] = [calibration_dict(c, st.latest_result(c)) for c in cals]
+        d = st.instrument_dict(inst)
+        d["calibration_list"] = [st.calibration_dict(c)
+                                 for c in st.calibrations(instrument=inst.id)]
         return d
 
 
@@ -98,7 +92,7 @@ def change_instrument(request: Request, instrument_id: int,
             inst = st.rename_instrument(inst.name, body.name)
         inst = st.update_instrument(inst.name, family=body.family, address=body.address,
                                     firmware=body.firmware, comment=body.comment)
-        return instrument_dict(inst)
+        return st.instrument_dict(inst)
 
 
 @router.delete("/instruments/{instrument_id}", tags=["instruments"],
@@ -119,9 +113,8 @@ def list_calibrations(request: Request,
                       ) -> dict[str, Any]:
     """Every calibration (of one instrument, if given), with its latest result's figures."""
     with _wb(request).store() as st:
-        name = None if instrument_id is None else st.instrument(instrument_id).name
-        return {"calibrations": [calibration_dict(c, st.latest_result(c))
-                                 for c in st.calibrations(instrument=name)]}
+        return {"calibrations": [st.calibration_dict(c)
+                                 for c in st.calibrations(instrument=instrument_id)]}
 
 
 def _settings(body: CalibrationNew | CalibrationChange) -> dict[str, Any]:
@@ -138,7 +131,7 @@ def new_calibration(request: Request, body: CalibrationNew) -> dict[str, Any]:
         cal = st.new_calibration(body.name, instrument=inst.name, date=body.date,
                                  comment=body.comment, algorithm=body.algorithm,
                                  sensors=body.sensors, settings=_settings(body))
-        return calibration_dict(cal)
+        return st.calibration_dict(cal)
 
 
 @router.get("/calibrations/{calibration_id}", tags=["calibrations"], summary="A calibration")
@@ -146,11 +139,8 @@ def get_calibration(request: Request, calibration_id: int) -> dict[str, Any]:
     """A calibration, with the summary of every result (oldest first)."""
     with _wb(request).store() as st:
         cal = _calibration(st, calibration_id)
-        every = st.results(cal)
-        d = calibration_dict(cal, every[-1] if every else None)
-        from distoxcal.web.views import result_summary
-
-        d["results"] = [result_summary(r) for r in every]
+        d = st.calibration_dict(cal)
+        d["results"] = [r.to_dict(sets=False) for r in st.results(cal)]
         d["default_algorithm"] = cal.algorithm
         return d
 
@@ -166,7 +156,7 @@ def change_calibration(request: Request, calibration_id: int,
             cal = st.rename_calibration(cal, body.name)
         cal = st.update_calibration(cal, algorithm=body.algorithm, comment=body.comment,
                                     date=body.date, settings=_settings(body))
-        return calibration_dict(cal, st.latest_result(cal))
+        return st.calibration_dict(cal)
 
 
 @router.delete("/calibrations/{calibration_id}", tags=["calibrations"],
@@ -225,7 +215,7 @@ async def import_file(
                                     "a new one", "instrument_id")
             cal = st.import_shots(shots_, name=name.strip() if name and name.strip() else None,
                                   instrument=inst, append=append)
-            d = calibration_dict(cal)
+            d = st.calibration_dict(cal)
             d.update(file=filename, imported=len(shots_), warnings=notes)
             return {"calibration": d, "calibrations": [d], "warnings": notes}
 
@@ -236,22 +226,18 @@ async def import_file(
 
 
 def _import_topodroid(wb: Workbench, data: bytes, skip_existing: bool) -> dict[str, Any]:
-    with tempfile.TemporaryDirectory(prefix="distoxcal-upload-") as tmp:
-        path = os.path.join(tmp, "device10.sqlite")
-        with open(path, "wb") as f:
-            f.write(data)
-        with wb.store() as st, warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            try:
-                report = st.import_topodroid(path, skip_existing=skip_existing)
-            except DuplicateNameError as e:
-                raise ApiError(409, f"{e.kind} {e.name!r} is in the store already: tick "
-                                    "\"skip what is in the store already\" to import the rest",
-                               "skip_existing") from None
-            cals = [calibration_dict(c) for c in st.calibrations()]
+    with wb.store() as st:
+        try:
+            report = st.import_topodroid(data, name="device10.sqlite",
+                                         skip_existing=skip_existing)
+        except DuplicateNameError as e:
+            raise ApiError(409, f"{e.kind} {e.name!r} is in the store already: tick "
+                                "\"skip what is in the store already\" to import the rest",
+                           "skip_existing") from None
+        cals = [st.calibration_dict(c) for c in st.calibrations()]
     made = {(i.lower(), n.lower()) for i, n in report.calibrations}
     picked = [c for c in cals if (c["instrument"].lower(), c["name"].lower()) in made]
-    notes = [str(w.message) for w in caught]
+    notes = list(report.warnings)
     notes += [f"{n} of {i} is in the store already: left as it is" for i, n in report.skipped]
     return {"calibration": picked[0] if picked else None, "calibrations": picked,
             "warnings": notes}
@@ -300,8 +286,7 @@ def list_shots(request: Request, calibration_id: int,
     with _wb(request).store() as st:
         cal = _calibration(st, calibration_id)
         table = st.shots(cal)
-    return {"calibration_id": cal.id, "sensors": cal.sensors,
-            "shots": shot_rows(table, tolerance=tolerance, min_error=min_error)}
+    return table.to_dict(tolerance=tolerance, min_error=min_error)
 
 
 @router.post("/calibrations/{calibration_id}/shots/delete", tags=["shots"],
@@ -328,7 +313,7 @@ def edit_group(request: Request, calibration_id: int, seq: int,
                body: GroupEdit) -> dict[str, Any]:
     """Set a shot's group; then, if asked, regroup the shots after it by a policy.
 
-    As TopoDroid's datum dialog (``calibration.md`` 2.3): the shot keeps the group just set,
+    As TopoDroid's datum dialog: the shot keeps the group just set,
     which goes on for the next three shots, and the shots after are numbered on.
     """
     with _wb(request).store() as st, st.atomic():
