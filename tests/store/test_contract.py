@@ -6,6 +6,7 @@ from __future__ import annotations
 import sqlite3
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import distoxcal
@@ -144,3 +145,21 @@ def test_topodroid_names_differing_in_case_both_come_in(tmp_path: Path) -> None:
         assert "DX2A" in names and "dx2a (2)" in names
         again = st.import_topodroid(td, skip_existing=True)
         assert again.calibrations == [] and not again.renamed
+
+
+def test_text_in_an_integer_column_gives_a_clear_error(st: Store) -> None:
+    """Issue 13 defect 12: text in an integer column gave ValueError from numpy."""
+    st.import_shots(distoxcal.load(A), name="jan", instrument="X310-1")
+    st._db.conn.execute("UPDATE shots SET grp = 'four' WHERE seq = 3")
+    with pytest.raises(StoreError, match=r"jan.*damaged"):
+        st.shots("jan")
+
+
+def test_topodroid_time_beyond_any_date_imports(tmp_path: Path) -> None:
+    """Issue 13 defect 12: a TopoDroid shot time of 2^63-1 crashed the import."""
+    with Store(tmp_path / "s.sqlite") as st:
+        rep = st.import_topodroid(DATA / "repro/topodroid-huge-time.sqlite")
+        assert rep.calibrations and rep.warnings
+        (inst, name), *_ = rep.calibrations
+        t = st.shots(name, instrument=inst).time
+        assert len(t) and not np.isinf(t).any()
