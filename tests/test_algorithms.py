@@ -46,34 +46,73 @@ def e_numpy(shots: distoxcal.Shots, groups: np.ndarray, c: dict[str, np.ndarray]
     return float(e + gamma * q / n)
 
 
+def _scaled(c: dict[str, np.ndarray], sizes: tuple[float, float]) -> dict[str, np.ndarray]:
+    """``c`` with its matrices and offsets scaled so that the matrices' norms are ``sizes``:
+    the same directions, a point that meets the min algorithm's constraint."""
+    kg, km = sizes[0] / np.linalg.norm(c["aG"]), sizes[1] / np.linalg.norm(c["aM"])
+    return {"aG": c["aG"] * kg, "bG": c["bG"] * kg, "aM": c["aM"] * km, "bM": c["bM"] * km}
+
+
 @pytest.mark.parametrize("path", MIN_REFS, ids=lambda p: p.name)
 def test_min_reaches_a_true_minimum(path: Path) -> None:
+    # E is minimised with each matrix's size fixed by the readings (README: the zero matrices
+    # make E vanish whatever the shots): ||aG|| = sqrt(3) / (RMS of |g - mean g|), aM alike.
     ref = read_json(path)
     shots = distoxcal.load(DATA / ref["input"])
     r = distoxcal.calibrate(shots, algorithm="min", groups=ref["policy"])
     assert r.converged and r.objective is not None and r.gradient_max is not None
     g = r.groups
+    c = r.coefficients
+    use = shots.status == 0
+    spread = [np.sqrt(np.mean(np.sum((x - x.mean(0)) ** 2, 1)))
+              for x in (shots.raw[use][:, :3] / 24000.0, shots.raw[use][:, 3:] / 24000.0)]
+    sizes = (float(np.sqrt(3) / spread[0]), float(np.sqrt(3) / spread[1]))
+    np.testing.assert_allclose([np.linalg.norm(c.aG), np.linalg.norm(c.aM)], sizes, rtol=1e-12)
     d = float(np.sin(np.radians(r.dip_deg)))
-    p = _core.min_params(r.aG, r.bG, r.aM, r.bM, d)
+    p = _core.min_params(c.vector, d)
     # the gradient of E vanishes, relative to E and the parameters' size
     assert r.gradient_max * np.abs(p).max() / r.objective < 1e-8
-    # another minimiser started there finds nothing lower
-    res = _core.min_residuals(shots.raw_f64, g, shots.status, p)
+
+    def e(q: np.ndarray) -> np.ndarray:
+        out: np.ndarray = _core.min_residuals(shots.raw_f64, g, shots.status, q)
+        return out
+
+    # another minimiser started there finds nothing lower under the same constraint
+    res = e(p)
     e0 = float(res @ res)
     assert e0 == pytest.approx(r.objective, rel=1e-12)
-    out = least_squares(lambda q: _core.min_residuals(shots.raw_f64, g, shots.status, q), p,
-                        method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15)
+    out = least_squares(e, p, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15)
     assert (e0 - float(out.fun @ out.fun)) / e0 < 1e-9
+    # nor from a start off the minimum
+    rng = np.random.default_rng(1)
+    out = least_squares(e, p + rng.normal(0, 1e-3, p.shape), method="lm", xtol=1e-15,
+                        ftol=1e-15, gtol=1e-15)
+    assert float(out.fun @ out.fun) >= e0 * (1 - 1e-9)
     # the engine's residuals are E as written independently here
-    ours = {k: getattr(r, k) for k in ("aG", "bG", "aM", "bM")}
+    ours = {k: getattr(c, k) for k in ("aG", "bG", "aM", "bM")}
     assert e_numpy(shots, g, ours, d) == pytest.approx(e0, rel=1e-9)
-    # and E is no larger than at TopoDroid's own min result (with its best d)
-    td = {k: np.asarray(ref[k]) for k in ("aG", "bG", "aM", "bM")}
-    use = shots.status == 0
+    # and E is no larger than at TopoDroid's own min result brought to the same scale
+    td = _scaled({k: np.asarray(ref[k]) for k in ("aG", "bG", "aM", "bM")}, sizes)
     big_g = shots.raw[use][:, :3] / 24000.0 @ td["aG"].T + td["bG"]
     big_m = shots.raw[use][:, 3:] / 24000.0 @ td["aM"].T + td["bM"]
     d_td = float(np.mean(np.sum(big_g * big_m, 1)))
     assert e0 <= e_numpy(shots, g, td, d_td)
+
+
+@pytest.mark.parametrize("name", ["distox1-c-first20.csv", "random-readings.csv"])
+def test_min_does_not_collapse_to_zero_matrices(name: str) -> None:
+    # issue 13 defect 3: min zeroed the matrices and reported 0.000 deg, "converged"
+    shots = distoxcal.load(DATA / "repro" / name)
+    r = distoxcal.calibrate(shots, algorithm="min")
+    c = r.coefficients
+    use = shots.status == 0
+    for a, x in ((c.aG, shots.raw[use][:, :3]), (c.aM, shots.raw[use][:, 3:])):
+        x = x / 24000.0
+        size = np.sqrt(3) / np.sqrt(np.mean(np.sum((x - x.mean(0)) ** 2, 1)))
+        assert np.linalg.norm(a) == pytest.approx(size, rel=1e-12)
+    # these shots cannot be calibrated well: E and the errors say so instead of 0.000
+    assert r.objective is not None and r.objective > 0.1
+    assert r.delta_deg is not None and r.delta_deg > 1.0 and r.max_error_deg > 5.0
 
 
 def test_min_weights_are_options() -> None:
@@ -137,7 +176,7 @@ def test_bound_matches_the_scatter_of_simulated_calibrations() -> None:
 def test_auto_respects_the_instrument() -> None:
     s = distoxcal.load(DATA / "synthetic/nonlinear/calib.csv")
     a3 = distoxcal.calibrate(s, family="a3")
-    assert a3.choice is not None and "a3 family takes linear coefficients only" in a3.choice
+    assert a3.choice is not None and "A3 takes linear coefficients only" in a3.choice
     assert a3.candidates is not None and set(a3.candidates) == {"linear", "ml"}
     assert not a3.nonlinear
     old = distoxcal.calibrate(s, family="x310", firmware="2.2")
@@ -149,7 +188,7 @@ def test_auto_respects_the_instrument() -> None:
     ble = distoxcal.calibrate(s, family="ble")
     assert ble.nonlinear
     free = distoxcal.calibrate(s, allow_nonlinear=True)
-    assert free.nonlinear and "allow_nonlinear" in (free.choice or "")
+    assert free.nonlinear and "--allow-nonlinear" in (free.choice or "")
     best = min(v["crossval"]["rms_deg"] for v in (new.candidates or {}).values())
     assert new.crossval["rms_deg"] <= best * 1.02
 

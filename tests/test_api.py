@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 
 import distoxcal
 from distoxcal import _core
+from distoxcal.coefficients import Coefficients
 from distoxcal.errors import OptionError, TooFewGroupedError, TooFewShotsError
 from distoxcal.result import CalibrationResult
 
@@ -150,15 +151,16 @@ def test_apply_gives_the_fitted_directions(shots: distoxcal.Shots) -> None:
 
 def test_block_decodes_to_the_coefficients(shots: distoxcal.Shots) -> None:
     r = distoxcal.calibrate(shots, algorithm="nonlinear", groups="four")
-    (d,) = _core.decode_block(r.block)
-    np.testing.assert_allclose(d["aG"], r.aG, atol=1 / 16384)
-    np.testing.assert_allclose(d["bM"], r.bM, atol=1 / 24000)
-    np.testing.assert_allclose(d["nL"], r.nL, atol=1e-12)
-    assert d["block"] == r.block
+    d = Coefficients.from_block(r.block)
+    np.testing.assert_allclose(d.aG, r.coefficients.aG, atol=1 / 16384)
+    np.testing.assert_allclose(d.bM, r.coefficients.bM, atol=1 / 24000)
+    np.testing.assert_allclose(d.nL, r.coefficients.nL, atol=1e-12)
+    assert d.block == r.block == r.coefficients.block
+    assert Coefficients.from_blocks(r.block * 2) == (d, d)
 
 
 def test_neutral_block() -> None:
-    b = _core.encode_block(np.eye(3), np.zeros(3), np.eye(3), np.zeros(3), np.zeros(3))
+    b = Coefficients.identity().block
     want = bytearray(52)
     for at in (2, 12, 22, 26, 36, 46):
         want[at + 1] = 0x40
@@ -173,11 +175,13 @@ def test_block_round_trip(w: list[int], nl: list[int]) -> None:
     aG, bG = a[0, :, 1:] / 16384, a[0, :, 0] / 24000
     aM, bM = a[1, :, 1:] / 16384, a[1, :, 0] / 24000
     n = np.array(nl, dtype=float) / 2796
-    b = _core.encode_block(aG, bG, aM, bM, n)
-    (d,) = _core.decode_block(b)
-    np.testing.assert_array_equal(d["aG"], aG)
-    np.testing.assert_array_equal(d["bM"], bM)
-    np.testing.assert_array_equal(d["nL"], n)
+    b = Coefficients(aG=aG, bG=bG, aM=aM, bM=bM, nL=n).block
+    d = Coefficients.from_block(b)
+    np.testing.assert_array_equal(d.aG, aG)
+    np.testing.assert_array_equal(d.bM, bM)
+    np.testing.assert_array_equal(d.nL, n)
+    (v,) = _core.decode_block(b)
+    np.testing.assert_array_equal(v, d.vector)
 
 
 def test_decode_words() -> None:

@@ -49,7 +49,7 @@ def _arrays(n: int = 16, cols: int = 6) -> tuple[np.ndarray, np.ndarray, np.ndar
     lambda: _core.coverage(*_arrays(), "bogus"),
     lambda: _core.coverage(*_arrays(), "calibrated"),
     lambda: _core.diagnostics(np.ones((3, 6)), np.zeros(5)),
-    lambda: _core.min_params(np.eye(2), np.zeros(3), np.eye(3), np.zeros(3), 0.0),
+    lambda: _core.apply(np.ones((3, 6)), np.zeros(26)),
 ], ids=["shape", "algorithm", "loss", "sensor_set", "policy", "kind", "no-coefficients",
         "vector", "matrix"])
 def test_core_raises_argument_error_not_a_bare_value_error(call: object) -> None:

@@ -33,7 +33,6 @@ def fit(
     status: npt.NDArray[np.int8],
     *,
     algorithm: str = "linear",
-    nonlinear: bool = False,
     eps: float = 1e-6,
     max_iterations: int = 200,
     beta: float = 3.0,
@@ -55,13 +54,7 @@ def min_residuals(
     beta: float = 3.0,
     gamma: float = 0.05,
 ) -> npt.NDArray[np.float64]: ...
-def min_params(
-    a_g: npt.NDArray[np.float64],
-    b_g: npt.NDArray[np.float64],
-    a_m: npt.NDArray[np.float64],
-    b_m: npt.NDArray[np.float64],
-    d: float,
-) -> npt.NDArray[np.float64]: ...
+def min_params(coefficients: npt.NDArray[np.float64], d: float) -> npt.NDArray[np.float64]: ...
 def assign_groups(
     raw: npt.NDArray[np.float64],
     groups: npt.NDArray[np.int64],
@@ -69,26 +62,19 @@ def assign_groups(
     policy: str,
     *,
     start: int | None = None,
+    tolerance: float = 40.0,
 ) -> npt.NDArray[np.int64]: ...
+def group_runs(
+    groups: npt.NDArray[np.int64], in_fit: npt.NDArray[np.bool_]
+) -> list[list[int]]: ...
 def shot_flags(
     raw: npt.NDArray[np.float64], raw2: npt.NDArray[np.float64] | None = None
 ) -> tuple[npt.NDArray[np.bool_], npt.NDArray[np.bool_]]: ...
 def angles(gm: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]: ...
-def encode_block(
-    a_g: npt.NDArray[np.float64],
-    b_g: npt.NDArray[np.float64],
-    a_m: npt.NDArray[np.float64],
-    b_m: npt.NDArray[np.float64],
-    n_l: npt.NDArray[np.float64],
-) -> bytes: ...
-def decode_block(block: bytes) -> list[dict[str, Any]]: ...
+def encode_block(coefficients: npt.NDArray[np.float64]) -> bytes: ...
+def decode_block(block: bytes) -> list[npt.NDArray[np.float64]]: ...
 def apply(
-    raw: npt.NDArray[np.float64],
-    a_g: npt.NDArray[np.float64],
-    b_g: npt.NDArray[np.float64],
-    a_m: npt.NDArray[np.float64],
-    b_m: npt.NDArray[np.float64],
-    n_l: npt.NDArray[np.float64],
+    raw: npt.NDArray[np.float64], coefficients: npt.NDArray[np.float64]
 ) -> npt.NDArray[np.float64]: ...
 def decode_words(words: npt.NDArray[np.uint16]) -> npt.NDArray[np.int64]: ...
 def coverage_grid() -> tuple[list[int], npt.NDArray[np.float64]]: ...
@@ -99,15 +85,10 @@ def coverage(
     kind: str,
     coefficients: npt.NDArray[np.float64] | None = None,
 ) -> tuple[float, npt.NDArray[np.float64]]: ...
+_ShotArrays = tuple[npt.NDArray[np.float64], npt.NDArray[np.int64], npt.NDArray[np.int8]]
+
 def validate(
-    raw_a: npt.NDArray[np.float64],
-    groups_a: npt.NDArray[np.int64],
-    status_a: npt.NDArray[np.int8],
-    ca: npt.NDArray[np.float64],
-    raw_b: npt.NDArray[np.float64],
-    groups_b: npt.NDArray[np.int64],
-    status_b: npt.NDArray[np.int8],
-    cb: npt.NDArray[np.float64],
+    a: _ShotArrays, ca: npt.NDArray[np.float64], b: _ShotArrays, cb: npt.NDArray[np.float64]
 ) -> dict[str, Any]: ...
 def sensor_difference(
     raw: npt.NDArray[np.float64],

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import datetime as _dt
 import math
 import os
 import warnings
@@ -13,9 +14,12 @@ import numpy.typing as npt
 
 from distoxcal import _core
 from distoxcal.axes import Axes, apply_axes, parse_optional
+from distoxcal.coefficients import Coefficients
 from distoxcal.errors import DistoxcalError, DistoxcalWarning, OptionError
+from distoxcal.instruments import FAMILIES, nonlinear_allowed
 from distoxcal.result import CalibrationResult
 from distoxcal.shots import Shots
+from distoxcal.site import Site, field_at
 from distoxcal.verdict import fit_reasons, judge
 
 __all__ = [
@@ -31,25 +35,34 @@ __all__ = [
 
 ALGORITHMS = ("auto", "linear", "nonlinear", "min", "ml")
 """Algorithms :func:`calibrate` offers."""
-POLICIES = ("file", "four", "first16")
+POLICIES = ("file", "four", "first16", "angle")
 """Named grouping policies."""
 LOSSES = ("soft_l1", "huber", "cauchy", "linear")
 """Robust losses of the maximum-likelihood fit (scipy's names)."""
-FAMILIES = ("a3", "x310", "ble", "cavway", "bric", "sap")
-"""Instrument families."""
+ANGLE_TOLERANCE = 40.0
+"""Degrees: the default tolerance of the ``angle`` grouping (TopoDroid's group distance)."""
+CROSSVAL_MAX_GROUPS = 200
+"""Above this many groups, cross-validation (and so auto's choice by it) is skipped with a
+warning: it refits once per group, and a calibration has a few dozen."""
 
 #: Candidates of ``auto``, simplest first: (name, engine algorithm, non-linear).
 _CANDIDATES = (("linear", "linear", False), ("ml", "ml", False),
-               ("nonlinear", "nonlinear", True), ("ml-nonlinear", "ml", True))
+               ("nonlinear", "nonlinear", True), ("ml-nonlinear", "ml-nonlinear", True))
 #: ``auto`` keeps a simpler candidate whose cross-validated RMS is within this factor.
 _SIMPLER_WITHIN = 1.02
 
 
-def resolve_groups(shots: Shots, groups: str | npt.ArrayLike | None) -> tuple[str, np.ndarray]:
+def resolve_groups(shots: Shots, groups: str | npt.ArrayLike | None, *,
+                   tolerance: float = ANGLE_TOLERANCE) -> tuple[str, np.ndarray]:
     """The grouping's name and the group of every shot, from a policy name or an array.
 
     ``None`` means the file's groups when any shot has a positive group, else ``"four"``.
+    ``"angle"`` groups consecutive shots whose uncalibrated laser direction stays within
+    ``tolerance`` degrees of their group's mean direction (the engine's policy).
     """
+    if not isinstance(tolerance, (int, float)) or isinstance(tolerance, bool) \
+            or not math.isfinite(tolerance) or not 0 <= tolerance <= 180:
+        raise OptionError("tolerance", tolerance, "degrees from 0 to 180")
     if groups is None:
         groups = "file" if shots.has_groups else "four"
     if isinstance(groups, str):
@@ -57,7 +70,8 @@ def resolve_groups(shots: Shots, groups: str | npt.ArrayLike | None) -> tuple[st
             raise OptionError("groups", groups, [*POLICIES, "an array of groups"])
         if groups == "file":
             return "file", shots.groups
-        g = _core.assign_groups(shots.raw_f64, shots.groups, shots.status, groups)
+        g = _core.assign_groups(shots.raw_f64, shots.groups, shots.status, groups,
+                                tolerance=float(tolerance))
         g.setflags(write=False)
         return groups, g
     arr = np.asarray(groups)
@@ -67,43 +81,6 @@ def resolve_groups(shots: Shots, groups: str | npt.ArrayLike | None) -> tuple[st
     arr = np.array(arr, dtype=np.int64)
     arr.setflags(write=False)
     return "custom", arr
-
-
-def _firmware(firmware: str | tuple[int, ...] | None) -> tuple[int, ...] | None:
-    if firmware is None:
-        return None
-    if isinstance(firmware, tuple):
-        return firmware
-    try:
-        return tuple(int(p) for p in str(firmware).split("."))
-    except ValueError:
-        raise OptionError("firmware", firmware, "a version such as '2.4'") from None
-
-
-def nonlinear_allowed(family: str | None, firmware: str | tuple[int, ...] | None = None, *,
-                      allow_nonlinear: bool = False) -> tuple[bool, str]:
-    """Whether an instrument accepts non-linear terms, and why.
-
-    The DistoX2 (x310) does from firmware 2.3 (compared as a version, not TopoDroid's digit
-    test), the DistoX BLE always, the others not. Without a family, only ``allow_nonlinear``
-    allows them.
-    """
-    if family is None:
-        return (allow_nonlinear,
-                "allowed by allow_nonlinear" if allow_nonlinear
-                else "no instrument given (allow_nonlinear allows non-linear terms)")
-    if family not in FAMILIES:
-        raise OptionError("family", family, FAMILIES)
-    fw = _firmware(firmware)
-    if family == "ble":
-        return True, "the DistoX BLE accepts non-linear terms"
-    if family == "x310":
-        if fw is None:
-            return False, "DistoX2 firmware unknown (2.3 or later accepts non-linear terms)"
-        ok = fw >= (2, 3)
-        fws = ".".join(map(str, fw))
-        return ok, f"DistoX2 firmware {fws} {'accepts' if ok else 'lacks'} non-linear terms"
-    return False, f"the {family} family takes linear coefficients only"
 
 
 def _check_options(algorithm: str, eps: float, max_iterations: int, sensor_set: int,
@@ -125,10 +102,9 @@ def _check_options(algorithm: str, eps: float, max_iterations: int, sensor_set: 
         raise OptionError("loss", loss, LOSSES)
 
 
-def _engine_kw(shots: Shots, engine: str, nonlinear: bool,
-               opts: Mapping[str, Any]) -> dict[str, Any]:
+def _engine_kw(shots: Shots, engine: str, opts: Mapping[str, Any]) -> dict[str, Any]:
     return {
-        "algorithm": engine, "nonlinear": nonlinear, "eps": float(opts["eps"]),
+        "algorithm": engine, "eps": float(opts["eps"]),
         "max_iterations": int(min(opts["max_iterations"], 2**32 - 1)),
         "beta": float(opts["beta"]), "gamma": float(opts["gamma"]), "loss": opts["loss"],
         "f_scale": float(opts["f_scale"]), "raw2": shots.raw2_f64,
@@ -158,9 +134,11 @@ def calibrate(
     family: str | None = None,
     firmware: str | None = None,
     allow_nonlinear: bool = False,
-    crossval: bool = False,
+    crossval: bool | None = None,
     axes: str | Axes | None = None,
     axes2: str | Axes | None = None,
+    site: str | Site | None = None,
+    date: str | _dt.date | float | None = None,
 ) -> CalibrationResult:
     """Compute a calibration.
 
@@ -172,10 +150,11 @@ def calibrate(
         Beat Heeb's linear or non-linear algorithm; TopoDroid's error minimisation ("min");
         robust maximum likelihood ("ml"); or "auto", which picks among linear, non-linear and
         ml by leave-one-group-out error and by what the instrument accepts, and says why.
-    groups : {"file", "four", "first16"} or array of int, optional
+    groups : {"file", "four", "first16", "angle"} or array of int, optional
         The file's groups, TopoDroid's groups of four, PocketTopo's first 16 in fours then one
-        group per shot, or one group per shot given. Default: the file's when it has any
-        positive group, else ``"four"``.
+        group per shot, groups by the laser direction (a shot more than 40° from its group's
+        mean direction starts the next group), or one group per shot given. Default: the
+        file's when it has any positive group, else ``"four"``.
     eps : float
         Heeb's exit error: the iteration stops when no matrix coefficient moves by more. Below
         1e-6 it is raised to 1e-6 with a warning, as TopoDroid does.
@@ -199,12 +178,22 @@ def calibrate(
         The instrument, for ``auto``: non-linear terms only where it accepts them.
     allow_nonlinear : bool
         For ``auto`` without a family: allow non-linear terms.
-    crossval : bool
-        Also compute the in-sample and leave-one-group-out figures (``beyond.md`` 2).
+    crossval : bool, optional
+        Compute the in-sample and leave-one-group-out figures (each group left out of the fit
+        in turn, and its directions judged by the fit of the others). Default: for ``auto``,
+        which chooses by them, yes; for the others, no. Off, ``auto`` takes the simplest
+        candidate the instrument accepts. Where it cannot run (too few groups to leave one
+        out) or is skipped (more than ``CROSSVAL_MAX_GROUPS`` groups), the figures are None
+        and a warning says why; it never fails a calibration that computed.
     axes, axes2 : str or Axes, optional
         A map of the raw axes of the first and the second sensor set, applied before anything
         else, such as ``"gx,-gy,gz,mx,my,mz"`` (see :class:`distoxcal.axes.Axes`). The result's
         ``settings`` record a map that changes something.
+    site, date : optional
+        Where (``"LAT,LON[,ALT]"`` or a :class:`distoxcal.site.Site`) and when (``YYYY-MM-DD``,
+        a date or a decimal year; default today) the shots were taken: the verdict then
+        weighs the calibrated dip against the World Magnetic Model's there
+        (``dip-mismatch``), and the settings record both.
 
     Returns
     -------
@@ -233,6 +222,11 @@ def calibrate(
     if not isinstance(outlier_threshold, (int, float)) or not outlier_threshold > 0:
         raise OptionError("outlier_threshold", outlier_threshold, "a positive number")
     ax, ax2 = parse_optional(axes, "axes"), parse_optional(axes2, "axes2")
+    field = None
+    if site is not None:
+        field = field_at(site, date)
+    elif date is not None:
+        raise OptionError("date", date, "a site with it (the date is for the site's field)")
     if not isinstance(shots, Shots):
         from distoxcal.io import load
 
@@ -244,69 +238,109 @@ def calibrate(
     opts = {"eps": eps, "max_iterations": max_iterations, "beta": beta, "gamma": gamma,
             "loss": loss, "f_scale": f_scale, "sensor_set": sensor_set,
             "outlier_threshold": outlier_threshold}
-    engine, nl = algorithm, nonlinear and algorithm == "ml"
+    notes: list[str] = []
+    groups_n = len(_core.group_runs(g, (shots.status == 0) & (g > 0)))
+    cv_on = crossval if crossval is not None else algorithm == "auto"
+    if cv_on and groups_n > CROSSVAL_MAX_GROUPS:
+        notes.append(f"cross-validation skipped: {groups_n} groups, more than "
+                     f"{CROSSVAL_MAX_GROUPS} (it refits once per group)")
+        cv_on = False
     if algorithm == "auto":
-        engine, nl, d = _choose(shots, g, opts, family, firmware, allow_nonlinear)
+        engine, d = _choose(shots, g, opts, family, firmware, allow_nonlinear, cv_on, notes)
     else:
+        engine = "ml-nonlinear" if algorithm == "ml" and nonlinear else algorithm
         if algorithm == "nonlinear" and family is not None:
             ok, why = nonlinear_allowed(family, firmware)
             if not ok:
-                warnings.warn(f"{why}: the instrument will ignore or misread the non-linear "
-                              "terms", DistoxcalWarning, stacklevel=2)
-        d = _core.fit(shots.raw_f64, g, shots.status, crossval=crossval,
-                      **_engine_kw(shots, engine, nl, opts))
+                notes.append(f"{why}: the instrument will ignore or misread the non-linear "
+                             "terms")
+        d = _core.fit(shots.raw_f64, g, shots.status, crossval=cv_on,
+                      **_engine_kw(shots, engine, opts))
+    if "crossval_error" in d:
+        notes.append(f"cross-validation could not run, its figures are left out: "
+                     f"{d.pop('crossval_error')}")
     if d["eps"] != eps:
-        warnings.warn(f"eps={eps!r} is below {_core.MIN_EPS}: raised to {d['eps']}",
-                      DistoxcalWarning, stacklevel=2)
-    if d["max_iterations"] != max_iterations:
-        warnings.warn(f"max_iterations={max_iterations!r} is below {_core.MIN_MAX_ITERATIONS}: "
-                      f"raised to {d['max_iterations']}", DistoxcalWarning, stacklevel=2)
-    if "logo" in d:
-        d["in_sample"] = _spread(d["in_sample"])
-        d["crossval"] = _spread(d.pop("logo"))
-    settings: dict[str, Any] = {"nonlinear": nl or engine == "nonlinear"}
+        notes.append(f"eps={eps!r} is below {_core.MIN_EPS}: raised to {d['eps']}")
+    if d["max_iterations"] > max_iterations:
+        notes.append(f"max_iterations={max_iterations!r} is below "
+                     f"{_core.MIN_MAX_ITERATIONS}: raised to {d['max_iterations']}")
+    elif d["max_iterations"] < max_iterations:
+        notes.append(f"max_iterations={max_iterations!r} is above the engine's limit: "
+                     f"lowered to {d['max_iterations']}")
+    for note in notes:
+        warnings.warn(note, DistoxcalWarning, stacklevel=2)
+    nl = engine in ("nonlinear", "ml-nonlinear")
+    engine = "ml" if engine == "ml-nonlinear" else engine
+    settings: dict[str, Any] = {"nonlinear": nl}
     settings.update({k: str(a) for k, a in (("axes", ax), ("axes2", ax2))
                      if a is not None and not a.is_identity})
+    if field is not None:
+        settings.update(site=str(field.site), date=field.date)
     if engine == "ml":
         settings.update(loss=loss, f_scale=float(f_scale),
                         outlier_threshold=float(outlier_threshold))
     if engine == "min":
         settings.update(beta=float(beta), gamma=float(gamma))
     result = CalibrationResult._from_engine(d, algorithm=engine, policy=policy, groups=g,
-                                            sensor_set=sensor_set, settings=settings)
+                                            sensor_set=sensor_set, settings=settings,
+                                            warnings=tuple(notes))
     # Every result carries its verdict (distoxcal.verdict): what to trust, and why not.
-    object.__setattr__(result, "verdict", judge(shots, result))
-    return result
+    return result.with_verdict(judge(
+        shots, result, expected_dip=None if field is None else field.dip_deg))
 
 
 def _choose(shots: Shots, g: np.ndarray, opts: Mapping[str, Any], family: str | None,
-            firmware: str | None, allow_nonlinear: bool
-            ) -> tuple[str, bool, dict[str, Any]]:
-    """``auto``: the candidate with the lowest leave-one-group-out RMS.
+            firmware: str | None, allow_nonlinear: bool, cv_on: bool, notes: list[str]
+            ) -> tuple[str, dict[str, Any]]:
+    """``auto``: the cross-validated choice among the candidates the instrument accepts.
 
-    Only candidates the instrument accepts are weighed; a simpler one within 2% wins. Returns the
-    chosen algorithm and its fit, with the choice and the candidates' figures.
+    The candidate with the lowest leave-one-group-out RMS wins; a simpler one within 2% wins
+    over it. Where cross-validation is off or cannot run, the simplest candidate the instrument
+    accepts. Returns the chosen engine algorithm and its fit, with ``choice`` (why) and the
+    ``candidates`` weighed.
     """
     ok, why = nonlinear_allowed(family, firmware, allow_nonlinear=allow_nonlinear)
+    accepted = [(name, engine) for name, engine, nl in _CANDIDATES if ok or not nl]
+    simplest, simplest_engine = accepted[0]
+
+    def fit(engine: str, cv: bool) -> dict[str, Any]:
+        out: dict[str, Any] = _core.fit(shots.raw_f64, g, shots.status, crossval=cv,
+                                        **_engine_kw(shots, engine, opts))
+        return out
+
+    def take_simplest(reason: str, d: dict[str, Any] | None = None) -> tuple[str, dict[str, Any]]:
+        d = fit(simplest_engine, False) if d is None else d
+        d.pop("crossval_error", None)
+        d.pop("logo", None)
+        d.pop("in_sample", None)
+        d["choice"] = f"{simplest}: the simplest candidate the instrument accepts, {reason}; {why}"
+        d["candidates"] = {simplest: {}}
+        return simplest_engine, d
+
+    if not cv_on:
+        return take_simplest("as cross-validation is off")
     scores: dict[str, dict[str, Any]] = {}
     fits: dict[str, dict[str, Any]] = {}
     failures: list[DistoxcalError] = []
-    for name, engine, nl in _CANDIDATES:
-        if nl and not ok:
-            continue
+    for name, engine in accepted:
         try:
-            d = _core.fit(shots.raw_f64, g, shots.status, crossval=True,
-                          **_engine_kw(shots, engine, nl, opts))
+            d = fit(engine, True)
         except DistoxcalError as e:
             scores[name] = {"error": str(e)}
             failures.append(e)
             continue
+        if "crossval_error" in d:
+            # Too few groups to leave one out: no candidate can be cross-validated.
+            notes.append(f"cross-validation could not run: {d['crossval_error']}")
+            return take_simplest("as cross-validation cannot run on these shots",
+                                 d if name == simplest else None)
         fits[name] = d
         scores[name] = {"in_sample": _spread(d["in_sample"]), "crossval": _spread(d["logo"])}
     rated = [(n, s["crossval"]["rms_deg"]) for n, s in scores.items() if "crossval" in s]
     # Never choose a candidate judged bad from its own fit when another is not.
     bad = {n for n, _ in rated if any(
-        x.level == "bad" for x in fit_reasons(fits[n], float(fits[n]["dip_deg"]), True))}
+        x.level == "bad" for x in fit_reasons(Coefficients.from_vector(fits[n]["coefficients"]),
+                                              float(fits[n]["dip_deg"]), True))}
     for n in bad:
         scores[n]["verdict"] = "bad"
     if bad and len(bad) < len(rated):
@@ -316,7 +350,7 @@ def _choose(shots: Shots, g: np.ndarray, opts: Mapping[str, Any], family: str | 
         raise failures[0]
     best_rms = min(r for _, r in rated)
     best = next(n for n, r in rated if r <= best_rms * _SIMPLER_WITHIN)
-    engine, nl = next((e, n) for name, e, n in _CANDIDATES if name == best)
+    engine = next(e for name, e in accepted if name == best)
     others = ", ".join(f"{n} {r:.3f}°" for n, r in rated if n != best)
     lowest = min(rated, key=lambda x: x[1])[0]
     simpler = (f", within {100 * (_SIMPLER_WITHIN - 1):.0f}% of {lowest}'s and simpler"
@@ -326,7 +360,7 @@ def _choose(shots: Shots, g: np.ndarray, opts: Mapping[str, Any], family: str | 
     d = fits[best]
     d["choice"] = reason
     d["candidates"] = scores
-    return engine, nl, d
+    return engine, d
 
 
 def cross_validate(shots: Shots | str | os.PathLike[str], **options: Any) -> dict[str, Any]:
@@ -336,4 +370,6 @@ def cross_validate(shots: Shots | str | os.PathLike[str], **options: Any) -> dic
     figure with ``mean_deg``, ``rms_deg`` and ``max_deg``.
     """
     r = calibrate(shots, crossval=True, **options)
-    return {"algorithm": r.algorithm, "in_sample": r.in_sample, "crossval": r.crossval}
+    cv = r.crossval
+    return {"algorithm": r.algorithm, "in_sample": None if cv is None else dict(cv.in_sample),
+            "crossval": None if cv is None else dict(cv.logo)}

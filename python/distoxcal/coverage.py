@@ -60,16 +60,17 @@ class CoverageReport:
                 "roll": self.roll}
 
 
-def _coefficients(r: CalibrationResult) -> np.ndarray:
-    return np.concatenate([r.aG.ravel(), r.bG, r.aM.ravel(), r.bM, r.nL])
-
-
 def coverage(shots: Shots, result: CalibrationResult | None = None) -> CoverageReport:
-    """Raw, G, M and roll coverage of the shots, and calibrated coverage under ``result``."""
-    args = (shots.raw_f64, shots.groups, shots.status)
+    """Raw, G, M and roll coverage of the shots, and calibrated coverage under ``result``.
+
+    With a result, the shots are grouped as its fit grouped them (a file without groups is
+    fitted in groups of four): coverage counts the shots the fit used.
+    """
+    groups = shots.groups if result is None else np.asarray(result.groups, dtype=np.int64)
+    args = (shots.raw_f64, groups, shots.status)
     raw, raw_v = _core.coverage(*args, "raw")
     cal, cal_v = (None, None) if result is None else _core.coverage(
-        *args, "calibrated", _coefficients(result))
+        *args, "calibrated", result.coefficients.vector)
     g, _ = _core.coverage(*args, "g")
     m, _ = _core.coverage(*args, "m")
     roll, _ = _core.coverage(*args, "roll")

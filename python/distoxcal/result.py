@@ -1,28 +1,39 @@
-"""The result of a calibration: a frozen object with coefficients, figures, per-shot errors."""
+"""The result of a calibration: a frozen value, nested by meaning.
+
+``result.coefficients`` (a :class:`~distoxcal.coefficients.Coefficients`), ``result.figures``
+(how well the calibration fits its shots), ``result.crossval`` (the in-sample and
+leave-one-group-out spread, when computed), ``result.ml`` (what the maximum-likelihood fit adds),
+``result.min`` (what the min algorithm adds), ``result.warnings`` (what deserves a second look, as
+data) and ``result.verdict`` (whether to trust it, filled by :mod:`distoxcal.verdict`).
+
+:meth:`CalibrationResult.to_dict` and :meth:`~CalibrationResult.to_json` keep one flat form,
+with the keys the command line's ``--json`` documents.
+"""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
-from collections.abc import Mapping
-from dataclasses import dataclass, field, fields
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
-from distoxcal import _core
+from distoxcal.coefficients import NAMES, Coefficients
 from distoxcal.errors import ParseError
 from distoxcal.verdict import Verdict
 
-__all__ = ["FORMAT_VERSION", "CalibrationResult"]
+__all__ = ["FORMAT_VERSION", "CalibrationResult", "CrossValidation", "Figures", "MinExtras",
+           "MlExtras"]
 
 FORMAT_VERSION = 1
 """Version of the dict and JSON form written by :meth:`CalibrationResult.to_dict`."""
 
-_ARRAYS = ("aG", "bG", "aM", "bM", "nL")
-_FIGURES = ("bound_rms_deg", "bound_max_deg", "sigma_g", "sigma_m", "objective", "gradient_max")
+_SPREAD = ("mean_deg", "rms_deg", "max_deg")
 
 
 def _opt_float(x: Any) -> float | None:
@@ -48,20 +59,96 @@ def _ro(a: npt.ArrayLike, dtype: Any = np.float64) -> np.ndarray:
     return arr
 
 
+def _spread(d: Mapping[str, Any]) -> Mapping[str, float]:
+    return MappingProxyType({k: float(d[k]) for k in _SPREAD})
+
+
+@dataclass(frozen=True, eq=False)
+class Figures:
+    """How well a calibration fits its shots, by Heeb's definitions for every algorithm.
+
+    Angles in degrees. ``shot_errors_deg`` has one entry per shot, NaN for shots not in the fit.
+    ``delta_deg`` is TopoDroid's mean per-shot error over groups of two or more shots;
+    ``delta_bh`` Heeb's delta (100 x the RMS residual of unit vectors, not degrees).
+    """
+
+    delta_deg: float | None
+    delta_stddev_deg: float | None
+    max_error_deg: float
+    delta_bh: float
+    dip_deg: float
+    roll_diff_deg: float | None
+    roll_diff_topodroid_deg: float | None
+    shot_errors_deg: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class CrossValidation(Mapping[str, float]):
+    """The leave-one-group-out spread (``mean_deg rms_deg max_deg``), and ``in_sample``'s.
+
+    It reads as the mapping of the leave-one-group-out figures, as ``result.crossval`` did when
+    it was a dict: ``result.crossval["rms_deg"]``.
+    """
+
+    logo: Mapping[str, float]
+    in_sample: Mapping[str, float]
+
+    def __getitem__(self, key: str) -> float:
+        return self.logo[key]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.logo)
+
+    def __len__(self) -> int:
+        return len(self.logo)
+
+
+@dataclass(frozen=True, eq=False)
+class MlExtras:
+    """What the maximum-likelihood fit adds: ``outliers`` (0-based shot indices), ``weights``
+    (per shot, NaN outside the fit), the Cramér-Rao bound ``bound_rms_deg`` and
+    ``bound_max_deg`` (None when not computed) and the noise ``sigma_g``, ``sigma_m`` (counts)."""
+
+    outliers: tuple[int, ...]
+    weights: np.ndarray
+    bound_rms_deg: float | None
+    bound_max_deg: float | None
+    sigma_g: float | None
+    sigma_m: float | None
+
+
+@dataclass(frozen=True)
+class MinExtras:
+    """What the min algorithm adds: its error function at the result, and E's largest gradient
+    component there."""
+
+    objective: float | None
+    gradient_max: float | None
+
+
+def _equal(a: Any, b: Any) -> bool:
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return a is not None and b is not None and bool(np.array_equal(
+            a, b, equal_nan=np.asarray(a).dtype.kind == "f"))
+    if dataclasses.is_dataclass(a) and not isinstance(a, type):
+        return type(a) is type(b) and all(
+            _equal(getattr(a, f.name), getattr(b, f.name)) for f in dataclasses.fields(a))
+    if isinstance(a, Mapping) and isinstance(b, Mapping):
+        return dict(a) == dict(b)
+    return bool(a == b)
+
+
 @dataclass(frozen=True, eq=False)
 class CalibrationResult:
-    """A calibration: coefficients, how the fit ended, and its figures.
+    """A calibration: its coefficients, how the fit ended, and its figures.
 
-    Angles are in degrees. ``shot_errors_deg`` has one entry per shot, in file order, NaN for
-    shots not in the fit (deleted, or group <= 0). ``delta_deg`` is TopoDroid's mean per-shot
-    error over groups of two or more shots; ``delta_bh`` is Heeb's delta (100 x the RMS residual of
-    unit vectors, not degrees). Every algorithm's figures follow Heeb's definitions.
+    ``algorithm`` is the algorithm that ran (``auto`` names its pick, and says why in
+    ``choice``, with the ``candidates`` it weighed). ``groups`` is the group of every shot the
+    fit used (``policy`` says where they came from). Not converging is a result
+    (``converged`` False), not an error.
 
-    The maximum-likelihood fit adds ``outliers`` (shot indices), ``weights`` (per shot), the
-    Cramér-Rao bound ``bound_rms_deg`` and ``bound_max_deg`` and the noise ``sigma_g`` and
-    ``sigma_m`` (counts); the min algorithm its ``objective`` and ``gradient_max``; ``auto`` its
-    ``choice`` and the ``candidates`` it weighed. ``in_sample`` and ``crossval`` are the spread
-    figures of ``beyond.md`` 2 (``mean_deg rms_deg max_deg``), when computed.
+    The old flat names (``r.aG``, ``r.delta_deg``, ``r.outliers``, ...) still read the nested
+    values; new code reads ``r.coefficients.aG``, ``r.figures.delta_deg``, ``r.ml.outliers``.
     """
 
     algorithm: str
@@ -73,61 +160,66 @@ class CalibrationResult:
     message: str
     eps: float
     max_iterations: int
-    aG: np.ndarray  # noqa: N815 - the spec's names
-    bG: np.ndarray  # noqa: N815
-    aM: np.ndarray  # noqa: N815
-    bM: np.ndarray  # noqa: N815
-    nL: np.ndarray  # noqa: N815
-    block: bytes
-    delta_deg: float | None
-    delta_stddev_deg: float | None
-    max_error_deg: float
-    delta_bh: float
-    dip_deg: float
-    roll_diff_deg: float | None
-    roll_diff_topodroid_deg: float | None
-    shot_errors_deg: np.ndarray
+    coefficients: Coefficients
+    figures: Figures
     saturated: np.ndarray
     g_zero: np.ndarray
-    settings: Mapping[str, Any] = field(default_factory=dict)
-    outliers: tuple[int, ...] | None = None
-    weights: np.ndarray | None = None
-    bound_rms_deg: float | None = None
-    bound_max_deg: float | None = None
-    sigma_g: float | None = None
-    sigma_m: float | None = None
-    objective: float | None = None
-    gradient_max: float | None = None
+    settings: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
+    crossval: CrossValidation | None = None
+    ml: MlExtras | None = None
+    min: MinExtras | None = None
     choice: str | None = None
     candidates: Mapping[str, Any] | None = None
-    in_sample: Mapping[str, float] | None = None
-    crossval: Mapping[str, float] | None = None
+    warnings: tuple[str, ...] = ()
     verdict: Verdict | None = None
     format_version: int = FORMAT_VERSION
 
     @classmethod
     def _from_engine(
-        cls, d: dict[str, Any], *, algorithm: str, policy: str, groups: np.ndarray,
-        sensor_set: int, settings: Mapping[str, Any],
+        cls, d: Mapping[str, Any], *, algorithm: str, policy: str, groups: np.ndarray,
+        sensor_set: int, settings: Mapping[str, Any], warnings: tuple[str, ...] = (),
     ) -> CalibrationResult:
         """Build from the dict of ``_core.fit`` (internal)."""
-        for k in ("aG", "bG", "aM", "bM", "nL", "shot_errors_deg", "saturated", "g_zero"):
-            d[k].setflags(write=False)
+        errors = np.asarray(d["shot_errors_deg"])
+        errors.setflags(write=False)
+        ml = None
         if "weights" in d:
-            d["weights"].setflags(write=False)
-            d["outliers"] = tuple(d["outliers"])
-            del d["start_iterations"]
-        if "reason" in d:
-            del d["reason"], d["d"]
-        # Optional fields the engine did not give fall back to their class-level default (None).
-        d["settings"] = MappingProxyType(dict(settings))
-        # The engine's dict has every field but these; taking it as __dict__ skips the
-        # frozen dataclass's per-field object.__setattr__, which dominates a fast calibration.
-        d.update(algorithm=algorithm, policy=policy, groups=groups, sensor_set=sensor_set,
-                 format_version=FORMAT_VERSION)
-        obj = cls.__new__(cls)
-        object.__setattr__(obj, "__dict__", d)
-        return obj
+            w = np.asarray(d["weights"])
+            w.setflags(write=False)
+            ml = MlExtras(outliers=tuple(int(i) for i in d["outliers"]), weights=w,
+                          bound_rms_deg=d.get("bound_rms_deg"),
+                          bound_max_deg=d.get("bound_max_deg"),
+                          sigma_g=d.get("sigma_g"), sigma_m=d.get("sigma_m"))
+        mn = MinExtras(d["objective"], d["gradient_max"]) if "objective" in d else None
+        cv = None
+        if "logo" in d:
+            cv = CrossValidation(logo=_spread(d["logo"]), in_sample=_spread(d["in_sample"]))
+        for k in ("saturated", "g_zero"):
+            d[k].setflags(write=False)
+        return cls(
+            algorithm=algorithm, policy=policy, groups=groups, sensor_set=sensor_set,
+            iterations=int(d["iterations"]), converged=bool(d["converged"]),
+            message=str(d["message"]), eps=float(d["eps"]),
+            max_iterations=int(d["max_iterations"]),
+            coefficients=Coefficients.from_vector(d["coefficients"]),
+            figures=Figures(delta_deg=d["delta_deg"], delta_stddev_deg=d["delta_stddev_deg"],
+                            max_error_deg=d["max_error_deg"], delta_bh=d["delta_bh"],
+                            dip_deg=d["dip_deg"], roll_diff_deg=d["roll_diff_deg"],
+                            roll_diff_topodroid_deg=d["roll_diff_topodroid_deg"],
+                            shot_errors_deg=errors),
+            saturated=d["saturated"], g_zero=d["g_zero"],
+            settings=MappingProxyType(dict(settings)), crossval=cv, ml=ml, min=mn,
+            choice=d.get("choice"), candidates=d.get("candidates"),
+            warnings=tuple(warnings),
+        )
+
+    def with_verdict(self, verdict: Verdict | None) -> CalibrationResult:
+        """The same result with its verdict (what :func:`distoxcal.verdict.judge` found)."""
+        return dataclasses.replace(self, verdict=verdict)
+
+    def with_warnings(self, *more: str) -> CalibrationResult:
+        """The same result with more warnings."""
+        return dataclasses.replace(self, warnings=(*self.warnings, *more))
 
     # -- status, scipy style ------------------------------------------------------------------
     @property
@@ -140,6 +232,37 @@ class CalibrationResult:
         """0 converged, 1 stopped at the iteration limit."""
         return 0 if self.converged else 1
 
+    # -- the old flat names, read-only, while callers move to the nested values ---------------
+    @property
+    def aG(self) -> np.ndarray:  # noqa: N802 - the spec's names
+        """``coefficients.aG``."""
+        return self.coefficients.aG
+
+    @property
+    def bG(self) -> np.ndarray:  # noqa: N802
+        """``coefficients.bG``."""
+        return self.coefficients.bG
+
+    @property
+    def aM(self) -> np.ndarray:  # noqa: N802
+        """``coefficients.aM``."""
+        return self.coefficients.aM
+
+    @property
+    def bM(self) -> np.ndarray:  # noqa: N802
+        """``coefficients.bM``."""
+        return self.coefficients.bM
+
+    @property
+    def nL(self) -> np.ndarray:  # noqa: N802
+        """``coefficients.nL``."""
+        return self.coefficients.nL
+
+    @property
+    def block(self) -> bytes:
+        """The 52-byte coefficient block, as written to the instrument."""
+        return self.coefficients.block
+
     @property
     def coeff_hex(self) -> str:
         """The coefficient block in hex, as written to the instrument."""
@@ -148,24 +271,106 @@ class CalibrationResult:
     @property
     def nonlinear(self) -> bool:
         """Whether the calibration has a non-linear G term."""
-        return bool(np.any(self.nL != 0))
+        return self.coefficients.nonlinear
+
+    @property
+    def delta_deg(self) -> float | None:
+        """``figures.delta_deg``."""
+        return self.figures.delta_deg
+
+    @property
+    def delta_stddev_deg(self) -> float | None:
+        """``figures.delta_stddev_deg``."""
+        return self.figures.delta_stddev_deg
+
+    @property
+    def max_error_deg(self) -> float:
+        """``figures.max_error_deg``."""
+        return self.figures.max_error_deg
+
+    @property
+    def delta_bh(self) -> float:
+        """``figures.delta_bh``."""
+        return self.figures.delta_bh
+
+    @property
+    def dip_deg(self) -> float:
+        """``figures.dip_deg``."""
+        return self.figures.dip_deg
+
+    @property
+    def roll_diff_deg(self) -> float | None:
+        """``figures.roll_diff_deg``."""
+        return self.figures.roll_diff_deg
+
+    @property
+    def roll_diff_topodroid_deg(self) -> float | None:
+        """``figures.roll_diff_topodroid_deg``."""
+        return self.figures.roll_diff_topodroid_deg
+
+    @property
+    def shot_errors_deg(self) -> np.ndarray:
+        """``figures.shot_errors_deg``."""
+        return self.figures.shot_errors_deg
+
+    @property
+    def in_sample(self) -> Mapping[str, float] | None:
+        """``crossval.in_sample``."""
+        return None if self.crossval is None else self.crossval.in_sample
+
+    @property
+    def outliers(self) -> tuple[int, ...] | None:
+        """``ml.outliers``."""
+        return None if self.ml is None else self.ml.outliers
+
+    @property
+    def weights(self) -> np.ndarray | None:
+        """``ml.weights``."""
+        return None if self.ml is None else self.ml.weights
+
+    @property
+    def bound_rms_deg(self) -> float | None:
+        """``ml.bound_rms_deg``."""
+        return None if self.ml is None else self.ml.bound_rms_deg
+
+    @property
+    def bound_max_deg(self) -> float | None:
+        """``ml.bound_max_deg``."""
+        return None if self.ml is None else self.ml.bound_max_deg
+
+    @property
+    def sigma_g(self) -> float | None:
+        """``ml.sigma_g``."""
+        return None if self.ml is None else self.ml.sigma_g
+
+    @property
+    def sigma_m(self) -> float | None:
+        """``ml.sigma_m``."""
+        return None if self.ml is None else self.ml.sigma_m
+
+    @property
+    def objective(self) -> float | None:
+        """``min.objective``."""
+        return None if self.min is None else self.min.objective
+
+    @property
+    def gradient_max(self) -> float | None:
+        """``min.gradient_max``."""
+        return None if self.min is None else self.min.gradient_max
 
     # -- use ------------------------------------------------------------------------------------
     def apply(self, raw: npt.ArrayLike) -> np.ndarray:
         """Calibrated G and M (scaled units, shape (n, 6)) of raw readings, shape (n, 6)."""
-        r = np.ascontiguousarray(np.atleast_2d(np.asarray(raw, dtype=np.float64)))
-        out: np.ndarray = _core.apply(r, self.aG, self.bG, self.aM, self.bM, self.nL)
-        return out
+        return self.coefficients.apply(raw)
 
     def angles(self, raw: npt.ArrayLike) -> np.ndarray:
         """Calibrated azimuth, clino and roll in degrees, shape (n, 3), of raw readings."""
-        out: np.ndarray = _core.angles(self.apply(raw))
-        return out
+        return self.coefficients.angles(raw)
 
     # -- text -----------------------------------------------------------------------------------
     def summary(self) -> str:
         """The coefficients and figures as TopoDroid's coefficient dialog shows them."""
-        from distoxcal.report.text import coefficients_text
+        from distoxcal.summary import coefficients_text
 
         return coefficients_text(self)
 
@@ -176,7 +381,8 @@ class CalibrationResult:
 
     # -- dict and JSON --------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
-        """A JSON-ready dict; NaN and missing figures become None."""
+        """A JSON-ready dict, flat; NaN and missing figures become None."""
+        f, c, ml = self.figures, self.coefficients, self.ml
         return {
             "format_version": self.format_version,
             "algorithm": self.algorithm,
@@ -188,28 +394,34 @@ class CalibrationResult:
             "message": self.message,
             "eps": self.eps,
             "max_iterations": self.max_iterations,
-            **{k: _opt_floats(getattr(self, k)) for k in _ARRAYS},
+            **{k: _opt_floats(getattr(c, k)) for k in NAMES},
             "coeff_hex": self.coeff_hex,
-            "delta_deg": _opt_float(self.delta_deg),
-            "delta_stddev_deg": _opt_float(self.delta_stddev_deg),
-            "max_error_deg": _opt_float(self.max_error_deg),
-            "delta_bh": _opt_float(self.delta_bh),
-            "dip_deg": _opt_float(self.dip_deg),
-            "roll_diff_deg": _opt_float(self.roll_diff_deg),
-            "roll_diff_topodroid_deg": _opt_float(self.roll_diff_topodroid_deg),
-            "shot_errors_deg": [_opt_float(e) for e in self.shot_errors_deg],
+            "delta_deg": _opt_float(f.delta_deg),
+            "delta_stddev_deg": _opt_float(f.delta_stddev_deg),
+            "max_error_deg": _opt_float(f.max_error_deg),
+            "delta_bh": _opt_float(f.delta_bh),
+            "dip_deg": _opt_float(f.dip_deg),
+            "roll_diff_deg": _opt_float(f.roll_diff_deg),
+            "roll_diff_topodroid_deg": _opt_float(f.roll_diff_topodroid_deg),
+            "shot_errors_deg": [_opt_float(e) for e in f.shot_errors_deg],
             "flags": {
                 "saturated": np.flatnonzero(self.saturated).tolist(),
                 "g_zero": np.flatnonzero(self.g_zero).tolist(),
             },
             "settings": dict(self.settings),
-            "outliers": None if self.outliers is None else list(self.outliers),
-            "weights": None if self.weights is None else [_opt_float(w) for w in self.weights],
-            **{k: _opt_float(getattr(self, k)) for k in _FIGURES},
+            "outliers": None if ml is None else list(ml.outliers),
+            "weights": None if ml is None else [_opt_float(w) for w in ml.weights],
+            "bound_rms_deg": None if ml is None else _opt_float(ml.bound_rms_deg),
+            "bound_max_deg": None if ml is None else _opt_float(ml.bound_max_deg),
+            "sigma_g": None if ml is None else _opt_float(ml.sigma_g),
+            "sigma_m": None if ml is None else _opt_float(ml.sigma_m),
+            "objective": None if self.min is None else _opt_float(self.min.objective),
+            "gradient_max": None if self.min is None else _opt_float(self.min.gradient_max),
             "choice": self.choice,
             "candidates": None if self.candidates is None else dict(self.candidates),
-            "in_sample": None if self.in_sample is None else dict(self.in_sample),
-            "crossval": None if self.crossval is None else dict(self.crossval),
+            "in_sample": None if self.crossval is None else dict(self.crossval.in_sample),
+            "crossval": None if self.crossval is None else dict(self.crossval.logo),
+            "warnings": list(self.warnings),
             "verdict": None if self.verdict is None else self.verdict.to_dict(),
         }
 
@@ -231,34 +443,43 @@ class CalibrationResult:
             if len(block) != 52:
                 raise ParseError("a coefficient block has 52 bytes", field="coeff_hex",
                                  value=d["coeff_hex"])
-            arrays = {k: _ro(np.array(d[k], dtype=np.float64)) for k in _ARRAYS}
+            coefficients = Coefficients(**{k: np.array(d[k], dtype=np.float64) for k in NAMES})
             # A result with a non-finite coefficient is never a converged calibration.
-            finite = all(bool(np.all(np.isfinite(a))) for a in arrays.values())
+            finite = bool(np.all(np.isfinite(coefficients.vector)))
+            ml = None
+            if d.get("outliers") is not None:
+                ml = MlExtras(
+                    outliers=tuple(int(i) for i in d["outliers"]),
+                    weights=_ro([np.nan if w is None else w for w in d.get("weights") or []]),
+                    bound_rms_deg=_opt_float(d.get("bound_rms_deg")),
+                    bound_max_deg=_opt_float(d.get("bound_max_deg")),
+                    sigma_g=_opt_float(d.get("sigma_g")), sigma_m=_opt_float(d.get("sigma_m")))
+            mn = None
+            if d.get("objective") is not None:
+                mn = MinExtras(_opt_float(d.get("objective")), _opt_float(d.get("gradient_max")))
+            cv = None
+            if d.get("crossval") is not None and d.get("in_sample") is not None:
+                cv = CrossValidation(logo=_spread(d["crossval"]), in_sample=_spread(d["in_sample"]))
             return cls(
                 algorithm=d["algorithm"], policy=d["policy"], groups=_ro(d["groups"], np.int64),
                 sensor_set=int(d.get("sensor_set", 1)), iterations=int(d["iterations"]),
                 converged=bool(d["converged"]) and finite,
                 message=d.get("message", "converged" if d["converged"] else "not converged"),
                 eps=float(d["eps"]), max_iterations=int(d["max_iterations"]),
-                aG=arrays["aG"], bG=arrays["bG"], aM=arrays["aM"], bM=arrays["bM"],
-                nL=arrays["nL"], block=block, delta_deg=_opt_float(d["delta_deg"]),
-                delta_stddev_deg=_opt_float(d["delta_stddev_deg"]),
-                max_error_deg=_nan(d["max_error_deg"]), delta_bh=_nan(d["delta_bh"]),
-                dip_deg=_nan(d["dip_deg"]), roll_diff_deg=_opt_float(d["roll_diff_deg"]),
-                roll_diff_topodroid_deg=_opt_float(d.get("roll_diff_topodroid_deg")),
-                shot_errors_deg=_ro([np.nan if e is None else e for e in d["shot_errors_deg"]]),
+                coefficients=coefficients,
+                figures=Figures(
+                    delta_deg=_opt_float(d["delta_deg"]),
+                    delta_stddev_deg=_opt_float(d["delta_stddev_deg"]),
+                    max_error_deg=_nan(d["max_error_deg"]), delta_bh=_nan(d["delta_bh"]),
+                    dip_deg=_nan(d["dip_deg"]), roll_diff_deg=_opt_float(d["roll_diff_deg"]),
+                    roll_diff_topodroid_deg=_opt_float(d.get("roll_diff_topodroid_deg")),
+                    shot_errors_deg=_ro([np.nan if e is None else e
+                                         for e in d["shot_errors_deg"]])),
                 saturated=_ro(sat, bool), g_zero=_ro(gz, bool),
                 settings=MappingProxyType(dict(d.get("settings") or {})),
-                outliers=None if d.get("outliers") is None else tuple(d["outliers"]),
-                weights=None if d.get("weights") is None
-                else _ro([np.nan if w is None else w for w in d["weights"]]),
-                bound_rms_deg=_opt_float(d.get("bound_rms_deg")),
-                bound_max_deg=_opt_float(d.get("bound_max_deg")),
-                sigma_g=_opt_float(d.get("sigma_g")), sigma_m=_opt_float(d.get("sigma_m")),
-                objective=_opt_float(d.get("objective")),
-                gradient_max=_opt_float(d.get("gradient_max")),
+                crossval=cv, ml=ml, min=mn,
                 choice=d.get("choice"), candidates=d.get("candidates"),
-                in_sample=d.get("in_sample"), crossval=d.get("crossval"),
+                warnings=tuple(str(w) for w in d.get("warnings") or ()),
                 verdict=None if d.get("verdict") is None else Verdict.from_dict(d["verdict"]),
             )
         except KeyError as e:
@@ -279,18 +500,7 @@ class CalibrationResult:
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, CalibrationResult):
             return NotImplemented
-        for f in fields(self):
-            a, b = getattr(self, f.name), getattr(other, f.name)
-            if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
-                if a is None or b is None or not np.array_equal(
-                        a, b, equal_nan=np.asarray(a).dtype.kind == "f"):
-                    return False
-            elif isinstance(a, Mapping) and isinstance(b, Mapping):
-                if dict(a) != dict(b):
-                    return False
-            elif a != b:
-                return False
-        return True
+        return all(_equal(getattr(self, f.name), getattr(other, f.name))
+                   for f in dataclasses.fields(self))
 
     __hash__ = None  # type: ignore[assignment]
-

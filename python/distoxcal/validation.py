@@ -10,6 +10,8 @@ from typing import Any
 import numpy as np
 
 from distoxcal import _core
+from distoxcal.coefficients import NAMES, Coefficients
+from distoxcal.errors import OptionError
 from distoxcal.result import CalibrationResult
 from distoxcal.shots import Shots
 
@@ -17,9 +19,13 @@ __all__ = ["Diagnostics", "Validation", "coefficient_vector", "diagnostics",
            "sensor_difference", "validate"]
 
 
-def coefficient_vector(r: CalibrationResult) -> np.ndarray:
-    """The 27 coefficients aG, bG, aM, bM, nL as one flat array (the engine's form)."""
-    return np.concatenate([r.aG.ravel(), r.bG, r.aM.ravel(), r.bM, r.nL])
+def coefficient_vector(r: CalibrationResult | Coefficients | Any) -> np.ndarray:
+    """The 27 coefficients aG, bG, aM, bM, nL as one flat array (the engine's form), of a result,
+    a :class:`~distoxcal.coefficients.Coefficients` or anything with those five attributes."""
+    c = getattr(r, "coefficients", r)
+    if isinstance(c, Coefficients):
+        return c.vector
+    return Coefficients(**{k: getattr(r, k) for k in NAMES}).vector
 
 
 def _stats(d: dict[str, Any]) -> dict[str, Any]:
@@ -54,8 +60,8 @@ def validate(a: Shots, ra: CalibrationResult, b: Shots, rb: CalibrationResult) -
 
     The groups used are each result's own.
     """
-    d = _core.validate(a.raw_f64, ra.groups, a.status, coefficient_vector(ra),
-                       b.raw_f64, rb.groups, b.status, coefficient_vector(rb))
+    d = _core.validate((a.raw_f64, ra.groups, a.status), ra.coefficients.vector,
+                       (b.raw_f64, rb.groups, b.status), rb.coefficients.vector)
     return Validation(b_on_a=_stats(d["b_on_a"]), a_on_b=_stats(d["a_on_b"]),
                       difference=_stats(d["difference"]))
 
@@ -65,7 +71,7 @@ def sensor_difference(shots: Shots, r1: CalibrationResult,
     """Angle between the two sensor sets' calibrated directions: per shot (NaN where a shot is
     not usable) with its mean, population standard deviation and maximum, degrees."""
     if shots.raw2_f64 is None:
-        raise ValueError("these shots have one sensor set")
+        raise OptionError("shots", "one sensor set", "shots with two sensor sets")
     per = _core.sensor_difference(shots.raw_f64, shots.raw2_f64, r1.groups, shots.status,
                                   coefficient_vector(r1), coefficient_vector(r2))
     v = per[~np.isnan(per)]

@@ -13,6 +13,14 @@
 //! the real groups (TopoDroid used blocks of four rows); G.x and M.x do not change with the roll,
 //! so they are the same for all shots of a group. n counts the usable shots, group 0 included.
 //! The roll of the device frame is fixed as in Heeb's algorithm: aG symmetric in (y, z).
+//!
+//! E alone has a trivial minimum: zero matrices and unit offsets make every G and every M the
+//! same unit vector, and E = 0 whatever the shots. So each matrix's size is fixed: E is minimised
+//! subject to `‖aG‖ = √3 / s_g` and `‖aM‖ = √3 / s_m` (Frobenius norms), where `s_g` and `s_m`
+//! are the RMS distances of the scaled readings g and m from their means. That is the size of a
+//! rotation that maps readings of that spread to unit vectors; the zero matrices are excluded,
+//! and so is any collapse towards them. The minimiser works on the same 24 parameters, each
+//! matrix taken at the fixed size ([`coefficients_of`]).
 
 use levenberg_marquardt::{LeastSquaresProblem, LevenbergMarquardt, TerminationReason};
 use nalgebra::{DMatrix, DVector, Dyn, Matrix3, Owned, Vector3};
@@ -84,6 +92,32 @@ pub struct MinReport {
     pub reason: String,
 }
 
+/// The matrices' sizes the min algorithm holds fixed: Frobenius norms of aG and aM.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sizes {
+    /// `‖aG‖`.
+    pub g: f64,
+    /// `‖aM‖`.
+    pub m: f64,
+}
+
+impl Sizes {
+    /// `√3` over the RMS distance of the scaled readings `g` and `m` from their means.
+    #[must_use]
+    pub fn of_readings(g: &[Vector3<f64>], m: &[Vector3<f64>]) -> Self {
+        let size = |v: &[Vector3<f64>]| {
+            let n = v.len() as f64;
+            let mean = v.iter().sum::<Vector3<f64>>() / n;
+            let ms = v.iter().map(|x| (x - mean).norm_squared()).sum::<f64>() / n;
+            3f64.sqrt() / ms.sqrt()
+        };
+        Self {
+            g: size(g),
+            m: size(m),
+        }
+    }
+}
+
 /// The residuals whose sum of squares is E, over parameter vectors.
 #[derive(Debug, Clone)]
 pub struct MinProblem {
@@ -92,7 +126,38 @@ pub struct MinProblem {
     runs: Vec<Vec<usize>>,
     beta: f64,
     gamma: f64,
+    sizes: Sizes,
     p: DVector<f64>,
+}
+
+/// The parameters of aG (8; the symmetric y, z element counts twice in its norm) and of aM (9).
+const G_BLOCK: std::ops::Range<usize> = 0..8;
+const M_BLOCK: std::ops::Range<usize> = 11..20;
+const G_YZ: usize = 5;
+
+fn weight(i: usize) -> f64 {
+    if i == G_YZ {
+        2.0
+    } else {
+        1.0
+    }
+}
+
+/// The Frobenius norm of the matrix of parameters `block`.
+fn block_norm(p: &DVector<f64>, block: std::ops::Range<usize>) -> f64 {
+    block.map(|i| weight(i) * p[i] * p[i]).sum::<f64>().sqrt()
+}
+
+/// `p` with each matrix scaled to its fixed size.
+fn sized(p: &DVector<f64>, sizes: Sizes) -> DVector<f64> {
+    let mut q = p.clone();
+    for (block, k) in [(G_BLOCK, sizes.g), (M_BLOCK, sizes.m)] {
+        let n = block_norm(p, block.clone());
+        for i in block {
+            q[i] = p[i] * k / n;
+        }
+    }
+    q
 }
 
 /// Parameter vector of coefficients (aG read symmetric in y, z) and d.
@@ -129,9 +194,13 @@ pub fn params_of(c: &Coefficients, d: f64) -> DVector<f64> {
     DVector::from_row_slice(&v)
 }
 
-/// Coefficients and d of a parameter vector.
+/// Coefficients and d of a parameter vector, each matrix scaled to its size in `sizes`.
 #[must_use]
-pub fn coefficients_of(p: &DVector<f64>) -> (Coefficients, f64) {
+pub fn coefficients_of(p: &DVector<f64>, sizes: Sizes) -> (Coefficients, f64) {
+    raw_coefficients_of(&sized(p, sizes))
+}
+
+fn raw_coefficients_of(p: &DVector<f64>) -> (Coefficients, f64) {
     let a_g = Matrix3::new(p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[5], p[7]);
     let a_m = Matrix3::new(
         p[11], p[12], p[13], p[14], p[15], p[16], p[17], p[18], p[19],
@@ -163,7 +232,8 @@ const G_MAP: [&[(usize, usize)]; 11] = [
 ];
 
 impl MinProblem {
-    /// The problem for sensor set `set` of `shots`, starting at `start` with `d`.
+    /// The problem for sensor set `set` of `shots`, starting at `start` with `d`; the matrices'
+    /// sizes are fixed by the readings ([`Sizes::of_readings`]).
     pub fn new(
         shots: &[Shot],
         set: u8,
@@ -198,6 +268,7 @@ impl MinProblem {
             .map(|r| r.into_iter().map(|i| pos[i]).collect())
             .collect();
         Ok(Self {
+            sizes: Sizes::of_readings(&g, &m),
             g,
             m,
             runs,
@@ -205,6 +276,12 @@ impl MinProblem {
             gamma: settings.gamma,
             p: params_of(start, d),
         })
+    }
+
+    /// The sizes the problem holds fixed.
+    #[must_use]
+    pub fn sizes(&self) -> Sizes {
+        self.sizes
     }
 
     fn rows(&self) -> usize {
@@ -241,7 +318,7 @@ impl LeastSquaresProblem<f64, Dyn, Dyn> for MinProblem {
     }
 
     fn residuals(&self) -> Option<DVector<f64>> {
-        let (c, d) = coefficients_of(&self.p);
+        let (c, d) = coefficients_of(&self.p, self.sizes);
         let n = self.g.len();
         let s = 1.0 / (n as f64).sqrt();
         let (sb, sg) = (self.beta.sqrt() * s, self.gamma.sqrt() * s);
@@ -268,7 +345,27 @@ impl LeastSquaresProblem<f64, Dyn, Dyn> for MinProblem {
     }
 
     fn jacobian(&self) -> Option<DMatrix<f64>> {
-        let (c, _) = coefficients_of(&self.p);
+        let mut j = self.sized_jacobian();
+        // The chain rule through the scaling of each matrix to its size k: with q its
+        // parameters and N their norm, d(k q_i / N)/d q_j = k (δ_ij / N − q_i w_j q_j / N³).
+        for (block, k) in [(G_BLOCK, self.sizes.g), (M_BLOCK, self.sizes.m)] {
+            let n = block_norm(&self.p, block.clone());
+            let q = self.p.rows(block.start, block.len());
+            let full = j.columns(block.start, block.len()).clone_owned();
+            let along = &full * (q * (k / n)) / n;
+            for (c, i) in block.enumerate() {
+                let col = full.column(c) * (k / n) - &along * (weight(i) * self.p[i] / n);
+                j.set_column(i, &col);
+            }
+        }
+        j.iter().all(|v| v.is_finite()).then_some(j)
+    }
+}
+
+impl MinProblem {
+    /// The Jacobian over the parameters of the sized coefficients.
+    fn sized_jacobian(&self) -> DMatrix<f64> {
+        let (c, _) = coefficients_of(&self.p, self.sizes);
         let n = self.g.len();
         let s = 1.0 / (n as f64).sqrt();
         let (sb, sg) = (self.beta.sqrt() * s, self.gamma.sqrt() * s);
@@ -306,7 +403,7 @@ impl LeastSquaresProblem<f64, Dyn, Dyn> for MinProblem {
                 at += 2;
             }
         }
-        j.iter().all(|v| v.is_finite()).then_some(j)
+        j
     }
 }
 
@@ -344,11 +441,12 @@ pub fn calibrate(
     settings: &MinSettings,
 ) -> Result<MinReport, Error> {
     let mut problem = MinProblem::new(shots, set, settings, start, 0.0)?;
-    // The min algorithm has no non-linear term.
+    // The min algorithm has no non-linear term; the start takes the fixed sizes.
     let c0 = Coefficients {
         n_l: Vector3::zeros(),
         ..start.unit_scaled(&problem.g, &problem.m)
     };
+    let (c0, _) = coefficients_of(&params_of(&c0, 0.0), problem.sizes);
     let d0 = problem
         .g
         .iter()
@@ -364,12 +462,14 @@ pub fn calibrate(
         .with_patience(settings.patience);
     let (mut problem, report) = lm.minimize(problem);
     polish(&mut problem);
+    // Each matrix at its size: the parameters a result reports, and the gradient there.
+    let (c, d) = coefficients_of(&problem.p, problem.sizes);
+    problem.set_params(&params_of(&c, d));
     let converged = report.termination.was_successful()
         || matches!(
             report.termination,
             TerminationReason::NoImprovementPossible(_)
         );
-    let (c, d) = coefficients_of(&problem.p);
     let grad = problem.gradient();
     Ok(MinReport {
         coefficients: c,
@@ -433,7 +533,10 @@ mod tests {
     #[test]
     fn params_round_trip() {
         let p = problem();
-        let (c, d) = coefficients_of(&p.p);
-        assert_eq!(params_of(&c, d), p.p);
+        let (c, d) = coefficients_of(&p.p, p.sizes());
+        let (c2, d2) = coefficients_of(&params_of(&c, d), p.sizes());
+        assert!((c2.a_g - c.a_g).amax() < 1e-12 && d2 == d);
+        assert!((c.a_g.norm() - p.sizes().g).abs() < 1e-12);
+        assert!((c.a_m.norm() - p.sizes().m).abs() < 1e-12);
     }
 }

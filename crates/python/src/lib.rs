@@ -90,37 +90,26 @@ fn shots_from(
         .collect())
 }
 
-fn matrix<'py>(py: Python<'py>, m: &Matrix3<f64>) -> Bound<'py, PyAny> {
-    Array2::from_shape_fn((3, 3), |(i, j)| m[(i, j)])
-        .into_pyarray(py)
-        .into_any()
-}
-
-fn vector<'py>(py: Python<'py>, v: &Vector3<f64>) -> Bound<'py, PyAny> {
-    Array1::from_vec(vec![v.x, v.y, v.z])
-        .into_pyarray(py)
-        .into_any()
-}
-
-fn coefficients_dict<'py>(
-    py: Python<'py>,
-    c: &Coefficients,
-    d: &Bound<'py, PyDict>,
-) -> PyResult<()> {
-    d.set_item("aG", matrix(py, &c.a_g))?;
-    d.set_item("bG", vector(py, &c.b_g))?;
-    d.set_item("aM", matrix(py, &c.a_m))?;
-    d.set_item("bM", vector(py, &c.b_m))?;
-    d.set_item("nL", vector(py, &c.n_l))?;
-    d.set_item("block", PyBytes::new(py, &c.to_block()))?;
-    Ok(())
+/// Coefficients as the one shape that crosses the bindings: a vector of 27, aG (9, row-major),
+/// bG, aM (9, row-major), bM, nL.
+fn coefficients_vec<'py>(py: Python<'py>, c: &Coefficients) -> Bound<'py, PyAny> {
+    let mut v = Vec::with_capacity(27);
+    for (a, b) in [(&c.a_g, &c.b_g), (&c.a_m, &c.b_m)] {
+        for i in 0..3 {
+            for j in 0..3 {
+                v.push(a[(i, j)]);
+            }
+        }
+        v.extend(b.iter());
+    }
+    v.extend(c.n_l.iter());
+    v.into_pyarray(py).into_any()
 }
 
 /// Options of every algorithm, from keyword arguments.
 #[allow(clippy::too_many_arguments)]
 fn fit_options(
     algorithm: &str,
-    nonlinear: bool,
     eps: f64,
     max_iterations: u32,
     beta: f64,
@@ -134,11 +123,15 @@ fn fit_options(
         "linear" => Algorithm::Heeb { nonlinear: false },
         "nonlinear" => Algorithm::Heeb { nonlinear: true },
         "min" => Algorithm::Min,
-        "ml" => Algorithm::Ml { nonlinear },
+        "ml" => Algorithm::Ml { nonlinear: false },
+        "ml-nonlinear" => Algorithm::Ml { nonlinear: true },
         other => {
             return Err(argument_error(
                 "algorithm",
-                format!("algorithm {other:?}: expected 'linear', 'nonlinear', 'min' or 'ml'"),
+                format!(
+                    "algorithm {other:?}: expected 'linear', 'nonlinear', 'min', 'ml' or \
+                     'ml-nonlinear'"
+                ),
             ))
         }
     };
@@ -177,18 +170,20 @@ fn optional_errors<'py>(py: Python<'py>, v: &[Option<f64>]) -> Bound<'py, PyAny>
 }
 
 /// Fits a calibration of sensor set `sensor_set` (1 or 2) with `algorithm` ("linear" and
-/// "nonlinear" are Heeb's; "min" TopoDroid's error minimisation; "ml" robust maximum
-/// likelihood, with the quadratic G term when `nonlinear`).
+/// "nonlinear" are Heeb's; "min" TopoDroid's error minimisation; "ml" and "ml-nonlinear" robust
+/// maximum likelihood, the second with the quadratic G term).
 ///
-/// Returns a dict of plain values: the coefficients (`aG bG aM bM nL` arrays and the 52-byte
-/// `block`), `iterations`, `converged`, `message`, the effective `eps` and `max_iterations`, the
-/// figures and `shot_errors_deg` (NaN for shots not in the fit), the `saturated` and `g_zero`
-/// flags, and what only the algorithm reports (min: `objective`, `gradient_max`, `d`; ml:
-/// `sigma_g`, `sigma_m`, `weights`, `outliers`, `bound_rms_deg`, `bound_max_deg`). With
-/// `crossval`, also `in_sample` and `logo` (`beyond.md` §2), each `mean_deg rms_deg max_deg
-/// shot_deg`.
+/// Returns a dict of plain values: the `coefficients` (a vector of 27, see
+/// [`coefficients_vec`]) and the 52-byte `block`, `iterations`, `converged`, `message`, the
+/// effective `eps` and `max_iterations`, the figures and `shot_errors_deg` (NaN for shots not
+/// in the fit), the `saturated` and `g_zero` flags, and what only the algorithm reports (min:
+/// `objective`, `gradient_max`, `d`; ml: `sigma_g`, `sigma_m`, `weights`, `outliers`,
+/// `bound_rms_deg`, `bound_max_deg`). With `crossval`, also `in_sample` and `logo` (the
+/// leave-one-group-out figures), each `mean_deg rms_deg max_deg shot_deg`, or, when the
+/// cross-validation cannot run, `crossval_error`, the reason: a fit that computed is never
+/// failed by its cross-validation.
 #[pyfunction]
-#[pyo3(signature = (raw, groups, status, *, algorithm="linear", nonlinear=false, eps=1e-6,
+#[pyo3(signature = (raw, groups, status, *, algorithm="linear", eps=1e-6,
     max_iterations=200, beta=3.0, gamma=0.05, loss="soft_l1", f_scale=3.0, bound=true,
     outlier_threshold=25.0, crossval=false, raw2=None, sensor_set=1))]
 #[allow(clippy::too_many_arguments)]
@@ -198,7 +193,6 @@ fn fit<'py>(
     groups: PyReadonlyArray1<'py, i64>,
     status: PyReadonlyArray1<'py, i8>,
     algorithm: &str,
-    nonlinear: bool,
     eps: f64,
     max_iterations: u32,
     beta: f64,
@@ -215,7 +209,6 @@ fn fit<'py>(
     check_set(sensor_set, raw2.is_some())?;
     let (alg, settings) = fit_options(
         algorithm,
-        nonlinear,
         eps,
         max_iterations,
         beta,
@@ -228,22 +221,15 @@ fn fit<'py>(
     let (rep, cv) = py
         .detach(|| {
             let rep = core::fit::fit(&shots, sensor_set, alg, &settings)?;
-            let cv = if crossval {
-                Some(core::fit::cross_validate(
-                    &shots,
-                    sensor_set,
-                    alg,
-                    &settings,
-                    &rep.coefficients,
-                )?)
-            } else {
-                None
-            };
+            let cv = crossval.then(|| {
+                core::fit::cross_validate(&shots, sensor_set, alg, &settings, &rep.coefficients)
+            });
             Ok((rep, cv))
         })
         .map_err(engine_error)?;
     let d = PyDict::new(py);
-    coefficients_dict(py, &rep.coefficients, &d)?;
+    d.set_item("coefficients", coefficients_vec(py, &rep.coefficients))?;
+    d.set_item("block", PyBytes::new(py, &rep.coefficients.to_block()))?;
     d.set_item("iterations", rep.iterations)?;
     d.set_item("converged", rep.termination.is_success())?;
     d.set_item("message", rep.termination.text())?;
@@ -305,9 +291,13 @@ fn fit<'py>(
             d.set_item("start_iterations", start_iterations)?;
         }
     }
-    if let Some((ins, logo)) = cv {
-        d.set_item("in_sample", spread_dict(py, &ins)?)?;
-        d.set_item("logo", spread_dict(py, &logo)?)?;
+    match cv {
+        Some(Ok((ins, logo))) => {
+            d.set_item("in_sample", spread_dict(py, &ins)?)?;
+            d.set_item("logo", spread_dict(py, &logo)?)?;
+        }
+        Some(Err(e)) => d.set_item("crossval_error", e.to_string())?,
+        None => {}
     }
     Ok(d)
 }
@@ -331,9 +321,10 @@ fn spread_dict<'py>(py: Python<'py>, s: &core::crossval::Spread) -> PyResult<Bou
     Ok(d)
 }
 
-/// The residuals whose sum of squares is the min algorithm's error function E, at the
-/// parameter vector `params` (24: aG symmetric in y,z as 8, bG, aM, bM, d). For checking a
-/// minimum with another minimiser.
+/// The residuals whose sum of squares is the min algorithm's error function E at the parameter
+/// vector `params` (24: aG symmetric in y,z as 8, bG, aM, bM, d), each matrix taken at the size
+/// the shots fix (`‖aG‖ = √3 / s_g`, `‖aM‖ = √3 / s_m`, s the readings' RMS spread about their
+/// mean). For checking a minimum with another minimiser.
 #[pyfunction]
 #[pyo3(signature = (raw, groups, status, params, *, beta=3.0, gamma=0.05))]
 fn min_residuals<'py>(
@@ -359,9 +350,17 @@ fn min_residuals<'py>(
         ));
     }
     let pv = nalgebra::DVector::from_iterator(p.len(), p.iter().copied());
-    let (c, d) = core::min::coefficients_of(&pv);
     let settings = MinSettings::default().with_beta(beta).with_gamma(gamma);
-    let prob = core::min::MinProblem::new(&shots, 1, &settings, &c, d).map_err(engine_error)?;
+    let start = Coefficients {
+        a_g: Matrix3::identity(),
+        b_g: Vector3::zeros(),
+        a_m: Matrix3::identity(),
+        b_m: Vector3::zeros(),
+        n_l: Vector3::zeros(),
+    };
+    let mut prob =
+        core::min::MinProblem::new(&shots, 1, &settings, &start, 0.0).map_err(engine_error)?;
+    prob.set_params(&pv);
     let r = prob
         .residuals()
         .map(|r| r.as_slice().to_vec())
@@ -369,18 +368,14 @@ fn min_residuals<'py>(
     Ok(r.into_pyarray(py).into_any())
 }
 
-/// The min algorithm's parameter vector of coefficients and `d` (see [`min_residuals`]).
+/// The min algorithm's parameter vector (see [`min_residuals`]) of `coefficients` (27) and `d`.
 #[pyfunction]
 fn min_params<'py>(
     py: Python<'py>,
-    a_g: PyReadonlyArray2<'py, f64>,
-    b_g: PyReadonlyArray1<'py, f64>,
-    a_m: PyReadonlyArray2<'py, f64>,
-    b_m: PyReadonlyArray1<'py, f64>,
+    coefficients: PyReadonlyArray1<'py, f64>,
     d: f64,
 ) -> PyResult<Bound<'py, PyAny>> {
-    let z = Array1::<f64>::zeros(3).into_pyarray(py);
-    let c = coefficients_from(&a_g, &b_g, &a_m, &b_m, &z.readonly())?;
+    let c = coefficients_of_vec(&coefficients)?;
     Ok(core::min::params_of(&c, d)
         .as_slice()
         .to_vec()
@@ -388,21 +383,32 @@ fn min_params<'py>(
         .into_any())
 }
 
-fn parse_policy(policy: &str) -> PyResult<Policy> {
+fn parse_policy(policy: &str, tolerance: f64) -> PyResult<Policy> {
     match policy {
         "four" => Ok(Policy::Four),
         "first16" => Ok(Policy::First16),
+        "angle" if (0.0..=180.0).contains(&tolerance) => Ok(Policy::Angle {
+            tolerance_deg: tolerance,
+        }),
+        "angle" => Err(argument_error(
+            "tolerance",
+            format!("tolerance {tolerance}: expected degrees from 0 to 180"),
+        )),
         other => Err(argument_error(
             "policy",
-            format!("policy {other:?}: expected 'four' or 'first16'"),
+            format!("policy {other:?}: expected 'four', 'first16' or 'angle'"),
         )),
     }
 }
 
-/// Groups by policy `"four"` or `"first16"` (`calibration.md` §2.2), from the start or, with
-/// `start`, from that shot on (§2.3). Deleted shots keep their group.
+/// Groups by policy `"four"` or `"first16"` (TopoDroid's and PocketTopo's), or `"angle"` (a
+/// shot further than `tolerance` degrees from its group's running mean laser direction starts
+/// the next group; 40 degrees by default, TopoDroid's), from the start or, with `start`, from
+/// that shot on, which keeps its group.
+/// Deleted shots keep their group.
 #[pyfunction]
-#[pyo3(signature = (raw, groups, status, policy, *, start=None))]
+#[pyo3(signature = (raw, groups, status, policy, *, start=None, tolerance=40.0))]
+#[allow(clippy::too_many_arguments)]
 fn assign_groups<'py>(
     py: Python<'py>,
     raw: PyReadonlyArray2<'py, f64>,
@@ -410,8 +416,9 @@ fn assign_groups<'py>(
     status: PyReadonlyArray1<'py, i8>,
     policy: &str,
     start: Option<usize>,
+    tolerance: f64,
 ) -> PyResult<Bound<'py, PyAny>> {
-    let policy = parse_policy(policy)?;
+    let policy = parse_policy(policy, tolerance)?;
     let shots = shots_from(&raw, &groups, &status, None)?;
     let out = match start {
         None => grouping::assign(&shots, policy).map_err(engine_error)?,
@@ -423,6 +430,29 @@ fn assign_groups<'py>(
         .collect::<Vec<_>>()
         .into_pyarray(py)
         .into_any())
+}
+
+/// The groups as the fit sees them: the shot indices of each run of a positive group number,
+/// contiguous in shot order among the shots `in_fit`.
+#[pyfunction]
+fn group_runs(
+    groups: PyReadonlyArray1<'_, i64>,
+    in_fit: PyReadonlyArray1<'_, bool>,
+) -> PyResult<Vec<Vec<usize>>> {
+    let g = groups.as_array();
+    let f = in_fit.as_array();
+    if f.len() != g.len() {
+        return Err(engine_error(core::Error::LengthMismatch {
+            what: "in_fit",
+            expected: g.len(),
+            found: f.len(),
+        }));
+    }
+    let g: Vec<i32> = g
+        .iter()
+        .map(|&x| i32::try_from(x).unwrap_or(if x < 0 { -1 } else { i32::MAX }))
+        .collect();
+    Ok(grouping::runs(&g, |i| f[i]))
 }
 
 /// Per-shot flags: `(saturated, g_zero)` boolean arrays.
@@ -495,82 +525,33 @@ fn angles<'py>(py: Python<'py>, gm: PyReadonlyArray2<'py, f64>) -> PyResult<Boun
     Ok(out.into_pyarray(py).into_any())
 }
 
-fn coefficients_from(
-    a_g: &PyReadonlyArray2<'_, f64>,
-    b_g: &PyReadonlyArray1<'_, f64>,
-    a_m: &PyReadonlyArray2<'_, f64>,
-    b_m: &PyReadonlyArray1<'_, f64>,
-    n_l: &PyReadonlyArray1<'_, f64>,
-) -> PyResult<Coefficients> {
-    let mat = |what: &str, a: &PyReadonlyArray2<'_, f64>| -> PyResult<Matrix3<f64>> {
-        let v = a.as_array();
-        if v.shape() != [3, 3] {
-            return Err(argument_error(
-                what,
-                format!("{what}: expected shape (3, 3), got {:?}", v.shape()),
-            ));
-        }
-        Ok(Matrix3::from_fn(|i, j| v[(i, j)]))
-    };
-    let vec = |what: &str, a: &PyReadonlyArray1<'_, f64>| -> PyResult<Vector3<f64>> {
-        let v = a.as_array();
-        if v.len() != 3 {
-            return Err(argument_error(
-                what,
-                format!("{what}: expected shape (3,), got {:?}", v.shape()),
-            ));
-        }
-        Ok(Vector3::new(v[0], v[1], v[2]))
-    };
-    Ok(Coefficients {
-        a_g: mat("aG", a_g)?,
-        b_g: vec("bG", b_g)?,
-        a_m: mat("aM", a_m)?,
-        b_m: vec("bM", b_m)?,
-        n_l: vec("nL", n_l)?,
-    })
-}
-
-/// The 52-byte coefficient block of `aG bG aM bM nL` (`calibration.md` §4.1).
+/// The 52-byte coefficient block of `coefficients` (a vector of 27: aG bG aM bM nL).
 #[pyfunction]
 #[pyo3(name = "encode_block")]
 fn encode_block_py<'py>(
     py: Python<'py>,
-    a_g: PyReadonlyArray2<'py, f64>,
-    b_g: PyReadonlyArray1<'py, f64>,
-    a_m: PyReadonlyArray2<'py, f64>,
-    b_m: PyReadonlyArray1<'py, f64>,
-    n_l: PyReadonlyArray1<'py, f64>,
+    coefficients: PyReadonlyArray1<'py, f64>,
 ) -> PyResult<Bound<'py, PyBytes>> {
-    let c = coefficients_from(&a_g, &b_g, &a_m, &b_m, &n_l)?;
+    let c = coefficients_of_vec(&coefficients)?;
     Ok(PyBytes::new(py, &c.to_block()))
 }
 
-/// Decodes a block of 52 (or 104) bytes into a list of dicts with `aG bG aM bM nL` and `block`.
+/// Decodes a block of 52 (or 104) bytes into the coefficients of each sensor set, each a
+/// vector of 27 (aG bG aM bM nL).
 #[pyfunction]
-fn decode_block<'py>(py: Python<'py>, block: &[u8]) -> PyResult<Vec<Bound<'py, PyDict>>> {
+fn decode_block<'py>(py: Python<'py>, block: &[u8]) -> PyResult<Vec<Bound<'py, PyAny>>> {
     let sets = Coefficients::from_blocks(block).map_err(engine_error)?;
-    sets.iter()
-        .map(|c| {
-            let d = PyDict::new(py);
-            coefficients_dict(py, c, &d)?;
-            Ok(d)
-        })
-        .collect()
+    Ok(sets.iter().map(|c| coefficients_vec(py, c)).collect())
 }
 
-/// Calibrated G and M, shape (n, 6), of raw readings, shape (n, 6), under `aG bG aM bM nL`.
+/// Calibrated G and M, shape (n, 6), of raw readings, shape (n, 6), under `coefficients` (27).
 #[pyfunction]
 fn apply<'py>(
     py: Python<'py>,
     raw: PyReadonlyArray2<'py, f64>,
-    a_g: PyReadonlyArray2<'py, f64>,
-    b_g: PyReadonlyArray1<'py, f64>,
-    a_m: PyReadonlyArray2<'py, f64>,
-    b_m: PyReadonlyArray1<'py, f64>,
-    n_l: PyReadonlyArray1<'py, f64>,
+    coefficients: PyReadonlyArray1<'py, f64>,
 ) -> PyResult<Bound<'py, PyAny>> {
-    let c = coefficients_from(&a_g, &b_g, &a_m, &b_m, &n_l)?;
+    let c = coefficients_of_vec(&coefficients)?;
     let v = raw.as_array();
     check_shape("raw", &v, 6)?;
     let mut out = Array2::<f64>::zeros((v.nrows(), 6));
@@ -666,28 +647,30 @@ fn stats_dict<'py>(
     Ok(d)
 }
 
-/// Validation of calibration A (coefficient vector `ca`, fitted on shots A) against B
-/// (`calibration.md` §5.3): `b_on_a`, `a_on_b` and `difference`, each with `mean_deg
-/// stddev_deg max_deg values_deg`.
+/// The arrays of one shot set: raw readings (n, 6), groups and status.
+type ShotArrays<'py> = (
+    PyReadonlyArray2<'py, f64>,
+    PyReadonlyArray1<'py, i64>,
+    PyReadonlyArray1<'py, i8>,
+);
+
+/// Validation of calibration A (coefficients `ca`, fitted on shots `a`, each shot set a tuple
+/// `(raw, groups, status)`) against B: `b_on_a`, `a_on_b` and `difference`, each with
+/// `mean_deg stddev_deg max_deg values_deg`.
 #[pyfunction]
-#[allow(clippy::too_many_arguments)]
 fn validate<'py>(
     py: Python<'py>,
-    raw_a: PyReadonlyArray2<'py, f64>,
-    groups_a: PyReadonlyArray1<'py, i64>,
-    status_a: PyReadonlyArray1<'py, i8>,
+    a: ShotArrays<'py>,
     ca: PyReadonlyArray1<'py, f64>,
-    raw_b: PyReadonlyArray2<'py, f64>,
-    groups_b: PyReadonlyArray1<'py, i64>,
-    status_b: PyReadonlyArray1<'py, i8>,
+    b: ShotArrays<'py>,
     cb: PyReadonlyArray1<'py, f64>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let a = shots_from(&raw_a, &groups_a, &status_a, None)?;
-    let b = shots_from(&raw_b, &groups_b, &status_b, None)?;
+    let sa = shots_from(&a.0, &a.1, &a.2, None)?;
+    let sb = shots_from(&b.0, &b.1, &b.2, None)?;
     let v = core::validate::validate(
-        &a,
+        &sa,
         &coefficients_of_vec(&ca)?,
-        &b,
+        &sb,
         &coefficients_of_vec(&cb)?,
     )
     .map_err(engine_error)?;
@@ -897,6 +880,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(check_survey, m)?)?;
     m.add_function(wrap_pyfunction!(raw_check, m)?)?;
     m.add_function(wrap_pyfunction!(assign_groups, m)?)?;
+    m.add_function(wrap_pyfunction!(group_runs, m)?)?;
     m.add_function(wrap_pyfunction!(shot_flags, m)?)?;
     m.add_function(wrap_pyfunction!(angles, m)?)?;
     m.add_function(wrap_pyfunction!(encode_block_py, m)?)?;

@@ -12,6 +12,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from distoxcal.summary import coefficient_rows as _coefficient_rows
+from distoxcal.summary import coefficients_text
+from distoxcal.summary import num as _num
+
 if TYPE_CHECKING:
     from distoxcal.result import CalibrationResult
     from distoxcal.shots import Shots
@@ -19,66 +23,12 @@ if TYPE_CHECKING:
 __all__ = ["coefficients_text", "histogram_text", "shot_flags", "shots_table", "stored_text"]
 
 
-def _num(x: float | None, fmt: str = "{:.4f}") -> str:
-    return "n/a" if x is None or (isinstance(x, float) and math.isnan(x)) else fmt.format(x)
-
-
-def _coefficient_rows(bG: np.ndarray, aG: np.ndarray, bM: np.ndarray, aM: np.ndarray,  # noqa: N803
-                      nL: np.ndarray) -> list[str]:  # noqa: N803
-    lines = []
-    for name, b, a in (("G", bG, aG), ("M", bM, aM)):
-        for k in range(3):
-            lines.append(f"{name}{'xyz'[k]} {b[k]:8.4f} {a[k, 0]:8.4f} {a[k, 1]:8.4f} "
-                         f"{a[k, 2]:8.4f}")
-    lines.append(f"NL  {nL[0]:8.4f} {nL[1]:8.4f} {nL[2]:8.4f}")
-    return lines
-
-
-def coefficients_text(r: CalibrationResult) -> str:
-    """Coefficient rows (``b`` then the matrix row, each %8.4f), figures and the block in hex."""
-    lines = _coefficient_rows(r.bG, r.aG, r.bM, r.aM, r.nL)
-    lines += [
-        "",
-        f"Algorithm: {r.algorithm}, groups {r.policy}, sensor set {r.sensor_set}",
-        f"Average error: {_num(r.delta_deg)}° (BH delta {r.delta_bh:.3f})",
-        f"Error stddev: {_num(r.delta_stddev_deg)}°",
-        f"Max. error: {r.max_error_deg:.4f}°",
-        f"Iterations: {r.iterations} ({r.message})",
-        f"Magn. dip: {r.dip_deg:.4f}°",
-        f"Roll diff.: {_num(r.roll_diff_deg)}°",
-        f"Coefficients: {r.coeff_hex}",
-    ]
-    if r.choice is not None:
-        lines.append(f"Chosen by auto: {r.choice}")
-    if r.crossval is not None and r.in_sample is not None:
-        lines.append(f"Direction spread in groups: in-sample RMS {r.in_sample['rms_deg']:.3f}°, "
-                     f"cross-validated (leave one group out) RMS {r.crossval['rms_deg']:.3f}° "
-                     f"(mean {r.crossval['mean_deg']:.3f}°, max {r.crossval['max_deg']:.3f}°)")
-    if r.bound_rms_deg is not None:
-        lines.append(f"Uncertainty (Cramér-Rao bound): RMS {r.bound_rms_deg:.3f}°, "
-                     f"worst {_num(r.bound_max_deg, '{:.3f}')}° over the sphere")
-    if r.sigma_g is not None:
-        lines.append(f"Noise: G {r.sigma_g:.1f}, M {_num(r.sigma_m, '{:.1f}')} counts")
-    if r.outliers is not None:
-        if r.outliers and r.weights is not None:
-            named = ", ".join(f"{i + 1} (weight {r.weights[i]:.2f})" for i in r.outliers)
-            lines.append(f"Outliers: {named}")
-        else:
-            lines.append("Outliers: none")
-    if r.objective is not None:
-        lines.append(f"Error function E: {r.objective:.6g} (largest gradient component "
-                     f"{_num(r.gradient_max, '{:.2e}')})")
-    verdict = getattr(r, "verdict", None)
-    if verdict is not None:
-        lines += ["", verdict.text()]
-    return "\n".join(lines)
-
-
-def stored_text(sets: Sequence[Mapping[str, Any]], figures: Mapping[str, Any]) -> str:
+def stored_text(sets: Sequence[Any], figures: Mapping[str, Any]) -> str:
     """A stored block, decoded, with the figures stored beside it (no histogram).
 
-    ``sets`` holds ``aG bG aM bM nL`` and ``block`` of each sensor set. This is what
-    TopoDroid's dialog shows for stored coefficients (``calibration.md`` 5.1).
+    ``sets`` holds each sensor set's coefficients, readable as ``c["aG"]`` ... ``c["nL"]`` and
+    ``c["block"]`` (:class:`~distoxcal.coefficients.Coefficients`). This is what TopoDroid's
+    dialog shows for stored coefficients.
     """
     lines: list[str] = []
     for k, c in enumerate(sets, start=1):
