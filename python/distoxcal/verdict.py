@@ -560,10 +560,20 @@ def _field_reason(shots: Shots, result: CalibrationResult) -> Reason | None:
     dev_a = np.abs(ang - np.median(ang))
     off = (dev_m > FIELD_STRENGTH) | (dev_a > FIELD_ANGLE_DEG)
     count = int(off.sum())
-    if count < FIELD_SHOTS:
+    if count == 0:
         return None
-    numbers = (np.flatnonzero(use)[off] + 1).tolist()
+    index = np.flatnonzero(use)[off]
+    numbers = (index + 1).tolist()
     shown = ", ".join(map(str, numbers[:8])) + (" ..." if len(numbers) > 8 else "")
+    if count < FIELD_SHOTS:
+        if set(index.tolist()) <= set(result.outliers or ()):
+            return None  # the fit has named and down-weighted them already
+        return Reason("outlier-shots", "doubtful",
+                      f"Shot{'s' if count > 1 else ''} {shown} see{'' if count > 1 else 's'} a "
+                      f"magnetic field whose strength or angle to gravity is far off the rest "
+                      f"(over {FIELD_STRENGTH:.0%} or {FIELD_ANGLE_DEG:.0f}°), and the fit took "
+                      "them at full weight. Delete them, or compute with --algorithm ml, which "
+                      "names and down-weights such shots.", float(count), 1.0)
     return Reason("field-anomaly", "doubtful",
                   f"{count} shots ({shown}) see a magnetic field whose strength or angle to "
                   f"gravity is far off the rest (over {FIELD_STRENGTH:.0%} or "

@@ -54,6 +54,11 @@ def _calibrate(shots: Any, algorithm: str, **kw: Any) -> CalibrationResult:
 def test_real_and_clean_sets_are_good(path: Path, algorithm: str) -> None:
     r = _calibrate(path, algorithm)
     assert r.verdict is not None
+    if path.parent.name == "outliers" and r.algorithm == "linear":
+        # Its two planted outliers at full weight: doubtful, naming them (1-based).
+        assert r.verdict.level == "doubtful" and r.verdict.codes == ("outlier-shots",)
+        assert "Shots 3, 35 " in r.verdict.reasons[0].text
+        return
     assert r.verdict.level == "good", r.verdict.text()
 
 
