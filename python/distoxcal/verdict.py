@@ -619,7 +619,7 @@ def judge(shots: Shots, result: CalibrationResult, *, expected_dip: float | None
     # The raw tests need no fit: they run even where the fit collapsed (a collapse is often what
     # mirrored frames leave), not where the readings themselves are not numbers.
     finite = bool(np.all(np.isfinite(shots.raw_f64)))
-    agree = turn_agreement(shots.raw_f64, groups) if finite else None
+    agree = turn_agreement(shots.raw_f64, np.where(use, groups, 0)) if finite else None
     steady = angle_consistency(shots.raw_f64[use]) if finite else None
     raw_reason = None
     if agree is not None and agree < MIRROR_LIMIT:
@@ -642,7 +642,7 @@ def judge(shots: Shots, result: CalibrationResult, *, expected_dip: float | None
         advice = (" Directions can then be tens of degrees wrong even where the error looks "
                   "small, and calibration shots cannot tell which sensor is reversed, so "
                   "azimuths may run backwards. Do not write this calibration.")
-        names = axis_fixes(shots, groups) if fixes else []
+        names = axis_fixes(shots, np.where(use, groups, 0)) if fixes else []
         if names:
             advice += (" Compute it again with " + " or ".join(f"--axes {n}" for n in names[:2])
                        + " and check the results against a few surveyed directions (distoxcal "
