@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,6 +13,7 @@ from hypothesis import strategies as st
 
 import distoxcal
 from distoxcal import _core
+from distoxcal.calibrate import resolve_groups
 from distoxcal.coefficients import Coefficients
 from distoxcal.errors import OptionError, TooFewGroupedError, TooFewShotsError
 from distoxcal.result import CalibrationResult
@@ -201,3 +203,84 @@ def test_uncalibrated_angles(shots: distoxcal.Shots) -> None:
     ang = shots.uncalibrated()
     # the TopoDroid export of this set lists them: shot 1 is 231.82, -83.02, 5.79
     np.testing.assert_allclose(ang[0], [231.82, -83.02, 5.79], atol=0.006)
+
+
+def _sixteen(tmp_path: Path) -> tuple[distoxcal.Shots, Path]:
+    """The least TopoDroid accepts: 16 shots in four groups of four (distox2-b's first 16)."""
+    full = distoxcal.load(DATA / "real/distox2-b.csv")
+    s = full.replace(raw=full.raw[:16], groups=full.groups[:16], status=full.status[:16],
+                     raw2=None)
+    p = tmp_path / "sixteen.csv"
+    distoxcal.save(s, p)
+    return s, p
+
+
+def test_sixteen_shots_in_four_groups_compute_with_the_defaults(tmp_path: Path) -> None:
+    # issue 10 finding 5: leaving a group out left 12 shots, and that failed the calibration
+    s, _ = _sixteen(tmp_path)
+    assert sorted(set(s.groups.tolist())) == [1, 2, 3, 4]
+    with pytest.warns(distoxcal.DistoxcalWarning, match="cross-validation could not run"):
+        r = distoxcal.calibrate(s)
+    assert r.algorithm == "linear" and r.converged and r.crossval is None
+    assert r.choice is not None and "simplest candidate" in r.choice
+    assert "cannot run" in r.choice
+    assert any("cross-validation could not run" in w for w in r.warnings)
+    off = distoxcal.calibrate(s, crossval=False)
+    assert off.algorithm == "linear" and "cross-validation is off" in (off.choice or "")
+    assert off.warnings == () and off.coeff_hex == r.coeff_hex
+    # an explicit algorithm with cross-validation asked for: null figures and a warning
+    with pytest.warns(distoxcal.DistoxcalWarning, match="could not run"):
+        ml = distoxcal.calibrate(s, algorithm="ml", crossval=True)
+    assert ml.crossval is None and ml.to_dict()["crossval"] is None
+
+
+def test_sixteen_shots_on_the_command_line(tmp_path: Path) -> None:
+    from distoxcal.cli.main import main
+
+    _, p = _sixteen(tmp_path)
+    # computed: 0, or 4 where the verdict finds it bad (four directions are few); never 1
+    assert main(["calibrate", str(p), "--no-shots"]) in (0, 4)
+    assert main(["calibrate", str(p), "--no-shots", "--no-crossval"]) in (0, 4)
+    assert main(["calibrate", str(p), "--no-shots", "--json"]) in (0, 4)
+
+
+def test_auto_takes_what_the_instrument_accepts_when_it_cannot_cross_validate(
+        tmp_path: Path) -> None:
+    s, _ = _sixteen(tmp_path)
+    r = distoxcal.calibrate(s, crossval=False, family="ble")
+    assert r.algorithm == "linear" and "DistoX BLE accepts" in (r.choice or "")
+
+
+def test_coverage_uses_the_groups_the_fit_used() -> None:
+    # issue 10 finding 3: a file without groups is fitted in fours, but coverage counted none
+    from distoxcal.coverage import coverage
+
+    s = distoxcal.load(DATA / "formats/sexytopo-calibration.json")
+    assert not s.has_groups
+    r = distoxcal.calibrate(s, algorithm="linear")
+    assert r.policy == "four"
+    cov = coverage(s, r)
+    want = coverage(s.with_groups(r.groups), r)
+    assert cov.calibrated == want.calibrated and cov.raw == want.raw
+    assert cov.calibrated is not None and cov.calibrated > 90
+
+
+def test_groups_by_angle_through_calibrate() -> None:
+    s = distoxcal.load(DATA / "real/distox2-a.csv")
+    blank = s.with_groups(np.zeros(len(s), dtype=np.int64))
+    r = distoxcal.calibrate(blank, algorithm="linear", groups="angle")
+    assert r.policy == "angle"
+    np.testing.assert_array_equal(r.groups, s.groups)
+    with pytest.raises(OptionError, match="tolerance"):
+        resolve_groups(blank, "angle", tolerance=200)
+
+
+def test_max_iterations_above_the_engine_limit_is_not_below_10() -> None:
+    # issue 13 defect 13: 99999999999999999999 warned "is below 10: raised to 4294967295"
+    s = distoxcal.load(DATA / "real/distox2-a.csv")
+    with pytest.warns(distoxcal.DistoxcalWarning) as w:
+        r = distoxcal.calibrate(s, algorithm="linear", max_iterations=99999999999999999999)
+    texts = [str(x.message) for x in w]
+    assert not any("below" in t for t in texts), texts
+    assert any("above the engine's limit: lowered to 4294967295" in t for t in texts), texts
+    assert r.max_iterations == 4294967295 and r.warnings
