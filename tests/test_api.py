@@ -284,3 +284,17 @@ def test_max_iterations_above_the_engine_limit_is_not_below_10() -> None:
     assert not any("below" in t for t in texts), texts
     assert any("above the engine's limit: lowered to 4294967295" in t for t in texts), texts
     assert r.max_iterations == 4294967295 and r.warnings
+
+
+def test_many_groups_skip_cross_validation_with_a_warning() -> None:
+    # issue 13 defect 6: a 100,000-shot file with the defaults ran for over 900 s; above 200
+    # groups cross-validation (one refit per group) is skipped, and auto says so
+    s = distoxcal.load(DATA / "real/distox2-a.csv")
+    k = 15  # 15 x 14 = 210 groups
+    many = s.replace(raw=np.tile(s.raw, (k, 1)), status=np.zeros(56 * k, np.int8), raw2=None,
+                     groups=np.tile(s.groups, k) + np.repeat(np.arange(k) * 14, 56))
+    with pytest.warns(distoxcal.DistoxcalWarning, match="skipped: 210 groups"):
+        r = distoxcal.calibrate(many)
+    assert r.algorithm == "linear" and r.crossval is None
+    assert "skipped for 210 groups" in (r.choice or "")
+    assert any("more than 200" in w for w in r.warnings)

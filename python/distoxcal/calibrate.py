@@ -241,12 +241,14 @@ def calibrate(
     notes: list[str] = []
     groups_n = len(_core.group_runs(g, (shots.status == 0) & (g > 0)))
     cv_on = crossval if crossval is not None else algorithm == "auto"
+    off = "as cross-validation is off"
     if cv_on and groups_n > CROSSVAL_MAX_GROUPS:
         notes.append(f"cross-validation skipped: {groups_n} groups, more than "
                      f"{CROSSVAL_MAX_GROUPS} (it refits once per group)")
-        cv_on = False
+        cv_on, off = False, f"as cross-validation is skipped for {groups_n} groups"
     if algorithm == "auto":
-        engine, d = _choose(shots, g, opts, family, firmware, allow_nonlinear, cv_on, notes)
+        engine, d = _choose(shots, g, opts, family, firmware, allow_nonlinear,
+                            None if cv_on else off, notes)
     else:
         engine = "ml-nonlinear" if algorithm == "ml" and nonlinear else algorithm
         if algorithm == "nonlinear" and family is not None:
@@ -290,14 +292,14 @@ def calibrate(
 
 
 def _choose(shots: Shots, g: np.ndarray, opts: Mapping[str, Any], family: str | None,
-            firmware: str | None, allow_nonlinear: bool, cv_on: bool, notes: list[str]
-            ) -> tuple[str, dict[str, Any]]:
+            firmware: str | None, allow_nonlinear: bool, cv_off: str | None,
+            notes: list[str]) -> tuple[str, dict[str, Any]]:
     """``auto``: the cross-validated choice among the candidates the instrument accepts.
 
     The candidate with the lowest leave-one-group-out RMS wins; a simpler one within 2% wins
     over it. Where cross-validation is off or cannot run, the simplest candidate the instrument
-    accepts. Returns the chosen engine algorithm and its fit, with ``choice`` (why) and the
-    ``candidates`` weighed.
+    accepts (``cv_off`` says why it is off). Returns the chosen engine algorithm and its fit,
+    with ``choice`` (why) and the ``candidates`` weighed.
     """
     ok, why = nonlinear_allowed(family, firmware, allow_nonlinear=allow_nonlinear)
     accepted = [(name, engine) for name, engine, nl in _CANDIDATES if ok or not nl]
@@ -317,8 +319,8 @@ def _choose(shots: Shots, g: np.ndarray, opts: Mapping[str, Any], family: str | 
         d["candidates"] = {simplest: {}}
         return simplest_engine, d
 
-    if not cv_on:
-        return take_simplest("as cross-validation is off")
+    if cv_off is not None:
+        return take_simplest(cv_off)
     scores: dict[str, dict[str, Any]] = {}
     fits: dict[str, dict[str, Any]] = {}
     failures: list[DistoxcalError] = []
