@@ -31,6 +31,9 @@ CATALOGUE = [
     DATA / "formats/sexytopo-calibration.json",
 ]
 META = ("name", "date", "device", "comment")
+WRITABLE = [f for f, spec in FORMATS.items() if spec.write is not None]
+EXACT = [f for f in WRITABLE if "raw" in FORMATS[f].carries]
+"""The formats that keep counts as counts (SAP's keep physical units: see tests/io/test_sap.py)."""
 
 
 def written(shots: Shots, spec: Format) -> np.ndarray:
@@ -58,6 +61,11 @@ def check(a: Shots, b: Shots, spec: Format, *, meta: bool = True) -> None:
     if "raw" in spec.carries:
         # -32768 and +32768 are the same 16-bit word
         np.testing.assert_array_equal(words(b.raw), words(a.raw[keep]))
+    if "raw_scaled" in spec.carries:  # G within a count, M too once scaled to 16000 on average
+        ra = a.raw_f64[keep]
+        assert np.abs(b.raw[:, :3] - ra[:, :3]).max() <= 1
+        k = 16000 / np.linalg.norm(ra[:, 3:], axis=1).mean()
+        assert np.abs(b.raw[:, 3:] - ra[:, 3:] * k).max() <= 1
     if "raw2" in spec.carries and a.raw2 is not None:
         assert b.raw2 is not None
         np.testing.assert_array_equal(words(b.raw2), words(a.raw2[keep]))
@@ -94,7 +102,7 @@ def write_read(shots: Shots, d: Path, fmt: str) -> Shots:
 
 
 @pytest.mark.parametrize("src", CATALOGUE, ids=lambda p: p.name)
-@pytest.mark.parametrize("fmt", list(FORMATS))
+@pytest.mark.parametrize("fmt", WRITABLE)
 def test_catalogue_round_trip(src: Path, fmt: str, tmp_path: Path) -> None:
     a = load(src)
     b = write_read(a, tmp_path, fmt)
@@ -104,15 +112,16 @@ def test_catalogue_round_trip(src: Path, fmt: str, tmp_path: Path) -> None:
 
 def test_every_format_says_what_it_carries() -> None:
     for spec in FORMATS.values():
-        assert "raw" in spec.carries
-        assert spec.carries <= {"raw", "raw2", "groups", "positive_groups", "group_runs",
-                                "status", *META}
+        assert ("raw" in spec.carries) != ("raw_scaled" in spec.carries)
+        assert spec.carries <= {"raw", "raw_scaled", "raw2", "groups", "positive_groups",
+                                "group_runs", "layout_groups", "status", *META}
 
 
 def test_written_files_are_recognised(tmp_path: Path) -> None:
     """A file each format writes is read back by load() without naming the format."""
     a = load(DATA / "formats/topodroid-export.csv")
-    for fmt, spec in FORMATS.items():
+    for fmt in WRITABLE:
+        spec = FORMATS[fmt]
         p = tmp_path / f"x{spec.suffixes[0]}"
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", DistoxcalWarning)
@@ -137,13 +146,14 @@ def test_round_trip_property(rows: list[tuple[int, ...]], two: bool, name: str,
                               meta={"name": name, "comment": comment, "date": "2026.01.02",
                                     "device": "00:11:22:33:44:55"})
     with tempfile.TemporaryDirectory() as d:
-        for fmt, spec in FORMATS.items():
+        for fmt in EXACT:
+            spec = FORMATS[fmt]
             b = write_read(shots, Path(d), fmt)
             if b is not shots:
                 check(shots, b, spec)
 
 
-@pytest.mark.parametrize("fmt", list(FORMATS))
+@pytest.mark.parametrize("fmt", WRITABLE)
 def test_store_export_then_import(fmt: str, tmp_path: Path) -> None:
     """Through the store: export a calibration, import the file, compare the shots."""
     from distoxcal.cli.main import main

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from distoxcal.errors import OptionError, ParseError, UnknownFormatError
-from distoxcal.io import pockettopo, sexytopo, simple_csv, topodroid_csv, topolinux
+from distoxcal.io import pockettopo, sap, sexytopo, simple_csv, topodroid_csv, topolinux
 from distoxcal.shots import Shots
 
 __all__ = ["FORMATS", "Format", "Source", "dumps", "format_for", "load", "save", "writable"]
@@ -30,7 +30,11 @@ class Format:
     ``raw2`` (a second set), ``groups`` (every group number), ``positive_groups`` (the numbers of
     groups above 0; the others read back as 0), ``group_runs`` (which shots share a group, not
     the numbers), ``status`` (deleted shots), and ``meta`` keys (``name date device comment``).
-    A format that cannot mark deleted or unused shots leaves them out when writing.
+    A format in physical units carries ``raw_scaled`` instead of ``raw``: each reading comes back
+    within one count (the field's scale is recomputed from the file); ``layout_groups`` says the
+    groups come from the order of the shots (SAP's layout), not from the file. A format that
+    cannot mark deleted or unused shots leaves them out when writing; ``write`` is None for a
+    format that is read only.
     """
 
     name: str
@@ -65,6 +69,15 @@ FORMATS: dict[str, Format] = {
                frozenset({"raw", "group_runs"})),
         Format("sexytopo", (".json",), "SexyTopo's calibration JSON",
                sexytopo.sniff, sexytopo.read, sexytopo.write, frozenset({"raw"})),
+        Format("sap6", (".json",), "SAP6's calibration JSON (mag_cal), with the .cfg beside it",
+               sap.sniff_sap6, sap.read_sap6, sap.write_sap6,
+               frozenset({"raw_scaled", "layout_groups"}), beside=True),
+        Format("sap5-cal", (".cal", ".json"), "SAP5's calibration file (.cal JSON)",
+               sap.sniff_cal, sap.read_cal, sap.write_cal,
+               frozenset({"raw_scaled", "layout_groups", "name"})),
+        Format("sap5-npz", (".npz",), "SAP5's calibration test set (.npz, read only)",
+               sap.sniff_npz, sap.read_npz, None, frozenset({"raw_scaled", "layout_groups"}),
+               binary=True),
     )
 }
 """Formats by name, in the order :func:`load` tries them."""
