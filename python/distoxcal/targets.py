@@ -29,9 +29,9 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from distoxcal import _core
 from distoxcal.axes import Axes, apply_axes, parse_optional
-from distoxcal.errors import OptionError, ParseError
+from distoxcal.coefficients import Coefficients
+from distoxcal.errors import DistoxcalError, OptionError, ParseError
 from distoxcal.result import CalibrationResult
 from distoxcal.shots import NORMAL, Shots
 
@@ -326,7 +326,7 @@ def _errors(cal: np.ndarray, known: np.ndarray) -> tuple[np.ndarray, np.ndarray,
 class _Calib:
     """What a check needs of a calibration: its coefficients, axis maps and sensor set."""
 
-    coefficients: tuple[np.ndarray, ...]
+    coefficients: Coefficients
     settings: Mapping[str, Any]
     sensor_set: int
 
@@ -350,16 +350,17 @@ def _as_calib(r: Any, name: str) -> _Calib:
             raise OptionError("calibrations", type(r).__name__,
                               "CalibrationResult objects or their to_dict() form")
         settings, sensor_set = getattr(r, "settings", None) or {}, getattr(r, "sensor_set", 1)
-    try:
-        arrays = tuple(np.ascontiguousarray(np.asarray(getattr(src, k), dtype=np.float64))
-                       for k in _KEYS)
-    except (TypeError, ValueError):
-        raise ParseError(f"calibration {name}: coefficients that are not numbers") from None
-    shapes = [a.shape for a in arrays]
-    if shapes != [(3, 3), (3,), (3, 3), (3,), (3,)]:
-        raise ParseError(f"calibration {name}: coefficient shapes {shapes}, expected aG and aM "
-                         "3 x 3, bG bM nL of 3")
-    return _Calib(coefficients=arrays, settings=dict(settings), sensor_set=int(sensor_set))
+    if isinstance(src, Coefficients):
+        coefficients = src
+    else:
+        try:
+            coefficients = Coefficients(**{k: np.asarray(getattr(src, k), dtype=np.float64)
+                                           for k in _KEYS})
+        except (TypeError, ValueError, DistoxcalError) as e:
+            raise ParseError(f"calibration {name}: not a calibration's coefficients ({e})") \
+                from None
+    return _Calib(coefficients=coefficients, settings=dict(settings),
+                  sensor_set=int(sensor_set))
 
 
 def _named(calibrations: Any) -> list[tuple[str, _Calib]]:
@@ -466,7 +467,7 @@ def check_targets(
                             st.get("axes2") if shots.raw2 is not None else None)
         raw2 = mapped.raw2_f64
         raw = raw2 if r.sensor_set == 2 and raw2 is not None else mapped.raw_f64
-        ang = _core.angles(_core.apply(raw, *r.coefficients))
+        ang = r.coefficients.angles(raw)
         cal = _unit(ang[:, 0], ang[:, 1])
         if targets.by_group:
             assert targets.groups is not None
