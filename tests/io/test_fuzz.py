@@ -1,8 +1,14 @@
 """Random, truncated and mutated files fed to every parser: a clean ParseError or a correct
-parse, never another exception, and never a partial write to the store."""
+parse, never another exception, and never a partial write to the store.
+
+The mutations are the damage files meet and what a hostile sender tries: cut lines, swapped
+fields, noise, huge and long integers (past 64 bits, past Python's 4300 digits), deep nesting,
+NUL, lone surrogates, non-finite numbers, and large files.
+"""
 
 from __future__ import annotations
 
+import json
 import shutil
 import sqlite3
 import tempfile
@@ -26,8 +32,14 @@ SAMPLES = {
     "topolinux": DATA / "real/distox1-c.topolinux.txt",
     "pockettopo": DATA / "formats/pockettopo-export.txt",
     "sexytopo": DATA / "formats/sexytopo-calibration.json",
+    "sap6": DATA / "real/sap/SAP6/BB.json",
+    "sap5-cal": DATA / "real/sap/cal_data/ab.json",
+    "sap5-npz": DATA / "external/sap5-calibration-tests/pu.npz",
 }
-TEXTS = {k: p.read_text() for k, p in SAMPLES.items()}
+TEXT_FORMATS = [f for f in FORMATS if not FORMATS[f].binary]
+BINARY_FORMATS = [f for f in FORMATS if FORMATS[f].binary]
+TEXTS = {k: SAMPLES[k].read_text() for k in TEXT_FORMATS}
+BYTES = {k: SAMPLES[k].read_bytes() for k in BINARY_FORMATS}
 PATH = "fuzzed.file"
 
 
@@ -59,9 +71,15 @@ def parse(fmt: str, text: str) -> Shots | None:
     return s
 
 
-# Mutations of a valid file: the kinds of damage files meet.
-NOISE = st.sampled_from(["", " ", ",", "-", "#", "\n", "0x", "A", "99999", "-32769", "nan",
-                         "1e3", "\t", "{", "}", "[", "]", '"', ":", "\x00", "é", "0", "32768"])
+# Mutations of a valid file: the kinds of damage files meet, and what a hostile sender tries.
+NOISE = st.sampled_from([
+    "", " ", ",", "-", "#", "\n", "0x", "A", "99999", "-32769", "nan", "1e3", "\t", "{", "}", "[",
+    "]", '"', ":", "\x00", "é", "0", "32768",
+    "99999999999999999999", "-9223372036854775809", "1" * 5000, "-" + "9" * 4400,  # big integers
+    "0x" + "f" * 30, "1e400", "-1e400", "Infinity", "NaN", "null", "true",  # numbers that are not
+    "[" * 3000, "{\"a\":" * 2000, "[{" * 1500,  # deep nesting
+    "\x00" * 5, "\ud800", "\udfff\ud800", "\ufeff", "\u2028", "\r",  # NUL, lone surrogates
+])
 
 
 @st.composite
@@ -94,13 +112,13 @@ def mutated(draw: st.DrawFn, text: str) -> str:
     return "\n".join(lines)
 
 
-@pytest.mark.parametrize("fmt", list(FORMATS))
+@pytest.mark.parametrize("fmt", TEXT_FORMATS)
 @given(data=st.data())
 def test_random_text(fmt: str, data: st.DataObject) -> None:
     parse(fmt, data.draw(st.text(max_size=400)))
 
 
-@pytest.mark.parametrize("fmt", list(FORMATS))
+@pytest.mark.parametrize("fmt", TEXT_FORMATS)
 @given(data=st.data())
 def test_truncated(fmt: str, data: st.DataObject) -> None:
     text = TEXTS[fmt]
@@ -112,16 +130,70 @@ def test_truncated(fmt: str, data: st.DataObject) -> None:
         np.testing.assert_array_equal(s.raw[:len(s) - 1], full.raw[:len(s) - 1])
 
 
-@pytest.mark.parametrize("fmt", list(FORMATS))
+@pytest.mark.parametrize("fmt", TEXT_FORMATS)
 @given(data=st.data())
 def test_mutated(fmt: str, data: st.DataObject) -> None:
     parse(fmt, data.draw(mutated(TEXTS[fmt])))
 
 
+def large(fmt: str, size: int = 1_000_000) -> str:
+    """The sample's shots repeated to about ``size`` characters."""
+    text = TEXTS[fmt]
+    reps = size // len(text) + 1
+    if fmt == "sexytopo":
+        body = text.strip()[1:-1].strip()
+        return "[" + ",\n".join([body] * reps) + "]\n"
+    if fmt in ("sap6", "sap5-cal"):
+        obj = json.loads(text)
+        if fmt == "sap6":
+            return json.dumps({"mag": obj["mag"] * reps, "grav": obj["grav"] * reps}, indent=1)
+        obj["shots"] = {k: [x for x in v if x == x][:72] * reps for k, v in obj["shots"].items()}
+        return json.dumps(obj, indent=1)
+    lines = text.split("\n")
+    first = next(i for i, ln in enumerate(lines) if i > 0 and ln.strip() and not ln.startswith("#"))
+    body = [ln for ln in lines[first:] if ln.strip() and not ln.startswith("#")]
+    return "\n".join(lines[:first] + body * reps) + "\n"
+
+
+@pytest.mark.parametrize("fmt", TEXT_FORMATS)
+def test_large_files(fmt: str) -> None:
+    """About 1 MB of shots reads whole; a bad value far down, or a field of 1 MB, is a
+    ParseError naming its line (the readers are linear: see BENCHMARKS.md)."""
+    big = large(fmt)
+    s = parse(fmt, big)
+    assert s is not None and len(s) > 2000
+    k = big.count("\n") * 3 // 4  # a line far down
+    lines = big.split("\n")
+    for bad in (" x", ",7" + "7" * 1_000_000):
+        with pytest.raises(ParseError) as e:
+            FORMATS[fmt].read(PATH, "\n".join([*lines[:k], lines[k] + bad, *lines[k + 1:]]))
+        if bad == " x" or fmt not in ("sap6", "sap5-cal"):
+            assert e.value.line == k + 1, (fmt, e.value.line, k + 1)
+        assert len(str(e.value)) < 400
+
+
+@pytest.mark.parametrize("fmt", BINARY_FORMATS)
+@settings(max_examples=60, suppress_health_check=[HealthCheck.too_slow])
+@given(edits=st.lists(st.tuples(st.integers(0, 2000), st.integers(0, 255)), max_size=20),
+       cut=st.integers(0, 2000))
+def test_damaged_binary(fmt: str, edits: list[tuple[int, int]], cut: int) -> None:
+    b = bytearray(BYTES[fmt])
+    for pos, val in edits:
+        if pos < len(b):
+            b[pos] = val
+    data = bytes(b[:cut] if cut < len(b) and edits else b)
+    try:
+        s = FORMATS[fmt].read(PATH, data)
+    except ParseError as e:
+        assert e.path == PATH
+        return
+    valid(s)
+
+
 @settings(suppress_health_check=[HealthCheck.too_slow], max_examples=40)
 @given(data=st.data())
 def test_load_guessing_the_format(data: st.DataObject) -> None:
-    fmt = data.draw(st.sampled_from(list(FORMATS)))
+    fmt = data.draw(st.sampled_from(TEXT_FORMATS))
     text = data.draw(mutated(TEXTS[fmt]))
     with tempfile.TemporaryDirectory() as d:
         p = Path(d) / ("x" + FORMATS[fmt].suffixes[0])
@@ -136,7 +208,7 @@ def test_load_guessing_the_format(data: st.DataObject) -> None:
 @given(data=st.data())
 def test_no_partial_write(data: st.DataObject) -> None:
     """Importing a damaged file either stores all its shots or changes nothing."""
-    fmt = data.draw(st.sampled_from(list(FORMATS)))
+    fmt = data.draw(st.sampled_from(TEXT_FORMATS))
     text = data.draw(mutated(TEXTS[fmt]))
     with tempfile.TemporaryDirectory() as d:
         p = Path(d) / "in.txt"
