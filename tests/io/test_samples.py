@@ -162,10 +162,10 @@ def test_topodroid_database_is_not_changed_and_import_is_once(st: Store, tmp_pat
     assert db.read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["device10.sqlite", "s.sqlite",
                                                           "s.sqlite-shm", "s.sqlite-wal"]
-    snapshot = list(st.db.conn.iterdump())
+    snapshot = st.dump()
     with pytest.raises(distoxcal.DistoxcalError, match="already exists"):
         st.import_topodroid(db)
-    assert list(st.db.conn.iterdump()) == snapshot  # nothing half-imported
+    assert st.dump() == snapshot  # nothing half-imported
     rep = st.import_topodroid(db, skip_existing=True)
     assert len(rep.skipped) == 4 and rep.calibrations == [] and rep.instruments == []
 
