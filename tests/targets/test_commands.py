@@ -11,6 +11,7 @@ import pytest
 
 import distoxcal
 from distoxcal.cli.main import main
+from distoxcal.coefficients import Coefficients
 from distoxcal.store import Store
 
 from ..conftest import DATA
@@ -121,3 +122,27 @@ def test_a_calibrations_site(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     assert "site: 47.5,13.6,1600" in text and "Dip 66.77° against 63.91°" in text
     code, d, _ = run(capsys, "--db", db, "calib", "set", "rr1", "--site", "none", "--json")
     assert d["site"] is None
+
+
+def test_an_imported_block_checks_against_targets(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A result imported from TopoDroid has only its block: check-targets decodes it."""
+    db = str(tmp_path / "s.sqlite")
+    assert run(capsys, "--db", db, "import-topodroid",
+               str(DATA / "formats/topodroid-device10.sqlite"))[0] == 0
+    with Store(db) as st:
+        stored = st.latest_result("DX2A")
+        assert stored is not None and not stored.results
+        shots = st.shots("DX2A").shots
+        block = Coefficients.from_block(stored.block[:52])
+    known = block.angles(shots.raw_f64)
+    known[:, 0] = (known[:, 0] + 5.0) % 360  # surveyed to true north, 5° east of magnetic
+    lines = ["gx,gy,gz,mx,my,mz,azimuth,clino"] + [
+        ",".join(map(str, shots.raw[i])) + f",{known[i, 0]:.6f},{known[i, 1]:.6f}"
+        for i in range(len(shots))]
+    f = tmp_path / "t.csv"
+    f.write_text("\n".join(lines) + "\n")
+    code, d, _ = run(capsys, "--db", db, "check-targets", str(f), "--calib", "DX2A", "--json")
+    c = d["calibrations"][0]
+    assert code == 0 and c["n"] == len(shots) and c["rms_deg"] < 1e-3
+    assert c["declination_deg"] == pytest.approx(5.0, abs=1e-3)
