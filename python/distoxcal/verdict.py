@@ -142,6 +142,16 @@ class Reason:
                 "value": _num(self.value), "limit": _num(self.limit)}
 
 
+def _median(x: np.ndarray) -> float:
+    """The median, NaN if any value is (``np.median`` would import ``numpy.ma``: some 40 ms of
+    every command's start)."""
+    v = np.sort(np.asarray(x, dtype=np.float64).ravel())
+    if not len(v) or np.isnan(v[-1]):
+        return math.nan
+    k = len(v) // 2
+    return float(v[k] if len(v) % 2 else (v[k - 1] + v[k]) / 2)
+
+
 def _num(x: float | None) -> float | None:
     if x is None:
         return None
@@ -205,23 +215,32 @@ def turn_agreement(raw: np.ndarray, groups: np.ndarray) -> float | None:
     """How alike G and M turn within the roll groups: +1 always alike, -1 always opposite.
 
     Within a group the instrument turns about its laser, and G and M turn with it by the same
-    angle. For every pair of shots of a group, the turn of G (the cross product of the two G
-    readings about the group's mean) and that of M are compared; the sum of their dot products
-    over the sum of their lengths is returned. The raw frames of the two sensors must be roughly
-    in line, as they are on every instrument (sensors on one board). None without a group of two.
+    angle. For each shot and the next one or two of its group (in file order), the turn of G
+    (the cross product of the two G readings taken about the group's mean) and that of M are
+    compared; the sum of their dot products over the sum of their lengths is returned. The raw
+    frames of the two sensors must be roughly in line, as they are on every instrument (sensors
+    on one board). Linear in the shots, however large a group. None without a group of two.
     """
+    groups = np.asarray(groups)
+    order = np.argsort(groups, kind="stable")
+    order = order[groups[order] > 0]
+    if len(order) < 2:
+        return None
+    gs = groups[order]
+    _, inv, counts = np.unique(gs, return_inverse=True, return_counts=True)
+    v = raw[order, :6]
+    sums = np.zeros((len(counts), 6))
+    for c in range(6):
+        sums[:, c] = np.bincount(inv, weights=v[:, c], minlength=len(counts))
+    centred = v - (sums / counts[:, None])[inv]
     num = den = 0.0
-    for k in np.unique(groups):
-        if k <= 0:
+    for step in (1, 2):
+        same = np.flatnonzero(gs[step:] == gs[:-step])
+        if len(same) == 0:
             continue
-        idx = np.flatnonzero(groups == k)
-        if len(idx) < 2:
-            continue
-        g = raw[idx, :3] - raw[idx, :3].mean(axis=0)
-        m = raw[idx, 3:6] - raw[idx, 3:6].mean(axis=0)
-        a, b = np.triu_indices(len(idx), 1)
-        cg = _cross(g[a], g[b])
-        cm = _cross(m[a], m[b])
+        a, b = centred[same], centred[same + step]
+        cg = _cross(a[:, :3], b[:, :3])
+        cm = _cross(a[:, 3:], b[:, 3:])
         num += float(np.sum(cg * cm))
         den += float(np.sum(np.linalg.norm(cg, axis=1) * np.linalg.norm(cm, axis=1)))
     return num / den if den > 0 else None
@@ -327,16 +346,18 @@ class DesignBound:
     """The Cramér-Rao bound of a design of shots: the RMS direction error over the sphere that
     any unbiased calibration of these shots has at least, for a unit of noise, and its ratio to
     that of the standard 14 x 4 design at the same noise and dip (inf: some coefficient is not
-    determined at all)."""
+    determined at all). ``worst`` is the bound of the worst of the sphere's orientations, for
+    the same unit of noise (the guided session's stop rule, :mod:`distoxcal.guidance`)."""
 
     rms: float
     standard: float
     ratio: float
+    worst: float = math.nan
 
     def to_dict(self) -> dict[str, float | None]:
         """A JSON-ready dict."""
         return {"rms": _num(self.rms), "standard": _num(self.standard),
-                "ratio": _num(self.ratio)}
+                "ratio": _num(self.ratio), "worst": _num(self.worst)}
 
 
 def _orientations(gm: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
@@ -349,7 +370,7 @@ def _orientations(gm: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, f
     az = np.arctan2(-w[:, 0], n[:, 0])
     cl = -np.arctan2(g[:, 0], np.hypot(n[:, 0], w[:, 0]))
     roll = np.arctan2(g[:, 1], g[:, 2])
-    dip = float(np.arcsin(np.clip(np.median(np.sum(g * m, axis=1)), -1, 1)))
+    dip = float(np.arcsin(np.clip(_median(np.sum(g * m, axis=1)), -1, 1)))
     return az, cl, roll, dip
 
 
@@ -364,7 +385,14 @@ def _laser(g: np.ndarray, m: np.ndarray) -> np.ndarray:
 
 def _bound(az: np.ndarray, cl: np.ndarray, roll: np.ndarray, member: np.ndarray,
            dip: float) -> float:
-    """RMS direction error bound (radians per unit noise) of shots with these orientations.
+    """RMS direction error bound (radians per unit noise) of shots with these orientations."""
+    return _bounds(az, cl, roll, member, dip)[0]
+
+
+def _bounds(az: np.ndarray, cl: np.ndarray, roll: np.ndarray, member: np.ndarray,
+            dip: float) -> tuple[float, float]:
+    """RMS and worst direction error bound over the sphere (radians per unit noise) of shots
+    with these orientations.
 
     The linear model: raw G = C_G g + c_G and raw M = C_M m + c_M with unit g and m, noise of one
     unit on every reading; unknowns the 24 coefficients and the dip, each group's azimuth and
@@ -417,12 +445,12 @@ def _bound(az: np.ndarray, cl: np.ndarray, roll: np.ndarray, member: np.ndarray,
         s = aa - np.einsum("kab,kbc,kdc->ad", aq_k, np.linalg.pinv(qq_k), aq_k)
         cov = np.linalg.inv(s[:24, :24] - np.outer(s[:24, 24], s[24, :24]) / s[24, 24])
     except np.linalg.LinAlgError:
-        return math.inf
+        return math.inf, math.inf
     if not np.all(np.isfinite(cov)) or np.linalg.cond(s) > 1e12:
-        return math.inf
+        return math.inf, math.inf
     jd = _propagation(round(math.degrees(dip), 6))
-    var = np.einsum("nij,jk,nik->n", jd, cov, jd)
-    return float(math.sqrt(max(float(np.mean(var)), 0.0)))
+    var = np.maximum(np.einsum("nij,jk,nik->n", jd, cov, jd), 0.0)
+    return float(math.sqrt(float(np.mean(var)))), float(math.sqrt(float(np.max(var))))
 
 
 @lru_cache(maxsize=64)
@@ -478,16 +506,16 @@ def design_bound(shots: Shots, groups: np.ndarray,
     if result is not None and _sane(result.aG, result.aM):
         gm = result.apply(raw)
     if len(gm) < 4 or not np.all(np.isfinite(gm)):
-        return DesignBound(math.inf, math.nan, math.inf)
+        return DesignBound(math.inf, math.nan, math.inf, math.inf)
     az, cl, roll, dip = _orientations(gm)
     _, member = np.unique(np.asarray(groups)[use], return_inverse=True)
     dip_deg = round(math.degrees(dip))
     try:
-        rms = _bound(az, cl, roll, member, math.radians(dip_deg))
+        rms, worst = _bounds(az, cl, roll, member, math.radians(dip_deg))
     except (np.linalg.LinAlgError, FloatingPointError, ValueError):
-        rms = math.inf
+        rms = worst = math.inf
     std = _standard(float(dip_deg))
-    return DesignBound(rms, std, rms / std if math.isfinite(rms) else math.inf)
+    return DesignBound(rms, std, rms / std if math.isfinite(rms) else math.inf, worst)
 
 
 def _sane(a_g: np.ndarray, a_m: np.ndarray) -> bool:
@@ -556,8 +584,8 @@ def _field_reason(shots: Shots, result: CalibrationResult) -> Reason | None:
     mag = np.linalg.norm(m, axis=1)
     ang = np.degrees(np.arccos(np.clip(
         np.sum(g * m, axis=1) / (np.linalg.norm(g, axis=1) * mag), -1, 1)))
-    dev_m = np.abs(mag / np.median(mag) - 1)
-    dev_a = np.abs(ang - np.median(ang))
+    dev_m = np.abs(mag / _median(mag) - 1)
+    dev_a = np.abs(ang - _median(ang))
     off = (dev_m > FIELD_STRENGTH) | (dev_a > FIELD_ANGLE_DEG)
     count = int(off.sum())
     if count == 0:

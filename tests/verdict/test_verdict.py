@@ -218,3 +218,15 @@ def test_auto_never_chooses_a_bad_candidate(monkeypatch: pytest.MonkeyPatch) -> 
     r = _calibrate(DATA / "real/distox2-a.csv", "auto")
     assert r.algorithm == "ml"
     assert r.candidates is not None and r.candidates["linear"]["verdict"] == "bad"
+
+
+def test_one_huge_group_is_judged_in_linear_memory() -> None:
+    """20,000 shots in one group: comparing every pair would need 2e8 cross products (gigabytes);
+    the turn test takes each shot with the next ones of its group."""
+    from distoxcal.shots import Shots
+
+    sim = simulate(4951, directions=200, rolls=100)
+    shots = Shots.from_arrays(sim.shots.raw, groups=np.ones(len(sim.shots), dtype=np.int64))
+    assert len(shots) == 20000
+    agree = turn_agreement(shots.raw_f64, shots.groups)
+    assert agree is not None and -1.0 <= agree <= 1.0
