@@ -68,11 +68,17 @@ class Coefficients:
     @classmethod
     def from_vector(cls, v: npt.ArrayLike) -> Coefficients:
         """From the vector of 27 (aG row by row, bG, aM row by row, bM, nL)."""
-        a = np.asarray(v, dtype=np.float64)
+        a = np.array(v, dtype=np.float64)
         if a.shape != (27,):
             raise OptionError("coefficients", f"an array of shape {a.shape}", "27 values")
-        return cls(aG=a[:9].reshape(3, 3), bG=a[9:12], aM=a[12:21].reshape(3, 3), bM=a[21:24],
-                   nL=a[24:27])
+        a.setflags(write=False)
+        # The five arrays are read-only views of the one vector (the fields as __init__ sets them).
+        obj = object.__new__(cls)
+        parts = (a[:9].reshape(3, 3), a[9:12], a[12:21].reshape(3, 3), a[21:24], a[24:27])
+        for name, part in zip(NAMES, parts, strict=True):
+            object.__setattr__(obj, name, part)
+        object.__setattr__(obj, "_vector", a)
+        return obj
 
     @classmethod
     def from_block(cls, block: bytes) -> Coefficients:
