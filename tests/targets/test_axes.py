@@ -92,3 +92,20 @@ def test_undoing_a_miswired_axis_gives_true_directions(axis: str) -> None:
     r = distoxcal.calibrate(sim.shots, algorithm="linear", axes=fix)
     test = Axes.parse(fix).apply(sim.test_raw)
     assert sim.score(r.angles(test)) < 0.5
+
+
+def test_an_instruments_second_map_applies_to_its_second_set() -> None:
+    from distoxcal.store import Store
+
+    sim = distoxcal.simulate(9, two_sensors=True)
+    good = sim.shots.grouped("four") if not sim.shots.has_groups else sim.shots
+    wired = good.replace(raw2=good.raw2 * np.array([1, 1, 1, 1, -1, 1]))  # M_y of set 2 reversed
+    with Store(":memory:") as st:
+        st.add_instrument("cw", family="cavway", axes2="gx,gy,gz,mx,-my,mz")
+        assert st.instrument("cw").axes2 == "gx,gy,gz,mx,-my,mz"
+        st.import_shots(wired, name="c", instrument="cw")
+        stored = st.compute("c", algorithm="linear", sensor_set=2)
+        expect = distoxcal.calibrate(good, algorithm="linear", sensor_set=2)
+        assert stored.results[0].block == expect.block
+        assert stored.results[0].settings["axes2"] == "gx,gy,gz,mx,-my,mz"
+        assert np.array_equal(st.shots("c").shots.raw2, wired.raw2)  # stored as read
