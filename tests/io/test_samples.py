@@ -265,3 +265,26 @@ def test_bad_databases_are_parse_errors(tmp_path: Path) -> None:
     assert ei.value.field == "gms.grp" and "calibId 2 id 5" in str(ei.value)
     with pytest.raises(FileNotFoundError):
         topodroid_db.read(tmp_path / "missing.sqlite")
+
+
+def test_topodroid_database_from_bytes(tmp_path: Path) -> None:
+    """An upload is read in memory, no file written; a database in WAL mode too."""
+    a = topodroid_db.read(TD_DB)
+    b = topodroid_db.read(TD_DB.read_bytes(), name="up.sqlite")
+    assert b.path == "up.sqlite"
+    assert [c.name for c in b.calibrations] == [c.name for c in a.calibrations]
+    for x, y in zip(a.calibrations, b.calibrations, strict=True):
+        np.testing.assert_array_equal(x.shots.raw, y.shots.raw)
+        assert x.block == y.block
+    wal = tmp_path / "wal.sqlite"
+    shutil.copy(TD_DB, wal)
+    conn = sqlite3.connect(wal)
+    assert conn.execute("PRAGMA journal_mode=WAL").fetchone()[0] == "wal"
+    conn.close()
+    data = wal.read_bytes()
+    assert data[18:20] == b"\x02\x02"
+    c = topodroid_db.read(data, name="wal.sqlite")
+    assert [x.name for x in c.calibrations] == [x.name for x in a.calibrations]
+    with pytest.raises(ParseError) as e:
+        topodroid_db.read(b"not a database" * 100, name="junk.sqlite")
+    assert e.value.path == "junk.sqlite"
