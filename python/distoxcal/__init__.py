@@ -8,6 +8,7 @@
 """
 
 from distoxcal import errors
+from distoxcal.axes import Axes
 from distoxcal.calibrate import ALGORITHMS, POLICIES, calibrate, cross_validate
 from distoxcal.errors import DistoxcalError, DistoxcalWarning, OptionError, ParseError
 from distoxcal.io import load, save
@@ -21,6 +22,7 @@ __version__ = "0.1.0"
 __all__ = [
     "ALGORITHMS",
     "POLICIES",
+    "Axes",
     "CalibrationResult",
     "DistoxcalError",
     "DistoxcalWarning",
