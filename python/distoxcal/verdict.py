@@ -434,15 +434,17 @@ def _bounds(az: np.ndarray, cl: np.ndarray, roll: np.ndarray, member: np.ndarray
     ra = np.einsum("ni,nij->nj", r, a) / np.sqrt(rr)[:, None]
     rq = np.einsum("ni,nij->nj", r, q) / np.sqrt(rr)[:, None]
     ra[0], rq[0] = 0.0, 0.0
-    aa = np.einsum("nia,nib->ab", a, a) - ra.T @ ra
-    aq = np.einsum("nia,nib->nab", a, q) - ra[:, :, None] * rq[:, None, :]
+    flat = a.reshape(-1, 25)
+    aa = flat.T @ flat - ra.T @ ra
+    aq = np.matmul(a.transpose(0, 2, 1), q) - ra[:, :, None] * rq[:, None, :]
     qq = np.einsum("nia,nib->nab", q, q) - rq[:, :, None] * rq[:, None, :]
     aq_k = np.zeros((ng, 25, 2))
     qq_k = np.zeros((ng, 2, 2))
     np.add.at(aq_k, member, aq)
     np.add.at(qq_k, member, qq)
     try:
-        s = aa - np.einsum("kab,kbc,kdc->ad", aq_k, np.linalg.pinv(qq_k), aq_k)
+        w = np.matmul(aq_k, np.linalg.pinv(qq_k))
+        s = aa - np.matmul(w, aq_k.transpose(0, 2, 1)).sum(axis=0)
         cov = np.linalg.inv(s[:24, :24] - np.outer(s[:24, 24], s[24, :24]) / s[24, 24])
     except np.linalg.LinAlgError:
         return math.inf, math.inf
