@@ -103,3 +103,22 @@ def test_listings_survive_non_finite_values(db: str, capsys: pytest.CaptureFixtu
         js(capsys, db, "calib", "show", cal["name"], "--instrument", cal["instrument"])
         js(capsys, db, "calib", "results", cal["name"], "--instrument", cal["instrument"])
         js(capsys, db, "shot", "list", cal["name"], "--instrument", cal["instrument"])
+
+
+def test_main_maps_errors_by_their_exit_code(db: str, monkeypatch: pytest.MonkeyPatch,
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    """Issue 10 item 6: the command line's exit code is the error class's ``exit_code``."""
+    from distoxcal.cli import instrument_cmd
+    from distoxcal.errors import DistoxcalError
+
+    class OddError(DistoxcalError):
+        exit_code = 7
+
+    def boom(args: object) -> int:
+        raise OddError("odd")
+
+    monkeypatch.setattr(instrument_cmd, "run_list", boom)
+    code, _, err = run(capsys, db, "instrument", "list")
+    assert code == 7 and "error: odd" in err
+    code, _, err = run(capsys, db, "calib", "show", "nothing")  # NotFoundError: exit 2
+    assert code == 2 and "no calibration 'nothing'" in err
