@@ -75,6 +75,7 @@ bench: setup
 	cargo bench -p distoxcal-core --bench heeb
 	$(PY) benches/python_api.py
 	$(PY) benches/accuracy.py --seeds 100
+	$(PY) benches/verdict.py --seeds 100
 
 # An abi3 wheel for someone who only wants the tool: it installs with pip or pipx and runs
 # without Rust.
