@@ -146,3 +146,13 @@ def test_an_imported_block_checks_against_targets(
     c = d["calibrations"][0]
     assert code == 0 and c["n"] == len(shots) and c["rms_deg"] < 1e-3
     assert c["declination_deg"] == pytest.approx(5.0, abs=1e-3)
+
+
+def test_an_instruments_second_map_leaves_a_one_set_file_alone(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    db = str(tmp_path / "s.sqlite")
+    run(capsys, "--db", db, "instrument", "add", "cw", "--family", "cavway", "--axes", G_FIX,
+        "--axes2", "gx,gy,gz,mx,-my,mz")
+    code, d, _ = run(capsys, "--db", db, "calibrate", RR1, "--instrument", "cw", "--algorithm",
+                     "linear", "--json")
+    assert code == 0 and d["settings"]["axes"] == G_FIX and "axes2" not in d["settings"]

@@ -121,6 +121,8 @@ def run(args: argparse.Namespace) -> int:
     for note in shots.warnings:
         sys.stderr.write(f"warning: {note}\n")
     opts = calibrate_options(args)
+    if shots.raw2 is None and args.axes2 is None:
+        opts.pop("axes2", None)  # the instrument's second map, for a file of one set
     expected = None
     if args.site is not None or args.date is not None:
         from distoxcal.site import field_at, file_date
