@@ -8,6 +8,7 @@ import base64
 import datetime as _dt
 import html
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -42,6 +43,7 @@ def report_data(shots: Shots, result: CalibrationResult, *, title: str | None = 
         import dataclasses
 
         from distoxcal.calibrate import cross_validate
+        from distoxcal.result import CrossValidation
 
         opts: dict[str, Any] = {"algorithm": result.algorithm, "groups": result.groups,
                                 "sensor_set": result.sensor_set, "eps": result.eps,
@@ -50,7 +52,8 @@ def report_data(shots: Shots, result: CalibrationResult, *, title: str | None = 
             if k in result.settings and (k != "nonlinear" or result.algorithm == "ml"):
                 opts[k] = result.settings[k]
         cv = cross_validate(shots, **opts)
-        result = dataclasses.replace(result, in_sample=cv["in_sample"], crossval=cv["crossval"])
+        result = dataclasses.replace(result, crossval=CrossValidation(
+            logo=cv["crossval"], in_sample=cv["in_sample"]))
     name = title or shots.meta.get("name") or (Path(shots.source).stem if shots.source
                                                 else "calibration")
     return ReportData(title=str(name), shots=shots, result=result,
@@ -85,8 +88,8 @@ def _summary(d: ReportData) -> list[tuple[str, str]]:
     def f(x: float | None, fmt: str = "{:.3f}") -> str:
         return "n/a" if x is None else fmt.format(x)
 
-    ins = r.in_sample or {}
-    cv = r.crossval or {}
+    ins: Mapping[str, float] = r.in_sample or {}
+    cv: Mapping[str, float] = r.crossval or {}
     rows = [(k, v) for k, v in d.info.items()]
     rows += [
         ("algorithm", r.algorithm + (f" ({r.choice})" if r.choice else "")),
