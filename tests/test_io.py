@@ -227,3 +227,16 @@ def test_writers_say_what_they_leave_out_as_data(tmp_path: Path) -> None:
     assert len(notes) == 1 and f"{int(s.status.sum())} deleted shots left out" in notes[0]
     assert save(s, tmp_path / "x.json") == notes
     assert load(tmp_path / "x.json").raw.shape[0] == len(s) - int(s.status.sum())
+
+
+def test_survey_readers_take_bytes() -> None:
+    """Survey files and raw checks read from bytes as from a path (the workbench's uploads)."""
+    from distoxcal.io.survey import read_survey
+
+    p = DATA / "checks/survey-good.csv"
+    a, b = read_survey(p), read_survey(p.read_bytes(), name="up.csv")
+    assert a.from_ == b.from_ and b.source == "up.csv"
+    np.testing.assert_array_equal(a.azimuth, b.azimuth)
+    with pytest.raises(ParseError) as ei:
+        read_survey(b"from,to,length,azimuth,clino\nA,B,x,1,2\n", name="bad.csv")
+    assert (ei.value.path, ei.value.line, ei.value.field) == ("bad.csv", 2, "length")

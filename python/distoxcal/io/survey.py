@@ -12,14 +12,17 @@
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from distoxcal.errors import ParseError
 from distoxcal.io._fields import integer
 from distoxcal.shots import Shots
+
+if TYPE_CHECKING:
+    from distoxcal.io import Source
 
 __all__ = ["RawChecks", "Survey", "read_raw_checks", "read_survey"]
 
@@ -155,11 +158,21 @@ def _survex(path: str, text: str) -> Survey:
                   np.full(n, np.nan), path)
 
 
-def read_survey(path: str | os.PathLike[str]) -> Survey:
-    """Read survey shots from the checks CSV or a Survex ``.svx`` file (by suffix and content)."""
-    p = os.fspath(path)
-    with open(p, encoding="utf-8-sig") as f:
-        text = f.read()
+def _source(source: Source, name: str | None) -> tuple[str, str]:
+    """The name for messages and the text of a path, bytes or open file (as :func:`load`)."""
+    from distoxcal.io import _bytes, _text
+
+    data, label, _ = _bytes(source, name)
+    return label, _text(data, label).replace("\r\n", "\n")
+
+
+def read_survey(path: Source, *, name: str | None = None) -> Survey:
+    """Read survey shots from the checks CSV or a Survex ``.svx`` file (by suffix and content).
+
+    ``path`` may also be bytes or an open file, as for :func:`distoxcal.io.load`, with ``name``
+    for messages and the suffix.
+    """
+    p, text = _source(path, name)
     first = text.lstrip().split("\n", 1)[0].strip().lower()
     if p.lower().endswith(".svx") or (not first.startswith("from,") and "," not in first):
         return _survex(p, text)
@@ -175,11 +188,13 @@ class RawChecks:
     back: tuple[bool, ...]
 
 
-def read_raw_checks(path: str | os.PathLike[str]) -> RawChecks:
-    """Read raw check shots: the simple CSV with columns ``leg`` and ``back``."""
-    p = os.fspath(path)
-    with open(p, encoding="utf-8-sig") as f:
-        lines = f.read().splitlines()
+def read_raw_checks(path: Source, *, name: str | None = None) -> RawChecks:
+    """Read raw check shots: the simple CSV with columns ``leg`` and ``back``.
+
+    ``path`` may also be bytes or an open file, with ``name`` for messages.
+    """
+    p, text = _source(path, name)
+    lines = text.splitlines()
     if not lines:
         raise ParseError("empty file", path=p, line=1)
     head = [c.strip().lower() for c in lines[0].split(",")]
