@@ -141,7 +141,7 @@ def test_simulated_mirrored_sets_are_bad_whether_or_not_the_fit_compensated(
 @pytest.mark.parametrize("seed", [4201, 4202, 4203])
 def test_poorly_determined_designs_are_not_good(design: dict[str, Any], seed: int) -> None:
     sim = simulate(seed, **design)
-    for algorithm in ("linear", "ml"):
+    for algorithm in ALGORITHMS:
         r = _calibrate(sim.shots, algorithm)
         assert r.verdict is not None and r.verdict.level != "good"
         assert "underdetermined" in r.verdict.codes
@@ -149,9 +149,11 @@ def test_poorly_determined_designs_are_not_good(design: dict[str, Any], seed: in
 
 def test_sixteen_shots_in_four_groups_are_judged_by_their_design() -> None:
     sim = simulate(4301, directions=4)
-    r = _calibrate(sim.shots, "linear")
-    assert len(sim.shots) == 16 and r.verdict is not None
-    assert r.verdict.level == "doubtful" and "few-groups" in r.verdict.codes
+    assert len(sim.shots) == 16
+    for algorithm in ALGORITHMS:
+        r = _calibrate(sim.shots, algorithm)
+        assert r.verdict is not None
+        assert r.verdict.level == "doubtful" and "few-groups" in r.verdict.codes
 
 
 def test_noisy_instrument_with_a_good_design_is_not_underdetermined() -> None:
