@@ -102,3 +102,20 @@ def test_sexytopo_counts_each_character_once() -> None:
     assert lines.scanned <= len(text)
     # the line of each element is still right: one object of 8 lines per shot after "["
     assert [e[0] for e in elements[:3]] == [2, 10, 18] and elements[-1][0] == 2 + 8 * (n - 1)
+
+
+def test_topodroid_database_with_thousands_of_digits(tmp_path: Path) -> None:
+    """Text of 5000 digits in an integer column: a ParseError naming table, row and column,
+    without the 5000 digits."""
+    import sqlite3
+
+    p = tmp_path / "device10.sqlite"
+    shutil.copy(DATA / "formats/topodroid-device10.sqlite", p)
+    conn = sqlite3.connect(p)
+    conn.execute("UPDATE gms SET grp = ? WHERE calibId = 1 AND id = 3", ("9" * 4999 + "x",))
+    conn.commit()
+    conn.close()
+    with pytest.raises(ParseError) as e:
+        topodroid_db.read(p)
+    assert e.value.field == "gms.grp" and "calibId 1 id 3" in str(e.value)
+    assert "(5000 characters)" in str(e.value) and len(str(e.value)) < 300

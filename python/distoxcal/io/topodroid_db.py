@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from distoxcal.errors import ParseError
+from distoxcal.io._fields import short
 from distoxcal.shots import Shots
 
 __all__ = ["CALIBS_DEFAULTS", "GMS_DEFAULTS", "Calibration", "Database", "Device", "decode_coeff",
@@ -224,7 +225,7 @@ def _num(v: Any, kind: type, default: Any, path: str, where: str, col: str) -> A
         return f
     except (ValueError, OverflowError):
         raise ParseError(f"{where}expected {'an integer' if kind is int else 'a number'}, "
-                         f"got {v!r}", path=path, field=col, value=v) from None
+                         f"got {short(v)}", path=path, field=col, value=short(v)) from None
 
 
 def read(source: str | os.PathLike[str] | bytes, *, name: str | None = None) -> Database:
