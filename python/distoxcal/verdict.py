@@ -673,12 +673,13 @@ def judge(shots: Shots, result: CalibrationResult, *, expected_dip: float | None
                   "small, and calibration shots cannot tell which sensor is reversed, so "
                   "azimuths may run backwards. Do not write this calibration.")
         names = axis_fixes(shots, np.where(use, groups, 0)) if fixes else []
+        option = "--axes2" if result.sensor_set == 2 else "--axes"
         if names:
-            advice += (" Compute it again with " + " or ".join(f"--axes {n}" for n in names[:2])
+            advice += (" Compute it again with " + " or ".join(f"{option} {n}" for n in names[:2])
                        + " and check the results against a few surveyed directions (distoxcal "
                        "check-targets) to tell which is right.")
         else:
-            advice += " Check the instrument's axis map (--axes) and its wiring."
+            advice += f" Check the instrument's axis map ({option}) and its wiring."
         reasons = [Reason(r.code, r.level, r.text + advice, r.value, r.limit)
                    if r.code == "mirrored-axes" else r for r in reasons]
     if design.ratio > DESIGN_DOUBTFUL:

@@ -232,3 +232,14 @@ def test_one_huge_group_is_judged_in_linear_memory() -> None:
     assert len(shots) == 20000
     agree = turn_agreement(shots.raw_f64, shots.groups)
     assert agree is not None and -1.0 <= agree <= 1.0
+
+
+def test_a_mirrored_second_sensor_set_names_axes2() -> None:
+    sim = simulate(5001, two_sensors=True)
+    raw2 = sim.shots.raw2.copy()  # type: ignore[union-attr]
+    raw2[:, 4] *= -1  # M_y of the second set reversed
+    shots = sim.shots.replace(raw2=raw2)
+    assert _calibrate(shots, "linear", sensor_set=1).verdict.level == "good"  # type: ignore[union-attr]
+    r = _calibrate(shots, "linear", sensor_set=2)
+    assert r.verdict is not None and r.verdict.level == "bad"
+    assert "--axes2 gx,gy,gz,mx,-my,mz" in r.verdict.reasons[0].text
