@@ -13,6 +13,7 @@ import pytest
 import distoxcal
 from distoxcal.cli.main import (
     EXIT_BAD_INPUT,
+    EXIT_BAD_VERDICT,
     EXIT_FAILED,
     EXIT_NOT_CONVERGED,
     build_parser,
@@ -168,11 +169,14 @@ def test_import_compute_show(db: str, capsys: pytest.CaptureFixture[str]) -> Non
     assert code == EXIT_BAD_INPUT and "no result 999" in err
 
 
-def test_not_converged_is_stored_with_exit_3(db: str, capsys: pytest.CaptureFixture[str]) -> None:
+def test_not_converged_is_stored_all_the_same(db: str,
+                                             capsys: pytest.CaptureFixture[str]) -> None:
     run(capsys, db, "calib", "import", str(DATA / "real/distox1-c.csv"), "--instrument", "a3")
     code, out, err = run(capsys, db, "calib", "compute", "distox1-c", "--algorithm", "linear",
                          "--groups", "four", "--json")
-    assert code == EXIT_NOT_CONVERGED and "warning:" in err
+    # Not converged, and judged bad (its raw G and M frames are mirror images): the bad
+    # verdict's exit 4 wins over 3 (exit 3 alone: tests/verdict/test_verdict_cli.py).
+    assert code == EXIT_BAD_VERDICT != EXIT_NOT_CONVERGED and "not converged" in err
     assert json.loads(out)["result"]["converged"] is False
     assert js(capsys, db, "calib", "show", "distox1-c")["result"]["iterations"] == 200
 

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from distoxcal import _core
+from distoxcal.coefficients import Coefficients
 from distoxcal.errors import DistoxcalError, OptionError
 from distoxcal.result import CalibrationResult
 from distoxcal.store._calibrations import Calibration
@@ -34,21 +34,6 @@ __all__ = ["FIGURES", "StoredResult", "add", "add_imported", "get", "latest", "l
 FIGURES = ("iterations", "converged", "delta_deg", "delta_stddev_deg", "max_error_deg",
            "delta_bh", "dip_deg", "roll_diff_deg")
 """The figures kept as columns."""
-
-
-def _decode(block: bytes) -> list[dict[str, Any]]:
-    # The engine's decode gives each set's dict, or (as the bindings move to one shape) its
-    # vector of 27: aG row by row, bG, aM row by row, bM, nL.
-    out = []
-    for i, c in enumerate(_core.decode_block(bytes(block))):
-        one = block[52 * i:52 * (i + 1)]
-        if isinstance(c, Mapping):
-            out.append({**c, "block": bytes(c.get("block", one))})
-            continue
-        v = np.asarray(c, dtype=np.float64)
-        out.append({"aG": v[:9].reshape(3, 3), "bG": v[9:12], "aM": v[12:21].reshape(3, 3),
-                    "bM": v[21:24], "nL": v[24:27], "block": bytes(one)})
-    return out
 
 
 def _opt(x: Any) -> Any:
@@ -92,10 +77,10 @@ class StoredResult:
         c = self.figures.get("converged")
         return None if c is None else bool(c)
 
-    def coefficients(self) -> list[dict[str, Any]]:
-        """The block decoded: for each set, ``aG bG aM bM nL`` arrays and its 52 bytes
-        (``block``)."""
-        return [] if self.block is None else _decode(self.block)
+    def coefficients(self) -> list[Coefficients]:
+        """The block decoded: each set's :class:`~distoxcal.coefficients.Coefficients`
+        (readable as ``c["aG"]`` ... ``c["nL"]`` and ``c["block"]`` too)."""
+        return [] if self.block is None else list(Coefficients.from_blocks(self.block))
 
     @property
     def imported(self) -> bool:
@@ -254,7 +239,7 @@ def export_options(stored: StoredResult | None, shot_errors_deg: np.ndarray) -> 
     def z(x: Any) -> float:
         return 0.0 if x is None else float(x)
 
-    sets: list[dict[str, Any]] = (
+    sets: list[Any] = (
         [{k: getattr(r, k) for k in ("aG", "bG", "aM", "bM", "nL")} for r in stored.results]
         or stored.coefficients())
     out: dict[str, Any] = {}
