@@ -7,7 +7,13 @@ from pathlib import Path
 
 import pytest
 
-from distoxcal.cli.main import EXIT_BAD_INPUT, EXIT_NOT_CONVERGED, build_parser, main
+from distoxcal.cli.main import (
+    EXIT_BAD_INPUT,
+    EXIT_BAD_VERDICT,
+    EXIT_NOT_CONVERGED,
+    build_parser,
+    main,
+)
 
 from .conftest import DATA
 
@@ -34,7 +40,9 @@ def test_no_shots_table(capsys: pytest.CaptureFixture[str]) -> None:
 def test_not_converged_exit_code(capsys: pytest.CaptureFixture[str]) -> None:
     code = main(["calibrate", str(DATA / "real/distox1-c.csv"), "--groups", "four", "--json",
                  "--algorithm", "linear"])
-    assert code == EXIT_NOT_CONVERGED
+    # Not converged, and its raw G and M frames are mirror images: the bad verdict's exit 4
+    # wins over 3 (exit 3 alone: tests/verdict/test_verdict_cli.py).
+    assert code == EXIT_BAD_VERDICT != EXIT_NOT_CONVERGED
     cap = capsys.readouterr()
     d = json.loads(cap.out)
     assert d["converged"] is False and d["iterations"] == 200

@@ -71,7 +71,10 @@ def test_command_line(path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     argv = ["calibrate", str(DATA / ref["input"]), "--json", "--algorithm", o["algorithm"],
             "--groups", o["groups"], "--sensor-set", str(o["sensor_set"])]
     code = main(argv)
-    assert code == (0 if ref["converged"] else 3)
+    # distox1-c's raw G and M frames are mirror images (G and M turn in opposite senses in every
+    # group; tests/verdict): its verdict is bad, and exit 4 wins over not converged.
+    mirrored = "distox1-c" in ref["input"]
+    assert code == (4 if mirrored else 0 if ref["converged"] else 3)
     got = json.loads(capsys.readouterr().out)
     compare(got, ref)
     required = {"algorithm", "policy", "groups", "iterations", "converged", "aG", "bG", "aM",

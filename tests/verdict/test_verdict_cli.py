@@ -1,0 +1,71 @@
+"""The verdict on the command line: exit 4 for a bad one, shown in the text and the JSON."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from distoxcal.cli.main import EXIT_BAD_VERDICT, EXIT_OK, main
+
+DATA = Path(__file__).parent.parent / "data"
+EXT = DATA / "external"
+ALGORITHMS = ("auto", "linear", "ml")
+
+
+def test_cli_exit_codes(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["calibrate", str(EXT / "ponycal-lwb-rr1/LWB-RR1.csv"), "--no-shots"]) \
+        == EXIT_BAD_VERDICT
+    cap = capsys.readouterr()
+    assert "Verdict: BAD" in cap.out and "mirrored-axes" in cap.err
+    assert main(["calibrate", str(DATA / "real/distox2-a.csv"), "--json"]) == EXIT_OK
+    v = json.loads(capsys.readouterr().out)["verdict"]
+    assert v["level"] == "good" and v["reasons"] == [] and 0.9 < v["design_ratio"] < 1.1
+    # A set the project never saw, written by the simulator with one axis negated.
+    out = tmp_path / "sim"
+    assert main(["simulate", str(out), "--seed", "4801", "--flip", "mz"]) == 0
+    capsys.readouterr()
+    for algorithm in ALGORITHMS:
+        assert main(["calibrate", str(out / "calib.csv"), "--algorithm", algorithm,
+                     "--json"]) == EXIT_BAD_VERDICT
+        d = json.loads(capsys.readouterr().out)
+        assert "mirrored-axes" in [x["code"] for x in d["verdict"]["reasons"]]
+
+
+def test_calib_compute_exits_4_on_a_bad_verdict(tmp_path: Path,
+                                                capsys: pytest.CaptureFixture[str]) -> None:
+    db = str(tmp_path / "t.sqlite")
+    assert main(["--db", db, "instrument", "add", "pony", "--family", "other"]) == 0
+    assert main(["--db", db, "calib", "import", str(EXT / "ponycal-lwb-rr1/LWB-RR1.csv"),
+                 "--name", "rr1", "--instrument", "pony"]) == 0
+    capsys.readouterr()
+    assert main(["--db", db, "calib", "compute", "rr1", "--json"]) == EXIT_BAD_VERDICT
+    d = json.loads(capsys.readouterr().out)
+    assert d["result"]["sets"][0]["verdict"]["level"] == "bad"
+
+
+def test_not_converged_alone_exits_3(capsys: pytest.CaptureFixture[str]) -> None:
+    """SAP's pu.csv does not converge with Heeb's linear fit in 200 iterations; its verdict is
+    doubtful (its design), not bad, so the exit code stays 3."""
+    code = main(["calibrate", str(EXT / "sap5-calibration-tests/pu.csv"), "--algorithm",
+                 "linear", "--json"])
+    assert code == 3
+    d = json.loads(capsys.readouterr().out)
+    assert d["converged"] is False and d["verdict"]["level"] == "doubtful"
+
+
+def test_simulate_names_its_outliers_from_1(tmp_path: Path,
+                                            capsys: pytest.CaptureFixture[str]) -> None:
+    """As ml and every shot table number them (the text once said "[12, 17]", 0-based)."""
+    assert main(["simulate", str(tmp_path), "--seed", "4961", "--outliers", "2"]) == 0
+    out = capsys.readouterr().out
+    truth = json.loads((tmp_path / "truth.json").read_text())
+    first, second = (i + 1 for i in truth["outlier_shots"])
+    assert f"outlier shots {first}, {second};" in out
+
+
+def test_simulate_refuses_a_swap_across_sensors(tmp_path: Path,
+                                                capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["simulate", str(tmp_path), "--seed", "1", "--swap", "gx,mx"]) == 2
+    assert "swap" in capsys.readouterr().err
