@@ -224,3 +224,15 @@ def test_sap6_dip_matches_the_devices_own(name: str) -> None:
     own = json.loads((SAP6 / f"{name}.cfg").read_text())["calib"]["dip_avg"]
     assert r.converged
     assert r.figures.dip_deg == pytest.approx(own, abs=0.3)
+
+
+def test_an_npz_under_another_name_is_found() -> None:
+    """The text formats come first for a .csv or an unknown suffix; bytes that are not text go on
+    to the binary formats instead of stopping at 'not a UTF-8 text file'."""
+    data = (NPZ / "pu.npz").read_bytes()
+    for name in ("upload", "pu.csv", "pu.bin"):
+        np.testing.assert_array_equal(load(data, name=name).raw, load(NPZ / "pu.npz").raw)
+    with pytest.raises(ParseError, match="not a UTF-8 text file"):
+        load(b"\xff\xfe" + data[4:], name="x.csv")
+    with pytest.raises(ParseError, match="not a UTF-8 text file"):
+        load(data, name="pu.csv", format="csv")

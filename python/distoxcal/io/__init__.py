@@ -161,18 +161,28 @@ def load(source: Source, *, name: str | None = None, format: str | None = None) 
     else:
         candidates = sorted(FORMATS.values(), key=lambda f: suffix not in f.suffixes)
     text: str | None = None
+    not_text: ParseError | None = None
     for f in candidates:
         if f.binary:
             content: Any = data.encode("utf-8", "surrogatepass") if isinstance(data, str) \
                 else data
         else:
-            if text is None:
-                text = _text(data, label)
+            if text is None and not_text is None:
+                try:
+                    text = _text(data, label)
+                except ParseError as e:  # perhaps a binary format's: try those
+                    not_text = e
+            if not_text is not None:
+                if format is not None:
+                    raise not_text
+                continue
             content = text
         if format is None and not f.sniff(content):
             continue
         shots = f.read(label, content, folder) if f.beside else f.read(label, content)
         return shots if shots.source == label else shots.replace(source=label)
+    if not_text is not None:
+        raise not_text
     raise UnknownFormatError(label, [f.name for f in candidates])
 
 
