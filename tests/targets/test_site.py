@@ -28,10 +28,25 @@ def test_model_matches_its_published_test_values(row: list[float]) -> None:
     year, alt_km, lat, lon, d, i, f = row
     site = Site(lat, lon if lon <= 180 else lon - 360, alt_km * 1000.0)
     dip, total, decl = expected_field(site, year)
-    # The values are published to 0.01 deg and 0.1 nT.
+    # The values are published to 0.01 deg and 0.1 nT (WMM2010 and WMM2020 reports).
     assert decl == pytest.approx(d, abs=0.0051)
     assert dip == pytest.approx(i, abs=0.0051)
     assert total == pytest.approx(f, abs=0.051)
+
+
+def wmm2025() -> list[list[float]]:
+    lines = (DATA / "external/wmm/wmm2025-declination.csv").read_text().splitlines()
+    rows = [ln for ln in lines if ln and not ln.startswith("#")]
+    return [[float(v) for v in r.split(",")] for r in rows[1:]]
+
+
+def test_wmm2025_declinations_match_the_published_values() -> None:
+    rows = wmm2025()
+    assert len(rows) == 40
+    for year, alt_km, lat, lon, d in rows:
+        f = field_at(Site(lat, lon, alt_km * 1000.0), year)
+        assert f.model == "WMM-2025"
+        assert f.declination_deg == pytest.approx(d, abs=0.0051), (year, lat, lon)
 
 
 def test_the_model_follows_the_date() -> None:
