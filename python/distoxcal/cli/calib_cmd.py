@@ -17,7 +17,7 @@ from distoxcal.cli.options import add_json, print_json
 from distoxcal.cli.shot_cmd import format_rows
 from distoxcal.cli.store_common import add_db, add_instrument, open_store, table
 from distoxcal.errors import OptionError
-from distoxcal.io import FORMATS, format_for
+from distoxcal.io import FORMATS, format_for, writable
 from distoxcal.report.text import coefficients_text, histogram_text, stored_text
 from distoxcal.store import ALGORITHM_CHOICES, Calibration, Store, StoredResult, export_options
 
@@ -131,11 +131,11 @@ def register(sub: Any) -> None:
 
     ex = verbs.add_parser("export", help="write a calibration to a file", description=(
         "Write a calibration's shots (and, for topodroid-csv, its latest coefficients) to a "
-        "file. By suffix: .csv is topodroid-csv, .txt topolinux, .json sexytopo; give --format "
-        "otherwise."))
+        "file. By suffix: .csv is topodroid-csv, .txt topolinux, .json sexytopo, .cal sap5-cal; "
+        "give --format otherwise."))
     ex.add_argument("name", metavar="NAME")
     ex.add_argument("file", metavar="FILE")
-    ex.add_argument("--format", choices=list(FORMATS), help="file format (default: by suffix)")
+    ex.add_argument("--format", choices=writable(), help="file format (default: by suffix)")
     add_instrument(ex)
     ex.set_defaults(run=run_export)
 
