@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import os
+import signal
 import sys
+import threading
 import webbrowser
 from typing import Any
 
@@ -36,19 +39,45 @@ def register(sub: Any) -> None:
 
 
 def run_ui(args: argparse.Namespace) -> int:
-    """Run ``distoxcal ui``."""
+    """Run ``distoxcal ui``: serve until Ctrl-C (SIGINT) or SIGTERM, then stop.
+
+    The signals only set a flag that the main thread waits on, so that one arriving at any
+    moment (while starting, printing, or opening the browser) stops the server cleanly; a
+    second one, or a server that will not stop, ends the process at once.
+    """
     from distoxcal.web import WorkbenchServer
 
+    stop = threading.Event()
+
+    def on_signal(signum: int, _frame: Any) -> None:
+        if stop.is_set():
+            os._exit(128 + signum)  # asked twice: do not wait any longer
+        stop.set()
+
+    main_thread = threading.current_thread() is threading.main_thread()
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)
+           if main_thread}
     try:
-        server = WorkbenchServer(getattr(args, "db", None), port=args.port, log_level="warning")
-    except OSError as e:
-        sys.stderr.write(f"error: cannot listen on 127.0.0.1:{args.port}: {e.strerror}\n")
-        return 1
-    server.start()
-    print(f"distoxcal workbench on {server.db_path}", flush=True)
-    print(f"open {server.url}", flush=True)
-    sys.stderr.write("Ctrl-C stops it\n")
-    if args.browser:
-        webbrowser.open(server.url)
-    server.wait()
-    return 0
+        try:
+            server = WorkbenchServer(getattr(args, "db", None), port=args.port,
+                                     log_level="warning")
+        except OSError as e:
+            sys.stderr.write(f"error: cannot listen on 127.0.0.1:{args.port}: {e.strerror}\n")
+            return 1
+        try:
+            server.start()
+            print(f"distoxcal workbench on {server.db_path}", flush=True)
+            print(f"open {server.url}", flush=True)
+            sys.stderr.write("Ctrl-C stops it\n")
+            if args.browser and not stop.is_set():
+                webbrowser.open(server.url)
+        finally:
+            server.wait(stop)
+        if server.running:
+            sys.stderr.write("error: the workbench did not stop in time; ending it\n")
+            sys.stderr.flush()
+            os._exit(1)
+        return 0
+    finally:
+        for s, handler in old.items():
+            signal.signal(s, handler)

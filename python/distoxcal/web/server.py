@@ -105,20 +105,37 @@ class WorkbenchServer:
             time.sleep(0.02)
         return self
 
-    def wait(self) -> None:
-        """Block until the server stops (a KeyboardInterrupt stops it)."""
+    @property
+    def running(self) -> bool:
+        """Whether the server thread is serving (or still stopping)."""
+        return self._thread is not None and self._thread.is_alive()
+
+    def wait(self, stop: threading.Event | None = None) -> None:
+        """Block until the server stops, ``stop`` is set, or a KeyboardInterrupt comes; then
+        stop it."""
         try:
-            while self._thread is not None and self._thread.is_alive():
-                self._thread.join(0.5)
+            while self.running and not (stop is not None and stop.wait(0.25)):
+                if stop is None:
+                    time.sleep(0.25)
         except KeyboardInterrupt:
+            pass
+        finally:
             self.stop()
 
-    def stop(self) -> None:
-        """Stop serving and disconnect the instrument."""
+    def stop(self, timeout: float = 10.0) -> bool:
+        """Stop serving and disconnect the instrument; True once the server thread has ended.
+
+        The server first finishes the requests in hand (at most 2 s); if it has not stopped
+        within ``timeout`` seconds, it is told to stop at once, and waited for as long again.
+        """
         self._server.should_exit = True
         if self._thread is not None:
-            self._thread.join(10)
+            self._thread.join(timeout)
+            if self._thread.is_alive():
+                self._server.force_exit = True
+                self._thread.join(timeout)
         self._sock.close()
+        return not self.running
 
     def __enter__(self) -> WorkbenchServer:
         return self.start()
