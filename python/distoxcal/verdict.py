@@ -78,7 +78,7 @@ DESIGN_DOUBTFUL = 2.0
 """The design's predicted direction error (Cramér-Rao bound at equal noise) over that of the
 standard 14 directions x 4 rolls, above which the shots do not pin the calibration down well: at
 twice the standard's error a calibration needs four times the shots for the same accuracy. The
-real 56-shot sets here are at 0.9 to 1.1."""
+real sets of 48 and 56 shots here are at 0.99 to 1.22."""
 
 DESIGN_BAD = 10.0
 """The same ratio above which the design is bad: ten times the standard's error is about 1 degree
@@ -637,9 +637,14 @@ def judge(shots: Shots, result: CalibrationResult, *, expected_dip: float | None
                           int(result.iterations))
     fatal = any(r.code in ("non-finite", "degenerate-fit") for r in reasons)
     mirrored = [r for r in reasons if r.code == "mirrored-axes"]
-    # The design is judged from the calibrated orientations where the fit is sound, else from
-    # the raw ones (raw axes are the device's within a few degrees: plenty for a design).
-    design = design_bound(shots, groups, None if fatal or mirrored else result)
+    # The design is judged from the raw orientations (raw axes are the device's within some
+    # degrees: plenty for a design) and, where the fit is sound, from the calibrated ones too;
+    # the worse of the two counts, so that a fit that wandered cannot make a design look better.
+    design = design_bound(shots, groups, None)
+    if not (fatal or mirrored):
+        calibrated = design_bound(shots, groups, result)
+        if not calibrated.ratio <= design.ratio:
+            design = calibrated
     if mirrored and design.ratio > DESIGN_BAD:
         # A fit of shots that do not pin it down wanders anywhere, mirrored frames included:
         # that is the design's fault, which ``underdetermined`` says; the raw test below stands.

@@ -74,6 +74,7 @@ def test_real_sets_stay_clear_of_the_limits(path: Path) -> None:
     assert np.linalg.det(r.aG) > 0 and np.linalg.det(r.aM) > 0
     assert max(np.linalg.cond(r.aG), np.linalg.cond(r.aM)) < 1.2 < SINGULAR_CONDITION
     assert design_bound(shots, r.groups, r).ratio < 1.25 < DESIGN_DOUBTFUL
+    assert design_bound(shots, r.groups).ratio < 1.25
     gm = r.apply(shots.raw_f64[r.groups > 0])
     mag = np.linalg.norm(gm[:, 3:], axis=1)
     ang = np.degrees(np.arccos(np.sum(gm[:, :3] * gm[:, 3:], axis=1)
@@ -109,7 +110,9 @@ def test_sap_24_shot_layout_is_doubtful_by_its_design(name: str) -> None:
     r = _calibrate(shots, "ml")
     assert r.verdict is not None and r.verdict.level == "doubtful"
     assert {"underdetermined", "few-groups"} <= set(r.verdict.codes)
-    assert 2.0 < design_bound(shots, r.groups, r).ratio < 2.5
+    assert 2.0 < design_bound(shots, r.groups, r).ratio < 2.5  # calibrated orientations
+    assert 2.5 < design_bound(shots, r.groups).ratio < 4.5  # raw ones: the verdict's
+    assert r.verdict.design_ratio == pytest.approx(design_bound(shots, r.groups).ratio)
 
 
 @pytest.mark.parametrize("algorithm", ALGORITHMS)
