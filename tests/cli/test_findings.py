@@ -122,3 +122,26 @@ def test_main_maps_errors_by_their_exit_code(db: str, monkeypatch: pytest.Monkey
     assert code == 7 and "error: odd" in err
     code, _, err = run(capsys, db, "calib", "show", "nothing")  # NotFoundError: exit 2
     assert code == 2 and "no calibration 'nothing'" in err
+
+
+def test_after_a_backup_the_commands_use_the_computed_result(
+        db: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Issue 10 finding 1 / issue 13 defect 1: after write-coeff kept the instrument's old
+    block, report and crossval failed, coverage showed "calibrated -", show and export gave the
+    old block as the calibration's coefficients."""
+    from distoxcal.store import Store
+
+    run(capsys, db, "instrument", "add", "dx", "--family", "x310", "--firmware", "2.5")
+    run(capsys, db, "calib", "import", A, "--name", "jan", "--instrument", "dx")
+    computed = js(capsys, db, "calib", "compute", "jan", "--algorithm", "linear")["result"]
+    with Store(db) as st:  # as device write-coeff keeps the block it replaces
+        st.add_backup("dx", bytes(52), calibration="jan", origin="backup:serial before result")
+    shown = js(capsys, db, "calib", "show", "jan")
+    assert shown["coeff_hex"] == computed["coeff_hex"] != bytes(52).hex()
+    assert js(capsys, db, "calib", "coverage", "jan")["calibrated"] is not None
+    assert js(capsys, db, "calib", "crossval", "jan")["crossval"]["rms_deg"] > 0
+    assert js(capsys, db, "calib", "report", "jan", "-o", str(tmp_path / "r.html"))
+    js(capsys, db, "calib", "export", "jan", str(tmp_path / "jan.csv"))
+    assert "# GA" in (tmp_path / "jan.csv").read_text()
+    assert [r["id"] for r in js(capsys, db, "calib", "results", "jan")["results"]] == [
+        computed["id"]]
