@@ -163,3 +163,15 @@ def test_topodroid_time_beyond_any_date_imports(tmp_path: Path) -> None:
         (inst, name), *_ = rep.calibrations
         t = st.shots(name, instrument=inst).time
         assert len(t) and not np.isinf(t).any()
+
+
+def test_a_damaged_download_state_is_no_state(st: Store) -> None:
+    """Issue 13 defect 12: a corrupt downloads file broke every later download; the state now
+    lives in the database, and one that does not parse (or is not a dict) reads as none."""
+    cal = st.new_calibration("dl", instrument="X310-1")
+    st.add_downloaded_shots(cal, Shots.from_arrays(np.zeros((0, 6))), [], {"next": 1})
+    for bad in ("{truncated", "[1, 2]", "zz"):
+        st._db.conn.execute("UPDATE downloads SET state = ?", (bad,))
+        assert st.download_state(cal) is None
+    st.add_downloaded_shots(cal, Shots.from_arrays(np.zeros((0, 6))), [], {"next": 2})
+    assert st.download_state(cal) == {"next": 2}
