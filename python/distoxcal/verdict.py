@@ -15,6 +15,7 @@ calibration sets in ``tests/data`` stay clear of every one (``tests/verdict``).
 from __future__ import annotations
 
 import math
+import textwrap
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
@@ -204,9 +205,12 @@ class Verdict:
                 "bad": "Verdict: BAD - do not write this calibration to the instrument"}
         lines = [head[self.level]]
         if self.design_ratio is not None:
-            lines[0] += (f" (the shots' design: {self.design_ratio:.2f} x the uncertainty of the "
-                         "standard 14 x 4)")
-        lines += [f"  {r.code} ({r.level}): {r.text}" for r in self.reasons]
+            lines.append(f"  the shots' design leaves {self.design_ratio:.2f} x the uncertainty "
+                         "of the standard 14 directions x 4 rolls")
+        for r in self.reasons:
+            lines += textwrap.wrap(f"{r.code} ({r.level}): {r.text}", width=98,
+                                   initial_indent="  ", subsequent_indent="    ",
+                                   break_on_hyphens=False, break_long_words=False)
         return "\n".join(lines)
 
 
