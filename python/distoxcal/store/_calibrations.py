@@ -73,7 +73,7 @@ def _settings(r: sqlite3.Row) -> Mapping[str, Any]:
         s = None
     if not isinstance(s, dict):
         raise StoreError(f"calibration {r['name']!r} (id {r['id']}): its stored settings are "
-                         "damaged (not a JSON object); reset them with calib set")
+                         "damaged (not a JSON object)")
     return MappingProxyType(s)
 
 
