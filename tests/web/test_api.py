@@ -122,7 +122,81 @@ def test_a_topodroid_database_imports_every_calibration(client: httpx.Client) ->
     assert r.json()["calibrations"]
     again = client.post("/api/import", files={"file": ("device10.sqlite", (
         DATA / "formats/topodroid-device10.sqlite").read_bytes())})
-    assert again.status_code in (201, 409)
+    # the page's words, not the command line's flag
+    assert again.status_code == 409, again.text
+    assert again.json()["field"] == "skip_existing"
+    assert "--skip-existing" not in again.text and "skip what is in the store" in again.text
+    skipped = client.post("/api/import", data={"skip_existing": "true"}, files={
+        "file": ("device10.sqlite", (DATA / "formats/topodroid-device10.sqlite").read_bytes())})
+    assert skipped.status_code == 201, skipped.text
+    assert skipped.json()["calibrations"] == []
+    assert all("in the store already" in w for w in skipped.json()["warnings"])
+
+
+def test_an_upload_s_file_name_with_nul_names_no_calibration_with_nul(
+        client: httpx.Client) -> None:
+    # made by hand: httpx would escape the NUL, as browsers do; a script need not
+    body = (b'--b\r\nContent-Disposition: form-data; name="instrument"\r\n\r\nX310-1\r\n'
+            b'--b\r\nContent-Disposition: form-data; name="file"; filename="jan\x00uary\x07.csv"'
+            b"\r\nContent-Type: text/csv\r\n\r\n" + ONE_SET.read_bytes() + b"\r\n--b--\r\n")
+    r = client.post("/api/import", content=body,
+                    headers={"Content-Type": "multipart/form-data; boundary=b"})
+    assert r.status_code == 201, r.text
+    assert r.json()["calibration"]["name"] == "january"
+    names = [c["name"] for c in client.get("/api/calibrations").json()["calibrations"]]
+    assert names == ["january"]
+
+
+def test_the_families_come_from_the_registry(client: httpx.Client) -> None:
+    from distoxcal.instruments import FAMILIES
+
+    got = client.get("/api/families").json()["families"]
+    assert [f["key"] for f in got] == list(FAMILIES)
+    x310 = next(f for f in got if f["key"] == "x310")
+    assert x310["title"] == FAMILIES["x310"].title and "X310" in x310["aliases"]
+    assert x310["nonlinear_since"] == str(FAMILIES["x310"].nonlinear_since)
+    assert next(f for f in got if f["key"] == "cavway")["sensor_sets"] == 2
+
+
+@pytest.mark.parametrize("body", [
+    '{"name": "\\ud800"}', '{"name": "n", "family": "X310", "firmware": NaN}',
+    '{"name": "n", "firmware": Infinity}', '{"name": 1e400}', '{"\\ud800": 1}'])
+def test_what_json_cannot_carry_is_refused_in_json(client: httpx.Client, body: str) -> None:
+    # the 422 once could not be written, and answered 500 (web-500.sh)
+    r = client.post("/api/instruments", content=body.encode(),
+                    headers={"Content-Type": "application/json"})
+    assert r.status_code == 422, r.text
+    assert r.json()["detail"][0]["loc"][0] == "body"
+
+
+@pytest.mark.parametrize(("url", "body"), [
+    ("/api/calibrations/{cid}/compute", '{"eps": Infinity}'),
+    ("/api/calibrations/{cid}/compute", '{"eps": NaN}'),
+    ("/api/calibrations/{cid}/compute", '{"max_iterations": 1e400}'),
+    ("/api/calibrations/{cid}/shots/1", '{"group": 1, "regroup": "angle", "tolerance": Infinity}'),
+])
+def test_non_finite_numbers_are_refused_in_json(client: httpx.Client, url: str,
+                                                body: str) -> None:
+    cid = imported(client)["id"]
+    method = "PATCH" if "/shots/" in url else "POST"
+    r = client.request(method, url.format(cid=cid), content=body.encode(),
+                       headers={"Content-Type": "application/json"})
+    assert r.status_code == 422, r.text
+    assert r.json()["detail"][0]["loc"][0] == "body"
+
+
+def test_every_refusal_takes_its_status_from_the_error_class() -> None:
+    # one taxonomy: the status comes from the class's http_status, nothing else
+    from distoxcal.errors import DistoxcalError, OptionError
+    from distoxcal.store import DuplicateNameError, NotFoundError
+    from distoxcal.web.errors import ApiError, _status
+
+    assert issubclass(ApiError, DistoxcalError)
+    assert _status(ApiError(409, "taken")) == 409
+    for cls, e in ((NotFoundError, NotFoundError("calibration", "x")),
+                   (DuplicateNameError, DuplicateNameError("instrument", "x")),
+                   (OptionError, OptionError("eps", -1, "a positive number"))):
+        assert _status(e) == cls.http_status
 
 
 BAD = [

@@ -94,10 +94,9 @@ def test_import_compute_delete_recompute_undelete_export(
     page.wait_for_selector("#cv [data-k=crossval_rms]")
     assert page.locator(".coefficients tr").count() == 8
     page.wait_for_function("document.getElementById('diag').data.length === 3")
-    if page.locator("#coverage-plot").count():
-        page.wait_for_function("document.getElementById('coverage-plot').data.length === 2")
-    else:
-        assert "not in this build" in page.text_content("#coverage-missing")
+    page.wait_for_function("document.getElementById('coverage-plot')?.data?.length === 2")
+    assert page.locator("#coverage-missing").count() == 0
+    assert page.text_content("#cov-raw") == "98.4 %"
     shot(page, "05-result")
 
     # export: the file that was imported, byte for byte
@@ -115,7 +114,7 @@ def test_import_compute_delete_recompute_undelete_export(
 def test_instruments_and_calibrations_page(page: Any, server: WorkbenchServer) -> None:
     # a new instrument; a bad one is refused next to the name
     page.fill("#new-instrument [name=name]", "DistoX-2140")
-    page.select_option("#new-instrument [name=family]", "X310")
+    page.select_option("#new-instrument [name=family]", "x310")
     page.click("#new-instrument button")
     page.wait_for_selector("#instruments td:text('DistoX-2140')")
     page.fill("#new-instrument [name=name]", "distox-2140")
@@ -168,3 +167,184 @@ def test_checks_and_validation_pages(page: Any, server: WorkbenchServer) -> None
     page.wait_for_selector("#validation-result table")
     page.wait_for_function("document.getElementById('hist-diff')?.data !== undefined")
     shot(page, "11-validate")
+
+
+def _api(server: WorkbenchServer) -> httpx.Client:
+    return httpx.Client(base_url=server.base, headers={"X-Distoxcal-Token": server.token},
+                        timeout=60)
+
+
+def test_the_instruments_table_shows_its_buttons_at_1280x800(
+        page: Any, server: WorkbenchServer) -> None:
+    with _api(server) as c:
+        for k in range(3):
+            r = c.post("/api/instruments", json={
+                "name": f"DistoX-{2140 + k}", "family": "x310", "firmware": "2.5",
+                "address": f"00:13:43:0B:2A:{k:02X}",
+                "comment": "borrowed from the club, calibrated every spring"})
+            assert r.status_code == 201, r.text
+    page.set_viewport_size({"width": 1280, "height": 800})
+    go(page, server, "/")
+    box = page.evaluate("""() => {
+        const panel = document.getElementById('instruments');
+        const p = panel.getBoundingClientRect();
+        const boxes = [...panel.querySelectorAll('#instrument-list button, #instrument-list a')]
+            .map((b) => b.getBoundingClientRect());
+        const scrolls = [...panel.querySelectorAll('*')].filter((e) =>
+            e.scrollWidth > e.clientWidth + 1 && getComputedStyle(e).overflowX !== 'visible');
+        return {right: p.right, n: boxes.length, far: Math.max(...boxes.map((b) => b.right)),
+                width: window.innerWidth, scrolls: scrolls.length};
+    }""")
+    shot(page, "17-instruments-1280x800")
+    assert box["n"] == 9
+    assert box["scrolls"] == 0, "a scroll box hides part of the table"
+    assert box["far"] <= box["right"] <= box["width"], box
+    # the family column names the family, as the registry does
+    assert page.locator("#instrument-list td:text('DistoX2 (X310)')").count() == 3
+
+
+def test_the_family_lists_come_from_the_registry(page: Any, server: WorkbenchServer) -> None:
+    from distoxcal.instruments import FAMILIES
+
+    go(page, server, "/")
+    keys = page.eval_on_selector_all("#new-instrument [name=family] option",
+                                     "os => os.map((o) => o.value)")
+    titles = page.eval_on_selector_all("#new-instrument [name=family] option",
+                                       "os => os.map((o) => o.textContent)")
+    assert keys == list(FAMILIES) and titles == [f.title for f in FAMILIES.values()]
+    go(page, server, "/instrument")
+    talking = page.eval_on_selector_all("#connect-form [name=family] option",
+                                        "os => os.map((o) => o.value)")
+    assert talking == [k for k, f in FAMILIES.items() if f.link]
+
+
+def test_the_instrument_page_tells_its_events_in_words(page: Any,
+                                                       server: WorkbenchServer) -> None:
+    go(page, server, "/instrument")
+    page.select_option("#connect-form [name=family]", "x310")
+    page.select_option("#connect-form [name=transport]", "simulated")
+    page.click("#connect-button")
+    page.wait_for_selector("#connected")
+    page.wait_for_selector("#event-log .event")
+    page.click("#mode-on")
+    page.wait_for_function("document.querySelectorAll('#event-log .event').length >= 2")
+    # the event stream closes every 20 s and the browser reconnects: that is no error
+    with page.expect_request(lambda r: "/api/device/events" in r.url, timeout=60_000):
+        pass
+    page.click("#disconnect")
+    page.wait_for_function("document.querySelectorAll('#event-log .event').length >= 3")
+    lines = page.eval_on_selector_all("#event-log .event", "es => es.map((e) => e.textContent)")
+    shot(page, "18-instrument-events")
+    assert any("Connected to DistoX2 (X310)" in t for t in lines), lines
+    assert any("Calibration mode on." in t for t in lines), lines
+    assert any("Disconnected" in t for t in lines), lines
+    for t in lines:
+        assert "{" not in t and "undefined" not in t and "error" not in t.lower(), t
+
+
+def _import_compute(server: WorkbenchServer, path: Path, algorithm: str,
+                    **form: str) -> tuple[int, dict[str, Any]]:
+    with _api(server) as c, open(path, "rb") as f:
+        form.setdefault("instrument", "X310-1")
+        r = c.post("/api/import", files={"file": (path.name, f)}, data=form)
+        assert r.status_code == 201, r.text
+        cid = r.json()["calibration"]["id"]
+        r = c.post(f"/api/calibrations/{cid}/compute", json={"algorithm": algorithm})
+        assert r.status_code == 201, r.text
+        full = c.get(f"/api/results/{r.json()['result']['id']}").json()
+    return int(cid), full
+
+
+def test_the_result_page_shows_what_the_command_line_shows(
+        page: Any, server: WorkbenchServer) -> None:
+    # ml: the uncertainty bound, the noise, the outliers ("none" when there are none), and
+    # the verdict, on the result page and the calibration page
+    cid, full = _import_compute(server, ONE_SET, "ml")
+    ml = full["sets"][0]
+    go(page, server, f"/result/{full['id']}")
+    page.wait_for_function("document.getElementById('coverage-plot')?.data?.length === 2")
+    bound = page.text_content("[data-k=bound]")
+    assert f"RMS {ml['bound_rms_deg']:.3f}°" in bound and "worst" in bound
+    assert page.text_content("[data-k=noise]") == \
+        f"Noise: G {ml['sigma_g']:.1f}, M {ml['sigma_m']:.1f} counts"
+    outliers = page.text_content("[data-k=outliers]")
+    want = ", ".join(str(i + 1) for i in ml["outliers"]) if ml["outliers"] else "none"
+    assert outliers.startswith(f"Outliers: {want}" if not ml["outliers"] else "Outliers: "), \
+        outliers
+    for i in ml["outliers"]:
+        assert str(i + 1) in outliers
+    level = full["verdict"]["level"]
+    assert page.get_attribute(".verdict", "data-level") == level
+    # the coverage discs: whole, each with its N and E
+    discs = page.evaluate("""() => {
+        const el = document.getElementById('coverage-plot');
+        const L = el._fullLayout, n = el.data[0].z.length;
+        const inside = (ax, lo, hi) => Math.min(...ax.range) < lo && Math.max(...ax.range) > hi;
+        return {marks: L.annotations.map((a) => a.text).filter((t) => /<b>[NE]<\\/b>/.test(t)),
+                whole: [L.xaxis, L.yaxis, L.xaxis2, L.yaxis2].every(
+                    (ax) => inside(ax, -0.5, n - 0.5))};
+    }""")
+    assert sorted(discs["marks"]) == ["<b>E</b>", "<b>E</b>", "<b>N</b>", "<b>N</b>"]
+    assert discs["whole"]
+    shot(page, "12-result-ml")
+    go(page, server, f"/calibration/{cid}")
+    page.wait_for_selector("#latest-verdict .verdict")
+    assert page.get_attribute("#latest-verdict .verdict", "data-level") == level
+    assert page.locator("#latest-ml [data-k=bound]").count() == 1
+    shot(page, "13-calibration-ml")
+
+
+def test_two_sensor_sets_show_their_direction_difference(page: Any,
+                                                         server: WorkbenchServer) -> None:
+    from .conftest import DATA
+
+    with _api(server) as c:
+        iid = c.post("/api/instruments", json={"name": "CW-1", "family": "cavway"}).json()["id"]
+    _, full = _import_compute(server, DATA / "synthetic/two-sensors/calib.csv", "linear",
+                              instrument_id=str(iid), instrument="")
+    go(page, server, f"/result/{full['id']}")
+    d = full["sensor_difference"]
+    text = page.text_content("#sensor-difference")
+    assert f"{d['mean_deg']:.3f}° ± {d['stddev_deg']:.3f}° (max {d['max_deg']:.3f}°)" in text
+    shot(page, "14-result-two-sensors")
+
+
+def test_raw_checks_under_a_result_file(page: Any, server: WorkbenchServer,
+                                        tmp_path: Path) -> None:
+    import distoxcal
+
+    s = distoxcal.load(ONE_SET)
+    lines = ["gx,gy,gz,mx,my,mz,leg,back"] + [
+        ",".join(map(str, row)) + f",L{g},0"
+        for row, g in zip(s.raw.tolist(), s.groups.tolist(), strict=True) if g > 0]
+    checks = tmp_path / "checks.csv"
+    checks.write_text("\n".join(lines) + "\n")
+    result = tmp_path / "mine.json"
+    result.write_text(distoxcal.calibrate(s, algorithm="linear").to_json())
+    go(page, server, "/checks")
+    page.set_input_files("#f-raw-file", str(checks))
+    page.set_input_files("#f-result-files", str(result))
+    page.click("#raw-form button.primary")
+    page.wait_for_selector("#ranking td")
+    assert "mine.json" in page.text_content("#ranking")
+    shot(page, "15-raw-checks-file")
+
+
+def test_the_import_error_speaks_of_the_page_not_of_the_command_line(
+        page: Any, server: WorkbenchServer) -> None:
+    from .conftest import DATA
+
+    db = DATA / "formats/topodroid-device10.sqlite"
+    page.set_input_files("#f-file", str(db))
+    page.click("#import-form button.primary")
+    page.wait_for_selector("#import-ok")
+    page.set_input_files("#f-file", str(db))
+    page.click("#import-form button.primary")
+    page.wait_for_selector('#import-form .field-error[data-for="skip_existing"]')
+    message = page.text_content('#import-form .field-error[data-for="skip_existing"]')
+    assert "--skip-existing" not in message and "skip what is in the store" in message
+    shot(page, "16-import-twice")
+    page.check("#f-skip_existing")
+    page.click("#import-form button.primary")
+    page.wait_for_selector("#import-result p")
+    assert "in the store already" in page.text_content("#import-result")

@@ -1,12 +1,14 @@
-"""``distoxcal ui``: the command, its URL and token, and the package's layers."""
+"""``distoxcal ui``: the command, its URL and token, Ctrl-C, and the package's layers."""
 
 from __future__ import annotations
 
 import ast
 import os
+import queue
 import signal
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 import httpx
@@ -18,28 +20,102 @@ from distoxcal.errors import OptionError
 from distoxcal.web import WorkbenchServer
 
 PKG = Path(distoxcal.__file__).parent
+# generous: on a machine busy with other work, starting Python and the server can take long
+PATIENCE = 120.0
+
+
+class _Ui:
+    """``distoxcal ui --no-browser`` in a child process, its output read by a thread, so that
+    no read blocks for ever and both pipes are closed however the test ends."""
+
+    def __init__(self, db: Path) -> None:
+        env = {**os.environ, "DISTOXCAL_DB": str(db), "PYTHONUNBUFFERED": "1"}
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "distoxcal.cli.main", "ui", "--no-browser"],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+        self.lines: queue.Queue[str | None] = queue.Queue()
+        self.err: list[str] = []
+        self._threads = [threading.Thread(target=self._pump, args=(self.proc.stdout, True),
+                                          daemon=True),
+                         threading.Thread(target=self._pump, args=(self.proc.stderr, False),
+                                          daemon=True)]
+        for t in self._threads:
+            t.start()
+
+    def _pump(self, pipe: object, out: bool) -> None:
+        for line in pipe:  # type: ignore[attr-defined]
+            (self.lines.put if out else self.err.append)(line)
+        if out:
+            self.lines.put(None)
+
+    def line(self) -> str:
+        try:
+            got = self.lines.get(timeout=PATIENCE)
+        except queue.Empty:
+            got = None
+        assert got is not None, f"distoxcal ui printed nothing more; stderr: {''.join(self.err)}"
+        return got
+
+    def stop(self) -> int:
+        """SIGINT, as Ctrl-C sends; the exit code (the child is killed if it does not stop)."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+        try:
+            return self.proc.wait(timeout=PATIENCE)
+        finally:
+            if self.proc.poll() is None:
+                self.proc.kill()
+                self.proc.wait()
+            for t in self._threads:
+                t.join(10)
+            for pipe in (self.proc.stdout, self.proc.stderr):
+                if pipe is not None:
+                    pipe.close()
 
 
 def test_ui_prints_a_url_with_a_token_and_serves_the_store(tmp_path: Path) -> None:
     db = tmp_path / "cal.sqlite"
     assert main(["--db", str(db), "instrument", "add", "X310-1", "--family", "X310"]) == 0
-    env = {**os.environ, "DISTOXCAL_DB": str(db)}
-    proc = subprocess.Popen([sys.executable, "-m", "distoxcal.cli.main", "ui", "--no-browser"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    ui = _Ui(db)
     try:
-        assert proc.stdout is not None
-        first = proc.stdout.readline()
+        first = ui.line()
         assert str(db) in first
-        url = proc.stdout.readline().split()[-1]
+        url = ui.line().split()[-1]
         assert url.startswith("http://127.0.0.1:") and "/?token=" in url
         base, token = url.split("/?token=")
-        assert httpx.get(base + "/api/instruments").status_code == 403
-        r = httpx.get(base + "/api/instruments", headers={"X-Distoxcal-Token": token})
+        assert httpx.get(base + "/api/instruments", timeout=PATIENCE).status_code == 403
+        r = httpx.get(base + "/api/instruments", headers={"X-Distoxcal-Token": token},
+                      timeout=PATIENCE)
         assert [i["name"] for i in r.json()["instruments"]] == ["X310-1"]
     finally:
-        proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=15)
-    assert proc.returncode == 0, err
+        code = ui.stop()
+    assert code == 0, "".join(ui.err)
+    with pytest.raises(httpx.TransportError):
+        httpx.get(base + "/api/instruments", headers={"X-Distoxcal-Token": token}, timeout=5)
+
+
+def test_ctrl_c_stops_the_ui_while_a_request_is_in_hand(tmp_path: Path) -> None:
+    # An event stream never ends by itself: Ctrl-C must stop the server all the same.
+    ui = _Ui(tmp_path / "cal.sqlite")
+    try:
+        ui.line()
+        base, token = ui.line().split()[-1].split("/?token=")
+        with httpx.stream("GET", base + "/api/device/events",
+                          headers={"X-Distoxcal-Token": token}, timeout=PATIENCE) as stream:
+            assert stream.status_code == 200
+            code = ui.stop()
+    finally:
+        code = ui.stop()
+    assert code == 0, "".join(ui.err)
+
+
+def test_ctrl_c_as_soon_as_it_has_printed_stops_it(tmp_path: Path) -> None:
+    ui = _Ui(tmp_path / "cal.sqlite")
+    try:
+        ui.line()  # the server is up, the URL and the browser are next
+    finally:
+        code = ui.stop()
+    assert code == 0, "".join(ui.err)
 
 
 def test_ui_options() -> None:
@@ -83,3 +159,14 @@ def test_the_workbench_does_not_import_the_command_line() -> None:
     for f in sorted((PKG / "web").glob("*.py")):
         bad = [m for m in _imports(f) if m.startswith("distoxcal.cli")]
         assert not bad, f"{f} imports {bad}"
+
+
+def test_no_module_of_the_workbench_looks_for_parts_by_name() -> None:
+    # the scaffolding that answered "not in this build" is gone: plain imports only
+    for f in sorted((PKG / "web").rglob("*.py")):
+        text = f.read_text()
+        assert "import_module" not in text and "__import__" not in text, f
+        assert "not in this build" not in text, f
+    for f in sorted((PKG / "web" / "static").glob("*.js")):
+        text = f.read_text()
+        assert "not in this build" not in text and "import(" not in text, f

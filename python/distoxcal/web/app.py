@@ -80,6 +80,19 @@ def create_app(db: str | os.PathLike[str] | None = None, *, token: str | None = 
         """The version of distoxcal, and the database the workbench uses."""
         return {"version": __version__, "db": wb.db_path}
 
+    @app.get("/api/families", tags=["workbench"], summary="The instrument families")
+    def families() -> dict[str, Any]:
+        """Every instrument family distoxcal knows: its key (what the API takes), its name, the
+        other names files use for it, how it talks, its sensor sets, and whether it takes
+        non-linear terms (from which firmware)."""
+        from distoxcal.instruments import FAMILIES
+
+        return {"families": [
+            {"key": f.key, "title": f.title, "aliases": list(f.aliases), "link": f.link,
+             "sensor_sets": f.sensor_sets, "linear_only": f.linear_only,
+             "nonlinear_since": None if f.nonlinear_since is None else str(f.nonlinear_since)}
+            for f in FAMILIES.values()]}
+
     @app.get("/", include_in_schema=False)
     def index() -> FileResponse:
         return FileResponse(STATIC / "index.html", headers={"Cache-Control": "no-store"})

@@ -9,13 +9,12 @@ from fastapi import APIRouter, File, Form, Query, Request, UploadFile
 from fastapi.responses import HTMLResponse
 from starlette.concurrency import run_in_threadpool
 
-from distoxcal.store import StoredResult, calibrations, results
-from distoxcal.store.grouping import DEFAULT_TOLERANCE
+from distoxcal.store import DEFAULT_TOLERANCE, StoredResult
 from distoxcal.web import quality
 from distoxcal.web.errors import ApiError
 from distoxcal.web.models import MAX_ID, Compute
 from distoxcal.web.routes_store import _calibration, _check_id, _wb
-from distoxcal.web.views import calibration_dict, crossval_figures, result_dict, result_summary
+from distoxcal.web.views import crossval_figures, result_dict
 
 __all__ = ["router"]
 
@@ -28,21 +27,20 @@ def compute(request: Request, calibration_id: int, body: Compute) -> dict[str, A
     """Compute the calibration from its stored shots (deleted ones left out) and store it.
 
     Options left out come from the calibration's settings, then the defaults (``auto`` for the
-    algorithm is TopoDroid's choice by instrument). A result that did not converge is stored
-    all the same, and says so. ``warnings`` lists what was adjusted (an exit error below 1e-6
-    is raised to it).
+    algorithm is the cross-validated choice among what the instrument accepts). A result that
+    did not converge is stored all the same, and says so. ``warnings`` lists what was adjusted
+    (an exit error below 1e-6 is raised to it).
     """
     with _wb(request).store() as st, warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         cal = _calibration(st, calibration_id)
         stored = st.compute(cal, algorithm=body.algorithm, groups=body.groups, eps=body.eps,
                             max_iterations=body.max_iterations, sensor_set=body.sensor_set)
-        cal = st.calibration(cal)
+        cal_d = st.calibration_dict(cal)
     notes = [str(w.message) for w in caught]
     if stored.converged is False:
         notes.append(f"not converged: {stored.results[0].message}; stored all the same")
-    return {"result": result_summary(stored), "calibration": calibration_dict(cal, stored),
-            "warnings": notes}
+    return {"result": stored.to_dict(sets=False), "calibration": cal_d, "warnings": notes}
 
 
 @router.get("/calibrations/{calibration_id}/results", tags=["results"],
@@ -51,14 +49,15 @@ def list_results(request: Request, calibration_id: int) -> dict[str, Any]:
     """Every stored result, oldest first, with its settings and figures: to set side by side."""
     with _wb(request).store() as st:
         cal = _calibration(st, calibration_id)
-        return {"calibration_id": cal.id, "results": [result_summary(r) for r in st.results(cal)]}
+        return {"calibration_id": cal.id, "calibration": cal.name, "instrument": cal.instrument,
+                "results": [r.to_dict(sets=False) for r in st.results(cal)]}
 
 
 def _result(request: Request, result_id: int) -> tuple[StoredResult, Any, Any]:
     with _wb(request).store() as st:
-        stored = results.get(st.db, _check_id(result_id, "result"))
-        cal = calibrations.get(st.db, stored.calibration_id)
-        table = st.shots(cal)
+        stored = st.result(_check_id(result_id, "result"))
+        cal = st.calibration_dict(stored.calibration_id)
+        table = st.shots(stored.calibration_id)
     return stored, cal, table
 
 
@@ -75,15 +74,17 @@ def get_result(request: Request, result_id: int,
     calibrated direction of each shot for the sphere."""
     stored, cal, table = _result(request, result_id)
     d = result_dict(stored, table, tolerance=tolerance)
-    d["calibration"] = calibration_dict(cal)
+    d["calibration"] = cal
     d["coverage"] = quality.coverage_for(stored, table)
+    quality.result_extras(stored, table, d)
     return d
 
 
 @router.get("/results/{result_id}/crossval", tags=["results"],
             summary="In-sample and cross-validated errors")
 def get_crossval(request: Request, result_id: int) -> dict[str, Any]:
-    """The in-sample and leave-one-group-out spread of each set (``beyond.md`` 2)."""
+    """The in-sample spread of each set, and the spread with each group left out of the fit in
+    turn and computed from the others."""
     stored, _, table = _result(request, result_id)
     wb = _wb(request)
     hit = wb.cached("crossval", stored.id, _fingerprint(stored))
@@ -96,29 +97,25 @@ def get_crossval(request: Request, result_id: int) -> dict[str, Any]:
     return out
 
 
-@router.get("/quality", tags=["quality"], summary="Which quality tools this build has")
-def get_quality() -> dict[str, Any]:
-    """Coverage, validation, checks and the report: which of them this build offers."""
-    return quality.available()
-
-
 @router.get("/validate", tags=["quality"], summary="Validate two calibrations")
 def validate(request: Request,
              a: Annotated[int, Query(ge=1, le=MAX_ID, description="the current calibration")],
              b: Annotated[int, Query(ge=1, le=MAX_ID, description="the other calibration")]
              ) -> dict[str, Any]:
     """Each calibration's latest coefficients on the other's shots, and the direction
-    differences (``calibration.md`` 5.3), with both calibrations' figures side by side."""
+    differences (the angle between the directions the two give for the same shot), with both
+    calibrations' figures side by side."""
     with _wb(request).store() as st:
         cal_a, cal_b = _calibration(st, a), _calibration(st, b)
         ra, rb = st.latest_result(cal_a), st.latest_result(cal_b)
         ta, tb = st.shots(cal_a), st.shots(cal_b)
+        da, db = st.calibration_dict(cal_a), st.calibration_dict(cal_b)
     for cal, r, field in ((cal_a, ra, "a"), (cal_b, rb, "b")):
         if r is None or r.block is None:
             raise ApiError(422, f"calibration {cal.name!r} has no coefficients yet: compute it "
                                 "first", field, where="query")
     assert ra is not None and rb is not None
-    return {"a": calibration_dict(cal_a, ra), "b": calibration_dict(cal_b, rb),
+    return {"a": da, "b": db,
             "validation": quality.validation_for(ra, ta, rb, tb)}
 
 
@@ -157,19 +154,25 @@ async def check_raw(
     request: Request,
     file: Annotated[UploadFile, File(description="raw check shots: the simple CSV with two more "
                                                  "columns, leg and back")],
-    calibration_ids: Annotated[list[int], Form(description="calibrations to judge")],
+    calibration_ids: Annotated[list[int], Form(description="calibrations to judge")] = [],  # noqa: B006
+    result_files: Annotated[list[UploadFile], File(description="results' JSON files (as "
+                                                   "'distoxcal calibrate --json' writes) "
+                                                   "to judge")] = [],  # noqa: B006
     roll_spread_deg: Degrees = 0.5, back_deg: Degrees = 1.0,
 ) -> dict[str, Any]:
     """Raw check shots (taken in calibration mode) judged under each calibration's latest
-    result, best first: the spread of each leg's forward shots and its forward-back angle."""
+    result and each result file, best first: the spread of each leg's forward shots and its
+    forward-back angle."""
     data = await file.read()
+    result_data = [(f.filename or "result.json", await f.read()) for f in result_files]
     wb = _wb(request)
 
     def work() -> dict[str, Any]:
         with wb.store() as st:
             cals = [_calibration(st, i) for i in dict.fromkeys(calibration_ids)]
             return quality.check_raw_file(st, data, file.filename or "upload", cals,
-                                          roll_spread_deg=roll_spread_deg, back_deg=back_deg)
+                                          roll_spread_deg=roll_spread_deg, back_deg=back_deg,
+                                          result_files=result_data)
 
     out: dict[str, Any] = await run_in_threadpool(work)
     return out

@@ -20,7 +20,19 @@ function select(name, label, options, value = "", attrs = "") {
 function check(name, label, on = false) {
   return `<div class="field check"><input type="checkbox" id="f-${name}" name="${name}"${on ? " checked" : ""}><label for="f-${name}">${label}</label></div>`;
 }
-const FAMILIES = ["A3", "X310", "BLE", "Cavway", "BRIC", "SAP", "other"];
+// The instrument families, as distoxcal.instruments defines them (GET /api/families).
+let familyList = null;
+async function families() {
+  if (!familyList) familyList = (await get("/api/families")).families;
+  return familyList;
+}
+// The family a stored value names (its key, or a name files use for it), or null.
+function familyOf(value) {
+  const v = String(value ?? "").toLowerCase();
+  return (familyList || []).find((f) => f.key === v || f.title.toLowerCase() === v || f.aliases.some((a) => a.toLowerCase() === v)) || null;
+}
+function familyTitle(value) { const f = familyOf(value); return f ? f.title : String(value ?? ""); }
+function familyOptions() { return familyList.map((f) => [f.key, f.title]); }
 const ALGORITHMS = [["auto", "auto (by instrument and cross-validation)"], ["linear", "linear (Heeb)"],
   ["nonlinear", "non-linear (Heeb)"], ["min", "min (TopoDroid)"], ["ml", "maximum likelihood"]];
 const STORE_ALGORITHMS = [["auto", "auto"], ["linear", "linear"], ["nonlinear", "non-linear"]];
@@ -65,6 +77,33 @@ async function download(url, fallbackName) {
   return w ? w.split(" | ") : [];
 }
 
+// The verdict on a result: good, doubtful or bad, with the reasons.
+const VERDICT_WORDS = { good: "good", doubtful: "doubtful: look before you write it", bad: "bad: do not write it to the instrument" };
+function verdictBox(v) {
+  if (!v || !v.level) return "";
+  const reasons = (v.reasons || []).map((r) => `<li>${esc(r.text || r.code)}</li>`).join("");
+  return `<div class="verdict verdict-${esc(v.level)}" data-level="${esc(v.level)}"><b>Verdict: ${esc(VERDICT_WORDS[v.level] || v.level)}</b>${reasons ? `<ul class="notes">${reasons}</ul>` : ""}</div>`;
+}
+
+// What maximum likelihood adds: the uncertainty bound, the noise, the outliers.
+function mlNotes(s, nsets = 1) {
+  const lines = [];
+  const pre = nsets > 1 ? `set ${s.sensor_set}: ` : "";
+  if (s.bound_rms_deg !== null && s.bound_rms_deg !== undefined) lines.push(`<li data-k="bound">${pre}Uncertainty (Cramér-Rao bound): RMS ${fmt(s.bound_rms_deg, 3, "°")}, worst ${fmt(s.bound_max_deg, 3, "°")} over the sphere</li>`);
+  if (s.sigma_g !== null && s.sigma_g !== undefined) lines.push(`<li data-k="noise">${pre}Noise: G ${fmt(s.sigma_g, 1)}, M ${fmt(s.sigma_m, 1)} counts</li>`);
+  if (s.outliers !== null && s.outliers !== undefined) {
+    const w = s.outlier_weights || [];
+    lines.push(`<li data-k="outliers">${pre}Outliers: ${s.outliers.length ? s.outliers.map((i, k) => `${i + 1}${w[k] !== undefined && w[k] !== null ? ` (weight ${fmt(w[k], 2)})` : ""}`).join(", ") : "none"}</li>`);
+  }
+  return lines.length ? `<ul class="ml-notes small">${lines.join("")}</ul>` : "";
+}
+
+// The angle between the directions the two sensor sets give.
+function sensorDifference(d) {
+  if (!d) return "";
+  return `<p class="small" id="sensor-difference">Direction difference of the two sensor sets: ${fmt(d.mean_deg, 3, "°")} ± ${fmt(d.stddev_deg, 3, "°")} (max ${fmt(d.max_deg, 3, "°")})</p>`;
+}
+
 function figuresTable(s, id = "") {
   const p = id ? `id="${id}-` : "";
   const row = (key, label, value) => `<tr><td>${label}</td><td ${p ? `${p}${key}"` : ""}>${value}</td></tr>`;
@@ -103,23 +142,23 @@ async function fillCrossval(el, resultId) {
 
 // -- home: instruments and calibrations ---------------------------------------------------------
 async function home() {
-  const [ins, cals, fmts] = await Promise.all([get("/api/instruments"), get("/api/calibrations"), get("/api/formats")]);
+  const [ins, cals, fmts] = await Promise.all([get("/api/instruments"), get("/api/calibrations"), get("/api/formats"), families()]);
   const instOptions = ins.instruments.map((i) => [i.id, i.name]);
   const fmtOptions = fmts.formats.map((f) => [f.name, `${f.name}: ${f.description}`]);
   main.innerHTML = `<h1>Instruments and calibrations</h1>
-  <div class="grid">
     <section class="panel" id="instruments"><h2>Instruments</h2>
-      ${ins.instruments.length ? `<div class="scroll"><table><tr><th>name</th><th>family</th><th>address</th><th>firmware</th><th>comment</th><th class="num">calibrations</th><th></th></tr>
-      ${ins.instruments.map((i) => `<tr data-id="${i.id}"><td class="nowrap">${esc(i.name)}</td><td>${esc(i.family)}</td><td class="mono">${esc(i.address || "")}</td>
-        <td>${esc(i.firmware || "")}</td><td>${esc(i.comment)}</td><td class="num">${i.calibrations}</td>
-        <td><div class="row nowrap"><button data-act="edit-inst">Edit</button><button data-act="del-inst" class="danger">Delete</button>
-        <a href="#/instrument?instrument=${i.id}">Connect</a></div></td></tr>`).join("")}</table></div>` : '<p class="muted">No instrument yet: add one, or import a file.</p>'}
+      ${ins.instruments.length ? `<table id="instrument-list"><tr><th>name</th><th>family</th><th>address</th><th>firmware</th><th>comment</th><th class="num">calibrations</th><th></th></tr>
+      ${ins.instruments.map((i) => `<tr data-id="${i.id}"><td class="nowrap">${esc(i.name)}</td><td>${esc(familyTitle(i.family))}</td><td class="mono">${esc(i.address || "")}</td>
+        <td>${esc(i.firmware || "")}</td><td class="wrap">${esc(i.comment)}</td><td class="num">${i.calibrations}</td>
+        <td class="actions"><div class="row nowrap"><button data-act="edit-inst">Edit</button><button data-act="del-inst" class="danger">Delete</button>
+        <a href="#/instrument?instrument=${i.id}">Connect</a></div></td></tr>`).join("")}</table>` : '<p class="muted">No instrument yet: add one, or import a file.</p>'}
       <h3>New instrument</h3>
       <form id="new-instrument" class="row" autocomplete="off">
-        ${text("name", "name")}${select("family", "family", FAMILIES.map((f) => [f, f]), "X310")}
+        ${text("name", "name")}${select("family", "family", familyOptions(), "x310")}
         ${text("address", "Bluetooth address", "", 'placeholder="00:13:43:..."')}${text("firmware", "firmware", "", 'size="6"')}
         ${text("comment", "comment")}<button class="primary">Add</button></form>
     </section>
+  <div class="grid">
     <section class="panel" id="import"><h2>Import a file</h2>
       <form id="import-form" class="row" autocomplete="off">
         ${field("file", "file (CSV, TopoDroid, TopoLinux, PocketTopo, SexyTopo, device10.sqlite)", '<input type="file" id="f-file" name="file">')}
@@ -128,6 +167,7 @@ async function home() {
         ${select("instrument_id", "instrument", [["", "by the file, or the only one"], ...instOptions], "", "data-int")}
         ${text("instrument", "or a new instrument")}
         ${check("append", "add to the calibration of that name")}
+        ${check("skip_existing", "skip what is in the store already (TopoDroid's database)")}
         <button class="primary">Import</button></form>
       <div id="import-result"></div>
     </section>
@@ -154,6 +194,7 @@ async function home() {
     location.hash = `#/calibration/${c.id}`;
   });
   onSubmit(main.querySelector("#import-form"), async (v, form) => {
+    main.querySelector("#import-result").innerHTML = "";
     const fd = new FormData();
     const file = form.querySelector("[name=file]").files[0];
     if (!file) throw new ApiError(422, [{ loc: ["body", "file"], msg: "choose a file to import" }]);
@@ -174,7 +215,7 @@ async function home() {
     const inst = ins.instruments.find((i) => String(i.id) === id);
     if (b.dataset.act === "edit-inst") {
       modal(`<h2>Instrument ${esc(inst.name)}</h2><form id="edit-form" class="row" autocomplete="off">
-        ${text("name", "name", inst.name)}${select("family", "family", FAMILIES.map((f) => [f, f]), inst.family)}
+        ${text("name", "name", inst.name)}${select("family", "family", familyOptions(), (familyOf(inst.family) || { key: inst.family }).key)}
         ${text("address", "address", inst.address || "")}${text("firmware", "firmware", inst.firmware || "")}${text("comment", "comment", inst.comment)}
         <button class="primary">Save</button><button type="button" id="edit-cancel">Cancel</button></form>`);
       dialog.querySelector("#edit-cancel").onclick = closeModal;
@@ -256,7 +297,7 @@ const LEGEND = `<div class="legend">
   <span><i style="background:var(--d-found)"></i>found by the search</span></div>`;
 
 async function calibration(id) {
-  const [cal, q, fmts, sh] = await Promise.all([get(`/api/calibrations/${id}`), get("/api/quality"),
+  const [cal, fmts, sh] = await Promise.all([get(`/api/calibrations/${id}`),
     get("/api/formats"), get(`/api/calibrations/${id}/shots` + (view.minError !== null ? `?min_error=${view.minError}` : ""))]);
   const latest = cal.latest_result;
   const st = cal.settings;
@@ -267,7 +308,7 @@ async function calibration(id) {
     ${cal.comment ? `<span>${esc(cal.comment)}</span>` : ""}${cal.origin ? `<span class="muted small">${esc(cal.origin)}</span>` : ""}
     <button id="edit-cal">Edit</button>
     <span class="row"><select id="export-format" aria-label="export format">${fmts.formats.map((f) => `<option>${f.name}</option>`).join("")}</select><button id="export">Export</button></span>
-    ${q.report ? `<a href="/api/calibrations/${id}/report" target="_blank">Report</a>` : '<span class="muted small">report: not in this build</span>'}
+    ${latest ? `<a href="/api/calibrations/${id}/report" target="_blank" id="report-link">Report</a>` : ""}
     <a href="#/validate?a=${id}">Validate against another</a>
   </section>
   <div class="grid">
@@ -283,7 +324,7 @@ async function calibration(id) {
     </section>
     <section class="panel" id="latest"><h2>Latest result</h2>
       ${latest ? `<p><a href="#/result/${latest.id}" id="latest-link">Result ${latest.id}</a> <span class="muted">${esc(latest.created)} · ${esc(latest.algorithm || latest.origin)} · groups ${esc(latest.policy || "–")}</span></p>
-        ${figuresTable(latest, "fig")}<div id="latest-cv"></div>` : '<p class="muted" id="no-result">No result yet: compute one.</p>'}
+        <div id="latest-verdict"></div>${figuresTable(latest, "fig")}<div id="latest-ml"></div><div id="latest-cv"></div>` : '<p class="muted" id="no-result">No result yet: compute one.</p>'}
     </section>
   </div>
   ${latest ? `<div class="grid"><section class="panel"><div id="hist" class="plot"></div></section>
@@ -340,6 +381,8 @@ async function calibration(id) {
   if (latest) {
     fillCrossval(main.querySelector("#latest-cv"), latest.id);
     const full = await get(`/api/results/${latest.id}`);
+    main.querySelector("#latest-verdict").innerHTML = verdictBox(full.verdict);
+    main.querySelector("#latest-ml").innerHTML = full.sets.map((s) => mlNotes(s, full.sets.length)).join("") + sensorDifference(full.sensor_difference);
     plots.histogram(main.querySelector("#hist"), full.histogram);
     plots.sphere(main.querySelector("#sphere"), full.plot_shots, view.colourBy);
     main.querySelector("#f-colour").onchange = (e) => {
@@ -415,8 +458,9 @@ async function result(id) {
     <a href="#/instrument?result=${r.id}">Write to the instrument…</a></section>
   <div class="grid">
     ${r.sets.map((s) => `<section class="panel"><h2>Coefficients${r.sets.length > 1 ? `, sensor set ${s.sensor_set}` : ""}</h2>${coefficientTable(s)}
-      ${figuresTable(s, r.sets.length > 1 ? "" : "res")}${s.choice ? `<p class="small muted">auto: ${esc(s.choice)}</p>` : ""}
-      ${s.outliers && s.outliers.length ? `<p class="warning small">outliers (maximum likelihood): shots at ${s.outliers.map((i) => i + 1).join(", ")}</p>` : ""}</section>`).join("")}
+      ${verdictBox(s.verdict)}${figuresTable(s, r.sets.length > 1 ? "" : "res")}${s.choice ? `<p class="small muted">auto: ${esc(s.choice)}</p>` : ""}
+      ${mlNotes(s)}</section>`).join("")}
+    ${r.sensor_difference ? `<section class="panel">${sensorDifference(r.sensor_difference)}</section>` : ""}
     <section class="panel"><h2>Errors</h2><div id="cv"></div><div id="hist" class="plot"></div></section>
   </div>
   <div class="grid">
@@ -451,12 +495,12 @@ async function result(id) {
 
 // -- validation, checks -------------------------------------------------------------------------
 async function validatePage(params) {
-  const [cals, q] = await Promise.all([get("/api/calibrations"), get("/api/quality")]);
+  const cals = await get("/api/calibrations");
   const opts = cals.calibrations.map((c) => [c.id, `${c.name} (${c.instrument})`]);
   main.innerHTML = `<h1>Validate two calibrations</h1>
-    <section class="panel"><p class="muted">Each calibration's coefficients on the other's shots, and the difference of the directions the two give for every shot of both (calibration.md 5.3).</p>
+    <section class="panel"><p class="muted">Each calibration's coefficients on the other's shots, and the difference of the directions the two give for every shot of both.</p>
     <form id="validate-form" class="row">${select("a", "current calibration", opts, params.get("a") || "", "data-int")}${select("b", "other calibration", opts, params.get("b") || (opts[1] ? opts[1][0] : ""), "data-int")}<button class="primary">Validate</button></form>
-    ${q.validation ? "" : '<p class="warning" id="validation-missing">The validation function is not in this build of distoxcal yet; the two calibrations are shown side by side.</p>'}</section>
+</section>
     <div id="validation"></div>`;
   onSubmit(main.querySelector("#validate-form"), async (v) => {
     const r = await get(`/api/validate?a=${v.a}&b=${v.b}`);
@@ -495,23 +539,23 @@ function legTable(legs) {
 }
 
 async function checksPage() {
-  const [q, cals] = await Promise.all([get("/api/quality"), get("/api/calibrations")]);
+  const cals = await get("/api/calibrations");
   const computed = cals.calibrations.filter((c) => c.latest_result && !c.latest_result.imported);
   main.innerHTML = `<h1>Checks</h1>
-    ${q.checks ? "" : '<p class="warning panel" id="checks-missing">The check functions are not in this build of distoxcal yet (issue 4).</p>'}
     <div class="grid">
-    <section class="panel"><h2>Survey shots</h2><p class="muted small">Legs shot at several rolls and forward and back, and triangle closures (calibration.md 5.2, with its bugs fixed). A CSV with the header <code>from,to,length,azimuth,clino,roll</code>, or Survex data lines.</p>
+    <section class="panel"><h2>Survey shots</h2><p class="muted small">Legs shot at several rolls and forward and back, and triangle closures. A CSV with the header <code>from,to,length,azimuth,clino,roll</code>, or Survex data lines.</p>
       <form id="survey-form" class="row">${field("file", "file", '<input type="file" id="f-survey-file" name="file">')}
-        ${text("roll_spread_deg", "roll spread limit (°)", "0.5", 'size="4"')}${text("back_deg", "forward-back limit (°)", "1.0", 'size="4"')}<button class="primary"${q.checks ? "" : " disabled"}>Check</button></form>
+        ${text("roll_spread_deg", "roll spread limit (°)", "0.5", 'size="4"')}${text("back_deg", "forward-back limit (°)", "1.0", 'size="4"')}<button class="primary">Check</button></form>
       <div id="survey-result"></div></section>
-    <section class="panel"><h2>Raw check shots</h2><p class="muted small">Shots taken in calibration mode, in the simple CSV with two more columns, <code>leg</code> and <code>back</code>, judged under each calibration chosen, best first.</p>
+    <section class="panel"><h2>Raw check shots</h2><p class="muted small">Shots taken in calibration mode, in the simple CSV with two more columns, <code>leg</code> and <code>back</code>, judged under each calibration chosen and each result file given (as <code>distoxcal calibrate --json</code> writes it), best first.</p>
       <form id="raw-form" class="row">${field("file", "file", '<input type="file" id="f-raw-file" name="file">')}
         ${field("calibration_ids", "calibrations", `<select id="f-calibration_ids" name="calibration_ids" multiple size="4">${computed.map((c) => `<option value="${c.id}">${esc(c.name)} (${esc(c.instrument)})</option>`).join("")}</select>`)}
-        ${text("roll_spread_deg", "roll spread limit (°)", "0.5", 'size="4"')}${text("back_deg", "forward-back limit (°)", "1.0", 'size="4"')}<button class="primary"${q.checks ? "" : " disabled"}>Judge</button></form>
+        ${field("result_files", "or results' JSON files", '<input type="file" id="f-result-files" name="result_files" multiple accept=".json,application/json">')}
+        ${text("roll_spread_deg", "roll spread limit (°)", "0.5", 'size="4"')}${text("back_deg", "forward-back limit (°)", "1.0", 'size="4"')}<button class="primary">Judge</button></form>
       <div id="raw-result"></div></section></div>`;
   const upload = (form, url, extra) => async (v) => {
     const fd = new FormData();
-    const file = form.querySelector("[type=file]").files[0];
+    const file = form.querySelector("[name=file]").files[0];
     if (!file) throw new ApiError(422, [{ loc: ["body", "file"], msg: "choose a file" }]);
     fd.append("file", file, file.name);
     for (const k of ["roll_spread_deg", "back_deg"]) if (v[k] !== undefined) fd.append(k, v[k]);
@@ -528,9 +572,13 @@ async function checksPage() {
   const rf = main.querySelector("#raw-form");
   onSubmit(rf, async (v) => {
     const ids = [...rf.querySelector("[name=calibration_ids]").selectedOptions].map((o) => o.value);
-    if (!ids.length) throw new ApiError(422, [{ loc: ["body", "calibration_ids"], msg: "choose at least one calibration" }]);
+    const results = [...rf.querySelector("[name=result_files]").files];
+    if (!ids.length && !results.length) throw new ApiError(422, [{ loc: ["body", "calibration_ids"], msg: "choose at least one calibration, or a result's JSON file" }]);
     delete v.calibration_ids;
-    const r = await upload(rf, "/api/checks/raw", (fd) => ids.forEach((i) => fd.append("calibration_ids", i)))(v);
+    const r = await upload(rf, "/api/checks/raw", (fd) => {
+      ids.forEach((i) => fd.append("calibration_ids", i));
+      results.forEach((f) => fd.append("result_files", f, f.name));
+    })(v);
     main.querySelector("#raw-result").innerHTML = `<table id="ranking"><tr><th class="num">rank</th><th>calibration</th><th class="num">score (RMS)</th><th class="num">roll spread RMS</th><th class="num">forward-back RMS</th><th>flagged legs</th></tr>
       ${r.ranking.map((c, i) => `<tr><td class="num">${i + 1}</td><td>${esc(c.name)}</td><td class="num">${fmt(c.score_deg, 3, "°")}</td><td class="num">${fmt(c.spread_rms_deg, 3, "°")}</td><td class="num">${fmt(c.back_rms_deg, 3, "°")}</td><td>${(c.flagged || []).map(esc).join(", ")}</td></tr>`).join("")}</table>`;
   });
@@ -549,17 +597,18 @@ async function apiPage() {
 
 // -- the instrument -----------------------------------------------------------------------------
 async function instrumentPage(params) {
-  const [status, ports, ins, cals] = await Promise.all([get("/api/device"), get("/api/device/ports"), get("/api/instruments"), get("/api/calibrations")]);
+  const [status, ports, ins, cals] = await Promise.all([get("/api/device"), get("/api/device/ports"), get("/api/instruments"), get("/api/calibrations"), families()]);
   const preInst = ins.instruments.find((i) => String(i.id) === params.get("instrument"));
-  const famOf = { A3: "a3", X310: "x310", BLE: "ble", Cavway: "cavway" };
-  const fam = preInst ? famOf[preInst.family] || "x310" : status.family || "x310";
+  const talking = familyList.filter((f) => f.link);
+  const preFam = preInst ? familyOf(preInst.family) : null;
+  const fam = preFam && preFam.link ? preFam.key : (familyOf(status.family) || { key: "x310" }).key;
   const transport = status.connected ? status.transport : (preInst && preInst.address && ["ble", "cavway"].includes(fam) ? "ble" : "serial");
   const resultParam = params.get("result");
   main.innerHTML = `<h1>Instrument</h1>
   <div class="grid">
     <section class="panel" id="connect"><h2>Connection</h2><div id="device-status"></div>
       <form id="connect-form" class="row" autocomplete="off">
-        ${select("family", "family", [["a3", "DistoX A3"], ["x310", "DistoX2 (X310)"], ["ble", "DistoX BLE"], ["cavway", "Cavway X1"]], fam)}
+        ${select("family", "family", talking.map((f) => [f.key, f.title]), fam)}
         ${select("transport", "by", [["serial", "serial port (Bluetooth SPP)"], ["ble", "Bluetooth LE"], ["simulated", "a simulated instrument"]], transport)}
         ${text("port", "serial port", status.connected && status.transport === "serial" ? status.link : "", `list="port-list" placeholder="/dev/rfcomm0"`)}<datalist id="port-list">${ports.serial.map((p) => `<option value="${esc(p.port)}">${esc(p.description)}</option>`).join("")}</datalist>
         ${text("address", "BLE address", preInst && preInst.address ? preInst.address : "")}
@@ -599,7 +648,7 @@ async function instrumentPage(params) {
 
   const log = main.querySelector("#event-log");
   const live = main.querySelector("#live-shots");
-  const logLine = (t) => { const p = document.createElement("div"); p.textContent = `${new Date().toLocaleTimeString()} ${t}`; log.prepend(p); };
+  const logLine = (t, cls = "") => { const p = document.createElement("div"); p.className = `event ${cls}`; p.textContent = `${new Date().toLocaleTimeString()} ${t}`; log.prepend(p); };
   const source = new EventSource(`/api/device/events?after=${status.last_event}`);
   const refresh = async () => showStatus(await get("/api/device"));
   source.addEventListener("shot", (e) => {
@@ -611,7 +660,15 @@ async function instrumentPage(params) {
     main.querySelector("#download-state").textContent = `downloading: ${d.taken} shot(s), the latest is shot ${d.seq}`;
   });
   for (const kind of ["connected", "disconnected", "mode", "download", "done", "error", "upload"]) {
-    source.addEventListener(kind, (e) => { logLine(`${kind}: ${e.data}`); refresh(); });
+    source.addEventListener(kind, (e) => {
+      // The stream closes every so often and the browser reconnects: that is an "error" event
+      // without data, not an event of the instrument.
+      if (e.data === undefined) return;
+      let d = {};
+      try { d = JSON.parse(e.data); } catch { d = { message: e.data }; }
+      logLine(eventWords(kind, d), kind === "error" || (kind === "upload" && !d.ok) ? "error" : "");
+      refresh();
+    });
   }
   leave = () => source.close();
 
@@ -651,17 +708,32 @@ async function instrumentPage(params) {
     const out = main.querySelector("#upload-result");
     if (c.errors.length) { out.innerHTML = `<p class="error">Cannot write:</p>${notes(c.errors, "error")}`; return; }
     const d = modal(`<h2>Write coefficients</h2><p>${esc(c.question)}</p>${c.warnings.length ? `<p class="warning">Warnings:</p>${notes(c.warnings)}` : "<p>No warnings.</p>"}
-      <p class="small">The instrument's coefficients are read and kept as a result first, then the new ones are written and read back; on any mismatch the old ones are written back.</p>
+      <p class="small">The instrument's coefficients are read and kept as a backup first, then the new ones are written and read back; on any mismatch the old ones are written back.</p>
       <form method="dialog" class="row"><button value="ok" class="primary" id="upload-confirm">Write${c.warnings.length ? " despite the warnings" : ""}</button><button value="cancel" id="upload-cancel">Cancel</button></form>`);
     d.addEventListener("close", async () => {
       if (d.returnValue !== "ok") { out.innerHTML = '<p class="muted">Not written.</p>'; return; }
       out.innerHTML = '<p class="muted">Writing…</p>';
       try {
         const w = await post("/api/device/upload", { result_id: c.result_id, confirm: c.confirm });
-        out.innerHTML = `<p class="${w.ok ? "okmsg" : "error"}" id="upload-done">${w.ok ? "The instrument holds the new coefficients" : "The instrument holds its old coefficients"}: ${esc(w.message)}${w.backup_result_id ? ` (backup kept as result <a href="#/result/${w.backup_result_id}">${w.backup_result_id}</a>)` : ""}.</p>`;
+        out.innerHTML = `<p class="${w.ok ? "okmsg" : "error"}" id="upload-done">${w.ok ? "The instrument holds the new coefficients" : "The instrument holds its old coefficients"}: ${esc(w.message)}${(w.backup_id ?? w.backup_result_id) ? ` (the old block is kept as backup ${w.backup_id ?? w.backup_result_id})` : ""}.</p>`;
       } catch (err) { out.innerHTML = `<p class="error">${esc(err instanceof ApiError ? err.text() : err)}</p>`; }
     }, { once: true });
   });
+}
+
+// An event of the instrument, in words.
+function eventWords(kind, d) {
+  const shots = (n) => `${n ?? 0} shot${n === 1 ? "" : "s"}`;
+  switch (kind) {
+    case "connected": return `Connected to ${familyTitle(d.family)} on ${d.link}${d.firmware ? `, firmware ${d.firmware}` : ""}; calibration mode ${d.calibration_mode ? "on" : "off"}.`;
+    case "disconnected": return `Disconnected${d.link ? ` from ${d.link}` : ""}.`;
+    case "mode": return `Calibration mode ${d.calibration_mode ? "on" : "off"}.`;
+    case "download": return `Downloading into ${d.name}.`;
+    case "done": return `Download finished: ${shots(d.taken)}${d.reason ? ` (${d.reason})` : ""}.`;
+    case "error": return `The download stopped after ${shots(d.taken)}: ${d.message || "an error"}.`;
+    case "upload": return d.ok ? `Coefficients of result ${d.result_id} written: ${d.message}` : `Writing the coefficients of result ${d.result_id} failed: ${d.message}`;
+    default: return `${kind}.`;
+  }
 }
 
 // -- router -------------------------------------------------------------------------------------

@@ -8,7 +8,7 @@ export function groupColour(g) {
   return `hsl(${(g * 137.508) % 360}, 68%, 42%)`;
 }
 
-// TopoDroid's histogram: 0.1° bins, a yellow line at 0.5°, a red one at 1.0° (calibration.md 5.1).
+// TopoDroid's histogram: 0.1° bins, a yellow line at 0.5°, a red one at 1.0°.
 export function histogram(el, h, title = "Error histogram", xmax = 2) {
   const x = h.counts.map((_, i) => (i + 0.5) * h.bin_deg);
   const traces = [{ type: "bar", x, y: h.counts, width: h.bin_deg * 0.92,
@@ -110,23 +110,35 @@ export function groupBars(el, groups) {
   return Plotly.react(el, traces, layout, CONFIG);
 }
 
-// The two coverage discs (calibration.md 5.4): upper and lower hemisphere seen from above, north
-// up, east right; green covered, red uncovered.
+// The two coverage discs: upper and lower hemisphere seen from above, north up, east right;
+// green covered, red uncovered. Each disc is drawn whole, with room around it for its N and E.
 export function coverageDiscs(el, cov, kind = "raw") {
   const d = (cov.discs || []).find((x) => x.kind === kind) || cov.discs[0];
   const pct = kind === "calibrated" ? cov.calibrated_percent : cov.raw_percent;
+  const n = d.upper.length;
+  const c = (n - 1) / 2;
+  const pad = Math.max(6, Math.round(n * 0.09));
   const traces = ["upper", "lower"].map((half, i) => ({
     type: "heatmap", z: d[half], xaxis: i ? "x2" : "x", yaxis: i ? "y2" : "y",
     colorscale: [[0, "#00c000"], [1, "#e00000"]], zmin: 0, zmax: 1, showscale: false,
     hovertemplate: "uncovered %{z:.2f}<extra></extra>" }));
-  const axis = (anchor, t) => ({ visible: false, scaleanchor: anchor, constrain: "domain" });
+  const range = [-pad, n - 1 + pad];
+  const xaxis = (anchor, domain) => ({ visible: false, range, domain, scaleanchor: anchor, scaleratio: 1, constrain: "domain" });
+  const yaxis = () => ({ visible: false, range: [n - 1 + pad, -pad], constrain: "domain" });
+  const marks = [];
+  for (const [xa, ya] of [["x", "y"], ["x2", "y2"]]) {
+    marks.push({ text: "<b>N</b>", x: c, y: -pad / 2, xref: xa, yref: ya, showarrow: false, font: { size: 13 } });
+    marks.push({ text: "<b>E</b>", x: n - 1 + pad / 2, y: c, xref: xa, yref: ya, showarrow: false, font: { size: 13 } });
+  }
+  const circle = (xa, ya) => ({ type: "circle", xref: xa, yref: ya, x0: -0.5, x1: n - 0.5, y0: -0.5, y1: n - 0.5, line: { color: "#555", width: 1 } });
   const layout = {
-    margin: { l: 10, r: 10, t: 50, b: 10 }, showlegend: false,
+    margin: { l: 10, r: 10, t: 56, b: 10 }, showlegend: false, height: 360,
     title: { text: `${d.kind} coverage ${pct === null || pct === undefined ? "–" : pct.toFixed(1) + " %"}${pct !== null && pct < 95 ? " (below 95 %)" : ""}`, font: { size: 14 } },
-    xaxis: { ...axis("y"), domain: [0, 0.48] }, yaxis: { visible: false, autorange: "reversed" },
-    xaxis2: { ...axis("y2"), domain: [0.52, 1] }, yaxis2: { visible: false, autorange: "reversed" },
-    annotations: [["upper hemisphere", 0.24], ["lower hemisphere", 0.76]].map(([t, x]) => ({
-      text: t, x, y: 1.04, xref: "paper", yref: "paper", showarrow: false, font: { size: 12 } })),
+    xaxis: xaxis("y", [0, 0.47]), yaxis: yaxis(),
+    xaxis2: xaxis("y2", [0.53, 1]), yaxis2: yaxis(),
+    shapes: [circle("x", "y"), circle("x2", "y2")],
+    annotations: [...[["upper hemisphere", 0.235], ["lower hemisphere", 0.765]].map(([t, x]) => ({
+      text: t, x, y: 1.0, yanchor: "bottom", xref: "paper", yref: "paper", showarrow: false, font: { size: 12 } })), ...marks],
   };
   return Plotly.react(el, traces, layout, CONFIG);
 }
