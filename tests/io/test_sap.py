@@ -37,10 +37,11 @@ def test_every_sap_file_loads_in_the_distox_frame(path: Path) -> None:
     assert np.abs(s.raw).max() < 32768
     assert np.linalg.norm(s.raw[:, 3:], axis=1).mean() == pytest.approx(16000, abs=1)
     assert np.linalg.norm(s.raw[:, :3], axis=1).mean() == pytest.approx(16000, rel=0.01)  # 1 g
-    if path.name == "HC_improved.json":  # no HC_improved.cfg beside it
-        assert "--axes gy,gx,gz,mx,my,-mz" in s.warnings[0]
-        return
-    assert s.warnings == ()
+    if path.name == "HC_improved.json":  # no HC_improved.cfg beside it: SAP6's usual axes
+        assert "SAP6's usual sensor axes are taken" in s.warnings[0]
+        np.testing.assert_array_equal(s.meta["sap:mag_axes"], "+X+Y-Z")
+    else:
+        assert s.warnings == ()
     # The laser is the DistoX x axis: within each roll group the clino stays put while the
     # roll goes round (pufine's rolls span only about 120 degrees).
     ang = s.uncalibrated()
@@ -111,12 +112,26 @@ def test_npz_equals_the_published_conversion() -> None:
 
 def test_sap6_reads_the_cfg_beside_it(tmp_path: Path) -> None:
     shutil.copy(SAP6 / "BB.json", tmp_path / "BB.json")
-    alone = load(tmp_path / "BB.json")
-    assert alone.warnings and alone.meta["sap:mag_axes"] == "+X+Y+Z"
+    alone = load(tmp_path / "BB.json")  # SAP6's usual axes, said
+    assert alone.warnings and alone.meta["sap:mag_axes"] == "+X+Y-Z"
     shutil.copy(SAP6 / "BB.cfg", tmp_path / "BB.cfg")
     s = load(tmp_path / "BB.json")
+    assert s.warnings == ()
     assert (s.meta["sap:mag_axes"], s.meta["sap:grav_axes"]) == ("+X+Y-Z", "-Y-X+Z")
-    np.testing.assert_array_equal(s.raw, load(SAP6 / "BB.json").raw)
+    np.testing.assert_array_equal(s.raw, alone.raw)
+    # another device's .cfg: its maps apply (here the raw axes as the device's)
+    cfg = json.loads((SAP6 / "BB.cfg").read_text())
+    cfg["mag_axes"] = cfg["grav_axes"] = "+X+Y+Z"
+    (tmp_path / "BB.cfg").write_text(json.dumps(cfg))
+    other = load(tmp_path / "BB.json")
+    assert other.meta["sap:grav_axes"] == "+X+Y+Z"
+    np.testing.assert_array_equal(other.raw[:, 2], s.raw[:, 2])  # z stays; x and y swap
+    np.testing.assert_array_equal(other.raw[:, 0], s.raw[:, 1])
+    np.testing.assert_array_equal(other.raw[:, 5], -s.raw[:, 5])
+    cfg["grav_axes"] = "+X+X+Z"
+    (tmp_path / "BB.cfg").write_text(json.dumps(cfg))
+    with pytest.raises(ParseError, match="grav_axes"):
+        load(tmp_path / "BB.json")
     # bytes have no folder: no .cfg, and the warning says so
     assert load((SAP6 / "BB.json").read_bytes(), name="BB.json").warnings
 

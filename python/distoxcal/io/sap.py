@@ -6,8 +6,9 @@ Three formats, all of them readings in physical units in SAP's own frame:
   the magnetometer in µT and the accelerometer in m/s², each in its sensor's own axes. The
   device's ``.cfg`` beside the file (same name, suffix ``.cfg``) says how each sensor's axes sit
   in the device: ``"mag_axes": "+X+Y-Z"``, ``"grav_axes": "-Y-X+Z"`` (device axis ``i`` is the
-  signed raw axis written at place ``i``). Without a ``.cfg`` the readings are taken as device
-  axes, and ``Shots.warnings`` says so.
+  signed raw axis written at place ``i``). Without a ``.cfg`` SAP6's usual axes are taken (the
+  ones above, which every SAP6 here has; taking the raw axes as the device's would mirror both
+  sensors alike, which no calibration can see), and ``Shots.warnings`` says so.
 - **SAP5's ``.cal``** (``sap5-cal``): ``{"name", "firmware", "shots": {"mag": [...], "grav":
   [...]}, "conf"}``, flat lists of x, y, z triples in device axes, µT and g, padded at the end with
   NaN or null (the padding is dropped). ``name`` becomes the shots' name; ``conf`` (the device's
@@ -45,7 +46,7 @@ from distoxcal.io._fields import note, short
 from distoxcal.shots import Shots
 
 __all__ = ["COUNTS_PER_G", "SAP6_GRAV_AXES", "SAP6_MAG_AXES", "STANDARD_GRAVITY", "TO_DISTOX",
-           "axes_matrix", "distox_axes", "read_cal",
+           "axes_matrix", "read_cal",
            "read_npz", "read_sap6", "sniff_cal", "sniff_npz", "sniff_sap6", "write_cal",
            "write_sap6"]
 
@@ -86,25 +87,6 @@ SAP6_MAG_AXES = "+X+Y-Z"
 """The magnetometer's axes in the SAP6 devices' own configurations."""
 SAP6_GRAV_AXES = "-Y-X+Z"
 """The accelerometer's axes in the SAP6 devices' own configurations."""
-
-
-def distox_axes(grav_axes: str, mag_axes: str) -> str:
-    """The ``--axes`` map (DistoX frame) that does what the two sensors' SAP axis maps do to
-    readings already turned into the DistoX frame as if they were device axes.
-
-    >>> distox_axes("+X+Y+Z", "+X+Y+Z")
-    'gx,gy,gz,mx,my,mz'
-    >>> distox_axes("-Y-X+Z", "+X+Y-Z")
-    'gy,gx,gz,mx,my,-mz'
-
-    """
-    parts = []
-    for prefix, axes in (("g", grav_axes), ("m", mag_axes)):
-        b = TO_DISTOX @ axes_matrix(axes) @ TO_DISTOX.T
-        for row in b:
-            j = int(np.flatnonzero(row)[0])
-            parts.append(f"{'-' if row[j] < 0 else ''}{prefix}{'xyz'[j]}")
-    return ",".join(parts)
 
 
 def _line(text: str, key: str) -> int:
@@ -250,12 +232,11 @@ def read_sap6(path: str, text: str, folder: Path | None = None) -> Shots:
     if cfg is not None and cfg.is_file():
         mag_axes, grav_axes = _cfg_axes(path, cfg)
     else:
-        mag_axes = grav_axes = "+X+Y+Z"
+        mag_axes, grav_axes = SAP6_MAG_AXES, SAP6_GRAV_AXES
         warnings.append(
-            f"no {Path(path).stem}.cfg beside the file: each sensor's axes are taken as the "
-            "device's (+X+Y+Z); put the device's .cfg beside it, or give the axes at compute "
-            f"time: for SAP6's usual mag {SAP6_MAG_AXES}, grav {SAP6_GRAV_AXES} that is --axes "
-            f"{distox_axes(SAP6_GRAV_AXES, SAP6_MAG_AXES)}")
+            f"no {Path(path).stem}.cfg beside the file: SAP6's usual sensor axes are taken (mag "
+            f"{SAP6_MAG_AXES}, grav {SAP6_GRAV_AXES}, as every SAP6 here has); if this device's "
+            "differ, put its .cfg beside the file")
     meta = {"sap:mag_axes": mag_axes, "sap:grav_axes": grav_axes}
     return _counts(path, g, m, meta=meta, device_axes=(axes_matrix(grav_axes),
                                                        axes_matrix(mag_axes)),
@@ -282,15 +263,16 @@ def _units(shots: Shots, notes: list[str] | None, fmt: str) -> tuple[np.ndarray,
 def write_sap6(shots: Shots, *, notes: list[str] | None = None) -> str:
     """mag_cal's JSON of the shots not deleted, in the sensors' axes the shots were read with.
 
-    Shots not read from SAP6 are written in device axes (``+X+Y+Z``, as with no ``.cfg``); the
+    Shots not read from SAP6 are written in SAP6's usual axes (as read with no ``.cfg``); the
     field's scale is the one they were read with, else 50 µT for the mean magnitude.
     """
     g, m = _units(shots, notes, "SAP6's JSON")
     out = {}
-    for key, arr, axes, scale in (("mag", m, "sap:mag_axes", 1.0),
-                                  ("grav", g, "sap:grav_axes", STANDARD_GRAVITY)):
-        a = shots.meta.get(axes, "+X+Y+Z")
-        mat = axes_matrix(a if isinstance(a, str) else "+X+Y+Z")
+    for key, arr, axes, usual, scale in (
+            ("mag", m, "sap:mag_axes", SAP6_MAG_AXES, 1.0),
+            ("grav", g, "sap:grav_axes", SAP6_GRAV_AXES, STANDARD_GRAVITY)):
+        a = shots.meta.get(axes, usual)
+        mat = axes_matrix(a if isinstance(a, str) else usual)
         out[key] = [[round(float(x), 6) for x in row] for row in arr @ mat * scale]
     return json.dumps(out) + "\n"
 
