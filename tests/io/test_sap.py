@@ -251,3 +251,18 @@ def test_an_npz_under_another_name_is_found() -> None:
         load(b"\xff\xfe" + data[4:], name="x.csv")
     with pytest.raises(ParseError, match="not a UTF-8 text file"):
         load(data, name="pu.csv", format="csv")
+
+
+def test_sap5_devices_agree_on_the_dip() -> None:
+    """Seven SAP5 devices calibrated at one place (SAP5's sample data) and the pu test set find
+    the same dip, about 66.6 degrees, as they must if the rotation and G's sign are right; an
+    upside-down G would give the dip's opposite, a mirrored frame something else."""
+    dips = []
+    for name in ("ai", "bi", "ee", "fb", "hj", "hj2", "jd"):
+        r = distoxcal.calibrate(load(CAL / f"{name}.json"), algorithm="linear", crossval=False)
+        assert r.converged, name
+        dips.append(r.figures.dip_deg)
+    assert max(dips) - min(dips) < 0.2
+    r = distoxcal.calibrate(load(NPZ / "pu.npz"), algorithm="linear", crossval=False)
+    assert r.figures.dip_deg == pytest.approx(float(np.mean(dips)), abs=0.3)
+    assert 66 < np.mean(dips) < 67.5
