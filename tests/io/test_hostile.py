@@ -7,6 +7,7 @@ import json
 import math
 import shutil
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -119,3 +120,22 @@ def test_topodroid_database_with_thousands_of_digits(tmp_path: Path) -> None:
         topodroid_db.read(p)
     assert e.value.field == "gms.grp" and "calibId 1 id 3" in str(e.value)
     assert "(5000 characters)" in str(e.value) and len(str(e.value)) < 300
+
+
+def test_topodroid_database_is_read_in_one_pass(monkeypatch: pytest.MonkeyPatch) -> None:
+    """One query of gms for all calibrations: a query each scanned the whole table once per
+    calibration (gms has no index on calibId), 16 s for 2000 calibrations (BENCHMARKS.md)."""
+    import sqlite3
+
+    statements: list[str] = []
+    real = sqlite3.connect
+
+    def connect(*a: Any, **k: Any) -> sqlite3.Connection:
+        conn = real(*a, **k)
+        conn.set_trace_callback(statements.append)
+        return conn
+
+    monkeypatch.setattr(topodroid_db.sqlite3, "connect", connect)
+    td = topodroid_db.read(DATA / "formats/topodroid-device10.sqlite")
+    assert len(td.calibrations) == 4
+    assert len([s for s in statements if "FROM gms" in s]) == 1
