@@ -642,10 +642,11 @@ def judge(shots: Shots, result: CalibrationResult, *, expected_dip: float | None
     fatal = any(r.code in ("non-finite", "degenerate-fit") for r in reasons)
     mirrored = [r for r in reasons if r.code == "mirrored-axes"]
     # The design is judged from the raw orientations (raw axes are the device's within some
-    # degrees: plenty for a design) and, where the fit is sound, from the calibrated ones too;
-    # the worse of the two counts, so that a fit that wandered cannot make a design look better.
+    # degrees: plenty for a design) and, where the fit converged and is sound, from the
+    # calibrated ones too; the worse of the two counts, so that a fit that wandered cannot make a
+    # design look better (nor one that stopped half-way worse).
     design = design_bound(shots, groups, None)
-    if not (fatal or mirrored):
+    if not (fatal or mirrored) and result.converged:
         calibrated = design_bound(shots, groups, result)
         if not calibrated.ratio <= design.ratio:
             design = calibrated

@@ -246,3 +246,22 @@ def test_a_mirrored_second_sensor_set_names_axes2() -> None:
     r = _calibrate(shots, "linear", sensor_set=2)
     assert r.verdict is not None and r.verdict.level == "bad"
     assert "--axes2 gx,gy,gz,mx,-my,mz" in r.verdict.reasons[0].text
+
+
+SAP_FILES = sorted([*(DATA / "real/sap/SAP6").glob("*.json"),
+                    *(DATA / "real/sap/cal_data").glob("*.json")])
+
+
+@pytest.mark.parametrize("path", SAP_FILES, ids=lambda p: f"{p.parent.name}/{p.name}")
+def test_sap_calibration_files_are_doubtful_by_their_layout_never_mirrored(path: Path) -> None:
+    """SAP's 24-shot layout, from its own files: clear of every mirrored-axes test, doubtful for
+    its design (2.3 to 4.3 times the standard's bound) and its two roll groups."""
+    shots = distoxcal.load(path)
+    r = _calibrate(shots, "ml")
+    assert len(shots) == 24 and r.verdict is not None
+    assert turn_agreement(shots.raw_f64, r.groups) > 0.99
+    assert angle_consistency(shots.raw_f64) < 1.0
+    assert frame_rotation_deg(r.aG, r.aM)[0] < 6.0
+    assert r.verdict.level == "doubtful"
+    assert {"underdetermined", "few-groups"} <= set(r.verdict.codes)
+    assert r.verdict.design_ratio is not None and 2.0 < r.verdict.design_ratio < 4.5
