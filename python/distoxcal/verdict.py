@@ -51,6 +51,7 @@ __all__ = [
     "axis_fixes",
     "design_bound",
     "fit_reasons",
+    "frame_rotation_deg",
     "judge",
     "turn_agreement",
 ]
