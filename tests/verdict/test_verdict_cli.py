@@ -69,3 +69,12 @@ def test_simulate_refuses_a_swap_across_sensors(tmp_path: Path,
                                                 capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["simulate", str(tmp_path), "--seed", "1", "--swap", "gx,mx"]) == 2
     assert "swap" in capsys.readouterr().err
+
+
+def test_the_report_shows_the_verdict(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "r.html"
+    assert main(["calibrate", str(EXT / "ponycal-lwb-rr1/LWB-RR1.csv"), "--no-shots",
+                 "--report", str(out)]) == EXIT_BAD_VERDICT
+    text = out.read_text()
+    assert "<th>verdict</th><td>bad: mirrored-axes</td>" in text
+    assert "<h2>Verdict: bad</h2>" in text and "--axes gx,-gy,gz,mx,my,mz" in text

@@ -91,6 +91,9 @@ def _summary(d: ReportData) -> list[tuple[str, str]]:
     ins: Mapping[str, float] = r.in_sample or {}
     cv: Mapping[str, float] = r.crossval or {}
     rows = [(k, v) for k, v in d.info.items()]
+    if r.verdict is not None:
+        rows.append(("verdict", r.verdict.level + (": " + ", ".join(r.verdict.codes)
+                                                   if r.verdict.codes else "")))
     rows += [
         ("algorithm", r.algorithm + (f" ({r.choice})" if r.choice else "")),
         ("groups", f"{r.policy}; sensor set {r.sensor_set}"),
@@ -129,6 +132,15 @@ def _coefficients(r: CalibrationResult) -> list[list[str]]:
     return out
 
 
+def _verdict_html(r: CalibrationResult) -> str:
+    """The verdict's reasons, each with what to do (none for a good verdict)."""
+    if r.verdict is None or not r.verdict.reasons:
+        return ""
+    items = "".join(f"<li><b>{html.escape(x.code)}</b> ({html.escape(x.level)}): "
+                    f"{html.escape(x.text)}</li>" for x in r.verdict.reasons)
+    return f"<h2>Verdict: {html.escape(r.verdict.level)}</h2><ul>{items}</ul>"
+
+
 def _html(d: ReportData) -> str:
     from distoxcal import __version__
     from distoxcal.report.plots import coverage_figure, histogram_figure, png_bytes
@@ -161,6 +173,7 @@ table.shots td:last-child {{ text-align: left; color: #a40000; }}
 <p>Calibration report written by distoxcal {__version__} on {_dt.date.today().isoformat()};
 {len(d.shots)} shots, {flagged} flagged.</p>
 <table>{summary}</table>
+{_verdict_html(d.result)}
 <h2>Coefficients</h2>
 {table(["", "b", "A x", "A y", "A z"], _coefficients(d.result), "coeff")}
 <h2>Errors</h2>
