@@ -9,6 +9,7 @@ NUL, lone surrogates, non-finite numbers, and large files.
 from __future__ import annotations
 
 import json
+import math
 import shutil
 import sqlite3
 import tempfile
@@ -265,7 +266,9 @@ def test_damaged_topodroid_database(edits: list[tuple[int, int]], cut: bool) -> 
 @given(st.sampled_from(["id", "name", "coeff", "algo", "sensors", "dip", "grp", "gx", "mzt",
                         "status", "time", "error"]),
        st.one_of(st.none(), st.integers(-2**63, 2**63 - 1), st.floats(allow_nan=True),
-                 st.text(max_size=10), st.binary(max_size=120)))
+                 st.text(max_size=10), st.binary(max_size=120),
+                 st.sampled_from(["9" * 5000, "9" * 4999 + "x", "1e400", "Infinity", "\x00",
+                                  float("inf"), -float("inf"), 2**63 - 1])))
 def test_odd_values_in_topodroid_columns(col: str, value: object) -> None:
     """Any value SQLite can hold in any column: read cleanly or a ParseError naming it."""
     with tempfile.TemporaryDirectory() as d:
@@ -285,3 +288,15 @@ def test_odd_values_in_topodroid_columns(col: str, value: object) -> None:
         for c in td.calibrations:
             if len(c.shots):
                 valid(c.shots)
+            for v in (c.error, c.max_error, c.stddev, c.delta_bh, c.dip, c.roll):
+                assert not math.isinf(v)
+            assert not np.isinf(c.errors_rad).any() and not np.isinf(c.times).any()
+        # what was read imports, or is refused cleanly, and the store's JSON is strict JSON
+        with Store(Path(d) / "s.sqlite") as st_:
+            try:
+                st_.import_topodroid(p)
+            except DistoxcalError:
+                return
+            for cal in st_.calibrations():
+                json.dumps(st_.calibration_dict(cal.id), allow_nan=False)
+                json.dumps(st_.shots(cal.id).to_dict(), allow_nan=False)
