@@ -23,14 +23,15 @@ def test_cli_exit_codes(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
     v = json.loads(capsys.readouterr().out)["verdict"]
     assert v["level"] == "good" and v["reasons"] == [] and 0.9 < v["design_ratio"] < 1.1
     # A set the project never saw, written by the simulator with one axis negated.
-    out = tmp_path / "sim"
-    assert main(["simulate", str(out), "--seed", "4801", "--flip", "mz"]) == 0
-    capsys.readouterr()
-    for algorithm in ALGORITHMS:
-        assert main(["calibrate", str(out / "calib.csv"), "--algorithm", algorithm,
-                     "--json"]) == EXIT_BAD_VERDICT
-        d = json.loads(capsys.readouterr().out)
-        assert "mirrored-axes" in [x["code"] for x in d["verdict"]["reasons"]]
+    for k, change in enumerate((["--flip", "mz"], ["--swap", "mx,my"], ["--flip", "gx"])):
+        out = tmp_path / f"sim{k}"
+        assert main(["simulate", str(out), "--seed", str(4801 + k), *change]) == 0
+        capsys.readouterr()
+        for algorithm in ALGORITHMS:
+            assert main(["calibrate", str(out / "calib.csv"), "--algorithm", algorithm,
+                         "--json"]) == EXIT_BAD_VERDICT
+            d = json.loads(capsys.readouterr().out)
+            assert "mirrored-axes" in [x["code"] for x in d["verdict"]["reasons"]]
 
 
 def test_calib_compute_exits_4_on_a_bad_verdict(tmp_path: Path,
