@@ -1,0 +1,781 @@
+"""A guided calibration: each arriving shot placed, checked and fitted, and an honest stop.
+
+:class:`Guide` keeps the shots of a session; :meth:`Guide.add` takes one and returns an
+:class:`Update`, a frozen picture of the whole session after it: where every shot fell in the
+standard design, which slots are filled and which are missing, what to shoot next, the problems
+named (a shot that moved, a skipped or doubled roll, a shot near iron), the running fit and its
+Cramér-Rao bound from 16 shots on, and whether the stop rule holds. The picture is recomputed
+from the shots each time, so deleting a shot (:meth:`Guide.delete`, :meth:`Guide.delete_last`)
+gives the same picture as never having taken it.
+
+The bound is the verdict's design bound (:func:`distoxcal.verdict.design_bound`, per unit of
+noise, RMS and worst over the sphere) times the noise the running maximum-likelihood fit
+estimates from the shots themselves (its sensor noise, pointing scatter included).
+
+>>> from distoxcal.device.sim.caver import Caver
+>>> caver, guide = Caver(2), Guide()
+>>> caver.follow(lambda: guide.next)
+>>> u = guide.add(caver.take()[0])
+>>> u.n_shots, u.next.roll_slot, u.next.new_group
+(1, 1, False)
+>>> u.next.text
+'same direction, roll a quarter turn on (to 90 deg from this group’s first shot)'
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from distoxcal import _core
+from distoxcal.coefficients import Coefficients
+from distoxcal.errors import DistoxcalError, OptionError
+from distoxcal.guidance.design import (
+    DIRECTIONS,
+    ORDER,
+    RAW_SLOT_DEG,
+    ROLLS,
+    SLOT_DEG,
+    nearest_directions,
+    orientations,
+    roll_slot,
+    unit_vectors,
+)
+from distoxcal.shots import Shots
+
+__all__ = [
+    "DEFAULT_TARGET",
+    "DOUBLED_ROLL_DEG",
+    "FIELD_ANGLE_DEG",
+    "FIELD_STRENGTH",
+    "FIT_FROM",
+    "GROUP_DEG",
+    "MIN_CONSISTENT_GROUPS",
+    "MOVED_DEG",
+    "FitStatus",
+    "GroupStatus",
+    "Guide",
+    "NextShot",
+    "Placement",
+    "Problem",
+    "StopStatus",
+    "Update",
+]
+
+DEFAULT_TARGET = 0.3
+"""Degrees: the default target for the bound's worst direction over the sphere. A good DistoX
+calibration of the standard 56 shots reaches an RMS direction error of 0.1 to 0.2 degrees, and
+the instrument's own resolution and a caver's pointing at a survey station are about 0.3 to 0.5
+degrees: a calibration whose worst direction is within 0.3 degrees adds less to a survey shot
+than the shot's own pointing does."""
+
+FIT_FROM = 16
+"""Shots from which the running calibration is fitted (four groups of four): with fewer, the
+24 coefficients are not determined and the raw readings serve."""
+
+GROUP_DEG = 15.0
+"""Degrees a shot may lie from the mean direction of the group being taken and still belong to
+it: a caver holds a group's direction within a degree or so, the design's directions are 45
+degrees apart, and a shot that moved by 3 to 10 degrees is still of its group (and named)."""
+
+RAW_GROUP_DEG = 30.0
+"""The same before the running calibration: the raw readings' directions wander with the roll
+by up to 15 degrees or so (offsets and gains not yet known), still clear of the next
+direction of the design 45 degrees away."""
+
+MOVED_DEG = 2.0
+"""Degrees a shot's calibrated direction may lie from the mean of the rest of its group before
+it is named as moved. A careful caver's shots of a group scatter by about 0.3 degrees each
+(their distance from the others' mean about 0.5), so 1.5 is beyond any careful pointing; the
+smallest move worth repeating, 3 degrees, is twice the limit."""
+
+DOUBLED_ROLL_DEG = 20.0
+"""Two shots of a group closer than this in roll stand for one roll: a roll was skipped or
+taken twice. Rolls a quarter turn apart held within +-15 degrees stay 60 apart."""
+
+FIELD_STRENGTH = 0.012
+"""Relative deviation of a shot's calibrated |M| from the session's median beyond which the
+shot is named as near iron: the sensors' noise alone keeps |M| within about 0.2% per shot
+(under 1% in every simulated clean session), iron moves it by percents."""
+
+FIELD_ANGLE_DEG = 0.7
+"""Degrees a shot's calibrated angle between G and M may lie from the median before it is
+named as near iron: the noise alone scatters it by about 0.2 degrees per shot."""
+
+MAX_NAMED = 8
+"""Problems named at most in one update (each costs a quick refit)."""
+
+MAX_GROUP = ROLLS + 2
+"""Shots of one group after which the guidance moves on to another direction whatever the
+group still lacks: a roll that cannot be had there is had in another group."""
+
+SPREAD_K = 4.5
+"""A shot is named when it lies this many times the session's own robust scatter away (and
+beyond the stated floor): at 4.5 standard deviations a clean shot is named about once in
+20,000 for a field, once in 25,000 for a direction (whose distance has a Rayleigh tail)."""
+
+MIN_CONSISTENT_GROUPS = 6
+"""Complete groups (a shot at each of the 4 rolls) with no problem named that the stop rule
+asks for: fewer, and the check of every group against the others rests on too little."""
+
+
+@dataclass(frozen=True)
+class Placement:
+    """Where a shot fell: its number, group, design direction (None: off the design) and roll
+    slot (0 to 3), its azimuth and clino (degrees; headings from the first shot's) and its roll
+    from the group's first shot, and whether it is left out of the fit (a problem names it)."""
+
+    number: int
+    group: int
+    direction: int | None
+    roll_slot: int
+    heading: float
+    clino: float
+    roll: float
+    held_out: bool
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dict."""
+        return {"number": self.number, "group": self.group, "direction": self.direction,
+                "roll_slot": self.roll_slot, "heading": round(self.heading, 3),
+                "clino": round(self.clino, 3), "roll": round(self.roll, 3),
+                "held_out": self.held_out}
+
+
+@dataclass(frozen=True)
+class Problem:
+    """Something wrong with the shots, named: ``code`` (``moved``, ``doubled-roll``,
+    ``iron-field``, ``iron-angle``), the shots it concerns, what to tell the caver, the measured
+    value and the limit it crossed."""
+
+    code: str
+    shots: tuple[int, ...]
+    text: str
+    value: float
+    limit: float
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dict."""
+        return {"code": self.code, "shots": list(self.shots), "text": self.text,
+                "value": round(self.value, 4), "limit": self.limit}
+
+
+@dataclass(frozen=True)
+class GroupStatus:
+    """One group of shots in one direction: its direction, shots, filled roll slots, whether it
+    is complete (all 4 rolls) and consistent (no problem named), and its spread under the
+    running calibration (the RMS of each shot's angle to the rest of the group's mean, degrees;
+    None before the running fit)."""
+
+    group: int
+    direction: int | None
+    shots: tuple[int, ...]
+    rolls: tuple[int, ...]
+    complete: bool
+    consistent: bool
+    spread_deg: float | None
+    reference: int | None = None
+    """The shot the group's rolls count from (its first shot not held out)."""
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dict."""
+        return {"group": self.group, "direction": self.direction, "shots": list(self.shots),
+                "reference": self.reference,
+                "rolls": list(self.rolls), "complete": self.complete,
+                "consistent": self.consistent,
+                "spread_deg": None if self.spread_deg is None else round(self.spread_deg, 4)}
+
+
+@dataclass(frozen=True)
+class NextShot:
+    """What to shoot next: the design direction and roll slot, and the words for it."""
+
+    direction: int
+    roll_slot: int
+    new_group: bool
+    text: str
+    reference: int | None = None
+    """The shot whose roll the roll slot counts from (the group's first kept shot)."""
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dict."""
+        return {"direction": self.direction, "roll_slot": self.roll_slot,
+                "new_group": self.new_group, "text": self.text, "reference": self.reference}
+
+
+@dataclass(frozen=True)
+class FitStatus:
+    """The running calibration: its algorithm, mean error, noise estimate, Cramér-Rao bound
+    (RMS and worst direction over the sphere, degrees), verdict and coefficients."""
+
+    algorithm: str
+    delta_deg: float | None
+    sigma: float
+    bound_rms_deg: float
+    bound_worst_deg: float
+    design_ratio: float
+    verdict: Any
+    coefficients: Coefficients
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dict."""
+        def num(x: float | None) -> float | None:
+            return None if x is None or not math.isfinite(x) else round(float(x), 5)
+        return {"algorithm": self.algorithm, "delta_deg": num(self.delta_deg),
+                "sigma": num(self.sigma), "bound_rms_deg": num(self.bound_rms_deg),
+                "bound_worst_deg": num(self.bound_worst_deg),
+                "design_ratio": num(self.design_ratio), "verdict": self.verdict.to_dict(),
+                "coeff_hex": self.coefficients.block.hex()}
+
+
+@dataclass(frozen=True)
+class StopStatus:
+    """The stop rule: whether it holds, and each of its three conditions with what is missing."""
+
+    ready: bool
+    bound_ok: bool
+    groups_ok: bool
+    verdict_ok: bool
+    consistent_groups: int
+    text: str
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dict."""
+        return {"ready": self.ready, "bound_ok": self.bound_ok, "groups_ok": self.groups_ok,
+                "verdict_ok": self.verdict_ok, "consistent_groups": self.consistent_groups,
+                "text": self.text}
+
+
+@dataclass(frozen=True)
+class Update:
+    """The session after one shot (or one deletion): frozen, and :meth:`to_dict` for the
+    command line's ``--json`` and the workbench's event stream."""
+
+    event: str
+    shot: int | None
+    n_shots: int
+    target: float
+    placements: tuple[Placement, ...]
+    slots: tuple[tuple[tuple[int, ...], ...], ...]
+    groups: tuple[GroupStatus, ...]
+    problems: tuple[Problem, ...]
+    new_problems: tuple[Problem, ...]
+    next: NextShot
+    missing: tuple[str, ...]
+    fit: FitStatus | None
+    history: tuple[tuple[int, float, float], ...]
+    stop: StopStatus
+    elapsed_ms: float = field(compare=False, default=0.0)
+
+    @property
+    def filled(self) -> int:
+        """Slots of the 56 with a shot in them."""
+        return sum(1 for row in self.slots for s in row if s)
+
+    def lines(self) -> list[str]:
+        """The update as lines for a terminal."""
+        out = []
+        head = f"{self.n_shots} shots, {self.filled} of 56 slots"
+        if self.fit is not None:
+            head += (f"; bound {self.fit.bound_rms_deg:.3f} deg RMS, "
+                     f"{self.fit.bound_worst_deg:.3f} worst (target {self.target:g}); "
+                     f"verdict {self.fit.verdict.level}")
+        out.append(head)
+        out += [f"  ! {p.text}" for p in self.new_problems]
+        out.append(("  STOP: " if self.stop.ready else "  ") + self.stop.text)
+        if not self.stop.ready:
+            out.append(f"  next: {self.next.text}")
+        return out
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dict."""
+        return {"event": self.event, "shot": self.shot, "n_shots": self.n_shots,
+                "target": self.target, "filled": self.filled,
+                "placements": [p.to_dict() for p in self.placements],
+                "slots": [[list(s) for s in row] for row in self.slots],
+                "directions": [{"index": d.index, "words": d.words, "kind": d.kind,
+                                "heading": d.heading, "clino": d.clino} for d in DIRECTIONS],
+                "groups": [g.to_dict() for g in self.groups],
+                "problems": [p.to_dict() for p in self.problems],
+                "new_problems": [p.to_dict() for p in self.new_problems],
+                "next": self.next.to_dict(), "missing": list(self.missing),
+                "fit": None if self.fit is None else self.fit.to_dict(),
+                "history": [list(h) for h in self.history], "stop": self.stop.to_dict(),
+                "elapsed_ms": round(self.elapsed_ms, 2)}
+
+
+@dataclass
+class _Shot:
+    number: int
+    raw: tuple[int, ...]
+    raw2: tuple[int, ...] | None
+
+
+def _roll_words(slot: int) -> str:
+    return {0: "any roll", 1: "a quarter turn on (to 90 deg from this group’s first shot)",
+            2: "half a turn (to 180 deg from this group’s first shot)",
+            3: "three quarters of a turn (to 270 deg from this group’s first shot)"}[slot]
+
+
+class Guide:
+    """The guidance of one calibration session.
+
+    Parameters
+    ----------
+    target : float
+        Degrees: the stop rule's limit on the bound's worst direction (:data:`DEFAULT_TARGET`).
+    sensor_set : {1, 2}
+        Which sensor set the running fit calibrates (a Cavway X1 has two).
+
+    """
+
+    def __init__(self, *, target: float = DEFAULT_TARGET, sensor_set: int = 1) -> None:
+        if not isinstance(target, (int, float)) or not math.isfinite(target) or target <= 0:
+            raise OptionError("target", target, "a positive number of degrees")
+        if sensor_set not in (1, 2):
+            raise OptionError("sensor_set", sensor_set, "1 or 2")
+        self.target = float(target)
+        self.sensor_set = sensor_set
+        self._shots: list[_Shot] = []
+        self._count = 0
+        self._named: set[tuple[str, tuple[int, ...]]] = set()
+        self._history: list[tuple[int, float, float]] = []
+        self.last: Update = self._update("start", None)
+
+    # -- the caver's actions ---------------------------------------------------------------------
+    def add(self, raw: Sequence[int], raw2: Sequence[int] | None = None, *,
+            number: int | None = None) -> Update:
+        """Take a shot (its six raw counts, and the second sensor set's); returns the update.
+
+        ``number`` is the shot's number in the session (default: the next one); a store's shot
+        numbers can be passed so that the names agree.
+        """
+        if len(raw) != 6 or (raw2 is not None and len(raw2) != 6):
+            raise OptionError("raw", list(raw), "six raw counts gx gy gz mx my mz")
+        self._count = max(self._count + 1, number or 0)
+        n = self._count if number is None else number
+        self._shots.append(_Shot(n, tuple(int(v) for v in raw),
+                                 None if raw2 is None else tuple(int(v) for v in raw2)))
+        return self._update("shot", n)
+
+    def delete(self, number: int) -> Update:
+        """Delete the shot of this number; returns the update."""
+        for i, s in enumerate(self._shots):
+            if s.number == number:
+                del self._shots[i]
+                return self._update("delete", number)
+        raise OptionError("shot", number, [str(s.number) for s in self._shots])
+
+    def delete_last(self) -> Update:
+        """Delete the last shot taken; returns the update."""
+        if not self._shots:
+            raise OptionError("shot", "the last", "a session with a shot")
+        return self.delete(self._shots[-1].number)
+
+    @property
+    def next(self) -> NextShot:
+        """What to shoot next (the last update's)."""
+        return self.last.next
+
+    @property
+    def numbers(self) -> tuple[int, ...]:
+        """The numbers of the shots kept."""
+        return tuple(s.number for s in self._shots)
+
+    def shots(self) -> Shots:
+        """The shots kept, grouped as the guidance groups them."""
+        if not self._shots:
+            return Shots.from_arrays(np.empty((0, 6), dtype=np.int64))
+        grp = self.last.placements
+        two = all(s.raw2 is not None for s in self._shots)
+        return Shots.from_arrays(
+            np.array([s.raw for s in self._shots], dtype=np.int64),
+            groups=[p.group for p in grp],
+            status=[1 if p.held_out else 0 for p in grp],
+            raw2=np.array([s.raw2 for s in self._shots], dtype=np.int64) if two else None,
+            source="guided session")
+
+    # -- the picture -----------------------------------------------------------------------------
+    def _raw(self) -> np.ndarray:
+        if self.sensor_set == 2 and all(s.raw2 is not None for s in self._shots):
+            return np.array([s.raw2 for s in self._shots], dtype=np.float64).reshape(-1, 6)
+        return np.array([s.raw for s in self._shots], dtype=np.float64).reshape(-1, 6)
+
+    def _update(self, event: str, shot: int | None) -> Update:
+        t0 = time.perf_counter()
+        raw = self._raw()
+        numbers = [s.number for s in self._shots]
+        n = len(raw)
+        gm = raw / 24000.0
+        # Group first by the raw directions (consecutive shots in one design direction), then
+        # check and fit; once fitted, group again by the calibrated directions.
+        groups, dirs, o = _grouping(gm, RAW_GROUP_DEG, RAW_SLOT_DEG)
+        held: set[int] = set()
+        problems: list[Problem] = []
+        fit: FitStatus | None = None
+        if n >= FIT_FROM:
+            # One problem at a time, the worst first, each held out of the next fit: a shot
+            # that moved 10 degrees must not drag the calibration that judges the others.
+            for _ in range(MAX_NAMED):
+                coeffs = _quick_fit(raw, groups, held)
+                if coeffs is None:
+                    break
+                cal = coeffs.apply(raw)
+                groups, dirs, o = _grouping(cal)
+                worst = _worst(raw, cal, groups, numbers, held)
+                if worst is None:
+                    break
+                held.add(worst[0])
+                problems.append(worst[1])
+            fit = self._fit(raw, groups, held)
+            if fit is not None:
+                cal = fit.coefficients.apply(raw)
+                groups, dirs, o = _grouping(cal)
+                worst = _worst(raw, cal, groups, numbers, held)
+                if worst is not None:  # seen only under the better fit: named, fitted again
+                    held.add(worst[0])
+                    problems.append(worst[1])
+                    fit = self._fit(raw, groups, held) or fit
+        problems = _roll_problems(o, groups, numbers) + problems
+        placements, group_status, slots = _place(o, groups, dirs, numbers, held, problems,
+                                                 fit is not None)
+        nxt, missing = _next(group_status, slots, problems, numbers)
+        if fit is not None and event == "shot":
+            self._history.append((n, fit.bound_worst_deg, fit.bound_rms_deg))
+        elif event == "delete":
+            self._history = [h for h in self._history if h[0] < n] + (
+                [(n, fit.bound_worst_deg, fit.bound_rms_deg)] if fit is not None else [])
+        stop = self._stop(fit, group_status)
+        keys = {(p.code, p.shots) for p in problems}
+        new = tuple(p for p in problems if (p.code, p.shots) not in self._named)
+        self._named = keys
+        u = Update(event, shot, n, self.target, placements, slots, group_status,
+                   tuple(problems), new, nxt, missing, fit, tuple(self._history), stop,
+                   (time.perf_counter() - t0) * 1000.0)
+        self.last = u
+        return u
+
+    def _fit(self, raw: np.ndarray, groups: np.ndarray, held: set[int]) -> FitStatus | None:
+        """The running calibration of the shots not held out, and its bound."""
+        from distoxcal.calibrate import calibrate
+        from distoxcal.verdict import design_bound
+
+        status = np.zeros(len(raw), dtype=np.int8)
+        for i in held:
+            status[i] = 1
+        shots = Shots.from_arrays(raw, groups=groups, status=status)
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                r = calibrate(shots, algorithm="ml", crossval=False)
+        except (DistoxcalError, np.linalg.LinAlgError, ValueError):
+            return None
+        if r.ml is None or r.ml.sigma_g is None or r.ml.sigma_m is None or r.verdict is None:
+            return None
+        c = r.coefficients
+        if not np.all(np.isfinite(c.vector)):
+            return None
+        b = design_bound(shots, groups, r)
+        gain_g = abs(float(np.linalg.det(c.aG))) ** (1 / 3)
+        gain_m = abs(float(np.linalg.det(c.aM))) ** (1 / 3)
+        # The bound is per unit of noise on readings of unit fields: the fit's noise in counts
+        # times the calibration's gain over the counts of a unit field.
+        sigma = math.sqrt(((r.ml.sigma_g * gain_g) ** 2 + (r.ml.sigma_m * gain_m) ** 2) / 2) \
+            / 24000.0
+        return FitStatus(r.algorithm, r.figures.delta_deg, sigma,
+                         math.degrees(b.rms * sigma), math.degrees(b.worst * sigma), b.ratio,
+                         r.verdict, c)
+
+    def _stop(self, fit: FitStatus | None, groups: tuple[GroupStatus, ...]) -> StopStatus:
+        good = sum(1 for g in groups if g.complete and g.consistent)
+        groups_ok = good >= MIN_CONSISTENT_GROUPS
+        bound_ok = fit is not None and fit.bound_worst_deg <= self.target
+        verdict_ok = fit is not None and fit.verdict.level == "good"
+        need = []
+        if fit is None:
+            need.append(f"the running calibration starts at {FIT_FROM} shots")
+        elif not bound_ok:
+            need.append(f"the worst direction's bound is {fit.bound_worst_deg:.2f} deg, above "
+                        f"the target {self.target:g}")
+        if not groups_ok:
+            need.append(f"{good} of {MIN_CONSISTENT_GROUPS} complete consistent groups")
+        if fit is not None and not verdict_ok:
+            need.append(f"the verdict is {fit.verdict.level} ("
+                        + ", ".join(fit.verdict.codes) + ")")
+        ready = bound_ok and groups_ok and verdict_ok
+        text = ("enough: the worst direction is within the target, "
+                f"{good} groups are complete and consistent, and the verdict is good"
+                if ready else "not yet: " + "; ".join(need))
+        return StopStatus(ready, bound_ok, groups_ok, verdict_ok, good, text)
+
+
+# -- the pieces ------------------------------------------------------------------------------------
+def _grouping(gm: np.ndarray, tolerance: float = GROUP_DEG, slot: float = SLOT_DEG
+              ) -> tuple[np.ndarray, list[int | None], dict[str, np.ndarray]]:
+    """Groups of consecutive shots within ``tolerance`` degrees of their group's mean direction,
+    each group's design direction, and the shots' orientations (headings from the first
+    shot's)."""
+    n = len(gm)
+    if n == 0:
+        return np.zeros(0, dtype=np.int64), [], {k: np.zeros(0) for k in
+                                                 ("azimuth", "clino", "roll_g", "roll_m",
+                                                  "weight_g", "weight_m")}
+    o = orientations(gm)
+    heading0 = float(o["azimuth"][0])
+    o["heading"] = (o["azimuth"] - heading0) % 360.0
+    units = unit_vectors(o["azimuth"], o["clino"])
+    groups = np.zeros(n, dtype=np.int64)
+    dirs: list[int | None] = []
+    k = 0
+    total = np.zeros(3)
+    for i in range(n):
+        mean = total / max(float(np.linalg.norm(total)), 1e-12)
+        if i == 0 or float(np.degrees(np.arccos(np.clip(units[i] @ mean, -1, 1)))) > tolerance:
+            k += 1
+            total = np.zeros(3)
+        total = total + units[i]
+        groups[i] = k
+    for j in range(1, k + 1):
+        mean = units[groups == j].sum(axis=0)
+        near, _ = nearest_directions(np.atleast_2d(mean / np.linalg.norm(mean)), heading0,
+                                     slot)
+        dirs.append(int(near[0]) if near[0] >= 0 else None)
+    return groups, dirs, o
+
+
+def _quick_fit(raw: np.ndarray, groups: np.ndarray, held: set[int]) -> Coefficients | None:
+    status = np.zeros(len(raw), dtype=np.int8)
+    for i in held:
+        status[i] = 1
+    try:
+        d = _core.fit(np.ascontiguousarray(raw), groups, status, algorithm="linear",
+                      bound=False)
+    except (DistoxcalError, ValueError):
+        return None
+    c = Coefficients.from_vector(d["coefficients"])
+    if not np.all(np.isfinite(c.vector)) or np.linalg.cond(c.aG) > 1e3 or \
+            np.linalg.cond(c.aM) > 1e3:
+        return None
+    return c
+
+
+def _laser_units(cal: np.ndarray) -> np.ndarray:
+    o = orientations(cal)
+    return unit_vectors(o["azimuth"], o["clino"])
+
+
+def _scores(cal: np.ndarray, groups: np.ndarray, keep: np.ndarray
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Each shot's deviation over its limit (the largest of the three), and the three: degrees
+    off its group's other kept shots, |M| against the kept shots' median, G-M angle against
+    theirs."""
+    g, m = cal[:, :3], cal[:, 3:6]
+    mag = np.linalg.norm(m, axis=1)
+    ang = np.degrees(np.arccos(np.clip(np.sum(g * m, axis=1)
+                                       / (np.linalg.norm(g, axis=1) * mag), -1, 1)))
+    dev_m = mag / np.median(mag[keep]) - 1
+    dev_a = ang - np.median(ang[keep])
+    moved = np.zeros(len(cal))
+    units = _laser_units(cal)
+    for k in np.unique(groups):
+        idx = np.flatnonzero(groups == k)
+        kept = idx[keep[idx]]
+        if len(kept) < 2:
+            continue
+        total = units[kept].sum(axis=0)
+        for i in idx:
+            rest = total - units[i] if keep[i] else total
+            if (len(kept) - keep[i]) < 2:
+                continue  # with one other shot, which of the two moved is not known
+            rest = rest / np.linalg.norm(rest)
+            moved[i] = float(np.degrees(np.arccos(np.clip(units[i] @ rest, -1, 1))))
+    lim = _limits(moved, dev_m, dev_a, keep)
+    score = np.maximum(np.maximum(np.abs(dev_m) / lim[1], np.abs(dev_a) / lim[2]),
+                       moved / lim[0])
+    return score, moved, dev_m, dev_a
+
+
+def _limits(moved: np.ndarray, dev_m: np.ndarray, dev_a: np.ndarray, keep: np.ndarray
+            ) -> tuple[float, float, float]:
+    """The limits of a session: each at least its stated floor, and wider where the session's
+    own shots scatter more (a loose early calibration, a noisy instrument, a shaky hand): the
+    moved limit at :data:`SPREAD_K` times the robust in-group scatter, the field limits at
+    :data:`SPREAD_K` times the robust spread of |M| and of the G-M angle."""
+    mv = moved[keep & (moved > 0)]
+    # The median of a 2-D scatter's distance is 1.177 times its per-axis deviation.
+    s_dir = float(np.median(mv)) / 1.177 if len(mv) >= 6 else 0.0
+    s_m = 1.4826 * float(np.median(np.abs(dev_m[keep])))
+    s_a = 1.4826 * float(np.median(np.abs(dev_a[keep])))
+    return (max(MOVED_DEG, SPREAD_K * s_dir), max(FIELD_STRENGTH, SPREAD_K * s_m),
+            max(FIELD_ANGLE_DEG, SPREAD_K * s_a))
+
+
+CANDIDATES = 6
+"""Shots near a limit (over half of it) judged again under a fit without them, at most: a fit
+that took a bad shot in absorbs part of its fault."""
+
+
+def _worst(raw: np.ndarray, cal: np.ndarray, groups: np.ndarray, numbers: list[int],
+           held: set[int]) -> tuple[int, Problem] | None:
+    """The shot that is most over a limit (moved, or near iron), judged under a calibration of
+    the others, and its problem; None when every shot not held out is within the limits."""
+    keep = np.array([i not in held for i in range(len(cal))])
+    if keep.sum() < FIT_FROM - 2:
+        return None
+    score, moved, dev_m, dev_a = _scores(cal, groups, keep)
+    score = np.where(keep, score, 0.0)
+    lim = _limits(moved, dev_m, dev_a, keep)
+    order = [int(i) for i in np.argsort(-score)[:CANDIDATES] if score[i] > 0.5]
+    best: tuple[float, int, float, float, float] | None = None
+    for i in order:
+        c = _quick_fit(raw, groups, held | {i})
+        if c is None:
+            continue
+        k2 = keep.copy()
+        k2[i] = False
+        _, mv, dm, da = _scores(c.apply(raw), groups, k2)
+        # A fit with the shot in absorbs part of its fault, one without it adds its own
+        # uncertainty to the shot's deviation: their geometric mean is the deviation of the
+        # shot at the noise of the others (a residual over the root of one less its leverage).
+        mv_i = math.sqrt(moved[i] * mv[i])
+        dm_i = math.copysign(math.sqrt(abs(dev_m[i] * dm[i])), dm[i])
+        da_i = math.copysign(math.sqrt(abs(dev_a[i] * da[i])), da[i])
+        row = (max(mv_i / lim[0], abs(dm_i) / lim[1], abs(da_i) / lim[2]),
+               i, mv_i, dm_i, da_i)
+        if row[0] > 1.0 and (best is None or row[0] > best[0]):
+            best = row
+    if best is None:
+        return None
+    sc_i, i, mv_i, dm_i, da_i = best
+    n = numbers[i]
+    if mv_i / lim[0] >= sc_i:
+        return i, Problem("moved", (n,), f"shot {n} is {mv_i:.1f} deg off its group: repeat "
+                          "it (delete it, hold the group's direction and take that roll again)",
+                          mv_i, round(lim[0], 3))
+    if abs(dm_i) / lim[1] >= sc_i:
+        return i, Problem("iron-field", (n,),
+                          f"shot {n} sees a magnetic field {100 * abs(dm_i):.1f}% "
+                          f"{'stronger' if dm_i > 0 else 'weaker'} than the others: iron "
+                          "near? Move away from metal and repeat it", dm_i, round(lim[1], 4))
+    return i, Problem("iron-angle", (n,),
+                      f"shot {n}'s dip is {abs(da_i):.1f} deg off the others': iron near? "
+                      "Move away from metal and repeat it", da_i, round(lim[2], 3))
+
+
+def _relative_rolls(o: dict[str, np.ndarray], idx: np.ndarray, ref: int = 0) -> np.ndarray:
+    """The rolls (degrees) of a group's shots from its shot ``ref``'s (a position in ``idx``),
+    by gravity or, near the vertical, by the magnetic field."""
+    use_g = float(np.mean(o["weight_g"][idx])) >= float(np.mean(o["weight_m"][idx]))
+    r = o["roll_g" if use_g else "roll_m"][idx]
+    return np.asarray((r - r[ref]) % 360.0)
+
+
+def _roll_problems(o: dict[str, np.ndarray], groups: np.ndarray, numbers: list[int]
+                   ) -> list[Problem]:
+    out = []
+    for k in np.unique(groups):
+        idx = np.flatnonzero(groups == k)
+        rolls = _relative_rolls(o, idx)
+        if len({roll_slot(float(r)) for r in rolls}) == ROLLS:
+            continue  # every roll is there: a shot more at one of them does no harm
+        for b in range(1, len(idx)):
+            for a in range(b):
+                diff = abs((rolls[b] - rolls[a] + 180.0) % 360.0 - 180.0)
+                if diff < DOUBLED_ROLL_DEG:
+                    out.append(Problem(
+                        "doubled-roll", (numbers[idx[a]], numbers[idx[b]]),
+                        f"shots {numbers[idx[a]]} and {numbers[idx[b]]} are at the same roll "
+                        f"({diff:.0f} deg apart): a roll was skipped; take the group's "
+                        "missing roll", diff, DOUBLED_ROLL_DEG))
+                    break
+    return out
+
+
+def _place(o: dict[str, np.ndarray], groups: np.ndarray, dirs: list[int | None],
+           numbers: list[int], held: set[int], problems: list[Problem], fitted: bool
+           ) -> tuple[tuple[Placement, ...], tuple[GroupStatus, ...],
+                      tuple[tuple[tuple[int, ...], ...], ...]]:
+    placements = []
+    status = []
+    slots: list[list[list[int]]] = [[[] for _ in range(ROLLS)] for _ in DIRECTIONS]
+    named = {s for p in problems for s in p.shots}
+    units = _laser_units_from(o)
+    for k, d in enumerate(dirs, start=1):
+        idx = np.flatnonzero(groups == k)
+        keep = [i for i in idx if i not in held]
+        ref = next((j for j, i in enumerate(idx) if i not in held), 0)
+        rolls = _relative_rolls(o, idx, ref)
+        filled: set[int] = set()
+        for i, r in zip(idx, rolls, strict=True):
+            sl = roll_slot(float(r))
+            placements.append(Placement(numbers[i], k, d, sl, float(o["heading"][i]),
+                                        float(o["clino"][i]), float(r), i in held))
+            if i not in held:
+                filled.add(sl)
+                if d is not None:
+                    slots[d][sl].append(numbers[i])
+        spread = None
+        if fitted and len(keep) >= 2:
+            mean = units[keep].mean(axis=0)
+            mean /= np.linalg.norm(mean)
+            spread = float(np.degrees(np.sqrt(np.mean(np.arccos(
+                np.clip(units[keep] @ mean, -1, 1)) ** 2))))
+        nums = tuple(numbers[i] for i in idx)
+        status.append(GroupStatus(k, d, nums, tuple(sorted(filled)),
+                                  len(filled) == ROLLS and d is not None,
+                                  not any(s in named for s in nums), spread,
+                                  numbers[idx[ref]] if keep else None))
+    return (tuple(placements), tuple(status),
+            tuple(tuple(tuple(s) for s in row) for row in slots))
+
+
+def _laser_units_from(o: dict[str, np.ndarray]) -> np.ndarray:
+    return unit_vectors(o["azimuth"], o["clino"]) if len(o["azimuth"]) else np.zeros((0, 3))
+
+
+def _next(groups: tuple[GroupStatus, ...], slots: tuple[tuple[tuple[int, ...], ...], ...],
+          problems: list[Problem], numbers: list[int]) -> tuple[NextShot, tuple[str, ...]]:
+    """What to shoot next, and the directions still missing, in words."""
+    missing = tuple(DIRECTIONS[d].words for d in ORDER if not any(slots[d]))
+    if groups:
+        last = groups[-1]
+        if last.direction is not None and not last.complete and len(last.shots) < MAX_GROUP:
+            free = [s for s in range(ROLLS) if s not in last.rolls]
+            slot = free[0]
+            repeat = [p for p in problems if p.code in ("moved", "iron-field", "iron-angle")
+                      and p.shots[0] in last.shots]
+            text = f"same direction, roll {_roll_words(slot)}" if slot else (
+                "same direction, the group's first roll again")
+            if repeat:
+                text = (f"repeat shot {repeat[0].shots[0]}: " + text)
+            return NextShot(last.direction, slot, False, text, last.reference), missing
+    done = {d: sum(1 for g in groups if g.complete and g.consistent and g.direction == d)
+            for d in ORDER}
+    # The emptiest direction first, in the design's order; never the last group's own (two
+    # groups in one direction one after the other are one group).
+    last_dir = groups[-1].direction if groups else None
+    todo = sorted((d for d in ORDER if d != last_dir),
+                  key=lambda d: (done[d], bool(any(slots[d])), ORDER.index(d)))
+    d = todo[0]
+    words = DIRECTIONS[d]
+    if not groups:
+        text = ("first shot: level, any heading (the design's headings count from this one), "
+                "any roll")
+    elif words.heading is None:
+        text = f"new direction: {words.words}, any roll"
+    else:
+        same = [x for x in ORDER if DIRECTIONS[x].clino == words.clino
+                and DIRECTIONS[x].heading is not None and not any(slots[x])]
+        kind = ("level" if words.clino == 0 else
+                f"{abs(words.clino):.0f} deg {'up' if words.clino > 0 else 'down'}")
+        heads = ", ".join(f"{DIRECTIONS[x].heading:.0f}" for x in sorted(
+            same, key=lambda x: DIRECTIONS[x].heading or 0.0))
+        text = (f"new direction: {kind}, any heading not yet taken (best {words.heading:.0f} "
+                f"deg from the first shot's; free: {heads}), any roll")
+    return NextShot(d, 0, True, text), missing
