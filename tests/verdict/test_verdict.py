@@ -265,3 +265,24 @@ def test_sap_calibration_files_are_doubtful_by_their_layout_never_mirrored(path:
     assert r.verdict.level == "doubtful"
     assert {"underdetermined", "few-groups"} <= set(r.verdict.codes)
     assert r.verdict.design_ratio is not None and 2.0 < r.verdict.design_ratio < 4.5
+
+
+def test_simulate_spans_and_miswiring_do_what_they_say() -> None:
+    sim = simulate(5101, roll_span=120, clino_span=0)
+    t = sim.truth
+    g = (t.aG @ (sim.shots.raw_f64[:, :3] / 24000.0).T).T + t.bG
+    clino = np.degrees(np.arcsin(-g[:, 0] / np.linalg.norm(g, axis=1)))
+    assert np.max(np.abs(clino)) < 0.5  # level, to the noise
+    roll = np.degrees(np.arctan2(g[:, 1], g[:, 2]))
+    for k in range(1, 15):
+        r = np.unwrap(np.radians(roll[sim.shots.groups == k]))
+        assert 119 < np.degrees(np.ptp(r)) < 121.5
+    clean = simulate(5102)
+    flipped = simulate(5102, flip=("gy",), swap=("mx", "mz"))
+    a, b = clean.shots.raw_f64, flipped.shots.raw_f64
+    assert np.array_equal(b[:, 1], -a[:, 1]) and np.array_equal(b[:, [3, 5]], a[:, [5, 3]])
+    assert np.array_equal(flipped.test_raw[:, 1], -clean.test_raw[:, 1])
+    with pytest.raises(distoxcal.errors.OptionError):
+        simulate(1, swap=("gx", "mx"))
+    with pytest.raises(distoxcal.errors.OptionError):
+        simulate(1, roll_span=400)
