@@ -286,3 +286,22 @@ def test_simulate_spans_and_miswiring_do_what_they_say() -> None:
         simulate(1, swap=("gx", "mx"))
     with pytest.raises(distoxcal.errors.OptionError):
         simulate(1, roll_span=400)
+
+
+def test_fit_reasons_of_broken_coefficients() -> None:
+    from distoxcal.verdict import fit_reasons
+
+    good = {"aG": np.eye(3) * 1.7, "bG": np.zeros(3), "aM": np.eye(3) * 1.3, "bM": np.zeros(3),
+            "nL": np.zeros(3)}
+    assert fit_reasons(good, 60.0, True) == []
+    nan = {**good, "bM": np.array([0.0, np.nan, 0.0])}
+    (r,) = fit_reasons(nan, 60.0, True)
+    assert r.code == "non-finite" and r.level == "bad" and "bM" in r.text
+    flat = {**good, "aM": np.diag([1.3, 1.3, 1e-4])}
+    assert [x.code for x in fit_reasons(flat, 60.0, True)] == ["degenerate-fit"]
+    assert [x.code for x in fit_reasons(good, -89.5, False)] == ["degenerate-fit", "not-converged"]
+    mirror = {**good, "aG": np.diag([1.7, -1.7, 1.7])}
+    assert [x.code for x in fit_reasons(mirror, 60.0, True)] == ["mirrored-axes"]
+    upside_down = {**good, "aG": np.diag([1.7, -1.7, -1.7])}  # turned 180° about the laser
+    (r,) = fit_reasons(upside_down, -60.0, True)
+    assert r.code == "mirrored-axes" and r.value == pytest.approx(180.0)
