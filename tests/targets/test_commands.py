@@ -120,6 +120,10 @@ def test_a_calibrations_site(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     code, text, _ = run(capsys, "--db", db, "calib", "compute", "rr1", "--algorithm", "linear",
                         "--no-shots")
     assert "site: 47.5,13.6,1600" in text and "Dip 66.77° against 63.91°" in text
+    code, text, _ = run(capsys, "--db", db, "calib", "show", "rr1")
+    assert code == 0 and "Dip 66.77° against 63.91°" in text
+    code, d, _ = run(capsys, "--db", db, "calib", "show", "rr1", "--json")
+    assert d["site"]["dip_deg"] == pytest.approx(63.91, abs=0.01)
     code, d, _ = run(capsys, "--db", db, "calib", "set", "rr1", "--site", "none", "--json")
     assert d["site"] is None
 

@@ -260,14 +260,20 @@ def run_show(args: argparse.Namespace) -> int:
         else:
             stored = st.latest_result(cal)
         d = st.calibration_dict(cal)
+    expected = _expected_field(cal)
+    dip = stored.results[0].dip_deg if stored is not None and stored.results else None
     if args.json:
         d["coeff_hex"] = None if stored is None else stored.coeff_hex
         d["result"] = None if stored is None else stored.to_dict()
+        if expected is not None and dip is not None:
+            d["site"] = expected.compare(dip)
         print_json(d)
         return 0
     print(_calibration_head(cal))
     print()
     print("no result yet (calib compute makes one)" if stored is None else result_text(stored))
+    if expected is not None and dip is not None:
+        print(expected.describe(dip))
     return 0
 
 
