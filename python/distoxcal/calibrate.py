@@ -206,6 +206,9 @@ def calibrate(
         A keyword option has a bad value.
     TooFewShotsError, TooFewGroupedError, SingularMatrixError
         The shots cannot be calibrated.
+    DegenerateInputError
+        The shots admit no finite calibration (G parallel to M in every shot, or a fit that
+        comes out not a number): such a result is never returned.
 
     Examples
     --------

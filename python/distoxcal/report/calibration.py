@@ -52,8 +52,9 @@ def report_data(shots: Shots, result: CalibrationResult, *, title: str | None = 
             if k in result.settings and (k != "nonlinear" or result.algorithm == "ml"):
                 opts[k] = result.settings[k]
         cv = cross_validate(shots, **opts)
-        result = dataclasses.replace(result, crossval=CrossValidation(
-            logo=cv["crossval"], in_sample=cv["in_sample"]))
+        if cv["crossval"] is not None:  # None where it cannot run (too few groups)
+            result = dataclasses.replace(result, crossval=CrossValidation(
+                logo=cv["crossval"], in_sample=cv["in_sample"]))
     name = title or shots.meta.get("name") or (Path(shots.source).stem if shots.source
                                                 else "calibration")
     return ReportData(title=str(name), shots=shots, result=result,
