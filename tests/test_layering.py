@@ -23,8 +23,9 @@ import distoxcal.store
 
 PKG = Path(distoxcal.__file__).parent
 
-# Deprecated old module names of the store, kept only while callers move (see their docstrings).
-_STORE_SHIMS = ("calibrations", "errors", "instruments", "paths", "results", "shots")
+# The store's modules before they became private: no longer there, and never to come back.
+_STORE_SHIMS = ("api", "calibrations", "database", "errors", "instruments", "paths", "results",
+                "schema", "shots", "topodroid")
 
 
 # Known breaches, each to go: the coverage plot renders from the top level.

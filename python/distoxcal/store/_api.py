@@ -72,12 +72,6 @@ class Store:
         self._db = Database(path, timeout=timeout)
 
     @property
-    def db(self) -> Database:
-        """Deprecated: the connection, for callers not yet moved onto :class:`Store`'s methods;
-        goes when none is left."""
-        return self._db
-
-    @property
     def path(self) -> str:
         """The database file."""
         return os.fspath(self._db.path)

@@ -18,7 +18,6 @@ from distoxcal.result import CalibrationResult
 from distoxcal.shots import DELETED, NORMAL, Shots
 from distoxcal.store import (
     DEFAULT_TOLERANCE,
-    Calibration,
     ShotTable,
     StoredResult,
     finite,
@@ -229,14 +228,3 @@ def crossval_figures(stored: StoredResult, table: ShotTable) -> dict[str, Any]:
             "computed again from the same shots, the coefficients differ: the figures are "
             "those of the computation made now"}
 
-
-# -- while routes_results moves onto the store's to_dict (goes with that change) ---------------
-def result_summary(r: StoredResult) -> dict[str, Any]:
-    """Deprecated: :meth:`StoredResult.to_dict` without sets."""
-    return r.to_dict(sets=False)
-
-
-def calibration_dict(cal: Calibration, latest: StoredResult | None = None) -> dict[str, Any]:
-    """Deprecated: :meth:`Store.calibration_dict`, which looks the latest result up itself."""
-    return {**cal.to_dict(),
-            "latest_result": None if latest is None else latest.to_dict(sets=False)}
