@@ -550,19 +550,22 @@ def _grouping(gm: np.ndarray, tolerance: float = GROUP_DEG, slot: float = SLOT_D
 
 
 def _quick_fit(raw: np.ndarray, groups: np.ndarray, held: set[int]) -> Coefficients | None:
+    """A quick fit of the shots not held out: Heeb's linear one, or where that is not
+    determined (the first groups), the maximum-likelihood one; None when neither is."""
     status = np.zeros(len(raw), dtype=np.int8)
     for i in held:
         status[i] = 1
-    try:
-        d = _core.fit(np.ascontiguousarray(raw), groups, status, algorithm="linear",
-                      bound=False)
-    except (DistoxcalError, ValueError):
-        return None
-    c = Coefficients.from_vector(d["coefficients"])
-    if not np.all(np.isfinite(c.vector)) or np.linalg.cond(c.aG) > 1e3 or \
-            np.linalg.cond(c.aM) > 1e3:
-        return None
-    return c
+    for algorithm in ("linear", "ml"):
+        try:
+            d = _core.fit(np.ascontiguousarray(raw), groups, status, algorithm=algorithm,
+                          bound=False)
+        except (DistoxcalError, ValueError):
+            continue
+        c = Coefficients.from_vector(d["coefficients"])
+        if np.all(np.isfinite(c.vector)) and np.linalg.cond(c.aG) < 1e3 and \
+                np.linalg.cond(c.aM) < 1e3 and bool(d.get("converged", True)):
+            return c
+    return None
 
 
 def _laser_units(cal: np.ndarray) -> np.ndarray:
@@ -635,7 +638,10 @@ def _worst(raw: np.ndarray, cal: np.ndarray, groups: np.ndarray, numbers: list[i
     best: tuple[float, int, float, float, float] | None = None
     for i in order:
         c = _quick_fit(raw, groups, held | {i})
-        if c is None:
+        if c is None:  # too few shots for a linear fit without it: as the fit with it saw it
+            row = (float(score[i]), i, float(moved[i]), float(dev_m[i]), float(dev_a[i]))
+            if row[0] > 1.0 and (best is None or row[0] > best[0]):
+                best = row
             continue
         k2 = keep.copy()
         k2[i] = False

@@ -1,0 +1,139 @@
+"""Guided calibration sessions of simulated cavers: shots to stop, true error at the stop, the
+mistakes named, and the time of each shot's update.
+
+Each case runs ``--sessions`` simulated cavers (0.3 degrees of pointing scatter, 40 counts of
+sensor noise, a fresh instrument each), guided by :class:`distoxcal.guidance.Guide` until its
+stop rule holds or 80 shots; each named shot is deleted and taken again, as a careful caver
+does. The true RMS direction error is that of the final calibration (``auto``, as ``device
+calibrate`` computes it) over 400 noise-free random orientations of the known truth. The fixed
+56-shot protocol runs on the same cavers (the same instrument and seed, no guidance).
+
+    .venv/bin/python benches/guided.py [--sessions 100]
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import time
+import warnings
+
+import numpy as np
+
+import distoxcal
+from distoxcal.device.sim.caver import MISTAKES, Caver, Mistake, guided_session
+from distoxcal.guidance import Guide
+
+ACCEPT = {"moved": ("moved",), "skipped-roll": ("doubled-roll",),
+          "iron-field": ("iron-field", "iron-angle"), "iron-angle": ("iron-angle", "iron-field")}
+
+
+def mistakes_for(seed: int) -> list[Mistake]:
+    """One mistake of each kind, at shots a few apart, in random order."""
+    rng = np.random.default_rng(10_000 + seed)
+    kinds = list(MISTAKES)
+    rng.shuffle(kinds)
+    start = int(rng.integers(3, 12))
+    return [Mistake(k, start + 7 * j) for j, k in enumerate(kinds)]
+
+
+def named_in_time(run, caver) -> tuple[int, int, int]:
+    """(mistakes made, named in time, shots named without a mistake)."""
+    start = next((u.shot for u in run.updates if u.fit is not None and u.shot), 10**9)
+    made = {t.number: t for t in caver.made}
+    ok = 0
+    for t in caver.made:
+        deadline = max(t.number, start) + 2
+        if any(t.number in p.shots and p.code in ACCEPT[t.mistake or ""]
+               for u in run.updates if u.shot is not None and u.shot <= deadline
+               for p in u.problems):
+            ok += 1
+    false = set()
+    for u in run.updates:
+        for p in u.problems:
+            if p.code == "doubled-roll":
+                if not any(s in made for s in p.shots):
+                    false.add(p.shots)
+            elif p.shots[0] not in made:
+                false.add(p.shots)
+    return len(caver.made), ok, len(false)
+
+
+MAX_SHOTS = {0.3: 80, 0.15: 120}
+"""``--max-shots`` of each target: the default 80 at 0.3; at 0.15 the bound's worst direction
+needs about 1.5 times the standard 56 shots, so 120 lets most sessions reach it."""
+
+
+def session(seed: int, target: float, with_mistakes: bool) -> dict:
+    """One guided session and what came of it."""
+    mistakes = mistakes_for(seed) if with_mistakes else []
+    caver = Caver(seed, mistakes=mistakes)
+    guide = Guide(target=target)
+    run = guided_session(caver, guide, max_shots=MAX_SHOTS[target])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        final = distoxcal.calibrate(guide.shots(), algorithm="auto", family="x310")
+    made, ok, false = named_in_time(run, caver)
+    times = [u.elapsed_ms for u in run.updates if u.event == "shot" and u.fit is not None]
+    return {"shots": run.taken, "reason": run.stop_reason, "true": caver.score(final.coefficients),
+            "running_true": caver.score(guide.last.fit.coefficients) if guide.last.fit else None,
+            "made": made, "named": ok, "false": false, "times": times,
+            "worst": guide.last.fit.bound_worst_deg if guide.last.fit else None}
+
+
+def fixed(seed: int) -> dict:
+    """The fixed 56-shot protocol on the same caver."""
+    caver = Caver(seed)
+    rows = [caver.take()[0] for _ in range(56)]
+    shots = distoxcal.Shots.from_arrays(np.array(rows), groups=np.repeat(np.arange(1, 15), 4))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        r = distoxcal.calibrate(shots, algorithm="auto", family="x310")
+    return {"true": caver.score(r.coefficients)}
+
+
+def main() -> None:
+    """Run every case and print the table."""
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--sessions", type=int, default=100)
+    args = ap.parse_args()
+    n = args.sessions
+    print(f"machine: {platform.processor() or platform.machine()}, Python "
+          f"{platform.python_version()}, date {time.strftime('%Y-%m-%d')}, {n} sessions per case")
+    print("| case | target (max shots) | stopped by rule | shots to stop, median | 95th pct | "
+          "true RMS at "
+          "stop, median | 95th pct | true RMS <= target | mistakes named in time | sessions "
+          "naming a clean shot |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    times: list[float] = []
+    for label, with_m in (("careful", False), ("with mistakes", True)):
+        for target in (0.3, 0.15):
+            t0 = time.perf_counter()
+            rs = [session(s, target, with_m) for s in range(n)]
+            shots = np.array([r["shots"] for r in rs])
+            true = np.array([r["true"] for r in rs])
+            by_rule = [r for r in rs if r["reason"] == "target"]
+            honest = np.mean([r["true"] <= target for r in by_rule]) if by_rule else float("nan")
+            made = sum(r["made"] for r in rs)
+            named = sum(r["named"] for r in rs)
+            false = sum(1 for r in rs if r["false"])
+            for r in rs:
+                times += r["times"]
+            print(f"| {label} | {target} ({MAX_SHOTS[target]}) | {len(by_rule)}/{n} | "
+                  f"{np.median(shots):.0f} | "
+                  f"{np.percentile(shots, 95):.0f} | {np.median(true):.3f} | "
+                  f"{np.percentile(true, 95):.3f} | {100 * honest:.0f}% of those stopped by "
+                  f"the rule | {named}/{made} | {false}/{n} |", flush=True)
+            print(f"<!-- {label} {target}: {time.perf_counter() - t0:.0f} s -->", flush=True)
+    fx = np.array([fixed(s)["true"] for s in range(n)])
+    print(f"| fixed 56-shot protocol, same cavers (careful) | - | - | 56 | 56 | "
+          f"{np.median(fx):.3f} | {np.percentile(fx, 95):.3f} | {100 * np.mean(fx <= 0.3):.0f}% "
+          f"<= 0.3, {100 * np.mean(fx <= 0.15):.0f}% <= 0.15 | - | - |")
+    t = np.array(times)
+    print(f"\nper-shot update (placement, checks, running fit, bound) over {len(t)} updates from "
+          f"the 16th shot on: median {np.median(t):.1f} ms, 95th percentile "
+          f"{np.percentile(t, 95):.1f} ms, max {t.max():.1f} ms")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,255 @@
+"""The guidance of a calibration session, against simulated cavers whose truth is known.
+
+The caver (:mod:`distoxcal.device.sim.caver`) knows where it meant each shot, which mistakes it
+made and the instrument's true calibration: the placement, the problems named and the stop
+are checked against that, not against the guidance's own figures.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+import distoxcal
+from distoxcal.device.sim.caver import SIZES, Caver, Mistake, guided_session
+from distoxcal.errors import OptionError
+from distoxcal.guidance import (
+    DEFAULT_TARGET,
+    DIRECTIONS,
+    FIT_FROM,
+    MIN_CONSISTENT_GROUPS,
+    ORDER,
+    Guide,
+)
+from distoxcal.guidance.design import nearest_direction, roll_slot, unit_vectors
+from distoxcal.verdict import design_bound
+
+ACCEPT = {"moved": ("moved",), "skipped-roll": ("doubled-roll",),
+          "iron-field": ("iron-field", "iron-angle"), "iron-angle": ("iron-angle", "iron-field")}
+
+
+def _named_in_time(run, caver) -> dict[int, bool]:  # type: ignore[no-untyped-def]
+    """For each mistake the caver made: named within two shots of it, or, if it came before the
+    running fit started, within two shots of that start (the engine fits 16 shots at least, so a
+    fit without a suspect shot can first be made at the 17th: before, a 16-shot fit absorbs
+    much of a fault)."""
+    start = next(u.shot for u in run.updates if u.fit is not None and u.event == "shot")
+    out = {}
+    for t in caver.made:
+        deadline = max(t.number, start) + 2
+        out[t.number] = any(t.number in p.shots and p.code in ACCEPT[t.mistake]
+                            for u in run.updates if u.shot is not None and u.shot <= deadline
+                            for p in u.problems)
+    return out
+
+
+# -- the design --------------------------------------------------------------------------------
+def test_the_design_is_14_directions_of_the_standard() -> None:
+    assert len(DIRECTIONS) == 14 and sorted(ORDER) == list(range(14))
+    kinds = [d.kind for d in DIRECTIONS]
+    assert kinds.count("level") == 4 and kinds.count("up") == 4 and kinds.count("down") == 4
+    level = sorted(d.heading for d in DIRECTIONS if d.kind == "level")  # type: ignore[type-var]
+    assert level == [0, 90, 180, 270]
+    # the +-45 directions lie between the level ones
+    assert sorted({d.heading for d in DIRECTIONS if d.kind in ("up", "down")}) == \
+        [45, 135, 225, 315]
+    assert nearest_direction(unit_vectors(np.array(100.0), np.array(40.0)), 60.0)[0] == 4
+    assert nearest_direction(unit_vectors(np.array(200.0), np.array(-40.0)), 60.0)[0] == 9
+    assert nearest_direction(unit_vectors(np.array(7.0), np.array(86.0)), 0.0)[0] == 12
+    assert nearest_direction(unit_vectors(np.array(20.0), np.array(20.0)), 0.0)[0] is None
+    assert [roll_slot(r) for r in (0, 44, 46, 170, 260, 316, 359)] == [0, 0, 1, 2, 3, 0, 0]
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_every_shot_is_placed_where_the_caver_meant_it(seed: int) -> None:
+    # The caver follows the design by itself, from any first heading; the guidance knows
+    # nothing of it but the raw counts.
+    caver = Caver(seed)
+    guide = Guide()
+    for _ in range(56):
+        u = guide.add(caver.take()[0])
+    assert u.filled == 56
+    by_number = {p.number: p for p in u.placements}
+    for t in caver.taken:
+        p = by_number[t.number]
+        assert p.direction == t.direction, t
+    # rolls: four slots a quarter turn apart in every group, whatever the group's first roll
+    assert all(sorted(g.rolls) == [0, 1, 2, 3] for g in u.groups)
+    assert len(u.groups) == 14 and all(g.complete and g.consistent for g in u.groups)
+
+
+def test_the_first_shots_are_placed_uncalibrated_and_the_fit_starts_at_16() -> None:
+    caver, guide = Caver(4), Guide()
+    caver.follow(lambda: guide.next)
+    ups = [guide.add(caver.take()[0]) for _ in range(FIT_FROM)]
+    assert all(u.fit is None for u in ups[:-1]) and ups[-1].fit is not None
+    assert [p.direction for p in ups[-2].placements] == [t.direction for t in caver.taken[:-1]]
+    assert ups[0].next.text.startswith("same direction")
+    assert "first shot" in Guide().next.text
+
+
+def test_next_shot_in_a_cavers_words() -> None:
+    caver, guide = Caver(5), Guide()
+    caver.follow(lambda: guide.next)
+    texts = []
+    for _ in range(8):
+        u = guide.add(caver.take()[0])
+        texts.append(u.next.text)
+    assert texts[0] == ("same direction, roll a quarter turn on (to 90 deg from this group’s "
+                        "first shot)")
+    assert texts[3].startswith("new direction: 45 deg up, any heading not yet taken")
+    assert "free: 45, 135, 225, 315" in texts[3]
+    assert texts[7].startswith("new direction: 45 deg down")
+    assert "level, heading 90 deg from the first shot's" in u.missing
+
+
+# -- the running fit and its bound ----------------------------------------------------------
+def test_the_bound_is_the_verdicts_design_bound_at_the_fits_noise() -> None:
+    caver, guide = Caver(6), Guide()
+    run = guided_session(caver, guide, max_shots=40)
+    fit = guide.last.fit
+    assert fit is not None
+    shots = guide.shots()
+    r = distoxcal.calibrate(shots, algorithm="ml", crossval=False)
+    b = design_bound(shots, shots.groups, r)
+    assert fit.bound_worst_deg == pytest.approx(math.degrees(b.worst * fit.sigma), rel=1e-6)
+    assert fit.bound_rms_deg < fit.bound_worst_deg
+    # The engine's own Cramér-Rao bound of the maximum-likelihood fit agrees (another code).
+    assert r.ml is not None and r.ml.bound_rms_deg is not None
+    assert fit.bound_rms_deg == pytest.approx(r.ml.bound_rms_deg, rel=0.05)
+    # the curve of the bound against the shots: one point per shot from the 16th on
+    n = [h[0] for h in guide.last.history]
+    assert n[0] == FIT_FROM and n == sorted(n) and len(run.updates) >= len(n)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3, 4, 5])
+def test_a_clean_session_names_nothing_and_stops_honestly(seed: int) -> None:
+    caver, guide = Caver(seed), Guide()
+    run = guided_session(caver, guide, max_shots=80)
+    assert [p.text for u in run.updates for p in u.problems] == []
+    assert run.stop_reason == "target"
+    u = guide.last
+    assert u.fit is not None and u.stop.ready
+    assert u.fit.bound_worst_deg <= DEFAULT_TARGET
+    assert u.fit.verdict.level == "good"
+    assert u.stop.consistent_groups >= MIN_CONSISTENT_GROUPS
+    assert run.taken <= 56
+    # the true error of the calibration at the stop is within the target
+    assert caver.score(u.fit.coefficients) <= DEFAULT_TARGET
+    # the stop rule held only at the last update
+    assert not any(x.stop.ready for x in run.updates[:-1])
+
+
+@pytest.mark.parametrize(("kind", "shot", "size"), [
+    ("moved", 23, 3.0), ("moved", 26, 10.0), ("moved", 6, 4.0), ("moved", 13, 3.0),
+    ("skipped-roll", 22, 19.0), ("skipped-roll", 27, 0.0), ("skipped-roll", 7, 10.0),
+    ("iron-field", 26, 0.02), ("iron-field", 19, 0.05), ("iron-field", 10, 0.03),
+    ("iron-angle", 27, 1.5), ("iron-angle", 21, 3.0), ("iron-angle", 3, 2.0),
+])
+def test_every_injected_mistake_is_named_in_time(kind: str, shot: int, size: float) -> None:
+    for seed in (11, 12):
+        caver, guide = Caver(seed, mistakes=[Mistake(kind, shot, size)]), Guide()
+        run = guided_session(caver, guide, max_shots=80)
+        assert len(caver.made) == 1
+        named = _named_in_time(run, caver)
+        assert all(named.values()), (seed, caver.made, [
+            (u.shot, p.text) for u in run.updates for p in u.problems])
+        # Little else named (a clean shot's noise, pointing and the early calibration's error
+        # can add up past a limit: benches/guided.py counts how often), and the session stops.
+        others = {p.shots for u in run.updates for p in u.problems
+                  if caver.made[0].number not in p.shots}
+        assert len(others) <= 1, others
+        assert run.stop_reason == "target"
+
+
+def test_four_mistakes_in_one_session_are_each_named() -> None:
+    mistakes = [Mistake("moved", 6, 5.0), Mistake("iron-field", 19, 0.03),
+                Mistake("skipped-roll", 26, 5.0), Mistake("iron-angle", 33, 2.0)]
+    for seed in (21, 22, 23):
+        caver, guide = Caver(seed, mistakes=mistakes), Guide()
+        run = guided_session(caver, guide, max_shots=80)
+        assert all(_named_in_time(run, caver).values()), seed
+        assert run.stop_reason == "target"
+
+
+# -- deleting ---------------------------------------------------------------------------------
+def _picture(u):  # type: ignore[no-untyped-def]
+    d = u.to_dict()
+    for k in ("event", "shot", "history", "elapsed_ms", "new_problems"):
+        d.pop(k)
+    return d
+
+
+def test_deleting_the_last_shot_gives_the_picture_without_it() -> None:
+    caver = Caver(7)
+    rows = [caver.take()[0] for _ in range(30)]
+    a, b = Guide(), Guide()
+    for r in rows[:29]:
+        ua = a.add(r)
+    for r in rows:
+        b.add(r)
+    ub = b.delete_last()
+    assert _picture(ub) == _picture(ua)
+    assert b.numbers == tuple(range(1, 30))
+    # the next shot gets the next number, never a deleted one's
+    assert b.add(rows[29]).shot == 31
+
+
+def test_deleting_a_named_shot() -> None:
+    caver = Caver(8)
+    rows = [caver.take()[0] for _ in range(24)]
+    g = Guide()
+    for r in rows:
+        g.add(r)
+    u = g.delete(10)
+    assert 10 not in g.numbers and u.n_shots == 23 and u.event == "delete"
+    assert 10 not in {p.number for p in u.placements}
+    with pytest.raises(OptionError):
+        g.delete(10)
+    with pytest.raises(OptionError):
+        Guide().delete_last()
+
+
+# -- the update object ------------------------------------------------------------------------
+def test_each_update_is_frozen_and_json_ready() -> None:
+    caver, guide = Caver(9, mistakes=[Mistake("moved", 20, 5.0)]), Guide()
+    run = guided_session(caver, guide, max_shots=30)
+    u = run.updates[-1]
+    with pytest.raises(AttributeError):
+        u.n_shots = 3  # type: ignore[misc]
+    d = json.loads(json.dumps(u.to_dict()))
+    assert d["n_shots"] == u.n_shots and len(d["slots"]) == 14 and len(d["slots"][0]) == 4
+    assert d["fit"]["verdict"]["level"] in ("good", "doubtful", "bad")
+    assert len(d["fit"]["coeff_hex"]) == 104
+    assert d["stop"]["text"] and d["next"]["text"]
+    assert any(p["code"] == "moved" for x in run.updates for p in x.to_dict()["problems"])
+    assert u.lines()[0].startswith(f"{u.n_shots} shots")
+
+
+def test_options_are_checked() -> None:
+    with pytest.raises(OptionError):
+        Guide(target=0)
+    with pytest.raises(OptionError):
+        Guide(sensor_set=3)
+    with pytest.raises(OptionError):
+        Guide().add([1, 2, 3])
+    with pytest.raises(OptionError):
+        Mistake("moved", 5, 20.0)
+    with pytest.raises(OptionError):
+        Mistake.parse("wobble@3")
+    assert Mistake.parse("iron-field@12:0.03") == Mistake("iron-field", 12, 0.03)
+    assert set(SIZES) == set(ACCEPT)
+
+
+def test_a_second_sensor_set_is_fitted_when_asked() -> None:
+    caver = Caver(10, two_sensors=True)
+    g1, g2 = Guide(), Guide(sensor_set=2)
+    for _ in range(24):
+        raw, raw2 = caver.take()
+        u1, u2 = g1.add(raw, raw2), g2.add(raw, raw2)
+    assert u1.fit is not None and u2.fit is not None
+    assert u1.fit.coefficients != u2.fit.coefficients
+    assert g2.shots().raw2 is not None
