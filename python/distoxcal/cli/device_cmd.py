@@ -239,6 +239,16 @@ def register(sub: Any) -> None:
     si.add_argument("--firmware", metavar="X.Y", help="firmware it reports")
     si.add_argument("--calibration-mode", action=argparse.BooleanOptionalAction, default=False,
                     help="start in calibration mode")
+    si.add_argument("--user", action="store_true",
+                    help="a simulated caver takes the shots, as a person would: the standard "
+                         "design (14 directions x 4 rolls) with pointing scatter, one shot "
+                         "every --interval seconds (default 2) in calibration mode, or at once "
+                         "on a remote trigger; it holds no shots from the start")
+    si.add_argument("--point", type=float, default=0.3, metavar="DEG",
+                    help="with --user: the caver's pointing scatter (default 0.3 degrees)")
+    si.add_argument("--mistake", action="append", default=[], metavar="KIND@SHOT[:SIZE]",
+                    help="with --user: a mistake at that shot, e.g. moved@23:4 (KIND moved, "
+                         "skipped-roll, iron-field or iron-angle; repeatable)")
     si.add_argument("--for", dest="duration", type=_seconds, default=None, metavar="SECONDS",
                     help="stop after this long")
     si.add_argument("--path", help="where to put the terminal's link (default: a temporary "
@@ -647,9 +657,16 @@ def run_simulate(args: argparse.Namespace) -> int:
         except (ValueError, TypeError):
             raise OptionError("--firmware", args.firmware, "a version such as 2.5") from None
     shots: Any = None
-    if not args.no_shots:
+    interval = args.interval
+    if args.user:
+        from distoxcal.device.sim.caver import Caver, Mistake
+
+        shots = Caver(args.seed, point=args.point, two_sensors=args.family == "cavway",
+                      mistakes=[Mistake.parse(m) for m in args.mistake])
+        interval = interval or 2.0
+    elif not args.no_shots:
         shots = args.shots or simulated_shots(args.seed, two_sensors=args.family == "cavway")
-    sim = SimulatedInstrument(args.family, shots=shots, shot_interval=args.interval,
+    sim = SimulatedInstrument(args.family, shots=shots, shot_interval=interval,
                               firmware=firmware, retransmit=args.retransmit, faults=faults,
                               calibration_mode=args.calibration_mode)
     server = PtyServer(sim, path=args.path).start()
