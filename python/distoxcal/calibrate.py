@@ -341,7 +341,12 @@ def _choose(shots: Shots, g: np.ndarray, opts: Mapping[str, Any], family: str | 
                                  d if name == simplest else None)
         fits[name] = d
         scores[name] = {"in_sample": _spread(d["in_sample"]), "crossval": _spread(d["logo"])}
-    rated = [(n, s["crossval"]["rms_deg"]) for n, s in scores.items() if "crossval" in s]
+    rated = [(n, s["crossval"]["rms_deg"]) for n, s in scores.items()
+             if "crossval" in s and math.isfinite(s["crossval"]["rms_deg"])]
+    if fits and not rated:
+        notes.append("cross-validation gave no figure to choose by")
+        return take_simplest("as cross-validation gave no figure to choose by",
+                             fits.get(simplest))
     # Never choose a candidate judged bad from its own fit when another is not.
     bad = {n for n, _ in rated if any(
         x.level == "bad" for x in fit_reasons(Coefficients.from_vector(fits[n]["coefficients"]),
