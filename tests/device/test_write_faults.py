@@ -54,6 +54,8 @@ def _trials(family: str) -> list[tuple[str, Faults, bool]]:
     drop = 60 if family == "cavway" else 25
     out: list[tuple[str, Faults, bool]] = []
     out += [("drop", Faults(drop_one_in=drop, seed=k), True) for k in range(4)]
+    if family == "cavway":  # the link of issue 13 defect 10, which left a mixed block
+        out += [("drop40", Faults(drop_one_in=40, seed=k), True) for k in (5, 8)]
     out += [("garbage", Faults(garbage_every=2 + k, seed=k), True) for k in range(3)]
     out += [("twice", Faults(send_twice=True), True)]
     out += [("disconnect", Faults(disconnect_after=1 + k * n // 4), True) for k in range(5)]
@@ -78,6 +80,8 @@ def test_every_fault_leaves_one_whole_block_or_says_what(family: str, tmp_path: 
             sim = SimulatedInstrument(family, image=old, faults=faults)
             pf = preflight(WriteSource(new_block, "the new block"), family, sim.firmware)
             assert pf.allowed
+            # the lossiest link needs the longer window a real write has (30 s by default)
+            window = 10.0 if kind == "drop40" else WINDOW
             with served(sim, settings=SETTINGS) as dev:
                 try:
                     identify(dev)
@@ -86,7 +90,7 @@ def test_every_fault_leaves_one_whole_block_or_says_what(family: str, tmp_path: 
                     seen_kinds.add(kind + ":unidentified")
                     continue
                 try:
-                    r = write(dev, pf, store=st, instrument=inst.id, window=WINDOW,
+                    r = write(dev, pf, store=st, instrument=inst.id, window=window,
                               info=info)
                 except DeviceError as e:
                     # nothing could be read before writing: nothing was written

@@ -8,12 +8,13 @@
 
 from distoxcal.device.sim.fake_gatt import FakeGattClient, fake_client_factory
 from distoxcal.device.sim.faults import Faults
-from distoxcal.device.sim.instrument import DEFAULT_FIRMWARE, SimulatedInstrument
+from distoxcal.device.sim.instrument import DEFAULT_FIRMWARE, DEFAULT_SERIAL, SimulatedInstrument
 from distoxcal.device.sim.pty_server import PtyServer
 from distoxcal.device.sim.shots_source import rows, simulated_shots
 
 __all__ = [
     "DEFAULT_FIRMWARE",
+    "DEFAULT_SERIAL",
     "FakeGattClient",
     "Faults",
     "PtyServer",
