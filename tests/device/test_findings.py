@@ -300,3 +300,30 @@ def test_help_texts_cite_no_spec_sections(capsys: pytest.CaptureFixture[str]) ->
 
 
 _ = FAST  # the fast link options come with cli_link
+
+
+def test_the_verdict_stops_or_asks(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                   capsys: pytest.CaptureFixture[str]) -> None:
+    from distoxcal.verdict import Reason, Verdict
+
+    r = distoxcal.calibrate(ONE_SET, algorithm="linear", groups="four")
+    bad = tmp_path / "bad.json"
+    bad.write_text(r.with_verdict(Verdict("bad", (Reason("noise", "bad", "too noisy"),)))
+                   .to_json())
+    doubtful = tmp_path / "doubtful.json"
+    doubtful.write_text(r.with_verdict(Verdict("doubtful", (Reason("few", "doubtful",
+                                                                   "few groups"),))).to_json())
+    sim = SimulatedInstrument("x310")
+    before = sim.image
+    with cli_link(sim, monkeypatch) as link:
+        assert main(["device", "write-coeff", "--file", str(bad), "--yes", *link]) == EXIT_FAILED
+        assert "the verdict is bad (too noisy): --force" in capsys.readouterr().err
+        assert sim.writes == 0
+        # doubtful: asked (no terminal here, so refused without --yes)
+        assert main(["device", "write-coeff", "--file", str(doubtful), *link]) == EXIT_BAD_INPUT
+        err = capsys.readouterr().err
+        assert "warning: the verdict is doubtful (few groups)" in err and sim.writes == 0
+        d = run_json(capsys, ["device", "write-coeff", "--file", str(bad), "--yes", "--force",
+                              *link, "--json"])
+    assert d["holds"] == "new" and sim.image != before
+    assert any("--force" in w for w in d["warnings"])

@@ -76,11 +76,10 @@ class WriteSource:
 
 
 def _verdict(result: CalibrationResult | None) -> tuple[str | None, tuple[str, ...]]:
-    v = getattr(result, "verdict", None)  # None until the verdict has judged the result
+    v = None if result is None else result.verdict  # None: not judged
     if v is None:
         return None, ()
-    reasons = tuple(str(getattr(r, "text", r)) for r in getattr(v, "reasons", ()))
-    return str(v.level), reasons
+    return str(v.level), tuple(r.text for r in v.reasons if r.level != "good")
 
 
 def source_from_store(st: Store, name: str | int, *, instrument: str | None = None,
@@ -149,7 +148,7 @@ def source_from_file(path: str) -> WriteSource:
         raise ParseError(e.message, path=path, field=e.field, value=e.value) from None
     level, reasons = _verdict(res)
     return WriteSource(bytes(res.block), name, res.to_dict(), None, level, reasons,
-                       bool(getattr(res, "converged", True)))
+                       bool(res.converged))
 
 
 @dataclass(frozen=True)
