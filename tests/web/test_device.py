@@ -85,7 +85,7 @@ def test_a_session_over_the_serial_transport(client: httpx.Client, server: Workb
     check = client.post("/api/device/upload/check", json={"result_id": res["id"]}).json()
     assert check["errors"] == [] and check["confirm"]
     assert any("coverage" in w for w in check["warnings"]), check["warnings"]
-    old_block = sim.image
+    old_image = sim.image
     w = client.post("/api/device/upload", json={"result_id": res["id"],
                                                 "confirm": check["confirm"]}).json()
     assert (w["ok"], w["holds"], w["written"]) == (True, "new", True)
@@ -93,7 +93,7 @@ def test_a_session_over_the_serial_transport(client: httpx.Client, server: Workb
     # the instrument's old block is kept as a backup of the instrument, never as a result
     with Store(server.db_path) as st:
         backup = st.backup(w["backup_id"])
-        assert backup.block == old_block
+        assert backup.block == old_image
         assert [r.id for r in st.results(cal["id"])] == [res["id"]]
         assert st.latest_result(cal["id"]).id == res["id"]
     # the code is good once
@@ -102,6 +102,9 @@ def test_a_session_over_the_serial_transport(client: httpx.Client, server: Workb
     assert again.status_code == 409
     read = client.post("/api/device/coefficients").json()
     assert read["coeff_hex"] == res["coeff_hex"]
+    # the backup written back: the instrument holds its old block again
+    back = client.post("/api/device/restore", params={"backup_id": w["backup_id"]}).json()
+    assert (back["ok"], back["holds"]) == (True, "new") and sim.image == old_image
     assert client.post("/api/device/disconnect").json() == {"connected": False}
 
 

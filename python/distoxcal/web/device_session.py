@@ -37,6 +37,7 @@ from distoxcal.workflow import (
     match_instrument,
     open_calibration,
     preflight,
+    source_from_backup,
     source_from_store,
     write,
 )
@@ -48,6 +49,8 @@ if TYPE_CHECKING:
 __all__ = ["DeviceManager", "DeviceSession", "Event"]
 
 _EVENTS_KEPT = 5000
+_RESTORE_HINT = ("POST /api/device/restore?backup_id={id} (or distoxcal device write-coeff "
+                 "--restore {id})")
 
 
 @dataclass(frozen=True)
@@ -379,7 +382,20 @@ class DeviceManager:
         pf, cal, res = self._preflight(s, result_id)
         with self._exclusive(), self.workbench.store() as st:
             inst, _ = match_instrument(st, s.identity, calibration=cal)
-            w = write(s.device, pf, store=st, instrument=inst.id,
-                      restore_hint="the workbench's restore of backup {id}")
+            w = write(s.device, pf, store=st, instrument=inst.id, restore_hint=_RESTORE_HINT)
         self.emit("upload", result_id=res.id, ok=w.ok, holds=w.holds, message=w.message)
+        return {**w.to_dict(), "ok": w.ok}
+
+    def restore(self, backup_id: int) -> dict[str, Any]:
+        """Write a backup of the connected instrument back (after a backup of what it holds)."""
+        s = self._session()
+        with self.workbench.store() as st:
+            b = st.backup(backup_id)
+            inst = st.instrument(b.instrument_id)
+            check_family(inst, s.identity.family)
+            pf = preflight(source_from_backup(st, backup_id), s.family, s.identity.firmware)
+            with self._exclusive():
+                w = write(s.device, pf, store=st, instrument=inst.id,
+                          restore_hint=_RESTORE_HINT)
+        self.emit("upload", backup_id=backup_id, ok=w.ok, holds=w.holds, message=w.message)
         return {**w.to_dict(), "ok": w.ok}

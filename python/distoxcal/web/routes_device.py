@@ -69,8 +69,8 @@ def mode(request: Request, body: Mode) -> dict[str, Any]:
 def coefficients(request: Request,
                  store_in: Annotated[int | None, Query(ge=1, le=MAX_ID)] = None
                  ) -> dict[str, Any]:
-    """The coefficients the instrument holds; ``store_in`` keeps them as a result of that
-    calibration."""
+    """The coefficients the instrument holds; ``store_in`` keeps them as a backup of the
+    instrument, read for that calibration (never a result of it)."""
     return _dm(request).read_coefficients(store_in)
 
 
@@ -99,10 +99,20 @@ def check_upload(request: Request, body: UploadCheck) -> dict[str, Any]:
 
 @router.post("/upload", summary="Write a result's coefficients")
 def upload(request: Request, body: Upload) -> dict[str, Any]:
-    """Write a result's coefficients to the instrument after a backup (kept as a result of the
-    calibration); read back, and the backup written back on any mismatch. ``holds`` says which
-    block the instrument holds: ``new`` or ``old``."""
+    """Write a result's coefficients to the instrument after a backup of its block (kept as a
+    backup of the instrument, never a result); read back, and the backup written back on any
+    mismatch. ``holds`` says which block the instrument holds: ``new`` or ``old``, or
+    ``unknown`` when the link stayed gone (``message`` then says what it may hold and how to
+    restore the backup)."""
     return _dm(request).upload(body.result_id, body.confirm)
+
+
+@router.post("/restore", summary="Write a backup back")
+def restore(request: Request,
+            backup_id: Annotated[int, Query(ge=1, le=MAX_ID)]) -> dict[str, Any]:
+    """Write a backup of the connected instrument back to it, with the same backup, read-back
+    and restore as any write."""
+    return _dm(request).restore(backup_id)
 
 
 @router.get("/events", summary="The instrument's events, as server-sent events",
