@@ -327,3 +327,23 @@ def test_the_verdict_stops_or_asks(tmp_path: Path, monkeypatch: pytest.MonkeyPat
                               *link, "--json"])
     assert d["holds"] == "new" and sim.image != before
     assert any("--force" in w for w in d["warnings"])
+
+
+def test_a_new_instrument_named_on_the_command_line(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    db = str(tmp_path / "s.sqlite")
+    sim = SimulatedInstrument("x310", shots=ONE_SET, calibration_mode=True,
+                              retransmit=RETRANSMIT)
+    with cli_link(sim, monkeypatch) as link:
+        d = run_json(capsys, ["device", "download", "--calib", "c", "--count", "1", "--db", db,
+                              "--instrument", "Mine", "--add-instrument", *link, "--json"])
+        assert (d["instrument"], d["instrument_added"]) == ("Mine", True)
+        # known now: its family comes from the store, and a wrong one is refused
+        nofam = [a for a in link if a not in ("--family", "x310")]
+        d = run_json(capsys, ["device", "download", "--calib", "c", "--count", "1", "--db", db,
+                              *nofam, "--json"])
+        assert d["shots"] == 2
+        assert main(["device", "info", "--db", db, "--instrument", "Mine", *nofam,
+                     "--family", "a3"]) == EXIT_FAILED
+    assert "the store has this instrument as a DistoX2" in capsys.readouterr().err

@@ -39,15 +39,13 @@ def known_family(st: Store, *, instrument: str | None = None, calibration: str |
     """The family of the instrument that a name, a calibration or an address points to, if the
     store knows it."""
     inst: Instrument | None = None
-    if instrument is not None:
-        inst = st.instrument(instrument)
-    elif calibration is not None:
-        try:
-            cal = st.calibration(calibration)
-        except NotFoundError:
-            cal = None
-        if cal is not None:
-            inst = st.instrument(cal.instrument)
+    try:
+        if instrument is not None:
+            inst = st.instrument(instrument)
+        elif calibration is not None:
+            inst = st.instrument(st.calibration(calibration).instrument_id)
+    except NotFoundError:  # a new one: nothing known of it
+        inst = None
     if inst is None and address is not None:
         inst = st.instrument_by_address(address)
     return None if inst is None else stored_family(inst)
