@@ -108,11 +108,13 @@ def test_a_session_over_the_serial_transport(client: httpx.Client, server: Workb
     assert client.post("/api/device/disconnect").json() == {"connected": False}
 
 
-def test_a_simulated_ble_instrument(client: httpx.Client) -> None:
-    r = client.post("/api/device/connect", json={"family": "ble", "transport": "simulated",
+@pytest.mark.parametrize(("family", "title"), [("ble", "DistoX BLE"),
+                                               ("cavway", "Cavway X1")])
+def test_a_simulated_ble_instrument(client: httpx.Client, family: str, title: str) -> None:
+    r = client.post("/api/device/connect", json={"family": family, "transport": "simulated",
                                                  "shot_interval": None})
     assert r.status_code == 200, r.text
-    assert r.json()["title"] == "DistoX BLE"
+    assert r.json()["title"] == title
     r = client.post("/api/device/download", json={"new_name": "ble-1", "count": 8})
     assert r.status_code == 202
     _wait(lambda: not client.get("/api/device").json()["download"]["running"])

@@ -301,7 +301,9 @@ class DeviceManager:
                         st, s.identity, req.new_name,
                         instrument=None if s.instrument_id is None else str(
                             st.instrument(s.instrument_id).name),
-                        address=s.link if s.transport == "ble" else None, add_instrument=True)
+                        address=s.link if s.transport == "ble" else None, add_instrument=True,
+                        fallback_name=f"Simulated {s.identity.family.title}"
+                        if s.transport == "simulated" else s.link)
                     s.instrument_id = inst.id
             stop = threading.Event()
             dl = _Download(cal.id, cal.name, threading.Thread(), stop)

@@ -49,12 +49,13 @@ class DownloadOutcome:
 
 def open_calibration(st: Store, identity: Identity, name: str, *,
                      instrument: str | None = None, address: str | None = None,
-                     add_instrument: bool = False, create: bool = True
-                     ) -> tuple[Any, Any, bool, bool]:
+                     add_instrument: bool = False, create: bool = True,
+                     fallback_name: str | None = None) -> tuple[Any, Any, bool, bool]:
     """The calibration to download into: (calibration, instrument, made now, instrument made).
 
     An existing calibration keeps its instrument (which must be the family connected); a new one
-    (``create``) goes on the instrument that matches, made only with ``add_instrument``.
+    (``create``) goes on the instrument that matches, made only with ``add_instrument`` (named
+    ``instrument``, else after its serial, its address, or ``fallback_name``).
     """
     try:
         cal = st.calibration(name, instrument=instrument)
@@ -67,7 +68,7 @@ def open_calibration(st: Store, identity: Identity, name: str, *,
         check_family(inst, identity.family)
         return cal, inst, False, False
     inst, made = match_instrument(st, identity, name=instrument, address=address,
-                                  create=add_instrument)
+                                  create=add_instrument, fallback_name=fallback_name)
     cal = st.new_calibration(name, instrument=inst.name, algorithm="auto",
                              sensors=identity.family.sensor_sets)
     return cal, inst, True, made
