@@ -1,4 +1,4 @@
-"""The Cavway X1's 64-byte packets (``calibration.md`` 7.3).
+"""The Cavway X1's 64-byte packets, as TopoDroid reads them.
 
 Byte 0 is 0x01 (shot) or 0x02 (calibration); byte 1 holds flags, with the sequence bit 0x80;
 bytes 17-20 the time in seconds; bytes 21-44 twelve raw 16-bit words, G1 M1 G2 M2 (x y z each);

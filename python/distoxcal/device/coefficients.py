@@ -2,7 +2,7 @@
 
 The safe write backs up first, refuses what the firmware lacks, reads back, and restores on any
 mismatch. The engine's block (:attr:`distoxcal.CalibrationResult.block`, 52 bytes a sensor set)
-maps to each family's memory as ``calibration.md`` 4.4 says: the A3 stores its 48 linear bytes,
+maps to each family's memory as TopoDroid writes it: the A3 stores its 48 linear bytes,
 the X310 and the DistoX BLE all 52, the Cavway two sets of 52 + 12 zero bytes and a 16-byte
 cali-info.
 """
@@ -115,7 +115,7 @@ def decode_image(family: str | Family, image: bytes) -> list[dict[str, Any]]:
 
 def cavway_info(*, time_s: int, delta_deg: float | None, stddev_deg: float | None,
                 max_error_deg: float | None, dip_deg: float | None) -> bytes:
-    """The Cavway's 16-byte cali-info (``calibration.md`` 4.4).
+    """The Cavway's 16-byte cali-info, which the instrument shows with its coefficients.
 
     Flag 0x55, version 1, the time, then average error, standard deviation, maximum error and
     dip, each x 100 truncated.

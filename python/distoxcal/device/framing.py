@@ -1,8 +1,8 @@
 """DistoX BLE and Cavway X1 messages: the host's framing and the instrument's notifications.
 
 Every host-to-instrument write is framed as ASCII ``data:``, a length byte, the payload and CR LF
-(the DistoX-BLE protocol document; TopoDroid's description lists the payloads alone, see
-``instruments.md``). Notifications come unframed: a 17-byte data notification (id, then the G and
+(the DistoX-BLE protocol document; TopoDroid's description lists the payloads alone).
+Notifications come unframed: a 17-byte data notification (id, then the G and
 M 8-byte packets), a 64-byte Cavway packet, or a memory reply ``3D lo hi n data`` / write echo
 ``3E lo hi n data``.
 """

@@ -2,7 +2,7 @@
 
 Byte 0 holds the sequence bit (0x80) and the type (``byte0 & 0x3F``: 1 measurement, 2 G, 3 M,
 4 vector); a memory reply starts with 0x38. Raw 16-bit words decode with TopoDroid's rule
-(:func:`distoxcal._core.decode_words`). Facts from ``instruments.md`` and ``calibration.md`` 7.1.
+(:func:`distoxcal._core.decode_words`). The facts are Heeb's and TopoDroid's, where they agree.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Host-side settings: time-outs, retries and the points where the sources disagree.
 
-Every point ``instruments.md`` lists as a disagreement is a field here, with the documented
+Every point where the protocol documents disagree is a field here, with the documented
 default; none of them has been checked against a physical instrument.
 """
 
