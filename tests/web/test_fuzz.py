@@ -127,11 +127,15 @@ def _requests(method: str, path: str, info: dict[str, Any]) -> Iterator[dict[str
     params = [_deref(spec, p) for p in op.get("parameters", [])]
     in_path = [p["name"] for p in params if p["in"] == "path"]
 
+    # the event stream lasts ``wait`` seconds: none, unless that is the value under test
+    quiet = {p["name"]: "0" for p in params if p["in"] == "query" and p["name"] == "wait"}
+
     def url(**hostile: str) -> str:
         out = path
         for name in in_path:
             out = out.replace("{" + name + "}", hostile.get(name, "1"))
-        return out
+        query = {**quiet, **{k: v for k, v in hostile.items() if k not in in_path}}
+        return out + ("?" + "&".join(f"{k}={v}" for k, v in query.items()) if query else "")
 
     for name in in_path:
         for v in HOSTILE_TEXT:
@@ -139,7 +143,7 @@ def _requests(method: str, path: str, info: dict[str, Any]) -> Iterator[dict[str
     for p in params:
         if p["in"] == "query":
             for v in HOSTILE_TEXT:
-                yield {"method": method, "url": f"{url()}?{p['name']}={v}"}
+                yield {"method": method, "url": url(**{p["name"]: v})}
     content = op.get("requestBody", {}).get("content", {})
     if "application/json" in content:
         schema = _deref(spec, content["application/json"]["schema"])
