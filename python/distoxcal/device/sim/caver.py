@@ -136,6 +136,8 @@ class Caver:
         self.mistakes = {m.shot: m for m in mistakes}
         self.heading0 = float(self.rng.uniform(0, 360))
         self.taken: list[Taken] = []
+        self.raws: list[tuple[int, ...]] = []
+        """The raw counts of every shot taken (the first sensor set)."""
         self.made: list[Taken] = []
         """The shots in which a mistake was made."""
         self._advice: Advice | None = None
@@ -218,6 +220,7 @@ class Caver:
         t = Taken(number, direction, slot, az % 360.0, cl, roll % 360.0, kind,
                   size if kind else None)
         self.taken.append(t)
+        self.raws.append(raw)
         if kind is not None:
             self.made.append(t)
         return raw, raw2

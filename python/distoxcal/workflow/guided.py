@@ -1,0 +1,283 @@
+"""A guided calibration on a connected instrument: from mode on to coefficients written.
+
+:class:`GuidedSession` is the one flow both front ends run: it reads the instrument's block and
+keeps it as a backup, switches calibration mode on and reads the mode back, takes shots as they
+come (each stored once, as it arrives, with the download's resume state), places and checks each
+with :class:`distoxcal.guidance.Guide`, stops when the stop rule holds, at ``max_shots`` or when
+asked, computes (``auto`` within what the instrument accepts), writes through the one pre-flight
+and write (backup, write, read-back, restore), and switches calibration mode off. Stopped at any
+point, the session resumes from the store: the shots kept, deleted ones left out, the guidance
+rebuilt from them.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from distoxcal.device import (
+    Device,
+    DeviceError,
+    UnsupportedError,
+    image_to_block,
+    read_coefficients,
+)
+from distoxcal.errors import OptionError
+from distoxcal.guidance import DEFAULT_TARGET, Guide, Update
+from distoxcal.instruments import Version, family
+from distoxcal.store import Store
+from distoxcal.workflow.downloading import download_into
+from distoxcal.workflow.writing import (
+    Preflight,
+    WriteOutcome,
+    preflight,
+    source_from_store,
+    write,
+)
+
+__all__ = ["STOP_REASONS", "GuidedSession", "SessionSummary", "remote_shot_allowed"]
+
+STOP_REASONS = ("target", "max-shots", "user", "link-lost")
+"""Why a session stopped taking shots."""
+
+
+def remote_shot_allowed(family_name: str, firmware: str | Version | None) -> tuple[bool, str]:
+    """Whether the registry lets this family and firmware take a shot on command, and why not.
+
+    A family whose remote shot depends on the firmware names the first one that has it; the
+    device layer refuses the others when asked (the A3 has none)."""
+    fam = family(family_name)
+    since = fam.remote_shot_since
+    fw = Version.parse(firmware)
+    if since is not None and (fw is None or fw < since):
+        return False, f"the {fam.title} takes a remote shot from firmware {since} on, this " \
+                      f"one has {firmware}"
+    return True, ""
+
+
+@dataclass
+class SessionSummary:
+    """How a guided session ended: the ``--json`` summary and the workbench's last event."""
+
+    calibration: str
+    instrument: str
+    shots: int
+    stop_reason: str
+    paused: bool = False
+    result: dict[str, Any] | None = None
+    written: bool = False
+    write: dict[str, Any] | None = None
+    backup: str | None = None
+    backup_id: int | None = None
+    mode_off: bool | None = None
+    preflight: dict[str, Any] | None = None
+    notes: list[str] = field(default_factory=list)
+    last: dict[str, Any] | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dict."""
+        return {"calibration": self.calibration, "instrument": self.instrument,
+                "shots": self.shots, "stop_reason": self.stop_reason, "paused": self.paused,
+                "result": self.result, "written": self.written, "write": self.write,
+                "backup": self.backup, "backup_id": self.backup_id, "mode_off": self.mode_off,
+                "preflight": self.preflight, "notes": self.notes,
+                "guidance": None if self.last is None else {
+                    k: self.last[k] for k in ("n_shots", "filled", "fit", "stop", "next",
+                                              "missing", "problems", "history")}}
+
+
+class GuidedSession:
+    """One guided calibration of ``cal`` on the connected ``device`` (its ``instrument``).
+
+    Parameters
+    ----------
+    store, device, calibration, instrument
+        The store, the open instrument, and the calibration and instrument of the store.
+    target : float
+        Degrees: the stop rule's target (:data:`distoxcal.guidance.DEFAULT_TARGET`).
+    max_shots : int
+        Shots after which the session stops whatever the guidance says.
+    remote_shot : bool
+        Take each shot from here (where the family and firmware allow it).
+    firmware : str, optional
+        The instrument's firmware, as it reported it.
+
+    """
+
+    def __init__(self, store: Store, device: Device, calibration: Any, instrument: Any, *,
+                 target: float = DEFAULT_TARGET, max_shots: int = 80,
+                 remote_shot: bool = False, firmware: str | None = None,
+                 shot_timeout: float = 30.0) -> None:
+        if not isinstance(max_shots, int) or max_shots < 16:
+            raise OptionError("--max-shots", max_shots, "an integer from 16 (the running "
+                              "calibration needs 16 shots)")
+        self.st, self.device, self.cal, self.inst = store, device, calibration, instrument
+        self.max_shots = max_shots
+        self.firmware = firmware
+        self.remote_shot = remote_shot
+        self.shot_timeout = shot_timeout
+        if remote_shot:
+            ok, why = remote_shot_allowed(device.family.key, firmware)
+            if not ok:
+                raise OptionError("--remote-shot", True, f"an instrument that takes a shot on "
+                                  f"command: {why}")
+        self.guide = Guide(target=target, sensor_set=1)
+        self.notes: list[str] = []
+        self.backup: bytes | None = None
+        self.backup_id: int | None = None
+        self.stop_reason: str | None = None
+        self.paused = False
+        self._stop_asked = False
+
+    # -- start ------------------------------------------------------------------------------
+    def start(self) -> Update:
+        """Keep the instrument's block as a backup, switch calibration mode on (read back),
+        and rebuild the guidance from the shots already stored (a resumed session)."""
+        fam = self.device.family
+        kept = self.st.backups(calibration=self.cal.id)
+        image = read_coefficients(self.device)
+        block = image_to_block(fam, image)
+        if kept:
+            self.backup, self.backup_id = bytes(kept[0].block), int(kept[0].id)
+            if bytes(kept[0].block) != block:
+                self.notes.append("the instrument's block differs from the one kept when this "
+                                  "session started: the first one stays the backup")
+        else:
+            b = self.st.add_backup(self.inst.id, block, calibration=self.cal.id,
+                                   origin=f"read from {self.device.link.name} at the start of "
+                                          "a guided calibration", read_at=time.time())
+            self.backup, self.backup_id = block, int(b.id)
+        if not self.device.set_calibration_mode(True):
+            raise DeviceError(f"{fam.title}: calibration mode did not come on (read back off)")
+        table = self.st.shots(self.cal.id, deleted=False)
+        raw2 = table.shots.raw2
+        for i, seq in enumerate(table.seq):
+            self.guide.add(table.shots.raw[i].tolist(),
+                           None if raw2 is None else raw2[i].tolist(), number=int(seq))
+        return self.guide.last
+
+    # -- shots --------------------------------------------------------------------------------
+    def stop(self) -> None:
+        """Ask the session to stop taking shots (the caver's stop)."""
+        self._stop_asked = True
+
+    def take(self, *, on_update: Callable[[Update], None] | None = None,
+             should_pause: Callable[[], bool] | None = None) -> str | None:
+        """Take shots until the stop rule holds (``target``), ``max_shots`` are kept
+        (``max-shots``), :meth:`stop` is called (``user``) or the link is lost
+        (``link-lost``); returns the reason, or None when ``should_pause`` asked for a pause
+        (to delete a shot, say) and shots may go on after it. Ctrl-C pauses too (None, with
+        ``paused`` set)."""
+        self.paused = False
+        got: list[Update] = []
+
+        def shot(s: Any, seq: int) -> None:
+            got.append(self.guide.add(s.raw, s.raw2, number=int(seq)))
+            if on_update is not None:
+                on_update(got[-1])
+
+        def halt() -> bool:
+            return self._stop_asked or (should_pause is not None and should_pause())
+
+        while True:
+            if self.guide.last.stop.ready:
+                return self._stopped("target")
+            if len(self.guide.numbers) >= self.max_shots:
+                return self._stopped("max-shots")
+            if self._stop_asked:
+                return self._stopped("user")
+            if should_pause is not None and should_pause():
+                return None
+            try:
+                if self.remote_shot:
+                    self.device.trigger()
+                got.clear()
+                out = download_into(self.st, self.device, self.cal, count=1,
+                                    idle=self.shot_timeout if self.remote_shot else 0.0,
+                                    should_stop=halt, on_shot=shot)
+            except UnsupportedError as e:
+                raise OptionError("--remote-shot", True, str(e)) from None
+            except DeviceError as e:
+                self.notes.append(f"the link was lost: {e}")
+                return self._stopped("link-lost")
+            self.notes += [n for n in out.notes if n not in self.notes]
+            if out.reason == "interrupted":
+                self.paused = True
+                return None
+            if out.reason == "idle" and not got:
+                self.notes.append(f"no shot came for {self.shot_timeout:g} s after a remote "
+                                  "shot")
+                return self._stopped("link-lost")
+
+    def _stopped(self, reason: str) -> str:
+        self.stop_reason = reason
+        return reason
+
+    def delete_last(self) -> Update:
+        """Delete the last shot (in the store too, recoverably)."""
+        if not self.guide.numbers:
+            raise OptionError("delete", "the last shot", "a session with a shot")
+        return self.delete(self.guide.numbers[-1])
+
+    def delete(self, number: int) -> Update:
+        """Delete the shot of this number (in the store too, recoverably)."""
+        u = self.guide.delete(number)
+        self.st.delete_shots(self.cal.id, [number])
+        return u
+
+    # -- the result ---------------------------------------------------------------------------
+    def compute(self) -> Any:
+        """Compute the calibration (``auto``, within what the instrument accepts) from the
+        kept shots in the guidance's groups; the stored result."""
+        groups = {p.number: p.group for p in self.guide.last.placements}
+        self.st.set_groups(self.cal.id, groups)
+        held = [p.number for p in self.guide.last.placements if p.held_out]
+        if held:
+            # A shot a problem names and the caver kept is left out, as the running fit did.
+            self.st.delete_shots(self.cal.id, held)
+            self.notes.append("left out as named: shots " + ", ".join(map(str, held)))
+        return self.st.compute(self.cal.id, algorithm="auto", groups="file")
+
+    def preflight(self, stored: Any, *, force: bool = False) -> Preflight:
+        """The one pre-flight of a write of the stored result."""
+        src = source_from_store(self.st, self.cal.id, result_id=int(stored.id))
+        return preflight(src, self.device.family.key, self.firmware, force=force)
+
+    def write(self, pf: Preflight) -> WriteOutcome:
+        """Write, read back, restore on a mismatch (the backup kept once more)."""
+        return write(self.device, pf, store=self.st, instrument=self.inst.id)
+
+    def finish(self) -> bool | None:
+        """Switch calibration mode off; whether it reads back off (None: the link is gone)."""
+        try:
+            return not self.device.set_calibration_mode(False)
+        except DeviceError as e:
+            self.notes.append(f"calibration mode could not be switched off: {e}")
+            return None
+
+    def summary(self, *, stored: Any = None, pf: Preflight | None = None,
+                outcome: WriteOutcome | None = None, mode_off: bool | None = None
+                ) -> SessionSummary:
+        """The session's summary."""
+        result = None
+        if stored is not None:
+            first = stored.results[0] if stored.results else None
+            verdict = getattr(first, "verdict", None)
+            fit = self.guide.last.fit
+            result = {"id": int(stored.id), "algorithm": stored.algorithm,
+                      "coeff_hex": stored.coeff_hex,
+                      "verdict": None if verdict is None else verdict.to_dict(),
+                      "figures": dict(stored.figures),
+                      "bound_rms_deg": None if fit is None else fit.bound_rms_deg,
+                      "bound_worst_deg": None if fit is None else fit.bound_worst_deg}
+        return SessionSummary(
+            self.cal.name, self.inst.name, len(self.guide.numbers),
+            self.stop_reason or "user", paused=self.paused, result=result,
+            written=bool(outcome is not None and outcome.ok),
+            write=None if outcome is None else outcome.to_dict(),
+            backup=None if self.backup is None else self.backup.hex(),
+            backup_id=self.backup_id, mode_off=mode_off,
+            preflight=None if pf is None else pf.to_dict(), notes=list(self.notes),
+            last=self.guide.last.to_dict())
