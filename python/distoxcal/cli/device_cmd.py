@@ -1,4 +1,5 @@
-"""``distoxcal device scan|info|mode|download|read-coeff|write-coeff|reset|shot|simulate``.
+"""``distoxcal device scan|info|mode|download|read-coeff|write-coeff|reset|shot|simulate``,
+and ``calibrate`` (a guided session, :mod:`distoxcal.cli.guided_cmd`).
 
 Each verb that talks to an instrument takes ``--port PATH`` (Bluetooth SPP, or a simulator's
 pseudo-terminal) or ``--ble ADDRESS``, and ``--family`` (default: the store's, for the
@@ -61,7 +62,8 @@ def _add_link(p: argparse.ArgumentParser) -> None:
     g.add_argument("--port", metavar="PATH",
                    help="serial port: /dev/rfcomm0, /dev/tty.DistoX-1234, COM5, or the path "
                         "'device simulate' prints")
-    g.add_argument("--ble", metavar="ADDRESS", help="Bluetooth LE address of the instrument")
+    g.add_argument("--ble", "--address", dest="ble", metavar="ADDRESS",
+                   help="Bluetooth LE address of the instrument")
     p.add_argument("--family", choices=list(FAMILIES),
                    help="a3 (DistoX A3), x310 (DistoX2), ble (DistoX BLE), cavway (Cavway X1); "
                         "default: the store's, for a known --instrument or address")
@@ -254,6 +256,10 @@ def register(sub: Any) -> None:
     si.add_argument("--path", help="where to put the terminal's link (default: a temporary "
                                    "folder)")
     si.set_defaults(run=run_simulate)
+
+    from distoxcal.cli.guided_cmd import add_calibrate
+
+    add_calibrate(verbs, _add_link, _add_new_instrument)
 
 
 # -- helpers ------------------------------------------------------------------------------------

@@ -270,8 +270,12 @@ class GuidedSession:
                       "coeff_hex": stored.coeff_hex,
                       "verdict": None if verdict is None else verdict.to_dict(),
                       "figures": dict(stored.figures),
-                      "bound_rms_deg": None if fit is None else fit.bound_rms_deg,
-                      "bound_worst_deg": None if fit is None else fit.bound_worst_deg}
+                      "running_bound_rms_deg": None if fit is None else fit.bound_rms_deg,
+                      "running_bound_worst_deg": None if fit is None else fit.bound_worst_deg,
+                      "bound_rms_deg": None if first is None or first.ml is None
+                      else first.ml.bound_rms_deg,
+                      "bound_worst_deg": None if first is None or first.ml is None
+                      else first.ml.bound_max_deg}
         return SessionSummary(
             self.cal.name, self.inst.name, len(self.guide.numbers),
             self.stop_reason or "user", paused=self.paused, result=result,

@@ -1,0 +1,224 @@
+"""``distoxcal device calibrate``: a whole guided calibration, from mode on to written.
+
+The flow is :class:`distoxcal.workflow.guided.GuidedSession`'s (the workbench runs the same);
+this module reads options and keys, prints the guidance and asks before writing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import datetime as _dt
+import os
+import queue
+import sys
+import threading
+from collections.abc import Callable, Iterator
+from typing import Any
+
+from distoxcal.cli.options import print_json
+from distoxcal.errors import OptionError
+
+__all__ = ["add_calibrate", "run_calibrate"]
+
+KEYS = "d: delete the last shot   n: delete a shot by number   s: stop taking shots   " \
+       "Ctrl-C: pause (resume with --calib)"
+
+
+def add_calibrate(verbs: Any, add_link: Callable[[argparse.ArgumentParser], None],
+                  add_new_instrument: Callable[[argparse.ArgumentParser], None]) -> None:
+    """Add the ``calibrate`` verb to ``device``'s verbs."""
+    from distoxcal.guidance import DEFAULT_TARGET
+
+    p = verbs.add_parser(
+        "calibrate", help="a guided calibration: shots with live guidance, an honest stop, "
+                          "the coefficients computed, checked and written",
+        description="A whole calibration on the instrument: its coefficients read and kept as "
+                    "a backup, calibration mode on, each shot placed in the standard design "
+                    "(14 directions x 4 rolls) as it arrives, with what to shoot next and the "
+                    "problems named (a shot that moved, a skipped roll, iron near); from 16 "
+                    "shots on the running calibration and its uncertainty. It stops when the "
+                    "worst direction's uncertainty is within --target, 6 groups are complete "
+                    "and consistent and the verdict is good (or at --max-shots, or when you "
+                    "say), computes, shows the result, asks, writes, verifies, and switches "
+                    "calibration mode off. Interrupted, it resumes with --calib NAME. " + KEYS)
+    p.add_argument("--calib", metavar="NAME",
+                   help="the calibration to take the shots into; an existing one resumes "
+                        "(default: a new one named after the instrument and the time)")
+    p.add_argument("--target", type=float, default=DEFAULT_TARGET, metavar="DEG",
+                   help=f"stop when the worst direction's uncertainty is within this (default "
+                        f"{DEFAULT_TARGET:g} degrees: a calibration that good adds less to a "
+                        "survey shot than a caver's own pointing does)")
+    p.add_argument("--max-shots", type=int, default=80, metavar="N",
+                   help="stop after this many shots kept whatever the guidance says "
+                        "(default 80)")
+    p.add_argument("--remote-shot", action="store_true",
+                   help="take each shot from here (a DistoX2 from firmware 2.3, a DistoX BLE); "
+                        "--trigger chooses a DistoX2's opcode")
+    p.add_argument("--shot-timeout", type=float, default=30.0, metavar="SECONDS",
+                   help="with --remote-shot: the link counts as lost when no shot comes for "
+                        "this long (default 30)")
+    p.add_argument("--yes", action=argparse.BooleanOptionalAction, default=False,
+                   help="write without asking (never a result judged bad: that needs --force)")
+    p.add_argument("--force", action="store_true",
+                   help="write a result whose verdict is bad all the same")
+    add_new_instrument(p)
+    add_link(p)
+    p.set_defaults(run=run_calibrate)
+
+
+class _Keys:
+    """Single keys at the terminal, read on a thread: d, n NUMBER Enter, s."""
+
+    def __init__(self) -> None:
+        self.actions: queue.Queue[tuple[str, int | None]] = queue.Queue()
+        self._old: Any = None
+        self._fd = -1
+        self._stop = threading.Event()
+
+    @contextlib.contextmanager
+    def reading(self) -> Iterator[_Keys]:
+        if not sys.stdin.isatty():
+            yield self
+            return
+        import termios
+        import tty
+
+        self._fd = sys.stdin.fileno()
+        self._old = termios.tcgetattr(self._fd)
+        tty.setcbreak(self._fd)
+        t = threading.Thread(target=self._run, daemon=True)
+        t.start()
+        try:
+            yield self
+        finally:
+            self._stop.set()
+            termios.tcsetattr(self._fd, termios.TCSADRAIN, self._old)
+
+    def _run(self) -> None:
+        import select
+
+        number = None
+        while not self._stop.is_set():
+            ready, _, _ = select.select([self._fd], [], [], 0.2)
+            if not ready:
+                continue
+            ch = os.read(self._fd, 1).decode(errors="ignore")
+            if number is not None:
+                if ch.isdigit():
+                    number += ch
+                    sys.stderr.write(ch)
+                elif ch in "\r\n":
+                    sys.stderr.write("\n")
+                    if number:
+                        self.actions.put(("delete", int(number)))
+                    number = None
+                continue
+            if ch == "d":
+                self.actions.put(("delete-last", None))
+            elif ch == "n":
+                sys.stderr.write("shot to delete (number, Enter): ")
+                sys.stderr.flush()
+                number = ""
+            elif ch in "sq":
+                self.actions.put(("stop", None))
+
+    def pending(self) -> bool:
+        return not self.actions.empty()
+
+
+def _show(u: Any, quiet: bool) -> None:
+    if quiet:
+        return
+    for line in u.lines():
+        sys.stderr.write(line + "\n")
+    sys.stderr.flush()
+
+
+def run_calibrate(args: argparse.Namespace) -> int:
+    """Run ``device calibrate``."""
+    from distoxcal.cli.device_cmd import _confirm, _matched, _session
+    from distoxcal.cli.main import EXIT_BAD_VERDICT, EXIT_FAILED, EXIT_OK
+    from distoxcal.workflow import open_calibration
+    from distoxcal.workflow.guided import GuidedSession
+
+    if not args.max_shots >= 16:
+        raise OptionError("--max-shots", args.max_shots, "a number from 16")
+    quiet = bool(args.json)
+    with _session(args, calibration=args.calib) as (dev, ident, s):
+        st = s.store
+        name = args.calib or (f"{args.instrument or ident.default_name or dev.family.key}-"
+                              f"{_dt.datetime.now().strftime('%Y%m%d-%H%M')}")
+        cal, inst, created, made = open_calibration(
+            st, ident, name, instrument=args.instrument, address=args.ble,
+            add_instrument=args.add_instrument)
+        _matched(inst, ident, made)
+        gs = GuidedSession(st, dev, cal, inst, target=args.target, max_shots=args.max_shots,
+                           remote_shot=args.remote_shot, firmware=ident.firmware.short,
+                           shot_timeout=args.shot_timeout)
+        u = gs.start()
+        if not quiet:
+            sys.stderr.write(f"calibration {cal.name} on {inst.name}"
+                             + ("" if created else f", resumed with {u.n_shots} shots") + "\n"
+                             + KEYS + "\n")
+            _show(u, quiet)
+        keys = _Keys()
+        reason = None
+        with keys.reading():
+            while reason is None:
+                reason = gs.take(on_update=lambda x: _show(x, quiet), should_pause=keys.pending)
+                if reason is None and gs.paused:
+                    break
+                while not keys.actions.empty():
+                    what, n = keys.actions.get()
+                    try:
+                        if what == "stop":
+                            gs.stop()
+                        elif what == "delete-last":
+                            _show(gs.delete_last(), quiet)
+                        elif n is not None:
+                            _show(gs.delete(n), quiet)
+                    except OptionError as e:
+                        sys.stderr.write(f"{e}\n")
+        stored = pf = outcome = None
+        code = EXIT_OK
+        if gs.paused or reason == "link-lost":
+            mode_off = gs.finish() if reason != "link-lost" else None
+            hint = (f"distoxcal device calibrate --calib {cal.name} --instrument {inst.name}")
+            sys.stderr.write(("paused" if gs.paused else "the link was lost") + f" after "
+                             f"{len(gs.guide.numbers)} shots, each kept; resume with: {hint}\n")
+            code = EXIT_OK if gs.paused else EXIT_FAILED
+        else:
+            stored = gs.compute()
+            first = stored.results[0] if stored.results else None
+            if not quiet and first is not None:
+                print(first.summary())  # its verdict and uncertainty included
+            pf = gs.preflight(stored, force=args.force)
+            for w in pf.warnings:
+                sys.stderr.write(f"warning: {w}\n")
+            if pf.errors:
+                sys.stderr.write("not written: " + "; ".join(pf.errors) + "\n")
+                code = EXIT_BAD_VERDICT if first is not None and first.verdict is not None and \
+                    first.verdict.level == "bad" else EXIT_FAILED
+            else:
+                try:
+                    _confirm(args, pf.question(dev.link.name))
+                except OptionError as e:
+                    sys.stderr.write(f"not written: {e}\n")
+                else:
+                    outcome = gs.write(pf)
+                    if not quiet:
+                        print(outcome.message)
+                    if not outcome.ok:
+                        code = EXIT_FAILED
+            mode_off = gs.finish()
+        summary = gs.summary(stored=stored, pf=pf, outcome=outcome, mode_off=mode_off)
+    for note in summary.notes:
+        sys.stderr.write(f"note: {note}\n")
+    if args.json:
+        print_json(summary.to_dict())
+    elif stored is not None:
+        print(f"{summary.shots} shots, stopped: {summary.stop_reason}; "
+              + ("written and verified" if summary.written else "not written")
+              + f"; backup {summary.backup_id} kept")
+    return code

@@ -1,0 +1,172 @@
+"""``distoxcal device calibrate`` end to end, against the simulated instrument played by a
+simulated caver (following the standard design by itself: the protocol has no channel for the
+guidance), for every family that takes calibrations; and a session killed halfway that resumes."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import pytest
+
+from distoxcal.cli import device_cmd
+from distoxcal.cli.main import main
+from distoxcal.device import image_to_block, neutral_block
+from distoxcal.device.sim import PtyServer, SimulatedInstrument, fake_client_factory
+from distoxcal.device.sim.caver import Caver
+from distoxcal.store import Store
+
+FAST = ["--timeout", "0.3", "--gap", "0.005", "--settle", "0"]
+INTERVAL = 0.06  # a shot every 0.06 s: the guidance (some 30 ms a shot) keeps up
+
+
+@contextmanager
+def cli_link(sim: SimulatedInstrument, monkeypatch: pytest.MonkeyPatch) -> Iterator[list[str]]:
+    """The link options that reach ``sim``: a pty for the SPP families, the fake GATT link
+    behind ``--ble`` for the BLE ones."""
+    fam = sim.family.name
+    if sim.family.link == "serial":
+        with PtyServer(sim) as server:
+            yield ["--port", server.path, "--family", fam, *FAST]
+    else:
+        monkeypatch.setattr(device_cmd, "CLIENT_FACTORY", fake_client_factory(sim))
+        yield ["--address", f"SIM-{fam}", "--family", fam, *FAST]
+
+
+def _run(capsys: pytest.CaptureFixture[str], argv: list[str], code: int = 0) -> dict:
+    got = main(argv)
+    out = capsys.readouterr()
+    assert got == code, out.err
+    return dict(json.loads(out.out))
+
+
+def _check_written(d: dict, sim: SimulatedInstrument, caver: Caver, db: Path,
+                   before: bytes) -> None:
+    assert d["stop_reason"] == "target" and d["written"] is True, d
+    assert d["write"]["ok"] and d["mode_off"] is True
+    assert not sim.calibration_mode
+    fam = sim.family.name
+    assert d["result"]["coeff_hex"] == image_to_block(fam, sim.image).hex()
+    assert d["result"]["verdict"]["level"] == "good"
+    assert d["backup"] == image_to_block(fam, before).hex()
+    with Store(db) as st:
+        table = st.shots(d["calibration"])
+        # each shot stored once, in the order the caver took them
+        assert [tuple(r) for r in table.shots.raw.tolist()] == caver.raws[:len(table.seq)]
+        assert len(table.seq) == len(set(table.seq.tolist())) >= 16
+        assert st.backups(calibration=d["calibration"])[0].block.hex() == d["backup"]
+
+
+@pytest.mark.parametrize("family", ["a3", "x310", "ble", "cavway"])
+def test_device_calibrate_a_whole_session(family: str, tmp_path: Path,
+                                          monkeypatch: pytest.MonkeyPatch,
+                                          capsys: pytest.CaptureFixture[str]) -> None:
+    caver = Caver(7, two_sensors=family == "cavway")
+    sim = SimulatedInstrument(family, shots=caver, shot_interval=INTERVAL, retransmit=0.05)
+    before = sim.image
+    assert image_to_block(family, before) == neutral_block(family)
+    db = tmp_path / "s.db"
+    with cli_link(sim, monkeypatch) as link:
+        d = _run(capsys, ["device", "calibrate", *link, "--instrument", "mine",
+                          "--add-instrument", "--calib", "c1", "--yes", "--json",
+                          "--db", str(db)])
+    _check_written(d, sim, caver, db, before)
+    assert d["shots"] <= 56 and d["guidance"]["stop"]["ready"]
+
+
+def test_a_bad_result_is_never_written_with_yes_alone(tmp_path: Path,
+                                                      monkeypatch: pytest.MonkeyPatch,
+                                                      capsys: pytest.CaptureFixture[str]
+                                                      ) -> None:
+    # A caver that only ever shoots level: the design cannot pin the calibration down, the
+    # verdict is bad, the stop rule never holds, max-shots stops it, and --yes does not write.
+    caver = Caver(8)
+    caver.follow(lambda: type("N", (), {"direction": (len(caver.taken) // 4) % 4,
+                                        "roll_slot": len(caver.taken) % 4,
+                                        "reference": None, "new_group": False})())
+    sim = SimulatedInstrument("x310", shots=caver, shot_interval=INTERVAL, retransmit=0.05)
+    before = sim.image
+    with cli_link(sim, monkeypatch) as link:
+        d = _run(capsys, ["device", "calibrate", *link, "--instrument", "mine",
+                          "--add-instrument", "--calib", "flat", "--max-shots", "24", "--yes",
+                          "--json", "--db", str(tmp_path / "s.db")], code=4)
+    assert d["stop_reason"] == "max-shots" and d["written"] is False
+    assert d["result"]["verdict"]["level"] == "bad" and d["preflight"]["errors"]
+    assert sim.image == before and not sim.calibration_mode
+
+
+def test_remote_shots_through_the_command(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                          capsys: pytest.CaptureFixture[str]) -> None:
+    caver = Caver(9)
+    sim = SimulatedInstrument("ble", shots=caver, shot_interval=3600.0, retransmit=0.05)
+    with cli_link(sim, monkeypatch) as link:
+        d = _run(capsys, ["device", "calibrate", *link, "--instrument", "mine",
+                          "--add-instrument", "--calib", "r", "--remote-shot", "--yes",
+                          "--json", "--db", str(tmp_path / "s.db")])
+    assert d["written"] and len(caver.taken) == d["shots"]
+
+
+@pytest.mark.parametrize("family", ["ble", "cavway"])
+def test_ctrl_c_pauses_and_calib_resumes(family: str, tmp_path: Path,
+                                         monkeypatch: pytest.MonkeyPatch,
+                                         capsys: pytest.CaptureFixture[str]) -> None:
+    from distoxcal.cli import guided_cmd
+
+    caver = Caver(10, two_sensors=family == "cavway")
+    sim = SimulatedInstrument(family, shots=caver, shot_interval=INTERVAL, retransmit=0.05)
+    before = sim.image
+    db = tmp_path / "s.db"
+    argv = ["--instrument", "mine", "--calib", "c2", "--yes", "--json", "--db", str(db)]
+    show = guided_cmd._show
+
+    def ctrl_c_at_20(u, quiet):  # type: ignore[no-untyped-def]
+        if u.n_shots == 20:
+            raise KeyboardInterrupt
+        show(u, quiet)
+
+    monkeypatch.setattr(guided_cmd, "_show", ctrl_c_at_20)
+    with cli_link(sim, monkeypatch) as link:
+        d = _run(capsys, ["device", "calibrate", *link, "--add-instrument", *argv])
+    assert d["paused"] and not d["written"] and d["result"] is None and d["shots"] == 20
+    assert d["mode_off"] is True and not sim.calibration_mode and sim.image == before
+    monkeypatch.setattr(guided_cmd, "_show", show)
+    with cli_link(sim, monkeypatch) as link:
+        d = _run(capsys, ["device", "calibrate", *link, *argv])
+    _check_written(d, sim, caver, db, before)
+    assert d["shots"] > 20
+
+
+@pytest.mark.parametrize("family", ["a3", "x310"])
+def test_a_session_killed_halfway_resumes_and_completes(family: str, tmp_path: Path,
+                                                        capsys: pytest.CaptureFixture[str]
+                                                        ) -> None:
+    caver = Caver(11)
+    sim = SimulatedInstrument(family, shots=caver, shot_interval=INTERVAL, retransmit=0.05)
+    before = sim.image
+    db = tmp_path / "s.db"
+    argv = ["--family", family, "--instrument", "mine", "--calib", "k", "--yes", "--json",
+            "--db", str(db), *FAST]
+    with PtyServer(sim) as server:
+        env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+        proc = subprocess.Popen([sys.executable, "-m", "distoxcal.cli.main", "device",
+                                 "calibrate", "--port", server.path, "--add-instrument", *argv],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env)
+        end = time.monotonic() + 60
+        while sim.acks < 2 * 20 and time.monotonic() < end:  # about 20 shots, G and M each
+            time.sleep(0.02)
+        proc.send_signal(signal.SIGKILL)  # a crash: nothing is cleaned up
+        proc.communicate(timeout=10)
+        assert sim.calibration_mode  # left on by the crash
+        with Store(db) as st:
+            half = len(st.shots("k").seq)
+        assert 10 <= half <= 30
+        d = _run(capsys, ["device", "calibrate", "--port", server.path, *argv])
+    _check_written(d, sim, caver, db, before)
+    assert d["shots"] > half
