@@ -110,6 +110,8 @@ class Family:
         The family never takes the non-linear term.
     nonlinear_since : Version or None
         First firmware that takes the non-linear term, when that depends on the firmware.
+    remote_shot : bool
+        Whether the family takes a shot on command from the host at all.
     remote_shot_since : Version or None
         First firmware that takes a shot on command, where that depends on the firmware.
 
@@ -124,6 +126,7 @@ class Family:
     block_length: int
     linear_only: bool
     nonlinear_since: Version | None = None
+    remote_shot: bool = False
     remote_shot_since: Version | None = None
 
     @property
@@ -144,6 +147,22 @@ class Family:
     def supports_nonlinear(self, firmware: str | Version | None) -> bool:
         """Whether an instrument of this family with this firmware takes the non-linear term."""
         return self.accepts_nonlinear(firmware)[0]
+
+    def accepts_remote_shot(self, firmware: str | Version | None) -> tuple[bool, str]:
+        """Whether it takes a shot on command from the host, and why, in a sentence."""
+        if not self.remote_shot:
+            return False, f"the {self.title} takes no shot on command"
+        if self.remote_shot_since is None:
+            return True, f"the {self.title} takes a shot on command"
+        fw = Version.parse(firmware)
+        since = self.remote_shot_since.short
+        if fw is None:
+            return False, (f"{self.title} firmware unknown ({since} or later takes a shot on "
+                           "command)")
+        ok = fw >= self.remote_shot_since
+        return ok, (f"{self.title} firmware {fw.short} "
+                    f"{'takes a' if ok else 'takes no'} shot on command "
+                    f"({since} or later does)")
 
     def accepts_nonlinear(self, firmware: str | Version | None) -> tuple[bool, str]:
         """Whether it takes the non-linear term, and why, in a sentence."""
@@ -166,9 +185,10 @@ FAMILIES: dict[str, Family] = {
                  ((0x8010, 48),), 52, linear_only=True),
     "x310": Family("x310", "DistoX2 (X310)", ("X310", "DistoX2", "DistoX X310", "DistoX310"),
                    "serial", 1, ((0x8010, 52),), 52, linear_only=False,
-                   nonlinear_since=Version(2, 3), remote_shot_since=Version(2, 3)),
+                   nonlinear_since=Version(2, 3), remote_shot=True,
+                   remote_shot_since=Version(2, 3)),
     "ble": Family("ble", "DistoX BLE", ("BLE", "DistoXBLE", "DistoX-BLE", "DistoX3"), "ble", 1,
-                  ((0x8010, 52),), 52, linear_only=False),
+                  ((0x8010, 52),), 52, linear_only=False, remote_shot=True),
     "cavway": Family("cavway", "Cavway X1", ("Cavway", "CavwayX1"), "ble", 2,
                      ((0x9080, 64), (0x90C0, 64), (0x9040, 16)), 104, linear_only=True),
     "bric": Family("bric", "BRIC", ("BRIC4", "BRIC5"), None, 1, (), 0, linear_only=True),

@@ -655,13 +655,9 @@ def run_simulate(args: argparse.Namespace) -> int:
     from distoxcal.device.sim import Faults, PtyServer, SimulatedInstrument, simulated_shots
 
     faults = Faults.parse(args.faults)
-    firmware = None
-    if args.firmware:
-        try:
-            parts = [int(x) for x in args.firmware.split(".")]
-            firmware = Version(*[*parts, 0, 0][:3])
-        except (ValueError, TypeError):
-            raise OptionError("--firmware", args.firmware, "a version such as 2.5") from None
+    firmware = Version.parse(args.firmware) if args.firmware else None
+    if args.firmware and firmware is None:
+        raise OptionError("--firmware", args.firmware, "a version such as 2.5")
     shots: Any = None
     interval = args.interval
     if args.user:

@@ -187,9 +187,8 @@ def _check_nonlinear(device: Device, block: bytes) -> None:
     if not is_nonlinear(block):
         return
     fw = device.firmware() if fam.nonlinear_since is not None else None
-    if not fam.supports_nonlinear(fw):
-        why = (f"firmware {fw} is older than {fam.nonlinear_since}" if fw is not None
-               else "the family has none")
+    ok, why = fam.accepts_nonlinear(fw)
+    if not ok:
         raise UnsupportedError(fam.name, f"the block has a non-linear term and the {fam.title} "
                                          f"cannot take one ({why}); use a linear calibration")
 

@@ -14,8 +14,8 @@ CALIBRATION_BIT = 0x20
 """Calibration-mode bit of the status word's first byte."""
 FALLBACK_STATUS = 0xC044
 """Status address for a firmware minor outside TopoDroid's table (malc0's address)."""
-FEATURES_SINCE = Version(2, 3)
-"""Laser, remote shot and the non-linear term come with firmware 2.3."""
+FEATURES_SINCE: Version = FAMILIES["x310"].remote_shot_since or Version(0, 0)
+"""Laser and remote shot come with this firmware (the registry's, 2.3)."""
 
 
 def status_address(firmware: Version) -> int:
@@ -45,7 +45,8 @@ class X310Device(SppDevice):
     def _require(self, what: str) -> None:
         fw = self.firmware()
         if fw < FEATURES_SINCE:
-            raise UnsupportedError("x310", f"{what} needs firmware 2.3 or later, this is {fw}")
+            raise UnsupportedError(
+                "x310", f"{what} needs firmware {FEATURES_SINCE.short} or later, this is {fw}")
 
     def trigger(self) -> None:
         """Take a shot: ``settings.trigger`` (0x38 TopoDroid's, 0x35 Heeb's), FW 2.3 on.

@@ -13,7 +13,7 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, Field
 
 from distoxcal.calibrate import ALGORITHMS, POLICIES
 from distoxcal.errors import OptionError
-from distoxcal.instruments import FAMILY_KEYS
+from distoxcal.instruments import FAMILIES, FAMILY_KEYS
 from distoxcal.instruments import family as family_of
 from distoxcal.store import ALGORITHM_CHOICES, GROUP_POLICIES
 
@@ -78,7 +78,7 @@ StoreAlgorithm = Literal[ALGORITHM_CHOICES]  # type: ignore[valid-type]
 Algorithm = Literal[ALGORITHMS]  # type: ignore[valid-type]
 Policy = Literal[POLICIES]  # type: ignore[valid-type]
 GroupPolicy = Literal[GROUP_POLICIES]  # type: ignore[valid-type]
-DeviceFamily = Literal["a3", "x310", "ble", "cavway"]
+DeviceFamily = Literal[tuple(k for k, f in FAMILIES.items() if f.talks)]  # type: ignore[valid-type]
 
 
 class _Body(BaseModel):

@@ -48,13 +48,7 @@ def remote_shot_allowed(family_name: str, firmware: str | Version | None) -> tup
 
     A family whose remote shot depends on the firmware names the first one that has it; the
     device layer refuses the others when asked (the A3 has none)."""
-    fam = family(family_name)
-    since = fam.remote_shot_since
-    fw = Version.parse(firmware)
-    if since is not None and (fw is None or fw < since):
-        return False, f"the {fam.title} takes a remote shot from firmware {since} on, this " \
-                      f"one has {firmware}"
-    return True, ""
+    return family(family_name).accepts_remote_shot(firmware)
 
 
 @dataclass

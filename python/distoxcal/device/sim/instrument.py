@@ -387,7 +387,7 @@ class SimulatedInstrument:
             self._set_mode(b == 0x31)
         elif b in (0x32, 0x33):
             self.silent_mode = b == 0x33
-        elif b == 0x35 and name == "x310" and self.firmware >= Version(2, 3):
+        elif b == 0x35 and name == "x310" and self.family.accepts_remote_shot(self.firmware)[0]:
             self._trigger()
         elif b in (0x36, 0x37) and name != "a3":
             self.laser_on = b == 0x36
