@@ -54,14 +54,14 @@ def run_scenario(seeds: range, sim_kw: dict[str, Any], groups: str | None,
             r = distoxcal.calibrate(sim.shots, groups=groups, **kw)
             scores[name].append(sim.score(r.angles(sim.test_raw)))
             if name == "ml non-linear":
-                assert r.bound_rms_deg is not None
-                bounds_nl.append(r.bound_rms_deg)
+                assert r.ml.bound_rms_deg is not None
+                bounds_nl.append(r.ml.bound_rms_deg)
             if name == "ml":
-                assert r.bound_rms_deg is not None and r.outliers is not None
-                bounds.append(r.bound_rms_deg)
+                assert r.ml.bound_rms_deg is not None and r.ml.outliers is not None
+                bounds.append(r.ml.bound_rms_deg)
                 truth = set(sim.outlier_shots)
-                named += len(truth & set(r.outliers))
-                false += len(set(r.outliers) - truth)
+                named += len(truth & set(r.ml.outliers))
+                false += len(set(r.ml.outliers) - truth)
                 injected += len(truth)
         bar()
     return {"scores": {k: rms(v) for k, v in scores.items()}, "bound": rms(bounds),

@@ -60,7 +60,7 @@ def test_min_reaches_a_true_minimum(path: Path) -> None:
     ref = read_json(path)
     shots = distoxcal.load(DATA / ref["input"])
     r = distoxcal.calibrate(shots, algorithm="min", groups=ref["policy"])
-    assert r.converged and r.objective is not None and r.gradient_max is not None
+    assert r.converged and r.min.objective is not None and r.min.gradient_max is not None
     g = r.groups
     c = r.coefficients
     use = shots.status == 0
@@ -68,10 +68,10 @@ def test_min_reaches_a_true_minimum(path: Path) -> None:
               for x in (shots.raw[use][:, :3] / 24000.0, shots.raw[use][:, 3:] / 24000.0)]
     sizes = (float(np.sqrt(3) / spread[0]), float(np.sqrt(3) / spread[1]))
     np.testing.assert_allclose([np.linalg.norm(c.aG), np.linalg.norm(c.aM)], sizes, rtol=1e-12)
-    d = float(np.sin(np.radians(r.dip_deg)))
+    d = float(np.sin(np.radians(r.figures.dip_deg)))
     p = _core.min_params(c.vector, d)
     # the gradient of E vanishes, relative to E and the parameters' size
-    assert r.gradient_max * np.abs(p).max() / r.objective < 1e-8
+    assert r.min.gradient_max * np.abs(p).max() / r.min.objective < 1e-8
 
     def e(q: np.ndarray) -> np.ndarray:
         out: np.ndarray = _core.min_residuals(shots.raw_f64, g, shots.status, q)
@@ -80,7 +80,7 @@ def test_min_reaches_a_true_minimum(path: Path) -> None:
     # another minimiser started there finds nothing lower under the same constraint
     res = e(p)
     e0 = float(res @ res)
-    assert e0 == pytest.approx(r.objective, rel=1e-12)
+    assert e0 == pytest.approx(r.min.objective, rel=1e-12)
     out = least_squares(e, p, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15)
     assert (e0 - float(out.fun @ out.fun)) / e0 < 1e-9
     # nor from a start off the minimum
@@ -111,23 +111,24 @@ def test_min_does_not_collapse_to_zero_matrices(name: str) -> None:
         size = np.sqrt(3) / np.sqrt(np.mean(np.sum((x - x.mean(0)) ** 2, 1)))
         assert np.linalg.norm(a) == pytest.approx(size, rel=1e-12)
     # these shots cannot be calibrated well: E and the errors say so instead of 0.000
-    assert r.objective is not None and r.objective > 0.1
-    assert r.delta_deg is not None and r.delta_deg > 1.0 and r.max_error_deg > 5.0
+    assert r.min.objective is not None and r.min.objective > 0.1
+    f = r.figures
+    assert f.delta_deg is not None and f.delta_deg > 1.0 and f.max_error_deg > 5.0
 
 
 def test_min_weights_are_options() -> None:
     s = distoxcal.load(DATA / "real/distox2-a.csv")
     a = distoxcal.calibrate(s, algorithm="min", beta=3.0, gamma=0.05)
     b = distoxcal.calibrate(s, algorithm="min", beta=1.0, gamma=0.5)
-    assert a.coeff_hex != b.coeff_hex
+    assert a.coefficients.block != b.coefficients.block
     assert b.settings == {"nonlinear": False, "beta": 1.0, "gamma": 0.5}
 
 
 def test_ml_names_exactly_the_disturbed_shots() -> None:
     truth = read_json(DATA / "synthetic/outliers/truth.json")
     r = distoxcal.calibrate(DATA / "synthetic/outliers/calib.csv", algorithm="ml")
-    assert list(r.outliers or ()) == truth["outlier_shots"] == [2, 34]
-    assert r.weights is not None and all(r.weights[i] < 0.3 for i in (2, 34))
+    assert list(r.ml.outliers or ()) == truth["outlier_shots"] == [2, 34]
+    assert r.ml.weights is not None and all(r.ml.weights[i] < 0.3 for i in (2, 34))
     d = r.to_dict()
     assert d["outliers"] == [2, 34]
     assert d["bound_rms_deg"] > 0 and d["bound_max_deg"] >= d["bound_rms_deg"]
@@ -138,7 +139,7 @@ def test_ml_names_exactly_the_disturbed_shots() -> None:
 def test_ml_names_none_on_clean_data(name: str) -> None:
     r = distoxcal.calibrate(DATA / f"synthetic/{name}/calib.csv", algorithm="ml",
                             nonlinear=name == "nonlinear")
-    assert r.outliers == ()
+    assert r.ml.outliers == ()
 
 
 def test_ml_beats_heeb_with_outliers() -> None:
@@ -166,8 +167,8 @@ def test_bound_matches_the_scatter_of_simulated_calibrations() -> None:
         sim = simulate(seed, truth=truth)
         r = distoxcal.calibrate(sim.shots, algorithm="ml")
         scores.append(sim.score(r.angles(sim.test_raw)))
-        assert r.bound_rms_deg is not None
-        bounds.append(r.bound_rms_deg)
+        assert r.ml.bound_rms_deg is not None
+        bounds.append(r.ml.bound_rms_deg)
     scatter = float(np.sqrt(np.mean(np.square(scores))))
     bound = float(np.sqrt(np.mean(np.square(bounds))))
     assert abs(scatter / bound - 1) < 0.15, (scatter, bound)
@@ -178,17 +179,17 @@ def test_auto_respects_the_instrument() -> None:
     a3 = distoxcal.calibrate(s, family="a3")
     assert a3.choice is not None and "A3 takes linear coefficients only" in a3.choice
     assert a3.candidates is not None and set(a3.candidates) == {"linear", "ml"}
-    assert not a3.nonlinear
+    assert not a3.coefficients.nonlinear
     old = distoxcal.calibrate(s, family="x310", firmware="2.2")
     assert set(old.candidates or {}) == {"linear", "ml"} and "2.2 lacks" in (old.choice or "")
     new = distoxcal.calibrate(s, family="x310", firmware="2.4")
     assert set(new.candidates or {}) == {"linear", "ml", "nonlinear", "ml-nonlinear"}
     # the set has a real quadratic term: a non-linear variant wins when allowed
-    assert new.nonlinear and new.crossval is not None
+    assert new.coefficients.nonlinear and new.crossval is not None
     ble = distoxcal.calibrate(s, family="ble")
-    assert ble.nonlinear
+    assert ble.coefficients.nonlinear
     free = distoxcal.calibrate(s, allow_nonlinear=True)
-    assert free.nonlinear and "--allow-nonlinear" in (free.choice or "")
+    assert free.coefficients.nonlinear and "--allow-nonlinear" in (free.choice or "")
     best = min(v["crossval"]["rms_deg"] for v in (new.candidates or {}).values())
     assert new.crossval["rms_deg"] <= best * 1.02
 
@@ -201,8 +202,8 @@ def test_nonlinear_on_an_instrument_without_it_warns() -> None:
 
 def test_crossval_option_gives_the_honest_figures() -> None:
     r = distoxcal.calibrate(DATA / "real/distox2-a.csv", algorithm="linear", crossval=True)
-    assert r.in_sample is not None and r.crossval is not None
-    assert r.in_sample["rms_deg"] == pytest.approx(0.478, abs=0.002)
+    assert r.crossval is not None
+    assert r.crossval.in_sample["rms_deg"] == pytest.approx(0.478, abs=0.002)
     assert r.crossval["rms_deg"] == pytest.approx(0.552, abs=0.002)
     assert r.crossval["max_deg"] == pytest.approx(1.174, abs=0.002)
 
@@ -224,7 +225,7 @@ def test_simulator_files(tmp_path: Path) -> None:
     head = (tmp_path / "a/test.csv").read_text().splitlines()
     assert head[0] == "gx,gy,gz,mx,my,mz,azimuth,clino,roll" and len(head) == 401
     r = distoxcal.calibrate(s, algorithm="ml")
-    assert sorted(r.outliers or ()) == t["outlier_shots"]
+    assert sorted(r.ml.outliers or ()) == t["outlier_shots"]
 
 
 def test_simulator_designs() -> None:

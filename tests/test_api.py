@@ -79,7 +79,7 @@ def test_default_groups(shots: distoxcal.Shots) -> None:
     r2 = distoxcal.calibrate(ungrouped, algorithm="linear")
     assert r2.policy == "four"
     np.testing.assert_array_equal(r2.groups, np.repeat(np.arange(1, 15), 4))
-    assert r2.coeff_hex == r.coeff_hex
+    assert r2.coefficients.block == r.coefficients.block
 
 
 def test_custom_groups_array(shots: distoxcal.Shots) -> None:
@@ -88,12 +88,14 @@ def test_custom_groups_array(shots: distoxcal.Shots) -> None:
     r = distoxcal.calibrate(shots, algorithm="linear", groups=g)
     assert r.policy == "custom"
     np.testing.assert_array_equal(r.groups, g)
-    assert r.coeff_hex == distoxcal.calibrate(shots, algorithm="linear", groups="four").coeff_hex
+    four = distoxcal.calibrate(shots, algorithm="linear", groups="four")
+    assert r.coefficients.block == four.coefficients.block
     # ... and shots left at group 0 leave the fit.
     g0 = g.copy()
     g0[:4] = 0
     r0 = distoxcal.calibrate(shots, algorithm="linear", groups=g0)
-    assert np.isnan(r0.shot_errors_deg[:4]).all() and r0.coeff_hex != r.coeff_hex
+    assert np.isnan(r0.figures.shot_errors_deg[:4]).all()
+    assert r0.coefficients.block != r.coefficients.block
 
 
 def test_too_few_shots_carry_the_counts(shots: distoxcal.Shots) -> None:
@@ -113,9 +115,9 @@ def test_deleted_shots_leave_the_fit(shots: distoxcal.Shots) -> None:
     status = np.zeros(len(shots), dtype=np.int8)
     status[3] = 1
     r = distoxcal.calibrate(shots.replace(status=status), algorithm="linear")
-    assert np.isnan(r.shot_errors_deg[3]) and r.to_dict()["shot_errors_deg"][3] is None
+    assert np.isnan(r.figures.shot_errors_deg[3]) and r.to_dict()["shot_errors_deg"][3] is None
     full = distoxcal.calibrate(shots, algorithm="linear")
-    assert r.coeff_hex != full.coeff_hex
+    assert r.coefficients.block != full.coefficients.block
 
 
 def test_result_is_frozen_and_round_trips(shots: distoxcal.Shots) -> None:
@@ -123,7 +125,7 @@ def test_result_is_frozen_and_round_trips(shots: distoxcal.Shots) -> None:
     with pytest.raises(dataclasses.FrozenInstanceError):
         r.iterations = 1  # type: ignore[misc]
     with pytest.raises(ValueError, match="read-only"):
-        r.aG[0, 0] = 0
+        r.coefficients.aG[0, 0] = 0
     back = CalibrationResult.from_json(r.to_json())
     assert back == r
     assert CalibrationResult.from_dict(r.to_dict()).to_dict() == r.to_dict()
@@ -132,8 +134,8 @@ def test_result_is_frozen_and_round_trips(shots: distoxcal.Shots) -> None:
 def test_legacy_reference_files_are_read() -> None:
     ref = read_json(DATA / "reference/distox2-a.four.linear.json")
     r = CalibrationResult.from_dict(ref)
-    assert r.iterations == 37 and r.coeff_hex == ref["coeff_hex"]
-    np.testing.assert_allclose(r.aG, ref["aG"])
+    assert r.iterations == 37 and r.coefficients.block.hex() == ref["coeff_hex"]
+    np.testing.assert_allclose(r.coefficients.aG, ref["aG"])
 
 
 def test_apply_gives_the_fitted_directions(shots: distoxcal.Shots) -> None:
@@ -153,12 +155,12 @@ def test_apply_gives_the_fitted_directions(shots: distoxcal.Shots) -> None:
 
 def test_block_decodes_to_the_coefficients(shots: distoxcal.Shots) -> None:
     r = distoxcal.calibrate(shots, algorithm="nonlinear", groups="four")
-    d = Coefficients.from_block(r.block)
+    d = Coefficients.from_block(r.coefficients.block)
     np.testing.assert_allclose(d.aG, r.coefficients.aG, atol=1 / 16384)
     np.testing.assert_allclose(d.bM, r.coefficients.bM, atol=1 / 24000)
     np.testing.assert_allclose(d.nL, r.coefficients.nL, atol=1e-12)
-    assert d.block == r.block == r.coefficients.block
-    assert Coefficients.from_blocks(r.block * 2) == (d, d)
+    assert d.block == r.coefficients.block
+    assert Coefficients.from_blocks(r.coefficients.block * 2) == (d, d)
 
 
 def test_neutral_block() -> None:
@@ -227,7 +229,7 @@ def test_sixteen_shots_in_four_groups_compute_with_the_defaults(tmp_path: Path) 
     assert any("cross-validation could not run" in w for w in r.warnings)
     off = distoxcal.calibrate(s, crossval=False)
     assert off.algorithm == "linear" and "cross-validation is off" in (off.choice or "")
-    assert off.warnings == () and off.coeff_hex == r.coeff_hex
+    assert off.warnings == () and off.coefficients.block == r.coefficients.block
     # an explicit algorithm with cross-validation asked for: null figures and a warning
     with pytest.warns(distoxcal.DistoxcalWarning, match="could not run"):
         ml = distoxcal.calibrate(s, algorithm="ml", crossval=True)

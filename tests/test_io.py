@@ -65,11 +65,11 @@ def test_topodroid_export() -> None:
     assert r.policy == "file"
     assert abs(r.iterations - fit["iterations"]) <= 1
     for k in ("aG", "bG", "aM", "bM"):
-        np.testing.assert_allclose(getattr(r, k), fit[k], atol=1e-4)
-    assert r.delta_bh == pytest.approx(fit["delta_bh"], abs=1e-3)
-    assert r.delta_deg == pytest.approx(fit["delta_deg"], abs=1e-3)
-    assert r.max_error_deg == pytest.approx(fit["max_error_deg"], abs=1e-3)
-    assert np.isnan(r.shot_errors_deg[6]) and np.isnan(r.shot_errors_deg[49])
+        np.testing.assert_allclose(getattr(r.coefficients, k), fit[k], atol=1e-4)
+    assert r.figures.delta_bh == pytest.approx(fit["delta_bh"], abs=1e-3)
+    assert r.figures.delta_deg == pytest.approx(fit["delta_deg"], abs=1e-3)
+    assert r.figures.max_error_deg == pytest.approx(fit["max_error_deg"], abs=1e-3)
+    assert np.isnan(r.figures.shot_errors_deg[6]) and np.isnan(r.figures.shot_errors_deg[49])
 
 
 def test_topodroid_two_sensors_matches_the_simple_csv() -> None:
@@ -82,7 +82,7 @@ def test_topodroid_two_sensors_matches_the_simple_csv() -> None:
     for sset in (1, 2):
         ref = read_json(DATA / f"reference/synthetic-two-sensors.set{sset}.linear.json")
         r = distoxcal.calibrate(a, algorithm="linear", sensor_set=sset)
-        np.testing.assert_allclose(r.aM, ref["aM"], atol=1e-4)
+        np.testing.assert_allclose(r.coefficients.aM, ref["aM"], atol=1e-4)
 
 
 def test_topodroid_write_has_coefficients(tmp_path: Path) -> None:
@@ -95,10 +95,10 @@ def test_topodroid_write_has_coefficients(tmp_path: Path) -> None:
     back = load(p)
     res = back.meta["topodroid:result"]
     assert res["figures"]["iter"] == 37
-    np.testing.assert_allclose(res["sets"][0]["aM"], r.aM, atol=5e-5)
+    np.testing.assert_allclose(res["sets"][0]["aM"], r.coefficients.aM, atol=5e-5)
     # the per-shot errors are written in radians, as TopoDroid's export does
     line1 = text.splitlines()[9].split(", ")
-    assert float(line1[11]) == pytest.approx(np.radians(r.shot_errors_deg[0]), abs=1e-4)
+    assert float(line1[11]) == pytest.approx(np.radians(r.figures.shot_errors_deg[0]), abs=1e-4)
 
 
 raw_counts = st.integers(-32768, 32768)

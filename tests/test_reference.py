@@ -61,7 +61,7 @@ def test_python_api(path: Path) -> None:
         assert d["groups"] == ref["groups"]
     assert d["policy"] == ref["policy"]
     assert d["algorithm"] == ref["algorithm"]
-    assert r.block.hex() == d["coeff_hex"] and len(r.block) == 52
+    assert r.coefficients.block.hex() == d["coeff_hex"] and len(r.coefficients.block) == 52
 
 
 @pytest.mark.parametrize("path", REFS, ids=lambda p: p.name)
@@ -87,7 +87,7 @@ def test_command_line(path: Path, capsys: pytest.CaptureFixture[str]) -> None:
                          [("distox2-a", 0.603272, (43,)), ("distox2-b", 0.6157666, (52, 53))])
 def test_pockettopo_figures(name: str, delta: float, iterations: tuple[int, ...]) -> None:
     r = distoxcal.calibrate(DATA / "real" / f"{name}.csv", algorithm="linear", groups="first16")
-    assert r.delta_bh == pytest.approx(delta, abs=1e-3)
+    assert r.figures.delta_bh == pytest.approx(delta, abs=1e-3)
     assert r.iterations in iterations
 
 
@@ -96,7 +96,7 @@ def test_distox1_saturated_shots_are_flagged() -> None:
     assert np.flatnonzero(r.saturated).tolist() == [20, 35]
     assert r.to_dict()["flags"]["saturated"] == [20, 35]
     assert not r.converged and r.iterations == 200
-    assert np.all(np.isfinite(r.aG))
+    assert np.all(np.isfinite(r.coefficients.aG))
 
 
 def test_installed_command_runs() -> None:

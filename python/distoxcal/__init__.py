@@ -3,7 +3,7 @@
 >>> import distoxcal
 >>> shots = distoxcal.load("tests/data/real/distox2-a.csv")
 >>> r = distoxcal.calibrate(shots, algorithm="linear", groups="four")
->>> r.converged, len(r.block)
+>>> r.converged, len(r.coefficients.block)
 (True, 52)
 """
 

@@ -215,9 +215,9 @@ def calibrate(
     >>> import distoxcal
     >>> r = distoxcal.calibrate("tests/data/real/distox2-a.csv", algorithm="linear",
     ...                         groups="four")
-    >>> r.iterations, r.converged, round(r.delta_deg, 3)
+    >>> r.iterations, r.converged, round(r.figures.delta_deg, 3)
     (37, True, 0.425)
-    >>> r.coeff_hex[:16]
+    >>> r.coefficients.block.hex()[:16]
     '5709086e17001dff'
 
     """

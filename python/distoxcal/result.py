@@ -147,8 +147,7 @@ class CalibrationResult:
     fit used (``policy`` says where they came from). Not converging is a result
     (``converged`` False), not an error.
 
-    The old flat names (``r.aG``, ``r.delta_deg``, ``r.outliers``, ...) still read the nested
-    values; new code reads ``r.coefficients.aG``, ``r.figures.delta_deg``, ``r.ml.outliers``.
+    Read the nested values: ``r.coefficients.aG``, ``r.figures.delta_deg``, ``r.ml.outliers``.
     """
 
     algorithm: str
@@ -232,132 +231,6 @@ class CalibrationResult:
         """0 converged, 1 stopped at the iteration limit."""
         return 0 if self.converged else 1
 
-    # -- the old flat names, read-only, while callers move to the nested values ---------------
-    @property
-    def aG(self) -> np.ndarray:  # noqa: N802 - the spec's names
-        """``coefficients.aG``."""
-        return self.coefficients.aG
-
-    @property
-    def bG(self) -> np.ndarray:  # noqa: N802
-        """``coefficients.bG``."""
-        return self.coefficients.bG
-
-    @property
-    def aM(self) -> np.ndarray:  # noqa: N802
-        """``coefficients.aM``."""
-        return self.coefficients.aM
-
-    @property
-    def bM(self) -> np.ndarray:  # noqa: N802
-        """``coefficients.bM``."""
-        return self.coefficients.bM
-
-    @property
-    def nL(self) -> np.ndarray:  # noqa: N802
-        """``coefficients.nL``."""
-        return self.coefficients.nL
-
-    @property
-    def block(self) -> bytes:
-        """The 52-byte coefficient block, as written to the instrument."""
-        return self.coefficients.block
-
-    @property
-    def coeff_hex(self) -> str:
-        """The coefficient block in hex, as written to the instrument."""
-        return self.block.hex()
-
-    @property
-    def nonlinear(self) -> bool:
-        """Whether the calibration has a non-linear G term."""
-        return self.coefficients.nonlinear
-
-    @property
-    def delta_deg(self) -> float | None:
-        """``figures.delta_deg``."""
-        return self.figures.delta_deg
-
-    @property
-    def delta_stddev_deg(self) -> float | None:
-        """``figures.delta_stddev_deg``."""
-        return self.figures.delta_stddev_deg
-
-    @property
-    def max_error_deg(self) -> float:
-        """``figures.max_error_deg``."""
-        return self.figures.max_error_deg
-
-    @property
-    def delta_bh(self) -> float:
-        """``figures.delta_bh``."""
-        return self.figures.delta_bh
-
-    @property
-    def dip_deg(self) -> float:
-        """``figures.dip_deg``."""
-        return self.figures.dip_deg
-
-    @property
-    def roll_diff_deg(self) -> float | None:
-        """``figures.roll_diff_deg``."""
-        return self.figures.roll_diff_deg
-
-    @property
-    def roll_diff_topodroid_deg(self) -> float | None:
-        """``figures.roll_diff_topodroid_deg``."""
-        return self.figures.roll_diff_topodroid_deg
-
-    @property
-    def shot_errors_deg(self) -> np.ndarray:
-        """``figures.shot_errors_deg``."""
-        return self.figures.shot_errors_deg
-
-    @property
-    def in_sample(self) -> Mapping[str, float] | None:
-        """``crossval.in_sample``."""
-        return None if self.crossval is None else self.crossval.in_sample
-
-    @property
-    def outliers(self) -> tuple[int, ...] | None:
-        """``ml.outliers``."""
-        return None if self.ml is None else self.ml.outliers
-
-    @property
-    def weights(self) -> np.ndarray | None:
-        """``ml.weights``."""
-        return None if self.ml is None else self.ml.weights
-
-    @property
-    def bound_rms_deg(self) -> float | None:
-        """``ml.bound_rms_deg``."""
-        return None if self.ml is None else self.ml.bound_rms_deg
-
-    @property
-    def bound_max_deg(self) -> float | None:
-        """``ml.bound_max_deg``."""
-        return None if self.ml is None else self.ml.bound_max_deg
-
-    @property
-    def sigma_g(self) -> float | None:
-        """``ml.sigma_g``."""
-        return None if self.ml is None else self.ml.sigma_g
-
-    @property
-    def sigma_m(self) -> float | None:
-        """``ml.sigma_m``."""
-        return None if self.ml is None else self.ml.sigma_m
-
-    @property
-    def objective(self) -> float | None:
-        """``min.objective``."""
-        return None if self.min is None else self.min.objective
-
-    @property
-    def gradient_max(self) -> float | None:
-        """``min.gradient_max``."""
-        return None if self.min is None else self.min.gradient_max
-
     # -- use ------------------------------------------------------------------------------------
     def apply(self, raw: npt.ArrayLike) -> np.ndarray:
         """Calibrated G and M (scaled units, shape (n, 6)) of raw readings, shape (n, 6)."""
@@ -375,7 +248,8 @@ class CalibrationResult:
         return coefficients_text(self)
 
     def __repr__(self) -> str:
-        d = "n/a" if self.delta_deg is None else f"{self.delta_deg:.3f}"
+        delta = self.figures.delta_deg
+        d = "n/a" if delta is None else f"{delta:.3f}"
         return (f"<CalibrationResult {self.algorithm} policy={self.policy} "
                 f"iterations={self.iterations} converged={self.converged} delta_deg={d}>")
 
@@ -395,7 +269,7 @@ class CalibrationResult:
             "eps": self.eps,
             "max_iterations": self.max_iterations,
             **{k: _opt_floats(getattr(c, k)) for k in NAMES},
-            "coeff_hex": self.coeff_hex,
+            "coeff_hex": c.block.hex(),
             "delta_deg": _opt_float(f.delta_deg),
             "delta_stddev_deg": _opt_float(f.delta_stddev_deg),
             "max_error_deg": _opt_float(f.max_error_deg),

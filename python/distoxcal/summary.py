@@ -47,7 +47,7 @@ def coefficients_text(r: CalibrationResult) -> str:
         f"Iterations: {r.iterations} ({r.message})",
         f"Magn. dip: {f.dip_deg:.4f}°",
         f"Roll diff.: {num(f.roll_diff_deg)}°",
-        f"Coefficients: {r.coeff_hex}",
+        f"Coefficients: {c.block.hex()}",
     ]
     if r.choice is not None:
         lines.append(f"Chosen by auto: {r.choice}")

@@ -510,7 +510,7 @@ def design_bound(shots: Shots, groups: np.ndarray,
     use = (np.asarray(groups) > 0) & (np.asarray(shots.status) == 0)
     raw = shots.raw_f64[use]
     gm = raw / 24000.0
-    if result is not None and _sane(result.aG, result.aM):
+    if result is not None and _sane(result.coefficients.aG, result.coefficients.aM):
         gm = result.apply(raw)
     if len(gm) < 4 or not np.all(np.isfinite(gm)):
         return DesignBound(math.inf, math.nan, math.inf, math.inf)
@@ -584,7 +584,7 @@ def fit_reasons(coefficients: Mapping[str, Any] | Coefficients, dip_deg: float, 
 
 def _field_reason(shots: Shots, result: CalibrationResult) -> Reason | None:
     use = (np.asarray(result.groups) > 0) & (np.asarray(shots.status) == 0)
-    if not _sane(result.aG, result.aM) or use.sum() < 8:
+    if not _sane(result.coefficients.aG, result.coefficients.aM) or use.sum() < 8:
         return None
     gm = result.apply(shots.raw_f64[use])
     g, m = gm[:, :3], gm[:, 3:]
@@ -601,7 +601,7 @@ def _field_reason(shots: Shots, result: CalibrationResult) -> Reason | None:
     numbers = (index + 1).tolist()
     shown = ", ".join(map(str, numbers[:8])) + (" ..." if len(numbers) > 8 else "")
     if count < FIELD_SHOTS:
-        if set(index.tolist()) <= set(result.outliers or ()):
+        if set(index.tolist()) <= set(() if result.ml is None else result.ml.outliers):
             return None  # the fit has named and down-weighted them already
         return Reason("outlier-shots", "doubtful",
                       f"Shot{'s' if count > 1 else ''} {shown} see{'' if count > 1 else 's'} a "
@@ -637,9 +637,8 @@ def judge(shots: Shots, result: CalibrationResult, *, expected_dip: float | None
     if result.sensor_set == 2 and shots.raw2 is not None:
         shots = shots.replace(raw=shots.raw2, raw2=None)
     groups = np.asarray(result.groups)
-    coeffs = {k: getattr(result, k) for k in ("aG", "bG", "aM", "bM", "nL")}
-    reasons = fit_reasons(coeffs, float(result.dip_deg), bool(result.converged),
-                          int(result.iterations))
+    reasons = fit_reasons(result.coefficients, float(result.figures.dip_deg),
+                          bool(result.converged), int(result.iterations))
     fatal = any(r.code in ("non-finite", "degenerate-fit") for r in reasons)
     mirrored = [r for r in reasons if r.code == "mirrored-axes"]
     # The design is judged from the raw orientations (raw axes are the device's within some
@@ -733,12 +732,12 @@ def judge(shots: Shots, result: CalibrationResult, *, expected_dip: float | None
         field_reason = _field_reason(shots, result)
         if field_reason is not None:
             reasons.append(field_reason)
-    if expected_dip is not None and not fatal and math.isfinite(result.dip_deg):
-        diff = abs(float(result.dip_deg) - float(expected_dip))
+    if expected_dip is not None and not fatal and math.isfinite(result.figures.dip_deg):
+        diff = abs(float(result.figures.dip_deg) - float(expected_dip))
         if diff > DIP_MISMATCH_DEG:
             reasons.append(Reason(
                 "dip-mismatch", "doubtful",
-                f"The calibrated dip {result.dip_deg:.1f}° is {diff:.1f}° from the site's "
+                f"The calibrated dip {result.figures.dip_deg:.1f}° is {diff:.1f}° from the site's "
                 f"{expected_dip:.1f}°: the calibration or the site is off. Check the site and "
                 "the date, then look for iron near where the shots were taken.",
                 diff, DIP_MISMATCH_DEG))

@@ -352,7 +352,8 @@ def test_export_writes_the_computed_coefficients(db: str, tmp_path: Path,
     r = distoxcal.calibrate(distoxcal.load(A), algorithm="linear", groups="four")
     res = back.meta["topodroid:result"]
     assert res["figures"]["iter"] == 37
-    np.testing.assert_allclose(res["sets"][0]["aM"], r.aM, atol=5e-5)  # not the rounded words
+    np.testing.assert_allclose(res["sets"][0]["aM"], r.coefficients.aM,
+                               atol=5e-5)  # not the rounded words
     errs = [float(ln.split(", ")[11]) for ln in out.read_text().splitlines()
             if ln and ln[0].isdigit()]
-    np.testing.assert_allclose(errs, np.radians(r.shot_errors_deg), atol=1e-4)
+    np.testing.assert_allclose(errs, np.radians(r.figures.shot_errors_deg), atol=1e-4)

@@ -47,9 +47,10 @@ def linear_result(family: str) -> tuple[bytes, str]:
     if family == "cavway":
         s1 = distoxcal.calibrate(TWO_SETS, algorithm="linear", groups="four", sensor_set=1)
         s2 = distoxcal.calibrate(TWO_SETS, algorithm="linear", groups="four", sensor_set=2)
-        return s1.block + s2.block, s1.coeff_hex + s2.coeff_hex
+        block = s1.coefficients.block + s2.coefficients.block
+        return block, block.hex()
     r = distoxcal.calibrate(ONE_SET, algorithm="linear", groups="four")
-    return r.block, r.coeff_hex
+    return r.coefficients.block, r.coefficients.block.hex()
 
 
 @pytest.mark.parametrize("family", FAMILIES)
@@ -109,7 +110,7 @@ def test_write_coeff_says_which_block_after_a_fault(family: str, tmp_path: Path,
                                                     monkeypatch: pytest.MonkeyPatch,
                                                     capsys: pytest.CaptureFixture[str]) -> None:
     old = block_to_image(family, distoxcal.calibrate(OTHER_SET, algorithm="linear",
-                                                     groups="four").block)
+                                                     groups="four").coefficients.block)
     sim = SimulatedInstrument(family, image=old, faults=Faults(wrong_echo_on_write=1))
     res = tmp_path / "r.json"
     r = distoxcal.calibrate(ONE_SET, algorithm="linear", groups="four")

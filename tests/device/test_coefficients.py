@@ -36,9 +36,10 @@ def blocks(family: str) -> tuple[bytes, bytes, str]:
     """(new block, old block, the engine's coeff_hex of the new one) for a family."""
     if family == "cavway":
         s1, s2 = linear(TWO_SETS, sensor_set=1), linear(TWO_SETS, sensor_set=2)
-        return s1.block + s2.block, s2.block + s1.block, s1.coeff_hex + s2.coeff_hex
+        b1, b2 = s1.coefficients.block, s2.coefficients.block
+        return b1 + b2, b2 + b1, (b1 + b2).hex()
     new, old = linear(ONE_SET), linear(OTHER_SET)
-    return new.block, old.block, new.coeff_hex
+    return new.coefficients.block, old.coefficients.block, new.coefficients.block.hex()
 
 
 def images(family: str) -> tuple[bytes, bytes]:
@@ -102,18 +103,18 @@ def test_written_block_reads_back_as_the_engines(family: str) -> None:
 @pytest.mark.parametrize("family", ["x310", "ble"])
 def test_nonlinear_block_where_it_is_taken(family: str) -> None:
     r = distoxcal.calibrate(ONE_SET, algorithm="nonlinear", groups="four")
-    assert is_nonlinear(r.block)
+    assert is_nonlinear(r.coefficients.block)
     sim = SimulatedInstrument(family, firmware=Version(2, 3) if family == "x310" else None)
     with served(sim) as dev:
-        w = write_coefficients(dev, r.block)
+        w = write_coefficients(dev, r.coefficients.block)
         assert w.holds == "new"
-        assert image_to_block(family, read_coefficients(dev)).hex() == r.coeff_hex
+        assert image_to_block(family, read_coefficients(dev)).hex() == r.coefficients.block.hex()
 
 
 @pytest.mark.parametrize(("family", "firmware"), [("a3", None), ("x310", Version(2, 2)),
                                                   ("cavway", None)])
 def test_nonlinear_refused_before_anything_is_sent(family: str, firmware: Version | None) -> None:
-    block = distoxcal.calibrate(ONE_SET, algorithm="nonlinear", groups="four").block
+    block = distoxcal.calibrate(ONE_SET, algorithm="nonlinear", groups="four").coefficients.block
     if family == "cavway":
         block = block * 2
     sim = SimulatedInstrument(family, firmware=firmware)

@@ -32,15 +32,15 @@ def st(tmp_path: Path) -> Store:
 def close_to(r: Any, ref: dict[str, Any], *, errors: bool = False) -> None:
     assert abs(r.iterations - ref["iterations"]) <= 1
     for k in ("aG", "bG", "aM", "bM", "nL"):
-        np.testing.assert_allclose(getattr(r, k), ref[k], atol=1e-4, rtol=0, err_msg=k)
+        np.testing.assert_allclose(getattr(r.coefficients, k), ref[k], atol=1e-4, rtol=0, err_msg=k)
     for k in ("delta_deg", "max_error_deg", "delta_bh"):
-        assert getattr(r, k) == pytest.approx(ref[k], abs=1e-3), k
-    assert r.dip_deg == pytest.approx(ref["dip_deg"], abs=0.01)
-    words = np.frombuffer(r.block[:48], "<i2").astype(int)
+        assert getattr(r.figures, k) == pytest.approx(ref[k], abs=1e-3), k
+    assert r.figures.dip_deg == pytest.approx(ref["dip_deg"], abs=0.01)
+    words = np.frombuffer(r.coefficients.block[:48], "<i2").astype(int)
     ref_words = np.frombuffer(bytes.fromhex(ref["coeff_hex"])[:48], "<i2").astype(int)
     assert np.abs(words - ref_words).max() <= 1
     if errors:
-        np.testing.assert_allclose(r.shot_errors_deg, ref["shot_errors_deg"], atol=1e-3)
+        np.testing.assert_allclose(r.figures.shot_errors_deg, ref["shot_errors_deg"], atol=1e-3)
 
 
 def test_topodroid_export(st: Store) -> None:
@@ -208,7 +208,7 @@ def test_oldest_schema_imports_with_defaults(st: Store, tmp_path: Path) -> None:
     fit = EXPECT["topodroid-device10.sqlite"]["DX2B_linear_fit_of_normal_shots"]
     # with no status column DX2B's two deleted shots are normal: the fit differs
     r = st.compute("DX2B", algorithm="linear").results[0]
-    assert r.delta_deg != pytest.approx(fit["delta_deg"], abs=1e-4)
+    assert r.figures.delta_deg != pytest.approx(fit["delta_deg"], abs=1e-4)
 
 
 def test_middle_schema_keeps_blocks(st: Store, tmp_path: Path) -> None:

@@ -41,10 +41,10 @@ def compare(r: Any, ref: dict[str, Any]) -> None:
     """TopoDroid's reference figures, within the engine issue's tolerances."""
     assert abs(r.iterations - ref["iterations"]) <= 1
     for k in ("aG", "bG", "aM", "bM", "nL"):
-        np.testing.assert_allclose(getattr(r, k), ref[k], atol=1e-4, rtol=0, err_msg=k)
+        np.testing.assert_allclose(getattr(r.coefficients, k), ref[k], atol=1e-4, rtol=0, err_msg=k)
     for k in ("delta_deg", "delta_stddev_deg", "max_error_deg", "delta_bh"):
-        assert getattr(r, k) == pytest.approx(ref[k], abs=1e-3), k
-    np.testing.assert_allclose(r.shot_errors_deg, ref["shot_errors_deg"], atol=1e-3, rtol=0)
+        assert getattr(r.figures, k) == pytest.approx(ref[k], abs=1e-3), k
+    np.testing.assert_allclose(r.figures.shot_errors_deg, ref["shot_errors_deg"], atol=1e-3, rtol=0)
 
 
 def test_instrument_names_are_unique_ignoring_case(st: Store) -> None:
@@ -187,8 +187,8 @@ def test_delete_compute_undelete_compute_gives_the_reference_back(st: Store) -> 
     np.testing.assert_array_equal(t1.shots.groups, t0.shots.groups)
     mid = st.compute("jan", algorithm="linear", groups="four")
     r = mid.results[0]
-    assert np.isnan(r.shot_errors_deg[[3, 17, 29]]).all()
-    assert r.delta_deg != pytest.approx(ref["delta_deg"], abs=1e-4)
+    assert np.isnan(r.figures.shot_errors_deg[[3, 17, 29]]).all()
+    assert r.figures.delta_deg != pytest.approx(ref["delta_deg"], abs=1e-4)
     assert np.isnan(st.shots("jan").error_deg[[3, 17, 29]]).all()
     assert st.undelete_shots("jan", [4, 18, 30]) == 3
     last = st.compute("jan", algorithm="linear", groups="four")
@@ -213,8 +213,8 @@ def test_results_reopen_equal_and_in_order(st: Store) -> None:
     assert again.results[0] == direct  # the whole result, arrays included
     assert (again.algorithm, again.policy, again.eps, again.max_iterations) == \
         ("nonlinear", "first16", 1e-5, 150)
-    assert again.figures["delta_deg"] == pytest.approx(direct.delta_deg)
-    assert again.block == direct.block and len(again.block) == 52  # type: ignore[arg-type]
+    assert again.figures["delta_deg"] == pytest.approx(direct.figures.delta_deg)
+    assert again.block == direct.coefficients.block and len(again.block) == 52  # type: ignore[arg-type]
     assert again.shot_seqs == tuple(range(1, 57))
     assert st.result(a.id).results[0].algorithm == "linear"
 
@@ -226,7 +226,7 @@ def test_two_sensor_compute_stores_a_104_byte_block(st: Store) -> None:
     assert len(both.block) == 104 and both.sensor_set is None  # type: ignore[arg-type]
     for k, r in enumerate(both.results, start=1):
         ref = read_json(DATA / f"reference/synthetic-two-sensors.set{k}.linear.json")
-        np.testing.assert_allclose(r.aM, ref["aM"], atol=1e-4)
+        np.testing.assert_allclose(r.coefficients.aM, ref["aM"], atol=1e-4)
         assert r.sensor_set == k and r.algorithm == "linear"
     one = st.compute("cw", sensor_set=2)
     assert len(one.block) == 52 and one.block == both.block[52:]  # type: ignore[index,arg-type]
@@ -243,7 +243,7 @@ def test_stored_auto_is_calibrates_auto(st: Store) -> None:
         st.import_shots(shots, name="c", instrument=inst, algorithm="auto")
         stored = st.compute("c", instrument=inst).results[0]
         direct = distoxcal.calibrate(shots, algorithm="auto", family="x310", firmware=fw)
-        assert (stored.algorithm, stored.coeff_hex) == (direct.algorithm, direct.coeff_hex)
+        assert (stored.algorithm, stored.coefficients) == (direct.algorithm, direct.coefficients)
         assert stored.choice == direct.choice
     assert st.calibrate_options("new-x310") == {"family": "x310", "firmware": "2.5"}
 
@@ -262,7 +262,7 @@ def test_search_worst_first(st: Store) -> None:
     r = st.compute("jan", algorithm="linear", groups="four").results[0]
     st.regroup("jan", "four")
     found = st.search("jan", 1.0)
-    errs = r.shot_errors_deg
+    errs = r.figures.shot_errors_deg
     want = sorted((i for i in range(56) if errs[i] >= 1.0), key=lambda i: -errs[i])
     assert [s for s, _, _ in found] == [i + 1 for i in want]
     assert [e for _, _, e in found] == sorted((e for _, _, e in found), reverse=True)

@@ -60,12 +60,13 @@ def test_calibrate_with_axes_equals_the_corrected_file() -> None:
     for algorithm in ("linear", "nonlinear"):
         a = distoxcal.calibrate(published, algorithm=algorithm, axes="gx,-gy,gz,mx,my,mz")
         b = distoxcal.calibrate(fixed, algorithm=algorithm)
-        assert a.block == b.block and a.iterations == b.iterations
+        assert a.coefficients.block == b.coefficients.block and a.iterations == b.iterations
         assert a.settings["axes"] == "gx,-gy,gz,mx,my,mz" and "axes" not in b.settings
     assert np.array_equal(published.raw, before)  # the shots given stay as read
     plain = distoxcal.calibrate(published, algorithm="linear", axes="gx,gy,gz,mx,my,mz")
     assert "axes" not in plain.settings
-    assert plain.block == distoxcal.calibrate(published, algorithm="linear").block
+    unmapped = distoxcal.calibrate(published, algorithm="linear")
+    assert plain.coefficients.block == unmapped.coefficients.block
 
 
 def test_calibrate_validates_the_map_up_front() -> None:
@@ -106,6 +107,6 @@ def test_an_instruments_second_map_applies_to_its_second_set() -> None:
         st.import_shots(wired, name="c", instrument="cw")
         stored = st.compute("c", algorithm="linear", sensor_set=2)
         expect = distoxcal.calibrate(good, algorithm="linear", sensor_set=2)
-        assert stored.results[0].block == expect.block
+        assert stored.results[0].coefficients.block == expect.coefficients.block
         assert stored.results[0].settings["axes2"] == "gx,gy,gz,mx,-my,mz"
         assert np.array_equal(st.shots("c").shots.raw2, wired.raw2)  # stored as read

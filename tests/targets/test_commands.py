@@ -34,7 +34,7 @@ def test_calibrate_axes(capsys: pytest.CaptureFixture[str]) -> None:
     code, d, _ = run(capsys, "calibrate", RR1, "--algorithm", "linear", "--axes", G_FIX,
                      "--json")
     fixed = distoxcal.calibrate(PONY / "LWB-RR1-gyflip.csv", algorithm="linear")
-    assert code == 0 and d["coeff_hex"] == fixed.coeff_hex
+    assert code == 0 and d["coeff_hex"] == fixed.coefficients.block.hex()
     assert d["settings"]["axes"] == G_FIX
     code, _, err = run(capsys, "calibrate", RR1, "--axes", "gx,gy,gz,mx,mx,mz")
     assert code == 2 and "axes='gx,gy,gz,mx,mx,mz'" in err and "mx is given twice" in err
@@ -75,16 +75,16 @@ def test_the_instruments_map_applies_to_its_calibrations(
     fixed = distoxcal.calibrate(PONY / "LWB-RR1-gyflip.csv", algorithm="linear")
     code, d, _ = run(capsys, "--db", db, "calib", "compute", "rr1", "--algorithm", "linear",
                      "--json")
-    assert code == 0 and d["coeff_hex"] == fixed.coeff_hex
+    assert code == 0 and d["coeff_hex"] == fixed.coefficients.block.hex()
     # --axes overrides the instrument's map.
     code, d, _ = run(capsys, "--db", db, "calib", "compute", "rr1", "--algorithm", "linear",
                      "--axes", "gx,gy,gz,mx,my,mz", "--json")
     # As published: not converged, and mirrored (exit 4 where the verdict says so).
-    assert code in (3, 4) and d["coeff_hex"] != fixed.coeff_hex
+    assert code in (3, 4) and d["coeff_hex"] != fixed.coefficients.block.hex()
     # calibrate FILE --instrument takes the map too.
     code, d, _ = run(capsys, "--db", db, "calibrate", RR1, "--instrument", "pony",
                      "--algorithm", "linear", "--json")
-    assert code == 0 and d["coeff_hex"] == fixed.coeff_hex
+    assert code == 0 and d["coeff_hex"] == fixed.coefficients.block.hex()
     # The stored shots stay as read.
     with Store(db) as st:
         assert np.array_equal(st.shots("rr1").shots.raw, distoxcal.load(RR1).raw)

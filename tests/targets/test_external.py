@@ -101,4 +101,4 @@ def test_topolinux_input_reads_alike(name: str) -> None:
     d = EXT / "topolinux-log-2012"
     a = distoxcal.calibrate(d / f"{name}.csv", algorithm="linear")
     b = distoxcal.calibrate(d / f"{name}.topolinux.txt", algorithm="linear")
-    assert a.block == b.block and a.iterations == b.iterations
+    assert a.coefficients.block == b.coefficients.block and a.iterations == b.iterations

@@ -69,10 +69,11 @@ def test_real_sets_stay_clear_of_the_limits(path: Path) -> None:
     r = _calibrate(shots, "linear")
     assert turn_agreement(shots.raw_f64, r.groups) > 0.99
     assert angle_consistency(shots.raw_f64) < 0.4 < ANGLE_LIMIT
-    angle, det = frame_rotation_deg(r.aG, r.aM)
+    angle, det = frame_rotation_deg(r.coefficients.aG, r.coefficients.aM)
     assert det > 0 and angle < 3.0 < BAD_ROTATION_DEG
-    assert np.linalg.det(r.aG) > 0 and np.linalg.det(r.aM) > 0
-    assert max(np.linalg.cond(r.aG), np.linalg.cond(r.aM)) < 1.2 < SINGULAR_CONDITION
+    assert np.linalg.det(r.coefficients.aG) > 0 and np.linalg.det(r.coefficients.aM) > 0
+    c = r.coefficients
+    assert max(np.linalg.cond(c.aG), np.linalg.cond(c.aM)) < 1.2 < SINGULAR_CONDITION
     assert design_bound(shots, r.groups, r).ratio < 1.25 < DESIGN_DOUBTFUL
     assert design_bound(shots, r.groups).ratio < 1.25
     gm = r.apply(shots.raw_f64[r.groups > 0])
@@ -261,7 +262,7 @@ def test_sap_calibration_files_are_doubtful_by_their_layout_never_mirrored(path:
     assert len(shots) == 24 and r.verdict is not None
     assert turn_agreement(shots.raw_f64, r.groups) > 0.99
     assert angle_consistency(shots.raw_f64) < 1.0
-    assert frame_rotation_deg(r.aG, r.aM)[0] < 6.0
+    assert frame_rotation_deg(r.coefficients.aG, r.coefficients.aM)[0] < 6.0
     assert r.verdict.level == "doubtful"
     assert {"underdetermined", "few-groups"} <= set(r.verdict.codes)
     assert r.verdict.design_ratio is not None and 2.0 < r.verdict.design_ratio < 4.5

@@ -125,10 +125,10 @@ def test_a_result_shows_what_the_command_line_shows(client: httpx.Client) -> Non
     s = distoxcal.load(DATA / "real/distox2-a.csv")
     ml = next(x for x in full["sets"])
     want = distoxcal.calibrate(s, algorithm="ml", groups="file", crossval=False)
-    assert ml["bound_rms_deg"] == pytest.approx(want.bound_rms_deg, rel=1e-6)
-    assert ml["sigma_g"] == pytest.approx(want.sigma_g, rel=1e-6)
-    assert ml["sigma_m"] == pytest.approx(want.sigma_m, rel=1e-6)
-    assert ml["outliers"] == list(want.outliers or ())
+    assert ml["bound_rms_deg"] == pytest.approx(want.ml.bound_rms_deg, rel=1e-6)
+    assert ml["sigma_g"] == pytest.approx(want.ml.sigma_g, rel=1e-6)
+    assert ml["sigma_m"] == pytest.approx(want.ml.sigma_m, rel=1e-6)
+    assert ml["outliers"] == list(want.ml.outliers or ())
     assert full["sensor_difference"] is None
 
 

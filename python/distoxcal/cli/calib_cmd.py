@@ -172,7 +172,7 @@ def result_text(stored: StoredResult, *, histogram: bool = True) -> str:
                 parts += ["", f"Sensor set {r.sensor_set}:"]
             parts += ["", coefficients_text(r)]
             if histogram:
-                parts += ["", histogram_text(r.shot_errors_deg)]
+                parts += ["", histogram_text(r.figures.shot_errors_deg)]
         return "\n".join(parts)
     head = f"Result {stored.id}, imported {stored.created} from {stored.origin}"
     if stored.block is None:
@@ -261,7 +261,7 @@ def run_show(args: argparse.Namespace) -> int:
             stored = st.latest_result(cal)
         d = st.calibration_dict(cal)
     expected = _expected_field(cal)
-    dip = stored.results[0].dip_deg if stored is not None and stored.results else None
+    dip = stored.results[0].figures.dip_deg if stored is not None and stored.results else None
     if args.json:
         d["coeff_hex"] = None if stored is None else stored.coeff_hex
         d["result"] = None if stored is None else stored.to_dict()
@@ -373,7 +373,7 @@ def run_compute(args: argparse.Namespace) -> int:
         shots = st.shots(cal) if args.shots and not args.json else None
         d = st.calibration_dict(cal)
     expected = _expected_field(cal)
-    dip = stored.results[0].dip_deg if stored.results else None
+    dip = stored.results[0].figures.dip_deg if stored.results else None
     if args.json:
         d["coeff_hex"] = stored.coeff_hex
         d["result"] = stored.to_dict()

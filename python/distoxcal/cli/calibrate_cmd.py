@@ -152,7 +152,7 @@ def run(args: argparse.Namespace) -> int:
         d["coverage"] = cov.to_dict()
         d["diagnostics"] = diag.to_dict()
         if expected is not None:
-            d["site"] = expected.compare(r.dip_deg)
+            d["site"] = expected.compare(r.figures.dip_deg)
         if second is not None and difference is not None:
             d["second"] = second.to_dict()
             d["sensor_difference"] = {k: v for k, v in difference.items() if k != "shot_deg"}
@@ -171,9 +171,9 @@ def run(args: argparse.Namespace) -> int:
             print(f"Dir. diff. {difference['mean_deg']:.3f} ± {difference['stddev_deg']:.3f}° "
                   f"(max {difference['max_deg']:.3f}°)")
         if expected is not None:
-            print(expected.describe(r.dip_deg))
+            print(expected.describe(r.figures.dip_deg))
         print()
-        print(histogram_text(r.shot_errors_deg))
+        print(histogram_text(r.figures.shot_errors_deg))
         if args.shots:
             print()
             print(shots_table(r, shots, diag.flags()))

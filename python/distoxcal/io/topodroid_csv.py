@@ -176,16 +176,16 @@ def read(path: str, text: str) -> Shots:
     )
 
 
-def _coeff_lines(r: Any) -> list[str]:
+def _coeff_lines(c: Any) -> list[str]:
     def row(v: Any) -> str:
         return " ".join(f"{float(x):.4f}" for x in v)
 
     return [
-        f"# GB {row(r.bG)}",
-        f"# GA {row(r.aG[0])}", f"#    {row(r.aG[1])}", f"#    {row(r.aG[2])}",
-        f"# MB {row(r.bM)}",
-        f"# MA {row(r.aM[0])}", f"#    {row(r.aM[1])}", f"#    {row(r.aM[2])}",
-        f"# NL {row(r.nL)}",
+        f"# GB {row(c.bG)}",
+        f"# GA {row(c.aG[0])}", f"#    {row(c.aG[1])}", f"#    {row(c.aG[2])}",
+        f"# MB {row(c.bM)}",
+        f"# MA {row(c.aM[0])}", f"#    {row(c.aM[1])}", f"#    {row(c.aM[2])}",
+        f"# NL {row(c.nL)}",
     ]
 
 
@@ -194,7 +194,9 @@ def write(shots: Shots, *, result: Any = None, second: Any = None,
     """TopoDroid's export text of ``shots``.
 
     The coefficient lines of ``result``, and of ``second`` (the second sensor set's result), are
-    written when given. It leaves nothing out, so it adds nothing to ``notes``.
+    written when given: a :class:`~distoxcal.CalibrationResult`, or anything with its
+    ``coefficients``, ``figures`` and ``iterations``. It leaves nothing out, so it adds nothing
+    to ``notes``.
     """
     from distoxcal import __version__
 
@@ -202,7 +204,7 @@ def write(shots: Shots, *, result: Any = None, second: Any = None,
     meta = shots.meta
     algo = meta.get("topodroid:algo", 0)
     if result is not None:
-        algo = 2 if result.nonlinear else 1
+        algo = 2 if result.coefficients.nonlinear else 1
     out = [
         f"# {day} created by distoxcal {__version__} for TopoDroid v 6.5.0",
         "",
@@ -216,7 +218,7 @@ def write(shots: Shots, *, result: Any = None, second: Any = None,
         " - G2x G2y G2z M2x M2y M2z",
     ]
     ang = shots.uncalibrated()
-    errs = np.zeros(len(shots)) if result is None else np.radians(result.shot_errors_deg)
+    errs = np.zeros(len(shots)) if result is None else np.radians(result.figures.shot_errors_deg)
     for i in range(len(shots)):
         g = ", ".join(str(int(x)) for x in shots.raw[i])
         e = 0.0 if math.isnan(errs[i]) else float(errs[i])
@@ -225,11 +227,12 @@ def write(shots: Shots, *, result: Any = None, second: Any = None,
         if shots.raw2 is not None:
             out.append(", ".join(str(int(x)) for x in shots.raw2[i]))
     if result is not None:
-        d = result.delta_deg if result.delta_deg is not None else 0.0
-        s = result.delta_stddev_deg if result.delta_stddev_deg is not None else 0.0
-        out.append(f"# error {d:.2f} stddev {s:.2f} max {result.max_error_deg:.2f} "
-                   f"delta {result.delta_bh:.2f} iter {result.iterations}")
-        out += _coeff_lines(result)
+        f = result.figures
+        d = f.delta_deg if f.delta_deg is not None else 0.0
+        s = f.delta_stddev_deg if f.delta_stddev_deg is not None else 0.0
+        out.append(f"# error {d:.2f} stddev {s:.2f} max {f.max_error_deg:.2f} "
+                   f"delta {f.delta_bh:.2f} iter {result.iterations}")
+        out += _coeff_lines(result.coefficients)
         if second is not None:
-            out += _coeff_lines(second)
+            out += _coeff_lines(second.coefficients)
     return "\n".join(out) + "\n"

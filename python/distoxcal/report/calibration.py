@@ -71,7 +71,7 @@ def _rows(d: ReportData) -> list[list[str]]:
     f2 = d.diagnostics.flags()
     out = []
     for i in range(len(s)):
-        e = r.shot_errors_deg[i]
+        e = r.figures.shot_errors_deg[i]
         flags = ",".join(x for x in (f1[i], f2[i]) if x)
         out.append([str(i + 1), str(int(r.groups[i])), "-" if np.isnan(e) else f"{e:.3f}",
                     f"{ang[i, 0]:.1f}", f"{ang[i, 1]:.1f}", f"{ang[i, 2]:.1f}",
@@ -85,11 +85,12 @@ HEADER = ["#", "group", "error°", "azimuth°", "clino°", "roll°", "|G|", "|M|
 
 def _summary(d: ReportData) -> list[tuple[str, str]]:
     r = d.result
+    fig, ml = r.figures, r.ml
 
     def f(x: float | None, fmt: str = "{:.3f}") -> str:
         return "n/a" if x is None else fmt.format(x)
 
-    ins: Mapping[str, float] = r.in_sample or {}
+    ins: Mapping[str, float] = {} if r.crossval is None else r.crossval.in_sample
     cv: Mapping[str, float] = r.crossval or {}
     rows = [(k, v) for k, v in d.info.items()]
     if r.verdict is not None:
@@ -101,35 +102,36 @@ def _summary(d: ReportData) -> list[tuple[str, str]]:
         ("settings", f"eps {r.eps:g}, max iterations {r.max_iterations}"
                      + "".join(f", {k} {v}" for k, v in r.settings.items())),
         ("iterations", f"{r.iterations} ({r.message})"),
-        ("average error (TopoDroid)", f"{f(r.delta_deg)}° ± {f(r.delta_stddev_deg)}°, "
-                                      f"max {r.max_error_deg:.3f}°"),
-        ("Heeb's delta", f"{r.delta_bh:.3f}"),
+        ("average error (TopoDroid)", f"{f(fig.delta_deg)}° ± {f(fig.delta_stddev_deg)}°, "
+                                      f"max {fig.max_error_deg:.3f}°"),
+        ("Heeb's delta", f"{fig.delta_bh:.3f}"),
         ("in-sample spread RMS", f"{f(ins.get('rms_deg'))}°"),
         ("cross-validated (leave one group out)",
          f"RMS {f(cv.get('rms_deg'))}°, mean {f(cv.get('mean_deg'))}°, max "
          f"{f(cv.get('max_deg'))}°"),
-        ("magnetic dip", f"{r.dip_deg:.2f}°"),
-        ("roll difference", f"{f(r.roll_diff_deg)}°"),
+        ("magnetic dip", f"{fig.dip_deg:.2f}°"),
+        ("roll difference", f"{f(fig.roll_diff_deg)}°"),
         ("coverage", f"raw {d.coverage.raw:.1f}%, calibrated {f(d.coverage.calibrated, '{:.1f}')}"
                      f"%, G {d.coverage.g:.1f}%, M {d.coverage.m:.1f}%, roll "
                      f"{d.coverage.roll:.1f}%"),
     ]
-    if r.bound_rms_deg is not None:
+    if ml is not None and ml.bound_rms_deg is not None:
         rows.append(("uncertainty (Cramér-Rao bound)",
-                     f"RMS {r.bound_rms_deg:.3f}°, worst {f(r.bound_max_deg)}°"))
-    if r.outliers is not None:
-        rows.append(("outliers", ", ".join(str(i + 1) for i in r.outliers) or "none"))
-    rows.append(("coefficient block", r.coeff_hex))
+                     f"RMS {ml.bound_rms_deg:.3f}°, worst {f(ml.bound_max_deg)}°"))
+    if ml is not None:
+        rows.append(("outliers", ", ".join(str(i + 1) for i in ml.outliers) or "none"))
+    rows.append(("coefficient block", r.coefficients.block.hex()))
     return rows
 
 
 def _coefficients(r: CalibrationResult) -> list[list[str]]:
+    c = r.coefficients
     out = []
-    for name, b, a in (("G", r.bG, r.aG), ("M", r.bM, r.aM)):
+    for name, b, a in (("G", c.bG, c.aG), ("M", c.bM, c.aM)):
         for k in range(3):
             out.append([f"{name}{'xyz'[k]}", f"{b[k]:.4f}",
                         *(f"{a[k, j]:.4f}" for j in range(3))])
-    out.append(["NL", *(f"{x:.4f}" for x in r.nL), ""])
+    out.append(["NL", *(f"{x:.4f}" for x in c.nL), ""])
     return out
 
 

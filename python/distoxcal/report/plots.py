@@ -26,7 +26,8 @@ def _plt() -> Any:
 def histogram_figure(r: CalibrationResult) -> Any:
     """The per-shot error histogram in 0.1° bins, with TopoDroid's marks at 0.5° and 1°."""
     plt = _plt()
-    e = r.shot_errors_deg[~np.isnan(r.shot_errors_deg)]
+    e = r.figures.shot_errors_deg
+    e = e[~np.isnan(e)]
     top = max(2.0, float(np.ceil(e.max() * 10) / 10) if len(e) else 2.0)
     fig, ax = plt.subplots(figsize=(6, 2.6))
     ax.hist(e, bins=np.arange(0, top + 0.1, 0.1), color="#3465a4", edgecolor="white")

@@ -84,9 +84,9 @@ def shot_flags(r: CalibrationResult, shots: Shots) -> list[str]:
             f.append("g-zero")
         if shots.status[i]:
             f.append("deleted")
-        if r.shot_errors_deg[i] > 1.0:
+        if r.figures.shot_errors_deg[i] > 1.0:
             f.append("error>1°")
-        if r.outliers is not None and i in r.outliers:
+        if r.ml is not None and i in r.ml.outliers:
             f.append("outlier")
         out.append(",".join(f))
     return out
@@ -101,7 +101,7 @@ def shots_table(r: CalibrationResult, shots: Shots, extra: list[str] | None = No
         flags = [",".join(x for x in pair if x) for pair in zip(flags, extra, strict=True)]
     out = ["    #  group  error°  azimuth°  clino°   roll°  flags"]
     for i in range(len(shots)):
-        err = r.shot_errors_deg[i]
+        err = r.figures.shot_errors_deg[i]
         es = "     -" if math.isnan(err) else f"{err:6.3f}"
         out.append(f"{i + 1:5d} {int(r.groups[i]):6d}  {es}  {ang[i, 0]:8.2f} {ang[i, 1]:7.2f} "
                    f"{ang[i, 2]:7.2f}  {flags[i]}")

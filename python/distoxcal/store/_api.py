@@ -419,7 +419,7 @@ class Store:
             sets = [sensor_set] if sensor_set else ([1, 2] if cal.sensors == 2 else [1])
             computed = [calibrate(table.shots, sensor_set=s, **opts) for s in sets]
             stored = results.add(self._db, cal, computed, table.seq.tolist())
-            errs = np.vstack([r.shot_errors_deg for r in computed])
+            errs = np.vstack([r.figures.shot_errors_deg for r in computed])
             have = ~np.isnan(errs)
             count = have.sum(axis=0)
             total = np.where(have, errs, 0.0).sum(axis=0)

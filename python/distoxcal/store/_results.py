@@ -94,7 +94,7 @@ class StoredResult:
             out = []
             for r in self.results:
                 d = r.to_dict()
-                d["nonlinear"] = bool(np.any(np.asarray(r.nL) != 0))
+                d["nonlinear"] = bool(np.any(np.asarray(r.coefficients.nL) != 0))
                 out.append(d)
             return out
         # An imported block: its coefficients, and the figures the other tool gave.
@@ -159,9 +159,10 @@ def add(db: Database, cal: Calibration, results: Sequence[CalibrationResult],
         raise OptionError("results", len(results), "one result, or one per sensor set")
     first = results[0]
     for r in results:
-        if len(r.shot_errors_deg) != len(shot_seqs):
-            raise OptionError("shot_seqs", len(shot_seqs), f"{len(r.shot_errors_deg)} numbers")
-    block = b"".join(r.block for r in results)
+        n = len(r.figures.shot_errors_deg)
+        if n != len(shot_seqs):
+            raise OptionError("shot_seqs", len(shot_seqs), f"{n} numbers")
+    block = b"".join(r.coefficients.block for r in results)
     d = first.to_dict()
     with db.atomic() as c:
         cur = c.execute(
@@ -239,16 +240,11 @@ def export_options(stored: StoredResult | None, shot_errors_deg: np.ndarray) -> 
     def z(x: Any) -> float:
         return 0.0 if x is None else float(x)
 
-    sets: list[Any] = (
-        [{k: getattr(r, k) for k in ("aG", "bG", "aM", "bM", "nL")} for r in stored.results]
-        or stored.coefficients())
-    out: dict[str, Any] = {}
-    for key, c in zip(("result", "second"), sets, strict=False):
-        nl = np.asarray(c["nL"])
-        out[key] = types.SimpleNamespace(
-            aG=np.asarray(c["aG"]), bG=np.asarray(c["bG"]), aM=np.asarray(c["aM"]),
-            bM=np.asarray(c["bM"]), nL=nl, nonlinear=bool(np.any(nl != 0)),
-            delta_deg=f.get("delta_deg"), delta_stddev_deg=f.get("delta_stddev_deg"),
-            max_error_deg=z(f.get("max_error_deg")), delta_bh=z(f.get("delta_bh")),
-            iterations=int(f.get("iterations") or 0), shot_errors_deg=shot_errors_deg)
-    return out
+    sets = [r.coefficients for r in stored.results] or stored.coefficients()
+    figures = types.SimpleNamespace(
+        delta_deg=f.get("delta_deg"), delta_stddev_deg=f.get("delta_stddev_deg"),
+        max_error_deg=z(f.get("max_error_deg")), delta_bh=z(f.get("delta_bh")),
+        shot_errors_deg=shot_errors_deg)
+    return {key: types.SimpleNamespace(coefficients=c, figures=figures,
+                                       iterations=int(f.get("iterations") or 0))
+            for key, c in zip(("result", "second"), sets, strict=False)}

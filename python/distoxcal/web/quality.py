@@ -188,11 +188,11 @@ def result_extras(stored: StoredResult, table: ShotTable, d: dict[str, Any]) -> 
     if not stored.results:
         return
     for s, r in zip(d.get("sets", []), stored.results, strict=False):
-        s["sigma_g"] = _finite(r.sigma_g)
-        s["sigma_m"] = _finite(r.sigma_m)
-        weights = r.weights
-        s["outlier_weights"] = (None if r.outliers is None or weights is None else
-                                [_finite(weights[i]) for i in r.outliers])
+        ml = r.ml
+        s["sigma_g"] = None if ml is None else _finite(ml.sigma_g)
+        s["sigma_m"] = None if ml is None else _finite(ml.sigma_m)
+        s["outlier_weights"] = (None if ml is None else
+                                [_finite(ml.weights[i]) for i in ml.outliers])
         s["verdict"] = _verdict(r)
     d["verdict"] = d["sets"][0].get("verdict") if d.get("sets") else None
     if len(stored.results) == 2 and table.shots.raw2 is not None:

@@ -59,7 +59,7 @@ def result_shots(stored: StoredResult, table: ShotTable) -> tuple[np.ndarray, Sh
     s = table.shots
     r = stored.results[0]
     groups = np.asarray(r.groups, dtype=np.int64)
-    errs = np.vstack([x.shot_errors_deg for x in stored.results])
+    errs = np.vstack([x.figures.shot_errors_deg for x in stored.results])
     out_of_fit = np.all(np.isnan(errs), axis=0)
     status = np.where(out_of_fit & (groups > 0), DELETED, NORMAL).astype(np.int8)
     shots = Shots.from_arrays(s.raw[idx], groups=groups, status=status,
@@ -68,7 +68,7 @@ def result_shots(stored: StoredResult, table: ShotTable) -> tuple[np.ndarray, Sh
 
 
 def _mean_errors(stored: StoredResult) -> np.ndarray:
-    errs = np.vstack([r.shot_errors_deg for r in stored.results])
+    errs = np.vstack([r.figures.shot_errors_deg for r in stored.results])
     have = ~np.isnan(errs)
     count = have.sum(axis=0)
     total = np.where(have, errs, 0.0).sum(axis=0)
@@ -159,7 +159,7 @@ def result_dict(stored: StoredResult, table: ShotTable, *,
                           "mean_error_deg": _num(e.mean()), "max_error_deg": _num(e.max())})
     diag = diagnostics(first, shots, in_fit)
     far = grouping.far_from_group(shots, tolerance=tolerance)
-    outliers = set(first.outliers or ())
+    outliers = set(() if first.ml is None else first.ml.outliers)
     flagged = []
     for i in range(len(shots)):
         reasons = []
@@ -207,8 +207,8 @@ def crossval_figures(stored: StoredResult, table: ShotTable) -> dict[str, Any]:
     sets = []
     reproduced = True
     for r in stored.results:
-        if r.in_sample is not None and r.crossval is not None:
-            sets.append({"sensor_set": r.sensor_set, "in_sample": _spread(r.in_sample),
+        if r.crossval is not None:
+            sets.append({"sensor_set": r.sensor_set, "in_sample": _spread(r.crossval.in_sample),
                          "crossval": _spread(r.crossval)})
             continue
         st = dict(r.settings)
@@ -221,8 +221,9 @@ def crossval_figures(stored: StoredResult, table: ShotTable) -> dict[str, Any]:
         again = distoxcal.calibrate(shots, algorithm=r.algorithm, groups=np.asarray(r.groups),
                                     eps=max(r.eps, 1e-6), max_iterations=max(r.max_iterations, 10),
                                     sensor_set=r.sensor_set, crossval=True, **kw)
-        reproduced = reproduced and again.coeff_hex == r.coeff_hex
-        sets.append({"sensor_set": r.sensor_set, "in_sample": _spread(again.in_sample),
+        reproduced = reproduced and again.coefficients.block == r.coefficients.block
+        sets.append({"sensor_set": r.sensor_set, "in_sample": _spread(None if again.crossval is None
+                                                     else again.crossval.in_sample),
                      "crossval": _spread(again.crossval)})
     return {"sets": sets, "reproduced": reproduced, "message": None if reproduced else
             "computed again from the same shots, the coefficients differ: the figures are "

@@ -147,7 +147,7 @@ def source_from_file(path: str) -> WriteSource:
     except ParseError as e:
         raise ParseError(e.message, path=path, field=e.field, value=e.value) from None
     level, reasons = _verdict(res)
-    return WriteSource(bytes(res.block), name, res.to_dict(), None, level, reasons,
+    return WriteSource(res.coefficients.block, name, res.to_dict(), None, level, reasons,
                        bool(res.converged))
 
 
