@@ -17,7 +17,7 @@ from collections.abc import Callable, Iterator
 from typing import Any
 
 from distoxcal.cli.options import print_json
-from distoxcal.errors import OptionError
+from distoxcal.errors import DistoxcalError, OptionError
 
 __all__ = ["add_calibrate", "run_calibrate"]
 
@@ -189,7 +189,11 @@ def run_calibrate(args: argparse.Namespace) -> int:
                              f"{len(gs.guide.numbers)} shots, each kept; resume with: {hint}\n")
             code = EXIT_OK if gs.paused else EXIT_FAILED
         else:
-            stored = gs.compute()
+            try:
+                stored = gs.compute()
+            except DistoxcalError:
+                gs.finish()  # the mode off before the error is told
+                raise
             first = stored.results[0] if stored.results else None
             if not quiet and first is not None:
                 print(first.summary())  # its verdict and uncertainty included

@@ -13,6 +13,7 @@ from starlette.concurrency import run_in_threadpool
 
 from distoxcal.device import scan_ble
 from distoxcal.web.device_session import DeviceManager
+from distoxcal.web.guided_session import GuidedRunner, GuidedStart
 from distoxcal.web.models import MAX_ID, Connect, Download, Mode, Upload, UploadCheck
 
 __all__ = ["router"]
@@ -149,3 +150,51 @@ async def events(
 
     return StreamingResponse(stream(), media_type="text/event-stream",
                              headers={"Cache-Control": "no-store"})
+
+
+# -- the guided calibration (distoxcal.web.guided_session) ----------------------------------------
+def _guided(request: Request) -> GuidedRunner:
+    state = request.app.state
+    runner: GuidedRunner | None = getattr(state, "guided", None)
+    if runner is None:
+        runner = state.guided = GuidedRunner(_dm(request))
+    return runner
+
+
+@router.get("/guided", summary="The guided calibration")
+def guided_status(request: Request) -> dict[str, Any]:
+    """Whether a guided calibration runs, its last update and, once ended, its summary."""
+    return _guided(request).status()
+
+
+@router.post("/guided", summary="Start a guided calibration", status_code=202)
+def guided_start(request: Request, body: GuidedStart) -> dict[str, Any]:
+    """A whole calibration with live guidance, as ``distoxcal device calibrate``: each update a
+    ``guided`` event, the end a ``guided-done`` event with the result to write."""
+    return _guided(request).start(body)
+
+
+@router.post("/guided/stop", summary="Stop taking shots")
+def guided_stop(request: Request) -> dict[str, Any]:
+    """The caver's stop: the session computes with the shots it has."""
+    return _guided(request).act("stop")
+
+
+@router.post("/guided/delete-last", summary="Delete the last shot")
+def guided_delete_last(request: Request) -> dict[str, Any]:
+    """Delete the last shot taken (recoverably, in the store)."""
+    return _guided(request).act("delete-last")
+
+
+@router.post("/guided/delete", summary="Delete a named shot")
+def guided_delete(request: Request,
+                  number: Annotated[int, Query(ge=1, le=MAX_ID)]) -> dict[str, Any]:
+    """Delete the shot of this number (a problem names it)."""
+    return _guided(request).act("delete", number)
+
+
+@router.post("/guided/compute", summary="Stop and compute")
+def guided_compute(request: Request) -> dict[str, Any]:
+    """Stop taking shots and wait for the result; write it with ``/upload/check`` and
+    ``/upload`` (its ``result_id``)."""
+    return _guided(request).compute()

@@ -1,0 +1,140 @@
+"""The guided calibration through the workbench's API, against the simulated instrument played
+by a simulated caver: the same session as the command line's, over the instrument's event
+stream; stopped halfway, resumed with the calibration, written through the upload check."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import httpx
+import pytest
+
+from distoxcal.device import Settings, image_to_block
+from distoxcal.device.sim import PtyServer, SimulatedInstrument
+from distoxcal.device.sim.caver import Caver
+from distoxcal.device.sim.shots_source import rows
+from distoxcal.store import Store
+from distoxcal.web import WorkbenchServer
+
+FAST = Settings(read_timeout=0.3, write_timeout=0.3, gap=0.005, retries=4, mode_settle=0.0,
+                reconnect_delay=0.02, reconnect_attempts=20)
+
+
+@pytest.fixture
+def server(tmp_path: Path) -> Iterator[WorkbenchServer]:
+    with WorkbenchServer(tmp_path / "store.sqlite", device_settings=FAST) as s:
+        yield s
+
+
+@pytest.fixture
+def client(server: WorkbenchServer) -> Iterator[httpx.Client]:
+    with httpx.Client(base_url=server.base, headers={"X-Distoxcal-Token": server.token},
+                      timeout=60) as c:
+        yield c
+
+
+def _wait_done(client: httpx.Client, timeout: float = 90.0) -> dict[str, Any]:
+    end = time.monotonic() + timeout
+    while True:
+        g = client.get("/api/device/guided").json()
+        if not g["running"] and (g["summary"] or g["error"]):
+            assert g["error"] is None, g["error"]
+            return dict(g["summary"])
+        assert time.monotonic() < end, "timed out"
+        time.sleep(0.1)
+
+
+def _connect(client: httpx.Client, server: WorkbenchServer, family: str, caver: Caver,
+             stack: Any) -> SimulatedInstrument:
+    if family in ("a3", "x310"):
+        sim = SimulatedInstrument(family, shots=caver, shot_interval=0.06, retransmit=0.05)
+        pty = stack(PtyServer(sim))
+        r = client.post("/api/device/connect", json={"family": family, "transport": "serial",
+                                                     "port": pty.path})
+    else:
+        r = client.post("/api/device/connect", json={"family": family,
+                                                     "transport": "simulated",
+                                                     "shot_interval": 0.06})
+        sim = server.app.state.workbench.device.session.simulator
+        sim._source = rows(caver)  # the workbench's simulator, played by the caver
+    assert r.status_code == 200, r.text
+    return sim
+
+
+@pytest.mark.parametrize("family", ["a3", "x310", "ble", "cavway"])
+def test_a_guided_session_through_the_api(family: str, server: WorkbenchServer,
+                                          client: httpx.Client) -> None:
+    from contextlib import ExitStack
+
+    caver = Caver(12, two_sensors=family == "cavway")
+    with ExitStack() as stack:
+        sim = _connect(client, server, family, caver, stack.enter_context)
+        before = sim.image
+        first = client.get("/api/device").json()["last_event"]
+        r = client.post("/api/device/guided", json={"new_name": "web", "add_instrument": True,
+                                                    "max_shots": 20})
+        assert r.status_code == 202, r.text
+        half = _wait_done(client)
+        assert half["stop_reason"] == "max-shots" and half["shots"] == 20
+        assert not sim.calibration_mode and sim.image == before
+        # Resumed with the calibration: the 20 come back, the session goes on to the stop rule.
+        cal_id = half["calibration_id"]
+        r = client.post("/api/device/guided", json={"calibration_id": cal_id})
+        assert r.status_code == 202, r.text
+        d = _wait_done(client)
+        assert d["stop_reason"] == "target" and d["result"]["verdict"]["level"] == "good"
+        # the events carried every update, as the page reads them
+        evs = client.get("/api/device/events", params={"after": first, "wait": 0}).text
+        assert evs.count("event: guided\n") >= d["shots"] and "event: guided-done" in evs
+        # written through the instrument's one upload check and confirmation
+        chk = client.post("/api/device/upload/check", json={"result_id": d["result_id"]})
+        assert chk.status_code == 200 and not chk.json()["errors"], chk.text
+        up = client.post("/api/device/upload", json={"result_id": d["result_id"],
+                                                     "confirm": chk.json()["confirm"]})
+        assert up.status_code == 200, up.text
+        assert image_to_block(family, sim.image).hex() == d["result"]["coeff_hex"]
+        assert not sim.calibration_mode
+    with Store(server.app.state.workbench.db_path) as st:
+        table = st.shots(cal_id)
+        assert [tuple(x) for x in table.shots.raw.tolist()] == caver.raws[:len(table.seq)]
+
+
+def test_stop_and_delete_through_the_api(server: WorkbenchServer, client: httpx.Client) -> None:
+    from contextlib import ExitStack
+
+    caver = Caver(13)
+    with ExitStack() as stack:
+        _connect(client, server, "x310", caver, stack.enter_context)
+        assert client.post("/api/device/guided/stop").status_code == 409
+        r = client.post("/api/device/guided", json={"new_name": "w2", "add_instrument": True})
+        assert r.status_code == 202, r.text
+        while (client.get("/api/device/guided").json()["update"] or {}).get("n_shots", 0) < 24:
+            time.sleep(0.05)
+        assert client.post("/api/device/guided/delete-last").status_code == 200
+        assert client.post("/api/device/guided/delete", params={"number": 3}).status_code == 200
+        r = client.post("/api/device/guided/compute")
+        d = r.json()
+        assert r.status_code == 200, (r.text, client.get("/api/device/guided").json()["error"])
+        assert d["stop_reason"] == "user" and d["result_id"] is not None
+        assert 3 not in [p["number"] for p in client.get("/api/device/guided").json()[
+            "update"]["placements"]]
+        assert d["mode_off"] is True
+
+
+def test_too_few_shots_to_compute_still_switch_the_mode_off(server: WorkbenchServer,
+                                                           client: httpx.Client) -> None:
+    from contextlib import ExitStack
+
+    with ExitStack() as stack:
+        sim = _connect(client, server, "x310", Caver(14), stack.enter_context)
+        r = client.post("/api/device/guided", json={"new_name": "w3", "add_instrument": True})
+        assert r.status_code == 202, r.text
+        while (client.get("/api/device/guided").json()["update"] or {}).get("n_shots", 0) < 5:
+            time.sleep(0.05)
+        d = client.post("/api/device/guided/compute").json()
+        assert d["result"] is None and d["result_id"] is None
+        assert any("not computed" in n and "too few" in n for n in d["notes"])
+        assert d["mode_off"] is True and not sim.calibration_mode
