@@ -1,7 +1,9 @@
 """Time a calibration through the Python API (``make bench``).
 
 Prints one Markdown table row per case, with the machine and the date, for BENCHMARKS.md. Each
-figure is the best of several repeats of the mean over many calls, in microseconds.
+figure is the best of several repeats of the mean over many calls, in microseconds. The verdict
+is judged when first read (``r.verdict``, ``to_dict``, ``summary``): the last column times a
+calibration with its verdict read.
 """
 
 from __future__ import annotations
@@ -34,8 +36,8 @@ def machine() -> str:
 def main() -> None:
     """Run every case and print the table."""
     print(f"machine: {machine()}; date: {datetime.date.today().isoformat()}")
-    print("| case | iterations | microseconds per calibration |")
-    print("|---|---|---|")
+    print("| case | iterations | microseconds per calibration | with its verdict |")
+    print("|---|---|---|---|")
     for name in ("distox2-a", "distox2-b"):
         shots = distoxcal.load(DATA / f"{name}.csv")
         for policy in ("four", "first16"):
@@ -47,8 +49,12 @@ def main() -> None:
                     lambda g=grouped, a=algorithm: distoxcal.calibrate(g, algorithm=a,
                                                                        groups="file"),
                     number=number, repeat=5)) / number * 1e6
+                judged = min(timeit.repeat(
+                    lambda g=grouped, a=algorithm: distoxcal.calibrate(g, algorithm=a,
+                                                                       groups="file").verdict,
+                    number=100, repeat=3)) / 100 * 1e6
                 print(f"| {name} {algorithm} {policy} (Python API) | {r.iterations} | "
-                      f"{best:.1f} |")
+                      f"{best:.1f} | {judged:.0f} |")
 
 
 if __name__ == "__main__":

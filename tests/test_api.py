@@ -300,3 +300,29 @@ def test_many_groups_skip_cross_validation_with_a_warning() -> None:
     assert r.algorithm == "linear" and r.crossval is None
     assert "skipped for 210 groups" in (r.choice or "")
     assert any("more than 200" in w for w in r.warnings)
+
+
+def test_verdict_is_judged_once_when_first_read(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A calibration costs its fit; the verdict (a hundred times a linear fit) is judged the
+    first time it is read, once, and is the verdict of the shots and the result."""
+    import sys
+
+    from distoxcal.verdict import judge
+
+    calls: list[int] = []
+
+    def counted(*a: object, **kw: object) -> object:
+        calls.append(1)
+        return judge(*a, **kw)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(sys.modules["distoxcal.calibrate"], "judge", counted)
+    shots = distoxcal.load(A)
+    r = distoxcal.calibrate(shots, algorithm="linear", groups="four")
+    assert calls == []
+    v = r.verdict
+    assert calls == [1] and v is not None and r.verdict is v and r.summary().endswith(v.text())
+    assert r.to_dict()["verdict"] == v.to_dict() == judge(shots, r).to_dict()
+    assert calls == [1]
+    again = distoxcal.calibrate(shots, algorithm="linear", groups="four")
+    assert again == r and calls == [1, 1]  # equal results have equal verdicts
+    assert CalibrationResult.from_json(r.to_json()).verdict == v

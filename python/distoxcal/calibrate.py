@@ -20,7 +20,7 @@ from distoxcal.instruments import FAMILIES, nonlinear_allowed
 from distoxcal.result import CalibrationResult
 from distoxcal.shots import Shots
 from distoxcal.site import Site, field_at
-from distoxcal.verdict import fit_reasons, judge
+from distoxcal.verdict import Verdict, fit_reasons, judge
 
 __all__ = [
     "ALGORITHMS",
@@ -242,10 +242,10 @@ def calibrate(
             "loss": loss, "f_scale": f_scale, "sensor_set": sensor_set,
             "outlier_threshold": outlier_threshold}
     notes: list[str] = []
-    groups_n = len(_core.group_runs(g, (shots.status == 0) & (g > 0)))
     cv_on = crossval if crossval is not None else algorithm == "auto"
     off = "as cross-validation is off"
-    if cv_on and groups_n > CROSSVAL_MAX_GROUPS:
+    groups_n = len(_core.group_runs(g, (shots.status == 0) & (g > 0))) if cv_on else 0
+    if groups_n > CROSSVAL_MAX_GROUPS:
         notes.append(f"cross-validation skipped: {groups_n} groups, more than "
                      f"{CROSSVAL_MAX_GROUPS} (it refits once per group)")
         cv_on, off = False, f"as cross-validation is skipped for {groups_n} groups"
@@ -286,12 +286,16 @@ def calibrate(
                         outlier_threshold=float(outlier_threshold))
     if engine == "min":
         settings.update(beta=float(beta), gamma=float(gamma))
-    result = CalibrationResult._from_engine(d, algorithm=engine, policy=policy, groups=g,
-                                            sensor_set=sensor_set, settings=settings,
-                                            warnings=tuple(notes))
-    # Every result carries its verdict (distoxcal.verdict): what to trust, and why not.
-    return result.with_verdict(judge(
-        shots, result, expected_dip=None if field is None else field.dip_deg))
+    dip = None if field is None else field.dip_deg
+
+    def verdict_of(r: CalibrationResult) -> Verdict:
+        return judge(shots, r, expected_dip=dip)
+
+    # Every result carries its verdict (distoxcal.verdict): what to trust, and why not. It is
+    # judged the first time it is read (it costs far more than a linear fit).
+    return CalibrationResult._from_engine(d, algorithm=engine, policy=policy, groups=g,
+                                          sensor_set=sensor_set, settings=settings,
+                                          warnings=tuple(notes), judge=verdict_of)
 
 
 def _choose(shots: Shots, g: np.ndarray, opts: Mapping[str, Any], family: str | None,

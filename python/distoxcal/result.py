@@ -4,7 +4,8 @@
 (how well the calibration fits its shots), ``result.crossval`` (the in-sample and
 leave-one-group-out spread, when computed), ``result.ml`` (what the maximum-likelihood fit adds),
 ``result.min`` (what the min algorithm adds), ``result.warnings`` (what deserves a second look, as
-data) and ``result.verdict`` (whether to trust it, filled by :mod:`distoxcal.verdict`).
+data) and ``result.verdict`` (whether to trust it, by :mod:`distoxcal.verdict`; judged once, when
+first asked for).
 
 :meth:`CalibrationResult.to_dict` and :meth:`~CalibrationResult.to_json` keep one flat form,
 with the keys the command line's ``--json`` documents.
@@ -15,7 +16,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any
@@ -170,15 +171,19 @@ class CalibrationResult:
     choice: str | None = None
     candidates: Mapping[str, Any] | None = None
     warnings: tuple[str, ...] = ()
-    verdict: Verdict | None = None
+    _verdict: Verdict | None = field(default=None, repr=False)
     format_version: int = FORMAT_VERSION
+    #: Judges the result the first time :attr:`verdict` is read (then dropped).
+    _judge: Callable[[CalibrationResult], Verdict] | None = field(default=None, repr=False)
 
     @classmethod
     def _from_engine(
         cls, d: Mapping[str, Any], *, algorithm: str, policy: str, groups: np.ndarray,
         sensor_set: int, settings: Mapping[str, Any], warnings: tuple[str, ...] = (),
+        judge: Callable[[CalibrationResult], Verdict] | None = None,
     ) -> CalibrationResult:
-        """Build from the dict of ``_core.fit`` (internal)."""
+        """Build from the dict of ``_core.fit`` (internal); ``judge`` gives the verdict, called
+        the first time it is read."""
         errors = np.asarray(d["shot_errors_deg"])
         errors.setflags(write=False)
         ml = None
@@ -209,15 +214,25 @@ class CalibrationResult:
             saturated=d["saturated"], g_zero=d["g_zero"],
             settings=MappingProxyType(dict(settings)), crossval=cv, ml=ml, min=mn,
             choice=d.get("choice"), candidates=d.get("candidates"),
-            warnings=tuple(warnings),
+            warnings=tuple(warnings), _judge=judge,
         )
+
+    @property
+    def verdict(self) -> Verdict | None:
+        """Whether to trust the result, and why not (:func:`distoxcal.verdict.judge`); None for
+        a result read without one. Judged once, the first time it is read."""
+        judge = self._judge
+        if judge is not None:
+            object.__setattr__(self, "_verdict", judge(self))
+            object.__setattr__(self, "_judge", None)
+        return self._verdict
 
     def with_verdict(self, verdict: Verdict | None) -> CalibrationResult:
         """The same result with its verdict (what :func:`distoxcal.verdict.judge` found)."""
-        return dataclasses.replace(self, verdict=verdict)
+        return dataclasses.replace(self, _verdict=verdict, _judge=None)
 
     def with_warnings(self, *more: str) -> CalibrationResult:
-        """The same result with more warnings."""
+        """The same result with more warnings (and the same verdict, judged when asked)."""
         return dataclasses.replace(self, warnings=(*self.warnings, *more))
 
     # -- status, scipy style ------------------------------------------------------------------
@@ -354,7 +369,7 @@ class CalibrationResult:
                 crossval=cv, ml=ml, min=mn,
                 choice=d.get("choice"), candidates=d.get("candidates"),
                 warnings=tuple(str(w) for w in d.get("warnings") or ()),
-                verdict=None if d.get("verdict") is None else Verdict.from_dict(d["verdict"]),
+                _verdict=None if d.get("verdict") is None else Verdict.from_dict(d["verdict"]),
             )
         except KeyError as e:
             raise ParseError(f"missing key {e.args[0]!r}", field=str(e.args[0])) from None
@@ -374,7 +389,8 @@ class CalibrationResult:
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, CalibrationResult):
             return NotImplemented
-        return all(_equal(getattr(self, f.name), getattr(other, f.name))
-                   for f in dataclasses.fields(self))
+        return _equal(self.verdict, other.verdict) and all(
+            _equal(getattr(self, f.name), getattr(other, f.name))
+            for f in dataclasses.fields(self) if f.name not in ("_verdict", "_judge"))
 
     __hash__ = None  # type: ignore[assignment]
