@@ -129,6 +129,8 @@ def test_ml_names_exactly_the_disturbed_shots() -> None:
     r = distoxcal.calibrate(DATA / "synthetic/outliers/calib.csv", algorithm="ml")
     assert list(r.ml.outliers or ()) == truth["outlier_shots"] == [2, 34]
     assert r.ml.weights is not None and all(r.ml.weights[i] < 0.3 for i in (2, 34))
+    d = r.to_dict()  # --json and the web: the outliers' own weights beside all the weights
+    assert d["outlier_weights"] == [d["weights"][2], d["weights"][34]]
     d = r.to_dict()
     assert d["outliers"] == [2, 34]
     assert d["bound_rms_deg"] > 0 and d["bound_max_deg"] >= d["bound_rms_deg"]

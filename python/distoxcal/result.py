@@ -270,7 +270,9 @@ class CalibrationResult:
 
     # -- dict and JSON --------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
-        """A JSON-ready dict, flat; NaN and missing figures become None."""
+        """A JSON-ready dict, flat; NaN and missing figures become None. The same object for the
+        command line's ``--json`` and the web API (``outlier_weights`` are ``weights`` of the
+        ``outliers``, in their order)."""
         f, c, ml = self.figures, self.coefficients, self.ml
         return {
             "format_version": self.format_version,
@@ -300,6 +302,8 @@ class CalibrationResult:
             "settings": dict(self.settings),
             "outliers": None if ml is None else list(ml.outliers),
             "weights": None if ml is None else [_opt_float(w) for w in ml.weights],
+            "outlier_weights": None if ml is None else [_opt_float(ml.weights[i])
+                                                        for i in ml.outliers],
             "bound_rms_deg": None if ml is None else _opt_float(ml.bound_rms_deg),
             "bound_max_deg": None if ml is None else _opt_float(ml.bound_max_deg),
             "sigma_g": None if ml is None else _opt_float(ml.sigma_g),

@@ -60,5 +60,11 @@ def test_cli_json_and_api_give_the_same_objects(tmp_path: Path,
                     k: v for k, v in shown.items() if k != "sets"}
                 for mine, theirs in zip(shown["sets"], full["sets"], strict=True):
                     assert {k: theirs[k] for k in mine} == mine
+                    # what the page shows of a set is the result's own dict, --json's too
+                    assert {"sigma_g", "sigma_m", "outlier_weights", "verdict"} <= mine.keys()
+                if shown["imported"]:
+                    assert shown["verdict"] is None
+                else:
+                    assert shown["verdict"] == shown["sets"][0]["verdict"] is not None
     jan = next(c for c in cals if c["name"] == "jan")
     assert jan["latest_result"]["algorithm"] == "linear" and jan["deleted"] == 1

@@ -103,15 +103,18 @@ class StoredResult:
                  "nonlinear": bool(np.any(np.asarray(c["nL"]) != 0)),
                  "coeff_hex": bytes(c["block"]).hex(),
                  **{k: self.figures.get(k) for k in FIGURES},
-                 "in_sample": None, "crossval": None}
+                 "in_sample": None, "crossval": None, "sigma_g": None, "sigma_m": None,
+                 "outlier_weights": None, "verdict": None}
                 for i, c in enumerate(self.coefficients())]
 
     def to_dict(self, *, sets: bool = True) -> dict[str, Any]:
         """A JSON-ready dict, the same for ``--json`` and the web API: settings, figures,
-        ``coeff_hex`` and, with ``sets``, the shots it was computed on and each set's dict.
+        ``coeff_hex``, the first set's ``verdict`` (None for an imported block) and, with
+        ``sets``, the shots it was computed on and each set's dict.
 
         Full precision; a value that is not finite is None.
         """
+        verdict = self.results[0].verdict if self.results else None
         d: dict[str, Any] = {
             "format_version": FORMAT_VERSION, "id": self.id,
             "calibration_id": self.calibration_id, "created": self.created,
@@ -122,6 +125,7 @@ class StoredResult:
             "coeff_hex": self.coeff_hex,
             "nonlinear": any(bool(np.any(np.asarray(c["nL"]) != 0))
                              for c in self.coefficients()),
+            "verdict": None if verdict is None else verdict.to_dict(),
         }
         if sets:
             d["shot_seqs"] = None if self.shot_seqs is None else list(self.shot_seqs)
