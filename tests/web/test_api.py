@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import re
 import typing
 from pathlib import Path
@@ -264,3 +265,81 @@ def test_every_path_of_the_api_is_in_the_readme(client: httpx.Client) -> None:
         for method in ops:
             shown = re.sub(r"\{[a-z_]+\}", "ID", path)
             assert f"{method.upper()} {shown}" in section, f"{method.upper()} {path}"
+
+
+@pytest.mark.filterwarnings("ignore::distoxcal.DistoxcalWarning")  # calibrate warns as well
+def test_a_computation_s_warnings_are_the_result_s_as_the_command_line_prints_them(
+        client: httpx.Client, server: WorkbenchServer,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    cal = imported(client)
+    r = client.post(f"/api/calibrations/{cal['id']}/compute",
+                    json={"algorithm": "linear", "eps": 1e-9})
+    assert r.status_code == 201, r.text
+    web = r.json()["warnings"]
+    assert web == ["eps=1e-09 is below 1e-06: raised to 1e-06"]
+    # the stored result carries them as data, and the result page's sets show them
+    full = client.get(f"/api/results/{r.json()['result']['id']}").json()
+    assert full["sets"][0]["warnings"] == web
+    capsys.readouterr()
+    assert cli(["--db", server.db_path, "calib", "compute", "distox2-a", "--algorithm",
+                "linear", "--eps", "1e-9"]) == 0
+    printed = [ln.removeprefix("warning: ") for ln in capsys.readouterr().err.splitlines()
+               if ln.startswith("warning: ")]
+    assert printed == web
+
+
+@pytest.mark.parametrize(("fmt", "suffix"), [("topolinux", ".txt"), ("sexytopo", ".json"),
+                                             ("sap5-cal", ".cal"), ("csv", ".csv")])
+def test_an_export_is_named_with_its_format_s_suffix_whatever_the_name(
+        client: httpx.Client, fmt: str, suffix: str) -> None:
+    cal = imported(client, name="Ωmega März")
+    r = client.get(f"/api/calibrations/{cal['id']}/export", params={"format": fmt})
+    assert r.status_code == 200, r.text  # was a 500: a header is Latin-1
+    cd = r.headers["content-disposition"]
+    assert f'filename="_mega_M_rz{suffix}"' in cd
+    assert f"filename*=UTF-8''%CE%A9mega%20M%C3%A4rz{suffix}" in cd
+    formats = {f["name"]: f for f in client.get("/api/formats").json()["formats"]}
+    assert formats[fmt]["suffixes"][0] == suffix and formats[fmt]["writes"] is True
+    assert formats["sap5-npz"]["writes"] is False  # read only: the pages offer no export
+
+
+def test_an_instrument_s_axis_maps_and_a_calibration_s_site(
+        client: httpx.Client, server: WorkbenchServer,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    r = client.post("/api/instruments", json={"name": "pony", "family": "other",
+                                             "axes": "gx, -gy, gz, mx, my, mz"})
+    assert r.status_code == 201, r.text
+    iid = r.json()["id"]
+    assert (r.json()["axes"], r.json()["axes2"]) == ("gx,-gy,gz,mx,my,mz", None)
+    r = client.patch(f"/api/instruments/{iid}", json={"axes2": "gy,gx,gz,mx,my,mz"})
+    assert (r.json()["axes"], r.json()["axes2"]) == ("gx,-gy,gz,mx,my,mz", "gy,gx,gz,mx,my,mz")
+    # the same object as the command line's
+    capsys.readouterr()
+    assert cli(["--db", server.db_path, "instrument", "show", "pony", "--json"]) == 0
+    shown = json.loads(capsys.readouterr().out)
+    assert (shown["axes"], shown["axes2"]) == ("gx,-gy,gz,mx,my,mz", "gy,gx,gz,mx,my,mz")
+    # a bad map is refused, naming the field, and changes nothing
+    before = dump(server.db_path)
+    r = client.patch(f"/api/instruments/{iid}", json={"axes": "gx,gy,mz,mx,my,gz"})
+    assert 400 <= r.status_code < 500 and r.json()["field"] == "axes", r.text
+    assert dump(server.db_path) == before
+    # "" removes a map
+    r = client.patch(f"/api/instruments/{iid}", json={"axes2": ""})
+    assert (r.json()["axes"], r.json()["axes2"]) == ("gx,-gy,gz,mx,my,mz", None)
+    # the map applies when computing: the result says it
+    cal = imported(client, instrument_id=str(iid))
+    res = client.post(f"/api/calibrations/{cal['id']}/compute",
+                      json={"algorithm": "linear"}).json()["result"]
+    full = client.get(f"/api/results/{res['id']}").json()
+    assert full["sets"][0]["settings"]["axes"] == "gx,-gy,gz,mx,my,mz"
+
+    # a calibration's site, as calib set --site
+    r = client.patch(f"/api/calibrations/{cal['id']}", json={"site": "47.5, 13.6, 1600"})
+    assert r.status_code == 200 and r.json()["site"] == "47.5,13.6,1600", r.text
+    assert client.get(f"/api/calibrations/{cal['id']}").json()["site"] == "47.5,13.6,1600"
+    before = dump(server.db_path)
+    r = client.patch(f"/api/calibrations/{cal['id']}", json={"site": "95,13"})
+    assert 400 <= r.status_code < 500 and r.json()["field"] == "site", r.text
+    assert dump(server.db_path) == before
+    r = client.patch(f"/api/calibrations/{cal['id']}", json={"site": ""})
+    assert r.json()["site"] is None

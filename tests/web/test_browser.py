@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 import httpx
+import pytest
 
 from distoxcal.web import WorkbenchServer
 
@@ -348,3 +349,93 @@ def test_the_import_error_speaks_of_the_page_not_of_the_command_line(
     page.click("#import-form button.primary")
     page.wait_for_selector("#import-result p")
     assert "in the store already" in page.text_content("#import-result")
+
+
+def test_an_export_is_named_with_its_format_s_suffix_on_either_page(
+        page: Any, server: WorkbenchServer) -> None:
+    with _api(server) as c, open(ONE_SET, "rb") as f:
+        r = c.post("/api/import", files={"file": (ONE_SET.name, f)},
+                   data={"instrument": "X310-1", "name": "Ωmega"})
+        assert r.status_code == 201, r.text
+        cid = r.json()["calibration"]["id"]
+    go(page, server, "/")
+    offered = page.eval_on_selector_all('#calibrations tr[data-id] .fmt option',
+                                        "os => os.map((o) => o.value)")
+    assert "sap5-npz" not in offered and "topolinux" in offered  # a read-only format is none
+    page.select_option("#calibrations tr[data-id] .fmt", "topolinux")
+    with page.expect_download() as dl:
+        page.click('#calibrations button[data-act="export"]')
+    assert dl.value.suggested_filename == "Ωmega.txt"
+    go(page, server, f"/calibration/{cid}")
+    for fmt, name in (("sexytopo", "Ωmega.json"), ("sap5-cal", "Ωmega.cal")):
+        page.select_option("#export-format", fmt)
+        with page.expect_download() as dl:
+            page.click("#export")
+        assert dl.value.suggested_filename == name
+    assert page.locator("dialog[open]").count() == 0  # no refusal came instead
+    shot(page, "19-export-named")
+
+
+def test_axis_maps_and_a_site_are_shown_and_set_on_the_pages(
+        page: Any, server: WorkbenchServer) -> None:
+    go(page, server, "/")
+    page.fill("#new-instrument [name=name]", "pony")
+    page.select_option("#new-instrument [name=family]", "other")
+    page.fill("#new-instrument [name=axes]", "gx,gy,gz")
+    page.click("#new-instrument button")
+    page.wait_for_selector('#new-instrument .field-error[data-for="axes"]')
+    assert "six axes" in page.text_content('#new-instrument .field-error')
+    page.fill("#new-instrument [name=axes]", "gx,-gy,gz,mx,my,mz")
+    page.click("#new-instrument button")
+    page.wait_for_selector("#instruments td:text('pony')")
+    assert page.text_content('#instrument-list [data-k=axes]') == "gx,-gy,gz,mx,my,mz"
+    page.click('#instruments button[data-act="edit-inst"]')
+    assert page.input_value("#edit-form [name=axes]") == "gx,-gy,gz,mx,my,mz"
+    page.fill("#edit-form [name=axes]", "")
+    page.fill("#edit-form [name=axes2]", "gy,gx,gz,mx,my,mz")
+    shot(page, "20-instrument-axes-edit")
+    page.click("#edit-form button.primary")
+    page.wait_for_selector("#instrument-list [data-k=axes]:has-text('set 2: gy,gx,gz,mx,my,mz')")
+    with _api(server) as c:
+        inst = c.get("/api/instruments").json()["instruments"][0]
+        assert (inst["axes"], inst["axes2"]) == (None, "gy,gx,gz,mx,my,mz")
+        cid = c.post("/api/calibrations", json={"name": "march",
+                                                "instrument_id": inst["id"]}).json()["id"]
+    shot(page, "21-instruments-axes")
+
+    go(page, server, f"/calibration/{cid}")
+    assert page.text_content("#cal-site") == "site –"
+    page.click("#edit-cal")
+    page.fill("#edit-form [name=site]", "95,13")
+    page.click("#edit-form button.primary")
+    page.wait_for_selector('#edit-form .field-error[data-for="site"]')
+    assert "latitude" in page.text_content('#edit-form .field-error')
+    page.fill("#edit-form [name=site]", "47.5,13.6,1600")
+    page.click("#edit-form button.primary")
+    page.wait_for_selector("#cal-site:has-text('47.5,13.6,1600')")
+    shot(page, "22-calibration-site")
+    page.click("#edit-cal")
+    assert page.input_value("#edit-form [name=site]") == "47.5,13.6,1600"
+    page.fill("#edit-form [name=site]", "")
+    page.click("#edit-form button.primary")
+    page.wait_for_selector("#cal-site:has-text('site –')")
+
+
+@pytest.mark.filterwarnings("ignore::distoxcal.DistoxcalWarning")  # calibrate warns as well
+def test_a_computation_s_warnings_show_as_the_command_line_prints_them(
+        page: Any, server: WorkbenchServer) -> None:
+    with _api(server) as c, open(ONE_SET, "rb") as f:
+        r = c.post("/api/import", files={"file": (ONE_SET.name, f)},
+                   data={"instrument": "X310-1"})
+        cid = r.json()["calibration"]["id"]
+    go(page, server, f"/calibration/{cid}")
+    page.select_option("#compute-form [name=algorithm]", "linear")
+    page.fill("#compute-form [name=eps]", "1e-9")
+    _compute(page)
+    want = "warning: eps=1e-09 is below 1e-06: raised to 1e-06"
+    assert page.text_content("#compute-notes li") == want
+    page.click("#latest-link")
+    page.wait_for_selector(".result-warnings li")
+    assert page.eval_on_selector_all(".result-warnings li", "ls => ls.map((l) => l.textContent)") \
+        == [want]
+    shot(page, "23-result-warnings")

@@ -63,10 +63,19 @@ def test_a_session_over_the_serial_transport(client: httpx.Client, server: Workb
     assert client.post("/api/device/mode", json={"on": True}).json()["calibration_mode"] is True
     assert sim.calibration_mode
 
+    # an instrument the store does not know is added only when asked, as on the command line
+    before = dump(server.db_path)
+    r = client.post("/api/device/download", json={"new_name": "field", "count": 24})
+    assert r.status_code == 409, r.text
+    assert r.json()["field"] == "add_instrument"
+    assert "does not know" in r.json()["detail"] and "serial 10783" in r.json()["detail"]
+    assert dump(server.db_path) == before
+
     got: list[tuple[str, dict[str, Any]]] = []
     listener = threading.Thread(target=_events, args=(server, st["last_event"], got, 8.0))
     listener.start()
-    r = client.post("/api/device/download", json={"new_name": "field", "count": 24})
+    r = client.post("/api/device/download", json={"new_name": "field", "count": 24,
+                                                  "add_instrument": True})
     assert r.status_code == 202, r.text
     assert client.post("/api/device/mode", json={"on": False}).status_code == 409  # busy
     _wait(lambda: any(k == "done" for k, _ in got))
@@ -115,7 +124,8 @@ def test_a_simulated_ble_instrument(client: httpx.Client, family: str, title: st
                                                  "shot_interval": None})
     assert r.status_code == 200, r.text
     assert r.json()["title"] == title
-    r = client.post("/api/device/download", json={"new_name": "ble-1", "count": 8})
+    r = client.post("/api/device/download", json={"new_name": "ble-1", "count": 8,
+                                                  "add_instrument": True})
     assert r.status_code == 202
     _wait(lambda: not client.get("/api/device").json()["download"]["running"])
     st = client.get("/api/device").json()["download"]
@@ -148,6 +158,12 @@ def test_the_instrument_page(page: Any, server: WorkbenchServer,
     # each shot shows as it arrives
     page.fill("#download-form [name=new_name]", "field")
     page.fill("#download-form [name=count]", "24")
+    # the store does not know this instrument: refused in words, next to the box to tick
+    page.click("#download-start")
+    page.wait_for_selector('#download-form .field-error[data-for="add_instrument"]')
+    assert "does not know" in page.text_content('#download-form .field-error')
+    shot(page, "07-instrument-unknown-refused")
+    page.check("#download-form [name=add_instrument]")
     page.click("#download-start")
     seen = set()
     end = time.monotonic() + 20

@@ -30,6 +30,7 @@ from distoxcal.device import (
 )
 from distoxcal.device.family import FAMILIES, get_family
 from distoxcal.device.identity import Identity, identify
+from distoxcal.store import NotFoundError
 from distoxcal.web.errors import ApiError
 from distoxcal.web.models import Connect, Download
 from distoxcal.workflow import (
@@ -296,14 +297,24 @@ class DeviceManager:
                 else:
                     assert req.new_name is not None
                     # a new calibration in the workbench is on the connected instrument, which
-                    # is added (and named in the event) when the store does not know it
-                    cal, inst, _, made = open_calibration(
-                        st, s.identity, req.new_name,
-                        instrument=None if s.instrument_id is None else str(
-                            st.instrument(s.instrument_id).name),
-                        address=s.link if s.transport == "ble" else None, add_instrument=True,
-                        fallback_name=f"Simulated {s.identity.family.title}"
-                        if s.transport == "simulated" else s.link)
+                    # is added (and named in the event) only when asked (the workflow's rule)
+                    try:
+                        cal, inst, _, made = open_calibration(
+                            st, s.identity, req.new_name,
+                            instrument=None if s.instrument_id is None else str(
+                                st.instrument(s.instrument_id).name),
+                            address=s.link if s.transport == "ble" else None,
+                            add_instrument=req.add_instrument,
+                            fallback_name=f"Simulated {s.identity.family.title}"
+                            if s.transport == "simulated" else s.link)
+                    except NotFoundError:
+                        if req.add_instrument or s.instrument_id is not None:
+                            raise
+                        raise ApiError(409, "The store does not know the instrument connected "
+                                       f"(a {s.identity.describe()}): choose it as the "
+                                       "instrument in the store when you connect, or tick "
+                                       "'add the instrument to the store' to add it",
+                                       "add_instrument") from None
                     s.instrument_id = inst.id
             stop = threading.Event()
             dl = _Download(cal.id, cal.name, threading.Thread(), stop)

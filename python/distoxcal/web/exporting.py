@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+from urllib.parse import quote
+
 import distoxcal
 from distoxcal.errors import ParseError
 from distoxcal.io import FORMATS, dumps
 from distoxcal.shots import Shots
 from distoxcal.store import ShotTable, StoredResult, export_options
 
-__all__ = ["SUFFIX", "export_text", "read_upload", "upload_name"]
+__all__ = ["SUFFIX", "attachment", "export_text", "read_upload", "upload_name"]
 
 SUFFIX = {f.name: f.suffixes[0] for f in FORMATS.values()}
 """The file suffix of each format's export (the format's own first suffix)."""
@@ -23,6 +25,16 @@ def export_text(table: ShotTable, latest: StoredResult | None,
     opts = export_options(latest, table.error_deg) if fmt == "topodroid-csv" else {}
     text, notes = dumps(table.shots, fmt, **opts)
     return text, list(notes)
+
+
+def attachment(name: str, suffix: str) -> str:
+    """The ``Content-Disposition`` of a file named after a calibration: an ASCII ``filename``
+    for old browsers and the name as it is, UTF-8, in ``filename*`` (a header is Latin-1)."""
+    safe = "".join(c if c.isascii() and (c.isalnum() or c in "-_.") else "_"
+                   for c in name) or "calibration"
+    full = "".join(c for c in name if c.isprintable() and c not in "/\\") or "calibration"
+    return (f'attachment; filename="{safe}{suffix}"; '
+            f"filename*=UTF-8''{quote(full + suffix, safe='')}")
 
 
 def upload_name(filename: str) -> str:

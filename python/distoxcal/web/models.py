@@ -78,11 +78,20 @@ StoreAlgorithm = Literal[ALGORITHM_CHOICES]  # type: ignore[valid-type]
 Algorithm = Literal[ALGORITHMS]  # type: ignore[valid-type]
 Policy = Literal[POLICIES]  # type: ignore[valid-type]
 GroupPolicy = Literal[GROUP_POLICIES]  # type: ignore[valid-type]
-DeviceFamily = Literal[tuple(k for k, f in FAMILIES.items() if f.talks)]  # type: ignore[valid-type]
+_TALKING = tuple(k for k, f in FAMILIES.items() if f.talks)
+DeviceFamily = Literal[_TALKING]  # type: ignore[valid-type]
 
 
 class _Body(BaseModel):
     model_config = ConfigDict(extra="forbid")
+
+
+AxisMap = Annotated[str, Field(max_length=200), AfterValidator(_text)]
+"""An axis map such as ``gx,-gy,gz,mx,my,mz`` (:class:`distoxcal.axes.Axes`); "" or "none": no
+map. The store checks it."""
+SiteText = Annotated[str, Field(max_length=200), AfterValidator(_text)]
+"""A site as ``LAT,LON[,ALT]`` (:class:`distoxcal.site.Site`); "" or "none": no site. The store
+checks it."""
 
 
 class InstrumentNew(_Body):
@@ -93,6 +102,10 @@ class InstrumentNew(_Body):
     address: Text | None = None
     firmware: Text | None = None
     comment: Text = ""
+    axes: AxisMap | None = None
+    """The axis map of its first sensor set, applied to every computation of its calibrations."""
+    axes2: AxisMap | None = None
+    """The axis map of its second sensor set."""
 
 
 class InstrumentChange(_Body):
@@ -103,6 +116,8 @@ class InstrumentChange(_Body):
     address: Text | None = None
     firmware: Text | None = None
     comment: Text | None = None
+    axes: AxisMap | None = None
+    axes2: AxisMap | None = None
 
 
 class CalibrationNew(_Body):
@@ -129,6 +144,8 @@ class CalibrationChange(_Body):
     groups: Policy | None = None
     eps: Eps | None = None
     max_iterations: Iterations | None = None
+    site: SiteText | None = None
+    """Where it was taken: its verdict weighs the dip the site expects."""
 
 
 class SeqList(_Body):
@@ -192,6 +209,8 @@ class Download(_Body):
     count: Annotated[int, Field(ge=1, le=10_000)] | None = None
     idle: Annotated[float, Field(ge=0, le=3600)] = 0.0
     """Stop after this many seconds without a shot; 0: until stopped."""
+    add_instrument: bool = False
+    """A new calibration on an instrument the store does not know: add it (else refused)."""
 
 
 class UploadCheck(_Body):

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import warnings
 from typing import Annotated, Any
 
 from fastapi import APIRouter, File, Form, Query, Request, UploadFile
@@ -31,16 +30,24 @@ def compute(request: Request, calibration_id: int, body: Compute) -> dict[str, A
     did not converge is stored all the same, and says so. ``warnings`` lists what was adjusted
     (an exit error below 1e-6 is raised to it).
     """
-    with _wb(request).store() as st, warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
+    with _wb(request).store() as st:
         cal = _calibration(st, calibration_id)
         stored = st.compute(cal, algorithm=body.algorithm, groups=body.groups, eps=body.eps,
                             max_iterations=body.max_iterations, sensor_set=body.sensor_set)
         cal_d = st.calibration_dict(cal)
-    notes = [str(w.message) for w in caught]
-    if stored.converged is False:
-        notes.append(f"not converged: {stored.results[0].message}; stored all the same")
-    return {"result": stored.to_dict(sets=False), "calibration": cal_d, "warnings": notes}
+    return {"result": stored.to_dict(sets=False), "calibration": cal_d,
+            "warnings": compute_warnings(stored)}
+
+
+def compute_warnings(stored: StoredResult) -> list[str]:
+    """What a computation warns of, as ``calib compute`` prints it: each set's warnings (data on
+    the result, never caught from ``warnings``), then a result that did not converge."""
+    notes = list(dict.fromkeys(w for r in stored.results for w in r.warnings))
+    for r in stored.results:
+        if not r.converged:
+            notes.append(f"{r.message} ({r.iterations} iterations); stored all the same")
+            break
+    return notes
 
 
 @router.get("/calibrations/{calibration_id}/results", tags=["results"],
@@ -89,9 +96,7 @@ def get_crossval(request: Request, result_id: int) -> dict[str, Any]:
     wb = _wb(request)
     hit = wb.cached("crossval", stored.id, _fingerprint(stored))
     if hit is None:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            hit = crossval_figures(stored, table)
+        hit = crossval_figures(stored, table)
         wb.keep("crossval", stored.id, _fingerprint(stored), hit)
     out: dict[str, Any] = {"result_id": stored.id, **hit}
     return out

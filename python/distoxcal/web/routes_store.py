@@ -15,7 +15,7 @@ from distoxcal.store import (
     Store,
 )
 from distoxcal.web.errors import ApiError
-from distoxcal.web.exporting import SUFFIX, export_text, read_upload
+from distoxcal.web.exporting import SUFFIX, attachment, export_text, read_upload
 from distoxcal.web.models import (
     MAX_ID,
     CalibrationChange,
@@ -66,7 +66,8 @@ def add_instrument(request: Request, body: InstrumentNew) -> dict[str, Any]:
     """Add an instrument; its name is unique, ignoring case."""
     with _wb(request).store() as st:
         inst = st.add_instrument(body.name, family=body.family, address=body.address,
-                                 firmware=body.firmware, comment=body.comment)
+                                 firmware=body.firmware, comment=body.comment,
+                                 axes=body.axes, axes2=body.axes2)
         return st.instrument_dict(inst)
 
 
@@ -85,13 +86,15 @@ def get_instrument(request: Request, instrument_id: int) -> dict[str, Any]:
               summary="Rename or change an instrument")
 def change_instrument(request: Request, instrument_id: int,
                       body: InstrumentChange) -> dict[str, Any]:
-    """Rename an instrument, or change its family, address, firmware or comment."""
+    """Rename an instrument, or change its family, address, firmware, comment or axis maps
+    (``axes``, ``axes2``: "" or "none" removes one)."""
     with _wb(request).store() as st, st.atomic():
         inst = st.instrument(_check_id(instrument_id, "instrument"))
         if body.name is not None and body.name != inst.name:
             inst = st.rename_instrument(inst.name, body.name)
         inst = st.update_instrument(inst.name, family=body.family, address=body.address,
-                                    firmware=body.firmware, comment=body.comment)
+                                    firmware=body.firmware, comment=body.comment,
+                                    axes=body.axes, axes2=body.axes2)
         return st.instrument_dict(inst)
 
 
@@ -149,13 +152,14 @@ def get_calibration(request: Request, calibration_id: int) -> dict[str, Any]:
               summary="Rename or change a calibration")
 def change_calibration(request: Request, calibration_id: int,
                        body: CalibrationChange) -> dict[str, Any]:
-    """Rename a calibration, or change its date, comment, algorithm or computation defaults."""
+    """Rename a calibration, or change its date, comment, algorithm, computation defaults or
+    site (``LAT,LON[,ALT]``; "" or "none" removes it)."""
     with _wb(request).store() as st, st.atomic():
         cal = _calibration(st, calibration_id)
         if body.name is not None and body.name != cal.name:
             cal = st.rename_calibration(cal, body.name)
         cal = st.update_calibration(cal, algorithm=body.algorithm, comment=body.comment,
-                                    date=body.date, settings=_settings(body))
+                                    date=body.date, settings=_settings(body), site=body.site)
         return st.calibration_dict(cal)
 
 
@@ -247,7 +251,8 @@ def _import_topodroid(wb: Workbench, data: bytes, skip_existing: bool) -> dict[s
 def list_formats() -> dict[str, Any]:
     """The formats of import and export, with what each file carries."""
     return {"formats": [{"name": f.name, "description": f.description,
-                         "suffixes": list(f.suffixes), "carries": sorted(f.carries)}
+                         "suffixes": list(f.suffixes), "carries": sorted(f.carries),
+                         "writes": f.write is not None}
                         for f in FORMATS.values()]}
 
 
@@ -266,9 +271,8 @@ def export_calibration(request: Request, calibration_id: int,
         table = st.shots(cal)
         latest = st.latest_result(cal)
     text, notes = export_text(table, latest, format)
-    safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in cal.name) or "calibration"
     media = "application/json" if format == "sexytopo" else "text/plain; charset=utf-8"
-    headers = {"Content-Disposition": f'attachment; filename="{safe}{SUFFIX[format]}"',
+    headers = {"Content-Disposition": attachment(cal.name, SUFFIX[format]),
                "X-Distoxcal-Warnings": " | ".join(notes).encode("ascii", "replace").decode()}
     return Response(text.encode("utf-8"), media_type=media, headers=headers)
 

@@ -66,10 +66,11 @@ async function download(url, fallbackName) {
   }
   const blob = await resp.blob();
   const cd = resp.headers.get("content-disposition") || "";
+  const star = cd.match(/filename\*=UTF-8''([^;]+)/i);
   const m = cd.match(/filename="([^"]+)"/);
   const a = document.createElement("a");
   a.href = URL.createObjectURL(blob);
-  a.download = m ? m[1] : fallbackName;
+  a.download = star ? decodeURIComponent(star[1]) : m ? m[1] : fallbackName;
   document.body.appendChild(a);
   a.click();
   setTimeout(() => { URL.revokeObjectURL(a.href); a.remove(); }, 1000);
@@ -96,6 +97,12 @@ function mlNotes(s, nsets = 1) {
     lines.push(`<li data-k="outliers">${pre}Outliers: ${s.outliers.length ? s.outliers.map((i, k) => `${i + 1}${w[k] !== undefined && w[k] !== null ? ` (weight ${fmt(w[k], 2)})` : ""}`).join(", ") : "none"}</li>`);
   }
   return lines.length ? `<ul class="ml-notes small">${lines.join("")}</ul>` : "";
+}
+
+// What a computation warned of (the result carries it; the command line prints "warning: ...").
+function resultWarnings(sets) {
+  const ws = [...new Set(sets.flatMap((s) => s.warnings || []))];
+  return ws.length ? `<ul class="notes warning result-warnings">${ws.map((w) => `<li>warning: ${esc(w)}</li>`).join("")}</ul>` : "";
 }
 
 // The angle between the directions the two sensor sets give.
@@ -141,21 +148,30 @@ async function fillCrossval(el, resultId) {
 }
 
 // -- home: instruments and calibrations ---------------------------------------------------------
+// The file name of an export: the calibration's name and the format's suffix (GET /api/formats,
+// from distoxcal.io's table of formats).
+function exportName(cal, formats, name) {
+  const f = formats.find((x) => x.name === name);
+  return `${cal.name}${f && f.suffixes.length ? f.suffixes[0] : ""}`;
+}
+
 async function home() {
   const [ins, cals, fmts] = await Promise.all([get("/api/instruments"), get("/api/calibrations"), get("/api/formats"), families()]);
   const instOptions = ins.instruments.map((i) => [i.id, i.name]);
   const fmtOptions = fmts.formats.map((f) => [f.name, `${f.name}: ${f.description}`]);
+  const exportFormats = fmts.formats.filter((f) => f.writes).map((f) => f.name);
   main.innerHTML = `<h1>Instruments and calibrations</h1>
     <section class="panel" id="instruments"><h2>Instruments</h2>
-      ${ins.instruments.length ? `<table id="instrument-list"><tr><th>name</th><th>family</th><th>address</th><th>firmware</th><th>comment</th><th class="num">calibrations</th><th></th></tr>
+      ${ins.instruments.length ? `<table id="instrument-list"><tr><th>name</th><th>family</th><th>address</th><th>firmware</th><th>axis maps</th><th>comment</th><th class="num">calibrations</th><th></th></tr>
       ${ins.instruments.map((i) => `<tr data-id="${i.id}"><td class="nowrap">${esc(i.name)}</td><td>${esc(familyTitle(i.family))}</td><td class="mono">${esc(i.address || "")}</td>
-        <td>${esc(i.firmware || "")}</td><td class="wrap">${esc(i.comment)}</td><td class="num">${i.calibrations}</td>
+        <td>${esc(i.firmware || "")}</td><td class="mono small" data-k="axes">${axisMaps(i)}</td><td class="wrap">${esc(i.comment)}</td><td class="num">${i.calibrations}</td>
         <td class="actions"><div class="row nowrap"><button data-act="edit-inst">Edit</button><button data-act="del-inst" class="danger">Delete</button>
         <a href="#/instrument?instrument=${i.id}">Connect</a></div></td></tr>`).join("")}</table>` : '<p class="muted">No instrument yet: add one, or import a file.</p>'}
       <h3>New instrument</h3>
       <form id="new-instrument" class="row" autocomplete="off">
         ${text("name", "name")}${select("family", "family", familyOptions(), "x310")}
         ${text("address", "Bluetooth address", "", 'placeholder="00:13:43:..."')}${text("firmware", "firmware", "", 'size="6"')}
+        ${text("axes", "axis map", "", `placeholder="${AXES_PLACEHOLDER}" size="18"`)}
         ${text("comment", "comment")}<button class="primary">Add</button></form>
     </section>
   <div class="grid">
@@ -177,7 +193,7 @@ async function home() {
     ${cals.calibrations.map((c) => `<tr data-id="${c.id}"><td>${esc(c.instrument)}</td><td><a href="#/calibration/${c.id}">${esc(c.name)}</a></td>
       <td>${esc(c.date)}</td><td class="num">${c.shots}</td><td class="num">${c.deleted}</td><td>${esc(c.algorithm)}</td>
       <td class="num">${c.latest_result ? fmt(c.latest_result.delta_deg, 3, "°") : "–"}</td><td class="num">${c.latest_result ? "✓" : ""}</td>
-      <td><div class="row nowrap"><select class="fmt" aria-label="format">${fmtOptions.map(([v]) => `<option>${v}</option>`).join("")}</select><button data-act="export">Export</button></div></td>
+      <td><div class="row nowrap"><select class="fmt" aria-label="format">${exportFormats.map((v) => `<option>${v}</option>`).join("")}</select><button data-act="export">Export</button></div></td>
       <td><div class="row nowrap"><button data-act="edit-cal">Rename</button><button data-act="del-cal" class="danger">Delete</button></div></td></tr>`).join("")}</table></div>`
       : '<p class="muted">No calibration yet.</p>'}
     <h3>New calibration</h3>
@@ -217,9 +233,13 @@ async function home() {
       modal(`<h2>Instrument ${esc(inst.name)}</h2><form id="edit-form" class="row" autocomplete="off">
         ${text("name", "name", inst.name)}${select("family", "family", familyOptions(), (familyOf(inst.family) || { key: inst.family }).key)}
         ${text("address", "address", inst.address || "")}${text("firmware", "firmware", inst.firmware || "")}${text("comment", "comment", inst.comment)}
+        ${text("axes", "axis map", inst.axes || "", `placeholder="${AXES_PLACEHOLDER}" size="18"`)}${text("axes2", "axis map, second sensor set", inst.axes2 || "", `placeholder="${AXES_PLACEHOLDER}" size="18"`)}
+        <p class="small muted">An axis map negates or swaps raw axes before every computation of this instrument's calibrations (the shots stay as read); empty: none.</p>
         <button class="primary">Save</button><button type="button" id="edit-cancel">Cancel</button></form>`);
       dialog.querySelector("#edit-cancel").onclick = closeModal;
-      onSubmit(dialog.querySelector("#edit-form"), async (v) => { await patch(`/api/instruments/${id}`, v); closeModal(); home(); });
+      onSubmit(dialog.querySelector("#edit-form"), async (v) => {
+        await patch(`/api/instruments/${id}`, { ...v, axes: v.axes ?? "", axes2: v.axes2 ?? "" }); closeModal(); home();
+      });
     } else if (b.dataset.act === "del-inst") {
       const force = inst.calibrations > 0;
       if (!await confirmBox(force ? `Delete ${esc(inst.name)} <b>with its ${inst.calibrations} calibration(s)</b>? This cannot be undone.` : `Delete instrument ${esc(inst.name)}?`, "Delete", true)) return;
@@ -235,7 +255,8 @@ async function home() {
     const cal = cals.calibrations.find((c) => String(c.id) === tr.dataset.id);
     if (b.dataset.act === "export") {
       try {
-        const w = await download(`/api/calibrations/${cal.id}/export?format=${tr.querySelector(".fmt").value}`, `${cal.name}.txt`);
+        const fmtName = tr.querySelector(".fmt").value;
+        const w = await download(`/api/calibrations/${cal.id}/export?format=${fmtName}`, exportName(cal, fmts.formats, fmtName));
         if (w.length) alertBox(w.join("\n"), "Exported, with warnings");
       } catch (err) { alertBox(err); }
     } else if (b.dataset.act === "edit-cal") {
@@ -246,6 +267,13 @@ async function home() {
       home();
     }
   });
+}
+
+// An instrument's axis maps, as stored ("–" for none).
+const AXES_PLACEHOLDER = "gx,gy,gz,mx,my,mz";
+function axisMaps(i) {
+  const maps = [i.axes, i.axes2 ? `set 2: ${i.axes2}` : null].filter(Boolean);
+  return maps.length ? maps.map(esc).join("<br>") : "–";
 }
 
 function alertBox(err, title = "Refused") {
@@ -260,9 +288,12 @@ function renameCalibration(cal, after) {
     ${select("groups", "default grouping", [["", "–"], ...GROUPINGS], cal.settings.groups || "")}
     ${text("eps", "default exit error", cal.settings.eps ?? "", 'size="8"')}
     ${text("max_iterations", "default max. iterations", cal.settings.max_iterations ?? "", 'size="6"')}
+    ${text("site", "site (latitude, longitude[, altitude m])", cal.site || "", 'placeholder="47.5,13.6,1600" size="16"')}
     <button class="primary">Save</button><button type="button" id="edit-cancel">Cancel</button></form>`);
   dialog.querySelector("#edit-cancel").onclick = closeModal;
-  onSubmit(dialog.querySelector("#edit-form"), async (v) => { await patch(`/api/calibrations/${cal.id}`, v); closeModal(); after(); });
+  onSubmit(dialog.querySelector("#edit-form"), async (v) => {
+    await patch(`/api/calibrations/${cal.id}`, { ...v, site: v.site ?? "" }); closeModal(); after();
+  });
 }
 
 // -- a calibration ------------------------------------------------------------------------------
@@ -304,10 +335,10 @@ async function calibration(id) {
   main.innerHTML = `<h1>Calibration ${esc(cal.name)} <span class="muted">on ${esc(cal.instrument)}</span></h1>
   <section class="panel row" id="cal-head">
     <span>date <b>${esc(cal.date || "–")}</b></span><span>algorithm <b>${esc(cal.algorithm)}</b> (now ${esc(cal.default_algorithm)})</span>
-    <span>${cal.sensors} sensor set${cal.sensors > 1 ? "s" : ""}</span><span id="shot-count"><b>${cal.shots}</b> shots, <b>${cal.deleted}</b> deleted</span>
+    <span>${cal.sensors} sensor set${cal.sensors > 1 ? "s" : ""}</span><span id="cal-site">site <b>${esc(cal.site || "–")}</b></span><span id="shot-count"><b>${cal.shots}</b> shots, <b>${cal.deleted}</b> deleted</span>
     ${cal.comment ? `<span>${esc(cal.comment)}</span>` : ""}${cal.origin ? `<span class="muted small">${esc(cal.origin)}</span>` : ""}
     <button id="edit-cal">Edit</button>
-    <span class="row"><select id="export-format" aria-label="export format">${fmts.formats.map((f) => `<option>${f.name}</option>`).join("")}</select><button id="export">Export</button></span>
+    <span class="row"><select id="export-format" aria-label="export format">${fmts.formats.filter((f) => f.writes).map((f) => `<option>${f.name}</option>`).join("")}</select><button id="export">Export</button></span>
     ${latest ? `<a href="/api/calibrations/${id}/report" target="_blank" id="report-link">Report</a>` : ""}
     <a href="#/validate?a=${id}">Validate against another</a>
   </section>
@@ -368,14 +399,15 @@ async function calibration(id) {
   main.querySelector("#edit-cal").onclick = () => renameCalibration(cal, () => calibration(id));
   main.querySelector("#export").onclick = async () => {
     try {
-      const w = await download(`/api/calibrations/${id}/export?format=${main.querySelector("#export-format").value}`, `${cal.name}.txt`);
+      const fmtName = main.querySelector("#export-format").value;
+      const w = await download(`/api/calibrations/${id}/export?format=${fmtName}`, exportName(cal, fmts.formats, fmtName));
       if (w.length) alertBox(w.join("\n"), "Exported, with warnings");
     } catch (err) { alertBox(err); }
   };
   onSubmit(main.querySelector("#compute-form"), async (v) => {
     const r = await post(`/api/calibrations/${id}/compute`, v);
     await calibration(id);
-    main.querySelector("#compute-notes").innerHTML = `<p class="okmsg" id="computed">Computed result ${r.result.id}.</p>${notes(r.warnings)}`;
+    main.querySelector("#compute-notes").innerHTML = `<p class="okmsg" id="computed">Computed result ${r.result.id}.</p>${notes(r.warnings.map((w) => `warning: ${w}`))}`;
   });
 
   if (latest) {
@@ -459,7 +491,7 @@ async function result(id) {
   <div class="grid">
     ${r.sets.map((s) => `<section class="panel"><h2>Coefficients${r.sets.length > 1 ? `, sensor set ${s.sensor_set}` : ""}</h2>${coefficientTable(s)}
       ${verdictBox(s.verdict)}${figuresTable(s, r.sets.length > 1 ? "" : "res")}${s.choice ? `<p class="small muted">auto: ${esc(s.choice)}</p>` : ""}
-      ${mlNotes(s)}</section>`).join("")}
+      ${mlNotes(s)}${resultWarnings([s])}</section>`).join("")}
     ${r.sensor_difference ? `<section class="panel">${sensorDifference(r.sensor_difference)}</section>` : ""}
     <section class="panel"><h2>Errors</h2><div id="cv"></div><div id="hist" class="plot"></div></section>
   </div>
@@ -623,7 +655,7 @@ async function instrumentPage(params) {
     <section class="panel" id="download"><h2>Download</h2>
       <form id="download-form" class="row" autocomplete="off">
         ${select("calibration_id", "into calibration", [["", "a new one:"], ...cals.calibrations.map((c) => [c.id, `${c.name} (${c.instrument}, ${c.shots} shots)`])], "", "data-int")}
-        ${text("new_name", "new calibration", "")}${text("count", "at most (shots)", "", 'size="5"')}${text("idle", "stop when idle (s, 0: never)", "0", 'size="4"')}
+        ${text("new_name", "new calibration", "")}${check("add_instrument", "add the instrument to the store if it is new")}${text("count", "at most (shots)", "", 'size="5"')}${text("idle", "stop when idle (s, 0: never)", "0", 'size="4"')}
         <button class="primary" id="download-start">Start</button><button type="button" id="download-stop">Stop</button></form>
       <p id="download-state" class="muted"></p>
       <div class="scroll" style="max-height:22rem"><table id="live-shots"><tr><th class="num">#</th><th class="num">gx</th><th class="num">gy</th><th class="num">gz</th><th class="num">mx</th><th class="num">my</th><th class="num">mz</th></tr></table></div>
@@ -697,7 +729,7 @@ async function instrumentPage(params) {
     } catch (err) { el.innerHTML = `<p class="error">${esc(err instanceof ApiError ? err.text() : err)}</p>`; }
   };
   onSubmit(main.querySelector("#download-form"), async (v) => {
-    if (v.calibration_id !== undefined) delete v.new_name;
+    if (v.calibration_id !== undefined) { delete v.new_name; delete v.add_instrument; }
     showStatus(await post("/api/device/download", v));
   });
   main.querySelector("#download-stop").onclick = async () => {
