@@ -28,10 +28,6 @@ _STORE_SHIMS = ("api", "calibrations", "database", "errors", "instruments", "pat
                 "schema", "shots", "topodroid")
 
 
-# Known breaches, each to go: the coverage plot renders from the top level.
-_KNOWN = {"coverage.py: distoxcal.report.plots"}
-
-
 def imported(path: Path) -> set[str]:
     """Every module a file imports, ``from distoxcal.store import x`` giving
     ``distoxcal.store.x`` when ``x`` is a submodule."""
@@ -72,7 +68,7 @@ def test_layers(layer: str, forbidden: tuple[str, ...]) -> None:
     assert files
     bad = {f"{f.relative_to(PKG)}: {m}" for f in files for m in imported(f)
            if _forbidden(m, forbidden)}
-    assert not bad - _KNOWN, sorted(bad - _KNOWN)
+    assert not bad, sorted(bad)
 
 
 def test_only_store_reaches_into_the_store() -> None:

@@ -13,8 +13,9 @@ import distoxcal
 from distoxcal import _core
 from distoxcal.checks import check_raw, check_survey
 from distoxcal.cli.main import main
-from distoxcal.coverage import coverage, disc_images, save_png
+from distoxcal.coverage import coverage, disc_images
 from distoxcal.io.survey import RawChecks
+from distoxcal.report.plots import save_coverage_png
 from distoxcal.simulate import _rot, simulate
 from distoxcal.validation import coefficient_vector, diagnostics, sensor_difference, validate
 
@@ -64,7 +65,7 @@ def test_coverage_of_real_sets_and_warning() -> None:
 
 def test_coverage_png(tmp_path: Path) -> None:
     s = distoxcal.load(DATA / "real/distox2-b.csv")
-    save_png(coverage(s), tmp_path / "c.png")
+    save_coverage_png(coverage(s), tmp_path / "c.png")
     assert (tmp_path / "c.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 

@@ -1,4 +1,5 @@
-"""Angular coverage of calibration shots (``calibration.md`` 5.4), with the two hemisphere discs.
+"""Angular coverage of calibration shots, with the two hemisphere discs as arrays (drawn by
+:func:`distoxcal.report.plots.save_coverage_png`).
 
 >>> import distoxcal
 >>> shots = distoxcal.load("tests/data/real/distox2-a.csv")
@@ -9,7 +10,6 @@
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -21,7 +21,7 @@ from distoxcal.shots import Shots
 if TYPE_CHECKING:
     from distoxcal.result import CalibrationResult
 
-__all__ = ["WARN_BELOW", "CoverageReport", "coverage", "disc_images", "save_png"]
+__all__ = ["WARN_BELOW", "CoverageReport", "coverage", "disc_images"]
 
 WARN_BELOW = 95.0
 """Coverage (percent) below which TopoDroid warns before writing coefficients."""
@@ -109,22 +109,3 @@ def disc_images(values: np.ndarray, size: int = 181) -> tuple[np.ndarray, np.nda
         v = (1 - w) * _ring_value(values, a1, frac) + w * _ring_value(values, a2, frac)
         out.append(np.where(inside, v, np.nan))
     return out[0], out[1]
-
-
-def save_png(report: CoverageReport, path: str | os.PathLike[str], *,
-             calibrated: bool = False) -> None:
-    """Draw the two discs (green covered, red uncovered) into a PNG file, atomically."""
-    from pathlib import Path
-
-    from distoxcal.report.plots import coverage_figure, png_bytes
-
-    if calibrated and report.calibrated_values is None:
-        raise ValueError("no calibrated coverage: pass a result to coverage()")
-    data = png_bytes(coverage_figure(report, calibrated=calibrated))
-    p = Path(path)
-    tmp = p.with_name(f".{p.name}.{os.getpid()}.tmp")
-    try:
-        tmp.write_bytes(data)
-        os.replace(tmp, p)
-    finally:
-        tmp.unlink(missing_ok=True)

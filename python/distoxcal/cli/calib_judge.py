@@ -84,7 +84,8 @@ def latest(st: Store, name: str, instrument: str | None) -> tuple[Any, Shots,
 
 def run_coverage(args: argparse.Namespace) -> int:
     """Run ``calib coverage``."""
-    from distoxcal.coverage import coverage, save_png
+    from distoxcal.coverage import coverage
+    from distoxcal.report.plots import save_coverage_png
 
     with open_store(args) as st:
         cal = st.calibration(args.name, instrument=args.instrument)
@@ -97,7 +98,7 @@ def run_coverage(args: argparse.Namespace) -> int:
             shots = shots.with_groups(result.groups)
     c = coverage(shots, result)
     if args.png:
-        save_png(c, args.png, calibrated=args.calibrated)
+        save_coverage_png(c, args.png, calibrated=args.calibrated)
     if args.json:
         print_json({**c.to_dict(), "warning": c.warning, "png": args.png})
         return 0

@@ -1,8 +1,11 @@
-"""Matplotlib figures of a calibration: the error histogram and the coverage discs."""
+"""Matplotlib figures of a calibration: the error histogram and the coverage discs (and the
+discs as a PNG file)."""
 
 from __future__ import annotations
 
 import io
+import os
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -11,7 +14,7 @@ if TYPE_CHECKING:
     from distoxcal.coverage import CoverageReport
     from distoxcal.result import CalibrationResult
 
-__all__ = ["coverage_figure", "histogram_figure", "png_bytes"]
+__all__ = ["coverage_figure", "histogram_figure", "png_bytes", "save_coverage_png"]
 
 
 def _plt() -> Any:
@@ -74,3 +77,18 @@ def png_bytes(fig: Any) -> bytes:
     fig.savefig(buf, format="png", dpi=100)
     plt.close(fig)
     return buf.getvalue()
+
+
+def save_coverage_png(report: CoverageReport, path: str | os.PathLike[str], *,
+                      calibrated: bool = False) -> None:
+    """Draw the two discs (green covered, red uncovered) into a PNG file, atomically."""
+    if calibrated and report.calibrated_values is None:
+        raise ValueError("no calibrated coverage: pass a result to coverage()")
+    data = png_bytes(coverage_figure(report, calibrated=calibrated))
+    p = Path(path)
+    tmp = p.with_name(f".{p.name}.{os.getpid()}.tmp")
+    try:
+        tmp.write_bytes(data)
+        os.replace(tmp, p)
+    finally:
+        tmp.unlink(missing_ok=True)
