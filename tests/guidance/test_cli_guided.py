@@ -170,3 +170,53 @@ def test_a_session_killed_halfway_resumes_and_completes(family: str, tmp_path: P
         d = _run(capsys, ["device", "calibrate", "--port", server.path, *argv])
     _check_written(d, sim, caver, db, before)
     assert d["shots"] > half
+
+
+def test_single_keys_at_the_terminal(tmp_path: Path) -> None:
+    # The command at a terminal (a pseudo-terminal as its standard input): d deletes the last
+    # shot, n 3 Enter deletes shot 3, s stops; the summary says so and the store keeps both
+    # deleted shots, recoverably.
+    import pty as ptys
+
+    caver = Caver(12)
+    sim = SimulatedInstrument("x310", shots=caver, shot_interval=0.1, retransmit=0.05)
+    db = tmp_path / "s.db"
+    master, slave = ptys.openpty()
+    with PtyServer(sim) as server:
+        env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+        proc = subprocess.Popen([sys.executable, "-m", "distoxcal.cli.main", "device",
+                                 "calibrate", "--port", server.path, "--family", "x310",
+                                 "--instrument", "mine", "--add-instrument", "--calib", "keys",
+                                 "--yes", "--json", "--db", str(db), *FAST],
+                                stdin=slave, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                env=env)
+        try:
+            end = time.monotonic() + 60
+
+            def stored() -> int:
+                try:
+                    with Store(db) as st:
+                        return len(st.shots("keys").seq)
+                except Exception:
+                    return 0
+
+            while stored() < 20 and time.monotonic() < end:
+                time.sleep(0.1)
+            os.write(master, b"d")
+            time.sleep(0.5)
+            os.write(master, b"n3\r")
+            time.sleep(0.5)
+            os.write(master, b"s")
+            out, err = proc.communicate(timeout=60)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+            os.close(master)
+            os.close(slave)
+    d = json.loads(out)
+    assert d["stop_reason"] == "user", err
+    with Store(db) as st:
+        table = st.shots("keys")
+    deleted = [int(s) for s, k in zip(table.seq, table.shots.status, strict=True) if k]
+    assert 3 in deleted and len(deleted) >= 2
+    assert d["shots"] <= len(table.seq) - 2
