@@ -2,39 +2,17 @@
 
 from __future__ import annotations
 
-import json
 import re
 from pathlib import Path
-from typing import Any
 
 import pytest
 
 from distoxcal.cli.main import build_parser, main
 
 from ..conftest import DATA
-from .test_store_commands import subcommands
+from .conftest import TD, A, js, run, subcommands
 
-A = str(DATA / "real/distox2-a.csv")
 B = str(DATA / "real/distox2-b.csv")
-TD = str(DATA / "formats/topodroid-device10.sqlite")
-
-
-@pytest.fixture
-def db(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> str:
-    monkeypatch.delenv("DISTOXCAL_DB", raising=False)
-    return str(tmp_path / "s.sqlite")
-
-
-def run(capsys: pytest.CaptureFixture[str], db: str, *argv: str) -> tuple[int, str, str]:
-    code = main(["--db", db, *argv])
-    cap = capsys.readouterr()
-    return code, cap.out, cap.err
-
-
-def js(capsys: pytest.CaptureFixture[str], db: str, *argv: str) -> Any:
-    code, out, err = run(capsys, db, *argv, "--json")
-    assert code == 0, err
-    return json.loads(out)
 
 
 def test_shot_group_set_before_or_after_the_shots(db: str,

@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pytest
@@ -21,38 +20,9 @@ from distoxcal.cli.main import (
 )
 
 from ..conftest import DATA, read_json
+from .conftest import TD, A, js, run, subcommands
 
-A = str(DATA / "real/distox2-a.csv")
-TD = str(DATA / "formats/topodroid-device10.sqlite")
 EXPECT = read_json(DATA / "formats/expect.json")
-
-
-@pytest.fixture
-def db(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> str:
-    monkeypatch.delenv("DISTOXCAL_DB", raising=False)
-    return str(tmp_path / "s.sqlite")
-
-
-def run(capsys: pytest.CaptureFixture[str], db: str, *argv: str) -> tuple[int, str, str]:
-    code = main(["--db", db, *argv])
-    cap = capsys.readouterr()
-    return code, cap.out, cap.err
-
-
-def js(capsys: pytest.CaptureFixture[str], db: str, *argv: str) -> Any:
-    code, out, err = run(capsys, db, *argv, "--json")
-    assert code == 0, err
-    return json.loads(out)
-
-
-def subcommands(p: argparse.ArgumentParser, prefix: tuple[str, ...] = ()
-                ) -> list[tuple[str, ...]]:
-    out = [prefix] if prefix else []
-    for a in p._actions:
-        if isinstance(a, argparse._SubParsersAction):
-            for name, sp in a.choices.items():
-                out += subcommands(sp, (*prefix, name))
-    return out
 
 
 def test_every_command_and_verb_has_help(capsys: pytest.CaptureFixture[str]) -> None:
