@@ -198,8 +198,8 @@ def test_auto_respects_the_instrument() -> None:
 
 def test_nonlinear_on_an_instrument_without_it_warns() -> None:
     s = distoxcal.load(DATA / "real/distox2-a.csv")
-    with pytest.warns(distoxcal.DistoxcalWarning, match="lacks non-linear"):
-        distoxcal.calibrate(s, algorithm="nonlinear", family="x310", firmware="2.1")
+    r = distoxcal.calibrate(s, algorithm="nonlinear", family="x310", firmware="2.1")
+    assert any("lacks non-linear" in w for w in r.warnings), r.warnings
 
 
 def test_crossval_option_gives_the_honest_figures() -> None:

@@ -56,12 +56,16 @@ def test_algorithm_choices_are_listed(shots: distoxcal.Shots) -> None:
 
 
 def test_small_eps_and_iterations_are_raised_with_a_warning(shots: distoxcal.Shots) -> None:
-    with pytest.warns(distoxcal.DistoxcalWarning, match="eps=1e-09"):
+    # the warnings are data on the result: nothing goes through the warnings module (which a
+    # thread pool cannot catch safely)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
         r = distoxcal.calibrate(shots, algorithm="linear", groups="four", eps=1e-9)
-    assert r.eps == 1e-6 and r.iterations == 37
-    with pytest.warns(distoxcal.DistoxcalWarning, match="max_iterations=3"):
+        assert r.eps == 1e-6 and r.iterations == 37
+        assert r.warnings == ("eps=1e-09 is below 1e-06: raised to 1e-06",)
         r = distoxcal.calibrate(shots, algorithm="linear", groups="four", max_iterations=3)
     assert r.max_iterations == 10 and r.iterations == 10 and not r.converged
+    assert r.warnings == ("max_iterations=3 is below 10: raised to 10",)
     assert r.status == 1 and not r.success and "limit" in r.message
 
 
@@ -221,8 +225,7 @@ def test_sixteen_shots_in_four_groups_compute_with_the_defaults(tmp_path: Path) 
     # issue 10 finding 5: leaving a group out left 12 shots, and that failed the calibration
     s, _ = _sixteen(tmp_path)
     assert sorted(set(s.groups.tolist())) == [1, 2, 3, 4]
-    with pytest.warns(distoxcal.DistoxcalWarning, match="cross-validation could not run"):
-        r = distoxcal.calibrate(s)
+    r = distoxcal.calibrate(s)
     assert r.algorithm == "linear" and r.converged and r.crossval is None
     assert r.choice is not None and "simplest candidate" in r.choice
     assert "cannot run" in r.choice
@@ -231,9 +234,9 @@ def test_sixteen_shots_in_four_groups_compute_with_the_defaults(tmp_path: Path) 
     assert off.algorithm == "linear" and "cross-validation is off" in (off.choice or "")
     assert off.warnings == () and off.coefficients.block == r.coefficients.block
     # an explicit algorithm with cross-validation asked for: null figures and a warning
-    with pytest.warns(distoxcal.DistoxcalWarning, match="could not run"):
-        ml = distoxcal.calibrate(s, algorithm="ml", crossval=True)
+    ml = distoxcal.calibrate(s, algorithm="ml", crossval=True)
     assert ml.crossval is None and ml.to_dict()["crossval"] is None
+    assert any("could not run" in w for w in ml.warnings)
 
 
 def test_sixteen_shots_on_the_command_line(tmp_path: Path) -> None:
@@ -280,9 +283,8 @@ def test_groups_by_angle_through_calibrate() -> None:
 def test_max_iterations_above_the_engine_limit_is_not_below_10() -> None:
     # issue 13 defect 13: 99999999999999999999 warned "is below 10: raised to 4294967295"
     s = distoxcal.load(DATA / "real/distox2-a.csv")
-    with pytest.warns(distoxcal.DistoxcalWarning) as w:
-        r = distoxcal.calibrate(s, algorithm="linear", max_iterations=99999999999999999999)
-    texts = [str(x.message) for x in w]
+    r = distoxcal.calibrate(s, algorithm="linear", max_iterations=99999999999999999999)
+    texts = list(r.warnings)
     assert not any("below" in t for t in texts), texts
     assert any("above the engine's limit: lowered to 4294967295" in t for t in texts), texts
     assert r.max_iterations == 4294967295 and r.warnings
@@ -295,8 +297,8 @@ def test_many_groups_skip_cross_validation_with_a_warning() -> None:
     k = 15  # 15 x 14 = 210 groups
     many = s.replace(raw=np.tile(s.raw, (k, 1)), status=np.zeros(56 * k, np.int8), raw2=None,
                      groups=np.tile(s.groups, k) + np.repeat(np.arange(k) * 14, 56))
-    with pytest.warns(distoxcal.DistoxcalWarning, match="skipped: 210 groups"):
-        r = distoxcal.calibrate(many)
+    r = distoxcal.calibrate(many)
+    assert any("skipped: 210 groups" in w for w in r.warnings)
     assert r.algorithm == "linear" and r.crossval is None
     assert "skipped for 210 groups" in (r.choice or "")
     assert any("more than 200" in w for w in r.warnings)

@@ -5,7 +5,6 @@ from __future__ import annotations
 import datetime as _dt
 import math
 import os
-import warnings
 from collections.abc import Mapping
 from typing import Any
 
@@ -15,7 +14,7 @@ import numpy.typing as npt
 from distoxcal import _core
 from distoxcal.axes import Axes, apply_axes, parse_optional
 from distoxcal.coefficients import Coefficients
-from distoxcal.errors import DistoxcalError, DistoxcalWarning, OptionError
+from distoxcal.errors import DistoxcalError, OptionError
 from distoxcal.instruments import FAMILIES, nonlinear_allowed
 from distoxcal.result import CalibrationResult
 from distoxcal.shots import Shots
@@ -272,8 +271,6 @@ def calibrate(
     elif d["max_iterations"] < max_iterations:
         notes.append(f"max_iterations={max_iterations!r} is above the engine's limit: "
                      f"lowered to {d['max_iterations']}")
-    for note in notes:
-        warnings.warn(note, DistoxcalWarning, stacklevel=2)
     nl = engine in ("nonlinear", "ml-nonlinear")
     engine = "ml" if engine == "ml-nonlinear" else engine
     settings: dict[str, Any] = {"nonlinear": nl}

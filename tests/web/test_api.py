@@ -267,7 +267,6 @@ def test_every_path_of_the_api_is_in_the_readme(client: httpx.Client) -> None:
             assert f"{method.upper()} {shown}" in section, f"{method.upper()} {path}"
 
 
-@pytest.mark.filterwarnings("ignore::distoxcal.DistoxcalWarning")  # calibrate warns as well
 def test_a_computation_s_warnings_are_the_result_s_as_the_command_line_prints_them(
         client: httpx.Client, server: WorkbenchServer,
         capsys: pytest.CaptureFixture[str]) -> None:

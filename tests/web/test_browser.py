@@ -7,7 +7,6 @@ from pathlib import Path
 from typing import Any
 
 import httpx
-import pytest
 
 from distoxcal.web import WorkbenchServer
 
@@ -421,7 +420,6 @@ def test_axis_maps_and_a_site_are_shown_and_set_on_the_pages(
     page.wait_for_selector("#cal-site:has-text('site –')")
 
 
-@pytest.mark.filterwarnings("ignore::distoxcal.DistoxcalWarning")  # calibrate warns as well
 def test_a_computation_s_warnings_show_as_the_command_line_prints_them(
         page: Any, server: WorkbenchServer) -> None:
     with _api(server) as c, open(ONE_SET, "rb") as f:

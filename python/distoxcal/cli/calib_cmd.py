@@ -372,6 +372,9 @@ def run_compute(args: argparse.Namespace) -> int:
         cal = st.calibration(cal)
         shots = st.shots(cal) if args.shots and not args.json else None
         d = st.calibration_dict(cal)
+    # each set's warnings, carried by its result as data
+    for note in dict.fromkeys(w for r in stored.results for w in r.warnings):
+        sys.stderr.write(f"warning: {note}\n")
     expected = _expected_field(cal)
     dip = stored.results[0].figures.dip_deg if stored.results else None
     if args.json:

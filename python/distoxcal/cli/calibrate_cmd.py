@@ -144,6 +144,9 @@ def run(args: argparse.Namespace) -> int:
 
         second = distoxcal.calibrate(read, **{**opts, "sensor_set": 2})
         difference = sensor_difference(shots, r, second)
+    # the result carries its warnings as data
+    for note in dict.fromkeys(r.warnings + (() if second is None else second.warnings)):
+        sys.stderr.write(f"warning: {note}\n")
     cov = coverage(shots, r)
     diag = diagnostics(shots, r)
     if args.json:

@@ -195,6 +195,8 @@ def run_calibrate(args: argparse.Namespace) -> int:
                 gs.finish()  # the mode off before the error is told
                 raise
             first = stored.results[0] if stored.results else None
+            for note in dict.fromkeys(w for r in stored.results for w in r.warnings):
+                sys.stderr.write(f"warning: {note}\n")  # carried by the result as data
             if not quiet and first is not None:
                 print(first.summary())  # its verdict and uncertainty included
             pf = gs.preflight(stored, force=args.force)
