@@ -2,30 +2,14 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use distoxcal_core::grouping::{assign, Policy};
-use distoxcal_core::{calibrate_heeb, HeebSettings, Reading, Shot};
+use distoxcal_core::{calibrate_heeb, HeebSettings, Shot};
 use std::hint::black_box;
 
-fn load() -> Vec<Shot> {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../tests/data/real/distox2-a.csv"
-    );
-    let text = std::fs::read_to_string(path).expect("tests/data/real/distox2-a.csv");
-    text.lines()
-        .skip(1)
-        .map(|l| {
-            let v: Vec<f64> = l.split(',').map(|x| x.trim().parse().unwrap()).collect();
-            Shot {
-                first: Reading::from_raw([v[0], v[1], v[2], v[3], v[4], v[5]]),
-                group: v[6] as i32,
-                ..Shot::default()
-            }
-        })
-        .collect()
-}
+#[path = "../tests/common/mod.rs"]
+mod common;
 
 fn bench(c: &mut Criterion) {
-    let shots = load();
+    let shots = common::load_csv(&common::data_dir().join("real/distox2-a.csv"));
     for (name, policy) in [("four", Policy::Four), ("first16", Policy::First16)] {
         let groups = assign(&shots, policy).unwrap();
         let grouped: Vec<Shot> = shots

@@ -1,27 +1,13 @@
 //! Degenerate input is refused where the fit is made, never returned as a result with NaN
 //! coefficients (issue 13, defect 2); inputs in `tests/data/repro` (see its README).
 
+mod common;
+
 use distoxcal_core::fit::{fit, Algorithm, FitSettings};
-use distoxcal_core::{Error, Reading, Shot};
-use std::path::Path;
+use distoxcal_core::{Error, Shot};
 
 fn load(name: &str) -> Vec<Shot> {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../tests/data/repro")
-        .join(name);
-    std::fs::read_to_string(path)
-        .unwrap()
-        .lines()
-        .skip(1)
-        .map(|l| {
-            let v: Vec<f64> = l.split(',').map(|x| x.trim().parse().unwrap()).collect();
-            Shot {
-                first: Reading::from_raw([v[0], v[1], v[2], v[3], v[4], v[5]]),
-                group: v[6] as i32,
-                ..Shot::default()
-            }
-        })
-        .collect()
+    common::load_csv(&common::data_dir().join("repro").join(name))
 }
 
 const ALL: [Algorithm; 5] = [

@@ -1,15 +1,14 @@
 //! The maximum-likelihood fit on the synthetic sets, whose truth is known.
 
+use common::data_dir;
 use distoxcal_core::ml::{self, MlSettings};
 use distoxcal_core::{
     calibrate_heeb, direction, unit_of, Coefficients, HeebSettings, Reading, Shot,
 };
 use nalgebra::Vector3;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-fn data_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/data")
-}
+mod common;
 
 fn rows(path: &Path) -> Vec<Vec<f64>> {
     let text = std::fs::read_to_string(path).unwrap();
@@ -20,14 +19,7 @@ fn rows(path: &Path) -> Vec<Vec<f64>> {
 }
 
 fn shots(name: &str) -> Vec<Shot> {
-    rows(&data_dir().join(format!("synthetic/{name}/calib.csv")))
-        .iter()
-        .map(|v| Shot {
-            first: Reading::from_raw([v[0], v[1], v[2], v[3], v[4], v[5]]),
-            group: v[6] as i32,
-            ..Shot::default()
-        })
-        .collect()
+    common::load_csv(&data_dir().join(format!("synthetic/{name}/calib.csv")))
 }
 
 /// RMS angle, degrees, between calibrated and true laser directions over the noise-free test set.

@@ -2,34 +2,13 @@
 //! (`tests/data/reference`, copied from the project's shared data; see `tests/data/README.md`).
 //! Tolerances are those a float64 implementation meets against TopoDroid's float32 code.
 
+use common::{data_dir, load_csv};
 use distoxcal_core::grouping::{assign, Policy};
-use distoxcal_core::{calibrate_heeb, Coefficients, HeebSettings, Reading, Shot};
+use distoxcal_core::{calibrate_heeb, Coefficients, HeebSettings};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 
-fn data_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/data")
-}
-
-fn load_csv(path: &Path) -> Vec<Shot> {
-    let text = std::fs::read_to_string(path).unwrap();
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    lines
-        .map(|l| {
-            let v: Vec<f64> = l.split(',').map(|x| x.trim().parse().unwrap()).collect();
-            let first = Reading::from_raw([v[0], v[1], v[2], v[3], v[4], v[5]]);
-            let second = (header.len() == 13)
-                .then(|| Reading::from_raw([v[6], v[7], v[8], v[9], v[10], v[11]]));
-            Shot {
-                first,
-                second,
-                group: *v.last().unwrap() as i32,
-                ..Shot::default()
-            }
-        })
-        .collect()
-}
+mod common;
 
 fn vec3(v: &Value) -> [f64; 3] {
     let a = v.as_array().unwrap();
