@@ -1,9 +1,15 @@
-"""Shared fixtures: the test data folder and hypothesis profiles."""
+"""Shared fixtures: the test data folder, hypothesis profiles, and a command in a child
+process."""
 
 from __future__ import annotations
 
 import json
 import os
+import queue
+import signal
+import subprocess
+import sys
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -30,3 +36,54 @@ def read_json(p: Path) -> Any:
 @pytest.fixture
 def data() -> Path:
     return DATA
+
+
+class Child:
+    """``distoxcal ARGV...`` in a child process, its output read by threads, so that no read
+    blocks for ever and both pipes are closed however the test ends."""
+
+    def __init__(self, *argv: str, env: dict[str, str] | None = None,
+                 patience: float = 120.0) -> None:
+        self.patience = patience
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "distoxcal.cli.main", *argv],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+            env={**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})})
+        self.lines: queue.Queue[str | None] = queue.Queue()
+        self.err: list[str] = []
+        self._threads = [threading.Thread(target=self._pump, args=(self.proc.stdout, True),
+                                          daemon=True),
+                         threading.Thread(target=self._pump, args=(self.proc.stderr, False),
+                                          daemon=True)]
+        for t in self._threads:
+            t.start()
+
+    def _pump(self, pipe: Any, out: bool) -> None:
+        for line in pipe:
+            (self.lines.put if out else self.err.append)(line)
+        if out:
+            self.lines.put(None)
+
+    def next_line(self) -> str | None:
+        """The next line of its standard output; None at its end or after ``patience``."""
+        try:
+            return self.lines.get(timeout=self.patience)
+        except queue.Empty:
+            return None
+
+    def stop(self, timeout: float | None = None) -> int:
+        """SIGINT, as Ctrl-C sends; the exit code. A child that does not stop within
+        ``timeout`` (default ``patience``) seconds is killed, and TimeoutExpired raised."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+        try:
+            return self.proc.wait(timeout=self.patience if timeout is None else timeout)
+        finally:
+            if self.proc.poll() is None:
+                self.proc.kill()
+                self.proc.wait()
+            for t in self._threads:
+                t.join(10)
+            for pipe in (self.proc.stdout, self.proc.stderr):
+                if pipe is not None:
+                    pipe.close()

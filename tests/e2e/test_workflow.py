@@ -13,13 +13,9 @@ HTML report are exempt).
 
 from __future__ import annotations
 
+import contextlib
 import json
-import os
-import queue
-import signal
 import subprocess
-import sys
-import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -32,7 +28,8 @@ from distoxcal.cli.main import main
 from distoxcal.store import Store
 from distoxcal.web import WorkbenchServer
 
-DATA = Path(__file__).parents[1] / "data"
+from ..conftest import DATA, Child
+
 SECOND = DATA / "real/distox2-b.csv"
 PATIENCE = 180.0  # seconds: the machine may be busy with other work
 SEED = 7
@@ -46,52 +43,22 @@ def _step(name: str) -> None:
     _STEP[0] = name
 
 
-class Simulator:
+class Simulator(Child):
     """``distoxcal device simulate --family x310`` in a child process, on a pseudo-terminal."""
 
     def __init__(self, where: Path) -> None:
         self.path = where / "pty"
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "distoxcal.cli.main", "device", "simulate", "--family",
-             "x310", "--seed", str(SEED), "--path", str(self.path), "--for", "1800"],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-            env={**os.environ, "PYTHONUNBUFFERED": "1"})
-        lines: queue.Queue[str | None] = queue.Queue()
-        self.err: list[str] = []
-
-        def pump(pipe: Any, sink: Any) -> None:
-            for line in pipe:
-                sink(line)
-            if sink is lines.put:
-                lines.put(None)
-
-        self._threads = [threading.Thread(target=pump, args=(self.proc.stdout, lines.put),
-                                          daemon=True),
-                         threading.Thread(target=pump, args=(self.proc.stderr, self.err.append),
-                                          daemon=True)]
-        for t in self._threads:
-            t.start()
-        try:
-            first = lines.get(timeout=PATIENCE)
-        except queue.Empty:
-            first = None
+        super().__init__("device", "simulate", "--family", "x310", "--seed", str(SEED),
+                         "--path", str(self.path), "--for", "1800", patience=PATIENCE)
+        first = self.next_line()
         if first is None or first.strip() != str(self.path):
             self.close()
             pytest.fail(f"device simulate did not start: {first!r} {''.join(self.err)}")
 
     def close(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-            try:
-                self.proc.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
-        for t in self._threads:
-            t.join(10)
-        for pipe in (self.proc.stdout, self.proc.stderr):
-            if pipe is not None:
-                pipe.close()
+        # killed if it will not stop: a simulator that outlives its test fails no workflow step
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            self.stop(timeout=30)
 
 
 @pytest.fixture

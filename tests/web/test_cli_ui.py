@@ -3,12 +3,6 @@
 from __future__ import annotations
 
 import ast
-import os
-import queue
-import signal
-import subprocess
-import sys
-import threading
 from pathlib import Path
 
 import httpx
@@ -19,58 +13,24 @@ from distoxcal.cli.main import build_parser, main
 from distoxcal.errors import OptionError
 from distoxcal.web import WorkbenchServer
 
+from ..conftest import Child
+
 PKG = Path(distoxcal.__file__).parent
 # generous: on a machine busy with other work, starting Python and the server can take long
 PATIENCE = 120.0
 
 
-class _Ui:
-    """``distoxcal ui --no-browser`` in a child process, its output read by a thread, so that
-    no read blocks for ever and both pipes are closed however the test ends."""
+class _Ui(Child):
+    """``distoxcal ui --no-browser`` on the store ``db``."""
 
     def __init__(self, db: Path) -> None:
-        env = {**os.environ, "DISTOXCAL_DB": str(db), "PYTHONUNBUFFERED": "1"}
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "distoxcal.cli.main", "ui", "--no-browser"],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
-        self.lines: queue.Queue[str | None] = queue.Queue()
-        self.err: list[str] = []
-        self._threads = [threading.Thread(target=self._pump, args=(self.proc.stdout, True),
-                                          daemon=True),
-                         threading.Thread(target=self._pump, args=(self.proc.stderr, False),
-                                          daemon=True)]
-        for t in self._threads:
-            t.start()
-
-    def _pump(self, pipe: object, out: bool) -> None:
-        for line in pipe:  # type: ignore[attr-defined]
-            (self.lines.put if out else self.err.append)(line)
-        if out:
-            self.lines.put(None)
+        super().__init__("ui", "--no-browser", env={"DISTOXCAL_DB": str(db)},
+                         patience=PATIENCE)
 
     def line(self) -> str:
-        try:
-            got = self.lines.get(timeout=PATIENCE)
-        except queue.Empty:
-            got = None
+        got = self.next_line()
         assert got is not None, f"distoxcal ui printed nothing more; stderr: {''.join(self.err)}"
         return got
-
-    def stop(self) -> int:
-        """SIGINT, as Ctrl-C sends; the exit code (the child is killed if it does not stop)."""
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-        try:
-            return self.proc.wait(timeout=PATIENCE)
-        finally:
-            if self.proc.poll() is None:
-                self.proc.kill()
-                self.proc.wait()
-            for t in self._threads:
-                t.join(10)
-            for pipe in (self.proc.stdout, self.proc.stderr):
-                if pipe is not None:
-                    pipe.close()
 
 
 def test_ui_prints_a_url_with_a_token_and_serves_the_store(tmp_path: Path) -> None:
