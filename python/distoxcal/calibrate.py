@@ -375,8 +375,10 @@ def _choose(shots: Shots, g: np.ndarray, opts: Mapping[str, Any], family: str | 
 
 
 def cross_validate(shots: Shots | str | os.PathLike[str], **options: Any) -> dict[str, Any]:
-    """In-sample and leave-one-group-out figures of a calibration (``beyond.md`` 2).
+    """In-sample and leave-one-group-out figures of a calibration.
 
+    The leave-one-group-out figures fit the calibration without each group in turn and measure
+    that group's shots against it: an honest estimate of the error on shots the fit never saw.
     Takes :func:`calibrate`'s options; returns ``{"algorithm", "in_sample", "crossval"}``, each
     figure with ``mean_deg``, ``rms_deg`` and ``max_deg``.
     """

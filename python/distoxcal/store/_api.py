@@ -339,8 +339,8 @@ class Store:
         """Assign groups by ``policy`` ("four", "first16", "angle"), or from shot ``start`` on.
 
         ``start`` is a sequence number: that shot keeps its group, which continues, and later
-        shots are renumbered, keeping negative groups (``calibration.md`` 2.3). Returns how
-        many shots changed group.
+        shots are renumbered, keeping negative groups (shots left out by hand stay out). Returns
+        how many shots changed group.
         """
         if policy not in grouping.GROUP_POLICIES:
             raise OptionError("policy", policy, grouping.GROUP_POLICIES)
