@@ -27,6 +27,20 @@ from .test_cli_device import FAST, cli_link, run_json
 DUPLICATES = DATA / "repro/dup-consecutive-shots.csv"
 
 
+def _x310() -> SimulatedInstrument:
+    """The simulated X310 (serial 10783) in calibration mode, holding the 56 shots of ONE_SET."""
+    return SimulatedInstrument("x310", shots=ONE_SET, calibration_mode=True,
+                               retransmit=RETRANSMIT)
+
+
+def _store_knowing_the_x310(tmp_path: Path) -> str:
+    """A store file that knows the simulated X310 as DistoX-10783, with no calibration yet."""
+    db = str(tmp_path / "s.sqlite")
+    with Store(db) as st:
+        st.add_instrument("DistoX-10783", family="x310")
+    return db
+
+
 def _store_with_result(db: str, family: str = "x310", firmware: str = "2.5") -> int:
     with Store(db) as st:
         st.add_instrument("SIMX", family=family, firmware=firmware)
@@ -64,8 +78,7 @@ def test_reads_and_downloads_make_no_instrument_unasked(
         capsys: pytest.CaptureFixture[str]) -> None:
     db = str(tmp_path / "s.sqlite")
     _store_with_result(db)
-    sim = SimulatedInstrument("x310", shots=ONE_SET, calibration_mode=True,
-                              retransmit=RETRANSMIT)
+    sim = _x310()
     with cli_link(sim, monkeypatch) as link:
         assert main(["device", "read-coeff", "--store", "--db", db, *link]) == EXIT_BAD_INPUT
         assert "--add-instrument" in capsys.readouterr().err
@@ -85,11 +98,8 @@ def test_reads_and_downloads_make_no_instrument_unasked(
 def test_a_download_names_the_instrument_it_matched(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
         capsys: pytest.CaptureFixture[str]) -> None:
-    db = str(tmp_path / "s.sqlite")
-    with Store(db) as st:
-        st.add_instrument("DistoX-10783", family="x310")
-    sim = SimulatedInstrument("x310", shots=ONE_SET, calibration_mode=True,
-                              retransmit=RETRANSMIT)
+    db = _store_knowing_the_x310(tmp_path)
+    sim = _x310()
     with cli_link(sim, monkeypatch) as link:
         assert main(["device", "download", "--calib", "c", "--count", "1", "--db", db,
                      *link]) == 0
@@ -110,9 +120,7 @@ def test_simulated_families_report_their_own_serials(
 def test_an_a3_download_does_not_land_on_the_x310(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
         capsys: pytest.CaptureFixture[str]) -> None:
-    db = str(tmp_path / "s.sqlite")
-    with Store(db) as st:
-        st.add_instrument("DistoX-10783", family="x310")
+    db = _store_knowing_the_x310(tmp_path)
     sim = SimulatedInstrument("a3", shots=ONE_SET, calibration_mode=True, retransmit=RETRANSMIT)
     with cli_link(sim, monkeypatch) as link:
         assert main(["device", "download", "--calib", "a", "--count", "1", "--db", db,
@@ -178,14 +186,12 @@ def test_a_corrupt_resume_state_does_not_stop_downloads(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
         capsys: pytest.CaptureFixture[str]) -> None:
     # issue 13 defect 12: a corrupt downloads file broke every later download
-    db = str(tmp_path / "s.sqlite")
+    db = _store_knowing_the_x310(tmp_path)
     with Store(db) as st:
-        st.add_instrument("DistoX-10783", family="x310")
         cal = st.new_calibration("c", instrument="DistoX-10783")
         st.add_downloaded_shots(cal, distoxcal.Shots.from_arrays([[1] * 6]), [0.0],
                                 {"count": "many", "last": "zz"})
-    sim = SimulatedInstrument("x310", shots=ONE_SET, calibration_mode=True,
-                              retransmit=RETRANSMIT)
+    sim = _x310()
     with cli_link(sim, monkeypatch) as link:
         d = run_json(capsys, ["device", "download", "--calib", "c", "--count", "3", "--db", db,
                               *link, "--json"])
@@ -196,11 +202,8 @@ def test_a_corrupt_resume_state_does_not_stop_downloads(
 def test_a_link_too_lossy_for_a_shot_says_so(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
         capsys: pytest.CaptureFixture[str]) -> None:
-    db = str(tmp_path / "s.sqlite")
-    with Store(db) as st:
-        st.add_instrument("DistoX-10783", family="x310")
-    sim = SimulatedInstrument("x310", shots=ONE_SET, calibration_mode=True,
-                              retransmit=RETRANSMIT)
+    db = _store_knowing_the_x310(tmp_path)
+    sim = _x310()
     from distoxcal.cli import device_cmd
     from distoxcal.device.identity import identify
 
@@ -333,8 +336,7 @@ def test_a_new_instrument_named_on_the_command_line(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
         capsys: pytest.CaptureFixture[str]) -> None:
     db = str(tmp_path / "s.sqlite")
-    sim = SimulatedInstrument("x310", shots=ONE_SET, calibration_mode=True,
-                              retransmit=RETRANSMIT)
+    sim = _x310()
     with cli_link(sim, monkeypatch) as link:
         d = run_json(capsys, ["device", "download", "--calib", "c", "--count", "1", "--db", db,
                               "--instrument", "Mine", "--add-instrument", *link, "--json"])
