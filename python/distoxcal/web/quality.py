@@ -22,7 +22,7 @@ from distoxcal.web.errors import ApiError
 from distoxcal.web.exporting import upload_name
 
 __all__ = ["DISC_SIZE", "check_raw_file", "check_survey_file", "coverage_for",
-           "diagnostics_for", "report_for", "result_extras", "validation_for"]
+           "diagnostics_for", "report_for", "sensor_difference_for", "validation_for"]
 
 DISC_SIZE = 121
 """Pixels across each coverage disc sent to the page (TopoDroid draws 181)."""
@@ -168,40 +168,17 @@ def report_for(st: Store, cal: Calibration) -> str:
     return text
 
 
-def _verdict(r: CalibrationResult) -> dict[str, Any] | None:
-    v = getattr(r, "verdict", None)
-    if v is None:
+def sensor_difference_for(stored: StoredResult, table: ShotTable) -> dict[str, Any] | None:
+    """For a result of two sensor sets, the angle between the directions they give for the
+    same shots (mean, stddev, max), as ``calibrate`` prints it; None otherwise. The rest of
+    what the command line shows of a result is in its ``to_dict()``."""
+    if len(stored.results) != 2 or table.shots.raw2 is None:
         return None
-    if isinstance(v, Mapping):
-        return dict(v)
-    d: dict[str, Any] = v.to_dict()
-    return d
+    from distoxcal.validation import sensor_difference
 
-
-def result_extras(stored: StoredResult, table: ShotTable, d: dict[str, Any]) -> None:
-    """What the command line shows of a result and the page needs beside ``d``'s sets: the
-    noise estimates and the outliers' weights (maximum likelihood), the verdict of each set,
-    and, for two sensor sets, the difference of the directions they give (``d`` is changed).
-    """
-    d.setdefault("verdict", None)
-    d.setdefault("sensor_difference", None)
-    if not stored.results:
-        return
-    for s, r in zip(d.get("sets", []), stored.results, strict=False):
-        ml = r.ml
-        s["sigma_g"] = None if ml is None else _finite(ml.sigma_g)
-        s["sigma_m"] = None if ml is None else _finite(ml.sigma_m)
-        s["outlier_weights"] = (None if ml is None else
-                                [_finite(ml.weights[i]) for i in ml.outliers])
-        s["verdict"] = _verdict(r)
-    d["verdict"] = d["sets"][0].get("verdict") if d.get("sets") else None
-    if len(stored.results) == 2 and table.shots.raw2 is not None:
-        from distoxcal.validation import sensor_difference
-
-        shots = _result_shots(stored, table)
-        diff = sensor_difference(shots, stored.results[0], stored.results[1])
-        d["sensor_difference"] = {k: _finite(diff[k]) for k in ("mean_deg", "stddev_deg",
-                                                                "max_deg")}
+    shots = _result_shots(stored, table)
+    diff = sensor_difference(shots, stored.results[0], stored.results[1])
+    return {k: _finite(diff[k]) for k in ("mean_deg", "stddev_deg", "max_deg")}
 
 
 def _finite(x: Any) -> float | None:

@@ -83,7 +83,7 @@ def get_result(request: Request, result_id: int,
     d = result_dict(stored, table, tolerance=tolerance)
     d["calibration"] = cal
     d["coverage"] = quality.coverage_for(stored, table)
-    quality.result_extras(stored, table, d)
+    d["sensor_difference"] = quality.sensor_difference_for(stored, table)
     return d
 
 
