@@ -143,6 +143,19 @@ def test_a_clean_session_names_nothing_and_stops_honestly(seed: int) -> None:
     assert not any(x.stop.ready for x in run.updates[:-1])
 
 
+def test_a_clean_shot_is_not_named_under_a_fit_not_yet_settled() -> None:
+    # Seed 27 of benches/guided.py: its 18th shot (level, true directions of its group within
+    # 0.2 deg of each other) was named as 2.1 deg off its group under the 19-shot fit, whose own
+    # error (bound 0.68 deg RMS) turned the group's rolls 2.8 deg apart. The moved limit now
+    # carries the running fit's uncertainty.
+    caver, guide = Caver(27), Guide()
+    run = guided_session(caver, guide, max_shots=40)
+    u19 = next(u for u in run.updates if u.n_shots == 19)
+    assert u19.fit is not None and u19.fit.bound_rms_deg > 0.5
+    assert caver.made == []
+    assert [p.text for u in run.updates for p in u.problems] == []
+
+
 @pytest.mark.parametrize(("kind", "shot", "size"), [
     ("moved", 23, 3.0), ("moved", 26, 10.0), ("moved", 6, 4.0), ("moved", 13, 3.0),
     ("skipped-roll", 22, 19.0), ("skipped-roll", 27, 0.0), ("skipped-roll", 7, 10.0),

@@ -417,6 +417,7 @@ class Guide:
         # check and fit; once fitted, group again by the calibrated directions.
         groups, dirs, o = _grouping(gm, RAW_GROUP_DEG, RAW_SLOT_DEG)
         held: set[int] = set()
+        order: list[int] = []  # the shots held out, in the order of ``problems``
         problems: list[Problem] = []
         fit: FitStatus | None = None
         if n >= FIT_FROM:
@@ -432,12 +433,24 @@ class Guide:
                 if worst is None:
                     break
                 held.add(worst[0])
+                order.append(worst[0])
                 problems.append(worst[1])
             fit = self._fit(raw, groups, held)
             if fit is not None:
+                # Judged again with the running fit's own uncertainty: a shot named under a
+                # calibration not yet settled (its bound still large) may only show that
+                # calibration's error, which differs from roll to roll.
+                kept = [(i, p) for i, p in zip(order, problems, strict=True)
+                        if abs(p.value) > _settled_limit(p, fit.bound_rms_deg)]
+                if len(kept) < len(problems):
+                    held = {i for i, _ in kept}
+                    problems = [_with_limit(p, fit.bound_rms_deg) for _, p in kept]
+                    fit = self._fit(raw, groups, held) or fit
+                else:
+                    problems = [_with_limit(p, fit.bound_rms_deg) for p in problems]
                 cal = fit.coefficients.apply(raw)
                 groups, dirs, o = _grouping(cal)
-                worst = _worst(raw, cal, groups, numbers, held)
+                worst = _worst(raw, cal, groups, numbers, held, fit.bound_rms_deg)
                 if worst is not None:  # seen only under the better fit: named, fitted again
                     held.add(worst[0])
                     problems.append(worst[1])
@@ -573,7 +586,7 @@ def _laser_units(cal: np.ndarray) -> np.ndarray:
     return unit_vectors(o["azimuth"], o["clino"])
 
 
-def _scores(cal: np.ndarray, groups: np.ndarray, keep: np.ndarray
+def _scores(cal: np.ndarray, groups: np.ndarray, keep: np.ndarray, bound_rms_deg: float = 0.0
             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Each shot's deviation over its limit (the largest of the three), and the three: degrees
     off its group's other kept shots, |M| against the kept shots' median, G-M angle against
@@ -598,14 +611,14 @@ def _scores(cal: np.ndarray, groups: np.ndarray, keep: np.ndarray
                 continue  # with one other shot, which of the two moved is not known
             rest = rest / np.linalg.norm(rest)
             moved[i] = float(np.degrees(np.arccos(np.clip(units[i] @ rest, -1, 1))))
-    lim = _limits(moved, dev_m, dev_a, keep)
+    lim = _limits(moved, dev_m, dev_a, keep, bound_rms_deg)
     score = np.maximum(np.maximum(np.abs(dev_m) / lim[1], np.abs(dev_a) / lim[2]),
                        moved / lim[0])
     return score, moved, dev_m, dev_a
 
 
-def _limits(moved: np.ndarray, dev_m: np.ndarray, dev_a: np.ndarray, keep: np.ndarray
-            ) -> tuple[float, float, float]:
+def _limits(moved: np.ndarray, dev_m: np.ndarray, dev_a: np.ndarray, keep: np.ndarray,
+            bound_rms_deg: float = 0.0) -> tuple[float, float, float]:
     """The limits of a session: each at least its stated floor, and wider where the session's
     own shots scatter more (a loose early calibration, a noisy instrument, a shaky hand): the
     moved limit at :data:`SPREAD_K` times the robust in-group scatter, the field limits at
@@ -615,8 +628,11 @@ def _limits(moved: np.ndarray, dev_m: np.ndarray, dev_a: np.ndarray, keep: np.nd
     s_dir = float(np.median(mv)) / 1.177 if len(mv) >= 6 else 0.0
     s_m = 1.4826 * float(np.median(np.abs(dev_m[keep])))
     s_a = 1.4826 * float(np.median(np.abs(dev_a[keep])))
-    return (max(MOVED_DEG, SPREAD_K * s_dir), max(FIELD_STRENGTH, SPREAD_K * s_m),
-            max(FIELD_ANGLE_DEG, SPREAD_K * s_a))
+    return (math.hypot(max(MOVED_DEG, SPREAD_K * s_dir), _settling("moved", bound_rms_deg)),
+            math.hypot(max(FIELD_STRENGTH, SPREAD_K * s_m),
+                       _settling("iron-field", bound_rms_deg)),
+            math.hypot(max(FIELD_ANGLE_DEG, SPREAD_K * s_a),
+                       _settling("iron-angle", bound_rms_deg)))
 
 
 CANDIDATES = 6
@@ -624,16 +640,45 @@ CANDIDATES = 6
 that took a bad shot in absorbs part of its fault."""
 
 
+SETTLE_MOVED = 2.0
+"""A shot's distance from the rest of its group under a calibration of RMS uncertainty ``b``
+degrees (the running fit's bound) can hold up to about twice ``b`` of the calibration's own error
+(the error turns with the roll: opposite rolls see it opposite), so the moved limit is widened
+in quadrature by this many times the bound."""
+
+
+def _settling(code: str, bound_rms_deg: float) -> float:
+    """What the running fit's own uncertainty (its bound's RMS, degrees) adds to a problem's
+    limit, in the limit's unit. Only the moved limit is widened: the field limits' robust
+    spread of the session already carries most of it, and widening them too (by the bound, in
+    degrees or radians) lost 1 to 2 of 200 small iron mistakes in 50 simulated sessions, for
+    5 or 6 sessions naming a clean shot instead of 7."""
+    return SETTLE_MOVED * bound_rms_deg if code == "moved" else 0.0
+
+
+def _settled_limit(p: Problem, bound_rms_deg: float) -> float:
+    """A problem's limit widened in quadrature by the running fit's own uncertainty."""
+    return math.hypot(p.limit, _settling(p.code, bound_rms_deg))
+
+
+def _with_limit(p: Problem, bound_rms_deg: float) -> Problem:
+    """The problem with its limit widened by the running fit's uncertainty (as judged)."""
+    if p.code != "moved":
+        return p
+    return Problem(p.code, p.shots, p.text, p.value,
+                   round(_settled_limit(p, bound_rms_deg), 4))
+
+
 def _worst(raw: np.ndarray, cal: np.ndarray, groups: np.ndarray, numbers: list[int],
-           held: set[int]) -> tuple[int, Problem] | None:
+           held: set[int], bound_rms_deg: float = 0.0) -> tuple[int, Problem] | None:
     """The shot that is most over a limit (moved, or near iron), judged under a calibration of
     the others, and its problem; None when every shot not held out is within the limits."""
     keep = np.array([i not in held for i in range(len(cal))])
     if keep.sum() < FIT_FROM - 2:
         return None
-    score, moved, dev_m, dev_a = _scores(cal, groups, keep)
+    score, moved, dev_m, dev_a = _scores(cal, groups, keep, bound_rms_deg)
     score = np.where(keep, score, 0.0)
-    lim = _limits(moved, dev_m, dev_a, keep)
+    lim = _limits(moved, dev_m, dev_a, keep, bound_rms_deg)
     order = [int(i) for i in np.argsort(-score)[:CANDIDATES] if score[i] > 0.5]
     best: tuple[float, int, float, float, float] | None = None
     for i in order:
@@ -645,7 +690,7 @@ def _worst(raw: np.ndarray, cal: np.ndarray, groups: np.ndarray, numbers: list[i
             continue
         k2 = keep.copy()
         k2[i] = False
-        _, mv, dm, da = _scores(c.apply(raw), groups, k2)
+        _, mv, dm, da = _scores(c.apply(raw), groups, k2, bound_rms_deg)
         # A fit with the shot in absorbs part of its fault, one without it adds its own
         # uncertainty to the shot's deviation: their geometric mean is the deviation of the
         # shot at the noise of the others (a residual over the root of one less its leverage).
