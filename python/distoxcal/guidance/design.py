@@ -12,6 +12,7 @@ a few degrees (plenty to tell directions 45 degrees apart).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -121,9 +122,13 @@ def orientations(gm: np.ndarray) -> dict[str, np.ndarray]:
             "weight_g": np.hypot(g[:, 1], g[:, 2]), "weight_m": np.hypot(m[:, 1], m[:, 2])}
 
 
+@functools.lru_cache(maxsize=64)
 def design_units(heading0: float) -> np.ndarray:
-    """The design's 14 directions as unit vectors (north, east, up), shape (14, 3)."""
-    return np.array([d.unit(heading0) for d in DIRECTIONS])
+    """The design's 14 directions as unit vectors (north, east, up), shape (14, 3); read-only
+    (kept for the session's first heading, asked for at every update)."""
+    u = np.array([d.unit(heading0) for d in DIRECTIONS])
+    u.flags.writeable = False
+    return u
 
 
 def nearest_directions(units: np.ndarray, heading0: float, tolerance: float = SLOT_DEG

@@ -546,13 +546,15 @@ def _grouping(gm: np.ndarray, tolerance: float = GROUP_DEG, slot: float = SLOT_D
     groups = np.zeros(n, dtype=np.int64)
     dirs: list[int | None] = []
     k = 0
-    total = np.zeros(3)
-    for i in range(n):
-        mean = total / max(float(np.linalg.norm(total)), 1e-12)
-        if i == 0 or float(np.degrees(np.arccos(np.clip(units[i] @ mean, -1, 1)))) > tolerance:
+    # Plain floats: a loop over the shots, where numpy's per-call cost would dominate.
+    cos_tol = math.cos(math.radians(tolerance))
+    tx = ty = tz = 0.0
+    for i, (x, y, z) in enumerate(units.tolist()):
+        norm = math.sqrt(tx * tx + ty * ty + tz * tz)
+        if i == 0 or (x * tx + y * ty + z * tz) < cos_tol * max(norm, 1e-12):
             k += 1
-            total = np.zeros(3)
-        total = total + units[i]
+            tx = ty = tz = 0.0
+        tx, ty, tz = tx + x, ty + y, tz + z
         groups[i] = k
     for j in range(1, k + 1):
         mean = units[groups == j].sum(axis=0)
@@ -597,20 +599,20 @@ def _scores(cal: np.ndarray, groups: np.ndarray, keep: np.ndarray, bound_rms_deg
                                        / (np.linalg.norm(g, axis=1) * mag), -1, 1)))
     dev_m = mag / np.median(mag[keep]) - 1
     dev_a = ang - np.median(ang[keep])
-    moved = np.zeros(len(cal))
     units = _laser_units(cal)
-    for k in np.unique(groups):
-        idx = np.flatnonzero(groups == k)
-        kept = idx[keep[idx]]
-        if len(kept) < 2:
-            continue
-        total = units[kept].sum(axis=0)
-        for i in idx:
-            rest = total - units[i] if keep[i] else total
-            if (len(kept) - keep[i]) < 2:
-                continue  # with one other shot, which of the two moved is not known
-            rest = rest / np.linalg.norm(rest)
-            moved[i] = float(np.degrees(np.arccos(np.clip(units[i] @ rest, -1, 1))))
+    # Each shot against the sum of its group's other kept shots, all groups at once.
+    _, member = np.unique(groups, return_inverse=True)
+    kf = keep.astype(np.float64)
+    total = np.zeros((int(member.max()) + 1 if len(member) else 0, 3))
+    np.add.at(total, member, units * kf[:, None])
+    count = np.bincount(member, weights=kf, minlength=len(total))
+    rest = total[member] - units * kf[:, None]
+    others = count[member] - kf
+    # With one other shot, which of the two moved is not known.
+    valid = others >= 2
+    norm = np.linalg.norm(rest, axis=1)
+    cos = np.einsum("ij,ij->i", units, rest) / np.where(valid, norm, 1.0)
+    moved = np.where(valid, np.degrees(np.arccos(np.clip(cos, -1, 1))), 0.0)
     lim = _limits(moved, dev_m, dev_a, keep, bound_rms_deg)
     score = np.maximum(np.maximum(np.abs(dev_m) / lim[1], np.abs(dev_a) / lim[2]),
                        moved / lim[0])
