@@ -96,7 +96,10 @@ def main() -> None:
     """Run every case and print the table."""
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--sessions", type=int, default=100)
+    ap.add_argument("--cases", default="careful:0.3,careful:0.15,mistakes:0.3,mistakes:0.15,fixed",
+                    help="the cases to run, comma-separated (to share them between processes)")
     args = ap.parse_args()
+    cases = set(args.cases.split(","))
     n = args.sessions
     print(f"machine: {platform.processor() or platform.machine()}, Python "
           f"{platform.python_version()}, date {time.strftime('%Y-%m-%d')}, {n} sessions per case")
@@ -108,6 +111,8 @@ def main() -> None:
     times: list[float] = []
     for label, with_m in (("careful", False), ("with mistakes", True)):
         for target in (0.3, 0.15):
+            if f"{'mistakes' if with_m else 'careful'}:{target:g}" not in cases:
+                continue
             t0 = time.perf_counter()
             rs = [session(s, target, with_m) for s in range(n)]
             shots = np.array([r["shots"] for r in rs])
@@ -125,14 +130,19 @@ def main() -> None:
                   f"{np.percentile(true, 95):.3f} | {100 * honest:.0f}% of those stopped by "
                   f"the rule | {named}/{made} | {false}/{n} |", flush=True)
             print(f"<!-- {label} {target}: {time.perf_counter() - t0:.0f} s -->", flush=True)
-    fx = np.array([fixed(s)["true"] for s in range(n)])
-    print(f"| fixed 56-shot protocol, same cavers (careful) | - | - | 56 | 56 | "
-          f"{np.median(fx):.3f} | {np.percentile(fx, 95):.3f} | {100 * np.mean(fx <= 0.3):.0f}% "
-          f"<= 0.3, {100 * np.mean(fx <= 0.15):.0f}% <= 0.15 | - | - |")
+    if "fixed" in cases:
+        fx = np.array([fixed(s)["true"] for s in range(n)])
+        print(f"| fixed 56-shot protocol, same cavers (careful) | - | - | 56 | 56 | "
+              f"{np.median(fx):.3f} | {np.percentile(fx, 95):.3f} | "
+              f"{100 * np.mean(fx <= 0.3):.0f}% <= 0.3, {100 * np.mean(fx <= 0.15):.0f}% <= 0.15 "
+              "| - | - |")
     t = np.array(times)
+    if not times:
+        return
     print(f"\nper-shot update (placement, checks, running fit, bound) over {len(t)} updates from "
           f"the 16th shot on: median {np.median(t):.1f} ms, 95th percentile "
           f"{np.percentile(t, 95):.1f} ms, max {t.max():.1f} ms")
+    print("update times, ms: " + " ".join(f"{x:.2f}" for x in t))
 
 
 if __name__ == "__main__":
