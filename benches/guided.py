@@ -17,11 +17,12 @@ import argparse
 import platform
 import time
 import warnings
+from typing import Any
 
 import numpy as np
 
 import distoxcal
-from distoxcal.device.sim.caver import MISTAKES, Caver, Mistake, guided_session
+from distoxcal.device.sim.caver import MISTAKES, Caver, GuidedRun, Mistake, guided_session
 from distoxcal.guidance import Guide
 
 ACCEPT = {"moved": ("moved",), "skipped-roll": ("doubled-roll",),
@@ -37,7 +38,7 @@ def mistakes_for(seed: int) -> list[Mistake]:
     return [Mistake(k, start + 7 * j) for j, k in enumerate(kinds)]
 
 
-def named_in_time(run, caver) -> tuple[int, int, int]:
+def named_in_time(run: GuidedRun, caver: Caver) -> tuple[int, int, int]:
     """(mistakes made, named in time, shots named without a mistake)."""
     start = next((u.shot for u in run.updates if u.fit is not None and u.shot), 10**9)
     made = {t.number: t for t in caver.made}
@@ -64,7 +65,7 @@ MAX_SHOTS = {0.3: 80, 0.15: 120}
 needs about 1.5 times the standard 56 shots, so 120 lets most sessions reach it."""
 
 
-def session(seed: int, target: float, with_mistakes: bool) -> dict:
+def session(seed: int, target: float, with_mistakes: bool) -> dict[str, Any]:
     """One guided session and what came of it."""
     mistakes = mistakes_for(seed) if with_mistakes else []
     caver = Caver(seed, mistakes=mistakes)
@@ -81,7 +82,7 @@ def session(seed: int, target: float, with_mistakes: bool) -> dict:
             "worst": guide.last.fit.bound_worst_deg if guide.last.fit else None}
 
 
-def fixed(seed: int) -> dict:
+def fixed(seed: int) -> dict[str, Any]:
     """The fixed 56-shot protocol on the same caver."""
     caver = Caver(seed)
     rows = [caver.take()[0] for _ in range(56)]
@@ -98,6 +99,8 @@ def main() -> None:
     ap.add_argument("--sessions", type=int, default=100)
     ap.add_argument("--cases", default="careful:0.3,careful:0.15,mistakes:0.3,mistakes:0.15,fixed",
                     help="the cases to run, comma-separated (to share them between processes)")
+    ap.add_argument("--times", action="store_true",
+                    help="print every update's time too (to pool those of several processes)")
     args = ap.parse_args()
     cases = set(args.cases.split(","))
     n = args.sessions
@@ -142,7 +145,8 @@ def main() -> None:
     print(f"\nper-shot update (placement, checks, running fit, bound) over {len(t)} updates from "
           f"the 16th shot on: median {np.median(t):.1f} ms, 95th percentile "
           f"{np.percentile(t, 95):.1f} ms, max {t.max():.1f} ms")
-    print("update times, ms: " + " ".join(f"{x:.2f}" for x in t))
+    if args.times:
+        print("update times, ms: " + " ".join(f"{x:.2f}" for x in t))
 
 
 if __name__ == "__main__":
