@@ -76,6 +76,10 @@ bench: setup
 	$(PY) benches/python_api.py
 	$(PY) benches/accuracy.py --seeds 100
 	$(PY) benches/verdict.py --seeds 100
+	$(PY) benches/readers.py
+	$(PY) benches/sizes.py
+	$(PY) benches/startup.py
+	$(PY) benches/guided.py --sessions 100 --times
 
 # An abi3 wheel for someone who only wants the tool: it installs with pip or pipx and runs
 # without Rust.
