@@ -11,8 +11,7 @@ import os
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import AbstractContextManager
 
 import pytest
 
@@ -24,32 +23,19 @@ from distoxcal.device import (
     connect,
     download,
 )
-from distoxcal.device.sim import PtyServer, SimulatedInstrument, fake_client_factory
+from distoxcal.device.sim import SimulatedInstrument, fake_client_factory
 from distoxcal.device.sim.caver import Caver
 from distoxcal.guidance import Guide
+
+from ..device.conftest import served as served_with
 
 FAST = Settings(read_timeout=0.15, write_timeout=0.15, gap=0.005, retries=4, mode_settle=0.0,
                 reconnect_delay=0.02, reconnect_attempts=20)
 
 
-@contextmanager
-def served(sim: SimulatedInstrument) -> Iterator[Device]:
-    """An open device on ``sim``: a pseudo-terminal for SPP families, the fake GATT for BLE."""
-    fam = sim.family.name
-    if sim.family.link == "serial":
-        with PtyServer(sim) as server:
-            dev = connect(fam, port=server.path, settings=FAST)
-            try:
-                yield dev
-            finally:
-                dev.close()
-    else:
-        dev = connect(fam, ble="SIM:" + fam, settings=FAST,
-                      client_factory=fake_client_factory(sim))
-        try:
-            yield dev
-        finally:
-            dev.close()
+def served(sim: SimulatedInstrument) -> AbstractContextManager[Device]:
+    """An open device on ``sim``, with these tests' settings."""
+    return served_with(sim, settings=FAST)
 
 
 @pytest.mark.parametrize("family", ["a3", "x310", "ble", "cavway"])

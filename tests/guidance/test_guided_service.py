@@ -4,43 +4,29 @@ end, and a session stopped halfway that resumes and completes."""
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import AbstractContextManager
 from pathlib import Path
 
 import pytest
 
-from distoxcal.device import Device, Settings, connect, read_coefficients
+from distoxcal.device import Device, Settings, read_coefficients
 from distoxcal.device.identity import identify
-from distoxcal.device.sim import PtyServer, SimulatedInstrument, fake_client_factory
+from distoxcal.device.sim import SimulatedInstrument
 from distoxcal.device.sim.caver import Caver, Mistake
 from distoxcal.errors import OptionError
 from distoxcal.store import Store
 from distoxcal.workflow import open_calibration
 from distoxcal.workflow.guided import GuidedSession, remote_shot_allowed
 
+from ..device.conftest import served as served_with
+
 FAST = Settings(read_timeout=0.15, write_timeout=0.3, gap=0.005, retries=4, mode_settle=0.0,
                 reconnect_delay=0.02, reconnect_attempts=20)
 
 
-@contextmanager
-def served(sim: SimulatedInstrument) -> Iterator[Device]:
-    """An open device on ``sim``."""
-    fam = sim.family.name
-    if sim.family.link == "serial":
-        with PtyServer(sim) as server:
-            dev = connect(fam, port=server.path, settings=FAST)
-            try:
-                yield dev
-            finally:
-                dev.close()
-    else:
-        dev = connect(fam, ble="SIM:" + fam, settings=FAST,
-                      client_factory=fake_client_factory(sim))
-        try:
-            yield dev
-        finally:
-            dev.close()
+def served(sim: SimulatedInstrument) -> AbstractContextManager[Device]:
+    """An open device on ``sim``, with these tests' settings."""
+    return served_with(sim, settings=FAST)
 
 
 def _session(st: Store, dev: Device, **kw: object) -> GuidedSession:
