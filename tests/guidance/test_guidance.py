@@ -266,3 +266,73 @@ def test_a_second_sensor_set_is_fitted_when_asked() -> None:
     assert u1.fit is not None and u2.fit is not None
     assert u1.fit.coefficients != u2.fit.coefficients
     assert g2.shots().raw2 is not None
+
+
+# -- the limits: what a clean shot's noise can do ------------------------------------------------
+@pytest.mark.parametrize(("clino", "dip"), [(0.0, 70.0), (45.0, 60.0), (-45.0, 50.0), (88.0, 65.0)])
+def test_the_expected_direction_scatter_is_that_of_the_sensors_noise(clino: float,
+                                                                     dip: float) -> None:
+    # The moved limit rests on each shot's expected scatter, carried from the sensors' noise to
+    # its direction: against 4000 readings of one orientation with 40 counts of noise on every
+    # axis, calibrated with the known truth (the simulator's, not the guidance's).
+    from distoxcal.guidance.session import _direction_noise, _laser_units
+    from distoxcal.simulate import FV, _rot, _truth
+
+    rng = np.random.default_rng(int(abs(clino) * 10 + dip))
+    truth = _truth(rng, 0.0)
+    g, m = _rot(np.radians([30.0]), np.radians([clino]), np.radians([110.0]), math.radians(dip))
+    clean = truth.raw(g, m)
+    raw = clean + rng.normal(0, 40.0, (4000, 6))
+
+    def calibrate(r: np.ndarray) -> np.ndarray:
+        return np.hstack([r[:, :3] / FV @ truth.aG.T + truth.bG, r[:, 3:] / FV @ truth.aM.T
+                          + truth.bM])
+
+    hat = _laser_units(calibrate(clean))[0]
+    across = np.cross([0.0, 0.0, 1.0], hat)
+    across = across / np.linalg.norm(across) if np.linalg.norm(across) > 1e-9 else \
+        np.array([0.0, 1.0, 0.0])
+    up = np.cross(hat, across)
+    dev = _laser_units(calibrate(raw)) - hat
+    seen = np.cov(np.degrees(np.stack([dev @ across, dev @ up])))
+    gain_g = abs(np.linalg.det(truth.aG)) ** (1 / 3)
+    gain_m = abs(np.linalg.det(truth.aM)) ** (1 / 3)
+    a, b, c = _direction_noise(calibrate(clean), across[None], up[None], 40 * gain_g / FV,
+                               40 * gain_m / FV)[0]
+    assert math.sqrt(a) == pytest.approx(math.sqrt(seen[0, 0]), rel=0.08)
+    assert math.sqrt(c) == pytest.approx(math.sqrt(seen[1, 1]), rel=0.08)
+    assert b == pytest.approx(seen[0, 1], abs=0.08 * math.sqrt(seen[0, 0] * seen[1, 1]))
+    if abs(clino) < 10 and dip >= 70:  # a level shot at a steep dip: the azimuth scatters most
+        assert math.sqrt(a) > 2 * math.sqrt(c)
+
+
+@pytest.mark.parametrize("seed", [31, 49, 51, 83, 90, 92])
+def test_a_clean_shot_is_not_named_by_a_test_repeated_all_session(seed: int) -> None:
+    # Careful sessions of benches/guided.py (0.3 target) that named a clean shot when every
+    # update judged every shot again: old shots just over a limit late in the session (seeds
+    # 90 and 92: shots 4 and 1 at the 44th and 49th shot; 49: three shots after its own), and
+    # G-M angles just over the floor under the fit's first, loose calibration (31, 51, 83).
+    caver, guide = Caver(seed), Guide()
+    run = guided_session(caver, guide, max_shots=80)
+    assert caver.made == []
+    assert [p.text for u in run.updates for p in u.problems] == []
+    assert run.stop_reason == "target"
+
+
+def test_a_moved_shot_is_named_and_not_its_neighbours() -> None:
+    # The mistakes of seed 48 in benches/guided.py: a G-M angle 3 deg off at shot 3 and a shot
+    # moved 8.6 deg at shot 10, both before the running fit. The moved shot's neighbours lie
+    # off by its echo; there, with shots judged only while fresh, naming a neighbour instead
+    # left both faults in the fit, and every new shot then looked near iron.
+    mistakes = [Mistake("iron-angle", 3, 2.98), Mistake("moved", 10, 8.59),
+                Mistake("iron-field", 17, 0.02), Mistake("skipped-roll", 24, 12.6)]
+    for seed in (48, 49, 50):
+        caver, guide = Caver(seed, mistakes=mistakes), Guide()
+        run = guided_session(caver, guide, max_shots=80)
+        named = _named_in_time(run, caver)
+        assert named[10], (seed, [(u.shot, p.text) for u in run.updates for p in u.problems])
+        assert sum(named.values()) >= 3, seed
+        clean = {p.shots for u in run.updates for p in u.problems
+                 if not set(p.shots) & {t.number for t in caver.made}}
+        assert len(clean) <= 1, (seed, clean)
+        assert run.stop_reason == "target" and run.taken <= 60, seed

@@ -5,8 +5,10 @@
 standard design, which slots are filled and which are missing, what to shoot next, the problems
 named (a shot that moved, a skipped or doubled roll, a shot near iron), the running fit and its
 Cramér-Rao bound from 16 shots on, and whether the stop rule holds. The picture is recomputed
-from the shots each time, so deleting a shot (:meth:`Guide.delete`, :meth:`Guide.delete_last`)
-gives the same picture as never having taken it.
+from the shots each time, so deleting the last shot (:meth:`Guide.delete_last`) gives the same
+picture as never having taken it. A shot is first named only while it is fresh
+(:data:`NAMED_WITHIN`), so a shot deleted from the middle leaves the others' windows as they
+were.
 
 The bound is the verdict's design bound (:func:`distoxcal.verdict.design_bound`, per unit of
 noise, RMS and worst over the sphere) times the noise the running maximum-likelihood fit
@@ -107,6 +109,21 @@ shot is named as near iron: the sensors' noise alone keeps |M| within about 0.2%
 FIELD_ANGLE_DEG = 0.7
 """Degrees a shot's calibrated angle between G and M may lie from the median before it is
 named as near iron: the noise alone scatters it by about 0.2 degrees per shot."""
+
+NAMED_WITHIN = 2
+"""Shots after its own (or after the running fit's start, for a shot taken before it) during
+which a shot may first be named: its checks are made while the caver can still repeat it
+from where they stand, and a shot judged again at every later update would sooner or later
+cross a limit by noise alone (every update tests every shot again: about 50 tests each over a
+session). A shot once named is judged at every update until it is deleted or clears; and after
+an update that named a new shot, the next one judges every shot (an older bad shot that drags
+the fit makes each new one look off)."""
+
+UNFITTED_K = 1.5
+"""Times its limit a shot must lie off to be named when no running fit can be made without it
+(at the 16th shot, a fit of the other 15 is not determined): judged only by a fit that has it
+in, a clean shot's deviation is less certain, and a real fault that is not that clear is
+judged at the next shot by a fit without it."""
 
 MAX_NAMED = 8
 """Problems named at most in one update (each costs a quick refit)."""
@@ -345,6 +362,9 @@ class Guide:
         self._shots: list[_Shot] = []
         self._count = 0
         self._named: set[tuple[str, tuple[int, ...]]] = set()
+        self._ever: set[int] = set()  # shots named at some update
+        self._fit_start: int | None = None  # the shot count when the running fit started
+        self._reopen = False  # the last shot's update named a new shot: judge every shot
         self._history: list[tuple[int, float, float]] = []
         self.last: Update = self._update("start", None)
 
@@ -412,6 +432,9 @@ class Guide:
         raw = self._raw()
         numbers = [s.number for s in self._shots]
         n = len(raw)
+        if self._fit_start is None and n >= FIT_FROM:
+            self._fit_start = self._count
+        open_ = np.array([self._reopen or self._open(k) for k in numbers], dtype=bool)
         gm = raw / 24000.0
         # Group first by the raw directions (consecutive shots in one design direction), then
         # check and fit; once fitted, group again by the calibrated directions.
@@ -429,13 +452,23 @@ class Guide:
                     break
                 cal = coeffs.apply(raw)
                 groups, dirs, o = _grouping(cal)
-                worst = _worst(raw, cal, groups, numbers, held)
+                worst = _worst(raw, cal, groups, numbers, held, open_=open_)
                 if worst is None:
                     break
                 held.add(worst[0])
                 order.append(worst[0])
                 problems.append(worst[1])
             fit = self._fit(raw, groups, held)
+            if fit is None and problems:
+                # No running fit without the suspects (too few shots left): each was judged
+                # by a fit that had it in, so only a clear fault is named now; the rest are
+                # judged by a fit without them at the next shot.
+                kept = [(i, p) for i, p in zip(order, problems, strict=True)
+                        if abs(p.value) >= UNFITTED_K * p.limit]
+                order = [i for i, _ in kept]
+                problems = [p for _, p in kept]
+                held = set(order)
+                fit = self._fit(raw, groups, held)
             if fit is not None:
                 # Judged again with the running fit's own uncertainty: a shot named under a
                 # calibration not yet settled (its bound still large) may only show that
@@ -450,7 +483,7 @@ class Guide:
                     problems = [_with_limit(p, fit.bound_rms_deg) for p in problems]
                 cal = fit.coefficients.apply(raw)
                 groups, dirs, o = _grouping(cal)
-                worst = _worst(raw, cal, groups, numbers, held, fit.bound_rms_deg)
+                worst = _worst(raw, cal, groups, numbers, held, fit.bound_rms_deg, open_)
                 if worst is not None:  # seen only under the better fit: named, fitted again
                     held.add(worst[0])
                     problems.append(worst[1])
@@ -466,6 +499,13 @@ class Guide:
                 [(n, fit.bound_worst_deg, fit.bound_rms_deg)] if fit is not None else [])
         stop = self._stop(fit, group_status)
         keys = {(p.code, p.shots) for p in problems}
+        named = {p.shots[0] for p in problems if p.code != "doubled-roll"}
+        if event == "shot":
+            # A shot named as it came in, then another: the fault may lie in an older shot
+            # that drags the fit (each new shot then looks off), so the next update judges
+            # every shot again.
+            self._reopen = bool(named - self._ever)
+        self._ever |= named
         new = tuple(p for p in problems if (p.code, p.shots) not in self._named)
         self._named = keys
         u = Update(event, shot, n, self.target, placements, slots, group_status,
@@ -473,6 +513,12 @@ class Guide:
                    (time.perf_counter() - t0) * 1000.0)
         self.last = u
         return u
+
+    def _open(self, number: int) -> bool:
+        """Whether the checks may name this shot now: within :data:`NAMED_WITHIN` shots of
+        its own or of the running fit's start, or named before."""
+        start = self._fit_start if self._fit_start is not None else self._count
+        return number in self._ever or self._count - max(number, start) <= NAMED_WITHIN
 
     def _fit(self, raw: np.ndarray, groups: np.ndarray, held: set[int]) -> FitStatus | None:
         """The running calibration of the shots not held out, and its bound."""
@@ -589,10 +635,11 @@ def _laser_units(cal: np.ndarray) -> np.ndarray:
 
 
 def _scores(cal: np.ndarray, groups: np.ndarray, keep: np.ndarray, bound_rms_deg: float = 0.0
-            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Each shot's deviation over its limit (the largest of the three), and the three: degrees
-    off its group's other kept shots, |M| against the kept shots' median, G-M angle against
-    theirs."""
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                       tuple[np.ndarray, float, float]]:
+    """Each shot's deviation over its limit (the largest of the three), the three (degrees off
+    its group's other kept shots, |M| against the kept shots' median, G-M angle against
+    theirs) and the limits (the moved one shot by shot, see :func:`_limits`)."""
     g, m = cal[:, :3], cal[:, 3:6]
     mag = np.linalg.norm(m, axis=1)
     ang = np.degrees(np.arccos(np.clip(np.sum(g * m, axis=1)
@@ -611,26 +658,101 @@ def _scores(cal: np.ndarray, groups: np.ndarray, keep: np.ndarray, bound_rms_deg
     # With one other shot, which of the two moved is not known.
     valid = others >= 2
     norm = np.linalg.norm(rest, axis=1)
-    cos = np.einsum("ij,ij->i", units, rest) / np.where(valid, norm, 1.0)
+    hat = rest / np.where(valid & (norm > 0), norm, 1.0)[:, None]
+    cos = np.einsum("ij,ij->i", units, hat)
     moved = np.where(valid, np.degrees(np.arccos(np.clip(cos, -1, 1))), 0.0)
-    lim = _limits(moved, dev_m, dev_a, keep, bound_rms_deg)
+    # The deviation across (horizontal) and along the vertical circle of the others' mean,
+    # each against the scatter the shot's orientation leads one to expect (see _limits).
+    across = np.cross(np.array([0.0, 0.0, 1.0]), hat)
+    an = np.linalg.norm(across, axis=1)
+    across = np.where((an > 1e-9)[:, None], across / np.where(an > 1e-9, an, 1.0)[:, None],
+                      np.array([0.0, 1.0, 0.0]))
+    up = np.cross(hat, across)
+    dev = units - hat
+    d_h = np.degrees(np.einsum("ij,ij->i", dev, across))
+    d_v = np.degrees(np.einsum("ij,ij->i", dev, up))
+    lim = _limits(cal, across, up, d_h, d_v, valid, others, moved, dev_m, dev_a, keep,
+                  bound_rms_deg)
+    # Only the farthest shot of a group can have moved: the others lie off by its echo (their
+    # rest's mean carries it), in the opposite sense.
+    far = np.zeros(len(total))
+    np.maximum.at(far, member, np.where(keep, moved, 0.0))
+    own = np.where(moved >= far[member], moved, 0.0)
     score = np.maximum(np.maximum(np.abs(dev_m) / lim[1], np.abs(dev_a) / lim[2]),
-                       moved / lim[0])
-    return score, moved, dev_m, dev_a
+                       own / lim[0])
+    return score, moved, dev_m, dev_a, lim
 
 
-def _limits(moved: np.ndarray, dev_m: np.ndarray, dev_a: np.ndarray, keep: np.ndarray,
-            bound_rms_deg: float = 0.0) -> tuple[float, float, float]:
+def _direction_noise(cal: np.ndarray, across: np.ndarray, up: np.ndarray, sigma_g: float,
+                     sigma_m: float) -> np.ndarray:
+    """Each shot's covariance (degrees squared, across and along the vertical circle) of its
+    calibrated direction under sensor noise of ``sigma_g`` and ``sigma_m`` (unit fields) on
+    every axis: the calibrated readings nudged axis by axis. Isotropic noise in the instrument
+    stays isotropic as it turns, so the covariance depends on the orientation, not the roll
+    (the azimuth of a level shot at a steep dip scatters several times its clino)."""
+    n = len(cal)
+    eps = 1e-5
+    stack = np.repeat(cal[None], 7, axis=0)
+    for k in range(6):
+        stack[k + 1, :, k] += eps
+    u = _laser_units(stack.reshape(-1, 6)).reshape(7, n, 3)
+    jac = (u[1:] - u[0]) / eps  # (6, n, 3): radians per unit of each axis
+    jh = np.einsum("kni,ni->kn", jac, across)
+    jv = np.einsum("kni,ni->kn", jac, up)
+    s2 = np.array([sigma_g] * 3 + [sigma_m] * 3)[:, None] ** 2
+    rad2 = math.degrees(1.0) ** 2
+    return np.stack([np.sum(s2 * jh * jh, axis=0), np.sum(s2 * jh * jv, axis=0),
+                     np.sum(s2 * jv * jv, axis=0)], axis=1) * rad2
+
+
+def _pointing(d_h: np.ndarray, d_v: np.ndarray, cov: np.ndarray, inflate: np.ndarray) -> float:
+    """The pointing scatter (degrees, per axis) that makes the median of the shots' squared
+    Mahalanobis distances that of a 2-D normal's (2 ln 2): robust to the few shots that moved.
+    0 when the sensors' noise alone explains the scatter."""
+    def median_m2(p: float) -> float:
+        a, b, c = ((cov[:, 0] + p * p) * inflate, cov[:, 1] * inflate,
+                   (cov[:, 2] + p * p) * inflate)
+        det = np.maximum(a * c - b * b, 1e-12)
+        return float(np.median((c * d_h ** 2 - 2 * b * d_h * d_v + a * d_v ** 2) / det))
+    target = 2 * math.log(2)
+    if len(d_h) == 0 or median_m2(0.0) <= target:
+        return 0.0
+    lo, hi = 0.0, 5.0
+    for _ in range(30):
+        mid = (lo + hi) / 2
+        lo, hi = (mid, hi) if median_m2(mid) > target else (lo, mid)
+    return hi
+
+
+def _limits(cal: np.ndarray, across: np.ndarray, up: np.ndarray, d_h: np.ndarray,
+            d_v: np.ndarray, valid: np.ndarray, others: np.ndarray, moved: np.ndarray,
+            dev_m: np.ndarray, dev_a: np.ndarray, keep: np.ndarray, bound_rms_deg: float = 0.0
+            ) -> tuple[np.ndarray, float, float]:
     """The limits of a session: each at least its stated floor, and wider where the session's
-    own shots scatter more (a loose early calibration, a noisy instrument, a shaky hand): the
-    moved limit at :data:`SPREAD_K` times the robust in-group scatter, the field limits at
-    :data:`SPREAD_K` times the robust spread of |M| and of the G-M angle."""
-    mv = moved[keep & (moved > 0)]
-    # The median of a 2-D scatter's distance is 1.177 times its per-axis deviation.
-    s_dir = float(np.median(mv)) / 1.177 if len(mv) >= 6 else 0.0
+    own shots scatter more (a loose early calibration, a noisy instrument, a shaky hand). The
+    field limits are :data:`SPREAD_K` times the robust spread of |M| and of the G-M angle. The
+    moved limit is each shot's own: :data:`SPREAD_K` times the scatter expected in the sense it
+    moved, from the sensors' noise (the spreads of |M| and of the angle give it) carried to its
+    direction at its orientation, plus the pointing scatter the session's shots show."""
     s_m = 1.4826 * float(np.median(np.abs(dev_m[keep])))
     s_a = 1.4826 * float(np.median(np.abs(dev_a[keep])))
-    return (math.hypot(max(MOVED_DEG, SPREAD_K * s_dir), _settling("moved", bound_rms_deg)),
+    # |M| scatters by the magnetometer's noise along M; the G-M angle by both sensors' across.
+    sigma_m = s_m
+    sigma_g = math.sqrt(max(math.radians(s_a) ** 2 - s_m ** 2, (0.5 * math.radians(s_a)) ** 2))
+    cov = _direction_noise(cal, across, up, sigma_g, sigma_m)
+    inflate = 1.0 + 1.0 / np.maximum(others, 1.0)
+    use = keep & valid & (moved > 0)
+    p = _pointing(d_h[use], d_v[use], cov[use], inflate[use]) if use.sum() >= 6 else 0.0
+    a, b, c = (cov[:, 0] + p * p) * inflate, cov[:, 1] * inflate, (cov[:, 2] + p * p) * inflate
+    u = np.hypot(d_h, d_v)
+    uh = np.divide(d_h, u, out=np.zeros_like(u), where=u > 0)
+    uv = np.divide(d_v, u, out=np.ones_like(u), where=u > 0)
+    det = np.maximum(a * c - b * b, 1e-12)
+    # The scatter in the sense of each shot's deviation: 1 / sqrt(u' V^-1 u).
+    sense = 1.0 / np.sqrt(np.maximum((c * uh ** 2 - 2 * b * uh * uv + a * uv ** 2) / det,
+                                     1e-12))
+    sense = np.where(use.sum() >= 6, sense, 0.0)
+    return (np.hypot(np.maximum(MOVED_DEG, SPREAD_K * sense), _settling("moved", bound_rms_deg)),
             math.hypot(max(FIELD_STRENGTH, SPREAD_K * s_m),
                        _settling("iron-field", bound_rms_deg)),
             math.hypot(max(FIELD_ANGLE_DEG, SPREAD_K * s_a),
@@ -649,13 +771,22 @@ degrees (the running fit's bound) can hold up to about twice ``b`` of the calibr
 in quadrature by this many times the bound."""
 
 
+SETTLE_ANGLE = 1.2
+"""The same for the G-M angle: a shot's angle judged under a calibration of the others carries
+that calibration's error at the shot's orientation, about a third of the running bound's RMS
+at one shot's noise (measured in simulated clean sessions: 0.22 degrees of scatter at the fit's
+start against 0.21 with 48 shots); kept at the floor's 3.4 of those, the limit is widened in
+quadrature by this many times the bound."""
+
+
 def _settling(code: str, bound_rms_deg: float) -> float:
     """What the running fit's own uncertainty (its bound's RMS, degrees) adds to a problem's
-    limit, in the limit's unit. Only the moved limit is widened: the field limits' robust
-    spread of the session already carries most of it, and widening them too (by the bound, in
-    degrees or radians) lost 1 to 2 of 200 small iron mistakes in 50 simulated sessions, for
-    5 or 6 sessions naming a clean shot instead of 7."""
-    return SETTLE_MOVED * bound_rms_deg if code == "moved" else 0.0
+    limit, in the limit's unit: the moved and the G-M angle limits are widened. The |M| limit
+    is not: the robust spread of the session already carries most of it, and widening it too
+    lost small iron mistakes in simulated sessions."""
+    if code == "moved":
+        return SETTLE_MOVED * bound_rms_deg
+    return SETTLE_ANGLE * bound_rms_deg if code == "iron-angle" else 0.0
 
 
 def _settled_limit(p: Problem, bound_rms_deg: float) -> float:
@@ -665,22 +796,23 @@ def _settled_limit(p: Problem, bound_rms_deg: float) -> float:
 
 def _with_limit(p: Problem, bound_rms_deg: float) -> Problem:
     """The problem with its limit widened by the running fit's uncertainty (as judged)."""
-    if p.code != "moved":
+    if p.code not in ("moved", "iron-angle"):
         return p
     return Problem(p.code, p.shots, p.text, p.value,
                    round(_settled_limit(p, bound_rms_deg), 4))
 
 
 def _worst(raw: np.ndarray, cal: np.ndarray, groups: np.ndarray, numbers: list[int],
-           held: set[int], bound_rms_deg: float = 0.0) -> tuple[int, Problem] | None:
+           held: set[int], bound_rms_deg: float = 0.0, open_: np.ndarray | None = None
+           ) -> tuple[int, Problem] | None:
     """The shot that is most over a limit (moved, or near iron), judged under a calibration of
-    the others, and its problem; None when every shot not held out is within the limits."""
+    the others, and its problem; None when every shot not held out is within the limits.
+    Only the shots ``open_`` marks (default: all) may be named."""
     keep = np.array([i not in held for i in range(len(cal))])
     if keep.sum() < FIT_FROM - 2:
         return None
-    score, moved, dev_m, dev_a = _scores(cal, groups, keep, bound_rms_deg)
-    score = np.where(keep, score, 0.0)
-    lim = _limits(moved, dev_m, dev_a, keep, bound_rms_deg)
+    score, moved, dev_m, dev_a, lim = _scores(cal, groups, keep, bound_rms_deg)
+    score = np.where(keep if open_ is None else keep & open_, score, 0.0)
     order = [int(i) for i in np.argsort(-score)[:CANDIDATES] if score[i] > 0.5]
     best: tuple[float, int, float, float, float] | None = None
     for i in order:
@@ -692,14 +824,14 @@ def _worst(raw: np.ndarray, cal: np.ndarray, groups: np.ndarray, numbers: list[i
             continue
         k2 = keep.copy()
         k2[i] = False
-        _, mv, dm, da = _scores(c.apply(raw), groups, k2, bound_rms_deg)
+        _, mv, dm, da, _ = _scores(c.apply(raw), groups, k2, bound_rms_deg)
         # A fit with the shot in absorbs part of its fault, one without it adds its own
         # uncertainty to the shot's deviation: their geometric mean is the deviation of the
         # shot at the noise of the others (a residual over the root of one less its leverage).
         mv_i = math.sqrt(moved[i] * mv[i])
         dm_i = math.copysign(math.sqrt(abs(dev_m[i] * dm[i])), dm[i])
         da_i = math.copysign(math.sqrt(abs(dev_a[i] * da[i])), da[i])
-        row = (max(mv_i / lim[0], abs(dm_i) / lim[1], abs(da_i) / lim[2]),
+        row = (max(mv_i / lim[0][i], abs(dm_i) / lim[1], abs(da_i) / lim[2]),
                i, mv_i, dm_i, da_i)
         if row[0] > 1.0 and (best is None or row[0] > best[0]):
             best = row
@@ -707,10 +839,10 @@ def _worst(raw: np.ndarray, cal: np.ndarray, groups: np.ndarray, numbers: list[i
         return None
     sc_i, i, mv_i, dm_i, da_i = best
     n = numbers[i]
-    if mv_i / lim[0] >= sc_i:
+    if mv_i / lim[0][i] >= sc_i:
         return i, Problem("moved", (n,), f"shot {n} is {mv_i:.1f} deg off its group: repeat "
                           "it (delete it, hold the group's direction and take that roll again)",
-                          mv_i, round(lim[0], 3))
+                          mv_i, round(float(lim[0][i]), 3))
     if abs(dm_i) / lim[1] >= sc_i:
         return i, Problem("iron-field", (n,),
                           f"shot {n} sees a magnetic field {100 * abs(dm_i):.1f}% "
