@@ -38,6 +38,15 @@ def data() -> Path:
     return DATA
 
 
+@pytest.fixture(autouse=True)
+def _own_data_folder(tmp_path_factory: pytest.TempPathFactory,
+                     monkeypatch: pytest.MonkeyPatch) -> None:
+    """Each test its own user data folder, so that a command run without ``--db`` (a device
+    write keeping its backup, say) finds the default database there and not in the user's:
+    nothing a test writes outlives it, and tests running side by side share no file."""
+    monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path_factory.mktemp("xdg-data")))
+
+
 class Child:
     """``distoxcal ARGV...`` in a child process, its output read by threads, so that no read
     blocks for ever and both pipes are closed however the test ends."""
