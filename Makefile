@@ -66,8 +66,12 @@ lint: setup
 rust-test:
 	cargo test -p distoxcal-core
 
+# On two workers: most of the suite waits (on the browser, the served workbench, the simulated
+# instrument's links) rather than computes, so two processes take little more than half the time.
+PYTEST_WORKERS ?= 2
+
 py-test: setup browser
-	$(PY) -m pytest -q tests python/distoxcal
+	$(PY) -m pytest -q -n $(PYTEST_WORKERS) tests python/distoxcal
 
 test: setup browser lint rust-test py-test
 
