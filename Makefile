@@ -73,7 +73,12 @@ PYTEST_WORKERS ?= 2
 py-test: setup browser
 	$(PY) -m pytest -q -n $(PYTEST_WORKERS) tests python/distoxcal
 
-test: setup browser lint rust-test py-test
+# The lint, the Rust tests and the Python tests side by side: pytest mostly waits, and the
+# compilers use the cores meanwhile (from a fresh clone the lint took 58 s and the Rust tests
+# 78 s, one after the other, before pytest began). Any of them
+# failing fails the target; -Oline keeps each line of their output whole.
+test: setup browser
+	$(MAKE) --no-print-directory -j3 -Oline lint rust-test py-test
 
 bench: setup
 	cargo bench -p distoxcal-core --bench heeb
