@@ -133,7 +133,8 @@ def _equal(a: Any, b: Any) -> bool:
             a, b, equal_nan=np.asarray(a).dtype.kind == "f"))
     if dataclasses.is_dataclass(a) and not isinstance(a, type):
         return type(a) is type(b) and all(
-            _equal(getattr(a, f.name), getattr(b, f.name)) for f in dataclasses.fields(a))
+            _equal(getattr(a, f.name), getattr(b, f.name)) for f in dataclasses.fields(a)
+            if f.compare)
     if isinstance(a, Mapping) and isinstance(b, Mapping):
         return dict(a) == dict(b)
     return bool(a == b)

@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 import textwrap
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import TYPE_CHECKING, Any
 
@@ -173,6 +173,9 @@ class Verdict:
     level: str
     reasons: tuple[Reason, ...] = ()
     design_ratio: float | None = None
+    design: DesignBound | None = field(default=None, compare=False, repr=False)
+    """The design bound the ratio came from (not serialised): the guided session's running
+    fit reads its bound here instead of computing it again."""
 
     @property
     def codes(self) -> tuple[str, ...]:
@@ -194,11 +197,12 @@ class Verdict:
             for r in d.get("reasons", ())), design_ratio=d.get("design_ratio"))
 
     @classmethod
-    def of(cls, reasons: Sequence[Reason], design_ratio: float | None = None) -> Verdict:
+    def of(cls, reasons: Sequence[Reason], design_ratio: float | None = None,
+           design: DesignBound | None = None) -> Verdict:
         """The verdict of these reasons: the worst of their levels, worst reasons first."""
         rs = tuple(sorted(reasons, key=lambda r: -_RANK[r.level]))
         return cls(level=rs[0].level if rs else "good", reasons=rs,
-                   design_ratio=_num(design_ratio))
+                   design_ratio=_num(design_ratio), design=design)
 
     def text(self) -> str:
         """The verdict as lines for a terminal."""
@@ -358,11 +362,21 @@ class DesignBound:
     standard: float
     ratio: float
     worst: float = math.nan
+    dof: float = math.nan
+    """Effective degrees of freedom of the RMS error's spread from calibration to calibration:
+    the RMS error of one calibration is ``rms`` on average, and within :meth:`rms_upper`."""
+
+    def rms_upper(self, q: float = 0.95) -> float:
+        """The RMS direction error over the sphere that a calibration of this design stays
+        within with probability ``q`` (per unit of noise): ``rms`` on average, more for one."""
+        if not math.isfinite(self.rms) or not self.dof > 0:
+            return math.inf
+        return self.rms * math.sqrt(chi2_quantile(q, self.dof) / self.dof)
 
     def to_dict(self) -> dict[str, float | None]:
         """A JSON-ready dict."""
         return {"rms": _num(self.rms), "standard": _num(self.standard),
-                "ratio": _num(self.ratio), "worst": _num(self.worst)}
+                "ratio": _num(self.ratio), "worst": _num(self.worst), "dof": _num(self.dof)}
 
 
 def _orientations(gm: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
@@ -395,9 +409,9 @@ def _bound(az: np.ndarray, cl: np.ndarray, roll: np.ndarray, member: np.ndarray,
 
 
 def _bounds(az: np.ndarray, cl: np.ndarray, roll: np.ndarray, member: np.ndarray,
-            dip: float) -> tuple[float, float]:
+            dip: float) -> tuple[float, float, float]:
     """RMS and worst direction error bound over the sphere (radians per unit noise) of shots
-    with these orientations.
+    with these orientations, and the effective degrees of freedom of the RMS error's spread.
 
     The linear model: raw G = C_G g + c_G and raw M = C_M m + c_M with unit g and m, noise of one
     unit on every reading; unknowns the 24 coefficients and the dip, each group's azimuth and
@@ -452,12 +466,38 @@ def _bounds(az: np.ndarray, cl: np.ndarray, roll: np.ndarray, member: np.ndarray
         s = aa - np.matmul(w, aq_k.transpose(0, 2, 1)).sum(axis=0)
         cov = np.linalg.inv(s[:24, :24] - np.outer(s[:24, 24], s[24, :24]) / s[24, 24])
     except np.linalg.LinAlgError:
-        return math.inf, math.inf
+        return math.inf, math.inf, math.nan
     if not np.all(np.isfinite(cov)) or np.linalg.cond(s) > 1e12:
-        return math.inf, math.inf
+        return math.inf, math.inf, math.nan
     jd = _propagation(round(math.degrees(dip), 6))
     var = np.maximum(np.einsum("nij,jk,nik->n", jd, cov, jd), 0.0)
-    return float(math.sqrt(float(np.mean(var)))), float(math.sqrt(float(np.max(var))))
+    # The RMS error squared over the sphere is a quadratic form of the coefficients' error,
+    # d' A d with A the sphere's mean of jd' jd: a weighted sum of chi-squares whose spread
+    # its effective degrees of freedom give (Satterthwaite: tr(M)^2 / tr(M^2), M = cov A).
+    m = cov @ _sphere_metric(round(math.degrees(dip), 6))
+    tr2 = float(np.trace(m @ m))
+    dof = float(np.trace(m)) ** 2 / tr2 if tr2 > 0 else math.nan
+    return (float(math.sqrt(float(np.mean(var)))), float(math.sqrt(float(np.max(var)))), dof)
+
+
+@lru_cache(maxsize=64)
+def _sphere_metric(dip_deg: float) -> np.ndarray:
+    """The sphere's mean of jd' jd (24 x 24): the RMS direction error squared of a coefficient
+    error d is d' A d."""
+    jd = _propagation(dip_deg)
+    a: np.ndarray = np.einsum("nij,nik->jk", jd, jd) / len(jd)
+    a.setflags(write=False)
+    return a
+
+
+def chi2_quantile(q: float, dof: float) -> float:
+    """The ``q`` quantile of a chi-square of ``dof`` degrees of freedom (Wilson and Hilferty's
+    cube-root normal approximation, within 1% from 3 degrees of freedom on)."""
+    from statistics import NormalDist
+
+    z = NormalDist().inv_cdf(q)
+    c = 2.0 / (9.0 * dof)
+    return dof * max(1.0 - c + z * math.sqrt(c), 0.0) ** 3
 
 
 @lru_cache(maxsize=64)
@@ -518,11 +558,12 @@ def design_bound(shots: Shots, groups: np.ndarray,
     _, member = np.unique(np.asarray(groups)[use], return_inverse=True)
     dip_deg = round(math.degrees(dip))
     try:
-        rms, worst = _bounds(az, cl, roll, member, math.radians(dip_deg))
+        rms, worst, dof = _bounds(az, cl, roll, member, math.radians(dip_deg))
     except (np.linalg.LinAlgError, FloatingPointError, ValueError):
         rms = worst = math.inf
+        dof = math.nan
     std = _standard(float(dip_deg))
-    return DesignBound(rms, std, rms / std if math.isfinite(rms) else math.inf, worst)
+    return DesignBound(rms, std, rms / std if math.isfinite(rms) else math.inf, worst, dof)
 
 
 def _sane(a_g: np.ndarray, a_m: np.ndarray) -> bool:
@@ -741,4 +782,4 @@ def judge(shots: Shots, result: CalibrationResult, *, expected_dip: float | None
                 f"{expected_dip:.1f}°: the calibration or the site is off. Check the site and "
                 "the date, then look for iron near where the shots were taken.",
                 diff, DIP_MISMATCH_DEG))
-    return Verdict.of(reasons, design.ratio)
+    return Verdict.of(reasons, design.ratio, design)

@@ -306,3 +306,45 @@ def test_fit_reasons_of_broken_coefficients() -> None:
     upside_down = {**good, "aG": np.diag([1.7, -1.7, -1.7])}  # turned 180° about the laser
     (r,) = fit_reasons(upside_down, -60.0, True)
     assert r.code == "mirrored-axes" and r.value == pytest.approx(180.0)
+
+
+def test_the_bound_and_its_95_percent_limit_hold_over_many_calibrations() -> None:
+    # 200 calibrations (maximum likelihood, the standard 56 shots held without pointing
+    # scatter) of one simulated instrument, 40 counts of noise on every axis: their true RMS
+    # direction errors (the simulator's truth, over 400 random orientations) against the
+    # design bound at that noise. The bound is the mean error squared; one calibration stays
+    # within ``rms_upper(0.95)`` 19 times in 20.
+    import math
+
+    from distoxcal.device.sim.caver import Caver
+    from distoxcal.simulate import _truth
+
+    truth = _truth(np.random.default_rng(5), 0.0)
+    inside, ratio = [], []
+    for seed in range(200):
+        caver = Caver(seed, truth=truth, point=0.0)
+        rows = [caver.take()[0] for _ in range(56)]
+        shots = distoxcal.Shots.from_arrays(np.array(rows),
+                                            groups=np.repeat(np.arange(1, 15), 4))
+        r = distoxcal.calibrate(shots, algorithm="ml", crossval=False)
+        assert r.verdict is not None and r.verdict.design is not None
+        b, c = r.verdict.design, r.coefficients
+        gain_g = abs(np.linalg.det(c.aG)) ** (1 / 3)
+        gain_m = abs(np.linalg.det(c.aM)) ** (1 / 3)
+        sigma = math.hypot(40 * gain_g, 40 * gain_m) / math.sqrt(2) / 24000
+        true = caver.score(c)
+        inside.append(true <= math.degrees(b.rms_upper(0.95) * sigma))
+        ratio.append((true / math.degrees(b.rms * sigma)) ** 2)
+        assert 8 < b.dof < 30
+    assert 0.91 <= np.mean(inside) <= 0.99
+    assert 0.85 <= np.mean(ratio) <= 1.2
+
+
+def test_the_chi_square_quantile() -> None:
+    from distoxcal.verdict import chi2_quantile
+
+    # scipy.stats.chi2.ppf: 7.8147, 18.307, 43.773 (q = 0.95), 3.9403 (q = 0.05, 10 dof)
+    assert chi2_quantile(0.95, 3) == pytest.approx(7.8147, rel=0.01)
+    assert chi2_quantile(0.95, 10) == pytest.approx(18.307, rel=0.002)
+    assert chi2_quantile(0.95, 30) == pytest.approx(43.773, rel=0.001)
+    assert chi2_quantile(0.05, 10) == pytest.approx(3.9403, rel=0.01)
