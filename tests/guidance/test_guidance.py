@@ -114,7 +114,9 @@ def test_the_bound_is_the_verdicts_design_bound_at_the_fits_noise() -> None:
     assert fit is not None
     shots = guide.shots()
     r = distoxcal.calibrate(shots, algorithm="ml", crossval=False)
-    b = design_bound(shots, shots.groups, r)
+    # the verdict's: the worse of the raw and the calibrated orientations' designs
+    b = max(design_bound(shots, shots.groups, None), design_bound(shots, shots.groups, r),
+            key=lambda d: d.ratio)
     assert fit.bound_worst_deg == pytest.approx(math.degrees(b.worst * fit.sigma), rel=1e-6)
     assert fit.bound_rms_deg < fit.bound_worst_deg
     # The engine's own Cramér-Rao bound of the maximum-likelihood fit agrees (another code).

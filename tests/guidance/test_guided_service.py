@@ -83,7 +83,9 @@ def test_a_whole_guided_session_and_a_resumed_one(family: str, tmp_path: Path) -
         assert st.backups(calibration="guided")[0].block.hex() == summary.backup
         # Every shot the caver took is stored once, in order; the named one deleted.
         table = st.shots("guided")
-        assert taken_first <= 22 < len(table.seq) <= len(caver.taken)
+        # (a busy machine may let the caver take a few shots more than the 20 stored before the
+        # link went: they wait in the instrument and come in after the resume)
+        assert taken_first >= 20 and 22 < len(table.seq) <= len(caver.taken)
         assert [tuple(r) for r in table.shots.raw.tolist()] == caver.raws[:len(table.seq)]
         assert 22 in {int(s) for s, k in zip(table.seq, table.shots.status, strict=True) if k}
 

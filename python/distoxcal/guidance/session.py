@@ -75,7 +75,8 @@ DEFAULT_TARGET = 0.3
 calibration of the standard 56 shots reaches an RMS direction error of 0.1 to 0.2 degrees, and
 the instrument's own resolution and a caver's pointing at a survey station are about 0.3 to 0.5
 degrees: a calibration whose worst direction is within 0.3 degrees adds less to a survey shot
-than the shot's own pointing does."""
+than the shot's own pointing does. The stop rule asks the RMS error's 95% limit to be within
+it too, so that the true error is within the target in 19 sessions of 20."""
 
 FIT_FROM = 16
 """Shots from which the running calibration is fitted (four groups of four): with fewer, the
@@ -229,7 +230,9 @@ class NextShot:
 @dataclass(frozen=True)
 class FitStatus:
     """The running calibration: its algorithm, mean error, noise estimate, Cramér-Rao bound
-    (RMS and worst direction over the sphere, degrees), verdict and coefficients."""
+    (RMS and worst direction over the sphere, degrees), verdict and coefficients, and the RMS
+    error that a calibration of these shots stays within 19 times in 20 (``bound_rms95_deg``:
+    the bound is an average over calibrations, one of them errs more or less)."""
 
     algorithm: str
     delta_deg: float | None
@@ -239,6 +242,7 @@ class FitStatus:
     design_ratio: float
     verdict: Any
     coefficients: Coefficients
+    bound_rms95_deg: float = math.inf
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dict."""
@@ -247,6 +251,7 @@ class FitStatus:
         return {"algorithm": self.algorithm, "delta_deg": num(self.delta_deg),
                 "sigma": num(self.sigma), "bound_rms_deg": num(self.bound_rms_deg),
                 "bound_worst_deg": num(self.bound_worst_deg),
+                "bound_rms95_deg": num(self.bound_rms95_deg),
                 "design_ratio": num(self.design_ratio), "verdict": self.verdict.to_dict(),
                 "coeff_hex": self.coefficients.block.hex()}
 
@@ -540,7 +545,9 @@ class Guide:
         c = r.coefficients
         if not np.all(np.isfinite(c.vector)):
             return None
-        b = design_bound(shots, groups, r)
+        # The verdict's bound: the worse of the raw and the calibrated orientations' (a fit that
+        # wandered cannot make the design look better), computed once.
+        b = r.verdict.design or design_bound(shots, groups, r)
         gain_g = abs(float(np.linalg.det(c.aG))) ** (1 / 3)
         gain_m = abs(float(np.linalg.det(c.aM))) ** (1 / 3)
         # The bound is per unit of noise on readings of unit fields: the fit's noise in counts
@@ -549,19 +556,23 @@ class Guide:
             / 24000.0
         return FitStatus(r.algorithm, r.figures.delta_deg, sigma,
                          math.degrees(b.rms * sigma), math.degrees(b.worst * sigma), b.ratio,
-                         r.verdict, c)
+                         r.verdict, c, math.degrees(b.rms_upper(0.95) * sigma))
 
     def _stop(self, fit: FitStatus | None, groups: tuple[GroupStatus, ...]) -> StopStatus:
         good = sum(1 for g in groups if g.complete and g.consistent)
         groups_ok = good >= MIN_CONSISTENT_GROUPS
-        bound_ok = fit is not None and fit.bound_worst_deg <= self.target
+        bound_ok = fit is not None and fit.bound_worst_deg <= self.target \
+            and fit.bound_rms95_deg <= self.target
         verdict_ok = fit is not None and fit.verdict.level == "good"
         need = []
         if fit is None:
             need.append(f"the running calibration starts at {FIT_FROM} shots")
-        elif not bound_ok:
+        elif fit.bound_worst_deg > self.target:
             need.append(f"the worst direction's bound is {fit.bound_worst_deg:.2f} deg, above "
                         f"the target {self.target:g}")
+        elif not bound_ok:
+            need.append(f"the RMS error may still be {fit.bound_rms95_deg:.2f} deg (19 times "
+                        f"in 20), above the target {self.target:g}")
         if not groups_ok:
             need.append(f"{good} of {MIN_CONSISTENT_GROUPS} complete consistent groups")
         if fit is not None and not verdict_ok:
@@ -634,12 +645,13 @@ def _laser_units(cal: np.ndarray) -> np.ndarray:
     return unit_vectors(o["azimuth"], o["clino"])
 
 
-def _scores(cal: np.ndarray, groups: np.ndarray, keep: np.ndarray, bound_rms_deg: float = 0.0
-            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
-                       tuple[np.ndarray, float, float]]:
+def _scores(cal: np.ndarray, groups: np.ndarray, keep: np.ndarray, bound_rms_deg: float = 0.0,
+            *, limits: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                             tuple[np.ndarray, float, float]]:
     """Each shot's deviation over its limit (the largest of the three), the three (degrees off
     its group's other kept shots, |M| against the kept shots' median, G-M angle against
-    theirs) and the limits (the moved one shot by shot, see :func:`_limits`)."""
+    theirs) and the limits (the moved one shot by shot, see :func:`_limits`). Without
+    ``limits`` (a refit that only measures), the scores and limits are left at zero and one."""
     g, m = cal[:, :3], cal[:, 3:6]
     mag = np.linalg.norm(m, axis=1)
     ang = np.degrees(np.arccos(np.clip(np.sum(g * m, axis=1)
@@ -661,6 +673,8 @@ def _scores(cal: np.ndarray, groups: np.ndarray, keep: np.ndarray, bound_rms_deg
     hat = rest / np.where(valid & (norm > 0), norm, 1.0)[:, None]
     cos = np.einsum("ij,ij->i", units, hat)
     moved = np.where(valid, np.degrees(np.arccos(np.clip(cos, -1, 1))), 0.0)
+    if not limits:
+        return np.zeros(len(cal)), moved, dev_m, dev_a, (np.ones(len(cal)), 1.0, 1.0)
     # The deviation across (horizontal) and along the vertical circle of the others' mean,
     # each against the scatter the shot's orientation leads one to expect (see _limits).
     across = np.cross(np.array([0.0, 0.0, 1.0]), hat)
@@ -718,7 +732,7 @@ def _pointing(d_h: np.ndarray, d_v: np.ndarray, cov: np.ndarray, inflate: np.nda
     if len(d_h) == 0 or median_m2(0.0) <= target:
         return 0.0
     lo, hi = 0.0, 5.0
-    for _ in range(30):
+    for _ in range(14):  # to 0.0003 degrees
         mid = (lo + hi) / 2
         lo, hi = (mid, hi) if median_m2(mid) > target else (lo, mid)
     return hi
@@ -824,7 +838,7 @@ def _worst(raw: np.ndarray, cal: np.ndarray, groups: np.ndarray, numbers: list[i
             continue
         k2 = keep.copy()
         k2[i] = False
-        _, mv, dm, da, _ = _scores(c.apply(raw), groups, k2, bound_rms_deg)
+        _, mv, dm, da, _ = _scores(c.apply(raw), groups, k2, bound_rms_deg, limits=False)
         # A fit with the shot in absorbs part of its fault, one without it adds its own
         # uncertainty to the shot's deviation: their geometric mean is the deviation of the
         # shot at the noise of the others (a residual over the root of one less its leverage).
