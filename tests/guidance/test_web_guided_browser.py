@@ -65,11 +65,14 @@ def test_the_guided_session_on_the_instrument_page(page: tuple[Any, WorkbenchSer
                              ".startsWith('20 shots')", timeout=60_000)
         pg.screenshot(path=str(ARTIFACTS / "guided-halfway.png"), full_page=True)
         assert "Next:" in pg.inner_text("#guided-next")
+        assert "19 times in 20" in pg.inner_text("#guided-stop-rule")
+        assert pg.inner_text("#mode-pill") == "on"
         pg.wait_for_selector("#guided-result .okmsg", timeout=90_000)
         pg.screenshot(path=str(ARTIFACTS / "guided-stop.png"), full_page=True)
         assert pg.inner_text("#guided-next").startswith("Stop: enough")
         assert "uncertainty 0." in pg.inner_text("#guided-result")
         assert "verdict good" in pg.inner_text("#guided-result")
+        assert pg.inner_text("#mode-pill") == "off"  # the session switched it off
         pg.on("dialog", lambda d: d.accept())
         pg.click("#guided-write")
         end = time.monotonic() + 30

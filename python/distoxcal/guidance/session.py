@@ -579,8 +579,8 @@ class Guide:
             need.append(f"the verdict is {fit.verdict.level} ("
                         + ", ".join(fit.verdict.codes) + ")")
         ready = bound_ok and groups_ok and verdict_ok
-        text = ("enough: the worst direction is within the target, "
-                f"{good} groups are complete and consistent, and the verdict is good"
+        text = ("enough: the worst direction and the RMS error (19 times in 20) are within "
+                f"the target, {good} groups are complete and consistent, and the verdict is good"
                 if ready else "not yet: " + "; ".join(need))
         return StopStatus(ready, bound_ok, groups_ok, verdict_ok, good, text)
 
