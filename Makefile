@@ -56,15 +56,19 @@ demo: setup
 	$(VENV)/bin/distoxcal calib compute $(DEMO_NAME) --instrument demo-X310 --algorithm auto --no-shots
 	$(VENV)/bin/distoxcal calib show $(DEMO_NAME) --instrument demo-X310
 
+# Cargo run by a parallel `make test` sees make's jobserver in MAKEFLAGS without its pipe, and
+# warns; without MAKEFLAGS it uses every core as when run alone.
+CARGO := MAKEFLAGS= cargo
+
 lint: setup
 	cargo fmt --all --check
-	cargo clippy --all-targets -- -D warnings
+	$(CARGO) clippy --all-targets -- -D warnings
 	$(VENV)/bin/ruff check python tests
 	$(VENV)/bin/mypy
 	$(PY) -m mypy.stubtest distoxcal._core --allowlist stubtest-allowlist.txt
 
 rust-test:
-	cargo test -p distoxcal-core
+	$(CARGO) test -p distoxcal-core
 
 # On two workers: most of the suite waits (on the browser, the served workbench, the simulated
 # instrument's links) rather than computes, so two processes take little more than half the time.
@@ -75,8 +79,8 @@ py-test: setup browser
 
 # The lint, the Rust tests and the Python tests side by side: pytest mostly waits, and the
 # compilers use the cores meanwhile (from a fresh clone the lint took 58 s and the Rust tests
-# 78 s, one after the other, before pytest began). Any of them
-# failing fails the target; -Oline keeps each line of their output whole.
+# 78 s, one after the other, before pytest began). Any of them failing fails the target;
+# -Oline keeps each line of their output whole.
 test: setup browser
 	$(MAKE) --no-print-directory -j3 -Oline lint rust-test py-test
 
