@@ -506,9 +506,8 @@ class Guide:
         keys = {(p.code, p.shots) for p in problems}
         named = {p.shots[0] for p in problems if p.code != "doubled-roll"}
         if event == "shot":
-            # A shot named as it came in, then another: the fault may lie in an older shot
-            # that drags the fit (each new shot then looks off), so the next update judges
-            # every shot again.
+            # This update named a new shot: the next one judges every shot again, since the
+            # fault may lie in an older shot that drags the fit (each new one then looks off).
             self._reopen = bool(named - self._ever)
         self._ever |= named
         new = tuple(p for p in problems if (p.code, p.shots) not in self._named)
