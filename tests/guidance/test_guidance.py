@@ -119,6 +119,11 @@ def test_the_bound_is_the_verdicts_design_bound_at_the_fits_noise() -> None:
             key=lambda d: d.ratio)
     assert fit.bound_worst_deg == pytest.approx(math.degrees(b.worst * fit.sigma), rel=1e-6)
     assert fit.bound_rms_deg < fit.bound_worst_deg
+    assert fit.bound_rms95_deg == pytest.approx(math.degrees(b.rms_upper(0.95) * fit.sigma),
+                                                rel=1e-6)
+    assert fit.bound_rms95_deg > fit.bound_rms_deg
+    assert guide.last.history[-1] == (guide.last.n_shots, fit.bound_worst_deg,
+                                      fit.bound_rms_deg, fit.bound_rms95_deg)
     # The engine's own Cramér-Rao bound of the maximum-likelihood fit agrees (another code).
     assert r.ml is not None and r.ml.bound_rms_deg is not None
     assert fit.bound_rms_deg == pytest.approx(r.ml.bound_rms_deg, rel=0.05)

@@ -291,7 +291,9 @@ class Update:
     next: NextShot
     missing: tuple[str, ...]
     fit: FitStatus | None
-    history: tuple[tuple[int, float, float], ...]
+    history: tuple[tuple[int, float, float, float], ...]
+    """The bound's curve from the 16th shot on: (shots, worst direction, RMS, the RMS error's
+    95% limit), degrees."""
     stop: StopStatus
     elapsed_ms: float = field(compare=False, default=0.0)
 
@@ -328,7 +330,8 @@ class Update:
                 "new_problems": [p.to_dict() for p in self.new_problems],
                 "next": self.next.to_dict(), "missing": list(self.missing),
                 "fit": None if self.fit is None else self.fit.to_dict(),
-                "history": [list(h) for h in self.history], "stop": self.stop.to_dict(),
+                "history": [[x if math.isfinite(x) else None for x in h] for h in self.history],
+                "stop": self.stop.to_dict(),
                 "elapsed_ms": round(self.elapsed_ms, 2)}
 
 
@@ -370,7 +373,7 @@ class Guide:
         self._ever: set[int] = set()  # shots named at some update
         self._fit_start: int | None = None  # the shot count when the running fit started
         self._reopen = False  # the last shot's update named a new shot: judge every shot
-        self._history: list[tuple[int, float, float]] = []
+        self._history: list[tuple[int, float, float, float]] = []
         self.last: Update = self._update("start", None)
 
     # -- the caver's actions ---------------------------------------------------------------------
@@ -498,10 +501,10 @@ class Guide:
                                                  fit is not None)
         nxt, missing = _next(group_status, slots, problems, numbers)
         if fit is not None and event == "shot":
-            self._history.append((n, fit.bound_worst_deg, fit.bound_rms_deg))
+            self._history.append(_point(n, fit))
         elif event == "delete":
             self._history = [h for h in self._history if h[0] < n] + (
-                [(n, fit.bound_worst_deg, fit.bound_rms_deg)] if fit is not None else [])
+                [_point(n, fit)] if fit is not None else [])
         stop = self._stop(fit, group_status)
         keys = {(p.code, p.shots) for p in problems}
         named = {p.shots[0] for p in problems if p.code != "doubled-roll"}
@@ -582,6 +585,11 @@ class Guide:
                 f"the target, {good} groups are complete and consistent, and the verdict is good"
                 if ready else "not yet: " + "; ".join(need))
         return StopStatus(ready, bound_ok, groups_ok, verdict_ok, good, text)
+
+
+def _point(n: int, fit: FitStatus) -> tuple[int, float, float, float]:
+    """A point of the bound's curve: shots, worst direction, RMS and the RMS's 95% limit."""
+    return (n, fit.bound_worst_deg, fit.bound_rms_deg, fit.bound_rms95_deg)
 
 
 # -- the pieces ------------------------------------------------------------------------------------

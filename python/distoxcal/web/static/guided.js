@@ -51,6 +51,7 @@ function draw(u) {
   Plotly.react("guided-curve", [
     { x: h.map((p) => p[0]), y: h.map((p) => p[1]), mode: "lines+markers", name: "worst direction" },
     { x: h.map((p) => p[0]), y: h.map((p) => p[2]), mode: "lines", name: "RMS" },
+    { x: h.map((p) => p[0]), y: h.map((p) => p[3]), mode: "lines", name: "RMS, 19 times in 20", line: { dash: "dot" } },
     { x: [16, Math.max(56, u.n_shots)], y: [u.target, u.target], mode: "lines", name: "target", line: { dash: "dash", color: "#888" } }],
   { title: { text: "uncertainty (Cramér-Rao bound), deg" }, xaxis: { title: { text: "shots" } }, yaxis: { rangemode: "tozero" },
     margin: { l: 40, r: 10, t: 40, b: 40 }, legend: { orientation: "h" } }, { displayModeBar: false });
