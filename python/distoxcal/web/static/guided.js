@@ -54,7 +54,7 @@ function draw(u) {
     { x: h.map((p) => p[0]), y: h.map((p) => p[3]), mode: "lines", name: "RMS, 19 times in 20", line: { dash: "dot" } },
     { x: [16, Math.max(56, u.n_shots)], y: [u.target, u.target], mode: "lines", name: "target", line: { dash: "dash", color: "#888" } }],
   { title: { text: "uncertainty (Cramér-Rao bound), deg" }, xaxis: { title: { text: "shots" } }, yaxis: { rangemode: "tozero" },
-    margin: { l: 40, r: 10, t: 40, b: 40 }, legend: { orientation: "h" } }, { displayModeBar: false });
+    margin: { l: 40, r: 10, t: 40, b: 70 }, legend: { orientation: "h", y: -0.3 } }, { displayModeBar: false });
   const main = document.getElementById("guided");
   main.querySelector("#guided-next").innerHTML = u.stop.ready ? `<b>Stop:</b> ${esc(u.stop.text)}`
     : `<b>Next:</b> ${esc(u.next.text)}`;
