@@ -343,3 +343,33 @@ def test_a_moved_shot_is_named_and_not_its_neighbours() -> None:
                  if not set(p.shots) & {t.number for t in caver.made}}
         assert len(clean) <= 1, (seed, clean)
         assert run.stop_reason == "target" and run.taken <= 60, seed
+
+
+def test_a_reading_that_gives_no_direction_is_named_and_the_session_goes_on() -> None:
+    # A sensor reading no field, or G along M (as in ../shared/data/repro/g-equals-m.csv, whose
+    # rows have M equal to G): the guidance used to stop with a ValueError at the NaN roll.
+    caver, guide = Caver(3), Guide()
+    caver.follow(lambda: guide.next)
+    broken = {10: "zero", 25: "g-is-m", 31: "no-g"}
+    named: set[int] = set()
+    for _ in range(80):
+        raw = list(caver.take()[0])
+        n = len(caver.taken)
+        if broken.get(n) == "zero":
+            raw = [0] * 6
+        elif broken.get(n) == "g-is-m":
+            raw[3:] = raw[:3]
+        elif broken.get(n) == "no-g":
+            raw[:3] = [0, 0, 0]
+        u = guide.add(raw)
+        json.dumps(u.to_dict(), allow_nan=False)
+        for p in u.new_problems:
+            if p.code == "bad-reading":
+                named.add(p.shots[0])
+            if p.code != "doubled-roll" and p.shots[0] in guide.numbers:
+                guide.delete(p.shots[0])
+        if guide.last.stop.ready:
+            break
+    assert named == set(broken)
+    assert guide.last.stop.ready and guide.last.fit is not None
+    assert caver.score(guide.last.fit.coefficients) <= DEFAULT_TARGET

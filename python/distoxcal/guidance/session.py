@@ -147,7 +147,8 @@ asks for: fewer, and the check of every group against the others rests on too li
 class Placement:
     """Where a shot fell: its number, group, design direction (None: off the design) and roll
     slot (0 to 3), its azimuth and clino (degrees; headings from the first shot's) and its roll
-    from the group's first shot, and whether it is left out of the fit (a problem names it)."""
+    from the group's first shot, and whether it is left out of the fit (a problem names it). A
+    reading that gives no direction is in group 0, its angles NaN."""
 
     number: int
     group: int
@@ -160,17 +161,18 @@ class Placement:
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dict."""
+        def num(x: float) -> float | None:  # None: a reading that gives no direction
+            return round(x, 3) if math.isfinite(x) else None
         return {"number": self.number, "group": self.group, "direction": self.direction,
-                "roll_slot": self.roll_slot, "heading": round(self.heading, 3),
-                "clino": round(self.clino, 3), "roll": round(self.roll, 3),
-                "held_out": self.held_out}
+                "roll_slot": self.roll_slot, "heading": num(self.heading),
+                "clino": num(self.clino), "roll": num(self.roll), "held_out": self.held_out}
 
 
 @dataclass(frozen=True)
 class Problem:
     """Something wrong with the shots, named: ``code`` (``moved``, ``doubled-roll``,
-    ``iron-field``, ``iron-angle``), the shots it concerns, what to tell the caver, the measured
-    value and the limit it crossed."""
+    ``iron-field``, ``iron-angle``, ``bad-reading``), the shots it concerns, what to tell the
+    caver, the measured value and the limit it crossed."""
 
     code: str
     shots: tuple[int, ...]
@@ -437,10 +439,16 @@ class Guide:
 
     def _update(self, event: str, shot: int | None) -> Update:
         t0 = time.perf_counter()
-        raw = self._raw()
-        numbers = [s.number for s in self._shots]
-        n = len(raw)
-        if self._fit_start is None and n >= FIT_FROM:
+        every = self._raw()
+        # A reading that is none (G or M zero, or the two along each other: no direction) is
+        # named and kept out of everything else.
+        sound, gm_angle = _sound(every)
+        raw = every[sound]
+        numbers = [s.number for s, ok in zip(self._shots, sound, strict=True) if ok]
+        unsound = [(s.number, float(a)) for s, ok, a in zip(self._shots, sound, gm_angle,
+                                                            strict=True) if not ok]
+        n = len(every)
+        if self._fit_start is None and len(raw) >= FIT_FROM:
             self._fit_start = self._count
         open_ = np.array([self._reopen or self._open(k) for k in numbers], dtype=bool)
         gm = raw / 24000.0
@@ -451,7 +459,7 @@ class Guide:
         order: list[int] = []  # the shots held out, in the order of ``problems``
         problems: list[Problem] = []
         fit: FitStatus | None = None
-        if n >= FIT_FROM:
+        if len(raw) >= FIT_FROM:
             # One problem at a time, the worst first, each held out of the next fit: a shot
             # that moved 10 degrees must not drag the calibration that judges the others.
             for _ in range(MAX_NAMED):
@@ -499,6 +507,11 @@ class Guide:
         problems = _roll_problems(o, groups, numbers) + problems
         placements, group_status, slots = _place(o, groups, dirs, numbers, held, problems,
                                                  fit is not None)
+        if unsound:
+            problems = [_unsound_problem(k, a) for k, a in unsound] + problems
+            placements = tuple(sorted(placements + tuple(
+                Placement(k, 0, None, 0, math.nan, math.nan, math.nan, True)
+                for k, _ in unsound), key=lambda p: p.number))
         nxt, missing = _next(group_status, slots, problems, numbers)
         if fit is not None and event == "shot":
             self._history.append(_point(n, fit))
@@ -626,6 +639,32 @@ def _grouping(gm: np.ndarray, tolerance: float = GROUP_DEG, slot: float = SLOT_D
                                      slot)
         dirs.append(int(near[0]) if near[0] >= 0 else None)
     return groups, dirs, o
+
+
+SOUND_DEG = 2.0
+"""Degrees the raw G and M must lie apart (and from lying opposite) for a reading to give a
+direction: a field of zero, or G along M, leaves the azimuth and the roll undefined. The
+Earth's field is 20 to 90 degrees from the vertical everywhere a cave is."""
+
+
+def _sound(raw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Which readings give a direction, and the raw angle between G and M (degrees; NaN where
+    a field is zero or not a number)."""
+    g, m = raw[:, :3], raw[:, 3:6]
+    ng, nm = np.linalg.norm(g, axis=1), np.linalg.norm(m, axis=1)
+    ok = np.isfinite(ng) & np.isfinite(nm) & (ng > 0) & (nm > 0)
+    cos = np.einsum("ij,ij->i", g, m) / np.where(ok, ng * nm, 1.0)
+    angle = np.where(ok, np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))), math.nan)
+    return ok & (angle > SOUND_DEG) & (angle < 180.0 - SOUND_DEG), angle
+
+
+def _unsound_problem(number: int, angle: float) -> Problem:
+    """The problem of a reading that gives no direction."""
+    what = ("a sensor reads no field" if not math.isfinite(angle) else
+            f"G and M lie {angle:.1f} deg from {'each other' if angle < 90 else 'opposite'}")
+    return Problem("bad-reading", (number,), f"shot {number} is not a reading ({what}): delete "
+                   "it and take it again; if it comes back, a sensor is faulty",
+                   angle if math.isfinite(angle) else 0.0, SOUND_DEG)
 
 
 def _quick_fit(raw: np.ndarray, groups: np.ndarray, held: set[int]) -> Coefficients | None:
