@@ -61,12 +61,15 @@ def test_the_guided_session_on_the_instrument_page(page: tuple[Any, WorkbenchSer
         pg.wait_for_function("document.querySelector('#guided-next').textContent"
                              ".startsWith('Next:')")
         pg.screenshot(path=str(ARTIFACTS / "guided-start.png"), full_page=True)
-        pg.wait_for_function("document.querySelector('#guided-stop-rule').textContent"
-                             ".startsWith('20 shots')", timeout=60_000)
+        # Halfway, read in one go (the page moves on with every shot): 20 shots or more, not
+        # stopped yet, the bound with its 95% limit shown, and the mode pill on.
+        pg.wait_for_function("""() => {
+            const rule = document.querySelector('#guided-stop-rule').textContent;
+            return parseInt(rule) >= 20 && rule.includes('19 times in 20')
+              && document.querySelector('#guided-next').textContent.startsWith('Next:')
+              && document.querySelector('#mode-pill').textContent === 'on'; }""",
+                             timeout=60_000, polling=50)
         pg.screenshot(path=str(ARTIFACTS / "guided-halfway.png"), full_page=True)
-        assert "Next:" in pg.inner_text("#guided-next")
-        assert "19 times in 20" in pg.inner_text("#guided-stop-rule")
-        assert pg.inner_text("#mode-pill") == "on"
         pg.wait_for_selector("#guided-result .okmsg", timeout=90_000)
         pg.screenshot(path=str(ARTIFACTS / "guided-stop.png"), full_page=True)
         assert pg.inner_text("#guided-next").startswith("Stop: enough")
