@@ -79,10 +79,10 @@ py-test: setup browser
 
 # The lint, the Rust tests and the Python tests side by side: pytest mostly waits, and the
 # compilers use the cores meanwhile (from a fresh clone the lint took 58 s and the Rust tests
-# 78 s, one after the other, before pytest began). Any of them failing fails the target;
-# -Oline keeps each line of their output whole.
+# 78 s, one after the other, before pytest began). Any of them failing fails the target. Their
+# output is not held back to be printed whole (make -O): pytest's progress shows as it runs.
 test: setup browser
-	$(MAKE) --no-print-directory -j3 -Oline lint rust-test py-test
+	$(MAKE) --no-print-directory -j3 lint rust-test py-test
 
 bench: setup
 	cargo bench -p distoxcal-core --bench heeb
