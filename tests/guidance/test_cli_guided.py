@@ -176,10 +176,14 @@ def test_single_keys_at_the_terminal(tmp_path: Path) -> None:
     # The command at a terminal (a pseudo-terminal as its standard input): d deletes the last
     # shot, n 3 Enter deletes shot 3, s stops; the summary says so and the store keeps both
     # deleted shots, recoverably.
+    import itertools
     import pty as ptys
 
+    # 22 shots and no more: the stop rule (6 complete groups, 24 shots at least) cannot end
+    # the session before the keys do, however slowly a busy machine takes them in.
     caver = Caver(12)
-    sim = SimulatedInstrument("x310", shots=caver, shot_interval=0.1, retransmit=0.05)
+    sim = SimulatedInstrument("x310", shots=itertools.islice(caver, 22), shot_interval=0.1,
+                              retransmit=0.05)
     db = tmp_path / "s.db"
     master, slave = ptys.openpty()
     with PtyServer(sim) as server:

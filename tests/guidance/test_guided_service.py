@@ -39,8 +39,11 @@ def _session(st: Store, dev: Device, **kw: object) -> GuidedSession:
 @pytest.mark.parametrize("family", ["a3", "x310", "ble", "cavway"])
 def test_a_whole_guided_session_and_a_resumed_one(family: str, tmp_path: Path) -> None:
     caver = Caver(4, two_sensors=family == "cavway", mistakes=[Mistake("moved", 22, 5.0)])
-    # a shot every 0.06 s: the guidance (some 30 ms a shot) keeps up, as it does with a caver
-    sim = SimulatedInstrument(family, shots=caver, shot_interval=0.06, retransmit=0.05)
+    # A shot every 0.15 s: the caver follows the session's advice in process, and a shot taken
+    # before the session has taken the last one in is taken on stale advice (a doubled roll, a
+    # shot held for a group already closed). The guidance takes 10-20 ms a shot alone, but on
+    # a machine loaded by the whole test suite, 0.06 s let such sessions run to --max-shots.
+    sim = SimulatedInstrument(family, shots=caver, shot_interval=0.15, retransmit=0.05)
     before = sim.image
     with Store(tmp_path / "s.db") as st:
         # Halfway: stopped after 20 shots as if the link went.
@@ -114,3 +117,23 @@ def test_remote_shot_refused_on_an_old_distox2(tmp_path: Path) -> None:
                               firmware=Version(2, 2), retransmit=0.05)
     with Store(tmp_path / "s.db") as st, served(sim) as dev, pytest.raises(OptionError):
         _session(st, dev, remote_shot=True)
+
+
+def test_max_shots_counts_the_deleted_shots_too(tmp_path: Path) -> None:
+    # A caver who deletes every shot as it comes (as one whose every shot is named would) still
+    # comes to an end: --max-shots counts the shots taken, where it used to count those kept
+    # and such a session never stopped.
+    caver = Caver(5)
+    sim = SimulatedInstrument("x310", shots=caver, shot_interval=0.02, retransmit=0.05)
+    with Store(tmp_path / "s.db") as st, served(sim) as dev:
+        gs = _session(st, dev, max_shots=18)
+        gs.start()
+
+        def on_update(up):  # type: ignore[no-untyped-def]
+            gs.delete(up.shot)
+
+        assert gs.take(on_update=on_update) == "max-shots"
+        gs.finish()
+        assert gs.guide.taken == 18 and gs.guide.numbers == ()
+        table = st.shots("guided")
+        assert len(table.seq) == 18 and all(table.shots.status)

@@ -50,8 +50,8 @@ def add_calibrate(verbs: Any, add_link: Callable[[argparse.ArgumentParser], None
                         f"{DEFAULT_TARGET:g} degrees: a calibration that good adds less to a "
                         "survey shot than a caver's own pointing does)")
     p.add_argument("--max-shots", type=int, default=80, metavar="N",
-                   help="stop after this many shots kept whatever the guidance says "
-                        "(default 80)")
+                   help="stop after this many shots taken (deleted ones count) whatever the "
+                        "guidance says (default 80)")
     p.add_argument("--remote-shot", action="store_true",
                    help="take each shot from here (a DistoX2 from firmware 2.3, a DistoX BLE); "
                         "--trigger chooses a DistoX2's opcode")

@@ -414,6 +414,11 @@ class Guide:
         return self.last.next
 
     @property
+    def taken(self) -> int:
+        """Shots taken in the session, the deleted ones too (the highest number so far)."""
+        return self._count
+
+    @property
     def numbers(self) -> tuple[int, ...]:
         """The numbers of the shots kept."""
         return tuple(s.number for s in self._shots)

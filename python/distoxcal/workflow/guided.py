@@ -92,7 +92,8 @@ class GuidedSession:
     target : float
         Degrees: the stop rule's target (:data:`distoxcal.guidance.DEFAULT_TARGET`).
     max_shots : int
-        Shots after which the session stops whatever the guidance says.
+        Shots taken (deleted ones count) after which the session stops whatever the guidance
+        says: a caver who deletes every shot the checks name still comes to an end.
     remote_shot : bool
         Take each shot from here (where the family and firmware allow it).
     firmware : str, optional
@@ -159,7 +160,7 @@ class GuidedSession:
 
     def take(self, *, on_update: Callable[[Update], None] | None = None,
              should_pause: Callable[[], bool] | None = None) -> str | None:
-        """Take shots until the stop rule holds (``target``), ``max_shots`` are kept
+        """Take shots until the stop rule holds (``target``), ``max_shots`` are taken
         (``max-shots``), :meth:`stop` is called (``user``) or the link is lost
         (``link-lost``); returns the reason, or None when ``should_pause`` asked for a pause
         (to delete a shot, say) and shots may go on after it. Ctrl-C pauses too (None, with
@@ -178,7 +179,7 @@ class GuidedSession:
         while True:
             if self.guide.last.stop.ready:
                 return self._stopped("target")
-            if len(self.guide.numbers) >= self.max_shots:
+            if self.guide.taken >= self.max_shots:
                 return self._stopped("max-shots")
             if self._stop_asked:
                 return self._stopped("user")
