@@ -78,6 +78,16 @@ def test_ctrl_c_as_soon_as_it_has_printed_stops_it(tmp_path: Path) -> None:
     assert code == 0, "".join(ui.err)
 
 
+def test_the_workbench_socket_is_tcp_so_responses_go_out_at_once(tmp_path: Path) -> None:
+    # asyncio sets TCP_NODELAY only on sockets whose protocol reads IPPROTO_TCP; one made with
+    # protocol 0 left Nagle's algorithm on, and each response waited some 40 ms for an ACK
+    # (about 50 ms a request on this machine, 9 ms now).
+    import socket
+
+    with WorkbenchServer(tmp_path / "s.sqlite") as server:
+        assert server._sock.proto == socket.IPPROTO_TCP
+
+
 def test_ui_options() -> None:
     args = build_parser().parse_args(["ui", "--port", "8123", "--no-browser"])
     assert (args.port, args.browser) == (8123, False)
