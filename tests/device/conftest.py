@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
+import json
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 
+import pytest
+
+from distoxcal.cli import device_cmd
+from distoxcal.cli.main import main
 from distoxcal.device import Device, Settings, connect
 from distoxcal.device.sim import PtyServer, SimulatedInstrument, fake_client_factory
 
@@ -21,6 +26,30 @@ FAMILIES = ("a3", "x310", "ble", "cavway")
 FAST = Settings(read_timeout=0.15, write_timeout=0.15, gap=0.005, retries=4, mode_settle=0.0,
                 reconnect_delay=0.02, reconnect_attempts=20)
 RETRANSMIT = 0.05  # the instruments' 5 s, shortened
+FAST_CLI = ["--timeout", "0.2", "--gap", "0.01", "--settle", "0"]
+"""The same short time-outs as command-line options."""
+
+
+@contextmanager
+def cli_link(sim: SimulatedInstrument, monkeypatch: pytest.MonkeyPatch,
+             fast: Sequence[str] = tuple(FAST_CLI)) -> Iterator[list[str]]:
+    """The link options that reach ``sim``: a pty for the SPP families, the fake GATT link
+    behind ``--ble`` for the BLE ones."""
+    fam = sim.family.name
+    if sim.family.link == "serial":
+        with PtyServer(sim) as server:
+            yield ["--port", server.path, "--family", fam, *fast]
+    else:
+        monkeypatch.setattr(device_cmd, "CLIENT_FACTORY", fake_client_factory(sim))
+        yield ["--ble", f"SIM-{fam}", "--family", fam, *fast]
+
+
+def run_json(capsys: pytest.CaptureFixture[str], argv: list[str], code: int = 0) -> dict:
+    """Run the command line, check its exit code, and read its ``--json`` output."""
+    got = main(argv)
+    out = capsys.readouterr()
+    assert got == code, out.err
+    return dict(json.loads(out.out)) if out.out.strip() else {}
 
 
 def shots_file(family: str) -> Path:

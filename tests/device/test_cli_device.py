@@ -6,41 +6,28 @@ import json
 import os
 import subprocess
 import sys
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
 
 import distoxcal
-from distoxcal.cli import device_cmd
 from distoxcal.cli.main import EXIT_BAD_INPUT, EXIT_FAILED, main
 from distoxcal.device import block_to_image, image_to_block, neutral_block
-from distoxcal.device.sim import Faults, PtyServer, SimulatedInstrument, fake_client_factory
+from distoxcal.device.sim import Faults, SimulatedInstrument
 
-from .conftest import FAMILIES, ONE_SET, OTHER_SET, RETRANSMIT, TWO_SETS, shots_file
+from .conftest import (
+    FAMILIES,
+    FAST_CLI,
+    ONE_SET,
+    OTHER_SET,
+    RETRANSMIT,
+    TWO_SETS,
+    cli_link,
+    run_json,
+    shots_file,
+)
 
-FAST = ["--timeout", "0.2", "--gap", "0.01", "--settle", "0"]
-
-
-@contextmanager
-def cli_link(sim: SimulatedInstrument, monkeypatch: pytest.MonkeyPatch) -> Iterator[list[str]]:
-    """The link options that reach ``sim``: a pty for the SPP families, the fake GATT link
-    behind ``--ble`` for the BLE ones."""
-    fam = sim.family.name
-    if sim.family.link == "serial":
-        with PtyServer(sim) as server:
-            yield ["--port", server.path, "--family", fam, *FAST]
-    else:
-        monkeypatch.setattr(device_cmd, "CLIENT_FACTORY", fake_client_factory(sim))
-        yield ["--ble", f"SIM-{fam}", "--family", fam, *FAST]
-
-
-def run_json(capsys: pytest.CaptureFixture[str], argv: list[str], code: int = 0) -> dict:
-    got = main(argv)
-    out = capsys.readouterr()
-    assert got == code, out.err
-    return json.loads(out.out) if out.out.strip() else {}
+FAST = FAST_CLI
 
 
 def linear_result(family: str) -> tuple[bytes, str]:

@@ -10,41 +10,19 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
 
-from distoxcal.cli import device_cmd
-from distoxcal.cli.main import main
 from distoxcal.device import image_to_block, neutral_block
-from distoxcal.device.sim import PtyServer, SimulatedInstrument, fake_client_factory
+from distoxcal.device.sim import PtyServer, SimulatedInstrument
 from distoxcal.device.sim.caver import Caver
 from distoxcal.store import Store
 
+from ..device.conftest import cli_link, run_json
+
 FAST = ["--timeout", "0.3", "--gap", "0.005", "--settle", "0"]
 INTERVAL = 0.06  # a shot every 0.06 s: the guidance (some 30 ms a shot) keeps up
-
-
-@contextmanager
-def cli_link(sim: SimulatedInstrument, monkeypatch: pytest.MonkeyPatch) -> Iterator[list[str]]:
-    """The link options that reach ``sim``: a pty for the SPP families, the fake GATT link
-    behind ``--ble`` for the BLE ones."""
-    fam = sim.family.name
-    if sim.family.link == "serial":
-        with PtyServer(sim) as server:
-            yield ["--port", server.path, "--family", fam, *FAST]
-    else:
-        monkeypatch.setattr(device_cmd, "CLIENT_FACTORY", fake_client_factory(sim))
-        yield ["--address", f"SIM-{fam}", "--family", fam, *FAST]
-
-
-def _run(capsys: pytest.CaptureFixture[str], argv: list[str], code: int = 0) -> dict:
-    got = main(argv)
-    out = capsys.readouterr()
-    assert got == code, out.err
-    return dict(json.loads(out.out))
 
 
 def _check_written(d: dict, sim: SimulatedInstrument, caver: Caver, db: Path,
@@ -73,8 +51,8 @@ def test_device_calibrate_a_whole_session(family: str, tmp_path: Path,
     before = sim.image
     assert image_to_block(family, before) == neutral_block(family)
     db = tmp_path / "s.db"
-    with cli_link(sim, monkeypatch) as link:
-        d = _run(capsys, ["device", "calibrate", *link, "--instrument", "mine",
+    with cli_link(sim, monkeypatch, FAST) as link:
+        d = run_json(capsys, ["device", "calibrate", *link, "--instrument", "mine",
                           "--add-instrument", "--calib", "c1", "--yes", "--json",
                           "--db", str(db)])
     _check_written(d, sim, caver, db, before)
@@ -93,8 +71,8 @@ def test_a_bad_result_is_never_written_with_yes_alone(tmp_path: Path,
                                         "reference": None, "new_group": False})())
     sim = SimulatedInstrument("x310", shots=caver, shot_interval=INTERVAL, retransmit=0.05)
     before = sim.image
-    with cli_link(sim, monkeypatch) as link:
-        d = _run(capsys, ["device", "calibrate", *link, "--instrument", "mine",
+    with cli_link(sim, monkeypatch, FAST) as link:
+        d = run_json(capsys, ["device", "calibrate", *link, "--instrument", "mine",
                           "--add-instrument", "--calib", "flat", "--max-shots", "24", "--yes",
                           "--json", "--db", str(tmp_path / "s.db")], code=4)
     assert d["stop_reason"] == "max-shots" and d["written"] is False
@@ -106,8 +84,8 @@ def test_remote_shots_through_the_command(tmp_path: Path, monkeypatch: pytest.Mo
                                           capsys: pytest.CaptureFixture[str]) -> None:
     caver = Caver(9)
     sim = SimulatedInstrument("ble", shots=caver, shot_interval=3600.0, retransmit=0.05)
-    with cli_link(sim, monkeypatch) as link:
-        d = _run(capsys, ["device", "calibrate", *link, "--instrument", "mine",
+    with cli_link(sim, monkeypatch, FAST) as link:
+        d = run_json(capsys, ["device", "calibrate", *link, "--instrument", "mine",
                           "--add-instrument", "--calib", "r", "--remote-shot", "--yes",
                           "--json", "--db", str(tmp_path / "s.db")])
     assert d["written"] and len(caver.taken) == d["shots"]
@@ -132,13 +110,13 @@ def test_ctrl_c_pauses_and_calib_resumes(family: str, tmp_path: Path,
         show(u, quiet)
 
     monkeypatch.setattr(guided_cmd, "_show", ctrl_c_at_20)
-    with cli_link(sim, monkeypatch) as link:
-        d = _run(capsys, ["device", "calibrate", *link, "--add-instrument", *argv])
+    with cli_link(sim, monkeypatch, FAST) as link:
+        d = run_json(capsys, ["device", "calibrate", *link, "--add-instrument", *argv])
     assert d["paused"] and not d["written"] and d["result"] is None and d["shots"] == 20
     assert d["mode_off"] is True and not sim.calibration_mode and sim.image == before
     monkeypatch.setattr(guided_cmd, "_show", show)
-    with cli_link(sim, monkeypatch) as link:
-        d = _run(capsys, ["device", "calibrate", *link, *argv])
+    with cli_link(sim, monkeypatch, FAST) as link:
+        d = run_json(capsys, ["device", "calibrate", *link, *argv])
     _check_written(d, sim, caver, db, before)
     assert d["shots"] > 20
 
@@ -167,7 +145,7 @@ def test_a_session_killed_halfway_resumes_and_completes(family: str, tmp_path: P
         with Store(db) as st:
             half = len(st.shots("k").seq)
         assert 10 <= half <= 30
-        d = _run(capsys, ["device", "calibrate", "--port", server.path, *argv])
+        d = run_json(capsys, ["device", "calibrate", "--port", server.path, *argv])
     _check_written(d, sim, caver, db, before)
     assert d["shots"] > half
 
