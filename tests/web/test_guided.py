@@ -5,35 +5,17 @@ stream; stopped halfway, resumed with the calibration, written through the uploa
 from __future__ import annotations
 
 import time
-from collections.abc import Iterator
-from pathlib import Path
 from typing import Any
 
 import httpx
 import pytest
 
-from distoxcal.device import Settings, image_to_block
+from distoxcal.device import image_to_block
 from distoxcal.device.sim import PtyServer, SimulatedInstrument
 from distoxcal.device.sim.caver import Caver
 from distoxcal.device.sim.shots_source import rows
 from distoxcal.store import Store
 from distoxcal.web import WorkbenchServer
-
-FAST = Settings(read_timeout=0.3, write_timeout=0.3, gap=0.005, retries=4, mode_settle=0.0,
-                reconnect_delay=0.02, reconnect_attempts=20)
-
-
-@pytest.fixture
-def server(tmp_path: Path) -> Iterator[WorkbenchServer]:
-    with WorkbenchServer(tmp_path / "store.sqlite", device_settings=FAST) as s:
-        yield s
-
-
-@pytest.fixture
-def client(server: WorkbenchServer) -> Iterator[httpx.Client]:
-    with httpx.Client(base_url=server.base, headers={"X-Distoxcal-Token": server.token},
-                      timeout=60) as c:
-        yield c
 
 
 def _wait_done(client: httpx.Client, timeout: float = 90.0) -> dict[str, Any]:
