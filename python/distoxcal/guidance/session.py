@@ -770,15 +770,29 @@ def _direction_noise(cal: np.ndarray, across: np.ndarray, up: np.ndarray, sigma_
                      np.sum(s2 * jv * jv, axis=0)], axis=1) * rad2
 
 
+def _scatter(cov: np.ndarray, inflate: np.ndarray, pointing: float
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The covariance (across-across, across-along, along-along) of each shot's deviation from
+    its group's other shots: the sensors' (``cov``) plus the pointing scatter, both times
+    ``inflate`` (one plus one over the number of others)."""
+    p2 = pointing * pointing
+    return (cov[:, 0] + p2) * inflate, cov[:, 1] * inflate, (cov[:, 2] + p2) * inflate
+
+
+def _mahalanobis2(v: tuple[np.ndarray, np.ndarray, np.ndarray], x: np.ndarray,
+                  y: np.ndarray) -> np.ndarray:
+    """The squared Mahalanobis length of each (x, y) under its 2 x 2 covariance ``v``."""
+    a, b, c = v
+    m2: np.ndarray = (c * x ** 2 - 2 * b * x * y + a * y ** 2) / np.maximum(a * c - b * b, 1e-12)
+    return m2
+
+
 def _pointing(d_h: np.ndarray, d_v: np.ndarray, cov: np.ndarray, inflate: np.ndarray) -> float:
     """The pointing scatter (degrees, per axis) that makes the median of the shots' squared
     Mahalanobis distances that of a 2-D normal's (2 ln 2): robust to the few shots that moved.
     0 when the sensors' noise alone explains the scatter."""
     def median_m2(p: float) -> float:
-        a, b, c = ((cov[:, 0] + p * p) * inflate, cov[:, 1] * inflate,
-                   (cov[:, 2] + p * p) * inflate)
-        det = np.maximum(a * c - b * b, 1e-12)
-        return float(np.median((c * d_h ** 2 - 2 * b * d_h * d_v + a * d_v ** 2) / det))
+        return float(np.median(_mahalanobis2(_scatter(cov, inflate, p), d_h, d_v)))
     target = 2 * math.log(2)
     if len(d_h) == 0 or median_m2(0.0) <= target:
         return 0.0
@@ -808,14 +822,11 @@ def _limits(cal: np.ndarray, across: np.ndarray, up: np.ndarray, d_h: np.ndarray
     inflate = 1.0 + 1.0 / np.maximum(others, 1.0)
     use = keep & valid & (moved > 0)
     p = _pointing(d_h[use], d_v[use], cov[use], inflate[use]) if use.sum() >= 6 else 0.0
-    a, b, c = (cov[:, 0] + p * p) * inflate, cov[:, 1] * inflate, (cov[:, 2] + p * p) * inflate
     u = np.hypot(d_h, d_v)
     uh = np.divide(d_h, u, out=np.zeros_like(u), where=u > 0)
     uv = np.divide(d_v, u, out=np.ones_like(u), where=u > 0)
-    det = np.maximum(a * c - b * b, 1e-12)
     # The scatter in the sense of each shot's deviation: 1 / sqrt(u' V^-1 u).
-    sense = 1.0 / np.sqrt(np.maximum((c * uh ** 2 - 2 * b * uh * uv + a * uv ** 2) / det,
-                                     1e-12))
+    sense = 1.0 / np.sqrt(np.maximum(_mahalanobis2(_scatter(cov, inflate, p), uh, uv), 1e-12))
     sense = np.where(use.sum() >= 6, sense, 0.0)
     return (np.hypot(np.maximum(MOVED_DEG, SPREAD_K * sense), _settling("moved", bound_rms_deg)),
             math.hypot(max(FIELD_STRENGTH, SPREAD_K * s_m),
@@ -861,7 +872,7 @@ def _settled_limit(p: Problem, bound_rms_deg: float) -> float:
 
 def _with_limit(p: Problem, bound_rms_deg: float) -> Problem:
     """The problem with its limit widened by the running fit's uncertainty (as judged)."""
-    if p.code not in ("moved", "iron-angle"):
+    if _settling(p.code, bound_rms_deg) == 0.0:
         return p
     return Problem(p.code, p.shots, p.text, p.value,
                    round(_settled_limit(p, bound_rms_deg), 4))
