@@ -109,6 +109,7 @@ class GuidedRunner:
                                    firmware=s.identity.firmware.short)
                 self._emit(gs.start())
                 s.calibration_mode = True
+                self.dm.emit("mode", calibration_mode=True)
                 reason = None
                 while reason is None:
                     reason = gs.take(on_update=self._emit,
@@ -133,6 +134,7 @@ class GuidedRunner:
                         self.error = str(e)
                 mode_off = gs.finish()
                 s.calibration_mode = not mode_off if mode_off is not None else True
+                self.dm.emit("mode", calibration_mode=s.calibration_mode)
                 out = gs.summary(stored=stored, pf=pf, mode_off=mode_off).to_dict()
                 out["result_id"] = None if stored is None else int(stored.id)
                 out["calibration_id"] = cal_id

@@ -65,14 +65,6 @@ function draw(u) {
   main.querySelector("#guided-problems").innerHTML = u.problems.map((p) => `<p class="error problem">${esc(p.text)}</p>`).join("");
 }
 
-// The Instrument page's calibration-mode pill, kept as the session switches the mode.
-function setMode(on) {
-  const pill = document.getElementById("mode-pill");
-  if (!pill) return;
-  pill.className = `pill ${on ? "on" : "off"}`;
-  pill.textContent = on ? "on" : "off";
-}
-
 function mount() {
   const main = document.getElementById("main");
   if (!main.querySelector("#connect") || main.querySelector("#guided")) return;
@@ -83,12 +75,11 @@ function mount() {
   let resultId = null;
   get("/api/device").then((s) => {
     const source = new EventSource(`/api/device/events?after=${s.last_event}`);
-    source.addEventListener("guided", (e) => { if (e.data) { setMode(true); draw(JSON.parse(e.data)); } });
+    source.addEventListener("guided", (e) => { if (e.data) draw(JSON.parse(e.data)); });
     source.addEventListener("guided-done", (e) => {
       if (!e.data) return;
       const d = JSON.parse(e.data);
       resultId = d.result_id;
-      setMode(!d.mode_off);
       say(d.result ? `Stopped (${esc(d.stop_reason)}) after ${d.shots} shots. Result ${d.result_id}: verdict <b>${esc(d.result.verdict.level)}</b>, `
         + `uncertainty ${fmt(d.result.bound_rms_deg ?? d.result.running_bound_rms_deg, 3)} deg RMS, `
         + `${fmt(d.result.bound_worst_deg ?? d.result.running_bound_worst_deg, 3)} worst. Calibration mode ${d.mode_off ? "off" : "still on"}.`

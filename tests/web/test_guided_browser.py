@@ -1,0 +1,52 @@
+"""The guided calibration on the workbench's Instrument page, in a real browser, against the
+simulated instrument played by a simulated caver: screenshots at the start, halfway and the
+stop go to tests/artifacts/web."""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+from distoxcal.device.sim import PtyServer, SimulatedInstrument
+from distoxcal.device.sim.caver import Caver
+from distoxcal.web import WorkbenchServer
+
+from .conftest import go, shot
+
+
+def test_the_guided_session_on_the_instrument_page(page: Any, server: WorkbenchServer) -> None:
+    sim = SimulatedInstrument("x310", shots=Caver(15), shot_interval=0.25, retransmit=0.05)
+    with PtyServer(sim) as pty:
+        go(page, server, "/instrument")
+        page.wait_for_selector("#guided")
+        page.fill("#connect-form [name=port]", pty.path)
+        page.click("#connect-button")
+        page.wait_for_selector("#connected")
+        page.click("#guided-start")
+        page.wait_for_function("document.querySelector('#guided-next').textContent"
+                               ".startsWith('Next:')")
+        shot(page, "guided-start")
+        # Halfway, read in one go (the page moves on with every shot): 20 shots or more, not
+        # stopped yet, the bound with its 95% limit shown, and the mode pill on.
+        page.wait_for_function("""() => {
+            const rule = document.querySelector('#guided-stop-rule').textContent;
+            return parseInt(rule) >= 20 && rule.includes('19 times in 20')
+              && document.querySelector('#guided-next').textContent.startsWith('Next:')
+              && document.querySelector('#mode-pill').textContent === 'on'; }""",
+                               timeout=60_000, polling=50)
+        shot(page, "guided-halfway")
+        page.wait_for_selector("#guided-result .okmsg", timeout=90_000)
+        # the session switched the mode off, and the page's mode event says so
+        page.wait_for_function("document.querySelector('#mode-pill').textContent === 'off'")
+        shot(page, "guided-stop")
+        assert page.inner_text("#guided-next").startswith("Stop: enough")
+        assert "uncertainty 0." in page.inner_text("#guided-result")
+        assert "verdict good" in page.inner_text("#guided-result")
+        assert "Calibration mode on." in page.inner_text("#event-log")
+        page.on("dialog", lambda d: d.accept())
+        page.click("#guided-write")
+        end = time.monotonic() + 30
+        while "written" not in page.inner_text("#guided-result") and time.monotonic() < end:
+            time.sleep(0.1)
+        assert "written" in page.inner_text("#guided-result")
+    assert not sim.calibration_mode
