@@ -107,9 +107,18 @@ FIELD_STRENGTH = 0.012
 shot is named as near iron: the sensors' noise alone keeps |M| within about 0.2% per shot
 (under 1% in every simulated clean session), iron moves it by percents."""
 
-FIELD_ANGLE_DEG = 0.7
+FIELD_ANGLE_DEG = 0.8
 """Degrees a shot's calibrated angle between G and M may lie from the median before it is
-named as near iron: the noise alone scatters it by about 0.2 degrees per shot."""
+named as near iron: the noise alone scatters it by about 0.2 degrees per shot (0.21 to 0.23
+measured as judged, against a fit without the shot, in simulated sessions), and the smallest
+fault worth repeating, 1 degree, is 5 of those."""
+
+ANGLE_K = 3.5
+"""Times the session's robust spread of the G-M angle beyond which (and beyond the floor) a
+shot is named: lower than :data:`SPREAD_K`, since the angle's faults are only about 5 times its
+noise and its tail is close to a normal's (in 7,600 judgements of clean shots in simulated
+sessions, 0.1% lay beyond 3.5 times the spread that carries the running fit's uncertainty,
+against 0.05% for a normal). With 4.5, a fault of 1 to 1.5 degrees was missed one time in 5."""
 
 NAMED_WITHIN = 2
 """Shots after its own (or after the running fit's start, for a shot taken before it) during
@@ -453,7 +462,8 @@ class Guide:
         unsound = [(s.number, float(a)) for s, ok, a in zip(self._shots, sound, gm_angle,
                                                             strict=True) if not ok]
         n = len(every)
-        if self._fit_start is None and len(raw) >= FIT_FROM:
+        starts = self._fit_start is None and len(raw) >= FIT_FROM
+        if starts:
             self._fit_start = self._count
         open_ = np.array([self._reopen or self._open(k) for k in numbers], dtype=bool)
         gm = raw / 24000.0
@@ -509,6 +519,10 @@ class Guide:
                     held.add(worst[0])
                     problems.append(worst[1])
                     fit = self._fit(raw, groups, held) or fit
+        if starts and fit is None:
+            # The running fit has not started after all (a suspect held out leaves too few):
+            # the shots before it stay open until it does.
+            self._fit_start = None
         problems = _roll_problems(o, groups, numbers) + problems
         placements, group_status, slots = _place(o, groups, dirs, numbers, held, problems,
                                                  fit is not None)
@@ -831,13 +845,19 @@ def _limits(cal: np.ndarray, across: np.ndarray, up: np.ndarray, d_h: np.ndarray
     return (np.hypot(np.maximum(MOVED_DEG, SPREAD_K * sense), _settling("moved", bound_rms_deg)),
             math.hypot(max(FIELD_STRENGTH, SPREAD_K * s_m),
                        _settling("iron-field", bound_rms_deg)),
-            math.hypot(max(FIELD_ANGLE_DEG, SPREAD_K * s_a),
+            math.hypot(max(FIELD_ANGLE_DEG, ANGLE_K * s_a),
                        _settling("iron-angle", bound_rms_deg)))
 
 
 CANDIDATES = 6
 """Shots near a limit (over half of it) judged again under a fit without them, at most: a fit
 that took a bad shot in absorbs part of its fault."""
+
+
+CLOSE = 0.05
+"""Of the candidates over their limits, those whose removal leaves the other shots' largest
+score (deviation over limit) within this of the lowest are judged alike: the furthest off of
+them is named first."""
 
 
 SETTLE_MOVED = 2.0
@@ -847,12 +867,13 @@ degrees (the running fit's bound) can hold up to about twice ``b`` of the calibr
 in quadrature by this many times the bound."""
 
 
-SETTLE_ANGLE = 1.2
+SETTLE_ANGLE = 0.5
 """The same for the G-M angle: a shot's angle judged under a calibration of the others carries
-that calibration's error at the shot's orientation, about a third of the running bound's RMS
-at one shot's noise (measured in simulated clean sessions: 0.22 degrees of scatter at the fit's
-start against 0.21 with 48 shots); kept at the floor's 3.4 of those, the limit is widened in
-quadrature by this many times the bound."""
+that calibration's error at the shot's orientation, about 0.4 times the running bound's RMS
+(measured in simulated clean sessions, the fitted angles against the true ones: 0.13 degrees at
+the fit's start, bound 0.35, and 0.07 at 56 shots, bound 0.16); the session's spread of the
+angle already carries part of it, so the limit is widened in quadrature by half the bound
+(which, at :data:`ANGLE_K`, keeps about 1.75 times the bound's share in the limit)."""
 
 
 def _settling(code: str, bound_rms_deg: float) -> float:
@@ -890,13 +911,16 @@ def _worst(raw: np.ndarray, cal: np.ndarray, groups: np.ndarray, numbers: list[i
     score, moved, dev_m, dev_a, lim = _scores(cal, groups, keep, bound_rms_deg)
     score = np.where(keep if open_ is None else keep & open_, score, 0.0)
     order = [int(i) for i in np.argsort(-score)[:CANDIDATES] if score[i] > 0.5]
-    best: tuple[float, int, float, float, float] | None = None
+    # Each candidate over its limit: (the largest score of the other shots under the fit
+    # without it, its own score, the shot, its three deviations).
+    rows: list[tuple[float, float, int, float, float, float]] = []
     for i in order:
         c = _quick_fit(raw, groups, held | {i})
-        if c is None:  # too few shots for a linear fit without it: as the fit with it saw it
-            row = (float(score[i]), i, float(moved[i]), float(dev_m[i]), float(dev_a[i]))
-            if row[0] > 1.0 and (best is None or row[0] > best[0]):
-                best = row
+        if c is None:  # too few shots for a fit without it: as the fit with it saw it, and
+            # only a clear fault (see UNFITTED_K)
+            if score[i] > UNFITTED_K:
+                rows.append((math.inf, float(score[i]), i, float(moved[i]), float(dev_m[i]),
+                             float(dev_a[i])))
             continue
         k2 = keep.copy()
         k2[i] = False
@@ -907,13 +931,22 @@ def _worst(raw: np.ndarray, cal: np.ndarray, groups: np.ndarray, numbers: list[i
         mv_i = math.sqrt(moved[i] * mv[i])
         dm_i = math.copysign(math.sqrt(abs(dev_m[i] * dm[i])), dm[i])
         da_i = math.copysign(math.sqrt(abs(dev_a[i] * da[i])), da[i])
-        row = (max(mv_i / lim[0][i], abs(dm_i) / lim[1], abs(da_i) / lim[2]),
-               i, mv_i, dm_i, da_i)
-        if row[0] > 1.0 and (best is None or row[0] > best[0]):
-            best = row
-    if best is None:
+        own = max(mv_i / lim[0][i], abs(dm_i) / lim[1], abs(da_i) / lim[2])
+        if own > 1.0:
+            others = np.maximum(np.maximum(mv / lim[0], np.abs(dm) / lim[1]),
+                                np.abs(da) / lim[2])
+            rows.append((float(np.max(others[k2], initial=0.0)), float(own), i, mv_i, dm_i,
+                         da_i))
+    if not rows:
         return None
-    sc_i, i, mv_i, dm_i, da_i = best
+    # The shot whose removal leaves the others closest to their limits is the one at fault,
+    # before one that lies further off by itself: a shot that moved drags the fit, which then
+    # shows another shot of its group off in its G-M angle (removing that one leaves the moved
+    # shot, removing the moved one leaves both within their limits). Within CLOSE of the best,
+    # the shot furthest off.
+    least = min(r[0] for r in rows)
+    best = max((r for r in rows if r[0] <= least + CLOSE), key=lambda r: r[1])
+    _, sc_i, i, mv_i, dm_i, da_i = best
     n = numbers[i]
     if mv_i / lim[0][i] >= sc_i:
         return i, Problem("moved", (n,), f"shot {n} is {mv_i:.1f} deg off its group: repeat "
