@@ -65,7 +65,8 @@ class Truth:
         with np.errstate(divide="ignore", invalid="ignore"):
             g = 2.0 * q / (1.0 + np.sqrt(np.maximum(1.0 + 4.0 * n * q, 0.0)))
         m = np.linalg.solve(self.aM, (m_unit - self.bM).T).T
-        return np.hstack([g, m]) * FV
+        out: np.ndarray = np.hstack([g, m]) * FV
+        return out
 
 
 def _rot(az: np.ndarray, cl: np.ndarray, roll: np.ndarray, dip: float) -> tuple[np.ndarray, ...]:

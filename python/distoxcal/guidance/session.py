@@ -780,8 +780,9 @@ def _direction_noise(cal: np.ndarray, across: np.ndarray, up: np.ndarray, sigma_
     jv = np.einsum("kni,ni->kn", jac, up)
     s2 = np.array([sigma_g] * 3 + [sigma_m] * 3)[:, None] ** 2
     rad2 = math.degrees(1.0) ** 2
-    return np.stack([np.sum(s2 * jh * jh, axis=0), np.sum(s2 * jh * jv, axis=0),
-                     np.sum(s2 * jv * jv, axis=0)], axis=1) * rad2
+    cov: np.ndarray = np.stack([np.sum(s2 * jh * jh, axis=0), np.sum(s2 * jh * jv, axis=0),
+                                np.sum(s2 * jv * jv, axis=0)], axis=1) * rad2
+    return cov
 
 
 def _scatter(cov: np.ndarray, inflate: np.ndarray, pointing: float
