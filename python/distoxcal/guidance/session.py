@@ -98,9 +98,11 @@ it is named as moved. A careful caver's shots of a group scatter by about 0.3 de
 (their distance from the others' mean about 0.5), so 1.5 is beyond any careful pointing; the
 smallest move worth repeating, 3 degrees, is twice the limit."""
 
-DOUBLED_ROLL_DEG = 20.0
+DOUBLED_ROLL_DEG = 30.0
 """Two shots of a group closer than this in roll stand for one roll: a roll was skipped or
-taken twice. Rolls a quarter turn apart held within +-15 degrees stay 60 apart."""
+taken twice. Rolls a quarter turn apart held within +-15 degrees stay 60 apart, and a skipped
+roll (two shots within 20 degrees, as the simulated caver makes it) measures up to a degree
+or so more than it was turned: at 20 such a skip of 19.5 degrees went unnamed."""
 
 FIELD_STRENGTH = 0.012
 """Relative deviation of a shot's calibrated |M| from the session's median beyond which the
@@ -861,15 +863,8 @@ score (deviation over limit) within this of the lowest are judged alike: the fur
 them is named first."""
 
 
-SETTLE_MOVED = 2.0
-"""A shot's distance from the rest of its group under a calibration of RMS uncertainty ``b``
-degrees (the running fit's bound) can hold up to about twice ``b`` of the calibration's own error
-(the error turns with the roll: opposite rolls see it opposite), so the moved limit is widened
-in quadrature by this many times the bound."""
-
-
 SETTLE_ANGLE = 0.5
-"""The same for the G-M angle: a shot's angle judged under a calibration of the others carries
+"""A shot's G-M angle judged under a calibration of the others carries
 that calibration's error at the shot's orientation, about 0.4 times the running bound's RMS
 (measured in simulated clean sessions, the fitted angles against the true ones: 0.13 degrees at
 the fit's start, bound 0.35, and 0.07 at 56 shots, bound 0.16); the session's spread of the
@@ -879,11 +874,13 @@ angle already carries part of it, so the limit is widened in quadrature by half 
 
 def _settling(code: str, bound_rms_deg: float) -> float:
     """What the running fit's own uncertainty (its bound's RMS, degrees) adds to a problem's
-    limit, in the limit's unit: the moved and the G-M angle limits are widened. The |M| limit
-    is not: the robust spread of the session already carries most of it, and widening it too
-    lost small iron mistakes in simulated sessions."""
-    if code == "moved":
-        return SETTLE_MOVED * bound_rms_deg
+    limit, in the limit's unit: only the G-M angle's is widened. The |M| limit is not: the
+    robust spread of the session already carries most of it, and widening it too lost small
+    iron mistakes in simulated sessions. Nor is the moved one: in simulated sessions a clean
+    shot's distance from its group, over the scatter expected (:func:`_limits`), is the same
+    under a loose early fit (bound 0.35 to 0.7 degrees) as under a settled one (below 0.25),
+    since the pointing scatter measured from the session's shots carries the fit's error too;
+    widened by twice the bound, a 3 degree move was missed at the fit's start."""
     return SETTLE_ANGLE * bound_rms_deg if code == "iron-angle" else 0.0
 
 
