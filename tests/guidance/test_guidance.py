@@ -153,8 +153,9 @@ def test_a_clean_session_names_nothing_and_stops_honestly(seed: int) -> None:
 def test_a_clean_shot_is_not_named_under_a_fit_not_yet_settled() -> None:
     # Seed 27 of benches/guided.py: its 18th shot (level, true directions of its group within
     # 0.2 deg of each other) was named as 2.1 deg off its group under the 19-shot fit, whose own
-    # error (bound 0.68 deg RMS) turned the group's rolls 2.8 deg apart. The moved limit now
-    # carries the running fit's uncertainty.
+    # error (bound 0.68 deg RMS) turned the group's rolls 2.8 deg apart. The moved limit is
+    # each shot's expected scatter, whose pointing part is measured from the session's shots
+    # and so carries the loose fit's error too.
     caver, guide = Caver(27), Guide()
     run = guided_session(caver, guide, max_shots=40)
     u19 = next(u for u in run.updates if u.n_shots == 19)
@@ -373,3 +374,50 @@ def test_a_reading_that_gives_no_direction_is_named_and_the_session_goes_on() ->
     assert named == set(broken)
     assert guide.last.stop.ready and guide.last.fit is not None
     assert caver.score(guide.last.fit.coefficients) <= DEFAULT_TARGET
+
+
+# Sessions of benches/guided.py (target 0.3, one mistake of each kind) whose mistakes the rules
+# of 2026-12-15 missed (16, 17, 20, 43, 72), or a step of their change did (30, 80). The
+# mistakes are drawn as the benchmark draws them (their kinds and shots from the seed, their
+# sizes by the caver as it makes them), so that each session is the benchmark's to the last
+# count; the sizes it drew are checked too.
+BENCH_MISSED = {
+    # G-M angle faults of 1.05 to 1.32 deg, at or after the fit's start: the angle limit was
+    # 4.5 times the session's spread and widened by 1.2 times the running bound (0.9 to 1.3 deg)
+    16: {13: 1.292}, 17: {18: 1.318}, 20: {11: 1.049}, 72: {31: 1.107},
+    # a 3.2 deg move before the fit's start: the fit it dragged showed the next shot of its
+    # group 1.3 deg off in its G-M angle, and that shot was named (and then the one after)
+    30: {9: 3.218},
+    # a 3.3 deg move before the fit's start, 2.32 deg off as judged: the moved limit widened by
+    # twice the loose early bound (0.53 deg) was 2.48
+    80: {6: 3.288},
+    # a skipped roll of 19.5 deg that measured just over the old 20 deg limit
+    43: {22: 19.451},
+}
+
+
+def _bench_mistakes(seed: int) -> list[Mistake]:
+    """The benchmark's mistakes of a seed: the four kinds in an order drawn from 10,000 plus the
+    seed, the first at shot 3 to 11, then every 7 shots."""
+    rng = np.random.default_rng(10_000 + seed)
+    kinds = ["moved", "skipped-roll", "iron-field", "iron-angle"]
+    rng.shuffle(kinds)
+    start = int(rng.integers(3, 12))
+    return [Mistake(k, start + 7 * j) for j, k in enumerate(kinds)]
+
+
+@pytest.mark.parametrize("seed", sorted(BENCH_MISSED))
+def test_mistakes_the_benchmark_once_missed_are_named_in_time(seed: int) -> None:
+    caver, guide = Caver(seed, mistakes=_bench_mistakes(seed)), Guide()
+    run = guided_session(caver, guide, max_shots=80)
+    sizes = {t.number: t.size for t in caver.made}
+    for shot, size in BENCH_MISSED[seed].items():
+        assert sizes[shot] == pytest.approx(size, abs=1e-3)
+    named = _named_in_time(run, caver)
+    assert len(named) == 4 and all(named.values()), (seed, named, [
+        (u.shot, p.text) for u in run.updates for p in u.problems])
+    # and no clean shot named on the way (seed 30: not the moved shot's neighbours)
+    made = set(sizes)
+    clean = {p.shots for u in run.updates for p in u.problems if not set(p.shots) & made}
+    assert clean == set(), (seed, clean)
+    assert run.stop_reason == "target"
