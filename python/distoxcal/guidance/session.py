@@ -112,15 +112,16 @@ shot is named as near iron: the sensors' noise alone keeps |M| within about 0.2%
 FIELD_ANGLE_DEG = 0.8
 """Degrees a shot's calibrated angle between G and M may lie from the median before it is
 named as near iron: the noise alone scatters it by about 0.2 degrees per shot (0.21 to 0.23
-measured as judged, against a fit without the shot, in simulated sessions), and the smallest
-fault worth repeating, 1 degree, is 5 of those."""
+as judged, against a fit without the shot), and the smallest fault worth repeating, 1 degree,
+is 5 of those. Measured over 100 simulated sessions with mistakes: of 7,600 judgements of
+clean shots none lay beyond the limit this floor sets, and of the 19 angle faults of 1 to 1.7
+degrees that a floor of 0.7 with limits widened more (4.5 times the spread, 1.2 times the
+bound) let through, 16 lie beyond it."""
 
 ANGLE_K = 3.5
-"""Times the session's robust spread of the G-M angle beyond which (and beyond the floor) a
-shot is named: lower than :data:`SPREAD_K`, since the angle's faults are only about 5 times its
-noise and its tail is close to a normal's (in 7,600 judgements of clean shots in simulated
-sessions, 0.1% lay beyond 3.5 times the spread that carries the running fit's uncertainty,
-against 0.05% for a normal). With 4.5, a fault of 1 to 1.5 degrees was missed one time in 5."""
+"""Times the session's robust spread of the G-M angle beyond which the angle limit rises above
+its floor: the spread of an instrument noisier than the simulated one. Lower than
+:data:`SPREAD_K`, since the angle's faults are only about 5 times its noise."""
 
 NAMED_WITHIN = 2
 """Shots after its own (or after the running fit's start, for a shot taken before it) during
@@ -864,12 +865,11 @@ them is named first."""
 
 
 SETTLE_ANGLE = 0.5
-"""A shot's G-M angle judged under a calibration of the others carries
-that calibration's error at the shot's orientation, about 0.4 times the running bound's RMS
-(measured in simulated clean sessions, the fitted angles against the true ones: 0.13 degrees at
-the fit's start, bound 0.35, and 0.07 at 56 shots, bound 0.16); the session's spread of the
-angle already carries part of it, so the limit is widened in quadrature by half the bound
-(which, at :data:`ANGLE_K`, keeps about 1.75 times the bound's share in the limit)."""
+"""A shot's G-M angle judged under a calibration of the others carries that calibration's
+error at the shot's orientation, about 0.4 times the running bound's RMS (measured in
+simulated clean sessions, the fitted angles against the true ones: 0.13 degrees at the fit's
+start, bound 0.35, and 0.07 at 56 shots, bound 0.16); the session's spread of the angle
+already carries part of it, so the limit is widened in quadrature by half the bound."""
 
 
 def _settling(code: str, bound_rms_deg: float) -> float:
