@@ -95,8 +95,9 @@ direction of the design 45 degrees away."""
 MOVED_DEG = 2.0
 """Degrees a shot's calibrated direction may lie from the mean of the rest of its group before
 it is named as moved. A careful caver's shots of a group scatter by about 0.3 degrees each
-(their distance from the others' mean about 0.5), so 1.5 is beyond any careful pointing; the
-smallest move worth repeating, 3 degrees, is twice the limit."""
+(their distance from the others' mean about 0.5), so 2 is beyond any careful pointing; the
+smallest move worth repeating, 3 degrees, is 1.5 times the limit (and, judged, about 2.3 to 2.7
+degrees off in simulated sessions: a fit with the shot in takes part of its move)."""
 
 DOUBLED_ROLL_DEG = 30.0
 """Two shots of a group closer than this in roll stand for one roll: a roll was skipped or
@@ -827,10 +828,11 @@ def _limits(cal: np.ndarray, across: np.ndarray, up: np.ndarray, d_h: np.ndarray
             ) -> tuple[np.ndarray, float, float]:
     """The limits of a session: each at least its stated floor, and wider where the session's
     own shots scatter more (a loose early calibration, a noisy instrument, a shaky hand). The
-    field limits are :data:`SPREAD_K` times the robust spread of |M| and of the G-M angle. The
-    moved limit is each shot's own: :data:`SPREAD_K` times the scatter expected in the sense it
-    moved, from the sensors' noise (the spreads of |M| and of the angle give it) carried to its
-    direction at its orientation, plus the pointing scatter the session's shots show."""
+    field limits are :data:`SPREAD_K` times the robust spread of |M| and :data:`ANGLE_K` times
+    that of the G-M angle. The moved limit is each shot's own: :data:`SPREAD_K` times the
+    scatter expected in the sense it moved, from the sensors' noise (the spreads of |M| and of
+    the angle give it) carried to its direction at its orientation, plus the pointing scatter
+    the session's shots show."""
     s_m = 1.4826 * float(np.median(np.abs(dev_m[keep])))
     s_a = 1.4826 * float(np.median(np.abs(dev_a[keep])))
     # |M| scatters by the magnetometer's noise along M; the G-M angle by both sensors' across.
