@@ -60,6 +60,10 @@ def named_in_time(run: GuidedRun, caver: Caver) -> tuple[int, int, int]:
     return len(caver.made), ok, len(false)
 
 
+FIRMWARE = "2.5"
+"""The simulated DistoX2's firmware (``device simulate --family x310``): it accepts non-linear
+terms, so ``auto`` weighs them as ``device calibrate`` does on that instrument."""
+
 MAX_SHOTS = {0.3: 80, 0.15: 120}
 """``--max-shots`` of each target: the default 80 at 0.3; at 0.15 the bound's worst direction
 needs about 1.5 times the standard 56 shots, so 120 lets most sessions reach it."""
@@ -73,7 +77,8 @@ def session(seed: int, target: float, with_mistakes: bool) -> dict[str, Any]:
     run = guided_session(caver, guide, max_shots=MAX_SHOTS[target])
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        final = distoxcal.calibrate(guide.shots(), algorithm="auto", family="x310")
+        final = distoxcal.calibrate(guide.shots(), algorithm="auto", family="x310",
+                                    firmware=FIRMWARE)
     made, ok, false = named_in_time(run, caver)
     times = [u.elapsed_ms for u in run.updates if u.event == "shot" and u.fit is not None]
     return {"shots": run.taken, "reason": run.stop_reason, "true": caver.score(final.coefficients),
@@ -89,7 +94,7 @@ def fixed(seed: int) -> dict[str, Any]:
     shots = distoxcal.Shots.from_arrays(np.array(rows), groups=np.repeat(np.arange(1, 15), 4))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        r = distoxcal.calibrate(shots, algorithm="auto", family="x310")
+        r = distoxcal.calibrate(shots, algorithm="auto", family="x310", firmware=FIRMWARE)
     return {"true": caver.score(r.coefficients)}
 
 
