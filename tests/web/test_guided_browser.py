@@ -43,6 +43,14 @@ def test_the_guided_session_on_the_instrument_page(page: Any, server: WorkbenchS
         assert "uncertainty 0." in page.inner_text("#guided-result")
         assert "verdict good" in page.inner_text("#guided-result")
         assert "Calibration mode on." in page.inner_text("#event-log")
+        # the sphere shows the 14 directions of the design, their filled rolls adding up to the
+        # slots its title counts, inside its frame (the horizon, +-45 deg, the first heading)
+        sphere = page.evaluate("""() => { const el = document.getElementById('guided-sphere');
+            return {text: el.data[0].text, title: el.layout.title.text,
+                    frame: el.data.slice(2).map((t) => t.name)}; }""")
+        assert len(sphere["text"]) == 14
+        assert sum(int(t.split("/")[0]) for t in sphere["text"]) == int(sphere["title"].split()[0])
+        assert {"clino 0", "clino 45", "clino -45", "heading 0"} <= set(sphere["frame"])
         page.on("dialog", lambda d: d.accept())
         page.click("#guided-write")
         end = time.monotonic() + 30

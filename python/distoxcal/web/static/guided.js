@@ -25,6 +25,22 @@ function unit(heading, clino) {
   return [Math.cos(c) * Math.cos(h), Math.cos(c) * Math.sin(h), Math.sin(c)];
 }
 
+// The sphere's frame, drawn once: the horizon, the circles 45 deg up and down, and the meridian
+// of the first shot's heading (the design's headings count from it), so that the slots read as
+// directions a caver knows.
+const RINGS = (() => {
+  const ring = (pts, name) => ({ type: "scatter3d", mode: "lines", name, hoverinfo: "skip",
+    x: pts.map((p) => p[0]), y: pts.map((p) => p[1]), z: pts.map((p) => p[2]),
+    line: { color: "#c8c8c8", width: 2 } });
+  const steps = [...Array(73).keys()].map((k) => k * 5);
+  const out = [0, 45, -45].map((c) => ring(steps.map((h) => unit(h, c)), `clino ${c}`));
+  out.push(ring([...Array(37).keys()].map((k) => unit(0, k * 5 - 90)), "heading 0"));
+  out.push({ type: "scatter3d", mode: "text", name: "labels", hoverinfo: "skip",
+    x: [1.1, 0, 0], y: [0, 0, 0], z: [0, 1.12, -1.12], text: ["first shot's heading", "up", "down"],
+    textfont: { size: 10, color: "#777" } });
+  return out;
+})();
+
 function draw(u) {
   const Plotly = window.Plotly;
   const counts = u.slots.map((row) => row.filter((s) => s.length).length);
@@ -32,11 +48,14 @@ function draw(u) {
   const shots = u.placements.filter((p) => !p.held_out).map((p) => unit(p.heading, p.clino));
   Plotly.react("guided-sphere", [
     { type: "scatter3d", mode: "markers+text", name: "design", x: pts.map((p) => p[0]), y: pts.map((p) => p[1]), z: pts.map((p) => p[2]),
-      text: counts.map((c) => `${c}/4`), marker: { size: 10, color: counts, cmin: 0, cmax: 4, colorscale: [[0, "#d0d0d0"], [1, "#1a7f37"]] } },
+      text: counts.map((c) => `${c}/4`), textposition: "top center", textfont: { size: 11, color: "#333" },
+      marker: { size: 10, color: counts, cmin: 0, cmax: 4, colorscale: [[0, "#d0d0d0"], [1, "#1a7f37"]] } },
     { type: "scatter3d", mode: "markers", name: "shots", x: shots.map((p) => p[0]), y: shots.map((p) => p[1]), z: shots.map((p) => p[2]),
-      marker: { size: 3, color: "#1f4e9c" } }],
+      marker: { size: 3, color: "#1f4e9c" } },
+    ...RINGS],
   { title: { text: `${u.filled} of 56 slots` }, margin: { l: 0, r: 0, t: 30, b: 0 }, showlegend: false,
-    scene: { xaxis: { visible: false }, yaxis: { visible: false }, zaxis: { visible: false }, aspectmode: "cube" } },
+    scene: { xaxis: { visible: false }, yaxis: { visible: false }, zaxis: { visible: false }, aspectmode: "cube",
+      camera: { eye: { x: 0.95, y: -0.95, z: 0.5 } } } },
   { displayModeBar: false });
   const g = u.groups.length ? u.groups[u.groups.length - 1] : null;
   const rolls = g ? u.placements.filter((p) => p.group === g.group) : [];
