@@ -14,9 +14,10 @@ from pathlib import Path
 
 import pytest
 
+from distoxcal.cli.main import main
 from distoxcal.device import image_to_block, neutral_block
 from distoxcal.device.sim import PtyServer, SimulatedInstrument
-from distoxcal.device.sim.caver import Caver
+from distoxcal.device.sim.caver import Caver, Mistake
 from distoxcal.store import Store
 
 from ..device.conftest import cli_link, run_json
@@ -202,3 +203,32 @@ def test_single_keys_at_the_terminal(tmp_path: Path) -> None:
     deleted = [int(s) for s, k in zip(table.seq, table.shots.status, strict=True) if k]
     assert 3 in deleted and len(deleted) >= 2
     assert d["shots"] <= len(table.seq) - 2
+
+
+def test_a_result_whose_bound_is_above_the_target_says_so(tmp_path: Path,
+                                                           monkeypatch: pytest.MonkeyPatch,
+                                                           capsys: pytest.CaptureFixture[str]
+                                                           ) -> None:
+    # The README's simulated session (seed 3, a shot moved 5 deg at shot 22, a DistoX2 whose
+    # firmware takes non-linear terms): the stop rule holds under the running fit, and auto then
+    # chooses a non-linear fit, whose 27 coefficients leave a larger bound than the target.
+    caver = Caver(3, mistakes=[Mistake("moved", 22, 5.0)])
+    sim = SimulatedInstrument("x310", shots=caver, shot_interval=INTERVAL, retransmit=0.05)
+    db = tmp_path / "s.db"
+    with cli_link(sim, monkeypatch, FAST) as link:
+        # no --yes and no terminal: the write is not confirmed, after the result is told
+        got = main(["device", "calibrate", *link, "--instrument", "mine", "--add-instrument",
+                    "--calib", "c1", "--json", "--db", str(db)])
+        out = capsys.readouterr()
+    assert got == 0, out.err
+    d = json.loads(out.out)
+    r = d["result"]
+    assert d["stop_reason"] == "target" and d["written"] is False
+    assert r["running_bound_worst_deg"] <= 0.3 < r["bound_worst_deg"]
+    note = next(n for n in d["notes"] if n.startswith("the result auto chose has a bound"))
+    assert f"{r['bound_worst_deg']:.3f} deg" in note and "target 0.3" in note
+    # told once, before the write question
+    err = out.err.splitlines()
+    told = [i for i, line in enumerate(err) if line == f"note: {note}"]
+    asked = [i for i, line in enumerate(err) if line.startswith("not written:")]
+    assert len(told) == 1 and len(asked) == 1 and told[0] < asked[0], err

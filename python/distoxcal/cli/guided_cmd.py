@@ -182,6 +182,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
                         sys.stderr.write(f"{e}\n")
         stored = pf = outcome = None
         code = EXIT_OK
+        shown: set[str] = set()  # notes told before the write question, not told again
         if gs.paused or reason == "link-lost":
             mode_off = gs.finish() if reason != "link-lost" else None
             hint = (f"distoxcal device calibrate --calib {cal.name} --instrument {inst.name}")
@@ -199,6 +200,9 @@ def run_calibrate(args: argparse.Namespace) -> int:
                 sys.stderr.write(f"warning: {note}\n")  # carried by the result as data
             if not quiet and first is not None:
                 print(first.summary())  # its verdict and uncertainty included
+            for note in gs.notes:  # what the compute says of the result, before the question
+                sys.stderr.write(f"note: {note}\n")
+                shown.add(note)
             pf = gs.preflight(stored, force=args.force)
             for w in pf.warnings:
                 sys.stderr.write(f"warning: {w}\n")
@@ -220,7 +224,8 @@ def run_calibrate(args: argparse.Namespace) -> int:
             mode_off = gs.finish()
         summary = gs.summary(stored=stored, pf=pf, outcome=outcome, mode_off=mode_off)
     for note in summary.notes:
-        sys.stderr.write(f"note: {note}\n")
+        if note not in shown:
+            sys.stderr.write(f"note: {note}\n")
     if args.json:
         print_json(summary.to_dict())
     elif stored is not None:

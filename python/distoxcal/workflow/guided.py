@@ -233,7 +233,20 @@ class GuidedSession:
             # A shot a problem names and the caver kept is left out, as the running fit did.
             self.st.delete_shots(self.cal.id, held)
             self.notes.append("left out as named: shots " + ", ".join(map(str, held)))
-        return self.st.compute(self.cal.id, algorithm="auto", groups="file")
+        stored = self.st.compute(self.cal.id, algorithm="auto", groups="file")
+        first = stored.results[0] if stored.results else None
+        worst = None if first is None or first.ml is None else first.ml.bound_max_deg
+        fit = self.guide.last.fit
+        if fit is not None and worst is not None and \
+                fit.bound_worst_deg <= self.guide.target < worst:
+            # The stop was judged by the running fit (24 coefficients, its own noise estimate);
+            # auto may choose more coefficients, each one more to determine from the same shots.
+            self.notes.append(
+                f"the result auto chose has a bound of {worst:.3f} deg in its worst direction, "
+                f"above the target {self.guide.target:g} that the running fit met at the stop "
+                f"({fit.bound_worst_deg:.3f}): it fits more coefficients or sees more noise; "
+                "`calib compute --algorithm ml` gives the running fit's kind")
+        return stored
 
     def preflight(self, stored: Any, *, force: bool = False) -> Preflight:
         """The one pre-flight of a write of the stored result."""

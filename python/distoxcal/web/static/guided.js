@@ -102,6 +102,7 @@ function mount() {
       say(d.result ? `Stopped (${esc(d.stop_reason)}) after ${d.shots} shots. Result ${d.result_id}: verdict <b>${esc(d.result.verdict.level)}</b>, `
         + `uncertainty ${fmt(d.result.bound_rms_deg ?? d.result.running_bound_rms_deg, 3)} deg RMS, `
         + `${fmt(d.result.bound_worst_deg ?? d.result.running_bound_worst_deg, 3)} worst. Calibration mode ${d.mode_off ? "off" : "still on"}.`
+          + (d.notes.length ? ` Note: ${esc(d.notes.join("; "))}.` : "")
         : `Stopped (${esc(d.stop_reason)}) after ${d.shots} shots; ${esc(d.notes.join("; "))}`, d.result ? "okmsg" : "muted");
     });
     window.addEventListener("hashchange", () => source.close(), { once: true });
