@@ -22,20 +22,11 @@ from typing import Any
 import numpy as np
 
 import distoxcal
-from distoxcal.device.sim.caver import MISTAKES, Caver, GuidedRun, Mistake, guided_session
+from distoxcal.device.sim.caver import Caver, GuidedRun, guided_session, one_of_each
 from distoxcal.guidance import Guide
 
 ACCEPT = {"moved": ("moved",), "skipped-roll": ("doubled-roll",),
           "iron-field": ("iron-field", "iron-angle"), "iron-angle": ("iron-angle", "iron-field")}
-
-
-def mistakes_for(seed: int) -> list[Mistake]:
-    """One mistake of each kind, at shots a few apart, in random order."""
-    rng = np.random.default_rng(10_000 + seed)
-    kinds = list(MISTAKES)
-    rng.shuffle(kinds)
-    start = int(rng.integers(3, 12))
-    return [Mistake(k, start + 7 * j) for j, k in enumerate(kinds)]
 
 
 def named_in_time(run: GuidedRun, caver: Caver) -> tuple[int, int, int]:
@@ -71,7 +62,7 @@ needs about 1.5 times the standard 56 shots, so 120 lets most sessions reach it.
 
 def session(seed: int, target: float, with_mistakes: bool) -> dict[str, Any]:
     """One guided session and what came of it."""
-    mistakes = mistakes_for(seed) if with_mistakes else []
+    mistakes = one_of_each(seed) if with_mistakes else []
     caver = Caver(seed, mistakes=mistakes)
     guide = Guide(target=target)
     run = guided_session(caver, guide, max_shots=MAX_SHOTS[target])

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import distoxcal
-from distoxcal.device.sim.caver import SIZES, Caver, Mistake, guided_session
+from distoxcal.device.sim.caver import SIZES, Caver, Mistake, guided_session, one_of_each
 from distoxcal.errors import OptionError
 from distoxcal.guidance import (
     DEFAULT_TARGET,
@@ -378,8 +378,8 @@ def test_a_reading_that_gives_no_direction_is_named_and_the_session_goes_on() ->
 
 # Sessions of benches/guided.py (target 0.3, one mistake of each kind) whose mistakes the rules
 # of 2026-12-15 missed (16, 17, 20, 43, 72), or a step of their change did (30, 80). The
-# mistakes are drawn as the benchmark draws them (their kinds and shots from the seed, their
-# sizes by the caver as it makes them), so that each session is the benchmark's to the last
+# mistakes are the benchmark's (`one_of_each`: their kinds and shots from the seed, their
+# sizes drawn by the caver as it makes them), so that each session is the benchmark's to the last
 # count; the sizes it drew are checked too.
 BENCH_MISSED = {
     # G-M angle faults of 1.05 to 1.32 deg, at or after the fit's start: the angle limit was
@@ -396,19 +396,9 @@ BENCH_MISSED = {
 }
 
 
-def _bench_mistakes(seed: int) -> list[Mistake]:
-    """The benchmark's mistakes of a seed: the four kinds in an order drawn from 10,000 plus the
-    seed, the first at shot 3 to 11, then every 7 shots."""
-    rng = np.random.default_rng(10_000 + seed)
-    kinds = ["moved", "skipped-roll", "iron-field", "iron-angle"]
-    rng.shuffle(kinds)
-    start = int(rng.integers(3, 12))
-    return [Mistake(k, start + 7 * j) for j, k in enumerate(kinds)]
-
-
 @pytest.mark.parametrize("seed", sorted(BENCH_MISSED))
 def test_mistakes_the_benchmark_once_missed_are_named_in_time(seed: int) -> None:
-    caver, guide = Caver(seed, mistakes=_bench_mistakes(seed)), Guide()
+    caver, guide = Caver(seed, mistakes=one_of_each(seed)), Guide()
     run = guided_session(caver, guide, max_shots=80)
     sizes = {t.number: t.size for t in caver.made}
     for shot, size in BENCH_MISSED[seed].items():

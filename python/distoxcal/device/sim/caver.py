@@ -33,7 +33,8 @@ from distoxcal.errors import OptionError
 from distoxcal.guidance.design import DIRECTIONS, ORDER, ROLLS
 from distoxcal.simulate import Truth, _rot, _truth
 
-__all__ = ["MISTAKES", "SIZES", "Caver", "GuidedRun", "Mistake", "Taken", "guided_session"]
+__all__ = ["MISTAKES", "SIZES", "Caver", "GuidedRun", "Mistake", "Taken", "guided_session",
+           "one_of_each"]
 
 MISTAKES = ("moved", "skipped-roll", "iron-field", "iron-angle")
 """The mistakes a simulated caver can make."""
@@ -75,6 +76,17 @@ class Mistake:
         except ValueError:
             raise OptionError("mistake", text, "KIND@SHOT[:SIZE], KIND one of "
                               + ", ".join(MISTAKES)) from None
+
+
+def one_of_each(seed: int) -> list[Mistake]:
+    """One mistake of each kind, their order drawn from ``10000 + seed``, the first at shot 3 to
+    11 and the others every 7 shots after it; sizes drawn by the caver as it makes them (the
+    guided benchmark's cases with mistakes, and the tests that replay them)."""
+    rng = np.random.default_rng(10_000 + seed)
+    kinds = list(MISTAKES)
+    rng.shuffle(kinds)
+    start = int(rng.integers(3, 12))
+    return [Mistake(k, start + 7 * j) for j, k in enumerate(kinds)]
 
 
 @dataclass(frozen=True)
