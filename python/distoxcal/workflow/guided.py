@@ -234,8 +234,7 @@ class GuidedSession:
             self.st.delete_shots(self.cal.id, held)
             self.notes.append("left out as named: shots " + ", ".join(map(str, held)))
         stored = self.st.compute(self.cal.id, algorithm="auto", groups="file")
-        first = stored.results[0] if stored.results else None
-        worst = None if first is None or first.ml is None else first.ml.bound_max_deg
+        _, worst = _result_bound(stored)
         fit = self.guide.last.fit
         if fit is not None and worst is not None and \
                 fit.bound_worst_deg <= self.guide.target < worst:
@@ -274,16 +273,14 @@ class GuidedSession:
             first = stored.results[0] if stored.results else None
             verdict = getattr(first, "verdict", None)
             fit = self.guide.last.fit
+            rms, worst = _result_bound(stored)
             result = {"id": int(stored.id), "algorithm": stored.algorithm,
                       "coeff_hex": stored.coeff_hex,
                       "verdict": None if verdict is None else verdict.to_dict(),
                       "figures": dict(stored.figures),
                       "running_bound_rms_deg": None if fit is None else fit.bound_rms_deg,
                       "running_bound_worst_deg": None if fit is None else fit.bound_worst_deg,
-                      "bound_rms_deg": None if first is None or first.ml is None
-                      else first.ml.bound_rms_deg,
-                      "bound_worst_deg": None if first is None or first.ml is None
-                      else first.ml.bound_max_deg}
+                      "bound_rms_deg": rms, "bound_worst_deg": worst}
         return SessionSummary(
             self.cal.name, self.inst.name, len(self.guide.numbers),
             self.stop_reason or "user", paused=self.paused, result=result,
@@ -293,3 +290,12 @@ class GuidedSession:
             backup_id=self.backup_id, mode_off=mode_off,
             preflight=None if pf is None else pf.to_dict(), notes=list(self.notes),
             last=self.guide.last.to_dict())
+
+
+def _result_bound(stored: Any) -> tuple[float | None, float | None]:
+    """The bound (RMS, worst direction over the sphere, degrees) of a stored result's first
+    sensor set; None where it was not computed."""
+    first = stored.results[0] if stored.results else None
+    if first is None or first.ml is None:
+        return None, None
+    return first.ml.bound_rms_deg, first.ml.bound_max_deg
