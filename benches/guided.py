@@ -14,6 +14,7 @@ calibrate`` computes it) over 400 noise-free random orientations of the known tr
 from __future__ import annotations
 
 import argparse
+import itertools
 import platform
 import time
 import warnings
@@ -29,17 +30,18 @@ ACCEPT = {"moved": ("moved",), "skipped-roll": ("doubled-roll",),
           "iron-field": ("iron-field", "iron-angle"), "iron-angle": ("iron-angle", "iron-field")}
 
 
-def named_in_time(run: GuidedRun, caver: Caver) -> tuple[int, int, int]:
-    """(mistakes made, named in time, shots named without a mistake)."""
+def named_in_time(run: GuidedRun, caver: Caver) -> tuple[list[tuple[str, float, bool]], int]:
+    """Each mistake made (its kind, its size, named in time?) and the shots named without a
+    mistake."""
     start = next((u.shot for u in run.updates if u.fit is not None and u.shot), 10**9)
     made = {t.number: t for t in caver.made}
-    ok = 0
+    mistakes = []
     for t in caver.made:
         deadline = max(t.number, start) + 2
-        if any(t.number in p.shots and p.code in ACCEPT[t.mistake or ""]
-               for u in run.updates if u.shot is not None and u.shot <= deadline
-               for p in u.problems):
-            ok += 1
+        ok = any(t.number in p.shots and p.code in ACCEPT[t.mistake or ""]
+                 for u in run.updates if u.shot is not None and u.shot <= deadline
+                 for p in u.problems)
+        mistakes.append((t.mistake or "", float(t.size or 0.0), ok))
     false = set()
     for u in run.updates:
         for p in u.problems:
@@ -48,7 +50,28 @@ def named_in_time(run: GuidedRun, caver: Caver) -> tuple[int, int, int]:
                     false.add(p.shots)
             elif p.shots[0] not in made:
                 false.add(p.shots)
-    return len(caver.made), ok, len(false)
+    return mistakes, len(false)
+
+
+def true_angles(caver: Caver) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The G-M angle of every shot the caver took, under the true calibration, off the median
+    of the clean shots' (degrees), which shots are angle faults and which are clean: what a
+    check of each shot's own reading that knew the instrument perfectly would judge."""
+    f = caver.truth.fields(np.array(caver.raws, dtype=np.float64))
+    g, m = f[:, :3], f[:, 3:]
+    ang = np.degrees(np.arccos(np.clip(np.sum(g * m, axis=1) / (np.linalg.norm(g, axis=1)
+                                                                 * np.linalg.norm(m, axis=1)),
+                                       -1, 1)))
+    fault = np.array([t.mistake == "iron-angle" for t in caver.taken])
+    clean = np.array([t.mistake is None for t in caver.taken])
+    return ang - np.median(ang[clean]), fault, clean
+
+
+ORACLE_LIMITS = (0.6, 0.7, 0.75, 0.8, 0.9)
+"""G-M angle limits (degrees) at which the check that knows the truth is counted."""
+
+ANGLE_BINS = (1.0, 1.25, 1.5, 2.0, 3.0)
+"""Edges of the angle faults' sizes (degrees) for the rate named in time."""
 
 
 FIRMWARE = "2.5"
@@ -70,11 +93,13 @@ def session(seed: int, target: float, with_mistakes: bool) -> dict[str, Any]:
         warnings.simplefilter("ignore")
         final = distoxcal.calibrate(guide.shots(), algorithm="auto", family="x310",
                                     firmware=FIRMWARE)
-    made, ok, false = named_in_time(run, caver)
+    named, false = named_in_time(run, caver)
+    dev, fault, clean = true_angles(caver)
     times = [u.elapsed_ms for u in run.updates if u.event == "shot" and u.fit is not None]
     return {"shots": run.taken, "reason": run.stop_reason, "true": caver.score(final.coefficients),
             "running_true": caver.score(guide.last.fit.coefficients) if guide.last.fit else None,
-            "made": made, "named": ok, "false": false, "times": times,
+            "mistakes": named, "false": false, "times": times, "true_angle": dev,
+            "angle_fault": fault, "clean": clean,
             "worst": guide.last.fit.bound_worst_deg if guide.last.fit else None}
 
 
@@ -87,6 +112,31 @@ def fixed(seed: int) -> dict[str, Any]:
         warnings.simplefilter("ignore")
         r = distoxcal.calibrate(shots, algorithm="auto", family="x310", firmware=FIRMWARE)
     return {"true": caver.score(r.coefficients)}
+
+
+def angle_report(label: str, target: float, rs: list[dict[str, Any]]) -> str:
+    """A table row: the angle faults named in time by size, and what a check of each shot's own
+    reading under the true calibration does at each limit of :data:`ORACLE_LIMITS` (the faults
+    within the limit, which it misses; the sessions with a clean shot beyond it, which it
+    names)."""
+    sizes = [(size, ok) for r in rs for kind, size, ok in r["mistakes"] if kind == "iron-angle"]
+    cells = []
+    for lo, hi in itertools.pairwise(ANGLE_BINS):
+        inside = [ok for size, ok in sizes if lo <= size < hi or size == hi == ANGLE_BINS[-1]]
+        cells.append(f"{sum(inside)}/{len(inside)}" if inside else "-")
+    for lim in ORACLE_LIMITS:
+        missed = sum(int(np.sum(np.abs(r["true_angle"][r["angle_fault"]]) < lim)) for r in rs)
+        clean = sum(1 for r in rs if np.any(np.abs(r["true_angle"][r["clean"]]) > lim))
+        cells.append(f"{missed if sizes else '-'} / {clean}")
+    return f"| {label} | {target} | " + " | ".join(cells) + " |"
+
+
+def angle_header() -> str:
+    """The header of :func:`angle_report`'s table."""
+    bins = [f"named, {lo:g}-{hi:g} deg" for lo, hi in itertools.pairwise(ANGLE_BINS)]
+    lims = [f"true cal. at {lim:g} deg: faults within / sessions naming" for lim in ORACLE_LIMITS]
+    cols = ["case", "target", *bins, *lims]
+    return "| " + " | ".join(cols) + " |\n|" + "---|" * len(cols)
 
 
 def main() -> None:
@@ -108,6 +158,7 @@ def main() -> None:
           "naming a clean shot |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     times: list[float] = []
+    notes: list[str] = []
     for label, with_m in (("careful", False), ("with mistakes", True)):
         for target in (0.3, 0.15):
             if f"{'mistakes' if with_m else 'careful'}:{target:g}" not in cases:
@@ -118,8 +169,8 @@ def main() -> None:
             true = np.array([r["true"] for r in rs])
             by_rule = [r for r in rs if r["reason"] == "target"]
             honest = np.mean([r["true"] <= target for r in by_rule]) if by_rule else float("nan")
-            made = sum(r["made"] for r in rs)
-            named = sum(r["named"] for r in rs)
+            made = sum(len(r["mistakes"]) for r in rs)
+            named = sum(ok for r in rs for _, _, ok in r["mistakes"])
             false = sum(1 for r in rs if r["false"])
             for r in rs:
                 times += r["times"]
@@ -129,12 +180,19 @@ def main() -> None:
                   f"{np.percentile(true, 95):.3f} | {100 * honest:.0f}% of those stopped by "
                   f"the rule | {named}/{made} | {false}/{n} |", flush=True)
             print(f"<!-- {label} {target}: {time.perf_counter() - t0:.0f} s -->", flush=True)
+            notes.append(angle_report(label, target, rs))
     if "fixed" in cases:
         fx = np.array([fixed(s)["true"] for s in range(n)])
         print(f"| fixed 56-shot protocol, same cavers (careful) | - | - | 56 | 56 | "
               f"{np.median(fx):.3f} | {np.percentile(fx, 95):.3f} | "
               f"{100 * np.mean(fx <= 0.3):.0f}% <= 0.3, {100 * np.mean(fx <= 0.15):.0f}% <= 0.15 "
               "| - | - |")
+    if notes:
+        print("\nG-M angle faults named in time by size, and a check of each shot's own reading "
+              "under the true calibration (faults it misses / sessions in which it names a clean "
+              "shot):")
+        print(angle_header())
+        print("\n".join(notes))
     t = np.array(times)
     if not times:
         return

@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 from scipy.optimize import least_squares
 
 import distoxcal
@@ -260,3 +262,18 @@ def test_a_non_finite_result_is_never_converged_and_its_json_is_strict() -> None
     back = json.loads(bad.to_json(allow_nan=False))
     assert back["aG"][1][1] is None and back["dip_deg"] is None and not back["converged"]
     assert json.loads(r.to_json(allow_nan=False))["converged"]
+
+
+@given(st.integers(0, 10_000), st.floats(0.0, 0.05))
+def test_truth_fields_invert_the_raw_counts(seed: int, nl: float) -> None:
+    # A round trip through the simulator's own model: the fields a perfect calibration gives
+    # of the counts the truth makes from unit fields are those unit fields, non-linearity too.
+    from distoxcal.simulate import _rot, _truth
+
+    rng = np.random.default_rng(seed)
+    truth = _truth(rng, nl)
+    n = 20
+    g, m = _rot(rng.uniform(0, 2 * np.pi, n), np.arcsin(rng.uniform(-1, 1, n)),
+                rng.uniform(0, 2 * np.pi, n), np.radians(truth.dip))
+    back = truth.fields(truth.raw(g, m))
+    np.testing.assert_allclose(back, np.hstack([g, m]), atol=1e-9)

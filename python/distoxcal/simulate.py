@@ -68,6 +68,16 @@ class Truth:
         out: np.ndarray = np.hstack([g, m]) * FV
         return out
 
+    def fields(self, raw: np.ndarray) -> np.ndarray:
+        """The true calibrated fields (n, 6) of raw counts: the inverse of :meth:`raw`, so
+        noisy counts give the fields an instrument's perfect calibration would (unit vectors
+        but for the noise). What a check knowing the truth judges a shot by."""
+        r = np.atleast_2d(np.asarray(raw, dtype=np.float64)) / FV
+        g, m = r[:, :3], r[:, 3:6]
+        u = g + self.nL * g * g - 0.5 * self.nL
+        out: np.ndarray = np.hstack([(self.aG @ u.T).T + self.bG, (self.aM @ m.T).T + self.bM])
+        return out
+
 
 def _rot(az: np.ndarray, cl: np.ndarray, roll: np.ndarray, dip: float) -> tuple[np.ndarray, ...]:
     """Unit g and m in the device frame for orientations in radians (``calibration.md`` 4.5)."""
