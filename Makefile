@@ -93,6 +93,7 @@ bench: setup
 	$(PY) benches/sizes.py
 	$(PY) benches/startup.py
 	$(PY) benches/guided.py --sessions 100 --times
+	$(PY) benches/guided.py --leverage 100
 
 # An abi3 wheel for someone who only wants the tool: it installs with pip or pipx and runs
 # without Rust.

@@ -25,6 +25,8 @@ import numpy as np
 import distoxcal
 from distoxcal.device.sim.caver import Caver, GuidedRun, guided_session, one_of_each
 from distoxcal.guidance import Guide
+from distoxcal.guidance.session import _quick_fit  # the guide's own running fit
+from distoxcal.simulate import FV
 
 ACCEPT = {"moved": ("moved",), "skipped-roll": ("doubled-roll",),
           "iron-field": ("iron-field", "iron-angle"), "iron-angle": ("iron-angle", "iron-field")}
@@ -53,15 +55,19 @@ def named_in_time(run: GuidedRun, caver: Caver) -> tuple[list[tuple[str, float, 
     return mistakes, len(false)
 
 
+def gm_angle(fields: np.ndarray) -> np.ndarray:
+    """The angle between G and M (degrees) of calibrated fields, shape (n, 6)."""
+    g, m = fields[:, :3], fields[:, 3:]
+    cos = np.sum(g * m, axis=1) / (np.linalg.norm(g, axis=1) * np.linalg.norm(m, axis=1))
+    out: np.ndarray = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+    return out
+
+
 def true_angles(caver: Caver) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The G-M angle of every shot the caver took, under the true calibration, off the median
     of the clean shots' (degrees), which shots are angle faults and which are clean: what a
     check of each shot's own reading that knew the instrument perfectly would judge."""
-    f = caver.truth.fields(np.array(caver.raws, dtype=np.float64))
-    g, m = f[:, :3], f[:, 3:]
-    ang = np.degrees(np.arccos(np.clip(np.sum(g * m, axis=1) / (np.linalg.norm(g, axis=1)
-                                                                 * np.linalg.norm(m, axis=1)),
-                                       -1, 1)))
+    ang = gm_angle(caver.truth.fields(np.array(caver.raws, dtype=np.float64)))
     fault = np.array([t.mistake == "iron-angle" for t in caver.taken])
     clean = np.array([t.mistake is None for t in caver.taken])
     return ang - np.median(ang[clean]), fault, clean
@@ -139,6 +145,58 @@ def angle_header() -> str:
     return "| " + " | ".join(cols) + " |\n|" + "---|" * len(cols)
 
 
+LEVERAGE_AT = (16, 18, 20, 24, 28, 32, 40, 56)
+"""Shot counts at which :func:`leverage` measures."""
+
+
+def leverage(seeds: int) -> str:
+    """How much of a shot's G-M angle fault the running fit takes up, by shot count: a 1 degree
+    fault put into one shot's reading (as the simulated caver makes it: M turned across G),
+    the guide's quick fit with that shot in, and the part of the fault its angle deviation
+    lost (the shot's leverage h; the guide's judged statistic keeps the root of 1 - h of a
+    fault and the whole of the noise). Careful cavers following the design by themselves."""
+    out: dict[int, list[float]] = {n: [] for n in LEVERAGE_AT}
+
+    def angle(cal: np.ndarray) -> np.ndarray:
+        a = gm_angle(cal)
+        dev: np.ndarray = a - np.median(a)
+        return dev
+
+    for seed in range(seeds):
+        caver = Caver(seed)
+        for _ in range(max(LEVERAGE_AT)):
+            caver.take()
+        raws = np.array(caver.raws, dtype=np.float64)
+        t = caver.truth
+        for n in LEVERAGE_AT:
+            raw = raws[:n]
+            groups = np.repeat(np.arange(1, n // 4 + 2), 4)[:n]
+            base = _quick_fit(raw, groups, set())
+            if base is None:
+                continue
+            a0 = angle(base.apply(raw))
+            for i in range(0, n, 2):
+                f = t.fields(raw[i])[0]
+                g, m = f[:3], f[3:]
+                axis = np.cross(g, m) / np.linalg.norm(np.cross(g, m))
+                a = np.radians(1.0)
+                turned = m * np.cos(a) + np.cross(axis, m) * np.sin(a)
+                bad = raw.copy()
+                bad[i, 3:] = np.linalg.solve(t.aM, turned - t.bM) * FV
+                fit = _quick_fit(bad, groups, set())
+                if fit is not None:
+                    out[n].append(1.0 - abs(angle(fit.apply(bad))[i] - a0[i]))
+    rows = ["| shots | h, median | 10th pct | 90th pct | n h, median | sqrt(1 - h), median |",
+            "|---|---|---|---|---|---|"]
+    for n, hs in out.items():
+        h = np.array(hs)
+        if len(h):
+            rows.append(f"| {n} | {np.median(h):.2f} | {np.percentile(h, 10):.2f} | "
+                        f"{np.percentile(h, 90):.2f} | {n * np.median(h):.1f} | "
+                        f"{np.median(np.sqrt(np.clip(1 - h, 0, 1))):.2f} |")
+    return "\n".join(rows)
+
+
 def main() -> None:
     """Run every case and print the table."""
     ap = argparse.ArgumentParser(description=__doc__)
@@ -147,7 +205,13 @@ def main() -> None:
                     help="the cases to run, comma-separated (to share them between processes)")
     ap.add_argument("--times", action="store_true",
                     help="print every update's time too (to pool those of several processes)")
+    ap.add_argument("--leverage", type=int, default=0, metavar="SEEDS",
+                    help="only measure the running fit's leverage on a shot's G-M angle, over "
+                         "SEEDS careful cavers")
     args = ap.parse_args()
+    if args.leverage:
+        print(leverage(args.leverage))
+        return
     cases = set(args.cases.split(","))
     n = args.sessions
     print(f"machine: {platform.processor() or platform.machine()}, Python "
