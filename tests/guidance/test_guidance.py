@@ -91,6 +91,39 @@ def test_the_first_shots_are_placed_uncalibrated_and_the_fit_starts_at_16() -> N
     assert "first shot" in Guide().next.text
 
 
+def test_a_shot_the_raw_reading_puts_far_off_stays_in_the_group_the_caver_was_told_to_hold(
+) -> None:
+    # Seed 119 of benches/guided.py: its 11th shot, the third roll of a group 45 deg down, reads
+    # 40 deg off the group's first two by the raw counts (offsets and gains not yet known).
+    # It is still of that group, as the caver meant: the next advice is that group's last roll.
+    # Before, it started a group of its own, the roll advice counted from it, and the caver
+    # was told the same quarter turn five times over (four doubled rolls named).
+    caver, guide = Caver(119, mistakes=one_of_each(119)), Guide()
+    caver.follow(lambda: guide.next)
+    for _ in range(11):
+        u = guide.add(caver.take()[0])
+    assert [t.direction for t in caver.taken[8:11]] == [10, 10, 10]
+    assert [p.group for p in u.placements[8:11]] == [3, 3, 3]
+    assert (u.next.direction, u.next.roll_slot, u.next.new_group) == (10, 3, False)
+    run = guided_session(caver, guide, max_shots=30)
+    made = {t.number for t in caver.made}  # the skipped roll the caver makes at shot 21
+    doubled = {p.shots for u in run.updates for p in u.problems if p.code == "doubled-roll"}
+    assert doubled and all(set(d) & made for d in doubled), doubled
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_a_caver_who_leaves_a_group_early_starts_a_new_one(seed: int) -> None:
+    # Three rolls of each direction, then the next direction while the guidance still asks for
+    # the fourth roll: by the raw readings, before any fit, each direction is a group of its own.
+    caver, guide = Caver(seed), Guide()
+    shots = [caver.take() for _ in range(20)]
+    kept = [(t, raw) for t, (raw, _) in zip(caver.taken, shots, strict=True) if t.roll_slot < 3]
+    for _, raw in kept[:12]:
+        u = guide.add(raw)
+    assert [p.group for p in u.placements] == [1, 1, 1, 2, 2, 2, 3, 3, 3, 4, 4, 4]
+    assert [p.direction for p in u.placements] == [t.direction for t, _ in kept[:12]]
+
+
 def test_next_shot_in_a_cavers_words() -> None:
     caver, guide = Caver(5), Guide()
     caver.follow(lambda: guide.next)

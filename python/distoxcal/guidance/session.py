@@ -60,6 +60,8 @@ __all__ = [
     "GROUP_DEG",
     "MIN_CONSISTENT_GROUPS",
     "MOVED_DEG",
+    "RAW_GROUP_DEG",
+    "RAW_SAME_DEG",
     "FitStatus",
     "GroupStatus",
     "Guide",
@@ -88,16 +90,25 @@ it: a caver holds a group's direction within a degree or so, the design's direct
 degrees apart, and a shot that moved by 3 to 10 degrees is still of its group (and named)."""
 
 RAW_GROUP_DEG = 30.0
-"""The same before the running calibration: the raw readings' directions wander with the roll
-by up to 15 degrees or so (offsets and gains not yet known), still clear of the next
-direction of the design 45 degrees away."""
+"""The same before the running calibration, for a shot taken when the guidance asked for a new
+direction (or with no guidance): the raw readings' directions wander with the roll, offsets
+and gains not yet known. In 300 simulated sessions a shot lay from the rest of its group by
+4.7 degrees in the median, 22 at the 99th percentile and up to 44; the nearest other
+directions of the design lie 60 degrees away."""
+
+RAW_SAME_DEG = 45.0
+"""The same for a shot taken when the guidance asked for the group's next roll: the caver was
+told to hold the direction, so only a shot further off than the raw readings ever wander
+(1 shot in 700 beyond 30 degrees) and most of the way to the next direction (60 degrees)
+starts a new group. At 30, a shot 40 degrees off by its raw reading started one, and the
+roll advice then counted from it: the caver was told the same roll five times over."""
 
 MOVED_DEG = 2.0
 """Degrees a shot's calibrated direction may lie from the mean of the rest of its group before
 it is named as moved. A careful caver's shots of a group scatter by about 0.3 degrees each
 (their distance from the others' mean about 0.5), so 2 is beyond any careful pointing; the
-smallest move worth repeating, 3 degrees, is 1.5 times the limit (and, judged, about 2.3 to 2.7
-degrees off in simulated sessions: a fit with the shot in takes part of its move)."""
+smallest move worth repeating, 3 degrees, is 1.5 times the limit (and, judged, about 2.0 to
+2.7 degrees off in simulated sessions: a fit with the shot in takes part of its move)."""
 
 DOUBLED_ROLL_DEG = 30.0
 """Two shots of a group closer than this in roll stand for one roll: a roll was skipped or
@@ -355,6 +366,8 @@ class _Shot:
     number: int
     raw: tuple[int, ...]
     raw2: tuple[int, ...] | None
+    same: bool = False
+    """Taken when the guidance asked for the last group's next roll (not a new direction)."""
 
 
 def _roll_words(slot: int) -> str:
@@ -404,7 +417,8 @@ class Guide:
         self._count = max(self._count + 1, number or 0)
         n = self._count if number is None else number
         self._shots.append(_Shot(n, tuple(int(v) for v in raw),
-                                 None if raw2 is None else tuple(int(v) for v in raw2)))
+                                 None if raw2 is None else tuple(int(v) for v in raw2),
+                                 same=bool(self._shots) and not self.last.next.new_group))
         return self._update("shot", n)
 
     def delete(self, number: int) -> Update:
@@ -473,7 +487,10 @@ class Guide:
         gm = raw / 24000.0
         # Group first by the raw directions (consecutive shots in one design direction), then
         # check and fit; once fitted, group again by the calibrated directions.
-        groups, dirs, o = _grouping(gm, RAW_GROUP_DEG, RAW_SLOT_DEG)
+        same = np.array([s.same for s, ok in zip(self._shots, sound, strict=True) if ok],
+                        dtype=bool)
+        groups, dirs, o = _grouping(gm, np.where(same, RAW_SAME_DEG, RAW_GROUP_DEG),
+                                    RAW_SLOT_DEG)
         held: set[int] = set()
         order: list[int] = []  # the shots held out, in the order of ``problems``
         problems: list[Problem] = []
@@ -629,11 +646,12 @@ def _point(n: int, fit: FitStatus) -> tuple[int, float, float, float]:
 
 
 # -- the pieces ------------------------------------------------------------------------------------
-def _grouping(gm: np.ndarray, tolerance: float = GROUP_DEG, slot: float = SLOT_DEG
+def _grouping(gm: np.ndarray, tolerance: float | np.ndarray = GROUP_DEG,
+              slot: float = SLOT_DEG
               ) -> tuple[np.ndarray, list[int | None], dict[str, np.ndarray]]:
-    """Groups of consecutive shots within ``tolerance`` degrees of their group's mean direction,
-    each group's design direction, and the shots' orientations (headings from the first
-    shot's)."""
+    """Groups of consecutive shots within ``tolerance`` degrees (one for all, or each shot's
+    own) of their group's mean direction, each group's design direction, and the shots'
+    orientations (headings from the first shot's)."""
     n = len(gm)
     if n == 0:
         return np.zeros(0, dtype=np.int64), [], {k: np.zeros(0) for k in
@@ -647,11 +665,11 @@ def _grouping(gm: np.ndarray, tolerance: float = GROUP_DEG, slot: float = SLOT_D
     dirs: list[int | None] = []
     k = 0
     # Plain floats: a loop over the shots, where numpy's per-call cost would dominate.
-    cos_tol = math.cos(math.radians(tolerance))
+    cos_tol = np.broadcast_to(np.cos(np.radians(tolerance)), (n,)).tolist()
     tx = ty = tz = 0.0
     for i, (x, y, z) in enumerate(units.tolist()):
         norm = math.sqrt(tx * tx + ty * ty + tz * tz)
-        if i == 0 or (x * tx + y * ty + z * tz) < cos_tol * max(norm, 1e-12):
+        if i == 0 or (x * tx + y * ty + z * tz) < cos_tol[i] * max(norm, 1e-12):
             k += 1
             tx = ty = tz = 0.0
         tx, ty, tz = tx + x, ty + y, tz + z
