@@ -60,6 +60,7 @@ __all__ = [
     "GROUP_DEG",
     "MIN_CONSISTENT_GROUPS",
     "MOVED_DEG",
+    "MOVED_K",
     "RAW_GROUP_DEG",
     "RAW_SAME_DEG",
     "FitStatus",
@@ -108,7 +109,19 @@ MOVED_DEG = 2.0
 it is named as moved. A careful caver's shots of a group scatter by about 0.3 degrees each
 (their distance from the others' mean about 0.5), so 2 is beyond any careful pointing; the
 smallest move worth repeating, 3 degrees, is 1.5 times the limit (and, judged, about 2.0 to
-2.7 degrees off in simulated sessions: a fit with the shot in takes part of its move)."""
+2.7 degrees off in simulated sessions: a fit with the shot in takes part of its move). At
+2.15, a 3 degree move near the vertical, judged at 2.04, went unnamed."""
+
+MOVED_K = 4.8
+"""Times the scatter expected of a shot's direction from the rest of its group (the sensors'
+noise at its orientation and the session's pointing scatter, see :func:`_limits`) beyond which
+it is named as moved, where that is above :data:`MOVED_DEG`. The distance has a Rayleigh tail
+(a clean shot lies beyond 4.8 times once in 100,000 judgements), and the pointing scatter is
+one figure for the session where a caver's azimuth scatters less, on the sphere, than the
+clino away from the level. At 4.5 (:data:`SPREAD_K`), clean shots were named as moved 1 to
+6% over their limits: over 800 simulated sessions (seeds 0 to 199, the guided benchmark's four
+cases) 11 times, against 6 now, with no move missed more, on the seeds 100 to 199 that it
+was not tuned on as well."""
 
 DOUBLED_ROLL_DEG = 30.0
 """Two shots of a group closer than this in roll stand for one roll: a roll was skipped or
@@ -866,7 +879,7 @@ def _limits(cal: np.ndarray, across: np.ndarray, up: np.ndarray, d_h: np.ndarray
     # The scatter in the sense of each shot's deviation: 1 / sqrt(u' V^-1 u).
     sense = 1.0 / np.sqrt(np.maximum(_mahalanobis2(_scatter(cov, inflate, p), uh, uv), 1e-12))
     sense = np.where(use.sum() >= 6, sense, 0.0)
-    return (np.hypot(np.maximum(MOVED_DEG, SPREAD_K * sense), _settling("moved", bound_rms_deg)),
+    return (np.hypot(np.maximum(MOVED_DEG, MOVED_K * sense), _settling("moved", bound_rms_deg)),
             math.hypot(max(FIELD_STRENGTH, SPREAD_K * s_m),
                        _settling("iron-field", bound_rms_deg)),
             math.hypot(max(FIELD_ANGLE_DEG, ANGLE_K * s_a),
