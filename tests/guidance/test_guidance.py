@@ -347,12 +347,14 @@ def test_the_expected_direction_scatter_is_that_of_the_sensors_noise(clino: floa
         assert math.sqrt(a) > 2 * math.sqrt(c)
 
 
-@pytest.mark.parametrize("seed", [31, 49, 51, 83, 90, 92])
+@pytest.mark.parametrize("seed", [31, 49, 51, 83, 84, 90, 92])
 def test_a_clean_shot_is_not_named_by_a_test_repeated_all_session(seed: int) -> None:
     # Careful sessions of benches/guided.py (0.3 target) that named a clean shot when every
     # update judged every shot again: old shots just over a limit late in the session (seeds
     # 90 and 92: shots 4 and 1 at the 44th and 49th shot; 49: three shots after its own), and
     # G-M angles just over the floor under the fit's first, loose calibration (31, 51, 83).
+    # Seed 84's level shot 47 lay 2.35 deg from its group against a moved limit of 4.5 times
+    # its expected scatter, 2.28 deg (the limit is now 4.8 times).
     caver, guide = Caver(seed), Guide()
     run = guided_session(caver, guide, max_shots=80)
     assert caver.made == []
