@@ -205,6 +205,9 @@ def main() -> None:
                     help="the cases to run, comma-separated (to share them between processes)")
     ap.add_argument("--times", action="store_true",
                     help="print every update's time too (to pool those of several processes)")
+    ap.add_argument("--first-seed", type=int, default=0,
+                    help="the first session's seed (the others follow): seeds the rules were "
+                         "not tuned on")
     ap.add_argument("--leverage", type=int, default=0, metavar="SEEDS",
                     help="only measure the running fit's leverage on a shot's G-M angle, over "
                          "SEEDS careful cavers")
@@ -214,8 +217,10 @@ def main() -> None:
         return
     cases = set(args.cases.split(","))
     n = args.sessions
+    seeds = range(args.first_seed, args.first_seed + n)
     print(f"machine: {platform.processor() or platform.machine()}, Python "
-          f"{platform.python_version()}, date {time.strftime('%Y-%m-%d')}, {n} sessions per case")
+          f"{platform.python_version()}, date {time.strftime('%Y-%m-%d')}, {n} sessions per case, "
+          f"seeds {seeds.start} to {seeds.stop - 1}")
     print("| case | target (max shots) | stopped by rule | shots to stop, median | 95th pct | "
           "true RMS at "
           "stop, median | 95th pct | true RMS <= target | mistakes named in time | sessions "
@@ -228,7 +233,7 @@ def main() -> None:
             if f"{'mistakes' if with_m else 'careful'}:{target:g}" not in cases:
                 continue
             t0 = time.perf_counter()
-            rs = [session(s, target, with_m) for s in range(n)]
+            rs = [session(s, target, with_m) for s in seeds]
             shots = np.array([r["shots"] for r in rs])
             true = np.array([r["true"] for r in rs])
             by_rule = [r for r in rs if r["reason"] == "target"]
@@ -246,7 +251,7 @@ def main() -> None:
             print(f"<!-- {label} {target}: {time.perf_counter() - t0:.0f} s -->", flush=True)
             notes.append(angle_report(label, target, rs))
     if "fixed" in cases:
-        fx = np.array([fixed(s)["true"] for s in range(n)])
+        fx = np.array([fixed(s)["true"] for s in seeds])
         print(f"| fixed 56-shot protocol, same cavers (careful) | - | - | 56 | 56 | "
               f"{np.median(fx):.3f} | {np.percentile(fx, 95):.3f} | "
               f"{100 * np.mean(fx <= 0.3):.0f}% <= 0.3, {100 * np.mean(fx <= 0.15):.0f}% <= 0.15 "
