@@ -270,8 +270,7 @@ def test_sap_calibration_files_are_doubtful_by_their_layout_never_mirrored(path:
 
 def test_simulate_spans_and_miswiring_do_what_they_say() -> None:
     sim = simulate(5101, roll_span=120, clino_span=0)
-    t = sim.truth
-    g = (t.aG @ (sim.shots.raw_f64[:, :3] / 24000.0).T).T + t.bG
+    g = sim.truth.fields(sim.shots.raw_f64)[:, :3]
     clino = np.degrees(np.arcsin(-g[:, 0] / np.linalg.norm(g, axis=1)))
     assert np.max(np.abs(clino)) < 0.5  # level, to the noise
     roll = np.degrees(np.arctan2(g[:, 1], g[:, 2]))
