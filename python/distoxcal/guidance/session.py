@@ -860,7 +860,7 @@ def _limits(cal: np.ndarray, across: np.ndarray, up: np.ndarray, d_h: np.ndarray
     """The limits of a session: each at least its stated floor, and wider where the session's
     own shots scatter more (a loose early calibration, a noisy instrument, a shaky hand). The
     field limits are :data:`SPREAD_K` times the robust spread of |M| and :data:`ANGLE_K` times
-    that of the G-M angle. The moved limit is each shot's own: :data:`SPREAD_K` times the
+    that of the G-M angle. The moved limit is each shot's own: :data:`MOVED_K` times the
     scatter expected in the sense it moved, from the sensors' noise (the spreads of |M| and of
     the angle give it) carried to its direction at its orientation, plus the pointing scatter
     the session's shots show."""
