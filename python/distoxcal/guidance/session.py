@@ -171,9 +171,10 @@ MAX_GROUP = ROLLS + 2
 group still lacks: a roll that cannot be had there is had in another group."""
 
 SPREAD_K = 4.5
-"""A shot is named when it lies this many times the session's own robust scatter away (and
-beyond the stated floor): at 4.5 standard deviations a clean shot is named about once in
-20,000 for a field, once in 25,000 for a direction (whose distance has a Rayleigh tail)."""
+"""A shot is named near iron when its |M| lies this many times the session's own robust
+scatter away (and beyond the stated floor): at 4.5 standard deviations a clean shot is named
+about once in 20,000. A direction's distance has a Rayleigh tail (once in 25,000 at 4.5) and
+its own factor, :data:`MOVED_K`; the G-M angle has :data:`ANGLE_K`."""
 
 MIN_CONSISTENT_GROUPS = 6
 """Complete groups (a shot at each of the 4 rolls) with no problem named that the stop rule
