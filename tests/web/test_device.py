@@ -132,14 +132,35 @@ def test_a_simulated_ble_instrument(client: httpx.Client, family: str, title: st
     assert (st["taken"], st["reason"]) == (8, "count")
 
 
-def test_a_port_that_is_no_instrument(client: httpx.Client, server: WorkbenchServer) -> None:
+def test_a_port_that_is_no_instrument(client: httpx.Client, server: WorkbenchServer,
+                                      monkeypatch: pytest.MonkeyPatch) -> None:
+    from distoxcal.workflow import linking
+
     before = dump(server.db_path)
     r = client.post("/api/device/connect", json={"family": "x310", "transport": "serial",
                                                  "port": "/nonexistent/rfcomm9"})
     assert r.status_code == 502  # the instrument behind the workbench is unreachable
+    # no port given, and none found that can be an instrument
+    monkeypatch.setattr(linking, "list_serial_ports", lambda: [
+        {"port": "/dev/ttyS0", "description": "ttyS0", "hwid": "PNP0501"}])
     r = client.post("/api/device/connect", json={"family": "x310", "transport": "serial"})
     assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "port"]
+    assert "no Bluetooth serial port found" in r.json()["detail"][0]["msg"]
     assert dump(server.db_path) == before
+
+
+def test_no_port_given_connects_to_the_one_found(
+        client: httpx.Client, pty: tuple[PtyServer, SimulatedInstrument],
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    from distoxcal.workflow import linking
+
+    port, _ = pty
+    monkeypatch.setattr(linking, "list_serial_ports", lambda: [
+        {"port": "/dev/ttyS0", "description": "ttyS0", "hwid": "PNP0501"},
+        {"port": port.path, "description": "DistoX2", "hwid": ""}])
+    r = client.post("/api/device/connect", json={"family": "x310", "transport": "serial"})
+    assert r.status_code == 200, r.text
+    assert r.json()["link"] == port.path
 
 
 def test_the_instrument_page(page: Any, server: WorkbenchServer,

@@ -2,10 +2,12 @@
 and ``calibrate`` (a guided session, :mod:`distoxcal.cli.guided_cmd`).
 
 Each verb that talks to an instrument takes ``--port PATH`` (Bluetooth SPP, or a simulator's
-pseudo-terminal) or ``--ble ADDRESS``, and ``--family`` (default: the store's, for the
-calibration or instrument named). The instrument is identified before anything else. The flows
-themselves (download, coefficient write) are :mod:`distoxcal.workflow`'s, which the workbench
-calls too; this module only reads options and prints.
+pseudo-terminal) or ``--ble ADDRESS`` (default: :func:`distoxcal.workflow.linking.choose_link`'s
+choice: the address the store keeps, else the one the scan finds), and ``--family`` (default:
+the store's, for the calibration or instrument named). The instrument is identified before
+anything else. The flows themselves (download, coefficient write) are
+:mod:`distoxcal.workflow`'s, which the workbench calls too; this module only reads options and
+prints.
 """
 
 from __future__ import annotations
@@ -58,12 +60,14 @@ def _seconds(text: str) -> float:
 
 
 def _add_link(p: argparse.ArgumentParser) -> None:
-    g = p.add_mutually_exclusive_group(required=True)
+    g = p.add_mutually_exclusive_group()
     g.add_argument("--port", metavar="PATH",
                    help="serial port: /dev/rfcomm0, /dev/tty.DistoX-1234, COM5, or the path "
-                        "'device simulate' prints")
+                        "'device simulate' prints (default: the one serial port that can be "
+                        "the instrument)")
     g.add_argument("--ble", "--address", dest="ble", metavar="ADDRESS",
-                   help="Bluetooth LE address of the instrument")
+                   help="Bluetooth LE address of the instrument (default: the one the store "
+                        "keeps for it, else the one BLE instrument in range)")
     p.add_argument("--family", choices=list(FAMILIES),
                    help="a3 (DistoX A3), x310 (DistoX2), ble (DistoX BLE), cavway (Cavway X1); "
                         "default: the store's, for a known --instrument or address")
@@ -320,13 +324,48 @@ def _session(args: argparse.Namespace, *,
              calibration: str | None = None) -> Iterator[tuple[Device, Identity, _Session]]:
     s = _Session(args)
     try:
+        chosen = None
+        if args.port is None and args.ble is None:
+            if args.instrument is None and calibration is None and not args.family:
+                from distoxcal.workflow.linking import LinkNotFoundError
+
+                raise LinkNotFoundError("no link given, and no instrument named to find it by "
+                                        "(--instrument NAME, --family F)")
+            chosen = _choose_link(args, s, calibration)
         family = s.family(calibration)
         s.device = connect(family, port=args.port, ble=args.ble, settings=_settings(args),
                            client_factory=CLIENT_FACTORY)
         s.identity = identify(s.device)
+        if chosen is not None:
+            from distoxcal.workflow.linking import check_found
+
+            check_found(s.store, chosen, s.identity, instrument=args.instrument,
+                        calibration=calibration)
         yield s.device, s.identity, s
     finally:
         s.close()
+
+
+def _choose_link(args: argparse.Namespace, s: _Session, calibration: str | None) -> Any:
+    """Fill in ``--port`` or ``--ble`` from the store or a scan, and say so."""
+    from distoxcal.instruments import family as get_family
+    from distoxcal.workflow.linking import choose_link
+
+    def tell(what: str) -> None:
+        sys.stderr.write(what + "\n")
+        sys.stderr.flush()
+
+    chosen = choose_link(s.store, get_family(s.family(calibration)), instrument=args.instrument,
+                         calibration=calibration, on_scan=tell)
+    args.port, args.ble = chosen.port, chosen.ble
+    tell(f"link: {chosen.option()} ({chosen.how})")
+    return chosen
+
+
+def link_option(args: argparse.Namespace) -> str:
+    """The link of this command as options, with ``--db`` if given: for a hint to go on."""
+    link = f"--port {args.port}" if args.port else f"--ble {args.ble}"
+    return link + (f" --db {args.db}" if getattr(args, "db", None) else "")
 
 
 def _confirm(args: argparse.Namespace, question: str) -> None:
@@ -367,9 +406,7 @@ def _matched(inst: Any, identity: Identity, made: bool) -> None:
 
 
 def _restore_hint(args: argparse.Namespace) -> str:
-    link = f"--port {args.port}" if args.port else f"--ble {args.ble}"
-    db = f" --db {args.db}" if getattr(args, "db", None) else ""
-    return f"distoxcal device write-coeff --restore {{id}} {link}{db}"
+    return f"distoxcal device write-coeff --restore {{id}} {link_option(args)}"
 
 
 def _write_report(args: argparse.Namespace, pf: Preflight | None, r: WriteOutcome) -> int:

@@ -42,6 +42,7 @@ from distoxcal.workflow import (
     source_from_store,
     write,
 )
+from distoxcal.workflow.linking import LinkNotFoundError, choose_link, keep_address
 from distoxcal.workflow.matching import check_family
 
 if TYPE_CHECKING:
@@ -175,20 +176,18 @@ class DeviceManager:
                 with self.workbench.store() as st:
                     inst = st.instrument(req.instrument_id)
             server = sim = None
-            if req.transport == "serial":
-                if not req.port:
-                    raise ApiError(422, "the serial port to connect to", "port")
-                dev = connect(req.family, port=req.port, settings=self.settings)
-            elif req.transport == "ble":
-                if not req.address:
-                    raise ApiError(422, "the BLE address to connect to", "address")
-                dev = connect(req.family, ble=req.address, settings=self.settings)
+            if req.transport in ("serial", "ble"):
+                port, address = self._link(req, inst)
+                dev = connect(req.family, port=port, ble=address, settings=self.settings)
             else:
                 dev, server, sim = self._simulated(req)
             try:
                 ident = identify(dev)
                 if inst is not None:
                     check_family(inst, ident.family)
+                    if req.transport == "ble":
+                        with self.workbench.store() as st:
+                            keep_address(st, inst, dev.link.name)
                 fw = ident.firmware
                 mode = dev.calibration_mode()
             except BaseException:
@@ -203,6 +202,25 @@ class DeviceManager:
             self.emit("connected", family=req.family, link=dev.link.name, firmware=str(fw),
                       calibration_mode=mode, identity=ident.to_dict())
             return self.status()
+
+    def _link(self, req: Connect, inst: Any) -> tuple[str | None, str | None]:
+        """The port or address asked for; left empty, the instrument's stored address, or the
+        one port or BLE instrument a scan finds (the command line's rule)."""
+        given = req.port if req.transport == "serial" else req.address
+        if given:
+            return (given, None) if req.transport == "serial" else (None, given)
+        fam = get_family(req.family)
+        if fam.link != req.transport:
+            field = "port" if req.transport == "serial" else "address"
+            raise ApiError(422, f"a {fam.title} is reached by "
+                                f"{'BLE' if fam.link == 'ble' else 'a serial port'}", field)
+        try:
+            with self.workbench.store() as st:
+                c = choose_link(st, fam, instrument=None if inst is None else inst.name)
+        except LinkNotFoundError as e:
+            raise ApiError(422, str(e), "port" if req.transport == "serial" else "address"
+                           ) from None
+        return c.port, c.ble
 
     def _simulated(self, req: Connect) -> tuple[Device, Any, Any]:
         from distoxcal.device.sim import (

@@ -19,6 +19,7 @@ from distoxcal.device.identity import Identity
 from distoxcal.errors import OptionError
 from distoxcal.shots import Shots
 from distoxcal.store import NotFoundError, Store
+from distoxcal.workflow.linking import keep_address
 from distoxcal.workflow.matching import check_family, match_instrument
 
 __all__ = ["DownloadOutcome", "download_into", "open_calibration"]
@@ -66,7 +67,7 @@ def open_calibration(st: Store, identity: Identity, name: str, *,
     if cal is not None:
         inst = st.instrument(cal.instrument)
         check_family(inst, identity.family)
-        return cal, inst, False, False
+        return cal, keep_address(st, inst, address), False, False
     inst, made = match_instrument(st, identity, name=instrument, address=address,
                                   create=add_instrument, fallback_name=fallback_name)
     cal = st.new_calibration(name, instrument=inst.name, algorithm="auto",

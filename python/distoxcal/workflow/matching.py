@@ -2,7 +2,8 @@
 
 An instrument is found, in this order, by the name given, by the calibration named (its
 instrument), by the name its serial gives (``DistoX-nnnn``), by its Bluetooth address. It is made
-only when the caller asks (``create``). Whatever is found must be of the family that is connected.
+only when the caller asks (``create``). Whatever is found must be of the family that is connected;
+reached by BLE, it keeps the address (:func:`~distoxcal.workflow.linking.keep_address`).
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from distoxcal.device.identity import Identity, IdentityError
 from distoxcal.errors import OptionError
 from distoxcal.instruments import Family, family
 from distoxcal.store import Instrument, NotFoundError, Store
+from distoxcal.workflow.linking import keep_address
 
 __all__ = ["check_family", "known_family", "match_instrument", "stored_family"]
 
@@ -80,7 +82,7 @@ def match_instrument(st: Store, identity: Identity, *, name: str | None = None,
             inst = st.instrument_by_address(address)
     if inst is not None:
         check_family(inst, identity.family)
-        return inst, False
+        return keep_address(st, inst, address), False
     new_name = name or identity.default_name or address or fallback_name
     if not create or new_name is None:
         raise NotFoundError("instrument", identity.default_name or address or "",
