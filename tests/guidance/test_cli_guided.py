@@ -112,12 +112,20 @@ def test_ctrl_c_pauses_and_calib_resumes(family: str, tmp_path: Path,
 
     monkeypatch.setattr(guided_cmd, "_show", ctrl_c_at_20)
     with cli_link(sim, monkeypatch, FAST) as link:
-        d = run_json(capsys, ["device", "calibrate", *link, "--add-instrument", *argv])
-    assert d["paused"] and not d["written"] and d["result"] is None and d["shots"] == 20
-    assert d["mode_off"] is True and not sim.calibration_mode and sim.image == before
-    monkeypatch.setattr(guided_cmd, "_show", show)
-    with cli_link(sim, monkeypatch, FAST) as link:
-        d = run_json(capsys, ["device", "calibrate", *link, *argv])
+        assert main(["device", "calibrate", *link, "--add-instrument", *argv]) == 0
+        out, err = capsys.readouterr()
+        d = json.loads(out)
+        assert d["paused"] and not d["written"] and d["result"] is None and d["shots"] == 20
+        assert d["mode_off"] is True and not sim.calibration_mode and sim.image == before
+        hint = err.split("resume with: ")[1].split()
+        assert hint[:3] == ["distoxcal", "device", "calibrate"]
+        assert hint[3:] == ["--calib", "c2", "--instrument", "mine", "--ble", f"SIM-{family}",
+                            "--db", str(db)]
+        monkeypatch.setattr(guided_cmd, "_show", show)
+        # resumed as the hint says; the DistoX BLE with no link at all: the store keeps the
+        # address it was added at, and the family
+        again = hint[3:] if family == "cavway" else ["--calib", "c2", "--db", str(db)]
+        d = run_json(capsys, ["device", *hint[2:3], *again, *FAST, "--yes", "--json"])
     _check_written(d, sim, caver, db, before)
     assert d["shots"] > 20
 

@@ -137,7 +137,7 @@ def _show(u: Any, quiet: bool) -> None:
 
 def run_calibrate(args: argparse.Namespace) -> int:
     """Run ``device calibrate``."""
-    from distoxcal.cli.device_cmd import _confirm, _matched, _session
+    from distoxcal.cli.device_cmd import _confirm, _matched, _session, link_option
     from distoxcal.cli.main import EXIT_BAD_VERDICT, EXIT_FAILED, EXIT_OK
     from distoxcal.workflow import open_calibration
     from distoxcal.workflow.guided import GuidedSession
@@ -185,7 +185,8 @@ def run_calibrate(args: argparse.Namespace) -> int:
         shown: set[str] = set()  # notes told before the write question, not told again
         if gs.paused or reason == "link-lost":
             mode_off = gs.finish() if reason != "link-lost" else None
-            hint = (f"distoxcal device calibrate --calib {cal.name} --instrument {inst.name}")
+            hint = (f"distoxcal device calibrate --calib {cal.name} --instrument {inst.name} "
+                    f"{link_option(args)}")
             sys.stderr.write(("paused" if gs.paused else "the link was lost") + f" after "
                              f"{len(gs.guide.numbers)} shots, each kept; resume with: {hint}\n")
             code = EXIT_OK if gs.paused else EXIT_FAILED
