@@ -137,6 +137,49 @@ def test_next_shot_in_a_cavers_words() -> None:
     assert "free: 45, 135, 225, 315" in texts[3]
     assert texts[7].startswith("new direction: 45 deg down")
     assert "level, heading 90 deg from the first shot's" in u.missing
+    # the lines at a new direction say which directions have no shot yet
+    lines = u.lines()
+    assert lines[-1] == ("  missing: level at 90, 180, 270; 45 deg up at 135, 225, 315; "
+                         "45 deg down at 45, 135, 225, 315; straight up; straight down "
+                         "(headings from the first shot's)")
+    assert not any(x.startswith("  missing") for x in guide.add(caver.take()[0]).lines())
+
+
+def _laser_in_the_field_frame(gm: np.ndarray) -> np.ndarray:
+    """The laser (the instrument's x axis) in a frame built from each shot's G and M: the same
+    for every shot, so angles between shots' lasers are those between their directions."""
+    g = gm[:, :3] / np.linalg.norm(gm[:, :3], axis=1, keepdims=True)
+    e = np.cross(gm[:, 3:6], g)
+    e /= np.linalg.norm(e, axis=1, keepdims=True)
+    n = np.cross(e, g)
+    return np.stack([n[:, 0], e[:, 0], g[:, 0]], axis=1)
+
+
+def test_each_complete_group_s_spread_is_told_once_under_the_running_fit() -> None:
+    # Told at the running fit's start for the groups completed before it, then in the update
+    # of the shot that completes a group; the figure is the RMS angle of the group's shots to
+    # their mean direction under the running calibration, computed here from the raw counts.
+    caver, guide = Caver(6), Guide()
+    caver.follow(lambda: guide.next)
+    told: dict[tuple[int, ...], int] = {}
+    for _ in range(40):
+        raw = caver.take()[0]
+        u = guide.add(raw)
+        for g in u.completed:
+            assert g.shots not in told and g.complete
+            told[g.shots] = u.n_shots
+            cal = u.fit.coefficients.apply(np.array([caver.raws[k - 1] for k in g.shots]))
+            units = _laser_in_the_field_frame(cal)
+            mean = units.mean(axis=0) / np.linalg.norm(units.mean(axis=0))
+            rms = math.degrees(math.sqrt(np.mean(np.arccos(np.clip(units @ mean, -1, 1)) ** 2)))
+            assert g.spread_deg == pytest.approx(rms, abs=1e-9)
+            line = [x for x in u.lines() if x.startswith(f"  group {g.group} complete")]
+            assert line == [f"  group {g.group} complete ({DIRECTIONS[g.direction].words}): "
+                            f"spread {rms:.2f} deg under the running calibration"]
+        if u.fit is None:
+            assert not u.completed
+    assert sorted(told.values())[:4] == [FIT_FROM] * 4  # groups 1-4, at the fit's start
+    assert sorted(told.values())[4:] == [20, 24, 28, 32, 36, 40]
 
 
 # -- the running fit and its bound ----------------------------------------------------------

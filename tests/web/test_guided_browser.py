@@ -51,6 +51,15 @@ def test_the_guided_session_on_the_instrument_page(page: Any, server: WorkbenchS
         assert len(sphere["text"]) == 14
         assert sum(int(t.split("/")[0]) for t in sphere["text"]) == int(sphere["title"].split()[0])
         assert {"clino 0", "clino 45", "clino -45", "heading 0"} <= set(sphere["frame"])
+        # each group in a table: its direction, rolls filled and spread under the running fit;
+        # the complete ones are at least the 6 the stop rule needs
+        rows = page.eval_on_selector_all(
+            "#guided-group-table tr[data-group]",
+            "rs => rs.map((r) => [...r.cells].map((c) => c.textContent))")
+        done = [r for r in rows if r[5].startswith("complete")]
+        assert len(done) >= 6 and all(r[3] == "4/4" and r[4].endswith("°") for r in done)
+        assert all(0 < float(r[4].rstrip("°")) < 2 for r in done)
+        assert page.inner_text("#guided-missing").startswith("Missing directions: ")
         page.on("dialog", lambda d: d.accept())
         page.click("#guided-write")
         end = time.monotonic() + 30

@@ -336,6 +336,10 @@ class Update:
     95% limit), degrees."""
     stop: StopStatus
     elapsed_ms: float = field(compare=False, default=0.0)
+    completed: tuple[GroupStatus, ...] = ()
+    """Complete groups whose spread under the running calibration this update tells for the
+    first time: the group its shot completed, or at the running fit's start every group
+    completed before it."""
 
     @property
     def filled(self) -> int:
@@ -351,10 +355,15 @@ class Update:
                      f"{self.fit.bound_worst_deg:.3f} worst (target {self.target:g}); "
                      f"verdict {self.fit.verdict.level}")
         out.append(head)
+        out += [f"  group {g.group} complete ({_direction_words(g.direction)}): spread "
+                f"{g.spread_deg:.2f} deg under the running calibration"
+                for g in self.completed if g.spread_deg is not None]
         out += [f"  ! {p.text}" for p in self.new_problems]
         out.append(("  STOP: " if self.stop.ready else "  ") + self.stop.text)
         if not self.stop.ready:
             out.append(f"  next: {self.next.text}")
+            if self.next.new_group and self.n_shots:
+                out.append(f"  missing: {_missing_words(self.slots)}")
         return out
 
     def to_dict(self) -> dict[str, Any]:
@@ -369,10 +378,29 @@ class Update:
                 "problems": [p.to_dict() for p in self.problems],
                 "new_problems": [p.to_dict() for p in self.new_problems],
                 "next": self.next.to_dict(), "missing": list(self.missing),
+                "missing_text": _missing_words(self.slots),
                 "fit": None if self.fit is None else self.fit.to_dict(),
                 "history": [[x if math.isfinite(x) else None for x in h] for h in self.history],
                 "stop": self.stop.to_dict(),
+                "completed": [g.group for g in self.completed],
                 "elapsed_ms": round(self.elapsed_ms, 2)}
+
+
+def _direction_words(d: int | None) -> str:
+    return "off the design" if d is None else DIRECTIONS[d].words
+
+
+def _missing_words(slots: tuple[tuple[tuple[int, ...], ...], ...]) -> str:
+    """The design's directions with no shot yet, in a caver's words: by clino, with their
+    headings from the first shot's ("level at 90, 180; 45 deg up at 135; straight down")."""
+    parts = []
+    for clino, kind in ((0.0, "level"), (45.0, "45 deg up"), (-45.0, "45 deg down")):
+        heads = [f"{d.heading:.0f}" for d in DIRECTIONS if d.clino == clino
+                 and d.heading is not None and not any(slots[d.index])]
+        if heads:
+            parts.append(f"{kind} at {', '.join(heads)}")
+    parts += [d.words for d in DIRECTIONS if d.heading is None and not any(slots[d.index])]
+    return "; ".join(parts) + " (headings from the first shot's)" if parts else "none"
 
 
 @dataclass
@@ -412,6 +440,7 @@ class Guide:
         self._shots: list[_Shot] = []
         self._count = 0
         self._named: set[tuple[str, tuple[int, ...]]] = set()
+        self._told: set[tuple[int, ...]] = set()  # complete groups whose spread was told
         self._ever: set[int] = set()  # shots named at some update
         self._fit_start: int | None = None  # the shot count when the running fit started
         self._reopen = False  # the last shot's update named a new shot: judge every shot
@@ -582,9 +611,12 @@ class Guide:
         self._ever |= named
         new = tuple(p for p in problems if (p.code, p.shots) not in self._named)
         self._named = keys
+        told = {g.shots for g in group_status if g.complete and g.spread_deg is not None}
+        completed = tuple(g for g in group_status if g.shots in told - self._told)
+        self._told = told
         u = Update(event, shot, n, self.target, placements, slots, group_status,
                    tuple(problems), new, nxt, missing, fit, tuple(self._history), stop,
-                   (time.perf_counter() - t0) * 1000.0)
+                   (time.perf_counter() - t0) * 1000.0, completed)
         self.last = u
         return u
 

@@ -15,10 +15,10 @@ const PANEL = `<section class="panel" id="guided"><h2>Guided calibration</h2>
     <button type="button" id="guided-stop">Stop</button>
     <button type="button" id="guided-compute">Compute</button>
     <button type="button" id="guided-write">Write…</button></form>
-  <p id="guided-next" class="next"></p><p id="guided-stop-rule" class="muted"></p>
+  <p id="guided-next" class="next"></p><p id="guided-missing" class="muted"></p><p id="guided-stop-rule" class="muted"></p>
   <div id="guided-problems"></div>
   <div class="grid"><div id="guided-sphere" style="height:320px"></div><div id="guided-dial" style="height:320px"></div>
-  <div id="guided-curve" style="height:320px"></div></div><div id="guided-result"></div></section>`;
+  <div id="guided-curve" style="height:320px"></div></div><div id="guided-result"></div><div id="guided-groups"></div></section>`;
 
 function unit(heading, clino) {
   const h = (heading ?? 0) * Math.PI / 180, c = clino * Math.PI / 180;
@@ -81,7 +81,15 @@ function draw(u) {
     ? `; bound ${fmt(u.fit.bound_rms_deg, 3)} deg RMS (${fmt(u.fit.bound_rms95_deg, 3)} 19 times in 20), `
       + `${fmt(u.fit.bound_worst_deg, 3)} worst; verdict ${u.fit.verdict.level}` : "")
     + (u.stop.ready ? "" : `; ${u.stop.text}`);
+  main.querySelector("#guided-missing").textContent = u.n_shots ? `Missing directions: ${u.missing_text}` : "";
   main.querySelector("#guided-problems").innerHTML = u.problems.map((p) => `<p class="error problem">${esc(p.text)}</p>`).join("");
+  // each group: its direction, its rolls filled, and its spread under the running calibration
+  const words = (d) => (d === null ? "off the design" : u.directions[d].words);
+  main.querySelector("#guided-groups").innerHTML = u.groups.length ? `<table id="guided-group-table"><tr><th class="num">group</th><th>direction</th><th>shots</th>`
+    + `<th class="num">rolls</th><th class="num" title="the RMS angle of the group's shots to their mean direction, under the running calibration">spread (running fit)</th><th></th></tr>${u.groups.map((g) => `<tr data-group="${g.group}"><td class="num">${g.group}</td>`
+    + `<td>${esc(words(g.direction))}</td><td>${g.shots.join(", ")}</td><td class="num">${g.rolls.length}/4</td>`
+    + `<td class="num">${g.spread_deg === null ? "–" : fmt(g.spread_deg, 2, "°")}</td>`
+    + `<td>${g.complete ? (g.consistent ? "complete" : "complete, a shot named") : ""}</td></tr>`).join("")}</table>` : "";
 }
 
 function mount() {
