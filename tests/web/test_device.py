@@ -161,6 +161,14 @@ def test_no_port_given_connects_to_the_one_found(
     r = client.post("/api/device/connect", json={"family": "x310", "transport": "serial"})
     assert r.status_code == 200, r.text
     assert r.json()["link"] == port.path
+    # the one found is DistoX-nnnn in the store: not taken for another instrument asked for
+    serial = r.json()["identity"]["serial"]
+    other = client.post("/api/instruments", json={"name": "other", "family": "x310"}).json()
+    client.post("/api/instruments", json={"name": f"DistoX-{serial:04d}", "family": "x310"})
+    r = client.post("/api/device/connect", json={"family": "x310", "transport": "serial",
+                                                 "instrument_id": other["id"]})
+    assert r.status_code == 409 and f"is DistoX-{serial:04d} in the store, not other" in r.text
+    assert client.get("/api/device").json()["connected"] is False
 
 
 def test_the_instrument_page(page: Any, server: WorkbenchServer,

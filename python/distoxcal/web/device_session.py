@@ -42,7 +42,13 @@ from distoxcal.workflow import (
     source_from_store,
     write,
 )
-from distoxcal.workflow.linking import LinkNotFoundError, choose_link, keep_address
+from distoxcal.workflow.linking import (
+    LinkChoice,
+    LinkNotFoundError,
+    check_found,
+    choose_link,
+    keep_address,
+)
 from distoxcal.workflow.matching import check_family
 
 if TYPE_CHECKING:
@@ -176,15 +182,20 @@ class DeviceManager:
                 with self.workbench.store() as st:
                     inst = st.instrument(req.instrument_id)
             server = sim = None
+            chosen = None
             if req.transport in ("serial", "ble"):
-                port, address = self._link(req, inst)
-                dev = connect(req.family, port=port, ble=address, settings=self.settings)
+                chosen = self._link(req, inst)
+                dev = connect(req.family, port=chosen.port, ble=chosen.ble,
+                              settings=self.settings)
             else:
                 dev, server, sim = self._simulated(req)
             try:
                 ident = identify(dev)
                 if inst is not None:
                     check_family(inst, ident.family)
+                    if chosen is not None:
+                        with self.workbench.store() as st:
+                            check_found(st, chosen, ident, instrument=inst.name)
                     if req.transport == "ble":
                         with self.workbench.store() as st:
                             keep_address(st, inst, dev.link.name)
@@ -203,12 +214,13 @@ class DeviceManager:
                       calibration_mode=mode, identity=ident.to_dict())
             return self.status()
 
-    def _link(self, req: Connect, inst: Any) -> tuple[str | None, str | None]:
+    def _link(self, req: Connect, inst: Any) -> LinkChoice:
         """The port or address asked for; left empty, the instrument's stored address, or the
         one port or BLE instrument a scan finds (the command line's rule)."""
         given = req.port if req.transport == "serial" else req.address
         if given:
-            return (given, None) if req.transport == "serial" else (None, given)
+            return LinkChoice(given, None, "given") if req.transport == "serial" else \
+                LinkChoice(None, given, "given")
         fam = get_family(req.family)
         if fam.link != req.transport:
             field = "port" if req.transport == "serial" else "address"
@@ -216,11 +228,10 @@ class DeviceManager:
                                 f"{'BLE' if fam.link == 'ble' else 'a serial port'}", field)
         try:
             with self.workbench.store() as st:
-                c = choose_link(st, fam, instrument=None if inst is None else inst.name)
+                return choose_link(st, fam, instrument=None if inst is None else inst.name)
         except LinkNotFoundError as e:
             raise ApiError(422, str(e), "port" if req.transport == "serial" else "address"
                            ) from None
-        return c.port, c.ble
 
     def _simulated(self, req: Connect) -> tuple[Device, Any, Any]:
         from distoxcal.device.sim import (
