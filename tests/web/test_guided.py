@@ -120,3 +120,30 @@ def test_too_few_shots_to_compute_still_switch_the_mode_off(server: WorkbenchSer
         assert d["result"] is None and d["result_id"] is None
         assert any("not computed" in n and "too few" in n for n in d["notes"])
         assert d["mode_off"] is True and not sim.calibration_mode
+
+
+def test_a_ble_instrument_keeps_its_address_and_is_reached_by_it(
+        server: WorkbenchServer, client: httpx.Client, monkeypatch: pytest.MonkeyPatch) -> None:
+    # Over the BLE transport (the simulator behind the fake GATT client): a guided session on
+    # a new instrument adds it with the address it was reached at, and a connection that names
+    # the instrument and no address reaches it there.
+    from distoxcal.device.sim import fake_client_factory
+    from distoxcal.web import device_session
+
+    sim = SimulatedInstrument("ble", shots=Caver(16), shot_interval=0.06, retransmit=0.05)
+    monkeypatch.setattr(device_session, "CLIENT_FACTORY", fake_client_factory(sim))
+    address = "C4:BE:84:00:11:22"
+    r = client.post("/api/device/connect", json={"family": "ble", "transport": "ble",
+                                                 "address": address})
+    assert r.status_code == 200, r.text
+    r = client.post("/api/device/guided", json={"new_name": "b1", "add_instrument": True,
+                                                "max_shots": 16})
+    assert r.status_code == 202, r.text
+    assert _wait_done(client)["stop_reason"] == "max-shots"
+    [inst] = client.get("/api/instruments").json()["instruments"]
+    assert inst["address"] == address and inst["family"] == "ble"
+    client.post("/api/device/disconnect")
+    r = client.post("/api/device/connect", json={"family": "ble", "transport": "ble",
+                                                 "instrument_id": inst["id"]})
+    assert r.status_code == 200, r.text
+    assert r.json()["link"] == address and r.json()["instrument_id"] == inst["id"]

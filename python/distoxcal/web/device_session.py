@@ -28,6 +28,7 @@ from distoxcal.device import (
     list_serial_ports,
     read_coefficients,
 )
+from distoxcal.device.ble_link import ClientFactory
 from distoxcal.device.family import FAMILIES, get_family
 from distoxcal.device.identity import Identity, identify
 from distoxcal.store import NotFoundError
@@ -111,6 +112,11 @@ class DeviceSession:
                 self.server.stop()
 
 
+CLIENT_FACTORY: ClientFactory | None = None
+"""The GATT client behind a BLE connection (None: bleak's). Tests put the simulator's fake here,
+as for the command line's ``--ble``."""
+
+
 class DeviceManager:
     """The workbench's one instrument connection, and the events it makes."""
 
@@ -186,7 +192,7 @@ class DeviceManager:
             if req.transport in ("serial", "ble"):
                 chosen = self._link(req, inst)
                 dev = connect(req.family, port=chosen.port, ble=chosen.ble,
-                              settings=self.settings)
+                              settings=self.settings, client_factory=CLIENT_FACTORY)
             else:
                 dev, server, sim = self._simulated(req)
             try:

@@ -85,6 +85,7 @@ class GuidedRunner:
                     st, s.identity, req.new_name,
                     instrument=None if s.instrument_id is None else str(
                         st.instrument(s.instrument_id).name),
+                    address=s.link if s.transport == "ble" else None,
                     add_instrument=req.add_instrument, fallback_name=s.link)
             s.instrument_id = inst.id
         self.actions = queue.Queue()
