@@ -240,3 +240,27 @@ def test_a_result_whose_bound_is_above_the_target_says_so(tmp_path: Path,
     told = [i for i, line in enumerate(err) if line == f"note: {note}"]
     asked = [i for i, line in enumerate(err) if line.startswith("not written:")]
     assert len(told) == 1 and len(asked) == 1 and told[0] < asked[0], err
+
+
+@pytest.mark.parametrize("bad", [["--target", "0"], ["--target", "nan"], ["--target", "-0.3"],
+                                 ["--max-shots", "15"], ["--shot-timeout", "-1"],
+                                 ["--remote-shot"]])
+def test_bad_options_are_refused_before_anything_is_made(bad: list[str], tmp_path: Path,
+                                                         capsys: pytest.CaptureFixture[str]
+                                                         ) -> None:
+    # Refused before a calibration or an instrument is made, and before the mode is switched
+    # (the A3 takes no remote shot: that is known once its firmware is read, and refused then).
+    from distoxcal.cli.main import EXIT_BAD_INPUT
+
+    sim = SimulatedInstrument("a3", shots=Caver(17), shot_interval=INTERVAL, retransmit=0.05)
+    db = tmp_path / "s.db"
+    with PtyServer(sim) as server:
+        code = main(["device", "calibrate", "--port", server.path, "--family", "a3",
+                     "--instrument", "mine", "--add-instrument", "--calib", "x", "--yes",
+                     "--db", str(db), *FAST, *bad])
+    assert code == EXIT_BAD_INPUT
+    assert bad[0] in capsys.readouterr().err
+    assert not sim.calibration_mode and sim.writes == 0
+    if db.exists():
+        with Store(db) as st:
+            assert st.instruments() == [] and st.calibrations() == []

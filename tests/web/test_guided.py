@@ -147,3 +147,21 @@ def test_a_ble_instrument_keeps_its_address_and_is_reached_by_it(
                                                  "instrument_id": inst["id"]})
     assert r.status_code == 200, r.text
     assert r.json()["link"] == address and r.json()["instrument_id"] == inst["id"]
+
+
+def test_a_remote_shot_the_instrument_does_not_take_is_refused_before_anything_is_made(
+        server: WorkbenchServer, client: httpx.Client) -> None:
+    from contextlib import ExitStack
+
+    with ExitStack() as stack:
+        sim = SimulatedInstrument("a3", shots=Caver(18), shot_interval=0.06, retransmit=0.05)
+        pty = stack.enter_context(PtyServer(sim))
+        r = client.post("/api/device/connect", json={"family": "a3", "transport": "serial",
+                                                     "port": pty.path})
+        assert r.status_code == 200, r.text
+        r = client.post("/api/device/guided", json={"new_name": "r", "add_instrument": True,
+                                                    "remote_shot": True})
+        assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "remote_shot"]
+        assert client.get("/api/calibrations").json()["calibrations"] == []
+        assert client.get("/api/instruments").json()["instruments"] == []
+        assert not sim.calibration_mode

@@ -140,12 +140,15 @@ def run_calibrate(args: argparse.Namespace) -> int:
     from distoxcal.cli.device_cmd import _confirm, _matched, _session, link_option
     from distoxcal.cli.main import EXIT_BAD_VERDICT, EXIT_FAILED, EXIT_OK
     from distoxcal.workflow import open_calibration
-    from distoxcal.workflow.guided import GuidedSession
+    from distoxcal.workflow.guided import GuidedSession, check_options
 
-    if not args.max_shots >= 16:
-        raise OptionError("--max-shots", args.max_shots, "a number from 16")
+    opts = {"target": args.target, "max_shots": args.max_shots,
+            "shot_timeout": args.shot_timeout, "remote_shot": args.remote_shot}
+    check_options(**opts)  # before anything is connected, made or switched
     quiet = bool(args.json)
     with _session(args, calibration=args.calib) as (dev, ident, s):
+        # the remote shot needs the firmware: refused before a calibration is made
+        check_options(**opts, family_name=dev.family.key, firmware=ident.firmware.short)
         st = s.store
         name = args.calib or (f"{args.instrument or ident.default_name or dev.family.key}-"
                               f"{_dt.datetime.now().strftime('%Y%m%d-%H%M')}")

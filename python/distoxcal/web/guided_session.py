@@ -17,11 +17,11 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from distoxcal.errors import DistoxcalError
+from distoxcal.errors import DistoxcalError, OptionError
 from distoxcal.guidance import DEFAULT_TARGET
 from distoxcal.web.errors import ApiError
 from distoxcal.workflow import open_calibration
-from distoxcal.workflow.guided import GuidedSession
+from distoxcal.workflow.guided import GuidedSession, check_options
 
 if TYPE_CHECKING:
     from distoxcal.web.device_session import DeviceManager
@@ -75,6 +75,12 @@ class GuidedRunner:
             raise ApiError(409, "a download is running: stop it first")
         if (req.calibration_id is None) == (req.new_name is None):
             raise ApiError(422, "pick a calibration, or name a new one", "calibration_id")
+        try:  # a remote shot the instrument does not take: refused before a calibration is made
+            check_options(target=req.target, max_shots=req.max_shots,
+                          remote_shot=req.remote_shot, family_name=s.identity.family.key,
+                          firmware=s.identity.firmware.short)
+        except OptionError as e:
+            raise ApiError(422, str(e), e.option.lstrip("-").replace("-", "_")) from None
         with self.dm.workbench.store() as st:
             if req.calibration_id is not None:
                 cal = st.calibration(req.calibration_id)

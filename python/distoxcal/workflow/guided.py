@@ -12,6 +12,7 @@ rebuilt from them.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -37,7 +38,8 @@ from distoxcal.workflow.writing import (
     write,
 )
 
-__all__ = ["STOP_REASONS", "GuidedSession", "SessionSummary", "remote_shot_allowed"]
+__all__ = ["STOP_REASONS", "GuidedSession", "SessionSummary", "check_options",
+           "remote_shot_allowed"]
 
 STOP_REASONS = ("target", "max-shots", "user", "link-lost")
 """Why a session stopped taking shots."""
@@ -49,6 +51,36 @@ def remote_shot_allowed(family_name: str, firmware: str | Version | None) -> tup
     A family whose remote shot depends on the firmware names the first one that has it; the
     device layer refuses the others when asked (the A3 has none)."""
     return family(family_name).accepts_remote_shot(firmware)
+
+
+def check_options(*, target: float = DEFAULT_TARGET, max_shots: int = 80,
+                  shot_timeout: float = 30.0, remote_shot: bool = False,
+                  family_name: str | None = None, firmware: str | Version | None = None
+                  ) -> None:
+    """Refuse a session's options before anything is made (a calibration, the mode switched):
+    the target, the shot limit and the remote shot's time-out; and, given the family and the
+    firmware connected, a remote shot the instrument does not take.
+
+    Raises
+    ------
+    OptionError
+        The first bad option, with its value.
+
+    """
+    if isinstance(target, bool) or not isinstance(target, (int, float)) \
+            or not math.isfinite(target) or target <= 0:
+        raise OptionError("--target", target, "a positive number of degrees")
+    if isinstance(max_shots, bool) or not isinstance(max_shots, int) or max_shots < 16:
+        raise OptionError("--max-shots", max_shots, "an integer from 16 (the running "
+                          "calibration needs 16 shots)")
+    if isinstance(shot_timeout, bool) or not isinstance(shot_timeout, (int, float)) \
+            or not math.isfinite(shot_timeout) or shot_timeout <= 0:
+        raise OptionError("--shot-timeout", shot_timeout, "a positive number of seconds")
+    if remote_shot and family_name is not None:
+        ok, why = remote_shot_allowed(family_name, firmware)
+        if not ok:
+            raise OptionError("--remote-shot", True, f"an instrument that takes a shot on "
+                              f"command: {why}")
 
 
 @dataclass
@@ -105,19 +137,14 @@ class GuidedSession:
                  target: float = DEFAULT_TARGET, max_shots: int = 80,
                  remote_shot: bool = False, firmware: str | None = None,
                  shot_timeout: float = 30.0) -> None:
-        if not isinstance(max_shots, int) or max_shots < 16:
-            raise OptionError("--max-shots", max_shots, "an integer from 16 (the running "
-                              "calibration needs 16 shots)")
+        check_options(target=target, max_shots=max_shots, shot_timeout=shot_timeout,
+                      remote_shot=remote_shot, family_name=device.family.key,
+                      firmware=firmware)
         self.st, self.device, self.cal, self.inst = store, device, calibration, instrument
         self.max_shots = max_shots
         self.firmware = firmware
         self.remote_shot = remote_shot
         self.shot_timeout = shot_timeout
-        if remote_shot:
-            ok, why = remote_shot_allowed(device.family.key, firmware)
-            if not ok:
-                raise OptionError("--remote-shot", True, f"an instrument that takes a shot on "
-                                  f"command: {why}")
         self.guide = Guide(target=target, sensor_set=1)
         self.notes: list[str] = []
         self.backup: bytes | None = None
