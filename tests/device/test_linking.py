@@ -145,3 +145,4 @@ def test_the_command_line_finds_the_one_port_and_refuses_another_instrument(
         # nothing to go by: told what to give
         assert main(["device", "info", "--db", db]) == EXIT_BAD_INPUT
         assert "--port PATH or --ble ADDRESS" in capsys.readouterr().err
+

@@ -264,3 +264,21 @@ def test_bad_options_are_refused_before_anything_is_made(bad: list[str], tmp_pat
     if db.exists():
         with Store(db) as st:
             assert st.instruments() == [] and st.calibrations() == []
+
+
+def test_without_calib_each_session_gets_a_calibration_of_its_own(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # The default name (the instrument's and the minute) is made unique: a second session in
+    # the same minute used to go on with the first one's calibration.
+    sim = SimulatedInstrument("x310", shots=Caver(20), shot_interval=INTERVAL, retransmit=0.05)
+    db = tmp_path / "s.db"
+    with PtyServer(sim) as server:
+        argv = ["device", "calibrate", "--port", server.path, "--family", "x310",
+                "--instrument", "mine", "--add-instrument", "--max-shots", "16", "--yes",
+                "--json", "--db", str(db), *FAST]
+        first = run_json(capsys, argv)
+        second = run_json(capsys, argv)
+    assert first["calibration"].startswith("mine-2") and first["shots"] == 16
+    assert second["calibration"] != first["calibration"] and second["shots"] == 16
+    with Store(db) as st:
+        assert sorted(len(st.shots(c.name).seq) for c in st.calibrations()) == [16, 16]

@@ -137,3 +137,17 @@ def test_max_shots_counts_the_deleted_shots_too(tmp_path: Path) -> None:
         assert gs.guide.taken == 18 and gs.guide.numbers == ()
         table = st.shots("guided")
         assert len(table.seq) == 18 and all(table.shots.status)
+
+
+def test_a_new_session_s_calibration_gets_an_unused_name(tmp_path: Path) -> None:
+    from distoxcal.workflow import unused_calibration_name
+
+    with Store(tmp_path / "s.db") as st:
+        st.add_instrument("a", family="x310")
+        st.add_instrument("b", family="ble")
+        st.new_calibration("club", instrument="a")
+        assert unused_calibration_name(st, "club") == "club-2"
+        assert unused_calibration_name(st, "CLUB") == "CLUB-2"  # names ignore case
+        st.new_calibration("club-2", instrument="b")
+        assert unused_calibration_name(st, "club") == "club-3"
+        assert unused_calibration_name(st, "fresh") == "fresh"

@@ -165,3 +165,26 @@ def test_a_remote_shot_the_instrument_does_not_take_is_refused_before_anything_i
         assert client.get("/api/calibrations").json()["calibrations"] == []
         assert client.get("/api/instruments").json()["instruments"] == []
         assert not sim.calibration_mode
+
+
+def test_a_new_session_never_goes_on_with_an_old_calibration(server: WorkbenchServer,
+                                                             client: httpx.Client) -> None:
+    # Unnamed, a session's calibration is named after the instrument and the minute, made
+    # unique; a name that is taken is refused (choosing that calibration goes on with it).
+    from contextlib import ExitStack
+
+    with ExitStack() as stack:
+        _connect(client, server, "x310", Caver(19), stack.enter_context)
+        names = []
+        for _ in range(2):
+            r = client.post("/api/device/guided", json={"add_instrument": True,
+                                                        "max_shots": 16})
+            assert r.status_code == 202, r.text
+            names.append(r.json()["calibration"])
+            assert _wait_done(client)["shots"] == 16
+        assert names[0].startswith("DistoX-10783-2") and names[1] != names[0]
+        assert names[1] == names[0] + "-2" or names[1][:-5] == names[0][:-5]  # a later minute
+        r = client.post("/api/device/guided", json={"new_name": names[0].upper()})
+        assert r.status_code == 409 and "already exists" in r.text, r.text
+        cals = client.get("/api/calibrations").json()["calibrations"]
+        assert sorted((c["name"], c["shots"]) for c in cals) == sorted((n, 16) for n in names)

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import datetime as _dt
 import os
 import queue
 import sys
@@ -44,7 +43,8 @@ def add_calibrate(verbs: Any, add_link: Callable[[argparse.ArgumentParser], None
                     "calibration mode off. Interrupted, it resumes with --calib NAME. " + KEYS)
     p.add_argument("--calib", metavar="NAME",
                    help="the calibration to take the shots into; an existing one resumes "
-                        "(default: a new one named after the instrument and the time)")
+                        "(default: a new one named after the instrument and the minute, with "
+                        "-2, -3, ... if that is taken)")
     p.add_argument("--target", type=float, default=DEFAULT_TARGET, metavar="DEG",
                    help=f"stop when the worst direction's uncertainty is within this (default "
                         f"{DEFAULT_TARGET:g} degrees: a calibration that good adds less to a "
@@ -140,7 +140,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
     from distoxcal.cli.device_cmd import _confirm, _matched, _session, link_option
     from distoxcal.cli.main import EXIT_BAD_VERDICT, EXIT_FAILED, EXIT_OK
     from distoxcal.workflow import open_calibration
-    from distoxcal.workflow.guided import GuidedSession, check_options
+    from distoxcal.workflow.guided import GuidedSession, check_options, default_name
 
     opts = {"target": args.target, "max_shots": args.max_shots,
             "shot_timeout": args.shot_timeout, "remote_shot": args.remote_shot}
@@ -150,8 +150,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
         # the remote shot needs the firmware: refused before a calibration is made
         check_options(**opts, family_name=dev.family.key, firmware=ident.firmware.short)
         st = s.store
-        name = args.calib or (f"{args.instrument or ident.default_name or dev.family.key}-"
-                              f"{_dt.datetime.now().strftime('%Y%m%d-%H%M')}")
+        name = args.calib or default_name(st, ident, args.instrument)
         cal, inst, created, made = open_calibration(
             st, ident, name, instrument=args.instrument, address=args.ble,
             add_instrument=args.add_instrument)

@@ -341,7 +341,7 @@ class DeviceManager:
                             address=s.link if s.transport == "ble" else None,
                             add_instrument=req.add_instrument,
                             fallback_name=f"Simulated {s.identity.family.title}"
-                            if s.transport == "simulated" else s.link)
+                            if s.transport == "simulated" else s.link, new=True)
                     except NotFoundError:
                         if req.add_instrument or s.instrument_id is not None:
                             raise

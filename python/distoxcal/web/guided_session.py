@@ -21,7 +21,7 @@ from distoxcal.errors import DistoxcalError, OptionError
 from distoxcal.guidance import DEFAULT_TARGET
 from distoxcal.web.errors import ApiError
 from distoxcal.workflow import open_calibration
-from distoxcal.workflow.guided import GuidedSession, check_options
+from distoxcal.workflow.guided import GuidedSession, check_options, default_name
 
 if TYPE_CHECKING:
     from distoxcal.web.device_session import DeviceManager
@@ -37,6 +37,8 @@ class GuidedStart(BaseModel):
     calibration_id: Annotated[int, Field(ge=1)] | None = None
     """An existing calibration: the session resumes with its shots."""
     new_name: Annotated[str, Field(min_length=1, max_length=200)] | None = None
+    """A new calibration's name (taken: refused); neither: the instrument's name and the
+    minute, as the command line's default."""
     add_instrument: bool = False
     target: Annotated[float, Field(gt=0, le=10)] = DEFAULT_TARGET
     max_shots: Annotated[int, Field(ge=16, le=1000)] = 80
@@ -73,8 +75,9 @@ class GuidedRunner:
             raise ApiError(409, "no instrument is connected")
         if s.download is not None and s.download.thread.is_alive():
             raise ApiError(409, "a download is running: stop it first")
-        if (req.calibration_id is None) == (req.new_name is None):
-            raise ApiError(422, "pick a calibration, or name a new one", "calibration_id")
+        if req.calibration_id is not None and req.new_name is not None:
+            raise ApiError(422, "pick a calibration, or name a new one: not both",
+                           "calibration_id")
         try:  # a remote shot the instrument does not take: refused before a calibration is made
             check_options(target=req.target, max_shots=req.max_shots,
                           remote_shot=req.remote_shot, family_name=s.identity.family.key,
@@ -86,13 +89,12 @@ class GuidedRunner:
                 cal = st.calibration(req.calibration_id)
                 inst = st.instrument(cal.instrument_id)
             else:
-                assert req.new_name is not None
+                named = None if s.instrument_id is None else str(
+                    st.instrument(s.instrument_id).name)
                 cal, inst, _, _ = open_calibration(
-                    st, s.identity, req.new_name,
-                    instrument=None if s.instrument_id is None else str(
-                        st.instrument(s.instrument_id).name),
-                    address=s.link if s.transport == "ble" else None,
-                    add_instrument=req.add_instrument, fallback_name=s.link)
+                    st, s.identity, req.new_name or default_name(st, s.identity, named),
+                    instrument=named, address=s.link if s.transport == "ble" else None,
+                    add_instrument=req.add_instrument, fallback_name=s.link, new=True)
             s.instrument_id = inst.id
         self.actions = queue.Queue()
         self.summary = self.error = None

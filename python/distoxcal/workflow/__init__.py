@@ -9,7 +9,12 @@ read from the instrument, the write, the read-back and the restore). This packag
 store and the device layer; neither imports it.
 """
 
-from distoxcal.workflow.downloading import DownloadOutcome, download_into, open_calibration
+from distoxcal.workflow.downloading import (
+    DownloadOutcome,
+    download_into,
+    open_calibration,
+    unused_calibration_name,
+)
 from distoxcal.workflow.matching import known_family, match_instrument
 from distoxcal.workflow.writing import (
     MEAN_ERROR_WARNING_DEG,
@@ -39,5 +44,6 @@ __all__ = [
     "source_from_backup",
     "source_from_file",
     "source_from_store",
+    "unused_calibration_name",
     "write",
 ]

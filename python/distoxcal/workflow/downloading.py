@@ -18,11 +18,11 @@ from distoxcal.device import CalibrationShot, Device, DownloadState, download
 from distoxcal.device.identity import Identity
 from distoxcal.errors import OptionError
 from distoxcal.shots import Shots
-from distoxcal.store import NotFoundError, Store
+from distoxcal.store import DuplicateNameError, NotFoundError, Store, StoreInputError
 from distoxcal.workflow.linking import keep_address
 from distoxcal.workflow.matching import check_family, match_instrument
 
-__all__ = ["DownloadOutcome", "download_into", "open_calibration"]
+__all__ = ["DownloadOutcome", "download_into", "open_calibration", "unused_calibration_name"]
 
 
 @dataclass
@@ -48,15 +48,31 @@ class DownloadOutcome:
                 "rejected": self.rejected, "events": self.events, "notes": self.notes}
 
 
+def unused_calibration_name(st: Store, base: str) -> str:
+    """``base``, or ``base-2``, ``base-3``, ... : the first name no calibration has."""
+    for k in range(1, 10_000):
+        name = base if k == 1 else f"{base}-{k}"
+        try:
+            st.calibration(name)
+        except NotFoundError:
+            return name
+        except StoreInputError:  # on several instruments: taken
+            continue
+    raise DuplicateNameError("calibration", base, "(and 9,999 more after it)")
+
+
 def open_calibration(st: Store, identity: Identity, name: str, *,
                      instrument: str | None = None, address: str | None = None,
                      add_instrument: bool = False, create: bool = True,
-                     fallback_name: str | None = None) -> tuple[Any, Any, bool, bool]:
+                     fallback_name: str | None = None, new: bool = False
+                     ) -> tuple[Any, Any, bool, bool]:
     """The calibration to download into: (calibration, instrument, made now, instrument made).
 
     An existing calibration keeps its instrument (which must be the family connected); a new one
     (``create``) goes on the instrument that matches, made only with ``add_instrument`` (named
-    ``instrument``, else after its serial, its address, or ``fallback_name``).
+    ``instrument``, else after its serial, its address, or ``fallback_name``). With ``new``, a
+    calibration of that name that exists is refused (:class:`DuplicateNameError`) rather than
+    gone on with.
     """
     try:
         cal = st.calibration(name, instrument=instrument)
@@ -64,6 +80,9 @@ def open_calibration(st: Store, identity: Identity, name: str, *,
         if not create:
             raise
         cal = None
+    if cal is not None and new:
+        raise DuplicateNameError("calibration", cal.name, f"on {cal.instrument}: choose it to "
+                                 "go on with it, or name a new one otherwise")
     if cal is not None:
         inst = st.instrument(cal.instrument)
         check_family(inst, identity.family)

@@ -12,6 +12,7 @@ rebuilt from them.
 
 from __future__ import annotations
 
+import datetime as _dt
 import math
 import time
 from collections.abc import Callable
@@ -29,7 +30,7 @@ from distoxcal.errors import OptionError
 from distoxcal.guidance import DEFAULT_TARGET, Guide, Update
 from distoxcal.instruments import Version, family
 from distoxcal.store import Store
-from distoxcal.workflow.downloading import download_into
+from distoxcal.workflow.downloading import download_into, unused_calibration_name
 from distoxcal.workflow.writing import (
     Preflight,
     WriteOutcome,
@@ -38,7 +39,7 @@ from distoxcal.workflow.writing import (
     write,
 )
 
-__all__ = ["STOP_REASONS", "GuidedSession", "SessionSummary", "check_options",
+__all__ = ["STOP_REASONS", "GuidedSession", "SessionSummary", "check_options", "default_name",
            "remote_shot_allowed"]
 
 STOP_REASONS = ("target", "max-shots", "user", "link-lost")
@@ -81,6 +82,13 @@ def check_options(*, target: float = DEFAULT_TARGET, max_shots: int = 80,
         if not ok:
             raise OptionError("--remote-shot", True, f"an instrument that takes a shot on "
                               f"command: {why}")
+
+
+def default_name(st: Store, identity: Any, instrument: str | None = None) -> str:
+    """The name of a new session's calibration when none is given: the instrument's (or the
+    serial's ``DistoX-nnnn``, or the family's) and the minute, made unique (``-2``, ...)."""
+    who = instrument or identity.default_name or identity.family.key
+    return unused_calibration_name(st, f"{who}-{_dt.datetime.now().strftime('%Y%m%d-%H%M')}")
 
 
 @dataclass

@@ -6,7 +6,7 @@ import { ApiError, esc, fmt, get, post } from "./api.js";
 
 const PANEL = `<section class="panel" id="guided"><h2>Guided calibration</h2>
   <form id="guided-form" class="row" autocomplete="off">
-    <label class="field">calibration <input name="new_name" value="guided" size="12"></label>
+    <label class="field">calibration <input name="new_name" value="" size="16" placeholder="instrument and time"></label>
     <label class="field">target (deg) <input name="target" value="0.3" size="4"></label>
     <label class="field">max shots <input name="max_shots" value="80" size="4"></label>
     <label class="field"><input type="checkbox" name="add_instrument" checked> add the instrument if new</label>
@@ -119,7 +119,7 @@ function mount() {
     ev.preventDefault();
     const f = ev.target;
     await guard(async () => {
-      await post("/api/device/guided", { new_name: f.new_name.value, target: Number(f.target.value), max_shots: Number(f.max_shots.value), add_instrument: f.add_instrument.checked });
+      await post("/api/device/guided", { new_name: f.new_name.value.trim() || null, target: Number(f.target.value), max_shots: Number(f.max_shots.value), add_instrument: f.add_instrument.checked });
       say("Shooting: follow the next-shot line.");
     })();
   };
