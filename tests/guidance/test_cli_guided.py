@@ -282,3 +282,32 @@ def test_without_calib_each_session_gets_a_calibration_of_its_own(
     assert second["calibration"] != first["calibration"] and second["shots"] == 16
     with Store(db) as st:
         assert sorted(len(st.shots(c.name).seq) for c in st.calibrations()) == [16, 16]
+
+
+def test_ctrl_c_at_the_write_question_switches_the_mode_off_and_writes_nothing(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    from distoxcal.cli import device_cmd
+    from distoxcal.cli.main import EXIT_INTERRUPTED
+
+    def ctrl_c(*_: object) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(device_cmd, "_confirm", ctrl_c)
+    caver = Caver(21)
+    sim = SimulatedInstrument("x310", shots=caver, shot_interval=INTERVAL, retransmit=0.05)
+    before = sim.image
+    db = tmp_path / "s.db"
+    with PtyServer(sim) as server:
+        code = main(["device", "calibrate", "--port", server.path, "--family", "x310",
+                     "--instrument", "mine", "--add-instrument", "--calib", "q", "--json",
+                     "--db", str(db), *FAST])
+    out, err = capsys.readouterr()
+    assert code == EXIT_INTERRUPTED
+    d = json.loads(out)
+    assert d["paused"] and d["written"] is False and d["mode_off"] is True
+    assert not sim.calibration_mode and sim.image == before
+    assert f"interrupted after {d['shots']} shots, each kept, nothing written; go on with: " \
+           f"distoxcal device calibrate --calib q --instrument mine --port {server.path}" in err
+    with Store(db) as st:
+        assert len(st.shots("q").seq) == d["shots"]

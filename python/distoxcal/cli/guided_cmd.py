@@ -135,10 +135,46 @@ def _show(u: Any, quiet: bool) -> None:
     sys.stderr.flush()
 
 
+def _compute_and_write(args: argparse.Namespace, gs: Any, link: str, quiet: bool,
+                       shown: set[str]) -> tuple[Any, Any, Any, int]:
+    """Compute, show, check, ask and write: (stored, pre-flight, write outcome, exit code)."""
+    from distoxcal.cli.device_cmd import _confirm
+    from distoxcal.cli.main import EXIT_BAD_VERDICT, EXIT_FAILED, EXIT_OK
+
+    code = EXIT_OK
+    outcome = None
+    stored = gs.compute()
+    first = stored.results[0] if stored.results else None
+    for note in dict.fromkeys(w for r in stored.results for w in r.warnings):
+        sys.stderr.write(f"warning: {note}\n")  # carried by the result as data
+    if not quiet and first is not None:
+        print(first.summary())  # its verdict and uncertainty included
+    for note in gs.notes:  # what the compute says of the result, before the question
+        sys.stderr.write(f"note: {note}\n")
+        shown.add(note)
+    pf = gs.preflight(stored, force=args.force)
+    for w in pf.warnings:
+        sys.stderr.write(f"warning: {w}\n")
+    if pf.errors:
+        sys.stderr.write("not written: " + "; ".join(pf.errors) + "\n")
+        code = EXIT_BAD_VERDICT if first is not None and first.verdict is not None and \
+            first.verdict.level == "bad" else EXIT_FAILED
+        return stored, pf, outcome, code
+    try:
+        _confirm(args, pf.question(link))
+    except OptionError as e:
+        sys.stderr.write(f"not written: {e}\n")
+        return stored, pf, outcome, code
+    outcome = gs.write(pf)
+    if not quiet:
+        print(outcome.message)
+    return stored, pf, outcome, code if outcome.ok else EXIT_FAILED
+
+
 def run_calibrate(args: argparse.Namespace) -> int:
     """Run ``device calibrate``."""
-    from distoxcal.cli.device_cmd import _confirm, _matched, _session, link_option
-    from distoxcal.cli.main import EXIT_BAD_VERDICT, EXIT_FAILED, EXIT_OK
+    from distoxcal.cli.device_cmd import _matched, _session, link_option
+    from distoxcal.cli.main import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK
     from distoxcal.workflow import open_calibration
     from distoxcal.workflow.guided import GuidedSession, check_options, default_name
 
@@ -194,36 +230,19 @@ def run_calibrate(args: argparse.Namespace) -> int:
             code = EXIT_OK if gs.paused else EXIT_FAILED
         else:
             try:
-                stored = gs.compute()
+                stored, pf, outcome, code = _compute_and_write(args, gs, dev.link.name, quiet,
+                                                               shown)
+            except KeyboardInterrupt:
+                # Before the write or after it (the write itself holds Ctrl-C off to its end):
+                # the mode off, the shots kept, the way back said.
+                gs.paused, code, outcome = True, EXIT_INTERRUPTED, gs.write_outcome
+                sys.stderr.write(f"interrupted after {len(gs.guide.numbers)} shots, each kept"
+                                 + ("" if outcome is not None else ", nothing written")
+                                 + f"; go on with: distoxcal device calibrate --calib "
+                                   f"{cal.name} --instrument {inst.name} {link_option(args)}\n")
             except DistoxcalError:
                 gs.finish()  # the mode off before the error is told
                 raise
-            first = stored.results[0] if stored.results else None
-            for note in dict.fromkeys(w for r in stored.results for w in r.warnings):
-                sys.stderr.write(f"warning: {note}\n")  # carried by the result as data
-            if not quiet and first is not None:
-                print(first.summary())  # its verdict and uncertainty included
-            for note in gs.notes:  # what the compute says of the result, before the question
-                sys.stderr.write(f"note: {note}\n")
-                shown.add(note)
-            pf = gs.preflight(stored, force=args.force)
-            for w in pf.warnings:
-                sys.stderr.write(f"warning: {w}\n")
-            if pf.errors:
-                sys.stderr.write("not written: " + "; ".join(pf.errors) + "\n")
-                code = EXIT_BAD_VERDICT if first is not None and first.verdict is not None and \
-                    first.verdict.level == "bad" else EXIT_FAILED
-            else:
-                try:
-                    _confirm(args, pf.question(dev.link.name))
-                except OptionError as e:
-                    sys.stderr.write(f"not written: {e}\n")
-                else:
-                    outcome = gs.write(pf)
-                    if not quiet:
-                        print(outcome.message)
-                    if not outcome.ok:
-                        code = EXIT_FAILED
             mode_off = gs.finish()
         summary = gs.summary(stored=stored, pf=pf, outcome=outcome, mode_off=mode_off)
     for note in summary.notes:

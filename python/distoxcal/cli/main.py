@@ -19,6 +19,7 @@ EXIT_FAILED = 1
 EXIT_BAD_INPUT = 2
 EXIT_NOT_CONVERGED = 3
 EXIT_BAD_VERDICT = 4
+EXIT_INTERRUPTED = 130
 
 
 COMMANDS = {"calibrate": "calibrate_cmd", "check": "check_cmd", "check-raw": "check_cmd",
@@ -86,6 +87,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             return EXIT_BAD_INPUT
         except BrokenPipeError:
             return EXIT_OK
+        except KeyboardInterrupt:
+            # A coefficient write holds Ctrl-C off to its end: what is cut short here is safe
+            # to cut (a read, a download whose shots are stored one by one, a computation).
+            sys.stderr.write("interrupted\n")
+            return EXIT_INTERRUPTED
         except OSError as e:
             sys.stderr.write(f"error: {e}\n")
             return EXIT_FAILED

@@ -25,6 +25,7 @@ from distoxcal.device.errors import (
     UnsupportedError,
 )
 from distoxcal.device.family import Family, get_family
+from distoxcal.device.uninterrupted import interrupts_held
 from distoxcal.errors import OptionError
 
 __all__ = [
@@ -326,16 +327,18 @@ def write_coefficients(
     if backup == new:
         return CoefficientWrite("new", new, backup, written=False, restored=False,
                                 message="the instrument already holds this block")
-    try:
-        device.write_image(new)
-        got = device.read_image()
-        if got == new:
-            return CoefficientWrite("new", new, backup, written=True, restored=False,
-                                    message="written and read back")
-        error = f"read back differs from what was written at byte {_first_difference(got, new)}"
-    except DeviceError as e:
-        error = str(e)
-    return _settle(device, new, backup, error, time.monotonic() + span, attempts)
+    with interrupts_held():  # from the first memory write to the read-back or the restore
+        try:
+            device.write_image(new)
+            got = device.read_image()
+            if got == new:
+                return CoefficientWrite("new", new, backup, written=True, restored=False,
+                                        message="written and read back")
+            error = (f"read back differs from what was written at byte "
+                     f"{_first_difference(got, new)}")
+        except DeviceError as e:
+            error = str(e)
+        return _settle(device, new, backup, error, time.monotonic() + span, attempts)
 
 
 def _settle(device: Device, new: bytes, backup: bytes, error: str, deadline: float,

@@ -160,6 +160,8 @@ class GuidedSession:
         self.stop_reason: str | None = None
         self.paused = False
         self._stop_asked = False
+        self.write_outcome: WriteOutcome | None = None
+        """The write's outcome, once written."""
 
     # -- start ------------------------------------------------------------------------------
     def start(self) -> Update:
@@ -288,8 +290,10 @@ class GuidedSession:
         return preflight(src, self.device.family.key, self.firmware, force=force)
 
     def write(self, pf: Preflight) -> WriteOutcome:
-        """Write, read back, restore on a mismatch (the backup kept once more)."""
-        return write(self.device, pf, store=self.st, instrument=self.inst.id)
+        """Write, read back, restore on a mismatch (the backup kept once more); the outcome is
+        kept as :attr:`write_outcome` too."""
+        self.write_outcome = write(self.device, pf, store=self.st, instrument=self.inst.id)
+        return self.write_outcome
 
     def finish(self) -> bool | None:
         """Switch calibration mode off; whether it reads back off (None: the link is gone)."""
