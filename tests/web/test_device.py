@@ -225,3 +225,52 @@ def test_the_instrument_page(page: Any, server: WorkbenchServer,
     shot(page, "09-instrument-written")
     page.click("#disconnect")
     page.wait_for_selector("#not-connected")
+
+
+def test_a_disconnect_waits_for_a_write_under_way(client: httpx.Client, server: WorkbenchServer,
+                                                  pty: tuple[PtyServer, SimulatedInstrument],
+                                                  ) -> None:
+    # A disconnect (or the server's shutdown, which disconnects) during a coefficient write
+    # waits for its read-back: closing the link under it would leave part of a block.
+    from .conftest import imported
+
+    port, sim = pty
+    cal = imported(client)
+    res = client.post(f"/api/calibrations/{cal['id']}/compute",
+                      json={"algorithm": "linear"}).json()["result"]
+    assert client.post("/api/device/connect", json={"family": "x310", "transport": "serial",
+                                                    "port": port.path}).status_code == 200
+    check = client.post("/api/device/upload/check", json={"result_id": res["id"]}).json()
+    assert check["errors"] == [], check
+    dev = server.app.state.workbench.device.session.device
+    slow_write, started = dev.write_memory, threading.Event()
+
+    def slow(address: int, data: bytes) -> None:  # a slow Bluetooth link
+        started.set()
+        time.sleep(0.1)
+        slow_write(address, data)
+
+    dev.write_memory = slow
+    read_image, read_back = dev.read_image, []
+
+    def reading() -> bytes:
+        image = read_image()
+        read_back.append(time.monotonic())
+        return image
+
+    dev.read_image = reading
+    got: dict[str, Any] = {}
+
+    def upload() -> None:
+        got.update(client.post("/api/device/upload", json={
+            "result_id": res["id"], "confirm": check["confirm"]}).json())
+
+    t = threading.Thread(target=upload)
+    t.start()
+    assert started.wait(10)
+    assert client.post("/api/device/disconnect").json() == {"connected": False}
+    closed = time.monotonic()
+    t.join(10)
+    assert (got["ok"], got["holds"]) == (True, "new"), got
+    assert read_back and read_back[-1] < closed  # the link closed after the read-back
+    assert sim.image == block_to_image("x310", bytes.fromhex(res["coeff_hex"]))

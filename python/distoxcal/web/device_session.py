@@ -99,12 +99,18 @@ class DeviceSession:
     lock: threading.Lock = field(default_factory=threading.Lock)
     download: _Download | None = None
     pending: dict[str, int] = field(default_factory=dict)
+    writing: threading.Lock = field(default_factory=threading.Lock)
+    """Held by a coefficient write from its backup to its read-back or restore: closing waits
+    for it, so that a disconnect or the server's shutdown never cuts a write short."""
 
-    def close(self) -> None:
-        """Stop the download, close the link, stop the simulator."""
+    def close(self, write_wait: float = 60.0) -> None:
+        """Stop the download, wait for a write under way (at most ``write_wait`` seconds),
+        close the link, stop the simulator."""
         if self.download is not None:
             self.download.stop.set()
             self.download.thread.join(10)
+        if self.writing.acquire(timeout=write_wait):
+            self.writing.release()
         with suppress(Exception):
             self.device.close()
         if self.server is not None:
@@ -430,7 +436,9 @@ class DeviceManager:
         pf, cal, res = self._preflight(s, result_id)
         with self._exclusive(), self.workbench.store() as st:
             inst, _ = match_instrument(st, s.identity, calibration=cal)
-            w = write(s.device, pf, store=st, instrument=inst.id, restore_hint=_RESTORE_HINT)
+            with s.writing:
+                w = write(s.device, pf, store=st, instrument=inst.id,
+                          restore_hint=_RESTORE_HINT)
         self.emit("upload", result_id=res.id, ok=w.ok, holds=w.holds, message=w.message)
         return {**w.to_dict(), "ok": w.ok}
 
@@ -442,7 +450,7 @@ class DeviceManager:
             inst = st.instrument(b.instrument_id)
             check_family(inst, s.identity.family)
             pf = preflight(source_from_backup(st, backup_id), s.family, s.identity.firmware)
-            with self._exclusive():
+            with self._exclusive(), s.writing:
                 w = write(s.device, pf, store=st, instrument=inst.id,
                           restore_hint=_RESTORE_HINT)
         self.emit("upload", backup_id=backup_id, ok=w.ok, holds=w.holds, message=w.message)

@@ -128,14 +128,16 @@ class WorkbenchServer:
         """Stop serving and disconnect the instrument; True once the server thread has ended.
 
         The server first finishes the requests in hand (at most 2 s); if it has not stopped
-        within ``timeout`` seconds, it is told to stop at once, and waited for as long again.
+        within ``timeout`` seconds, it is told to stop at once, and waited for as long again
+        and a minute more: the disconnect at its shutdown waits for a coefficient write under
+        way, whose restore may take half a minute.
         """
         self._server.should_exit = True
         if self._thread is not None:
             self._thread.join(timeout)
             if self._thread.is_alive():
                 self._server.force_exit = True
-                self._thread.join(timeout)
+                self._thread.join(timeout + 60.0)
         self._sock.close()
         return not self.running
 
