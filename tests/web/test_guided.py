@@ -188,3 +188,27 @@ def test_a_new_session_never_goes_on_with_an_old_calibration(server: WorkbenchSe
         assert r.status_code == 409 and "already exists" in r.text, r.text
         cals = client.get("/api/calibrations").json()["calibrations"]
         assert sorted((c["name"], c["shots"]) for c in cals) == sorted((n, 16) for n in names)
+
+
+def test_a_disconnect_pauses_the_session_and_switches_the_mode_off(
+        server: WorkbenchServer, client: httpx.Client) -> None:
+    from contextlib import ExitStack
+
+    caver = Caver(22)
+    with ExitStack() as stack:
+        sim = _connect(client, server, "x310", caver, stack.enter_context)
+        r = client.post("/api/device/guided", json={"add_instrument": True})
+        assert r.status_code == 202, r.text
+        cal_id = r.json()["calibration_id"]
+        while (client.get("/api/device/guided").json()["update"] or {}).get("n_shots", 0) < 6:
+            time.sleep(0.05)
+        assert sim.calibration_mode
+        assert client.post("/api/device/disconnect").json() == {"connected": False}
+        g = client.get("/api/device/guided").json()
+        assert not g["running"] and g["error"] is None
+        assert g["summary"]["paused"] and g["summary"]["mode_off"] is True
+        assert g["summary"]["result"] is None  # paused: nothing computed
+        assert not sim.calibration_mode
+        kept = g["summary"]["shots"]
+        with Store(server.app.state.workbench.db_path) as st:
+            assert len(st.shots(cal_id).seq) == kept >= 6

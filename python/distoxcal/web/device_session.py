@@ -130,6 +130,9 @@ class DeviceManager:
         self.workbench = workbench
         self.settings = settings
         self.session: DeviceSession | None = None
+        self.guided: Any = None
+        """The guided session's runner, once made (:class:`~distoxcal.web.guided_session.
+        GuidedRunner` registers itself): a disconnect pauses it first."""
         self._lock = threading.RLock()
         self._events: list[Event] = []
         self._next_event = 1
@@ -269,7 +272,10 @@ class DeviceManager:
         return dev, None, sim
 
     def disconnect(self) -> dict[str, Any]:
-        """Close the connection, if any."""
+        """Close the connection, if any: a guided session running on it is paused first (its
+        shots kept, calibration mode switched off), a write under way finished."""
+        if self.guided is not None:
+            self.guided.pause()
         with self._lock:
             s, self.session = self.session, None
             if s is not None:

@@ -50,6 +50,7 @@ class GuidedRunner:
 
     def __init__(self, dm: DeviceManager) -> None:
         self.dm = dm
+        dm.guided = self
         self.thread: threading.Thread | None = None
         self.actions: queue.Queue[tuple[str, int | None]] = queue.Queue()
         self.last: dict[str, Any] | None = None
@@ -127,12 +128,16 @@ class GuidedRunner:
                         break
                     while not self.actions.empty():
                         what, n = self.actions.get()
-                        if what == "stop":
+                        if what == "pause":
+                            gs.paused = True
+                        elif what == "stop":
                             gs.stop()
                         elif what == "delete-last" and gs.guide.numbers:
                             self._emit(gs.delete_last())
                         elif what == "delete" and n is not None and n in gs.guide.numbers:
                             self._emit(gs.delete(n))
+                    if gs.paused:  # asked to pause (a disconnect): no compute, the mode off
+                        break
                 stored = pf = None
                 if reason is not None and reason != "link-lost":
                     try:
@@ -152,6 +157,14 @@ class GuidedRunner:
         except Exception as e:  # told on the event stream, never lost in a thread
             self.error = str(e)
             self.dm.emit("error", message=str(e))
+
+    def pause(self, timeout: float = 30.0) -> None:
+        """Pause a running session and wait for it to switch calibration mode off (its shots
+        are kept; it resumes with its calibration)."""
+        if self.running:
+            self.actions.put(("pause", None))
+            assert self.thread is not None
+            self.thread.join(timeout)
 
     def act(self, what: str, number: int | None = None) -> dict[str, Any]:
         """Queue delete-last, delete (a shot's number) or stop to the session."""
