@@ -221,10 +221,10 @@ def run_calibrate(args: argparse.Namespace) -> int:
         stored = pf = outcome = None
         code = EXIT_OK
         shown: set[str] = set()  # notes told before the write question, not told again
+        hint = (f"distoxcal device calibrate --calib {cal.name} --instrument {inst.name} "
+                f"{link_option(args)}")
         if gs.paused or reason == "link-lost":
             mode_off = gs.finish() if reason != "link-lost" else None
-            hint = (f"distoxcal device calibrate --calib {cal.name} --instrument {inst.name} "
-                    f"{link_option(args)}")
             sys.stderr.write(("paused" if gs.paused else "the link was lost") + f" after "
                              f"{len(gs.guide.numbers)} shots, each kept; resume with: {hint}\n")
             code = EXIT_OK if gs.paused else EXIT_FAILED
@@ -238,8 +238,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
                 gs.paused, code, outcome = True, EXIT_INTERRUPTED, gs.write_outcome
                 sys.stderr.write(f"interrupted after {len(gs.guide.numbers)} shots, each kept"
                                  + ("" if outcome is not None else ", nothing written")
-                                 + f"; go on with: distoxcal device calibrate --calib "
-                                   f"{cal.name} --instrument {inst.name} {link_option(args)}\n")
+                                 + f"; go on with: {hint}\n")
             except DistoxcalError:
                 gs.finish()  # the mode off before the error is told
                 raise
