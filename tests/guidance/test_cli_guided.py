@@ -306,6 +306,7 @@ def test_ctrl_c_at_the_write_question_switches_the_mode_off_and_writes_nothing(
     assert code == EXIT_INTERRUPTED
     d = json.loads(out)
     assert d["paused"] and d["written"] is False and d["mode_off"] is True
+    assert d["result"]["verdict"]["level"] == "good"  # computed before the question, kept
     assert not sim.calibration_mode and sim.image == before
     assert f"interrupted after {d['shots']} shots, each kept, nothing written; go on with: " \
            f"distoxcal device calibrate --calib q --instrument mine --port {server.path}" in err

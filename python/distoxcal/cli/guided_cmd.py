@@ -236,6 +236,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
                 # Before the write or after it (the write itself holds Ctrl-C off to its end):
                 # the mode off, the shots kept, the way back said.
                 gs.paused, code, outcome = True, EXIT_INTERRUPTED, gs.write_outcome
+                stored = gs.computed  # kept in the store: the summary shows it
                 sys.stderr.write(f"interrupted after {len(gs.guide.numbers)} shots, each kept"
                                  + ("" if outcome is not None else ", nothing written")
                                  + f"; go on with: {hint}\n")

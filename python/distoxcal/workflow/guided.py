@@ -162,6 +162,8 @@ class GuidedSession:
         self._stop_asked = False
         self.write_outcome: WriteOutcome | None = None
         """The write's outcome, once written."""
+        self.computed: Any = None
+        """The stored result of :meth:`compute`, once computed."""
 
     # -- start ------------------------------------------------------------------------------
     def start(self) -> Update:
@@ -271,6 +273,7 @@ class GuidedSession:
             self.st.delete_shots(self.cal.id, held)
             self.notes.append("left out as named: shots " + ", ".join(map(str, held)))
         stored = self.st.compute(self.cal.id, algorithm="auto", groups="file")
+        self.computed = stored
         _, worst = _result_bound(stored)
         fit = self.guide.last.fit
         if fit is not None and worst is not None and \
