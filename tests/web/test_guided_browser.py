@@ -67,3 +67,31 @@ def test_the_guided_session_on_the_instrument_page(page: Any, server: WorkbenchS
             time.sleep(0.1)
         assert "written" in page.inner_text("#guided-result")
     assert not sim.calibration_mode
+
+
+def test_a_named_shot_is_deleted_from_its_problem(page: Any, server: WorkbenchServer) -> None:
+    # The caver moves 5 deg at shot 22; the problem that names it has a button that deletes it
+    # (recoverably), and the session goes on without it.
+    from distoxcal.device.sim.caver import Mistake
+    from distoxcal.store import Store
+
+    caver = Caver(3, mistakes=[Mistake("moved", 22, 5.0)])
+    sim = SimulatedInstrument("x310", shots=caver, shot_interval=0.2, retransmit=0.05)
+    with PtyServer(sim) as pty:
+        go(page, server, "/instrument")
+        page.wait_for_selector("#guided")
+        page.fill("#connect-form [name=port]", pty.path)
+        page.click("#connect-button")
+        page.wait_for_selector("#connected")
+        page.fill("#guided-form [name=new_name]", "moved")
+        page.click("#guided-start")
+        page.click("#guided-problems button.guided-delete[data-shot='22']", timeout=60_000)
+        page.wait_for_function("""() => [...document.querySelectorAll(
+            '#guided-group-table tr[data-group] td:nth-child(3)')].every(
+            (c) => !c.textContent.split(', ').includes('22'))""", timeout=20_000)
+        page.click("#guided-stop")
+        page.wait_for_selector("#guided-result .okmsg", timeout=60_000)
+    with Store(server.db_path) as st:
+        table = st.shots("moved")
+        deleted = [int(n) for n, k in zip(table.seq, table.shots.status, strict=True) if k]
+    assert deleted == [22]

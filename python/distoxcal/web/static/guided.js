@@ -82,7 +82,13 @@ function draw(u) {
       + `${fmt(u.fit.bound_worst_deg, 3)} worst; verdict ${u.fit.verdict.level}` : "")
     + (u.stop.ready ? "" : `; ${u.stop.text}`);
   main.querySelector("#guided-missing").textContent = u.n_shots ? `Missing directions: ${u.missing_text}` : "";
-  main.querySelector("#guided-problems").innerHTML = u.problems.map((p) => `<p class="error problem">${esc(p.text)}</p>`).join("");
+  // each problem that names a shot to repeat has its own delete button (a doubled roll asks
+  // only for the missing roll, so it has none)
+  const kept = new Set(u.placements.map((p) => p.number));
+  main.querySelector("#guided-problems").innerHTML = u.problems.map((p) => `<p class="error problem">${esc(p.text)}`
+    + (p.code !== "doubled-roll" && kept.has(p.shots[0])
+      ? ` <button type="button" class="guided-delete" data-shot="${p.shots[0]}">Delete shot ${p.shots[0]}</button>` : "")
+    + "</p>").join("");
   // each group: its direction, its rolls filled, and its spread under the running calibration
   const words = (d) => (d === null ? "off the design" : u.directions[d].words);
   main.querySelector("#guided-groups").innerHTML = u.groups.length ? `<table id="guided-group-table"><tr><th class="num">group</th><th>direction</th><th>shots</th>`
@@ -125,6 +131,10 @@ function mount() {
   };
   panel.querySelector("#guided-stop").onclick = guard(() => post("/api/device/guided/stop"));
   panel.querySelector("#guided-delete-last").onclick = guard(() => post("/api/device/guided/delete-last"));
+  panel.querySelector("#guided-problems").addEventListener("click", (ev) => {
+    const b = ev.target.closest("button.guided-delete");
+    if (b) guard(() => post(`/api/device/guided/delete?number=${b.dataset.shot}`))();
+  });
   panel.querySelector("#guided-compute").onclick = guard(async () => { const d = await post("/api/device/guided/compute"); resultId = d.result_id; });
   panel.querySelector("#guided-write").onclick = guard(async () => {
     if (!resultId) { say("Compute first.", "error"); return; }
