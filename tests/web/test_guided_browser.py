@@ -85,7 +85,10 @@ def test_a_named_shot_is_deleted_from_its_problem(page: Any, server: WorkbenchSe
         page.wait_for_selector("#connected")
         page.fill("#guided-form [name=new_name]", "moved")
         page.click("#guided-start")
-        page.click("#guided-problems button.guided-delete[data-shot='22']", timeout=60_000)
+        button = "#guided-problems button.guided-delete[data-shot='22']"
+        page.wait_for_selector(button, timeout=60_000)
+        shot(page, "guided-named")
+        page.click(button)
         page.wait_for_function("""() => [...document.querySelectorAll(
             '#guided-group-table tr[data-group] td:nth-child(3)')].every(
             (c) => !c.textContent.split(', ').includes('22'))""", timeout=20_000)
