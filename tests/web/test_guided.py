@@ -212,3 +212,20 @@ def test_a_disconnect_pauses_the_session_and_switches_the_mode_off(
         kept = g["summary"]["shots"]
         with Store(server.app.state.workbench.db_path) as st:
             assert len(st.shots(cal_id).seq) == kept >= 6
+
+
+def test_remote_shots_from_the_workbench(server: WorkbenchServer, client: httpx.Client) -> None:
+    # A simulated DistoX BLE that takes a shot only when told: every shot of the session is
+    # one the workbench asked for.
+    r = client.post("/api/device/connect", json={"family": "ble", "transport": "simulated",
+                                                 "shot_interval": 60})
+    assert r.status_code == 200, r.text
+    sim = server.app.state.workbench.device.session.simulator
+    caver = Caver(24)
+    sim._source = rows(caver)
+    r = client.post("/api/device/guided", json={"new_name": "remote", "add_instrument": True,
+                                                "remote_shot": True, "max_shots": 16})
+    assert r.status_code == 202, r.text
+    d = _wait_done(client, timeout=60)
+    assert d["stop_reason"] == "max-shots" and d["shots"] == 16
+    assert len(caver.taken) == 16 and not sim.calibration_mode

@@ -10,6 +10,7 @@ const PANEL = `<section class="panel" id="guided"><h2>Guided calibration</h2>
     <label class="field">target (deg) <input name="target" value="0.3" size="4"></label>
     <label class="field">max shots <input name="max_shots" value="80" size="4"></label>
     <label class="field"><input type="checkbox" name="add_instrument" checked> add the instrument if new</label>
+    <label class="field" title="a DistoX2 from firmware 2.3, a DistoX BLE"><input type="checkbox" name="remote_shot"> take each shot from here</label>
     <button class="primary" id="guided-start">Start</button>
     <button type="button" id="guided-delete-last">Delete last</button>
     <button type="button" id="guided-stop">Stop</button>
@@ -125,7 +126,7 @@ function mount() {
     ev.preventDefault();
     const f = ev.target;
     await guard(async () => {
-      await post("/api/device/guided", { new_name: f.new_name.value.trim() || null, target: Number(f.target.value), max_shots: Number(f.max_shots.value), add_instrument: f.add_instrument.checked });
+      await post("/api/device/guided", { new_name: f.new_name.value.trim() || null, target: Number(f.target.value), max_shots: Number(f.max_shots.value), add_instrument: f.add_instrument.checked, remote_shot: f.remote_shot.checked });
       say("Shooting: follow the next-shot line.");
     })();
   };
