@@ -46,7 +46,7 @@ from distoxcal.device.errors import (
 )
 from distoxcal.device.family import FAMILIES, Family, Version, get_family
 from distoxcal.device.link import Link
-from distoxcal.device.serial_link import SerialLink, list_serial_ports
+from distoxcal.device.serial_link import SerialLink, list_serial_ports, may_be_instrument
 from distoxcal.device.settings import Settings
 from distoxcal.device.x310 import X310Device
 from distoxcal.errors import OptionError
@@ -86,6 +86,7 @@ __all__ = [
     "image_to_block",
     "is_nonlinear",
     "list_serial_ports",
+    "may_be_instrument",
     "neutral_block",
     "read_coefficients",
     "reset_coefficients",

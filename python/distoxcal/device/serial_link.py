@@ -11,7 +11,7 @@ from typing import Any
 
 from distoxcal.device.errors import DeviceError, DisconnectedError
 
-__all__ = ["SerialLink", "list_serial_ports"]
+__all__ = ["SerialLink", "list_serial_ports", "may_be_instrument"]
 
 _POLL = 0.005  # s: how long one pyserial read blocks; bounds the timing resolution of read()
 
@@ -129,7 +129,7 @@ class SerialLink:
 def list_serial_ports() -> list[dict[str, str]]:
     """Serial ports that may be instruments: ``port``, ``description`` and ``hwid`` of each.
 
-    Ports whose name or description mentions DistoX, Cavway or rfcomm come first.
+    Those that may be instruments (:func:`may_be_instrument`) come first.
     """
     from serial.tools import list_ports  # type: ignore[import-untyped]
 
@@ -141,8 +141,11 @@ def list_serial_ports() -> list[dict[str, str]]:
     ports += [{"port": d, "description": "Bluetooth RFCOMM", "hwid": ""}
               for d in sorted(glob.glob("/dev/rfcomm*")) if d not in known]
 
-    def likely(p: dict[str, str]) -> bool:
-        text = (p["port"] + " " + p["description"]).lower()
-        return any(w in text for w in ("distox", "cavway", "rfcomm"))
+    return sorted(ports, key=lambda p: (not may_be_instrument(p), p["port"]))
 
-    return sorted(ports, key=lambda p: (not likely(p), p["port"]))
+
+def may_be_instrument(port: dict[str, str]) -> bool:
+    """Whether a port of :func:`list_serial_ports` may be an instrument: its name or description
+    mentions DistoX, Cavway, rfcomm or Bluetooth (a PC's own serial port does not)."""
+    text = (port["port"] + " " + port["description"]).lower()
+    return any(w in text for w in ("distox", "cavway", "rfcomm", "bluetooth"))

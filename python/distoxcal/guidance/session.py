@@ -71,6 +71,7 @@ __all__ = [
     "Problem",
     "StopStatus",
     "Update",
+    "check_target",
 ]
 
 DEFAULT_TARGET = 0.3
@@ -403,6 +404,14 @@ def _missing_words(slots: tuple[tuple[tuple[int, ...], ...], ...]) -> str:
     return "; ".join(parts) + " (headings from the first shot's)" if parts else "none"
 
 
+def check_target(target: float, option: str = "target") -> None:
+    """Refuse a target that is not a positive number of degrees (:class:`OptionError` naming
+    ``option``)."""
+    if isinstance(target, bool) or not isinstance(target, (int, float)) \
+            or not math.isfinite(target) or target <= 0:
+        raise OptionError(option, target, "a positive number of degrees")
+
+
 @dataclass
 class _Shot:
     number: int
@@ -431,8 +440,7 @@ class Guide:
     """
 
     def __init__(self, *, target: float = DEFAULT_TARGET, sensor_set: int = 1) -> None:
-        if not isinstance(target, (int, float)) or not math.isfinite(target) or target <= 0:
-            raise OptionError("target", target, "a positive number of degrees")
+        check_target(target)
         if sensor_set not in (1, 2):
             raise OptionError("sensor_set", sensor_set, "1 or 2")
         self.target = float(target)

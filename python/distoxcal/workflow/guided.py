@@ -28,6 +28,7 @@ from distoxcal.device import (
 )
 from distoxcal.errors import OptionError
 from distoxcal.guidance import DEFAULT_TARGET, Guide, Update
+from distoxcal.guidance.session import check_target
 from distoxcal.instruments import Version, family
 from distoxcal.store import Store
 from distoxcal.workflow.downloading import download_into, unused_calibration_name
@@ -68,9 +69,7 @@ def check_options(*, target: float = DEFAULT_TARGET, max_shots: int = 80,
         The first bad option, with its value.
 
     """
-    if isinstance(target, bool) or not isinstance(target, (int, float)) \
-            or not math.isfinite(target) or target <= 0:
-        raise OptionError("--target", target, "a positive number of degrees")
+    check_target(target, "--target")
     if isinstance(max_shots, bool) or not isinstance(max_shots, int) or max_shots < 16:
         raise OptionError("--max-shots", max_shots, "an integer from 16 (the running "
                           "calibration needs 16 shots)")

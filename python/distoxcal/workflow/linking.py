@@ -14,7 +14,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from distoxcal.device import DeviceError, list_serial_ports, scan_ble
+from distoxcal.device import DeviceError, list_serial_ports, may_be_instrument, scan_ble
 from distoxcal.device.identity import Identity, IdentityError
 from distoxcal.errors import DistoxcalError
 from distoxcal.instruments import Family
@@ -139,9 +139,7 @@ def choose_link(st: Store, fam: Family, *, port: str | None = None, ble: str | N
                                                    f"{c['name']}".strip())
     if fam.link == "serial":
         ports = (serial_ports or list_serial_ports)()
-        likely = [p for p in ports
-                  if any(w in (p["port"] + " " + p["description"]).lower()
-                         for w in ("distox", "cavway", "rfcomm", "bluetooth"))
+        likely = [p for p in ports if may_be_instrument(p)
                   or _names_it(p["port"] + " " + p["description"] + " " + p["hwid"], inst)]
         c = _one(likely, inst, "Bluetooth serial port", lambda p: str(p["port"]))
         return LinkChoice(str(c["port"]), None, f"found among the serial ports: {c['port']}")
