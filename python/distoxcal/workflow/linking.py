@@ -171,5 +171,6 @@ def check_found(st: Store, choice: LinkChoice, identity: Identity, *,
     except NotFoundError:
         return
     if other.id != inst.id:
-        raise IdentityError(f"the instrument {choice.how.split(': ', 1)[-1]} is {other.name} "
-                            f"in the store, not {inst.name}: nothing was done ({_HINT})")
+        raise IdentityError(f"the instrument found at {choice.port or choice.ble} is "
+                            f"{other.name} in the store, not {inst.name}: nothing was done "
+                            f"({_HINT})")
