@@ -14,7 +14,7 @@ from distoxcal.device.identity import Identity, IdentityError
 from distoxcal.errors import OptionError
 from distoxcal.instruments import Family, family
 from distoxcal.store import Instrument, NotFoundError, Store
-from distoxcal.workflow.linking import keep_address
+from distoxcal.workflow.linking import keep_address, meant_instrument
 
 __all__ = ["check_family", "known_family", "match_instrument", "stored_family"]
 
@@ -40,14 +40,7 @@ def known_family(st: Store, *, instrument: str | None = None, calibration: str |
                  address: str | None = None) -> Family | None:
     """The family of the instrument that a name, a calibration or an address points to, if the
     store knows it."""
-    inst: Instrument | None = None
-    try:
-        if instrument is not None:
-            inst = st.instrument(instrument)
-        elif calibration is not None:
-            inst = st.instrument(st.calibration(calibration).instrument_id)
-    except NotFoundError:  # a new one: nothing known of it
-        inst = None
+    inst = meant_instrument(st, instrument=instrument, calibration=calibration)
     if inst is None and address is not None:
         inst = st.instrument_by_address(address)
     return None if inst is None else stored_family(inst)
