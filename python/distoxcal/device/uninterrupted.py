@@ -30,12 +30,11 @@ HELD_NOTE = ("Ctrl-C while the coefficients are being written: the write goes on
 
 
 @contextmanager
-def interrupts_held() -> Iterator[list[int]]:
-    """Hold SIGINT off for the ``with`` block; yields the list of the signals held (for a
-    caller that wants to know)."""
+def interrupts_held() -> Iterator[None]:
+    """Hold SIGINT off for the ``with`` block (told once, with :data:`HELD_NOTE`)."""
     held: list[int] = []
     if threading.current_thread() is not threading.main_thread():
-        yield held
+        yield
         return
     before = signal.getsignal(signal.SIGINT)
 
@@ -46,6 +45,6 @@ def interrupts_held() -> Iterator[list[int]]:
 
     signal.signal(signal.SIGINT, hold)
     try:
-        yield held
+        yield
     finally:
         signal.signal(signal.SIGINT, before)
