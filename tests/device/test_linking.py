@@ -3,6 +3,7 @@ address the store keeps once an instrument is reached by BLE."""
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -97,8 +98,10 @@ def test_a_serial_instrument_is_found_among_the_ports(st: Store) -> None:
     with pytest.raises(LinkNotFoundError, match=r"2 Bluetooth serial ports could be it \(COM6, "
                                                 r"COM5\)"):
         choose_link(st, fam, serial_ports=lambda: [COM6, COM5, TTYS])
-    with pytest.raises(LinkNotFoundError, match="no Bluetooth serial port found"):
+    with pytest.raises(LinkNotFoundError, match="no Bluetooth serial port found") as e:
         choose_link(st, fam, instrument="club-x310", serial_ports=lambda: [TTYS])
+    if sys.platform.startswith("linux"):  # told how to make one for the stored address
+        assert "sudo rfcomm bind 0 00:13:43:50:D9:A1, then --port /dev/rfcomm0" in str(e.value)
 
 
 def test_the_command_line_reaches_a_ble_instrument_by_its_stored_address(

@@ -10,6 +10,7 @@ keeps that address for the next time (:func:`keep_address`).
 from __future__ import annotations
 
 import re
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -141,6 +142,11 @@ def choose_link(st: Store, fam: Family, *, port: str | None = None, ble: str | N
         ports = (serial_ports or list_serial_ports)()
         likely = [p for p in ports if may_be_instrument(p)
                   or _names_it(p["port"] + " " + p["description"] + " " + p["hwid"], inst)]
+        if not likely and inst is not None and inst.address and sys.platform.startswith("linux"):
+            # On Linux a paired DistoX has a serial port only once it is bound to one.
+            raise LinkNotFoundError(f"no link given, and no Bluetooth serial port found (bind "
+                                    f"{inst.name}'s to one first: sudo rfcomm bind 0 "
+                                    f"{inst.address}, then --port /dev/rfcomm0)")
         c = _one(likely, inst, "Bluetooth serial port", lambda p: str(p["port"]))
         return LinkChoice(str(c["port"]), None, f"found among the serial ports: {c['port']}")
     raise LinkNotFoundError(f"no link given, and distoxcal has none to a {fam.title}")
