@@ -14,14 +14,19 @@ from distoxcal.web import WorkbenchServer
 from .conftest import go, shot
 
 
+def _connect(page: Any, server: WorkbenchServer, pty: PtyServer) -> None:
+    """The Instrument page, connected to the simulated instrument behind ``pty``."""
+    go(page, server, "/instrument")
+    page.wait_for_selector("#guided")
+    page.fill("#connect-form [name=port]", pty.path)
+    page.click("#connect-button")
+    page.wait_for_selector("#connected")
+
+
 def test_the_guided_session_on_the_instrument_page(page: Any, server: WorkbenchServer) -> None:
     sim = SimulatedInstrument("x310", shots=Caver(15), shot_interval=0.25, retransmit=0.05)
     with PtyServer(sim) as pty:
-        go(page, server, "/instrument")
-        page.wait_for_selector("#guided")
-        page.fill("#connect-form [name=port]", pty.path)
-        page.click("#connect-button")
-        page.wait_for_selector("#connected")
+        _connect(page, server, pty)
         page.click("#guided-start")
         page.wait_for_function("document.querySelector('#guided-next').textContent"
                                ".startsWith('Next:')")
@@ -78,11 +83,7 @@ def test_a_named_shot_is_deleted_from_its_problem(page: Any, server: WorkbenchSe
     caver = Caver(3, mistakes=[Mistake("moved", 22, 5.0)])
     sim = SimulatedInstrument("x310", shots=caver, shot_interval=0.2, retransmit=0.05)
     with PtyServer(sim) as pty:
-        go(page, server, "/instrument")
-        page.wait_for_selector("#guided")
-        page.fill("#connect-form [name=port]", pty.path)
-        page.click("#connect-button")
-        page.wait_for_selector("#connected")
+        _connect(page, server, pty)
         page.fill("#guided-form [name=new_name]", "moved")
         page.click("#guided-start")
         button = "#guided-problems button.guided-delete[data-shot='22']"
