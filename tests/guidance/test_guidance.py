@@ -338,6 +338,9 @@ def test_options_are_checked() -> None:
     with pytest.raises(OptionError):
         Mistake.parse("wobble@3")
     assert Mistake.parse("iron-field@12:0.03") == Mistake("iron-field", 12, 0.03)
+    # a size out of its stated range is told as such (|M| off by a fraction, not percent)
+    with pytest.raises(OptionError, match=r"iron-field size=4\.0: expected from 0\.02 to 0\.05"):
+        Mistake.parse("iron-field@10:4")
     assert set(SIZES) == set(ACCEPT)
 
 

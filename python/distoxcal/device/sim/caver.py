@@ -73,6 +73,8 @@ class Mistake:
             kind, rest = text.split("@", 1)
             shot, _, size = rest.partition(":")
             return cls(kind.strip(), int(shot), float(size) if size else None)
+        except OptionError:  # well formed, but a kind, shot or size out of range: said as such
+            raise
         except ValueError:
             raise OptionError("mistake", text, "KIND@SHOT[:SIZE], KIND one of "
                               + ", ".join(MISTAKES)) from None
