@@ -492,3 +492,17 @@ def test_mistakes_the_benchmark_once_missed_are_named_in_time(seed: int) -> None
     clean = {p.shots for u in run.updates for p in u.problems if not set(p.shots) & made}
     assert clean == set(), (seed, clean)
     assert run.stop_reason == "target"
+
+
+def test_a_named_shot_before_the_16th_holds_the_running_fit_back_and_says_so() -> None:
+    # Shot 10 near iron, named when the running fit starts: left out of it, 15 shots are too
+    # few, and the stop line says why no fit is shown after 16 shots.
+    caver, guide = Caver(8, mistakes=[Mistake("iron-field", 10, 0.04)]), Guide()
+    caver.follow(lambda: guide.next)
+    for _ in range(FIT_FROM):
+        u = guide.add(caver.take()[0])
+    assert [p.shots for p in u.problems] == [(10,)] and u.fit is None
+    assert u.stop.text.startswith(f"not yet: the running calibration starts at {FIT_FROM} shots, "
+                                  "a named shot left out of them")
+    u = guide.add(caver.take()[0])
+    assert u.fit is not None and "the running calibration" not in u.stop.text

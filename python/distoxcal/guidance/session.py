@@ -675,7 +675,8 @@ class Guide:
         verdict_ok = fit is not None and fit.verdict.level == "good"
         need = []
         if fit is None:
-            need.append(f"the running calibration starts at {FIT_FROM} shots")
+            need.append(f"the running calibration starts at {FIT_FROM} shots" + (
+                ", a named shot left out of them" if len(self._shots) >= FIT_FROM else ""))
         elif fit.bound_worst_deg > self.target:
             need.append(f"the worst direction's bound is {fit.bound_worst_deg:.2f} deg, above "
                         f"the target {self.target:g}")
