@@ -145,7 +145,8 @@ def test_a_port_that_is_no_instrument(client: httpx.Client, server: WorkbenchSer
         {"port": "/dev/ttyS0", "description": "ttyS0", "hwid": "PNP0501"}])
     r = client.post("/api/device/connect", json={"family": "x310", "transport": "serial"})
     assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "port"]
-    assert "no Bluetooth serial port found" in r.json()["detail"][0]["msg"]
+    msg = r.json()["detail"][0]["msg"]
+    assert "no Bluetooth serial port found: fill in the serial port" in msg and "--port" not in msg
     assert dump(server.db_path) == before
 
 

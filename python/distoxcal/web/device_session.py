@@ -245,8 +245,9 @@ class DeviceManager:
             with self.workbench.store() as st:
                 return choose_link(st, fam, instrument=None if inst is None else inst.name)
         except LinkNotFoundError as e:
-            raise ApiError(422, str(e), "port" if req.transport == "serial" else "address"
-                           ) from None
+            field, what = (("port", "serial port (the list offers those found)")
+                           if req.transport == "serial" else ("address", "BLE address"))
+            raise ApiError(422, f"{e.reason}: fill in the {what}", field) from None
 
     def _simulated(self, req: Connect) -> tuple[Device, Any, Any]:
         from distoxcal.device.sim import (

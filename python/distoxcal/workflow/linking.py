@@ -31,14 +31,16 @@ _HINT = "give --port PATH or --ble ADDRESS (`distoxcal device scan` lists what i
 
 
 class LinkNotFoundError(DistoxcalError, LookupError):
-    """No link was given and none was found, or several could be it (``candidates``)."""
+    """No link was given and none was found, or several could be it (``candidates``);
+    ``reason`` says which, without the command line's hint that the message adds."""
 
     exit_code = 2
     http_status = 422
 
-    def __init__(self, message: str, candidates: tuple[str, ...] = ()) -> None:
+    def __init__(self, reason: str, candidates: tuple[str, ...] = ()) -> None:
+        self.reason = reason
         self.candidates = candidates
-        super().__init__(f"{message}: {_HINT}")
+        super().__init__(f"{reason}: {_HINT}")
 
 
 @dataclass(frozen=True)
