@@ -180,5 +180,5 @@ def check_found(st: Store, choice: LinkChoice, identity: Identity, *,
         return
     if other.id != inst.id:
         raise IdentityError(f"the instrument found at {choice.port or choice.ble} is "
-                            f"{other.name} in the store, not {inst.name}: nothing was done "
-                            f"({_HINT})")
+                            f"{other.name} in the store, not {inst.name}: nothing was done; "
+                            f"name {inst.name}'s own link")
