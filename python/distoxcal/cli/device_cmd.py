@@ -326,14 +326,15 @@ def _session(args: argparse.Namespace, *,
     s = _Session(args)
     try:
         chosen = None
-        if args.port is None and args.ble is None:
-            if args.instrument is None and calibration is None and not args.family:
-                from distoxcal.workflow.linking import LinkNotFoundError
+        unlinked = args.port is None and args.ble is None
+        if unlinked and args.instrument is None and calibration is None and not args.family:
+            from distoxcal.workflow.linking import LinkNotFoundError
 
-                raise LinkNotFoundError("no link given, and no instrument named to find it by "
-                                        "(--instrument NAME, --family F)")
-            chosen = _choose_link(args, s, calibration)
+            raise LinkNotFoundError("no link given, and no instrument named to find it by "
+                                    "(--instrument NAME, --family F)")
         family = s.family(calibration)
+        if unlinked:
+            chosen = _choose_link(args, s, family, calibration)
         s.device = connect(family, port=args.port, ble=args.ble, settings=_settings(args),
                            client_factory=CLIENT_FACTORY)
         s.identity = identify(s.device)
@@ -347,7 +348,8 @@ def _session(args: argparse.Namespace, *,
         s.close()
 
 
-def _choose_link(args: argparse.Namespace, s: _Session, calibration: str | None) -> Any:
+def _choose_link(args: argparse.Namespace, s: _Session, family: str,
+                 calibration: str | None) -> Any:
     """Fill in ``--port`` or ``--ble`` from the store or a scan, and say so."""
     from distoxcal.instruments import family as get_family
     from distoxcal.workflow.linking import choose_link
@@ -356,7 +358,7 @@ def _choose_link(args: argparse.Namespace, s: _Session, calibration: str | None)
         sys.stderr.write(what + "\n")
         sys.stderr.flush()
 
-    chosen = choose_link(s.store, get_family(s.family(calibration)), instrument=args.instrument,
+    chosen = choose_link(s.store, get_family(family), instrument=args.instrument,
                          calibration=calibration, on_scan=tell)
     args.port, args.ble = chosen.port, chosen.ble
     tell(f"link: {chosen.option()} ({chosen.how})")

@@ -208,11 +208,10 @@ class DeviceManager:
                 ident = identify(dev)
                 if inst is not None:
                     check_family(inst, ident.family)
-                    if chosen is not None:
-                        with self.workbench.store() as st:
+                    with self.workbench.store() as st:
+                        if chosen is not None:
                             check_found(st, chosen, ident, instrument=inst.name)
-                    if req.transport == "ble":
-                        with self.workbench.store() as st:
+                        if req.transport == "ble":
                             keep_address(st, inst, dev.link.name)
                 fw = ident.firmware
                 mode = dev.calibration_mode()
@@ -232,21 +231,20 @@ class DeviceManager:
     def _link(self, req: Connect, inst: Any) -> LinkChoice:
         """The port or address asked for; left empty, the instrument's stored address, or the
         one port or BLE instrument a scan finds (the command line's rule)."""
-        given = req.port if req.transport == "serial" else req.address
+        serial = req.transport == "serial"
+        given = req.port if serial else req.address
         if given:
-            return LinkChoice(given, None, "given") if req.transport == "serial" else \
-                LinkChoice(None, given, "given")
+            return LinkChoice(given if serial else None, None if serial else given, "given")
+        field, what = (("port", "serial port (the list offers those found)") if serial
+                       else ("address", "BLE address"))
         fam = get_family(req.family)
         if fam.link != req.transport:
-            field = "port" if req.transport == "serial" else "address"
             raise ApiError(422, f"a {fam.title} is reached by "
                                 f"{'BLE' if fam.link == 'ble' else 'a serial port'}", field)
         try:
             with self.workbench.store() as st:
                 return choose_link(st, fam, instrument=None if inst is None else inst.name)
         except LinkNotFoundError as e:
-            field, what = (("port", "serial port (the list offers those found)")
-                           if req.transport == "serial" else ("address", "BLE address"))
             raise ApiError(422, f"{e.reason}: fill in the {what}", field) from None
 
     def _simulated(self, req: Connect) -> tuple[Device, Any, Any]:
