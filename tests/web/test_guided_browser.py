@@ -93,8 +93,8 @@ def test_a_named_shot_is_deleted_from_its_problem(page: Any, server: WorkbenchSe
         page.wait_for_function("""() => [...document.querySelectorAll(
             '#guided-group-table tr[data-group] td:nth-child(3)')].every(
             (c) => !c.textContent.split(', ').includes('22'))""", timeout=20_000)
-        page.click("#guided-stop")
-        page.wait_for_selector("#guided-result .okmsg", timeout=60_000)
+        # and the session goes on to its stop rule (a Stop clicked here could come after it)
+        page.wait_for_selector("#guided-result .okmsg", timeout=90_000)
     with Store(server.db_path) as st:
         table = st.shots("moved")
         deleted = [int(n) for n, k in zip(table.seq, table.shots.status, strict=True) if k]
