@@ -149,3 +149,20 @@ def test_the_command_line_finds_the_one_port_and_refuses_another_instrument(
         assert main(["device", "info", "--db", db]) == EXIT_BAD_INPUT
         assert "--port PATH or --ble ADDRESS" in capsys.readouterr().err
 
+
+
+def test_an_instrument_is_named_by_its_whole_name_only(st: Store) -> None:
+    # an instrument called "a" is not named by every port with an "a" in its text: a PC's USB
+    # port is not taken for it, and the one Bluetooth port is
+    st.add_instrument("a", family="x310")
+    acm = {"port": "/dev/ttyACM0", "description": "USB ACM data", "hwid": "USB VID:PID=2341:43"}
+    c = choose_link(st, family("x310"), instrument="a",
+                    serial_ports=lambda: [{**RFCOMM, "description": "Bluetooth RFCOMM a"}, acm])
+    assert c.port == "/dev/rfcomm0"
+    # a name between other signs is still a word: "DistoX-BLE-2345" names "2345", and
+    # "DistoX-BLE-12345" does not
+    st.add_instrument("2345", family="ble")
+    ble = [{"address": "AA:00:00:00:00:02", "name": "DistoX-BLE-12345", "rssi": -60},
+           {"address": "AA:00:00:00:00:01", "name": "DistoX-BLE-2345", "rssi": -60}]
+    assert choose_link(st, family("ble"), instrument="2345",
+                       ble_scan=lambda t: ble).ble == "AA:00:00:00:00:01"

@@ -80,12 +80,16 @@ def _address_key(address: str | None) -> str | None:
 
 
 def _names_it(text: str, inst: Instrument | None) -> bool:
+    """Whether a port's or a BLE device's text names the instrument: its name as a whole word
+    (an instrument called ``a`` is not named by every port with an "a" in it), or its address's
+    12 hex digits."""
     if inst is None:
         return False
     text = text.lower()
+    word = rf"(?<![0-9a-z]){re.escape(inst.name.lower())}(?![0-9a-z])"
     key = _address_key(inst.address)
-    return inst.name.lower() in text or (key is not None and key in re.sub(r"[^0-9a-f]", "",
-                                                                              text))
+    return re.search(word, text) is not None or (
+        key is not None and key in re.sub(r"[^0-9a-f]", "", text))
 
 
 def _one(candidates: list[dict[str, Any]], inst: Instrument | None, what: str,
