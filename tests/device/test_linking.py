@@ -11,6 +11,7 @@ import pytest
 
 from distoxcal.cli.main import EXIT_BAD_INPUT, main
 from distoxcal.device import DeviceError
+from distoxcal.device.coefficients import block_to_image
 from distoxcal.device.identity import IdentityError
 from distoxcal.device.sim import PtyServer, SimulatedInstrument
 from distoxcal.instruments import family
@@ -150,7 +151,6 @@ def test_the_command_line_finds_the_one_port_and_refuses_another_instrument(
         assert "--port PATH or --ble ADDRESS" in capsys.readouterr().err
 
 
-
 def test_an_instrument_is_named_by_its_whole_name_only(st: Store) -> None:
     # an instrument called "a" is not named by every port with an "a" in its text: a PC's USB
     # port is not taken for it, and the one Bluetooth port is
@@ -166,3 +166,42 @@ def test_an_instrument_is_named_by_its_whole_name_only(st: Store) -> None:
            {"address": "AA:00:00:00:00:01", "name": "DistoX-BLE-2345", "rssi": -60}]
     assert choose_link(st, family("ble"), instrument="2345",
                        ble_scan=lambda t: ble).ble == "AA:00:00:00:00:01"
+
+
+def test_a_backup_is_written_back_to_its_own_instrument_only(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    # the restore command a failed write's message gives (`--restore ID`, nothing else) finds
+    # the backup's instrument, its family and its link in the store
+    sim = SimulatedInstrument("ble")
+    sim.set_image(block_to_image("ble", bytes(range(1, 53))))  # a calibration of its own
+    db = str(tmp_path / "s.db")
+    old = sim.image
+    with Store(db) as s:
+        s.add_instrument("mine", family="ble", address="SIM-ble")
+    monkeypatch.setattr(linking, "scan_ble", never)
+    with cli_link(sim, monkeypatch):
+        assert main(["device", "reset", "--instrument", "mine", "--store", "--yes", *FAST_CLI,
+                     "--db", db]) == 0
+        assert sim.image != old
+        with Store(db) as s:
+            (b,) = s.backups(instrument="mine")
+        capsys.readouterr()
+        d = run_json(capsys, ["device", "write-coeff", "--restore", str(b.id), "--yes",
+                              *FAST_CLI, "--db", db, "--json"])
+        assert d["ok"] and sim.image == old
+    # a backup of one DistoX2 is not written into another that the store knows by its serial
+    sim2 = SimulatedInstrument("x310")
+    with PtyServer(sim2) as server:
+        d = run_json(capsys, ["device", "info", "--port", server.path, "--family", "x310",
+                              *FAST_CLI, "--json"])
+        with Store(db) as s:
+            s.add_instrument(f"DistoX-{d['serial']:04d}", family="x310")
+            s.add_instrument("club-a", family="x310")
+            a = s.add_backup("club-a", b"\x11" * 52, origin="test")
+        held = sim2.image
+        assert main(["device", "write-coeff", "--restore", str(a.id), "--port", server.path,
+                     "--yes", *FAST_CLI, "--db", db]) == IdentityError.exit_code
+        err = capsys.readouterr().err
+        assert f"is DistoX-{d['serial']:04d} in the store, not club-a" in err
+        assert sim2.image == held

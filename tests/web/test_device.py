@@ -151,11 +151,11 @@ def test_a_port_that_is_no_instrument(client: httpx.Client, server: WorkbenchSer
 
 
 def test_no_port_given_connects_to_the_one_found(
-        client: httpx.Client, pty: tuple[PtyServer, SimulatedInstrument],
-        monkeypatch: pytest.MonkeyPatch) -> None:
+        client: httpx.Client, server: WorkbenchServer,
+        pty: tuple[PtyServer, SimulatedInstrument], monkeypatch: pytest.MonkeyPatch) -> None:
     from distoxcal.workflow import linking
 
-    port, _ = pty
+    port, sim = pty
     monkeypatch.setattr(linking, "list_serial_ports", lambda: [
         {"port": "/dev/ttyS0", "description": "ttyS0", "hwid": "PNP0501"},
         {"port": port.path, "description": "DistoX2", "hwid": ""}])
@@ -170,6 +170,15 @@ def test_no_port_given_connects_to_the_one_found(
                                                  "instrument_id": other["id"]})
     assert r.status_code == 409 and f"is DistoX-{serial:04d} in the store, not other" in r.text
     assert client.get("/api/device").json()["connected"] is False
+    # connected, it is not given another instrument's backup
+    r = client.post("/api/device/connect", json={"family": "x310", "transport": "serial"})
+    assert r.status_code == 200, r.text
+    with Store(server.db_path) as st:
+        b = st.add_backup("other", b"\x11" * 52, origin="test")
+    held = sim.image
+    r = client.post("/api/device/restore", params={"backup_id": b.id})
+    assert r.status_code == 409 and f"is DistoX-{serial:04d} in the store, not other" in r.text
+    assert sim.image == held
 
 
 def test_the_instrument_page(page: Any, server: WorkbenchServer,

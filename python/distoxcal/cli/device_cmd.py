@@ -322,10 +322,15 @@ class _Session:
 
 @contextlib.contextmanager
 def _session(args: argparse.Namespace, *,
-             calibration: str | None = None) -> Iterator[tuple[Device, Identity, _Session]]:
+             calibration: str | None = None,
+             backup: int | None = None) -> Iterator[tuple[Device, Identity, _Session]]:
+    """The instrument a verb means, connected and identified, with the store. A ``backup`` to
+    write back names its own instrument when ``--instrument`` does not."""
     s = _Session(args)
     try:
         chosen = None
+        if backup is not None and args.instrument is None:
+            args.instrument = s.store.instrument(s.store.backup(backup).instrument_id).name
         unlinked = args.port is None and args.ble is None
         if unlinked and args.instrument is None and calibration is None and not args.family:
             from distoxcal.workflow.linking import LinkNotFoundError
@@ -598,7 +603,7 @@ def run_write_coeff(args: argparse.Namespace) -> int:
         raise OptionError("NAME/--file/--restore", None,
                           "one of a calibration NAME, --file FILE, --restore BACKUP")
     source = source_from_file(args.file) if args.file else None
-    with _session(args, calibration=args.name) as (dev, ident, s):
+    with _session(args, calibration=args.name, backup=args.restore) as (dev, ident, s):
         inst = None
         if args.name is not None:
             source = source_from_store(s.store, args.name, instrument=args.instrument,
@@ -607,9 +612,11 @@ def run_write_coeff(args: argparse.Namespace) -> int:
         elif args.restore is not None:
             source = source_from_backup(s.store, args.restore, instrument=args.instrument)
             inst = s.store.instrument(s.store.backup(args.restore).instrument_id)
+            from distoxcal.workflow.linking import check_not_other
             from distoxcal.workflow.matching import check_family
 
             check_family(inst, ident.family)
+            check_not_other(s.store, inst, ident, dev.link.name)
         elif args.instrument is not None:
             inst, _ = match_instrument(s.store, ident, name=args.instrument)
         assert source is not None

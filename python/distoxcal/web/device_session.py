@@ -47,6 +47,7 @@ from distoxcal.workflow.linking import (
     LinkChoice,
     LinkNotFoundError,
     check_found,
+    check_not_other,
     choose_link,
     keep_address,
 )
@@ -454,6 +455,7 @@ class DeviceManager:
             b = st.backup(backup_id)
             inst = st.instrument(b.instrument_id)
             check_family(inst, s.identity.family)
+            check_not_other(st, inst, s.identity, s.link)
             pf = preflight(source_from_backup(st, backup_id), s.family, s.identity.firmware)
             with self._exclusive(), s.writing:
                 w = write(s.device, pf, store=st, instrument=inst.id,

@@ -21,8 +21,8 @@ from distoxcal.errors import DistoxcalError
 from distoxcal.instruments import Family
 from distoxcal.store import Instrument, NotFoundError, Store
 
-__all__ = ["SCAN_SECONDS", "LinkChoice", "LinkNotFoundError", "check_found", "choose_link",
-           "keep_address", "meant_instrument"]
+__all__ = ["SCAN_SECONDS", "LinkChoice", "LinkNotFoundError", "check_found", "check_not_other",
+           "choose_link", "keep_address", "meant_instrument"]
 
 SCAN_SECONDS = 5.0
 """How long a BLE scan for an instrument without an address listens."""
@@ -175,14 +175,21 @@ def check_found(st: Store, choice: LinkChoice, identity: Identity, *,
     if choice.how == "given":
         return
     inst = meant_instrument(st, instrument=instrument, calibration=calibration)
+    if inst is not None:
+        check_not_other(st, inst, identity, str(choice.port or choice.ble))
+
+
+def check_not_other(st: Store, inst: Instrument, identity: Identity, where: str) -> None:
+    """Refuse the instrument connected at ``where`` when the store knows it (by its serial's
+    ``DistoX-nnnn`` or its BLE name) as another instrument than ``inst``: a backup of one
+    instrument is not written into another."""
     name = identity.default_name
-    if inst is None or name is None or name.lower() == inst.name.lower():
+    if name is None or name.lower() == inst.name.lower():
         return
     try:
         other = st.instrument(name)
     except NotFoundError:
         return
     if other.id != inst.id:
-        raise IdentityError(f"the instrument found at {choice.port or choice.ble} is "
-                            f"{other.name} in the store, not {inst.name}: nothing was done; "
-                            f"name {inst.name}'s own link")
+        raise IdentityError(f"the instrument found at {where} is {other.name} in the store, "
+                            f"not {inst.name}: nothing was done; name {inst.name}'s own link")
