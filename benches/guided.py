@@ -24,6 +24,7 @@ import numpy as np
 
 import distoxcal
 from distoxcal.device.sim.caver import Caver, GuidedRun, guided_session, one_of_each
+from distoxcal.fields import gm_angle
 from distoxcal.guidance import Guide
 from distoxcal.guidance.session import _quick_fit  # the guide's own running fit
 from distoxcal.simulate import FV
@@ -53,14 +54,6 @@ def named_in_time(run: GuidedRun, caver: Caver) -> tuple[list[tuple[str, float, 
             elif p.shots[0] not in made:
                 false.add(p.shots)
     return mistakes, len(false)
-
-
-def gm_angle(fields: np.ndarray) -> np.ndarray:
-    """The angle between G and M (degrees) of calibrated fields, shape (n, 6)."""
-    g, m = fields[:, :3], fields[:, 3:]
-    cos = np.sum(g * m, axis=1) / (np.linalg.norm(g, axis=1) * np.linalg.norm(m, axis=1))
-    out: np.ndarray = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
-    return out
 
 
 def true_angles(caver: Caver) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from distoxcal.fields import gm_angle
 from distoxcal.simulate import AXES, STANDARD_DESIGN, _rot
 
 if TYPE_CHECKING:
@@ -628,10 +629,8 @@ def _field_reason(shots: Shots, result: CalibrationResult) -> Reason | None:
     if not _sane(result.coefficients.aG, result.coefficients.aM) or use.sum() < 8:
         return None
     gm = result.apply(shots.raw_f64[use])
-    g, m = gm[:, :3], gm[:, 3:]
-    mag = np.linalg.norm(m, axis=1)
-    ang = np.degrees(np.arccos(np.clip(
-        np.sum(g * m, axis=1) / (np.linalg.norm(g, axis=1) * mag), -1, 1)))
+    mag = np.linalg.norm(gm[:, 3:], axis=1)
+    ang = gm_angle(gm)
     dev_m = np.abs(mag / _median(mag) - 1)
     dev_a = np.abs(ang - _median(ang))
     off = (dev_m > FIELD_STRENGTH) | (dev_a > FIELD_ANGLE_DEG)

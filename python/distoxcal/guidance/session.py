@@ -38,6 +38,7 @@ import numpy as np
 from distoxcal import _core
 from distoxcal.coefficients import Coefficients
 from distoxcal.errors import DistoxcalError, OptionError
+from distoxcal.fields import gm_angle
 from distoxcal.guidance.design import (
     DIRECTIONS,
     ORDER,
@@ -746,12 +747,9 @@ Earth's field is 20 to 90 degrees from the vertical everywhere a cave is."""
 def _sound(raw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Which readings give a direction, and the raw angle between G and M (degrees; NaN where
     a field is zero or not a number)."""
-    g, m = raw[:, :3], raw[:, 3:6]
-    ng, nm = np.linalg.norm(g, axis=1), np.linalg.norm(m, axis=1)
-    ok = np.isfinite(ng) & np.isfinite(nm) & (ng > 0) & (nm > 0)
-    cos = np.einsum("ij,ij->i", g, m) / np.where(ok, ng * nm, 1.0)
-    angle = np.where(ok, np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))), math.nan)
-    return ok & (angle > SOUND_DEG) & (angle < 180.0 - SOUND_DEG), angle
+    angle = gm_angle(raw)
+    with np.errstate(invalid="ignore"):
+        return np.isfinite(angle) & (angle > SOUND_DEG) & (angle < 180.0 - SOUND_DEG), angle
 
 
 def _unsound_problem(number: int, angle: float) -> Problem:
@@ -794,10 +792,8 @@ def _scores(cal: np.ndarray, groups: np.ndarray, keep: np.ndarray, bound_rms_deg
     its group's other kept shots, |M| against the kept shots' median, G-M angle against
     theirs) and the limits (the moved one shot by shot, see :func:`_limits`). Without
     ``limits`` (a refit that only measures), the scores and limits are left at zero and one."""
-    g, m = cal[:, :3], cal[:, 3:6]
-    mag = np.linalg.norm(m, axis=1)
-    ang = np.degrees(np.arccos(np.clip(np.sum(g * m, axis=1)
-                                       / (np.linalg.norm(g, axis=1) * mag), -1, 1)))
+    mag = np.linalg.norm(cal[:, 3:6], axis=1)
+    ang = gm_angle(cal)
     dev_m = mag / np.median(mag[keep]) - 1
     dev_a = ang - np.median(ang[keep])
     units = _laser_units(cal)

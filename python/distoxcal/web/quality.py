@@ -66,7 +66,7 @@ def coverage_for(stored: StoredResult, table: ShotTable) -> dict[str, Any]:
             "warning": cov.warning, "discs": discs}
 
 
-def diagnostics_for(r: CalibrationResult, shots: Any) -> dict[str, Any] | None:
+def diagnostics_for(r: CalibrationResult, shots: Any) -> dict[str, Any]:
     """Per-shot calibrated |G|, |M|, G-M angle and their 3-sigma flags, from the package's
     :func:`distoxcal.validation.diagnostics`."""
     from distoxcal.validation import diagnostics

@@ -96,20 +96,15 @@ def diagnostics(r: CalibrationResult, shots: Shots, in_fit: np.ndarray) -> dict[
     The field strengths are in the calibration's units (1 when the calibration is right); the
     angle is between the calibrated G and M vectors, in degrees. Mean and standard deviation
     are over the shots in the fit. The values and flags are those of
-    :func:`distoxcal.validation.diagnostics` where this build has it; else they are computed
-    here from :meth:`~distoxcal.CalibrationResult.apply`.
+    :func:`distoxcal.validation.diagnostics`.
     """
     from distoxcal.web import quality
 
-    got = quality.diagnostics_for(r, shots) if len(shots) else None
-    if got is None:
-        gm = r.apply(shots.raw_f64) if len(shots) else np.zeros((0, 6))
-        g, m = gm[:, :3], gm[:, 3:]
-        gn, mn = np.linalg.norm(g, axis=1), np.linalg.norm(m, axis=1)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            cos = np.einsum("ij,ij->i", g, m) / (gn * mn)
-        got = {"g_abs": gn, "m_abs": mn, "gm_angle_deg": np.degrees(np.arccos(np.clip(cos, -1,
-                                                                                     1)))}
+    if len(shots):
+        got = quality.diagnostics_for(r, shots)
+    else:
+        none = np.zeros(0)
+        got = {"g_abs": none, "m_abs": none, "gm_angle_deg": none}
     out: dict[str, Any] = {}
     for key, flag_key in (("g_abs", "g_flag"), ("m_abs", "m_flag"),
                           ("gm_angle_deg", "angle_flag")):

@@ -1,0 +1,30 @@
+"""The two fields a reading holds: the angle between G and M, one formula for every check.
+
+The Earth's field makes a fixed angle with the vertical wherever the instrument is held (90
+degrees plus the dip), so the angle between a reading's G and M, calibrated, is the same for
+every shot of a calibration. A shot whose angle is off was taken near iron, or moved while it
+was read. The guide, the verdict and the benchmarks judge it with :func:`gm_angle`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+
+__all__ = ["gm_angle"]
+
+
+def gm_angle(fields: npt.ArrayLike) -> np.ndarray:
+    """The angle between G and M (degrees) of each row ``gx gy gz mx my mz`` (raw or
+    calibrated); NaN where a field is zero or not a number.
+
+    >>> gm_angle([[1, 0, 0, 0, 2, 0], [0, 0, 1, 0, 1, 1], [0, 0, 0, 1, 0, 0]]).round(6).tolist()
+    [90.0, 45.0, nan]
+    """
+    f = np.asarray(fields, dtype=np.float64)
+    g, m = f[:, :3], f[:, 3:6]
+    norms = np.linalg.norm(g, axis=1) * np.linalg.norm(m, axis=1)
+    ok = np.isfinite(norms) & (norms > 0)
+    cos = np.einsum("ij,ij->i", g, m) / np.where(ok, norms, 1.0)
+    out: np.ndarray = np.where(ok, np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))), np.nan)
+    return out
