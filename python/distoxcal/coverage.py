@@ -63,10 +63,20 @@ class CoverageReport:
 def coverage(shots: Shots, result: CalibrationResult | None = None) -> CoverageReport:
     """Raw, G, M and roll coverage of the shots, and calibrated coverage under ``result``.
 
-    With a result, the shots are grouped as its fit grouped them (a file without groups is
-    fitted in groups of four): coverage counts the shots the fit used.
+    With a result, the shots are grouped as its fit grouped them; without one, as
+    :func:`distoxcal.calibrate` would group them (their own groups, or fours when they have
+    none). Coverage counts the shots a fit uses: an ungrouped shot is in none.
     """
-    groups = shots.groups if result is None else np.asarray(result.groups, dtype=np.int64)
+    if result is None:
+        from distoxcal.calibrate import resolve_groups
+        from distoxcal.errors import DistoxcalError
+
+        try:
+            groups = resolve_groups(shots, None)[1]
+        except DistoxcalError:  # too few to group: none is in a fit
+            groups = shots.groups
+    else:
+        groups = np.asarray(result.groups, dtype=np.int64)
     args = (shots.raw_f64, groups, shots.status)
     raw, raw_v = _core.coverage(*args, "raw")
     cal, cal_v = (None, None) if result is None else _core.coverage(

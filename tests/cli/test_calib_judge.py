@@ -66,3 +66,32 @@ def test_compute_takes_calibrates_options(db: str, capsys: pytest.CaptureFixture
     capsys.readouterr()
     d = run(db, capsys, "calib", "compute", "DX2A", "--algorithm", "auto", "--no-shots")
     assert "lacks non-linear" in json.dumps(d)
+
+
+def test_shots_without_groups_are_covered_as_they_are_computed(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # Downloaded shots carry no groups in the store; the fit groups them in fours. Their
+    # coverage, before and after the computation, and the write's check are of those groups:
+    # it was 0 % in the write's check ("angle coverage 0.0% is below 95%" on every download).
+    import distoxcal
+    from distoxcal.coverage import coverage
+    from distoxcal.store import Store
+    from distoxcal.workflow import preflight, source_from_store
+
+    real = distoxcal.load(DATA / "real/distox2-a.csv")
+    bare = distoxcal.Shots.from_arrays(real.raw)  # as downloaded: no groups
+    fours = coverage(real.with_groups(distoxcal.calibrate(bare).groups)).raw
+    assert fours > 95
+    db = str(tmp_path / "d.sqlite")
+    with Store(db) as st:
+        st.add_instrument("club", family="x310")
+        st.new_calibration("dl", instrument="club")
+        st.add_shots("dl", bare)
+    assert run(db, capsys, "calib", "coverage", "dl")["raw"] == pytest.approx(fours, abs=1e-9)
+    assert main(["--db", db, "calib", "compute", "dl", "--json"]) == 0
+    capsys.readouterr()
+    d = run(db, capsys, "calib", "coverage", "dl")
+    assert d["raw"] == pytest.approx(fours, abs=1e-9) and d["warning"] is None
+    with Store(db) as st:
+        pf = preflight(source_from_store(st, "dl"), "x310", "2.5")
+    assert not [w for w in pf.warnings if "coverage" in w], pf.warnings

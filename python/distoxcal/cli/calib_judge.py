@@ -90,12 +90,11 @@ def run_coverage(args: argparse.Namespace) -> int:
     with open_store(args) as st:
         cal = st.calibration(args.name, instrument=args.instrument)
         stored = st.latest_result(cal, computed=True)
-        shots = st.shots(cal).shots
-        result = None
-        if stored is not None and (
-                stored.shot_seqs is None or len(stored.shot_seqs) == len(shots)):
-            result = stored.results[0]
-            shots = shots.with_groups(result.groups)
+        table = st.shots(cal)
+        shots, result = table.shots, None
+        if stored is not None and stored.results:
+            # the shots as the result was computed from them, in its groups
+            shots, result = stored.computed_shots(table)[1], stored.results[0]
     c = coverage(shots, result)
     if args.png:
         save_coverage_png(c, args.png, calibrated=args.calibrated)

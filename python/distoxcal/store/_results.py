@@ -23,11 +23,13 @@ import numpy as np
 from distoxcal.coefficients import Coefficients
 from distoxcal.errors import DistoxcalError, OptionError
 from distoxcal.result import CalibrationResult
+from distoxcal.shots import DELETED, NORMAL, Shots
 from distoxcal.store._calibrations import Calibration
 from distoxcal.store._database import Database
 from distoxcal.store._errors import NotFoundError, StoreError
 from distoxcal.store._instruments import now
 from distoxcal.store._jsonable import FORMAT_VERSION, finite
+from distoxcal.store._shots import ShotTable
 
 __all__ = ["FIGURES", "StoredResult", "add", "add_imported", "get", "latest", "list_for"]
 
@@ -86,6 +88,28 @@ class StoredResult:
     def imported(self) -> bool:
         """Whether another tool computed it (TopoDroid's stored block and figures)."""
         return not self.results
+
+    def computed_shots(self, table: ShotTable) -> tuple[np.ndarray, Shots]:
+        """The positions in ``table`` (its calibration's shots) of the shots this result was
+        computed from, and those shots as computed.
+
+        The raw counts come from the table (a shot's readings never change); the groups are the
+        result's, and a shot is marked deleted when it was out of the fit although grouped, as it
+        was at the time of the computation. Shots added since are not in it. An imported result
+        (no per-shot figures) has the table's shots as they are.
+        """
+        s = table.shots
+        if not self.results or self.shot_seqs is None:
+            return np.arange(len(s), dtype=np.int64), s
+        seqs = list(self.shot_seqs)
+        idx = table.index(seqs) if seqs else np.zeros(0, dtype=np.int64)
+        groups = np.asarray(self.results[0].groups, dtype=np.int64)
+        errs = np.vstack([x.figures.shot_errors_deg for x in self.results])
+        out_of_fit = np.all(np.isnan(errs), axis=0)
+        status = np.where(out_of_fit & (groups > 0), DELETED, NORMAL).astype(np.int8)
+        return idx, Shots.from_arrays(s.raw[idx], groups=groups, status=status,
+                                      raw2=None if s.raw2 is None else s.raw2[idx],
+                                      meta=dict(s.meta))
 
     def sets(self) -> list[dict[str, Any]]:
         """Each sensor set: a computed one's :meth:`~distoxcal.CalibrationResult.to_dict`, an

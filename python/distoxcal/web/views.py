@@ -15,7 +15,7 @@ import numpy as np
 
 import distoxcal
 from distoxcal.result import CalibrationResult
-from distoxcal.shots import DELETED, NORMAL, Shots
+from distoxcal.shots import NORMAL, Shots
 from distoxcal.store import (
     DEFAULT_TOLERANCE,
     ShotTable,
@@ -48,23 +48,9 @@ def _num(x: Any) -> float | None:
 
 # -- results ------------------------------------------------------------------------------------
 def result_shots(stored: StoredResult, table: ShotTable) -> tuple[np.ndarray, Shots]:
-    """The positions in ``table`` of a computed result's shots, and those shots as computed.
-
-    The raw counts come from the table (a shot's readings never change); the groups are the
-    result's, and a shot is marked deleted when it was out of the fit although grouped, as it
-    was at the time of the computation. Shots added since are not in it.
-    """
-    seqs = list(stored.shot_seqs or ())
-    idx = table.index(seqs) if seqs else np.zeros(0, dtype=np.int64)
-    s = table.shots
-    r = stored.results[0]
-    groups = np.asarray(r.groups, dtype=np.int64)
-    errs = np.vstack([x.figures.shot_errors_deg for x in stored.results])
-    out_of_fit = np.all(np.isnan(errs), axis=0)
-    status = np.where(out_of_fit & (groups > 0), DELETED, NORMAL).astype(np.int8)
-    shots = Shots.from_arrays(s.raw[idx], groups=groups, status=status,
-                              raw2=None if s.raw2 is None else s.raw2[idx], meta=dict(s.meta))
-    return idx, shots
+    """The positions in ``table`` of a computed result's shots, and those shots as computed
+    (:meth:`~distoxcal.store.StoredResult.computed_shots`)."""
+    return stored.computed_shots(table)
 
 
 def _mean_errors(stored: StoredResult) -> np.ndarray:

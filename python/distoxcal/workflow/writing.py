@@ -94,7 +94,9 @@ def source_from_store(st: Store, name: str | int, *, instrument: str | None = No
         raise OptionError("--result", res.id, "a result with a coefficient block")
     first = res.results[0] if res.results else None
     level, reasons = _verdict(first)
-    shots = st.shots(cal, deleted=False).shots
+    # the shots as computed: their groups are the result's (downloaded shots have none stored)
+    shots = res.computed_shots(st.shots(cal))[1] if first is not None else \
+        st.shots(cal, deleted=False).shots
     return WriteSource(bytes(res.block), f"result {res.id} of {cal.name}", dict(res.figures),
                        shots, level, reasons, res.converged, cal, res.id)
 
