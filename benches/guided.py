@@ -33,18 +33,24 @@ ACCEPT = {"moved": ("moved",), "skipped-roll": ("doubled-roll",),
           "iron-field": ("iron-field", "iron-angle"), "iron-angle": ("iron-angle", "iron-field")}
 
 
-def named_in_time(run: GuidedRun, caver: Caver) -> tuple[list[tuple[str, float, bool]], int]:
-    """Each mistake made (its kind, its size, named in time?) and the shots named without a
-    mistake."""
+def named_in_time(run: GuidedRun, caver: Caver
+                  ) -> tuple[list[tuple[str, float, bool]], int, list[str]]:
+    """Each mistake made (its kind, its size, named in time?), the shots named without a
+    mistake, and a line for each mistake not named in time (when it was named, if ever)."""
     start = next((u.shot for u in run.updates if u.fit is not None and u.shot), 10**9)
     made = {t.number: t for t in caver.made}
     mistakes = []
+    late = []
     for t in caver.made:
         deadline = max(t.number, start) + 2
-        ok = any(t.number in p.shots and p.code in ACCEPT[t.mistake or ""]
-                 for u in run.updates if u.shot is not None and u.shot <= deadline
-                 for p in u.problems)
+        named_at = [u.shot for u in run.updates if u.shot is not None for p in u.problems
+                    if t.number in p.shots and p.code in ACCEPT[t.mistake or ""]]
+        ok = any(k <= deadline for k in named_at)
         mistakes.append((t.mistake or "", float(t.size or 0.0), ok))
+        if not ok:
+            late.append(f"{t.mistake} {float(t.size or 0.0):.3g} at shot {t.number} (the "
+                        f"running fit from shot {start}, deadline {deadline}): "
+                        + (f"named at shot {named_at[0]}" if named_at else "never named"))
     false = set()
     for u in run.updates:
         for p in u.problems:
@@ -53,7 +59,7 @@ def named_in_time(run: GuidedRun, caver: Caver) -> tuple[list[tuple[str, float, 
                     false.add(p.shots)
             elif p.shots[0] not in made:
                 false.add(p.shots)
-    return mistakes, len(false)
+    return mistakes, len(false), late
 
 
 def true_angles(caver: Caver) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -92,12 +98,12 @@ def session(seed: int, target: float, with_mistakes: bool) -> dict[str, Any]:
         warnings.simplefilter("ignore")
         final = distoxcal.calibrate(guide.shots(), algorithm="auto", family="x310",
                                     firmware=FIRMWARE)
-    named, false = named_in_time(run, caver)
+    named, false, late = named_in_time(run, caver)
     dev, fault, clean = true_angles(caver)
     times = [u.elapsed_ms for u in run.updates if u.event == "shot" and u.fit is not None]
     return {"shots": run.taken, "reason": run.stop_reason, "true": caver.score(final.coefficients),
             "running_true": caver.score(guide.last.fit.coefficients) if guide.last.fit else None,
-            "mistakes": named, "false": false, "times": times, "true_angle": dev,
+            "mistakes": named, "false": false, "late": late, "times": times, "true_angle": dev,
             "angle_fault": fault, "clean": clean,
             "worst": guide.last.fit.bound_worst_deg if guide.last.fit else None}
 
@@ -204,6 +210,8 @@ def main() -> None:
     ap.add_argument("--leverage", type=int, default=0, metavar="SEEDS",
                     help="only measure the running fit's leverage on a shot's G-M angle, over "
                          "SEEDS careful cavers")
+    ap.add_argument("--misses", action="store_true",
+                    help="list each mistake not named in time, by seed, and when it was named")
     args = ap.parse_args()
     if args.leverage:
         print(leverage(args.leverage))
@@ -243,6 +251,10 @@ def main() -> None:
                   f"the rule | {named}/{made} | {false}/{n} |", flush=True)
             print(f"<!-- {label} {target}: {time.perf_counter() - t0:.0f} s -->", flush=True)
             notes.append(angle_report(label, target, rs))
+            if args.misses:
+                for seed, r in zip(seeds, rs, strict=True):
+                    for line in r["late"]:
+                        print(f"<!-- {label} {target}, seed {seed}: {line} -->", flush=True)
     if "fixed" in cases:
         fx = np.array([fixed(s)["true"] for s in seeds])
         print(f"| fixed 56-shot protocol, same cavers (careful) | - | - | 56 | 56 | "
