@@ -152,3 +152,21 @@ def test_replies_found_among_data_packets(family: str) -> None:
             dev._firmware = None
         assert dev.calibration_mode()
     assert sim.acks == 0  # nothing was acknowledged by the requests: no shot lost
+
+
+@pytest.mark.parametrize(("error", "told"), [
+    (FileNotFoundError(2, "No such file or directory"),
+     "no Bluetooth service to talk to ([Errno 2] No such file or directory): on Linux the "
+     "system D-Bus and BlueZ (bluetoothd) must be running"),
+    (RuntimeError("The name org.bluez was not provided by any .service files"),
+     "BlueZ (bluetoothd) is not running (The name org.bluez was not provided"),
+    (RuntimeError("Device with address AA:BB was not found"),
+     "cannot connect: Device with address AA:BB was not found")])
+def test_ble_failures_say_what_is_missing(error: Exception, told: str) -> None:
+    # bleak on a machine without D-Bus or BlueZ says only "No such file or directory"
+    def factory(address: str, *, disconnected_callback: object) -> FakeGattClient:
+        raise error
+
+    with pytest.raises(DeviceError) as e:
+        connect("ble", ble="AA:BB", client_factory=factory, settings=Settings())
+    assert told in str(e.value)

@@ -156,7 +156,7 @@ class BleLink:
             raise
         except Exception as e:  # bleak raises its own errors and OSError
             self.close()
-            raise DeviceError(f"{self._address}: cannot connect: {e}") from None
+            raise DeviceError(f"{self._address}: cannot connect: {_why(e)}") from None
         self._up = True
 
     def _notified(self, _char: Any, data: bytearray) -> None:
@@ -224,6 +224,18 @@ class BleLink:
         return f"<BleLink {self._address} {'open' if self._up else 'closed'}>"
 
 
+def _why(e: BaseException) -> str:
+    """A BLE failure in words a caver can act on: on Linux, bleak talks to BlueZ over the
+    system D-Bus, and without either it says only "No such file or directory"."""
+    text = str(e) or type(e).__name__
+    if isinstance(e, (FileNotFoundError, ConnectionRefusedError)):
+        return (f"no Bluetooth service to talk to ({text}): on Linux the system D-Bus and "
+                "BlueZ (bluetoothd) must be running")
+    if "org.bluez" in text:
+        return f"BlueZ (bluetoothd) is not running ({text})"
+    return text
+
+
 def scan_ble(timeout: float = 5.0) -> list[dict[str, Any]]:
     """BLE instruments in range: ``address``, ``name`` and ``rssi`` of each.
 
@@ -238,7 +250,7 @@ def scan_ble(timeout: float = 5.0) -> list[dict[str, Any]]:
 
         found = asyncio.run(discover())
     except Exception as e:  # no adapter, no BlueZ, no permission
-        raise DeviceError(f"BLE scan failed: {e}") from None
+        raise DeviceError(f"BLE scan failed: {_why(e)}") from None
     out = []
     for address, (dev, adv) in found.items():
         name = adv.local_name or dev.name or ""
