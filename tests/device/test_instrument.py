@@ -170,3 +170,12 @@ def test_ble_failures_say_what_is_missing(error: Exception, told: str) -> None:
     with pytest.raises(DeviceError) as e:
         connect("ble", ble="AA:BB", client_factory=factory, settings=Settings())
     assert told in str(e.value)
+
+
+def test_a_missing_rfcomm_port_says_how_to_make_it() -> None:
+    with pytest.raises(DeviceError, match=r"cannot open: .*\(bind the paired DistoX to it "
+                                          r"first: sudo rfcomm bind 97 ADDRESS"):
+        connect("x310", port="/dev/rfcomm97", settings=Settings())
+    with pytest.raises(DeviceError) as e:  # another port: no such hint
+        connect("x310", port="/nonexistent/ttyX", settings=Settings())
+    assert "rfcomm" not in str(e.value)

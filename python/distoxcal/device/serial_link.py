@@ -6,6 +6,7 @@ pseudo-terminals.
 
 from __future__ import annotations
 
+import re
 import time
 from typing import Any
 
@@ -70,7 +71,8 @@ class SerialLink:
             self._port = serial.Serial(self._port_name, self._baudrate, timeout=_POLL,
                                        write_timeout=5.0)
         except (serial.SerialException, OSError) as e:
-            raise DeviceError(f"{self._port_name}: cannot open: {e}") from None
+            raise DeviceError(f"{self._port_name}: cannot open: {e}"
+                              + _rfcomm_hint(self._port_name, e)) from None
         self._port.reset_input_buffer()
 
     def close(self) -> None:
@@ -142,6 +144,16 @@ def list_serial_ports() -> list[dict[str, str]]:
               for d in sorted(glob.glob("/dev/rfcomm*")) if d not in known]
 
     return sorted(ports, key=lambda p: (not may_be_instrument(p), p["port"]))
+
+
+def _rfcomm_hint(port: str, e: BaseException) -> str:
+    """How to make a missing Linux Bluetooth serial port: a paired DistoX has one only once it
+    is bound to it."""
+    m = re.fullmatch(r"/dev/rfcomm(\d+)", port)
+    if m is None or "No such file" not in str(e):
+        return ""
+    return (f" (bind the paired DistoX to it first: sudo rfcomm bind {m.group(1)} ADDRESS, "
+            "its Bluetooth address as bluetoothctl devices lists it)")
 
 
 def may_be_instrument(port: dict[str, str]) -> bool:
