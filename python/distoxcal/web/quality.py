@@ -32,12 +32,6 @@ def _clean(a: np.ndarray) -> list[list[float | None]]:
     return [[None if math.isnan(v) else round(float(v), 4) for v in row] for row in a]
 
 
-def _result_shots(stored: StoredResult, table: ShotTable) -> Any:
-    from distoxcal.web.views import result_shots
-
-    return result_shots(stored, table)[1]
-
-
 def coverage_for(stored: StoredResult, table: ShotTable) -> dict[str, Any]:
     """The coverage of a computed result's shots, with both discs.
 
@@ -51,7 +45,7 @@ def coverage_for(stored: StoredResult, table: ShotTable) -> dict[str, Any]:
         shots = table.shots
         cov = mod.coverage(shots)
     else:
-        shots = _result_shots(stored, table)
+        shots = stored.computed_shots(table)[1]
         cov = mod.coverage(shots, stored.results[0])
     if len(shots) == 0:
         return {"available": False, "message": "no shots"}
@@ -95,7 +89,7 @@ def validation_for(a: StoredResult, ta: ShotTable, b: StoredResult,
         return {"available": False, "message": "validation needs computed results (an "
                                                "imported block has no groups to use): compute "
                                                "both calibrations here first"}
-    v = validate(_result_shots(a, ta), a.results[0], _result_shots(b, tb), b.results[0])
+    v = validate(a.computed_shots(ta)[1], a.results[0], b.computed_shots(tb)[1], b.results[0])
     return {"available": True, "b_on_a": _spread(v.b_on_a), "a_on_b": _spread(v.a_on_b),
             "difference": _spread(v.difference)}
 
@@ -155,7 +149,7 @@ def report_for(st: Store, cal: Calibration) -> str:
     res = st.latest_result(cal)
     if res is None or not res.results:
         raise ApiError(404, f"calibration {cal.name!r} has no computed result: compute it first")
-    shots = _result_shots(res, st.shots(cal))
+    shots = res.computed_shots(st.shots(cal))[1]
     inst = st.instrument(cal.instrument_id)
     info = {"instrument": f"{inst.name} ({inst.family})", "date": cal.date,
             "result": f"{res.id}, computed {res.created}"}
@@ -176,7 +170,7 @@ def sensor_difference_for(stored: StoredResult, table: ShotTable) -> dict[str, A
         return None
     from distoxcal.validation import sensor_difference
 
-    shots = _result_shots(stored, table)
+    shots = stored.computed_shots(table)[1]
     diff = sensor_difference(shots, stored.results[0], stored.results[1])
     return {k: _finite(diff[k]) for k in ("mean_deg", "stddev_deg", "max_deg")}
 

@@ -30,7 +30,6 @@ __all__ = [
     "diagnostics",
     "histogram",
     "result_dict",
-    "result_shots",
 ]
 
 HISTOGRAM_BINS = 20
@@ -47,12 +46,6 @@ def _num(x: Any) -> float | None:
 
 
 # -- results ------------------------------------------------------------------------------------
-def result_shots(stored: StoredResult, table: ShotTable) -> tuple[np.ndarray, Shots]:
-    """The positions in ``table`` of a computed result's shots, and those shots as computed
-    (:meth:`~distoxcal.store.StoredResult.computed_shots`)."""
-    return stored.computed_shots(table)
-
-
 def _mean_errors(stored: StoredResult) -> np.ndarray:
     errs = np.vstack([r.figures.shot_errors_deg for r in stored.results])
     have = ~np.isnan(errs)
@@ -127,7 +120,7 @@ def result_dict(stored: StoredResult, table: ShotTable, *,
                       "z": _num(raw_vec[i, 2])}
                      for i in range(len(table)) if table.shots.status[i] == NORMAL])
         return d
-    idx, shots = result_shots(stored, table)
+    idx, shots = stored.computed_shots(table)
     seqs = table.seq[idx]
     first = stored.results[0]
     errs = _mean_errors(stored)
@@ -184,7 +177,7 @@ def crossval_figures(stored: StoredResult, table: ShotTable) -> dict[str, Any]:
     if not stored.results:
         return {"sets": [], "reproduced": None,
                 "message": "an imported block: compute it here for the cross-validated figures"}
-    _, shots = result_shots(stored, table)
+    _, shots = stored.computed_shots(table)
     sets = []
     reproduced = True
     for r in stored.results:
