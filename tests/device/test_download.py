@@ -146,3 +146,31 @@ def test_survey_shots_are_acknowledged_not_stored() -> None:
         r = download(dev, sink, idle=0.5, on_measurement=seen.append)
     assert r.measurements == 2 and len(seen) == 2 and sink.shots == []
     assert seen[0].kind == "measurement" and seen[1].kind == "vector"
+
+
+def test_a_shot_dropped_before_the_download_listened_still_comes(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    # The instrument sends a shot as soon as it has one; a request (the mode read back) drops
+    # it unacknowledged, and the instrument sends it again only after its resend interval (5 s;
+    # here 0.6 s, and the first-packet wait 1.2 s). An idle shorter than that must not end the
+    # download before it comes again.
+    import importlib
+
+    mod = importlib.import_module("distoxcal.device.download")
+
+    monkeypatch.setattr(mod, "FIRST_PACKET_WAIT", 1.2)
+    sim = SimulatedInstrument("x310", shots=shots_file("x310"), retransmit=0.6,
+                              calibration_mode=True)
+    sink = Collect()
+    with served(sim) as dev:
+        time.sleep(0.1)  # the first shot is sent now, while nobody listens
+        assert dev.calibration_mode()
+        report = download(dev, sink, count=2, idle=0.3)
+    assert (report.reason, report.shots) == ("count", 2)
+    assert sink.rows() == expected("x310")[:2]
+    # with nothing to send, it still ends: after the first-packet wait, then as asked
+    empty = SimulatedInstrument("x310", calibration_mode=True)
+    with served(empty) as dev:
+        t0 = time.monotonic()
+        report = download(dev, Collect(), idle=0.3)
+    assert report.reason == "idle" and time.monotonic() - t0 >= 1.2

@@ -154,7 +154,8 @@ def register(sub: Any) -> None:
     dl.add_argument("--count", type=int, metavar="N", help="stop after N shots")
     dl.add_argument("--idle", type=_seconds, default=10.0, metavar="SECONDS",
                     help="stop when nothing new comes for this long (default 10; 0: until "
-                         "interrupted)")
+                         "interrupted); the first shot is waited for 6 s at least, as the "
+                         "instrument sends it again only every 5 s")
     dl.add_argument("--mode", action=argparse.BooleanOptionalAction, default=False,
                     help="switch calibration mode on first (default: no)")
     _add_new_instrument(dl)
@@ -218,7 +219,7 @@ def register(sub: Any) -> None:
     sh.add_argument("--wait", type=_seconds, default=0.5, metavar="SECONDS",
                     help="between laser on and the shot (default 0.5)")
     sh.add_argument("--idle", type=_seconds, default=10.0, metavar="SECONDS",
-                    help="how long to wait for the shot (default 10)")
+                    help="how long to wait for the shot (default 10; 6 at least)")
     _add_new_instrument(sh)
     _add_link(sh)
     sh.set_defaults(run=run_shot)

@@ -22,7 +22,14 @@ from distoxcal.device.base import DataMessage, Device
 from distoxcal.device.errors import DisconnectedError
 from distoxcal.errors import OptionError
 
-__all__ = ["CalibrationShot", "DownloadReport", "DownloadState", "Sink", "download"]
+__all__ = ["FIRST_PACKET_WAIT", "CalibrationShot", "DownloadReport", "DownloadState", "Sink",
+           "download"]
+
+FIRST_PACKET_WAIT = 6.0
+"""Seconds a download waits for its first packet at least, whatever its ``idle``: an instrument
+sends a packet again every 5 s until it is acknowledged, and one it sent before the download
+listened (while the host read the mode back, say) was dropped unacknowledged and comes only then.
+"""
 
 
 @dataclass(frozen=True)
@@ -148,7 +155,8 @@ def download(
     count : int, optional
         Stop after this many shots in this run.
     idle : float
-        Stop after this many seconds without a new packet; 0 waits until ``should_stop``.
+        Stop after this many seconds without a new packet (before the first one, after
+        :data:`FIRST_PACKET_WAIT` at least); 0 waits until ``should_stop``.
     on_measurement : callable, optional
         Gets survey shots met on the way; they are acknowledged (else the instrument would
         send nothing else) but not stored.
@@ -169,6 +177,7 @@ def download(
     rejected0 = device.stats.rejected
     events: list[str] = []
     last_new = time.monotonic()
+    heard = False
     reason = "stopped"
     while True:
         if count is not None and taken >= count:
@@ -176,14 +185,18 @@ def download(
             break
         if should_stop is not None and should_stop():
             break
-        if idle and time.monotonic() - last_new >= idle:
+        # Before the first packet, an idle wait shorter than the instrument's resend would end
+        # the download before a packet it sent earlier comes again.
+        limit = idle if (idle == 0 or heard) else max(idle, FIRST_PACKET_WAIT)
+        if limit and time.monotonic() - last_new >= limit:
             reason = "idle"
             break
-        wait = 0.2 if not idle else max(0.01, min(0.2, idle - (time.monotonic() - last_new)))
+        wait = 0.2 if not limit else max(0.01, min(0.2, limit - (time.monotonic() - last_new)))
         try:
             msg = device.receive(wait)
             if msg is None:
                 continue
+            heard = True
             if msg.raw == st.last:
                 repeats += 1
                 device.acknowledge(msg)
