@@ -328,3 +328,21 @@ def test_verdict_is_judged_once_when_first_read(monkeypatch: pytest.MonkeyPatch)
     again = distoxcal.calibrate(shots, algorithm="linear", groups="four")
     assert again == r and calls == [1, 1]  # equal results have equal verdicts
     assert CalibrationResult.from_json(r.to_json()).verdict == v
+
+
+def test_shots_without_a_group_are_left_out_and_told() -> None:
+    # TopoDroid leaves a shot of group 0 out of the fit; so does distoxcal, and it says so (four
+    # shots downloaded after the others were grouped were left out without a word).
+    s = distoxcal.load(DATA / "real/distox2-a.csv")
+    groups = np.array(s.groups)
+    groups[-4:] = 0
+    r = distoxcal.calibrate(s.with_groups(groups), algorithm="linear")
+    assert len(r.warnings) == 1 and r.warnings[0].startswith("4 shot(s) have no group")
+    # the same fit as of the grouped shots alone
+    alone = distoxcal.calibrate(distoxcal.Shots.from_arrays(s.raw[:-4], groups=s.groups[:-4]),
+                                algorithm="linear")
+    assert r.coefficients.block == alone.coefficients.block
+    # grouped, or grouped by a policy, nothing is told
+    assert distoxcal.calibrate(s, algorithm="linear").warnings == ()
+    assert distoxcal.calibrate(s.with_groups(groups), algorithm="linear",
+                               groups="four").warnings == ()

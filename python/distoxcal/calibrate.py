@@ -241,6 +241,11 @@ def calibrate(
             "loss": loss, "f_scale": f_scale, "sensor_set": sensor_set,
             "outlier_threshold": outlier_threshold}
     notes: list[str] = []
+    ungrouped = int(np.count_nonzero((g == 0) & (shots.status == 0)))
+    if policy in ("file", "custom") and ungrouped:
+        notes.append(f"{ungrouped} shot(s) have no group (group 0) and are left out of the fit, "
+                     "as TopoDroid leaves them: give them groups (distoxcal shot group, or "
+                     "groups='four') to use them")
     cv_on = crossval if crossval is not None else algorithm == "auto"
     off = "as cross-validation is off"
     groups_n = len(_core.group_runs(g, (shots.status == 0) & (g > 0))) if cv_on else 0
