@@ -143,8 +143,15 @@ def test_a3_has_no_remote_shot(monkeypatch: pytest.MonkeyPatch,
 
 
 def test_family_needed_when_unknown(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
-    code = main(["device", "info", "--port", "/dev/null", "--db", str(tmp_path / "s.sqlite")])
+    # over BLE nothing tells a DistoX BLE from a Cavway X1: an address the store does not know
+    # needs --family
+    code = main(["device", "info", "--ble", "AA:BB:CC:DD:EE:FF", "--db",
+                 str(tmp_path / "s.sqlite")])
     assert code == EXIT_BAD_INPUT and "--family" in capsys.readouterr().err
+    # a serial port is asked (see test_a_serial_port_tells_its_family_by_the_firmware): one
+    # that is no instrument's says so
+    code = main(["device", "info", "--port", "/dev/null", "--db", str(tmp_path / "s.sqlite")])
+    assert code == EXIT_FAILED and "/dev/null: cannot open" in capsys.readouterr().err
 
 
 def test_scan_serial_only(capsys: pytest.CaptureFixture[str]) -> None:
@@ -268,3 +275,30 @@ def test_low_coverage_is_warned_of(tmp_path: Path, monkeypatch: pytest.MonkeyPat
     assert code == EXIT_BAD_INPUT  # no terminal to confirm on
     assert "warning: angle coverage" in err and "below 95%" in err
     assert sim.image == before and sim.writes == 0
+
+
+def test_a_serial_port_tells_its_family_by_the_firmware(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # Without --family, and with an instrument the store does not know, the firmware an
+    # instrument on a serial port reports tells an A3 (1.x) from a DistoX2 (2.x).
+    from distoxcal.device.sim import PtyServer
+    from distoxcal.store import Store
+
+    db = str(tmp_path / "s.db")
+    for fam, title in (("a3", "DistoX A3"), ("x310", "DistoX2 (X310)")):
+        sim = SimulatedInstrument(fam, shots=shots_file(fam), retransmit=RETRANSMIT,
+                                  calibration_mode=True)
+        with PtyServer(sim) as server:
+            d = run_json(capsys, ["device", "info", "--port", server.path, *FAST, "--json"])
+            assert d["family"] == fam
+            assert main(["device", "download", "--port", server.path, "--calib", f"c-{fam}",
+                         "--instrument", f"i-{fam}", "--add-instrument", "--count", "4",
+                         "--db", db, *FAST]) == 0
+            assert f"family: {fam} (a {title}, by its firmware)" in capsys.readouterr().err
+        with Store(db) as st:
+            assert st.instrument(f"i-{fam}").family == fam
+            assert len(st.shots(f"c-{fam}")) == 4
+    # a BLE family's framed protocol does not answer as either: told to give --family
+    with PtyServer(SimulatedInstrument("ble")) as server:
+        assert main(["device", "info", "--port", server.path, *FAST]) == EXIT_FAILED
+        assert "no answer as a DistoX A3 or a DistoX2" in capsys.readouterr().err

@@ -70,7 +70,8 @@ def _add_link(p: argparse.ArgumentParser) -> None:
                         "keeps for it, else the one BLE instrument in range)")
     p.add_argument("--family", choices=list(FAMILIES),
                    help="a3 (DistoX A3), x310 (DistoX2), ble (DistoX BLE), cavway (Cavway X1); "
-                        "default: the store's, for a known --instrument or address")
+                        "default: the store's, for a known --instrument or address; on a "
+                        "--port, the one the instrument's firmware tells (a3 or x310)")
     p.add_argument("--instrument", metavar="NAME",
                    help="the instrument's name in the store (default: the one that matches: "
                         "the calibration's, then its serial's DistoX-nnnn, then its address)")
@@ -296,7 +297,7 @@ class _Session:
 
     def family(self, calibration: str | None) -> str:
         """``--family``, checked against the store's family for what is named; else the
-        store's."""
+        store's; else, on a serial port, the one its firmware tells (A3 or DistoX2)."""
         from distoxcal.workflow import known_family
 
         a = self.args
@@ -309,6 +310,13 @@ class _Session:
                                 f"{known.title}: nothing was done")
         if a.family:
             return str(a.family)
+        if known is None and a.port is not None:
+            # A serial port: a DistoX A3 or a DistoX2, told apart by the firmware it reports.
+            from distoxcal.device import serial_family
+
+            fam = serial_family(a.port, _settings(a))
+            sys.stderr.write(f"family: {fam.key} (a {fam.title}, by its firmware)\n")
+            return fam.key
         if known is None:
             raise OptionError("--family", None, "one of " + ", ".join(FAMILIES)
                                                 + " (the store does not know this instrument)")

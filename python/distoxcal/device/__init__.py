@@ -91,6 +91,7 @@ __all__ = [
     "read_coefficients",
     "reset_coefficients",
     "scan_ble",
+    "serial_family",
     "write_coefficients",
 ]
 
@@ -150,3 +151,29 @@ def connect(
             link = BleLink(ble, client_factory=client_factory)
     dev = DEVICES[fam.name](link, settings)
     return dev.open()
+
+
+def serial_family(port: str, settings: Settings | None = None) -> Family:
+    """The family of the instrument on a serial port, from the firmware it reports: 1.x is a
+    DistoX A3, 2.x a DistoX2 (both answer the same memory read at 0xE000).
+
+    Raises
+    ------
+    DeviceError
+        Nothing answers as a DistoX A3 or a DistoX2, or it reports another firmware.
+
+    """
+    dev = connect("x310", port=port, settings=settings)
+    try:
+        fw = dev.firmware()
+    except DeviceError as e:
+        raise DeviceError(f"{port}: no answer as a DistoX A3 or a DistoX2 ({e}): give --family "
+                          "(a BLE family's simulator on a terminal needs --family ble or "
+                          "cavway)") from None
+    finally:
+        dev.close()
+    key = {1: "a3", 2: "x310"}.get(fw.major)
+    if key is None:
+        raise DeviceError(f"{port}: the instrument reports firmware {fw}, neither a DistoX A3's "
+                          "(1.x) nor a DistoX2's (2.x): give --family")
+    return get_family(key)
