@@ -311,10 +311,12 @@ class _Session:
         if a.family:
             return str(a.family)
         if known is None and a.port is not None:
-            # A serial port: a DistoX A3 or a DistoX2, told apart by the firmware it reports.
-            from distoxcal.device import serial_family
+            # A serial port: a DistoX A3 or a DistoX2, told apart by the firmware it reports;
+            # the connection that asked is the verb's.
+            from distoxcal.device import open_serial
 
-            fam = serial_family(a.port, _settings(a))
+            self.device = open_serial(a.port, _settings(a))
+            fam = self.device.family
             sys.stderr.write(f"family: {fam.key} (a {fam.title}, by its firmware)\n")
             return fam.key
         if known is None:
@@ -349,8 +351,9 @@ def _session(args: argparse.Namespace, *,
         family = s.family(calibration)
         if unlinked:
             chosen = _choose_link(args, s, family, calibration)
-        s.device = connect(family, port=args.port, ble=args.ble, settings=_settings(args),
-                           client_factory=CLIENT_FACTORY)
+        if s.device is None:  # else the family was asked over it
+            s.device = connect(family, port=args.port, ble=args.ble, settings=_settings(args),
+                               client_factory=CLIENT_FACTORY)
         s.identity = identify(s.device)
         if chosen is not None:
             from distoxcal.workflow.linking import check_found

@@ -88,10 +88,10 @@ __all__ = [
     "list_serial_ports",
     "may_be_instrument",
     "neutral_block",
+    "open_serial",
     "read_coefficients",
     "reset_coefficients",
     "scan_ble",
-    "serial_family",
     "write_coefficients",
 ]
 
@@ -153,9 +153,10 @@ def connect(
     return dev.open()
 
 
-def serial_family(port: str, settings: Settings | None = None) -> Family:
-    """The family of the instrument on a serial port, from the firmware it reports: 1.x is a
-    DistoX A3, 2.x a DistoX2 (both answer the same memory read at 0xE000).
+def open_serial(port: str, settings: Settings | None = None) -> Device:
+    """Connect to the instrument on a serial port as its family, which the firmware it reports
+    tells: 1.x is a DistoX A3, 2.x a DistoX2 (both answer the same memory read at 0xE000).
+    A DistoX2 stays on the connection that asked it; an A3 is connected to again as one.
 
     Raises
     ------
@@ -167,13 +168,14 @@ def serial_family(port: str, settings: Settings | None = None) -> Family:
     try:
         fw = dev.firmware()
     except DeviceError as e:
+        dev.close()
         raise DeviceError(f"{port}: no answer as a DistoX A3 or a DistoX2 ({e}): give --family "
                           "(a BLE family's simulator on a terminal needs --family ble or "
                           "cavway)") from None
-    finally:
-        dev.close()
-    key = {1: "a3", 2: "x310"}.get(fw.major)
-    if key is None:
-        raise DeviceError(f"{port}: the instrument reports firmware {fw}, neither a DistoX A3's "
-                          "(1.x) nor a DistoX2's (2.x): give --family")
-    return get_family(key)
+    if fw.major == 2:
+        return dev
+    dev.close()
+    if fw.major == 1:
+        return connect("a3", port=port, settings=settings)
+    raise DeviceError(f"{port}: the instrument reports firmware {fw}, neither a DistoX A3's "
+                      "(1.x) nor a DistoX2's (2.x): give --family")
