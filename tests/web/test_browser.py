@@ -215,7 +215,8 @@ def test_the_family_lists_come_from_the_registry(page: Any, server: WorkbenchSer
     go(page, server, "/instrument")
     talking = page.eval_on_selector_all("#connect-form [name=family] option",
                                         "os => os.map((o) => o.value)")
-    assert talking == [k for k, f in FAMILIES.items() if f.link]
+    # "ask the instrument" first (empty: the firmware on a serial port tells), then the registry's
+    assert talking == ["", *(k for k, f in FAMILIES.items() if f.link)]
 
 
 def test_the_instrument_page_tells_its_events_in_words(page: Any,

@@ -181,15 +181,34 @@ def test_no_port_given_connects_to_the_one_found(
     assert sim.image == held
 
 
+def test_a_serial_port_tells_its_family(client: httpx.Client) -> None:
+    # No family: on a serial port the instrument's firmware tells it (the command line's rule);
+    # a BLE or a simulated instrument needs one
+    for fam, title in (("a3", "DistoX A3"), ("x310", "DistoX2 (X310)")):
+        with PtyServer(SimulatedInstrument(fam)) as server:
+            r = client.post("/api/device/connect", json={"transport": "serial",
+                                                         "port": server.path})
+            assert r.status_code == 200, r.text
+            assert (r.json()["family"], r.json()["title"]) == (fam, title)
+            client.post("/api/device/disconnect")
+    for transport in ("ble", "simulated"):
+        r = client.post("/api/device/connect", json={"transport": transport,
+                                                     "address": "AA:BB:CC:DD:EE:FF"})
+        assert r.status_code == 422, r.text
+        assert r.json()["detail"][0]["loc"] == ["body", "family"]
+
+
 def test_the_instrument_page(page: Any, server: WorkbenchServer,
                              pty: tuple[PtyServer, SimulatedInstrument]) -> None:
     port, sim = pty
     go(page, server, "/instrument")
-    page.select_option("#connect-form [name=family]", "x310")
+    # the family asked of the instrument: its firmware tells a DistoX2
+    page.select_option("#connect-form [name=family]", "")
     page.select_option("#connect-form [name=transport]", "serial")
     page.fill("#connect-form [name=port]", port.path)
     page.click("#connect-button")
     page.wait_for_selector("#connected")
+    assert "DistoX2 (X310)" in page.text_content("#connected")
     assert "firmware 2.5.0" in page.text_content("#connected")
     page.click("#mode-on")
     page.wait_for_selector("#mode-pill.on")

@@ -26,6 +26,7 @@ from distoxcal.device import (
     decode_image,
     image_to_block,
     list_serial_ports,
+    open_serial,
     read_coefficients,
 )
 from distoxcal.device.ble_link import ClientFactory
@@ -199,12 +200,26 @@ class DeviceManager:
                     inst = st.instrument(req.instrument_id)
             server = sim = None
             chosen = None
+            # The family asked for, else the instrument's, else asked of the instrument on a
+            # serial port (the command line's rule, device.open_serial).
+            known = req.family or (inst.family if inst is not None and inst.family in FAMILIES
+                                   else None)
+            if known is None and req.transport != "serial":
+                raise ApiError(422, "the family of a BLE or a simulated instrument: nothing "
+                                    "over the link tells a DistoX BLE from a Cavway X1",
+                               "family")
             if req.transport in ("serial", "ble"):
-                chosen = self._link(req, inst)
-                dev = connect(req.family, port=chosen.port, ble=chosen.ble,
-                              settings=self.settings, client_factory=CLIENT_FACTORY)
+                chosen = self._link(req, inst, known)
+                if known is None:
+                    assert chosen.port is not None
+                    dev = open_serial(chosen.port, self.settings)
+                else:
+                    dev = connect(known, port=chosen.port, ble=chosen.ble,
+                                  settings=self.settings, client_factory=CLIENT_FACTORY)
             else:
-                dev, server, sim = self._simulated(req)
+                assert known is not None
+                dev, server, sim = self._simulated(req, known)
+            fam_key = dev.family.key
             try:
                 ident = identify(dev)
                 if inst is not None:
@@ -222,14 +237,14 @@ class DeviceManager:
                     server.stop()
                 raise
             self.session = DeviceSession(
-                family=req.family, transport=req.transport, device=dev, link=dev.link.name,
+                family=fam_key, transport=req.transport, device=dev, link=dev.link.name,
                 firmware=str(fw), instrument_id=req.instrument_id, identity=ident,
                 server=server, simulator=sim, calibration_mode=mode)
-            self.emit("connected", family=req.family, link=dev.link.name, firmware=str(fw),
+            self.emit("connected", family=fam_key, link=dev.link.name, firmware=str(fw),
                       calibration_mode=mode, identity=ident.to_dict())
             return self.status()
 
-    def _link(self, req: Connect, inst: Any) -> LinkChoice:
+    def _link(self, req: Connect, inst: Any, family: str | None) -> LinkChoice:
         """The port or address asked for; left empty, the instrument's stored address, or the
         one port or BLE instrument a scan finds (the command line's rule)."""
         serial = req.transport == "serial"
@@ -238,7 +253,8 @@ class DeviceManager:
             return LinkChoice(given if serial else None, None if serial else given, "given")
         field, what = (("port", "serial port (the list offers those found)") if serial
                        else ("address", "BLE address"))
-        fam = get_family(req.family)
+        # a family still to be asked of the instrument is an A3 or a DistoX2: a serial port
+        fam = get_family(family or "x310")
         if fam.link != req.transport:
             raise ApiError(422, f"a {fam.title} is reached by "
                                 f"{'BLE' if fam.link == 'ble' else 'a serial port'}", field)
@@ -248,7 +264,7 @@ class DeviceManager:
         except LinkNotFoundError as e:
             raise ApiError(422, f"{e.reason}: fill in the {what}", field) from None
 
-    def _simulated(self, req: Connect) -> tuple[Device, Any, Any]:
+    def _simulated(self, req: Connect, family: str) -> tuple[Device, Any, Any]:
         from distoxcal.device.sim import (
             PtyServer,
             SimulatedInstrument,
@@ -256,7 +272,7 @@ class DeviceManager:
             simulated_shots,
         )
 
-        fam = get_family(req.family)
+        fam = get_family(family)
         sim = SimulatedInstrument(fam, shots=simulated_shots(req.seed,
                                                              two_sensors=fam.sensor_sets == 2),
                                   shot_interval=req.shot_interval)

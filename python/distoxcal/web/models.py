@@ -184,7 +184,9 @@ class Compute(_Body):
 class Connect(_Body):
     """Connect to an instrument: a serial port, a BLE address, or a simulated instrument."""
 
-    family: DeviceFamily
+    family: DeviceFamily | None = None
+    """None: the store's instrument's, else, on a serial port, the one its firmware tells (a
+    DistoX A3 or a DistoX2); a BLE or a simulated instrument needs it."""
     transport: Literal["serial", "ble", "simulated"]
     port: Text | None = None
     address: Text | None = None

@@ -640,7 +640,7 @@ async function instrumentPage(params) {
   <div class="grid">
     <section class="panel" id="connect"><h2>Connection</h2><div id="device-status"></div>
       <form id="connect-form" class="row" autocomplete="off">
-        ${select("family", "family", talking.map((f) => [f.key, f.title]), fam)}
+        ${select("family", "family", [["", "ask the instrument (serial port)"], ...talking.map((f) => [f.key, f.title])], fam)}
         ${select("transport", "by", [["serial", "serial port (Bluetooth SPP)"], ["ble", "Bluetooth LE"], ["simulated", "a simulated instrument"]], transport)}
         ${text("port", "serial port", status.connected && status.transport === "serial" ? status.link : "", `list="port-list" placeholder="/dev/rfcomm0"`)}<datalist id="port-list">${ports.serial.map((p) => `<option value="${esc(p.port)}">${esc(p.description)}</option>`).join("")}</datalist>
         ${text("address", "BLE address", preInst && preInst.address ? preInst.address : "")}
