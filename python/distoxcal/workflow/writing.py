@@ -95,8 +95,7 @@ def source_from_store(st: Store, name: str | int, *, instrument: str | None = No
     first = res.results[0] if res.results else None
     level, reasons = _verdict(first)
     # the shots as computed: their groups are the result's (downloaded shots have none stored)
-    shots = res.computed_shots(st.shots(cal))[1] if first is not None else \
-        st.shots(cal, deleted=False).shots
+    shots = res.computed_shots(st.shots(cal))[1]
     return WriteSource(bytes(res.block), f"result {res.id} of {cal.name}", dict(res.figures),
                        shots, level, reasons, res.converged, cal, res.id)
 
