@@ -623,7 +623,8 @@ def run_write_coeff(args: argparse.Namespace) -> int:
             inst, _ = match_instrument(s.store, ident, calibration=source.calibration)
         elif args.restore is not None:
             source = source_from_backup(s.store, args.restore, instrument=args.instrument)
-            inst = s.store.instrument(s.store.backup(args.restore).instrument_id)
+            # the backup's own instrument: _session named it, or source_from_backup checked it
+            inst = s.store.instrument(args.instrument)
             from distoxcal.workflow.linking import check_not_other
             from distoxcal.workflow.matching import check_family
 
