@@ -229,3 +229,43 @@ def test_remote_shots_from_the_workbench(server: WorkbenchServer, client: httpx.
     d = _wait_done(client, timeout=60)
     assert d["stop_reason"] == "max-shots" and d["shots"] == 16
     assert len(caver.taken) == 16 and not sim.calibration_mode
+
+
+def test_a_delete_at_the_stop_counts_and_one_too_late_is_refused(
+        server: WorkbenchServer, client: httpx.Client, monkeypatch: pytest.MonkeyPatch) -> None:
+    # A caver clicks "Delete shot N" just as the stop rule is met: the delete came before the
+    # result, so it counts (and if the rule no longer holds, shots go on). One that comes while
+    # the result is computed is refused in words: it used to be queued, answered 200, and lost.
+    from contextlib import ExitStack
+
+    from distoxcal.web import guided_session as mod
+
+    take, compute = mod.GuidedSession.take, mod.GuidedSession.compute
+    late: list[httpx.Response] = []
+    at_stop: list[int] = []
+
+    def take_then_click(self: Any, **kw: Any) -> str | None:
+        reason = take(self, **kw)
+        if reason == "target" and not at_stop:
+            at_stop.append(self.guide.numbers[0])
+            server.app.state.guided.act("delete", self.guide.numbers[0])
+        return reason
+
+    def click_then_compute(self: Any) -> Any:
+        late.append(client.post("/api/device/guided/delete",
+                                params={"number": self.guide.numbers[0]}))
+        return compute(self)
+
+    monkeypatch.setattr(mod.GuidedSession, "take", take_then_click)
+    monkeypatch.setattr(mod.GuidedSession, "compute", click_then_compute)
+    with ExitStack() as stack:
+        _connect(client, server, "x310", Caver(14), stack.enter_context)
+        r = client.post("/api/device/guided", json={"new_name": "w3", "add_instrument": True})
+        assert r.status_code == 202, r.text
+        d = _wait_done(client)
+    assert d["stop_reason"] == "target" and at_stop
+    assert late[0].status_code == 409 and "stopped taking shots" in late[0].text
+    with Store(server.db_path) as st:
+        table = st.shots("w3")
+        deleted = [int(n) for n, k in zip(table.seq, table.shots.status, strict=True) if k]
+    assert deleted == at_stop  # the one at the stop, not the one too late

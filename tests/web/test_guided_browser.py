@@ -81,7 +81,9 @@ def test_a_named_shot_is_deleted_from_its_problem(page: Any, server: WorkbenchSe
     from distoxcal.store import Store
 
     caver = Caver(3, mistakes=[Mistake("moved", 22, 5.0)])
-    sim = SimulatedInstrument("x310", shots=caver, shot_interval=0.2, retransmit=0.05)
+    # a shot every 0.4 s: the stop comes some 3 s after shot 22 is named, time enough for the
+    # click on a busy machine (a delete once the session computes is refused)
+    sim = SimulatedInstrument("x310", shots=caver, shot_interval=0.4, retransmit=0.05)
     with PtyServer(sim) as pty:
         _connect(page, server, pty)
         page.fill("#guided-form [name=new_name]", "moved")

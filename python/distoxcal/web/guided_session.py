@@ -53,6 +53,10 @@ class GuidedRunner:
         dm.guided = self
         self.thread: threading.Thread | None = None
         self.actions: queue.Queue[tuple[str, int | None]] = queue.Queue()
+        self._taking = False
+        """Whether the session still takes actions: once it stops taking shots, a delete would
+        come too late for the result, and is refused rather than queued and lost."""
+        self._act_lock = threading.Lock()
         self.last: dict[str, Any] | None = None
         self.summary: dict[str, Any] | None = None
         self.error: str | None = None
@@ -98,6 +102,7 @@ class GuidedRunner:
                     add_instrument=req.add_instrument, fallback_name=s.link, new=True)
             s.instrument_id = inst.id
         self.actions = queue.Queue()
+        self._taking = True
         self.summary = self.error = None
         self.thread = threading.Thread(target=self._run, args=(cal.id, inst.id, req),
                                        name="distoxcal-guided", daemon=True)
@@ -126,16 +131,12 @@ class GuidedRunner:
                                      should_pause=lambda: not self.actions.empty())
                     if reason is None and gs.paused:
                         break
-                    while not self.actions.empty():
-                        what, n = self.actions.get()
-                        if what == "pause":
-                            gs.paused = True
-                        elif what == "stop":
-                            gs.stop()
-                        elif what == "delete-last" and gs.guide.numbers:
-                            self._emit(gs.delete_last())
-                        elif what == "delete" and n is not None and n in gs.guide.numbers:
-                            self._emit(gs.delete(n))
+                    with self._act_lock:  # what came before the stop still counts
+                        deleted = self._apply(gs)
+                        if reason == "target" and deleted and not gs.guide.last.stop.ready:
+                            reason = None  # a shot deleted at the stop: shots go on
+                        if reason is not None or gs.paused:
+                            self._taking = False
                     if gs.paused:  # asked to pause (a disconnect): no compute, the mode off
                         break
                 stored = pf = None
@@ -158,6 +159,23 @@ class GuidedRunner:
             self.error = str(e)
             self.dm.emit("error", message=str(e))
 
+    def _apply(self, gs: GuidedSession) -> bool:
+        """Carry out the queued actions; whether a shot was deleted."""
+        deleted = False
+        while not self.actions.empty():
+            what, n = self.actions.get()
+            if what == "pause":
+                gs.paused = True
+            elif what == "stop":
+                gs.stop()
+            elif what == "delete-last" and gs.guide.numbers:
+                self._emit(gs.delete_last())
+                deleted = True
+            elif what == "delete" and n is not None and n in gs.guide.numbers:
+                self._emit(gs.delete(n))
+                deleted = True
+        return deleted
+
     def pause(self, timeout: float = 30.0) -> None:
         """Pause a running session and wait for it to switch calibration mode off (its shots
         are kept; it resumes with its calibration)."""
@@ -168,9 +186,14 @@ class GuidedRunner:
 
     def act(self, what: str, number: int | None = None) -> dict[str, Any]:
         """Queue delete-last, delete (a shot's number) or stop to the session."""
-        if not self.running:
-            raise ApiError(409, "no guided calibration is running")
-        self.actions.put((what, number))
+        with self._act_lock:
+            if not self.running:
+                raise ApiError(409, "no guided calibration is running")
+            if not self._taking:
+                raise ApiError(409, "the guided calibration has stopped taking shots and is "
+                                    "computing: delete the shot from the calibration's shots "
+                                    "and compute it again")
+            self.actions.put((what, number))
         return {"queued": what, "number": number}
 
     def compute(self, timeout: float = 60.0) -> dict[str, Any]:
