@@ -26,7 +26,7 @@ import distoxcal
 from distoxcal.device.sim.caver import Caver, GuidedRun, guided_session, one_of_each
 from distoxcal.fields import gm_angle
 from distoxcal.guidance import Guide
-from distoxcal.guidance.session import _quick_fit  # the guide's own running fit
+from distoxcal.guidance.fitting import quick_refit as _quick_fit  # the guide's own quick fit
 from distoxcal.simulate import FV
 
 ACCEPT = {"moved": ("moved",), "skipped-roll": ("doubled-roll",),

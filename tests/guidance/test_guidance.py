@@ -362,7 +362,8 @@ def test_the_expected_direction_scatter_is_that_of_the_sensors_noise(clino: floa
     # The moved limit rests on each shot's expected scatter, carried from the sensors' noise to
     # its direction: against 4000 readings of one orientation with 40 counts of noise on every
     # axis, calibrated with the known truth (the simulator's, not the guidance's).
-    from distoxcal.guidance.session import _direction_noise, _laser_units
+    from distoxcal.guidance.statistics import direction_noise as _direction_noise
+    from distoxcal.guidance.statistics import laser_units as _laser_units
     from distoxcal.simulate import FV, _rot, _truth
 
     rng = np.random.default_rng(int(abs(clino) * 10 + dip))
