@@ -27,7 +27,7 @@ def test_every_class_carries_exit_code_and_http_status() -> None:
 
 @pytest.mark.parametrize(("cls", "exit_code", "http"), [
     (DistoxcalError, 1, 422), (EngineError, 1, 422), (errors.TooFewShotsError, 1, 422),
-    (errors.DegenerateInputError, 1, 422), (ArgumentError, 2, 400), (OptionError, 2, 400),
+    (errors.DegenerateInputError, 1, 422), (ArgumentError, 2, 400), (OptionError, 2, 422),
     (ParseError, 2, 422), (errors.UnknownFormatError, 2, 422),
 ])
 def test_the_contract(cls: type[DistoxcalError], exit_code: int, http: int) -> None:

@@ -87,7 +87,7 @@ class OptionError(DistoxcalError, ValueError):
     """A keyword option has a bad value: ``option``, ``value`` and ``choices`` say which."""
 
     exit_code = 2
-    http_status = 400
+    http_status = 422
 
     def __init__(self, option: str, value: Any, expected: str | Sequence[str]) -> None:
         self.option = option

@@ -320,7 +320,8 @@ def test_an_instrument_s_axis_maps_and_a_calibration_s_site(
     # a bad map is refused, naming the field, and changes nothing
     before = dump(server.db_path)
     r = client.patch(f"/api/instruments/{iid}", json={"axes": "gx,gy,mz,mx,my,gz"})
-    assert 400 <= r.status_code < 500 and r.json()["field"] == "axes", r.text
+    # bad input is 422 with the field in loc, as the README says (it was 400: issue 21, 11)
+    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "axes"], r.text
     assert dump(server.db_path) == before
     # "" removes a map
     r = client.patch(f"/api/instruments/{iid}", json={"axes2": ""})
@@ -338,7 +339,7 @@ def test_an_instrument_s_axis_maps_and_a_calibration_s_site(
     assert client.get(f"/api/calibrations/{cal['id']}").json()["site"] == "47.5,13.6,1600"
     before = dump(server.db_path)
     r = client.patch(f"/api/calibrations/{cal['id']}", json={"site": "95,13"})
-    assert 400 <= r.status_code < 500 and r.json()["field"] == "site", r.text
+    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "site"], r.text
     assert dump(server.db_path) == before
     r = client.patch(f"/api/calibrations/{cal['id']}", json={"site": ""})
     assert r.json()["site"] is None

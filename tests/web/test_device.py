@@ -139,7 +139,9 @@ def test_a_port_that_is_no_instrument(client: httpx.Client, server: WorkbenchSer
     before = dump(server.db_path)
     r = client.post("/api/device/connect", json={"family": "x310", "transport": "serial",
                                                  "port": "/nonexistent/rfcomm9"})
-    assert r.status_code == 502  # the instrument behind the workbench is unreachable
+    # the instrument the request depends on is unreachable: 424, as the README says (it was 502,
+    # a server error, which clients may retry: issue 21, 11)
+    assert r.status_code == 424, r.text
     # no port given, and none found that can be an instrument
     monkeypatch.setattr(linking, "list_serial_ports", lambda: [
         {"port": "/dev/ttyS0", "description": "ttyS0", "hwid": "PNP0501"}])

@@ -59,9 +59,9 @@ def fuzzed() -> Iterator[tuple[WorkbenchServer, Path]]:
         yield server, template
 
 
-# The instrument not answering (502) and the database being busy (503) are failures outside the
-# workbench that it reports as such; a 500 would be the workbench itself failing.
-OUTSIDE = frozenset({502, 503})
+# The database being busy (503) is a failure outside the workbench that it reports as such (the
+# instrument not answering is 424, a 4xx); a 500 would be the workbench itself failing.
+OUTSIDE = frozenset({503})
 
 
 def _not_a_crash(status: int) -> bool:

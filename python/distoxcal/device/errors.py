@@ -15,10 +15,11 @@ __all__ = [
 
 
 class DeviceError(DistoxcalError):
-    """Talking to an instrument failed (exit 1; HTTP 502: the instrument behind the server)."""
+    """Talking to an instrument failed (exit 1; HTTP 424: the instrument the request depends on
+    failed; a client error, never retried as a server error might be)."""
 
     exit_code = 1
-    http_status = 502
+    http_status = 424
 
 
 class DisconnectedError(DeviceError):
