@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["gm_angle"]
+__all__ = ["cross", "gm_angle"]
 
 
 def gm_angle(fields: npt.ArrayLike) -> np.ndarray:
@@ -28,3 +28,10 @@ def gm_angle(fields: npt.ArrayLike) -> np.ndarray:
     cos = np.einsum("ij,ij->i", g, m) / np.where(ok, norms, 1.0)
     out: np.ndarray = np.where(ok, np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))), np.nan)
     return out
+
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of two (n, 3) arrays (numpy's is slow on small arrays)."""
+    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
+                     a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)

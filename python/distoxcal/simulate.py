@@ -21,6 +21,7 @@ import numpy.typing as npt
 
 from distoxcal.errors import OptionError
 from distoxcal.shots import Shots
+from distoxcal.standard import STANDARD_DESIGN, sensor_frame
 
 __all__ = ["AXES", "STANDARD_DESIGN", "Simulation", "Truth", "simulate"]
 
@@ -28,14 +29,6 @@ FV = 24000.0
 
 AXES = ("gx", "gy", "gz", "mx", "my", "mz")
 """The raw axes, in the order of a shot's six readings."""
-
-STANDARD_DESIGN: tuple[tuple[float, float], ...] = (
-    (0, 0), (90, 0), (180, 0), (270, 0),
-    (45, 45), (135, 45), (225, 45), (315, 45),
-    (45, -45), (135, -45), (225, -45), (315, -45),
-    (0, 88), (0, -88),
-)
-"""The 14 directions (azimuth, clino in degrees) of the standard design."""
 
 
 @dataclass(frozen=True)
@@ -79,16 +72,8 @@ class Truth:
         return out
 
 
-def _rot(az: np.ndarray, cl: np.ndarray, roll: np.ndarray, dip: float) -> tuple[np.ndarray, ...]:
-    """Unit g and m in the device frame for orientations in radians (``calibration.md`` 4.5)."""
-    sc, cc = np.sin(cl), np.cos(cl)
-    sr, cr = np.sin(roll), np.cos(roll)
-    g = np.stack([-sc, sr * cc, cr * cc], axis=1)
-    sd, cd = np.sin(dip), np.cos(dip)
-    w = np.stack([np.cos(az) * cd, -np.sin(az) * cd, np.full_like(az, sd)], axis=1)
-    y = np.stack([cc * w[:, 0] - sc * w[:, 2], w[:, 1], sc * w[:, 0] + cc * w[:, 2]], axis=1)
-    m = np.stack([y[:, 0], cr * y[:, 1] + sr * y[:, 2], -sr * y[:, 1] + cr * y[:, 2]], axis=1)
-    return g, m
+_rot = sensor_frame
+"""The standard module's :func:`~distoxcal.standard.sensor_frame` (the tests' old name)."""
 
 
 def _truth(rng: np.random.Generator, nl: float) -> Truth:

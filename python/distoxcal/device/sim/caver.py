@@ -31,7 +31,8 @@ import numpy as np
 
 from distoxcal.errors import OptionError
 from distoxcal.guidance.design import DIRECTIONS, ORDER, ROLLS
-from distoxcal.simulate import Truth, _rot, _truth
+from distoxcal.simulate import Truth, _truth
+from distoxcal.standard import sensor_frame as _rot
 
 __all__ = ["MISTAKES", "SIZES", "Caver", "GuidedRun", "Mistake", "Taken", "guided_session",
            "one_of_each"]
