@@ -17,6 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from distoxcal.standard import ROLLS, STANDARD_DESIGN, VERTICAL_CLINO_DEG
+
 __all__ = [
     "DIRECTIONS",
     "ORDER",
@@ -31,8 +33,6 @@ __all__ = [
     "roll_slot",
 ]
 
-ROLLS = 4
-"""Rolls per direction, a quarter turn apart."""
 
 SLOT_DEG = 25.0
 """A group whose calibrated direction is farther than this from every direction of the design
@@ -79,14 +79,11 @@ class Direction:
         return np.array([np.cos(cl) * np.cos(az), np.cos(cl) * np.sin(az), np.sin(cl)])
 
 
-DIRECTIONS: tuple[Direction, ...] = (
-    *(Direction(i, 90.0 * i, 0.0) for i in range(4)),
-    *(Direction(4 + i, 45.0 + 90.0 * i, 45.0) for i in range(4)),
-    *(Direction(8 + i, 45.0 + 90.0 * i, -45.0) for i in range(4)),
-    Direction(12, None, 90.0),
-    Direction(13, None, -90.0),
-)
-"""The 14 directions, in the order of :data:`distoxcal.simulate.STANDARD_DESIGN`."""
+DIRECTIONS: tuple[Direction, ...] = tuple(
+    Direction(i, None, 90.0 if cl > 0 else -90.0) if abs(cl) == VERTICAL_CLINO_DEG
+    else Direction(i, float(az), float(cl)) for i, (az, cl) in enumerate(STANDARD_DESIGN))
+"""The 14 directions of :data:`distoxcal.standard.STANDARD_DESIGN`, in its order (headings from
+the first shot's; straight up and down at any heading)."""
 
 ORDER: tuple[int, ...] = (0, 4, 10, 12, 2, 8, 6, 13, 1, 5, 11, 3, 7, 9)
 """The order in which the guidance asks for the directions: the first four (level, 45 up,
