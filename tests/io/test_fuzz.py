@@ -300,3 +300,39 @@ def test_odd_values_in_topodroid_columns(col: str, value: object) -> None:
             for cal in st_.calibrations():
                 json.dumps(st_.calibration_dict(cal.id), allow_nan=False)
                 json.dumps(st_.shots(cal.id).to_dict(), allow_nan=False)
+
+
+def _npy_header(shape: tuple[int, ...], descr: str, fortran: bool) -> bytes:
+    d = f"{{'descr': '{descr}', 'fortran_order': {fortran}, 'shape': {shape!r}, }}"
+    h = d + " " * (64 - (len(d) + 11) % 64) + "\n"
+    return b"\x93NUMPY\x01\x00" + len(h).to_bytes(2, "little") + h.encode()
+
+
+@settings(max_examples=60, suppress_health_check=[HealthCheck.too_slow])
+@given(members=st.lists(st.tuples(
+    st.sampled_from(["m.npy", "g.npy", "m", "g", "x.npy", "../m.npy"]),
+    st.lists(st.sampled_from([0, 1, 3, 24, 2**20, 10**12, 2**62]), min_size=0, max_size=3),
+    st.sampled_from(["<f8", ">f4", "<i2", "|O", "<c16", "|b1", "<U3", "|V8"]),
+    st.booleans(), st.integers(0, 300), st.sampled_from(["npy", "pickle", "junk"])),
+    max_size=5, unique_by=lambda t: t[0]), compress=st.booleans())
+def test_hostile_npz(members: list[tuple[str, list[int], str, bool, int, str]],
+                     compress: bool) -> None:
+    """.npz archives with members of any header (shapes up to 2^62, objects, strings), of
+    pickles and of junk (issue 21 item 4): a ParseError or a valid parse, and never more
+    inflated than the member's declared size allows."""
+    import io
+    import pickle
+    import zipfile
+
+    b = io.BytesIO()
+    with zipfile.ZipFile(b, "w", zipfile.ZIP_DEFLATED if compress else zipfile.ZIP_STORED) as z:
+        for name, shape, descr, fortran, n, kind in members:
+            body = {"npy": _npy_header(tuple(shape), descr, fortran) + bytes(8 * n),
+                    "pickle": pickle.dumps([1.0, 2.0, 3.0]), "junk": bytes(range(n % 256))}[kind]
+            z.writestr(name, body)
+    try:
+        s = FORMATS["sap5-npz"].read(PATH, b.getvalue())
+    except ParseError as e:
+        assert e.path == PATH
+        return
+    valid(s)

@@ -139,3 +139,41 @@ def test_topodroid_database_is_read_in_one_pass(monkeypatch: pytest.MonkeyPatch)
     td = topodroid_db.read(DATA / "formats/topodroid-device10.sqlite")
     assert len(td.calibrations) == 4
     assert len([s for s in statements if "FROM gms" in s]) == 1
+
+
+@pytest.mark.parametrize(("name", "says"), [
+    ("npz-bomb-240mb.npz", "declares 240000128 bytes inflated: more than the 8388608 taken"),
+    ("npz-claims-huge.npz", "claims shape (1000000000000,), 8000000000000 bytes: more than"),
+    ("npz-raw-pickle.npz", "member 'm.npy' is not a NumPy array (no .npy header)"),
+])
+def test_hostile_npz_is_one_clean_error(name: str, says: str,
+                                        capsys: pytest.CaptureFixture[str]) -> None:
+    """A zip bomb, a header claiming 10^12 float64, pickles for arrays (issue 21 item 4): one
+    ParseError naming file and field, before anything is inflated or unpickled."""
+    from distoxcal.cli.main import main
+
+    p = R / name
+    with pytest.raises(ParseError) as e:
+        distoxcal.load(p)
+    assert (e.value.path, e.value.field) == (str(p), "m") and says in str(e.value)
+    assert main(["calibrate", str(p)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and says in err and "Traceback" not in err
+    assert not Path("/tmp/distoxcal-npz/PWNED_UNPICKLED").exists()
+
+
+def test_npz_members_are_never_inflated_past_their_check(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The bomb's member is refused from its declared size: not a byte of it is inflated."""
+    import zipfile
+
+    opened: list[str] = []
+    real = zipfile.ZipFile.open
+
+    def spy(self: zipfile.ZipFile, name: Any, *a: Any, **k: Any) -> Any:
+        opened.append(getattr(name, "filename", name))
+        return real(self, name, *a, **k)
+
+    monkeypatch.setattr(zipfile.ZipFile, "open", spy)
+    with pytest.raises(ParseError):
+        distoxcal.load(R / "npz-bomb-240mb.npz")
+    assert "m.npy" not in opened

@@ -266,3 +266,14 @@ def test_sap5_devices_agree_on_the_dip() -> None:
     r = distoxcal.calibrate(load(NPZ / "pu.npz"), algorithm="linear", crossval=False)
     assert r.figures.dip_deg == pytest.approx(float(np.mean(dips)), abs=0.3)
     assert 66 < np.mean(dips) < 67.5
+
+
+@pytest.mark.parametrize("name", ["sap6-crlf.json", "sap6-tabs.json"])
+def test_sap6_with_crlf_or_tabs_is_recognised(name: str) -> None:
+    """IB.json pretty-printed with CRLF line ends or tab indents (issue 21 item 10) is SAP6's
+    JSON without --format, the same shots as the file itself."""
+    from ..conftest import DATA
+
+    s = load(DATA / "repro" / name)
+    assert s.warnings and "no " in s.warnings[0] and ".cfg beside the file" in s.warnings[0]
+    np.testing.assert_array_equal(s.raw, load(SAP6 / "IB.json").raw)

@@ -36,6 +36,7 @@ import json
 import math
 import re
 import zipfile
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -193,7 +194,7 @@ def _pair(path: str, g: np.ndarray, m: np.ndarray, line: int) -> None:
 # -- SAP6: mag_cal's JSON ------------------------------------------------------------------------
 def sniff_sap6(text: str) -> bool:
     """Whether the text is a JSON object with ``mag`` and ``grav`` lists of triples."""
-    head = text.lstrip()[:200].replace(" ", "").replace("\n", "")
+    head = re.sub(r"[ \t\r\n]+", "", text.lstrip(" \t\r\n")[:400])  # JSON whitespace: CRLF, tabs
     return head.startswith("{") and ('"mag":[[' in head or '"grav":[[' in head)
 
 
@@ -334,23 +335,86 @@ def sniff_npz(data: bytes) -> bool:
     return data[:4] == b"PK\x03\x04"
 
 
+MAX_NPZ_ARRAY = 8 << 20
+"""The most bytes an array of an ``.npz`` may declare (a million readings of three float64:
+no calibration comes near it); a larger one is refused before anything is inflated."""
+MAX_NPZ_MEMBERS = 16
+"""The most members an ``.npz`` may have (SAP5's have two)."""
+
+
+def _npz_array(path: str, z: zipfile.ZipFile, info: zipfile.ZipInfo, key: str) -> np.ndarray:
+    """One ``.npy`` member read by hand: its header is checked (numbers only, a shape whose
+    bytes the member declares and :data:`MAX_NPZ_ARRAY` allows) before its data is inflated."""
+    if info.file_size > MAX_NPZ_ARRAY + 4096:
+        raise ParseError(f"array {key!r} declares {info.file_size} bytes inflated: more than "
+                         f"the {MAX_NPZ_ARRAY} taken (a zip bomb, or not a calibration)",
+                         path=path, field=key, value=info.file_size)
+    with z.open(info) as f:
+        magic = f.read(8)
+        if magic[:6] != b"\x93NUMPY" or len(magic) < 8:
+            raise ParseError(f"member {info.filename!r} is not a NumPy array (no .npy header)",
+                             path=path, field=key, value=short(magic))
+        version = (magic[6], magic[7])
+        try:
+            if version == (1, 0):
+                shape, fortran, dtype = np.lib.format.read_array_header_1_0(f)
+            elif version == (2, 0):
+                shape, fortran, dtype = np.lib.format.read_array_header_2_0(f)
+            else:
+                raise ValueError(f"NumPy format version {version[0]}.{version[1]}")
+        except (ValueError, SyntaxError, TypeError, EOFError) as e:
+            raise ParseError(f"member {info.filename!r} is not a NumPy array ({short(str(e), 60)})",
+                             path=path, field=key) from None
+        if dtype.kind not in "fiu" or dtype.hasobject or dtype.fields is not None:
+            raise ParseError(f"array {key!r} holds {dtype}, not numbers", path=path, field=key,
+                             value=str(dtype))
+        if any(int(n) < 0 for n in shape):
+            raise ParseError(f"array {key!r} has shape {short(shape, 40)}", path=path, field=key,
+                             value=short(shape, 40))
+        count = math.prod(int(n) for n in shape)
+        size = count * dtype.itemsize
+        if size > MAX_NPZ_ARRAY:
+            raise ParseError(f"array {key!r} claims shape {short(shape, 40)}, {size} bytes: more "
+                             f"than the {MAX_NPZ_ARRAY} taken", path=path, field=key,
+                             value=short(shape, 40))
+        if size > info.file_size - f.tell():
+            raise ParseError(f"array {key!r} claims shape {short(shape, 40)}, {size} bytes: more "
+                             "than the member holds", path=path, field=key,
+                             value=short(shape, 40))
+        buf = f.read(size)
+    if len(buf) != size:
+        raise ParseError(f"array {key!r} is cut short", path=path, field=key)
+    return np.frombuffer(buf, dtype=dtype, count=count).reshape(
+        shape, order="F" if fortran else "C")
+
+
 def read_npz(path: str, data: bytes) -> Shots:
-    """Parse SAP5's ``.npz`` test set (arrays ``m`` and ``g``), without unpickling anything."""
+    """Parse SAP5's ``.npz`` test set (arrays ``m`` and ``g``), without unpickling anything.
+
+    Every member's declared size is checked before it is inflated, and only NumPy's ``.npy``
+    arrays of numbers are read; anything else is a :class:`ParseError`.
+    """
+    if data.count(b"PK\x01\x02") > MAX_NPZ_MEMBERS:
+        raise ParseError(f"more than {MAX_NPZ_MEMBERS} members: not SAP5's .npz (it has two)",
+                         path=path)
     try:
-        with np.load(io.BytesIO(data), allow_pickle=False) as z:
-            missing = [k for k in ("m", "g") if k not in z.files]
-            if missing:
-                raise ParseError(f"no array {missing[0]!r} (has {', '.join(z.files) or 'none'})",
-                                 path=path, field=missing[0])
-            arrays = {k: z[k] for k in ("m", "g")}
+        with zipfile.ZipFile(io.BytesIO(data)) as z:
+            infos = {i.filename: i for i in z.infolist()}
+            arrays = {}
+            for k in ("m", "g"):
+                info = infos.get(f"{k}.npy")
+                if info is None:
+                    other = " (not a .npy array)" if k in infos else ""
+                    names = ", ".join(short(n, 30) for n in list(infos)[:8]) or "none"
+                    raise ParseError(f"no array {k!r}{other} (has {names})", path=path, field=k)
+                arrays[k] = _npz_array(path, z, info, k)
     except ParseError:
         raise
-    except (ValueError, OSError, EOFError, zipfile.BadZipFile, KeyError) as e:
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile, KeyError, NotImplementedError,
+            RuntimeError, zlib.error) as e:
         raise ParseError(f"not a readable .npz ({short(str(e), 80)})", path=path) from None
     out = {}
     for k, a in arrays.items():
-        if a.dtype.kind not in "fiu":
-            raise ParseError(f"array {k!r} holds {a.dtype}, not numbers", path=path, field=k)
         a = np.asarray(a, dtype=np.float64)
         if a.ndim == 2 and a.shape[0] == 3:
             a = a.T

@@ -17,8 +17,10 @@ from fastapi.staticfiles import StaticFiles
 from distoxcal import __version__
 from distoxcal.device import Settings
 from distoxcal.web import errors, routes_device, routes_results, routes_store
+from distoxcal.web.exporting import MAX_UPLOAD
 from distoxcal.web.security import HEADER, TokenGuard, new_token
 from distoxcal.web.state import Workbench
+from distoxcal.web.uploads import UploadLimit
 
 __all__ = ["STATIC", "create_app", "plotly_js"]
 
@@ -115,5 +117,6 @@ def create_app(db: str | os.PathLike[str] | None = None, *, token: str | None = 
         return app.openapi_schema
 
     app.openapi = openapi  # type: ignore[method-assign]
+    app.add_middleware(UploadLimit, paths=frozenset({"/api/import"}), limit=MAX_UPLOAD)
     app.add_middleware(TokenGuard, token=token)
     return app

@@ -10,7 +10,7 @@ from distoxcal.io import FORMATS, dumps
 from distoxcal.shots import Shots
 from distoxcal.store import ShotTable, StoredResult, export_options
 
-__all__ = ["SUFFIX", "attachment", "export_text", "read_upload", "upload_name"]
+__all__ = ["MAX_UPLOAD", "SUFFIX", "attachment", "export_text", "read_upload", "upload_name"]
 
 SUFFIX = {f.name: f.suffixes[0] for f in FORMATS.values()}
 """The file suffix of each format's export (the format's own first suffix)."""

@@ -15,7 +15,7 @@ from distoxcal.store import (
     Store,
 )
 from distoxcal.web.errors import ApiError
-from distoxcal.web.exporting import SUFFIX, attachment, export_text, read_upload
+from distoxcal.web.exporting import MAX_UPLOAD, SUFFIX, attachment, export_text, read_upload
 from distoxcal.web.models import (
     MAX_ID,
     CalibrationChange,
@@ -192,7 +192,7 @@ async def import_file(
     one. A TopoDroid device database brings every instrument and calibration it holds; one
     already in the store is refused, or left as it is with ``skip_existing``.
     """
-    data = await file.read()
+    data = await file.read(MAX_UPLOAD + 1)  # the upload's size was checked as it came in
     filename = file.filename or "upload"
     for field, v in (("name", name), ("instrument", instrument)):
         if v is not None:
