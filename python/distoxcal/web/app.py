@@ -17,6 +17,7 @@ from fastapi.staticfiles import StaticFiles
 from distoxcal import __version__
 from distoxcal.device import Settings
 from distoxcal.web import errors, routes_device, routes_results, routes_store
+from distoxcal.web.limits import BodyLimit
 from distoxcal.web.security import HEADER, TokenGuard, new_token
 from distoxcal.web.state import Workbench
 
@@ -30,7 +31,8 @@ DESCRIPTION = """The JSON API of the distoxcal workbench: the pages are built on
 Every request needs the token that `distoxcal ui` prints, in the `X-Distoxcal-Token` header, as
 `Authorization: Bearer TOKEN`, or in the cookie the first page sets; and a `Host` header of
 `localhost` or `127.0.0.1`. Bad input is refused with 422 and the field named in
-`detail[].loc`; nothing is stored then.
+`detail[].loc`; nothing is stored then. A request body is at most 1 MB, a file upload at most
+20 MB (413 beyond).
 """
 
 
@@ -115,5 +117,6 @@ def create_app(db: str | os.PathLike[str] | None = None, *, token: str | None = 
         return app.openapi_schema
 
     app.openapi = openapi  # type: ignore[method-assign]
+    app.add_middleware(BodyLimit)  # inside the guard: a body is counted once the token is good
     app.add_middleware(TokenGuard, token=token)
     return app

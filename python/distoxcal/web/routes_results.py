@@ -11,6 +11,7 @@ from starlette.concurrency import run_in_threadpool
 from distoxcal.store import DEFAULT_TOLERANCE, StoredResult
 from distoxcal.web import quality
 from distoxcal.web.errors import ApiError
+from distoxcal.web.exporting import MAX_UPLOAD
 from distoxcal.web.models import MAX_ID, Compute
 from distoxcal.web.routes_store import _calibration, _check_id, _wb
 from distoxcal.web.views import crossval_figures, result_dict
@@ -138,6 +139,15 @@ def report(request: Request, calibration_id: int) -> HTMLResponse:
 Degrees = Annotated[float, Form(gt=0, le=90)]
 
 
+async def _read(file: UploadFile, field: str = "file") -> bytes:
+    """An uploaded file's bytes, or 413 if it is larger than the workbench takes (the whole
+    request's body was limited while it arrived: :mod:`distoxcal.web.limits`)."""
+    if file.size is not None and file.size > MAX_UPLOAD:
+        raise ApiError(413, f"{file.filename or 'the file'}: {file.size} bytes; a file of at "
+                            f"most {MAX_UPLOAD} bytes is taken", field)
+    return await file.read()
+
+
 @router.post("/checks/survey", tags=["quality"], summary="Check survey shots")
 async def check_survey(
     file: Annotated[UploadFile, File(description="survey shots: CSV from,to,length,azimuth,"
@@ -147,7 +157,7 @@ async def check_survey(
     """Legs shot at several rolls and forward and back, and triangle closures (5.2, done
     right); a leg is flagged when a shot is more than ``roll_spread_deg`` from its mean, or its
     forward and back disagree by more than ``back_deg``."""
-    data = await file.read()
+    data = await _read(file)
     out: dict[str, Any] = await run_in_threadpool(
         quality.check_survey_file, data, file.filename or "upload",
         roll_spread_deg=roll_spread_deg, back_deg=back_deg)
@@ -168,8 +178,9 @@ async def check_raw(
     """Raw check shots (taken in calibration mode) judged under each calibration's latest
     result and each result file, best first: the spread of each leg's forward shots and its
     forward-back angle."""
-    data = await file.read()
-    result_data = [(f.filename or "result.json", await f.read()) for f in result_files]
+    data = await _read(file)
+    result_data = [(f.filename or "result.json", await _read(f, "result_files"))
+                   for f in result_files]
     wb = _wb(request)
 
     def work() -> dict[str, Any]:
