@@ -8,6 +8,7 @@
 """
 
 from distoxcal import errors
+from distoxcal._version import __version__
 from distoxcal.axes import Axes
 from distoxcal.calibrate import ALGORITHMS, POLICIES, calibrate, cross_validate
 from distoxcal.errors import DistoxcalError, DistoxcalWarning, OptionError, ParseError
@@ -16,8 +17,6 @@ from distoxcal.result import CalibrationResult
 from distoxcal.shots import Shots
 from distoxcal.simulate import Simulation, simulate
 from distoxcal.targets import TargetCheck, Targets, check_targets
-
-__version__ = "0.1.0"
 
 __all__ = [
     "ALGORITHMS",

@@ -15,6 +15,7 @@ from distoxcal import _core
 from distoxcal.axes import Axes, apply_axes, parse_optional
 from distoxcal.coefficients import Coefficients
 from distoxcal.errors import DistoxcalError, OptionError
+from distoxcal.grouping import DEFAULT_TOLERANCE, POLICIES, check_tolerance
 from distoxcal.instruments import FAMILIES, nonlinear_allowed
 from distoxcal.result import CalibrationResult
 from distoxcal.shots import Shots
@@ -28,18 +29,17 @@ __all__ = [
     "POLICIES",
     "calibrate",
     "cross_validate",
+    "fit_coefficients",
     "nonlinear_allowed",
     "resolve_groups",
 ]
 
 ALGORITHMS = ("auto", "linear", "nonlinear", "min", "ml")
 """Algorithms :func:`calibrate` offers."""
-POLICIES = ("file", "four", "first16", "angle")
-"""Named grouping policies."""
 LOSSES = ("soft_l1", "huber", "cauchy", "linear")
 """Robust losses of the maximum-likelihood fit (scipy's names)."""
-ANGLE_TOLERANCE = 40.0
-"""Degrees: the default tolerance of the ``angle`` grouping (TopoDroid's group distance)."""
+ANGLE_TOLERANCE = DEFAULT_TOLERANCE
+"""Degrees: the default tolerance of the ``angle`` grouping (:mod:`distoxcal.grouping`'s)."""
 CROSSVAL_MAX_GROUPS = 200
 """Above this many groups, cross-validation (and so auto's choice by it) is skipped with a
 warning: it refits once per group, and a calibration has a few dozen."""
@@ -59,9 +59,7 @@ def resolve_groups(shots: Shots, groups: str | npt.ArrayLike | None, *,
     ``"angle"`` groups consecutive shots whose uncalibrated laser direction stays within
     ``tolerance`` degrees of their group's mean direction (the engine's policy).
     """
-    if not isinstance(tolerance, (int, float)) or isinstance(tolerance, bool) \
-            or not math.isfinite(tolerance) or not 0 <= tolerance <= 180:
-        raise OptionError("tolerance", tolerance, "degrees from 0 to 180")
+    tolerance = check_tolerance(tolerance)
     if groups is None:
         groups = "file" if shots.has_groups else "four"
     if isinstance(groups, str):
@@ -80,6 +78,19 @@ def resolve_groups(shots: Shots, groups: str | npt.ArrayLike | None, *,
     arr = np.array(arr, dtype=np.int64)
     arr.setflags(write=False)
     return "custom", arr
+
+
+def fit_coefficients(raw: npt.ArrayLike, groups: npt.ArrayLike, status: npt.ArrayLike, *,
+                     algorithm: str = "linear") -> tuple[Coefficients, bool]:
+    """The engine's bare fit of raw counts: the coefficients and whether it converged.
+
+    No cross-validation, bound or verdict: the quick look of a live guide between two shots.
+    ``status`` is 0 for a shot in the fit, 1 for one left out; ``algorithm`` the engine's
+    (``linear``, ``ml``, ...). Raises as :func:`calibrate` does when the fit is not determined.
+    """
+    d = _core.fit(np.ascontiguousarray(raw, dtype=np.float64), np.asarray(groups, dtype=np.int64),
+                  np.asarray(status, dtype=np.int8), algorithm=algorithm, bound=False)
+    return Coefficients.from_vector(d["coefficients"]), bool(d.get("converged", True))
 
 
 def _check_options(algorithm: str, eps: float, max_iterations: int, sensor_set: int,

@@ -13,12 +13,22 @@ import numpy.typing as npt
 from distoxcal import _core
 from distoxcal.errors import OptionError
 
-__all__ = ["DELETED", "NORMAL", "Shots"]
+__all__ = ["DELETED", "NORMAL", "Shots", "decode_words"]
 
 NORMAL = 0
 """Status of a normal shot."""
 DELETED = 1
 """Status of a (recoverably) deleted shot."""
+
+
+def decode_words(data: bytes) -> tuple[int, ...]:
+    """Little-endian 16-bit words, signed by TopoDroid's rule (only u > 32768 turns negative).
+
+    >>> decode_words(bytes([0xFF, 0x7F, 0x00, 0x80, 0x01, 0x80]))
+    (32767, 32768, -32767)
+    """
+    u = np.frombuffer(data, dtype="<u2").astype(np.uint16)
+    return tuple(int(v) for v in _core.decode_words(u))
 
 
 def _frozen(a: npt.ArrayLike, dtype: Any, name: str, ndim: int) -> np.ndarray:

@@ -13,10 +13,10 @@ from hypothesis import strategies as st
 
 import distoxcal
 from distoxcal.errors import DistoxcalWarning, OptionError
+from distoxcal.grouping import runs
 from distoxcal.io import FORMATS, Format, load, save
 from distoxcal.shots import Shots
 from distoxcal.store import Store
-from distoxcal.store.grouping import runs
 
 from ..conftest import DATA
 

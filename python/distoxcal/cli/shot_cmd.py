@@ -13,10 +13,11 @@ from typing import Any
 
 import numpy as np
 
+from distoxcal import grouping
 from distoxcal.cli.options import add_json, print_json
 from distoxcal.cli.store_common import add_db, add_instrument, open_store, parse_shots
 from distoxcal.errors import OptionError
-from distoxcal.store import DEFAULT_TOLERANCE, GROUP_POLICIES, grouping
+from distoxcal.grouping import DEFAULT_TOLERANCE, GROUP_POLICIES
 
 RAW_MODES = ("none", "gm", "g", "m")
 

@@ -2,7 +2,7 @@
 
 Byte 0 holds the sequence bit (0x80) and the type (``byte0 & 0x3F``: 1 measurement, 2 G, 3 M,
 4 vector); a memory reply starts with 0x38. Raw 16-bit words decode with TopoDroid's rule
-(:func:`distoxcal._core.decode_words`). The facts are Heeb's and TopoDroid's, where they agree.
+(:func:`distoxcal.shots.decode_words`). The facts are Heeb's and TopoDroid's, where they agree.
 """
 
 from __future__ import annotations
@@ -10,9 +10,7 @@ from __future__ import annotations
 import struct
 from dataclasses import dataclass
 
-import numpy as np
-
-from distoxcal import _core
+from distoxcal.shots import decode_words
 
 __all__ = [
     "ACK",
@@ -61,16 +59,6 @@ def ack_byte(first: int) -> int:
     ('0xd5', '0x55')
     """
     return (first & SEQUENCE_BIT) | ACK
-
-
-def decode_words(data: bytes) -> tuple[int, ...]:
-    """Little-endian 16-bit words, signed by TopoDroid's rule (only u > 32768 turns negative).
-
-    >>> decode_words(bytes([0xFF, 0x7F, 0x00, 0x80, 0x01, 0x80]))
-    (32767, 32768, -32767)
-    """
-    u = np.frombuffer(data, dtype="<u2").astype(np.uint16)
-    return tuple(int(v) for v in _core.decode_words(u))
 
 
 @dataclass(frozen=True)

@@ -35,7 +35,6 @@ from typing import Any
 
 import numpy as np
 
-from distoxcal import _core
 from distoxcal.coefficients import Coefficients
 from distoxcal.errors import DistoxcalError, OptionError
 from distoxcal.fields import gm_angle
@@ -764,18 +763,18 @@ def _unsound_problem(number: int, angle: float) -> Problem:
 def _quick_fit(raw: np.ndarray, groups: np.ndarray, held: set[int]) -> Coefficients | None:
     """A quick fit of the shots not held out: Heeb's linear one, or where that is not
     determined (the first groups), the maximum-likelihood one; None when neither is."""
+    from distoxcal.calibrate import fit_coefficients
+
     status = np.zeros(len(raw), dtype=np.int8)
     for i in held:
         status[i] = 1
     for algorithm in ("linear", "ml"):
         try:
-            d = _core.fit(np.ascontiguousarray(raw), groups, status, algorithm=algorithm,
-                          bound=False)
+            c, converged = fit_coefficients(raw, groups, status, algorithm=algorithm)
         except (DistoxcalError, ValueError):
             continue
-        c = Coefficients.from_vector(d["coefficients"])
         if np.all(np.isfinite(c.vector)) and np.linalg.cond(c.aG) < 1e3 and \
-                np.linalg.cond(c.aM) < 1e3 and bool(d.get("converged", True)):
+                np.linalg.cond(c.aM) < 1e3 and converged:
             return c
     return None
 

@@ -198,7 +198,7 @@ def write(shots: Shots, *, result: Any = None, second: Any = None,
     ``coefficients``, ``figures`` and ``iterations``. It leaves nothing out, so it adds nothing
     to ``notes``.
     """
-    from distoxcal import __version__
+    from distoxcal._version import __version__
 
     day = (today or _dt.date.today()).strftime("%Y.%m.%d")
     meta = shots.meta

@@ -3,9 +3,11 @@
 :class:`Store` is the whole of it as one object, and the only door to the database: the command
 line, the workbench and scripts use it and the value types below, never the private modules
 (``_database``, ``_schema``, ...). The file is ``--db PATH``, else ``$DISTOXCAL_DB``, else
-``calibrations.sqlite`` in the user's data folder. ``grouping`` holds ``shot group``'s policies.
+``calibrations.sqlite`` in the user's data folder. The grouping policies are those of
+:mod:`distoxcal.grouping`.
 """
 
+from distoxcal.grouping import DEFAULT_TOLERANCE, GROUP_POLICIES
 from distoxcal.store._api import Store
 from distoxcal.store._backups import Backup
 from distoxcal.store._calibrations import ALGORITHM_CHOICES, Calibration
@@ -24,7 +26,6 @@ from distoxcal.store._paths import default_path, resolve_path
 from distoxcal.store._results import FIGURES, StoredResult, export_options
 from distoxcal.store._shots import ShotTable
 from distoxcal.store._topodroid import ImportReport
-from distoxcal.store.grouping import DEFAULT_TOLERANCE, GROUP_POLICIES
 
 __all__ = [
     "ALGORITHM_CHOICES",

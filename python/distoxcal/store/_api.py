@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from distoxcal import grouping
 from distoxcal import instruments as registry
 from distoxcal.calibrate import ALGORITHMS, POLICIES, calibrate
 from distoxcal.errors import OptionError
@@ -22,7 +23,6 @@ from distoxcal.store import _instruments as instruments
 from distoxcal.store import _results as results
 from distoxcal.store import _shots as stored_shots
 from distoxcal.store import _topodroid as topodroid
-from distoxcal.store import grouping
 from distoxcal.store._backups import Backup
 from distoxcal.store._calibrations import Calibration
 from distoxcal.store._database import BUSY_TIMEOUT, Database

@@ -14,14 +14,14 @@ from typing import Any
 
 import numpy as np
 
+from distoxcal import grouping
 from distoxcal.errors import OptionError
+from distoxcal.grouping import DEFAULT_TOLERANCE
 from distoxcal.shots import DELETED, NORMAL, Shots
-from distoxcal.store import grouping
 from distoxcal.store._calibrations import Calibration
 from distoxcal.store._database import Database
 from distoxcal.store._errors import NotFoundError, StoreError, StoreInputError
 from distoxcal.store._jsonable import FORMAT_VERSION, finite
-from distoxcal.store.grouping import DEFAULT_TOLERANCE
 
 __all__ = ["CHUNK", "ShotTable", "add", "load", "search", "set_errors", "set_groups",
            "set_status"]

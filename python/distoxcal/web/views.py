@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 import distoxcal
+from distoxcal import grouping
 from distoxcal.result import CalibrationResult
 from distoxcal.shots import NORMAL, Shots
 from distoxcal.store import (
@@ -21,7 +22,6 @@ from distoxcal.store import (
     ShotTable,
     StoredResult,
     finite,
-    grouping,
 )
 
 __all__ = [

@@ -1,4 +1,9 @@
-"""Group assignment for the store's ``shot group``, and the "far from its group" flag.
+"""The grouping policies, their tolerance, group assignment and the "far from its group" flag.
+
+The one list of policies (:data:`GROUPINGS`, with the words a page shows for each and whether it
+takes the tolerance) and the one tolerance check (:func:`check_tolerance`): :func:`distoxcal.
+calibrate`, the store's ``shot group``, the command line and the workbench all take them from
+here.
 
 Every policy is the engine's: ``four`` and ``first16`` (TopoDroid's and PocketTopo's), and
 ``angle``, the policy "by angular distance" that TopoDroid dropped, made to work: consecutive
@@ -14,6 +19,8 @@ Pure functions of :class:`distoxcal.Shots`; nothing here touches the database.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -21,17 +28,53 @@ from distoxcal import _core
 from distoxcal.errors import OptionError
 from distoxcal.shots import NORMAL, Shots
 
-__all__ = ["GROUP_POLICIES", "angle_groups", "directions", "far_from_group", "regroup", "runs",
+__all__ = ["DEFAULT_TOLERANCE", "GROUPINGS", "GROUP_POLICIES", "POLICIES", "Policy", "angle_groups",
+           "check_tolerance", "directions", "far_from_group", "policies", "regroup", "runs",
            "unit_vectors"]
 
-GROUP_POLICIES = ("four", "first16", "angle")
-"""Policies of :func:`regroup`."""
 DEFAULT_TOLERANCE = 40.0
-"""Degrees: TopoDroid's ``DISTOX_GROUP_DISTANCE`` default."""
+"""Degrees: the ``angle`` policy's default tolerance, TopoDroid's ``DISTOX_GROUP_DISTANCE``."""
+
+
+@dataclass(frozen=True)
+class Policy:
+    """A grouping policy: its ``name``, what it does in a caver's words, and whether it takes
+    the tolerance (degrees, :data:`DEFAULT_TOLERANCE` unless given)."""
+
+    name: str
+    title: str
+    takes_tolerance: bool = False
+
+    def to_dict(self) -> dict[str, Any]:
+        """The policy as JSON: name, title, and the default tolerance (None: takes none)."""
+        return {"name": self.name, "title": self.title,
+                "tolerance": DEFAULT_TOLERANCE if self.takes_tolerance else None}
+
+
+GROUPINGS = (
+    Policy("file", "the stored groups"),
+    Policy("four", "four at a time (TopoDroid)"),
+    Policy("first16", "only the first 16 (PocketTopo)"),
+    Policy("angle", "by angle (consecutive shots within the tolerance)", takes_tolerance=True),
+)
+"""Every grouping policy, ``file`` (the groups the shots have) first."""
+POLICIES = tuple(p.name for p in GROUPINGS)
+"""The names of :data:`GROUPINGS`: what :func:`distoxcal.calibrate`'s ``groups`` takes."""
+GROUP_POLICIES = POLICIES[1:]
+"""The policies that assign groups (:func:`regroup`): all but ``file``."""
+
+
+def policies() -> list[dict[str, Any]]:
+    """:data:`GROUPINGS` as JSON, for a page's choices."""
+    return [p.to_dict() for p in GROUPINGS]
 
 
 def check_tolerance(tolerance: float) -> float:
-    """``tolerance`` as a float in 0..180 degrees, else OptionError."""
+    """``tolerance`` as a float in 0..180 degrees, else OptionError.
+
+    >>> check_tolerance(40)
+    40.0
+    """
     if not isinstance(tolerance, (int, float)) or isinstance(tolerance, bool) \
             or not math.isfinite(tolerance) or not 0 <= tolerance <= 180:
         raise OptionError("tolerance", tolerance, "degrees from 0 to 180")

@@ -8,11 +8,11 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 import distoxcal
+from distoxcal import grouping
 from distoxcal.errors import OptionError
 from distoxcal.shots import Shots
-from distoxcal.store import grouping
 
-from ..conftest import DATA
+from .conftest import DATA
 
 
 def _rot(axis: int, deg: float) -> np.ndarray:
