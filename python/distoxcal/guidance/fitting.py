@@ -13,10 +13,10 @@ import warnings
 
 import numpy as np
 
+from distoxcal.calibrate import fit_coefficients
 from distoxcal.coefficients import Coefficients
 from distoxcal.errors import DistoxcalError
 from distoxcal.guidance.values import FitStatus
-from distoxcal.quick_fit import quick_fit
 from distoxcal.shots import Shots
 
 __all__ = ["FIT_FROM", "bound_point", "quick_refit", "running_fit"]
@@ -34,12 +34,11 @@ def quick_refit(raw: np.ndarray, groups: np.ndarray, held: set[int]) -> Coeffici
         status[i] = 1
     for algorithm in ("linear", "ml"):
         try:
-            q = quick_fit(raw, groups, status, algorithm=algorithm)
+            c, converged = fit_coefficients(raw, groups, status, algorithm=algorithm)
         except (DistoxcalError, ValueError):
             continue
-        c = q.coefficients
         if np.all(np.isfinite(c.vector)) and np.linalg.cond(c.aG) < 1e3 and \
-                np.linalg.cond(c.aM) < 1e3 and q.converged:
+                np.linalg.cond(c.aM) < 1e3 and converged:
             return c
     return None
 
