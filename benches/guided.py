@@ -30,7 +30,8 @@ from distoxcal.guidance.fitting import quick_refit as _quick_fit  # the guide's 
 from distoxcal.simulate import FV
 
 ACCEPT = {"moved": ("moved",), "skipped-roll": ("doubled-roll",),
-          "iron-field": ("iron-field", "iron-angle"), "iron-angle": ("iron-angle", "iron-field")}
+          "iron-field": ("iron-field", "iron-angle"), "iron-angle": ("iron-angle", "iron-field"),
+          "doubled-roll": ("doubled-roll",)}
 
 
 def named_in_time(run: GuidedRun, caver: Caver

@@ -256,6 +256,33 @@ def test_download_resumes_where_it_stopped(tmp_path: Path, monkeypatch: pytest.M
     assert got == [r for r, _ in rows(ONE_SET)]
 
 
+def test_ctrl_c_in_a_download_exits_130_with_the_shots_kept(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    # The README's exit codes: 130 for Ctrl-C (it exited 0).
+    from distoxcal.store import Store
+
+    db = str(tmp_path / "store.sqlite")
+    sim = SimulatedInstrument("x310", shots=ONE_SET, retransmit=RETRANSMIT, calibration_mode=True)
+    add, stored = Store.add_downloaded_shots, [0]
+
+    def ctrl_c_at_the_5th(self: Store, *a: object, **k: object) -> object:
+        out = add(self, *a, **k)  # type: ignore[arg-type]
+        stored[0] += 1
+        if stored[0] == 5:
+            raise KeyboardInterrupt
+        return out
+
+    monkeypatch.setattr(Store, "add_downloaded_shots", ctrl_c_at_the_5th)
+    with cli_link(sim, monkeypatch) as link:
+        code = main(["device", "download", "--calib", "c", "--db", db, "--add-instrument",
+                     *link])
+    out = capsys.readouterr().out
+    assert code == 130 and "interrupted; run again to resume" in out
+    with Store(db) as st:
+        assert 0 < len(st.shots("c").seq) < 56  # those before it kept, to resume from
+
+
 def test_low_coverage_is_warned_of(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
                                    capsys: pytest.CaptureFixture[str]) -> None:
     from distoxcal.store import Store

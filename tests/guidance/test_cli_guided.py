@@ -90,6 +90,10 @@ def test_remote_shots_through_the_command(tmp_path: Path, monkeypatch: pytest.Mo
                           "--add-instrument", "--calib", "r", "--remote-shot", "--yes",
                           "--json", "--db", str(tmp_path / "s.db")])
     assert d["written"] and len(caver.taken) == d["shots"]
+    # each shot laser on (0x36) then measure (0x38), as TopoDroid's calibration shot: a lone
+    # 0x38 came with the laser off
+    triggers = [e for e in sim.log if e.startswith("trigger")]
+    assert len(triggers) >= d["shots"] and set(triggers) == {"trigger, laser on"}
 
 
 @pytest.mark.parametrize("family", ["ble", "cavway"])
@@ -112,7 +116,7 @@ def test_ctrl_c_pauses_and_calib_resumes(family: str, tmp_path: Path,
 
     monkeypatch.setattr(guided_cmd, "_show", ctrl_c_at_20)
     with cli_link(sim, monkeypatch, FAST) as link:
-        assert main(["device", "calibrate", *link, "--add-instrument", *argv]) == 0
+        assert main(["device", "calibrate", *link, "--add-instrument", *argv]) == 130
         out, err = capsys.readouterr()
         d = json.loads(out)
         assert d["paused"] and not d["written"] and d["result"] is None and d["shots"] == 20

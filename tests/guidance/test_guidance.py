@@ -28,7 +28,8 @@ from distoxcal.guidance.design import nearest_direction, roll_slot, unit_vectors
 from distoxcal.verdict import design_bound
 
 ACCEPT = {"moved": ("moved",), "skipped-roll": ("doubled-roll",),
-          "iron-field": ("iron-field", "iron-angle"), "iron-angle": ("iron-angle", "iron-field")}
+          "iron-field": ("iron-field", "iron-angle"), "iron-angle": ("iron-angle", "iron-field"),
+          "doubled-roll": ("doubled-roll",)}
 
 
 def _named_in_time(run, caver) -> dict[int, bool]:  # type: ignore[no-untyped-def]

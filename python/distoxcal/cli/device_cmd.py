@@ -256,7 +256,7 @@ def register(sub: Any) -> None:
                     help="with --user: the caver's pointing scatter (default 0.3 degrees)")
     si.add_argument("--mistake", action="append", default=[], metavar="KIND@SHOT[:SIZE]",
                     help="with --user: a mistake at that shot, e.g. moved@23:4 (KIND moved, "
-                         "skipped-roll, iron-field or iron-angle; SIZE in degrees, for "
+                         "skipped-roll, iron-field, iron-angle or doubled-roll; SIZE in degrees, for "
                          "iron-field the fraction |M| is off, e.g. 0.03; repeatable)")
     si.add_argument("--for", dest="duration", type=_seconds, default=None, metavar="SECONDS",
                     help="stop after this long")
@@ -556,7 +556,9 @@ def run_download(args: argparse.Namespace) -> int:
                "stopped": "stopped"}[out.reason]
         print(f"{out.downloaded} shot(s) downloaded into {out.calibration} ({out.instrument}), "
               f"{out.total} in all; {why}")
-    return 0
+    from distoxcal.cli.main import EXIT_INTERRUPTED
+
+    return EXIT_INTERRUPTED if out.reason == "interrupted" else 0
 
 
 def run_read_coeff(args: argparse.Namespace) -> int:

@@ -227,7 +227,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
             mode_off = gs.finish() if reason != "link-lost" else None
             sys.stderr.write(("paused" if gs.paused else "the link was lost") + f" after "
                              f"{len(gs.guide.numbers)} shots, each kept; resume with: {hint}\n")
-            code = EXIT_OK if gs.paused else EXIT_FAILED
+            code = EXIT_INTERRUPTED if gs.paused else EXIT_FAILED  # Ctrl-C: 130
         else:
             try:
                 stored, pf, outcome, code = _compute_and_write(args, gs, dev.link.name, quiet,

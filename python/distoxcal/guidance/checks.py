@@ -13,6 +13,7 @@ from distoxcal.guidance.fitting import FIT_FROM, quick_refit
 from distoxcal.guidance.planning import relative_rolls
 from distoxcal.guidance.statistics import DOUBLED_ROLL_DEG, scores
 from distoxcal.guidance.values import Problem
+from distoxcal.guidance.words import doubled_roll_words
 
 __all__ = ["CANDIDATES", "CLOSE", "SOUND_DEG", "UNFITTED_K", "readable", "roll_problems",
            "unsound_problem", "worst_shot"]
@@ -33,6 +34,24 @@ CLOSE = 0.05
 """Of the candidates over their limits, those whose removal leaves the other shots' largest
 score (deviation over limit) within this of the lowest are judged alike: the furthest off of
 them is named first."""
+
+
+LEVERAGE_MAX = 0.5
+"""The share of a shot's G-M angle deviation, judged without it, that a fit with it takes up
+(its leverage, ``1 - with / without``) above which the fit, not the shot, is in doubt: the
+shot is then named only :data:`UNFITTED_K` times over its limit. A fit of 16 to 20 shots
+takes up 0.34 of a fault in the median and 0.47 at the 90th percentile (BENCHMARKS.md,
+``--leverage``); the clean shot 19 of ``tests/data/repro/guided-false-iron-seed19.csv``, 0.4
+deg off in truth, was judged 0.68 deg off with it and 1.47 without (a leverage of 0.54), so
+named at 1.0 against a limit of 0.83."""
+
+
+def _loose(with_: float, without: float) -> bool:
+    """Whether the fit takes up more than :data:`LEVERAGE_MAX` of a shot's deviation (its
+    deviation under a fit with it, against one without it)."""
+    if without == 0.0 or with_ * without <= 0.0:
+        return abs(without) > abs(with_)
+    return 1.0 - with_ / without > LEVERAGE_MAX
 
 
 def worst_shot(raw: np.ndarray, cal: np.ndarray, groups: np.ndarray, numbers: list[int],
@@ -67,7 +86,8 @@ def worst_shot(raw: np.ndarray, cal: np.ndarray, groups: np.ndarray, numbers: li
         mv_i = math.sqrt(moved[i] * mv[i])
         dm_i = math.copysign(math.sqrt(abs(dev_m[i] * dm[i])), dm[i])
         da_i = math.copysign(math.sqrt(abs(dev_a[i] * da[i])), da[i])
-        own = max(mv_i / lim[0][i], abs(dm_i) / lim[1], abs(da_i) / lim[2])
+        own = max(mv_i / lim[0][i], abs(dm_i) / lim[1],
+                  abs(da_i) / lim[2] / (UNFITTED_K if _loose(dev_a[i], da[i]) else 1.0))
         if own > 1.0:
             others = np.maximum(np.maximum(mv / lim[0], np.abs(dm) / lim[1]),
                                 np.abs(da) / lim[2])
@@ -98,27 +118,30 @@ def worst_shot(raw: np.ndarray, cal: np.ndarray, groups: np.ndarray, numbers: li
                       "Move away from metal and repeat it", da_i, round(lim[2], 3))
 
 
-def roll_problems(o: dict[str, np.ndarray], groups: np.ndarray, numbers: list[int]
-                   ) -> list[Problem]:
-    """Two shots of an incomplete group closer in roll than :data:`DOUBLED_ROLL_DEG`."""
+def roll_problems(o: dict[str, np.ndarray], groups: np.ndarray, numbers: list[int],
+                  held: set[int] | frozenset[int] = frozenset()) -> list[Problem]:
+    """Two shots of a group closer in roll than :data:`DOUBLED_ROLL_DEG`: in a group still
+    short of a roll, a roll skipped; in a group with its four rolls, a roll taken twice (the
+    shots ``held`` out, by index, aside: a named shot kept beside its repeat is no mistake)."""
     out = []
     for k in np.unique(groups):
         idx = np.flatnonzero(groups == k)
         rolls = relative_rolls(o, idx)
-        if len({roll_slot(float(r)) for r in rolls}) == ROLLS:
-            continue  # every roll is there: a shot more at one of them does no harm
+        complete = len({roll_slot(float(r)) for r in rolls}) == ROLLS
         for b in range(1, len(idx)):
+            if complete and idx[b] in held:
+                continue
             for a in range(b):
+                if complete and idx[a] in held:
+                    continue
                 diff = abs((rolls[b] - rolls[a] + 180.0) % 360.0 - 180.0)
                 if diff < DOUBLED_ROLL_DEG:
-                    out.append(Problem(
-                        "doubled-roll", (numbers[idx[a]], numbers[idx[b]]),
-                        f"shots {numbers[idx[a]]} and {numbers[idx[b]]} are at the same roll "
-                        f"({diff:.0f} deg apart): a roll was skipped; take the group's "
-                        "missing roll", diff, DOUBLED_ROLL_DEG))
+                    na, nb = numbers[idx[a]], numbers[idx[b]]
+                    out.append(Problem("doubled-roll", (na, nb),
+                                       doubled_roll_words(na, nb, diff, complete), diff,
+                                       DOUBLED_ROLL_DEG))
                     break
     return out
-
 
 
 SOUND_DEG = 2.0

@@ -22,7 +22,7 @@ from distoxcal.guidance.design import (
     unit_vectors,
 )
 from distoxcal.guidance.values import GroupStatus, NextShot, Placement, Problem
-from distoxcal.guidance.words import roll_words
+from distoxcal.guidance.words import new_direction_words, roll_words
 
 __all__ = ["GROUP_DEG", "MAX_GROUP", "RAW_GROUP_DEG", "RAW_SAME_DEG", "group_units", "grouping",
            "next_shot", "place", "relative_rolls"]
@@ -106,7 +106,8 @@ def place(o: dict[str, np.ndarray], groups: np.ndarray, dirs: list[int | None],
     placements = []
     status = []
     slots: list[list[list[int]]] = [[[] for _ in range(ROLLS)] for _ in DIRECTIONS]
-    named = {s for p in problems for s in p.shots}
+    # A roll taken twice leaves a group's four rolls as sound as they were.
+    named = {s for p in problems if p.code != "doubled-roll" for s in p.shots}
     units = group_units(o)
     for k, d in enumerate(dirs, start=1):
         idx = np.flatnonzero(groups == k)
@@ -167,18 +168,8 @@ def next_shot(groups: tuple[GroupStatus, ...], slots: tuple[tuple[tuple[int, ...
                   key=lambda d: (done[d], bool(any(slots[d])), ORDER.index(d)))
     d = todo[0]
     words = DIRECTIONS[d]
-    if not groups:
-        text = ("first shot: level, any heading (the design's headings count from this one), "
-                "any roll")
-    elif words.heading is None:
-        text = f"new direction: {words.words}, any roll"
-    else:
-        same = [x for x in ORDER if DIRECTIONS[x].clino == words.clino
-                and DIRECTIONS[x].heading is not None and not any(slots[x])]
-        kind = ("level" if words.clino == 0 else
-                f"{abs(words.clino):.0f} deg {'up' if words.clino > 0 else 'down'}")
-        heads = ", ".join(f"{DIRECTIONS[x].heading:.0f}" for x in sorted(
-            same, key=lambda x: DIRECTIONS[x].heading or 0.0))
-        text = (f"new direction: {kind}, any heading not yet taken (best {words.heading:.0f} "
-                f"deg from the first shot's; free: {heads}), any roll")
+    free = [x for x in ORDER if DIRECTIONS[x].clino == words.clino
+            and DIRECTIONS[x].heading is not None and not any(slots[x])]
+    text = new_direction_words(words, [DIRECTIONS[x].heading or 0.0 for x in free],
+                               first=not groups, again=bool(any(slots[d])))
     return NextShot(d, 0, True, text), missing

@@ -305,7 +305,7 @@ class Guide:
             # The running fit has not started after all (a suspect held out leaves too few):
             # the shots before it stay open until it does.
             self._fit_start = None
-        problems = roll_problems(o, groups, numbers) + problems
+        problems = roll_problems(o, groups, numbers, held) + problems
         placements, group_status, slots = place(o, groups, dirs, numbers, held, problems,
                                                  fit is not None)
         if unsound:

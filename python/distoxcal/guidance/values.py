@@ -62,9 +62,9 @@ class Problem:
 @dataclass(frozen=True)
 class GroupStatus:
     """One group of shots in one direction: its direction, shots, filled roll slots, whether it
-    is complete (all 4 rolls) and consistent (no problem named), and its spread under the
-    running calibration (the RMS of each shot's angle to the rest of the group's mean, degrees;
-    None before the running fit)."""
+    is complete (all 4 rolls) and consistent (no shot of it named, but for a roll taken twice),
+    and its spread under the running calibration (the RMS of each shot's angle to the rest of
+    the group's mean, degrees; None before the running fit)."""
 
     group: int
     direction: int | None

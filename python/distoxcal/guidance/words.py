@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-from distoxcal.guidance.design import DIRECTIONS
+from distoxcal.guidance.design import DIRECTIONS, Direction
 
-__all__ = ["direction_words", "missing_words", "roll_words"]
+__all__ = ["direction_words", "doubled_roll_words", "missing_words", "new_direction_words",
+           "roll_words"]
 
 
 def direction_words(d: int | None) -> str:
@@ -31,3 +32,34 @@ def roll_words(slot: int) -> str:
     return {0: "any roll", 1: "a quarter turn on (to 90 deg from this group’s first shot)",
             2: "half a turn (to 180 deg from this group’s first shot)",
             3: "three quarters of a turn (to 270 deg from this group’s first shot)"}[slot]
+
+
+def doubled_roll_words(a: int, b: int, diff: float, complete: bool) -> str:
+    """Two shots of a group at one roll: a roll skipped (the group still lacks one) or taken
+    twice (the group has its four)."""
+    if complete:
+        return (f"shots {a} and {b} are at the same roll ({diff:.0f} deg apart): that roll was "
+                "taken twice; the group has its four rolls, so the repeat adds nothing "
+                f"(delete shot {b})")
+    return (f"shots {a} and {b} are at the same roll ({diff:.0f} deg apart): a roll was "
+            "skipped; take the group's missing roll")
+
+
+def new_direction_words(d: Direction, free: list[float], *, first: bool = False,
+                        again: bool = False) -> str:
+    """The advice to start a group in direction ``d``: the session's first shot, a direction
+    with no shot yet (``free``: the headings at its clino still without one), or one that has
+    its group already (``again``: every direction has one, a second group goes where the
+    fewest are)."""
+    if first:
+        return ("first shot: level, any heading (the design's headings count from this one), "
+                "any roll")
+    if again:
+        return (f"new direction: {d.words}, a second group there (every direction has shots), "
+                "any roll")
+    if d.heading is None:
+        return f"new direction: {d.words}, any roll"
+    kind = "level" if d.clino == 0 else f"{abs(d.clino):.0f} deg {'up' if d.clino > 0 else 'down'}"
+    heads = ", ".join(f"{h:.0f}" for h in sorted(free))
+    return (f"new direction: {kind}, any heading not yet taken (best {d.heading:.0f} deg from "
+            f"the first shot's; free: {heads}), any roll")

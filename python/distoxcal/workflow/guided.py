@@ -225,6 +225,10 @@ class GuidedSession:
                 return None
             try:
                 if self.remote_shot:
+                    # As TopoDroid takes a remote calibration shot (calibration.md 7.1): laser
+                    # on (0x36), a moment for it to come on, then measure (0x38, or --trigger).
+                    self.device.laser(True)
+                    time.sleep(self.device.settings.mode_settle)
                     self.device.trigger()
                 got.clear()
                 out = download_into(self.st, self.device, self.cal, count=1,

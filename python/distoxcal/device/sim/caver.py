@@ -9,7 +9,10 @@ channel for it. It can make the mistakes a caver makes, each of a stated size:
 - ``moved``: the instrument moved during a group, 3 to 10 degrees between two rolls;
 - ``skipped-roll``: a roll skipped, two shots of a group within 20 degrees of roll;
 - ``iron-field``: a shot near iron, |M| off by 2 to 5 percent;
-- ``iron-angle``: a shot near iron, the angle between G and M off by 1 to 3 degrees.
+- ``iron-angle``: a shot near iron, the angle between G and M off by 1 to 3 degrees;
+- ``doubled-roll``: the same roll taken twice: the shot repeats the one before it (its direction
+  and its roll, within 0 to 10 degrees), whichever of the group's four rolls that was, even when
+  the group was complete and the guidance had moved on.
 
 It is a shot source of :class:`~distoxcal.device.sim.SimulatedInstrument` (an iterator of rows),
 so ``device simulate --user`` serves its shots over the protocol as it takes them.
@@ -34,18 +37,19 @@ from distoxcal.guidance.design import DIRECTIONS, ORDER, ROLLS
 from distoxcal.simulate import Truth, _truth
 from distoxcal.standard import sensor_frame as _rot
 
-__all__ = ["MISTAKES", "SIZES", "Caver", "GuidedRun", "Mistake", "Taken", "guided_session",
-           "one_of_each"]
+__all__ = ["MISTAKES", "SIZES", "Caver", "GuidedRun", "Mistake", "Taken", "doubled_roll",
+           "guided_session", "one_of_each"]
 
-MISTAKES = ("moved", "skipped-roll", "iron-field", "iron-angle")
+MISTAKES = ("moved", "skipped-roll", "iron-field", "iron-angle", "doubled-roll")
 """The mistakes a simulated caver can make."""
 
 SIZES: dict[str, tuple[float, float]] = {
     "moved": (3.0, 10.0), "skipped-roll": (0.0, 20.0),
-    "iron-field": (0.02, 0.05), "iron-angle": (1.0, 3.0),
+    "iron-field": (0.02, 0.05), "iron-angle": (1.0, 3.0), "doubled-roll": (0.0, 10.0),
 }
 """The stated range of each mistake's size: degrees moved, degrees of roll between the two
-shots, the fraction |M| is off, degrees the G-M angle is off."""
+shots, the fraction |M| is off, degrees the G-M angle is off, degrees of roll between a shot
+and its repeat."""
 
 
 @dataclass(frozen=True)
@@ -86,10 +90,21 @@ def one_of_each(seed: int) -> list[Mistake]:
     11 and the others every 7 shots after it; sizes drawn by the caver as it makes them (the
     guided benchmark's cases with mistakes, and the tests that replay them)."""
     rng = np.random.default_rng(10_000 + seed)
-    kinds = list(MISTAKES)
+    kinds = list(MISTAKES[:4])
     rng.shuffle(kinds)
     start = int(rng.integers(3, 12))
     return [Mistake(k, start + 7 * j) for j, k in enumerate(kinds)]
+
+
+def doubled_roll(seed: int, mistakes: list[Mistake] | tuple[Mistake, ...] = ()) -> Mistake:
+    """A doubled roll at a shot drawn from ``20000 + seed`` (2 to 40), two shots or more from
+    each of ``mistakes``: the guided benchmark adds one to :func:`one_of_each`'s four."""
+    rng = np.random.default_rng(20_000 + seed)
+    taken = {m.shot for m in mistakes}
+    while True:
+        shot = int(rng.integers(2, 41))
+        if all(abs(shot - s) >= 2 for s in taken):
+            return Mistake("doubled-roll", shot)
 
 
 @dataclass(frozen=True)
@@ -192,11 +207,16 @@ class Caver:
         """Take the next shot: its raw counts (and those of the second sensor set)."""
         number = len(self.taken) + 1
         direction, slot, reference, new = self._target()
-        grp = self._group
-        if grp is None or grp["direction"] != direction or new:
-            grp = self._group = self._hold(direction)
         mistake = self.mistakes.get(number)
         kind = mistake.kind if mistake else None
+        grp = self._group
+        if kind == "doubled-roll" and (grp is None or not grp["rolls"]):
+            kind = None  # nothing to repeat yet
+        if kind == "doubled-roll" and grp is not None:
+            # The shot before, taken again: its direction and slot, whatever the advice.
+            direction, slot = grp["direction"], grp["rolls"][-1]
+        elif grp is None or grp["direction"] != direction or new:
+            grp = self._group = self._hold(direction)
         if kind == "skipped-roll" and not grp["rolls"]:
             # A roll can only be skipped within a group: the next shot skips it.
             self.mistakes[number + 1] = Mistake("skipped-roll", number + 1, mistake.size
@@ -211,7 +231,7 @@ class Caver:
                                                                           grp["roll0"])
         roll = base + 90.0 * slot + float(self.rng.uniform(-self.roll_scatter,
                                                            self.roll_scatter))
-        if kind == "skipped-roll":
+        if kind in ("skipped-roll", "doubled-roll"):
             last = grp["last_roll"]
             roll = last + size * float(
                 self.rng.choice([-1.0, 1.0]))
@@ -228,8 +248,8 @@ class Caver:
         grp["rolls"].append(slot)
         grp["last_roll"] = roll
         grp["by_number"][number] = roll
-        if self._advice is None:
-            self._own += 1
+        if self._advice is None and kind != "doubled-roll":
+            self._own += 1  # a repeat is no step on in the design
         raw = self._raw(self.truth, az, cl, roll, kind, size)
         raw2 = None if self.second is None else self._raw(self.second, az, cl, roll, kind, size)
         t = Taken(number, direction, slot, az % 360.0, cl, roll % 360.0, kind,

@@ -261,6 +261,10 @@ class SimulatedInstrument:
             return True
 
     def _trigger(self) -> None:
+        # A measure takes the shot the laser points at: the log says whether it was on (a
+        # calibration shot is laser on, then measure: calibration.md 7.1); it goes off after.
+        self.log.append(f"trigger, laser {'on' if self.laser_on else 'off'}")
+        self.laser_on = False
         if self.calibration_mode:
             if not self.take_shot():
                 self.log.append("trigger: no more shots")

@@ -1,0 +1,80 @@
+"""The guided session's defects found from outside (issue 24), each replayed from its input.
+
+Each input (``tests/data/repro``, see its README) holds a simulated caver's shots in the order
+taken, with a ``.truth.json`` that says which shots hold a mistake: the truth, not the guide,
+says what should be named.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from distoxcal.guidance import Guide, Update
+from distoxcal.guidance.design import DIRECTIONS, ROLLS
+from distoxcal.guidance.planning import next_shot
+from distoxcal.guidance.values import GroupStatus
+
+DATA = Path(__file__).parent.parent / "data" / "repro"
+
+
+def replay(name: str) -> tuple[list[Update], dict]:
+    rows = np.loadtxt(DATA / f"{name}.csv", delimiter=",", skiprows=2, dtype=np.int64)
+    truth = json.loads((DATA / f"{name}.truth.json").read_text())
+    guide = Guide()
+    return [guide.add(r.tolist()) for r in rows], truth
+
+
+def test_a_clean_shot_is_not_named_iron_near_by_a_fit_not_yet_determined() -> None:
+    # Shot 19 was named "iron near" (its dip 1.0 deg off, limit 0.83) by a running fit of 19
+    # shots in 5 directions, doubtful; under the true calibration its dip is 0.4 deg off.
+    # The fit without it took up half its deviation again: it judged the fit, not the shot.
+    updates, truth = replay("guided-false-iron-seed19")
+    assert all(s["mistake"] is None for s in truth["shots"])
+    named = [(u.n_shots, p.code, p.shots) for u in updates for p in u.problems]
+    assert named == []
+
+
+def test_a_fourth_roll_taken_twice_is_named() -> None:
+    updates, truth = replay("guided-fourth-roll-twice")
+    twice = tuple(s["shot"] for s in truth["shots"] if s["mistake"] in ("repeat", "repeat-copy"))
+    assert twice == (4, 5)
+    at5 = updates[4]
+    assert [(p.code, p.shots) for p in at5.new_problems] == [("doubled-roll", twice)]
+    assert "taken twice" in at5.new_problems[0].text
+    # the group keeps its four rolls: it counts as complete and consistent for the stop
+    g1 = at5.groups[0]
+    assert g1.complete and g1.consistent and g1.shots == (1, 2, 3, 4, 5)
+    # and no other shot of the session is named
+    assert {p.shots for u in updates for p in u.problems} == {twice}
+
+
+def test_a_full_design_still_says_where_to_go_next() -> None:
+    # With every slot full, the advice read "any heading not yet taken (... free: )".
+    groups = tuple(GroupStatus(k + 1, d.index, tuple(range(4 * k + 1, 4 * k + 5)),
+                               tuple(range(ROLLS)), True, True, 0.2, 4 * k + 1)
+                   for k, d in enumerate(DIRECTIONS))
+    slots = tuple(tuple((4 * k + r + 1,) for r in range(ROLLS)) for k in range(len(DIRECTIONS)))
+    nxt, missing = next_shot(groups, slots, [], list(range(1, 57)))
+    assert missing == () and nxt.new_group
+    assert "free: )" not in nxt.text and "not yet taken" not in nxt.text
+    assert DIRECTIONS[nxt.direction].words in nxt.text and "second group" in nxt.text
+
+
+def test_the_simulated_caver_s_doubled_roll_is_named_at_each_of_the_four_rolls() -> None:
+    from distoxcal.device.sim.caver import Caver, Mistake
+
+    rolls = set()
+    for shot in (2, 7, 8, 5, 13):
+        caver, guide = Caver(3, mistakes=[Mistake("doubled-roll", shot, 3.0)]), Guide()
+        caver.follow(lambda g=guide: g.next)  # type: ignore[misc]
+        for _ in range(shot + 1):
+            guide.add(caver.take()[0])
+        before, made = caver.taken[shot - 2], caver.made
+        assert [t.number for t in made] == [shot] and made[0].roll_slot == before.roll_slot
+        rolls.add(before.roll_slot)
+        named = {p.shots for p in guide.last.problems if p.code == "doubled-roll"}
+        assert named == {(shot - 1, shot)}, (shot, [p.text for p in guide.last.problems])
+    assert rolls == {0, 1, 2, 3}
