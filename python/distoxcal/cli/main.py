@@ -92,8 +92,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             # to cut (a read, a download whose shots are stored one by one, a computation).
             sys.stderr.write("interrupted\n")
             return EXIT_INTERRUPTED
+        except IsADirectoryError as e:
+            sys.stderr.write(f"error: {e.filename}: is a folder, not a file: name a file in "
+                             "it\n")
+            return EXIT_BAD_INPUT
         except OSError as e:
-            sys.stderr.write(f"error: {e}\n")
+            where = f"{e.filename}: " if e.filename else ""
+            sys.stderr.write(f"error: {where}{e.strerror or e}\n")
             return EXIT_FAILED
         except sqlite3.Error as e:
             from distoxcal.store import resolve_path

@@ -83,6 +83,9 @@ FORMATS: dict[str, Format] = {
 """Formats by name, in the order :func:`load` tries them."""
 
 
+SQLITE_MAGIC = b"SQLite format 3\x00"
+"""How a SQLite database (TopoDroid's device10.sqlite) begins."""
+
 Source = str | os.PathLike[str] | bytes | bytearray | memoryview | IO[bytes] | IO[str]
 """What :func:`load` reads: a path, bytes, or a file open in binary or text mode."""
 
@@ -182,6 +185,11 @@ def load(source: Source, *, name: str | None = None, format: str | None = None) 
         shots = f.read(label, content, folder) if f.beside else f.read(label, content)
         return shots if shots.source == label else shots.replace(source=label)
     if not_text is not None:
+        if isinstance(data, bytes) and data.startswith(SQLITE_MAGIC):
+            raise ParseError("a SQLite database, not a calibration file: TopoDroid's device "
+                             "database (device10.sqlite) is read whole by `distoxcal "
+                             "import-topodroid FILE` (Store.import_topodroid in Python)",
+                             path=label) from None
         raise not_text
     raise UnknownFormatError(label, [f.name for f in candidates])
 

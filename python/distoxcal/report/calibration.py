@@ -193,10 +193,10 @@ table.shots td:last-child {{ text-align: left; color: #a40000; }}
 def _pdf(d: ReportData, path: Path) -> None:
     from matplotlib.backends.backend_pdf import PdfPages
 
-    from distoxcal.report.plots import _plt, coverage_figure, histogram_figure
+    from distoxcal.report.plots import _plt, coverage_figure, histogram_figure, plain_text
 
     plt = _plt()
-    with PdfPages(path) as pdf:
+    with plain_text(), PdfPages(path) as pdf:
         fig = plt.figure(figsize=(8.27, 11.69))
         fig.text(0.07, 0.95, d.title, fontsize=18, weight="bold")
         y = 0.91

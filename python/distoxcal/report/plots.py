@@ -14,7 +14,7 @@ if TYPE_CHECKING:
     from distoxcal.coverage import CoverageReport
     from distoxcal.result import CalibrationResult
 
-__all__ = ["coverage_figure", "histogram_figure", "png_bytes", "save_coverage_png"]
+__all__ = ["coverage_figure", "histogram_figure", "plain_text", "png_bytes", "save_coverage_png"]
 
 
 def _plt() -> Any:
@@ -24,6 +24,15 @@ def _plt() -> Any:
     import matplotlib.pyplot as plt
 
     return plt
+
+
+def plain_text() -> Any:
+    r"""A context in which no text of a figure is parsed as markup (matplotlib's mathtext reads
+    ``$...$``): names and comments come from files and users, and ``$\foo$.csv`` must print as
+    it is, not crash the report."""
+    import matplotlib
+
+    return matplotlib.rc_context({"text.parse_math": False})
 
 
 def histogram_figure(r: CalibrationResult) -> Any:
