@@ -347,8 +347,21 @@ def _choose(shots: Shots, g: np.ndarray, opts: Mapping[str, Any], family: str | 
                                  d if name == simplest else None)
         fits[name] = d
         scores[name] = {"in_sample": _spread(d["in_sample"]), "crossval": _spread(d["logo"])}
+        if not d["logo"]["rms_deg"] >= d["in_sample"]["rms_deg"]:
+            # A fit predicts the groups it never saw no better than those it was fitted to: a
+            # cross-validation below the in-sample error is one whose refits went elsewhere
+            # (not converged, or onto another answer), never a reason to choose the fit.
+            scores[name]["crossval_failed"] = (
+                f"its leave-one-group-out RMS {d['logo']['rms_deg']:.3f}° is below its own "
+                f"in-sample RMS {d['in_sample']['rms_deg']:.3f}°")
     rated = [(n, s["crossval"]["rms_deg"]) for n, s in scores.items()
-             if "crossval" in s and math.isfinite(s["crossval"]["rms_deg"])]
+             if "crossval" in s and "crossval_failed" not in s
+             and math.isfinite(s["crossval"]["rms_deg"])]
+    failed_cv = [f"{n} ({s['crossval_failed']})" for n, s in scores.items()
+                 if "crossval_failed" in s]
+    if failed_cv:
+        notes.append("cross-validation failed for " + "; ".join(failed_cv)
+                     + ": not chosen by it")
     if fits and not rated:
         notes.append("cross-validation gave no figure to choose by")
         return take_simplest("as cross-validation gave no figure to choose by",
@@ -356,7 +369,9 @@ def _choose(shots: Shots, g: np.ndarray, opts: Mapping[str, Any], family: str | 
     # Never choose a candidate judged bad from its own fit when another is not.
     bad = {n for n, _ in rated if any(
         x.level == "bad" for x in fit_reasons(Coefficients.from_vector(fits[n]["coefficients"]),
-                                              float(fits[n]["dip_deg"]), True))}
+                                              float(fits[n]["dip_deg"]),
+                                              bool(fits[n]["converged"]), None,
+                                              fits[n]["delta_deg"]))}
     for n in bad:
         scores[n]["verdict"] = "bad"
     if bad and len(bad) < len(rated):

@@ -37,6 +37,20 @@ FORMAT_VERSION = 1
 _SPREAD = ("mean_deg", "rms_deg", "max_deg")
 
 
+BOUND_LIMIT_DEG = 90.0
+"""A Cramér-Rao bound over this many degrees (or not finite) says nothing: no direction can be
+more than 180 degrees wrong, and an RMS of 90 is the error of a direction drawn at random. Such
+a bound is kept as NaN and shown as "not determined"."""
+
+
+def _bound_figure(x: Any) -> float | None:
+    """A bound figure as kept: None where not computed, NaN where not determined."""
+    if x is None:
+        return None
+    f = float(x)
+    return f if math.isfinite(f) and abs(f) <= BOUND_LIMIT_DEG else math.nan
+
+
 def _opt_float(x: Any) -> float | None:
     if x is None:
         return None
@@ -108,7 +122,8 @@ class CrossValidation(Mapping[str, float]):
 class MlExtras:
     """What the maximum-likelihood fit adds: ``outliers`` (0-based shot indices), ``weights``
     (per shot, NaN outside the fit), the Cramér-Rao bound ``bound_rms_deg`` and
-    ``bound_max_deg`` (None when not computed) and the noise ``sigma_g``, ``sigma_m`` (counts)."""
+    ``bound_max_deg`` (None when not computed, NaN when not determined: see
+    :data:`BOUND_LIMIT_DEG`) and the noise ``sigma_g``, ``sigma_m`` (counts)."""
 
     outliers: tuple[int, ...]
     weights: np.ndarray
@@ -116,6 +131,14 @@ class MlExtras:
     bound_max_deg: float | None
     sigma_g: float | None
     sigma_m: float | None
+
+    @property
+    def bound_determined(self) -> bool | None:
+        """Whether the bound says something (None: not computed)."""
+        if self.bound_rms_deg is None:
+            return None
+        return all(x is not None and math.isfinite(x)
+                   for x in (self.bound_rms_deg, self.bound_max_deg))
 
 
 @dataclass(frozen=True)
@@ -192,8 +215,8 @@ class CalibrationResult:
             w = np.asarray(d["weights"])
             w.setflags(write=False)
             ml = MlExtras(outliers=tuple(int(i) for i in d["outliers"]), weights=w,
-                          bound_rms_deg=d.get("bound_rms_deg"),
-                          bound_max_deg=d.get("bound_max_deg"),
+                          bound_rms_deg=_bound_figure(d.get("bound_rms_deg")),
+                          bound_max_deg=_bound_figure(d.get("bound_max_deg")),
                           sigma_g=d.get("sigma_g"), sigma_m=d.get("sigma_m"))
         mn = MinExtras(d["objective"], d["gradient_max"]) if "objective" in d else None
         cv = None
@@ -307,6 +330,7 @@ class CalibrationResult:
                                                         for i in ml.outliers],
             "bound_rms_deg": None if ml is None else _opt_float(ml.bound_rms_deg),
             "bound_max_deg": None if ml is None else _opt_float(ml.bound_max_deg),
+            "bound_determined": None if ml is None else ml.bound_determined,
             "sigma_g": None if ml is None else _opt_float(ml.sigma_g),
             "sigma_m": None if ml is None else _opt_float(ml.sigma_m),
             "objective": None if self.min is None else _opt_float(self.min.objective),
@@ -345,8 +369,10 @@ class CalibrationResult:
                 ml = MlExtras(
                     outliers=tuple(int(i) for i in d["outliers"]),
                     weights=_ro([np.nan if w is None else w for w in d.get("weights") or []]),
-                    bound_rms_deg=_opt_float(d.get("bound_rms_deg")),
-                    bound_max_deg=_opt_float(d.get("bound_max_deg")),
+                    bound_rms_deg=math.nan if d.get("bound_determined") is False
+                    else _opt_float(d.get("bound_rms_deg")),
+                    bound_max_deg=math.nan if d.get("bound_determined") is False
+                    else _opt_float(d.get("bound_max_deg")),
                     sigma_g=_opt_float(d.get("sigma_g")), sigma_m=_opt_float(d.get("sigma_m")))
             mn = None
             if d.get("objective") is not None:

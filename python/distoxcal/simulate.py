@@ -12,7 +12,8 @@ from __future__ import annotations
 
 import json
 import os
-from dataclasses import dataclass, field
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -88,11 +89,29 @@ def _truth(rng: np.random.Generator, nl: float) -> Truth:
                  dip=float(rng.uniform(45, 70)))
 
 
+def _second_truth(rng: np.random.Generator, first: Truth, nl: float) -> Truth:
+    """The second sensor set's truth of an instrument with two (a Cavway X1): sensors of their
+    own, in the same site's field as the first (one dip, as both read one Earth)."""
+    return replace(_truth(rng, nl), dip=first.dip)
+
+
 def _fibonacci(n: int) -> list[tuple[float, float]]:
     k = np.arange(n)
     z = 1 - (2 * k + 1) / n
     az = np.degrees((k * np.pi * (3 - np.sqrt(5))) % (2 * np.pi))
     return [(float(a), float(np.degrees(np.arcsin(c)))) for a, c in zip(az, z, strict=True)]
+
+
+def _field(az: np.ndarray, cl: np.ndarray, roll: np.ndarray, dip: float, groups: np.ndarray,
+           iron: Sequence[tuple[int, float, float]]) -> tuple[np.ndarray, np.ndarray]:
+    """Unit g and the field m each shot reads: the site's, or near iron the strength and dip
+    of ``iron`` (direction, fraction, degrees) for every shot of that direction."""
+    g, m = sensor_frame(az, cl, roll, dip)
+    for k, frac, ddip in iron:
+        at = groups == int(k)
+        _, m_at = sensor_frame(az[at], cl[at], roll[at], dip + np.radians(ddip))
+        m[at] = m_at * (1.0 + frac)
+    return g, m
 
 
 def _miswire(raw: np.ndarray, flip: tuple[str, ...], swap: tuple[str, str] | None) -> np.ndarray:
@@ -174,6 +193,7 @@ def simulate(
     swap: tuple[str, str] | None = None,
     roll_span: float = 360.0,
     clino_span: float = 180.0,
+    iron: Sequence[tuple[int, float, float]] = (),
 ) -> Simulation:
     """Simulate a calibration.
 
@@ -211,6 +231,10 @@ def simulate(
     clino_span : float
         Degrees the clinos span: 180 (default) is the design as it is; less scales every clino
         into +-span/2 (0: all shots level).
+    iron : sequence of (direction, strength, dip)
+        Stations near iron: every shot of that direction (1-based, its group) reads a field
+        whose strength is off by the fraction ``strength`` and whose dip is off by ``dip``
+        degrees, in both sensor sets. The test set stays in the site's true field.
 
     """
     for name, v in (("sigma_g", sigma_g), ("sigma_m", sigma_m), ("point", point), ("nl", nl)):
@@ -228,11 +252,16 @@ def simulate(
             raise OptionError("flip" if a in flip else "swap", a, AXES)
     if swap is not None and (len(swap) != 2 or swap[0] == swap[1] or swap[0][0] != swap[1][0]):
         raise OptionError("swap", ",".join(swap), "two different axes of one sensor, e.g. mx,my")
+    for st in iron:
+        if len(st) != 3 or not 1 <= int(st[0]) <= directions or not all(
+                np.isfinite(v) for v in st) or not -0.5 < st[1] < 0.5 or abs(st[2]) > 30:
+            raise OptionError("iron", st, f"(direction 1 to {directions}, strength off by under "
+                              "0.5, dip off by at most 30 degrees)")
     if outliers > directions * rolls:
         raise OptionError("outliers", outliers, f"at most {directions * rolls} (the shots)")
     rng = np.random.default_rng(seed)
     t1 = truth if truth is not None else _truth(rng, nl)
-    t2 = _truth(rng, nl) if two_sensors else None
+    t2 = _second_truth(rng, t1, nl) if two_sensors else None
     design = list(STANDARD_DESIGN) if directions == 14 else _fibonacci(directions)
     az, cl, roll, grp = [], [], [], []
     scale = clino_span / 180.0
@@ -253,7 +282,7 @@ def simulate(
     cl_a = np.radians(np.clip(cl_a, -90, 90))
     roll_a = np.radians(np.array(roll))
     dip = np.radians(t1.dip)
-    g, m = _rot(az_a, cl_a, roll_a, dip)
+    g, m = _field(az_a, cl_a, roll_a, dip, np.array(grp), iron)
     raw = t1.raw(g, m)
     raw[:, :3] += rng.normal(0, sigma_g, (n, 3)) if sigma_g > 0 else 0.0
     raw[:, 3:] += rng.normal(0, sigma_m, (n, 3)) if sigma_m > 0 else 0.0
@@ -263,8 +292,7 @@ def simulate(
     raw = _miswire(raw, flip, swap)
     raw2 = None
     if t2 is not None:
-        g2, m2 = _rot(az_a, cl_a, roll_a, np.radians(t2.dip))
-        raw2 = t2.raw(g2, m2)
+        raw2 = t2.raw(g, m)
         raw2[:, :3] += rng.normal(0, sigma_g, (n, 3)) if sigma_g > 0 else 0.0
         raw2[:, 3:] += rng.normal(0, sigma_m, (n, 3)) if sigma_m > 0 else 0.0
         raw2 = np.clip(np.rint(raw2), -32768, 32768).astype(np.int64)
@@ -279,7 +307,8 @@ def simulate(
                 "point": float(point), "outliers": outliers, "nl": float(nl),
                 "directions": directions, "rolls": rolls, "two_sensors": two_sensors,
                 "flip": list(flip), "swap": None if swap is None else list(swap),
-                "roll_span": float(roll_span), "clino_span": float(clino_span)}
+                "roll_span": float(roll_span), "clino_span": float(clino_span),
+                "iron": [[int(k), float(f), float(d)] for k, f, d in iron]}
     return Simulation(shots=shots, truth=t1, second=t2,
                       test_raw=_miswire(t1.raw(tg, tm), flip, swap),
                       test_angles=np.degrees(np.stack([taz, tcl, troll], axis=1)),

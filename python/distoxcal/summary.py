@@ -14,7 +14,10 @@ import numpy as np
 if TYPE_CHECKING:
     from distoxcal.result import CalibrationResult
 
-__all__ = ["coefficient_rows", "coefficients_text", "num"]
+__all__ = ["NOT_DETERMINED", "coefficient_rows", "coefficients_text", "num"]
+
+NOT_DETERMINED = "not determined (the shots do not pin the calibration down)"
+"""How a bound that says nothing is shown (:data:`distoxcal.result.BOUND_LIMIT_DEG`)."""
 
 
 def num(x: float | None, fmt: str = "{:.4f}") -> str:
@@ -58,9 +61,11 @@ def coefficients_text(r: CalibrationResult) -> str:
                      f"(mean {cv['mean_deg']:.3f}°, max {cv['max_deg']:.3f}°)")
     ml = r.ml
     if ml is not None:
-        if ml.bound_rms_deg is not None:
+        if ml.bound_determined:
             lines.append(f"Uncertainty (Cramér-Rao bound): RMS {ml.bound_rms_deg:.3f}°, "
                          f"worst {num(ml.bound_max_deg, '{:.3f}')}° over the sphere")
+        elif ml.bound_determined is False:
+            lines.append(f"Uncertainty (Cramér-Rao bound): {NOT_DETERMINED}")
         if ml.sigma_g is not None:
             lines.append(f"Noise: G {ml.sigma_g:.1f}, M {num(ml.sigma_m, '{:.1f}')} counts")
         if ml.outliers:

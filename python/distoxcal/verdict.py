@@ -64,6 +64,7 @@ __all__ = [
     "MIN_GROUPS",
     "MIRROR_LIMIT",
     "SINGULAR_CONDITION",
+    "UNCONVERGED_ERROR_DEG",
     "DesignBound",
     "Reason",
     "Verdict",
@@ -100,6 +101,12 @@ FIELD_SHOTS = 3
 """Anomalous shots needed for ``field-anomaly``: one or two wild shots are outliers (ml names and
 down-weights them); iron near the site disturbs several."""
 
+UNCONVERGED_ERROR_DEG = 1.0
+"""Mean error (TopoDroid's average error) above which a fit that did not converge is bad: a
+good calibration's shots agree within about half a degree, and a fit stopped at its iteration
+limit with over a degree left has not found the instrument's calibration (SAP's ``ab.json``:
+5.7° and 1.4°, where TopoDroid's and ml's limits stopped it)."""
+
 MIN_GROUPS = 8
 """Roll groups (two or more shots) below which the calibration rests on too few directions: with
 fewer, one bad group tips the fit and leaving one group out says little. The standard design
@@ -107,8 +114,10 @@ has 14."""
 
 
 def fit_reasons(coefficients: Mapping[str, Any] | Coefficients, dip_deg: float, converged: bool,
-                iterations: int | None = None) -> list[Reason]:
-    """The reasons that come from a fit alone (its coefficients, dip and convergence).
+                iterations: int | None = None, mean_error_deg: float | None = None
+                ) -> list[Reason]:
+    """The reasons that come from a fit alone (its coefficients, dip, convergence and mean
+    error, TopoDroid's average error).
 
     ``coefficients`` gives ``aG bG aM bM nL`` by name, as a result's coefficients or a dict do.
     ``auto`` uses these to pass over a candidate that is bad.
@@ -150,9 +159,18 @@ def fit_reasons(coefficients: Mapping[str, Any] | Coefficients, dip_deg: float, 
                               "raw axis of one sensor is reversed.", angle, BAD_ROTATION_DEG))
     if not converged:
         it = f" after {iterations} iterations" if iterations is not None else ""
-        out.append(Reason("not-converged", "doubtful",
-                          f"The fit did not converge{it}: the coefficients may be far from the "
-                          "best. Look for bad shots or groups, or take the calibration again."))
+        if mean_error_deg is not None and not mean_error_deg <= UNCONVERGED_ERROR_DEG:
+            out.append(Reason("not-converged", "bad",
+                              f"The fit did not converge{it}, and its shots still disagree by "
+                              f"{mean_error_deg:.2f}° on average: the coefficients are not a "
+                              "calibration but where the fit stopped, and every figure of it "
+                              "means nothing. Look for bad shots or groups, or take the "
+                              "calibration again.", mean_error_deg, UNCONVERGED_ERROR_DEG))
+        else:
+            out.append(Reason("not-converged", "doubtful",
+                              f"The fit did not converge{it}: the coefficients may be far from "
+                              "the best. Look for bad shots or groups, or take the calibration "
+                              "again."))
     return out
 
 
@@ -210,7 +228,8 @@ def judge(shots: Shots, result: CalibrationResult, *, expected_dip: float | None
         shots = shots.replace(raw=shots.raw2, raw2=None)
     groups = np.asarray(result.groups)
     reasons = fit_reasons(result.coefficients, float(result.figures.dip_deg),
-                          bool(result.converged), int(result.iterations))
+                          bool(result.converged), int(result.iterations),
+                          result.figures.delta_deg)
     fatal = any(r.code in ("non-finite", "degenerate-fit") for r in reasons)
     mirrored = [r for r in reasons if r.code == "mirrored-axes"]
     # The design is judged from the raw orientations (raw axes are the device's within some

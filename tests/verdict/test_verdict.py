@@ -263,7 +263,8 @@ def test_sap_calibration_files_are_doubtful_by_their_layout_never_mirrored(path:
     assert turn_agreement(shots.raw_f64, r.groups) > 0.99
     assert angle_consistency(shots.raw_f64) < 1.0
     assert frame_rotation_deg(r.coefficients.aG, r.coefficients.aM)[0] < 6.0
-    assert r.verdict.level == "doubtful"
+    # ab.json's ml fit stops at its iteration limit 5.7° off: bad (not-converged) besides.
+    assert r.verdict.level == ("bad" if path.name == "ab.json" else "doubtful")
     assert {"underdetermined", "few-groups"} <= set(r.verdict.codes)
     assert r.verdict.design_ratio is not None and 2.0 < r.verdict.design_ratio < 4.5
 
@@ -347,3 +348,19 @@ def test_the_chi_square_quantile() -> None:
     assert chi2_quantile(0.95, 10) == pytest.approx(18.307, rel=0.002)
     assert chi2_quantile(0.95, 30) == pytest.approx(43.773, rel=0.001)
     assert chi2_quantile(0.05, 10) == pytest.approx(3.9403, rel=0.01)
+
+
+def test_the_simulated_cavway_reads_one_field_in_both_sets() -> None:
+    """Both sensor sets of one instrument see one site's field: their calibrated dips agree
+    within the noise (about 0.1° here). The second truth drew a dip of its own before: 66.7°
+    against 52.9° at one site."""
+    from distoxcal.device.sim.caver import Caver
+
+    sim = simulate(4301, two_sensors=True)
+    assert sim.second is not None and sim.second.dip == sim.truth.dip
+    one = _calibrate(sim.shots, "linear")
+    two = _calibrate(sim.shots, "linear", sensor_set=2)
+    assert abs(one.figures.dip_deg - sim.truth.dip) < 0.5
+    assert abs(one.figures.dip_deg - two.figures.dip_deg) < 0.5
+    caver = Caver(4302, two_sensors=True)
+    assert caver.second is not None and caver.second.dip == caver.truth.dip

@@ -79,3 +79,29 @@ def test_the_report_shows_the_verdict(tmp_path: Path, capsys: pytest.CaptureFixt
     text = out.read_text()
     assert "<th>verdict</th><td>bad: mirrored-axes</td>" in text
     assert "<h2>Verdict: bad</h2>" in text and "--axes gx,-gy,gz,mx,my,mz" in text
+
+
+def _angles_deg(text: str) -> list[float]:
+    import re
+
+    return [float(x) for x in re.findall(r"(-?\d+(?:\.\d+)?)°", text)]
+
+
+def test_a_stopped_fit_is_bad_and_shows_no_meaningless_angle(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """SAP's ab.json (24 shots, two groups): ml stopped at 5.7° mean error with a bound of
+    234°, and its leave-one-group-out RMS (0.72°) came out below its in-sample RMS (6.2°), which
+    made auto choose it. Auto now takes linear (which also stops, at 1.4°) and says bad."""
+    ab = str(DATA / "real/sap/cal_data/ab.json")
+    assert main(["calibrate", ab, "--no-shots"]) == EXIT_BAD_VERDICT
+    cap = capsys.readouterr()
+    assert "Algorithm: linear" in cap.out and "cross-validation failed for ml" in cap.err
+    assert "not-converged (bad)" in cap.out
+    assert max(abs(a) for a in _angles_deg(cap.out)) <= 180.0
+    assert main(["calibrate", ab, "--no-shots", "--algorithm", "ml"]) == EXIT_BAD_VERDICT
+    out = capsys.readouterr().out
+    assert "Uncertainty (Cramér-Rao bound): not determined" in out
+    assert max(abs(a) for a in _angles_deg(out)) <= 180.0
+    assert main(["calibrate", ab, "--algorithm", "ml", "--json"]) == EXIT_BAD_VERDICT
+    d = json.loads(capsys.readouterr().out)
+    assert d["bound_determined"] is False and d["bound_rms_deg"] is None

@@ -18,6 +18,7 @@ import numpy as np
 from distoxcal.coverage import CoverageReport, coverage
 from distoxcal.result import CalibrationResult
 from distoxcal.shots import Shots
+from distoxcal.summary import NOT_DETERMINED
 from distoxcal.validation import Diagnostics, diagnostics
 
 __all__ = ["ReportData", "report_data", "write_report"]
@@ -115,9 +116,11 @@ def _summary(d: ReportData) -> list[tuple[str, str]]:
                      f"%, G {d.coverage.g:.1f}%, M {d.coverage.m:.1f}%, roll "
                      f"{d.coverage.roll:.1f}%"),
     ]
-    if ml is not None and ml.bound_rms_deg is not None:
+    if ml is not None and ml.bound_determined:
         rows.append(("uncertainty (Cramér-Rao bound)",
                      f"RMS {ml.bound_rms_deg:.3f}°, worst {f(ml.bound_max_deg)}°"))
+    elif ml is not None and ml.bound_determined is False:
+        rows.append(("uncertainty (Cramér-Rao bound)", NOT_DETERMINED))
     if ml is not None:
         rows.append(("outliers", ", ".join(str(i + 1) for i in ml.outliers) or "none"))
     rows.append(("coefficient block", r.coefficients.block.hex()))

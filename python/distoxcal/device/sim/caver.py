@@ -31,7 +31,7 @@ import numpy as np
 
 from distoxcal.errors import OptionError
 from distoxcal.guidance.design import DIRECTIONS, ORDER, ROLLS
-from distoxcal.simulate import Truth, _truth
+from distoxcal.simulate import Truth, _second_truth, _truth
 from distoxcal.standard import sensor_frame as _rot
 
 __all__ = ["MISTAKES", "SIZES", "Caver", "GuidedRun", "Mistake", "Taken", "guided_session",
@@ -125,7 +125,7 @@ class Caver:
     sigma_g, sigma_m : float
         Noise on each raw count.
     two_sensors : bool
-        A second sensor set with its own truth (a Cavway X1).
+        A second sensor set with its own truth in the same field (a Cavway X1).
     mistakes : sequence of Mistake
         The mistakes to make.
     truth : Truth, optional
@@ -145,7 +145,7 @@ class Caver:
                 raise OptionError(name, v, "a number >= 0")
         self.rng = np.random.default_rng(seed)
         self.truth = truth if truth is not None else _truth(self.rng, 0.0)
-        self.second = _truth(self.rng, 0.0) if two_sensors else None
+        self.second = _second_truth(self.rng, self.truth, 0.0) if two_sensors else None
         self.point, self.sigma_g, self.sigma_m = point, sigma_g, sigma_m
         self.roll_scatter = roll_scatter
         self.mistakes = {m.shot: m for m in mistakes}

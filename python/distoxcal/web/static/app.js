@@ -90,7 +90,8 @@ function verdictBox(v) {
 function mlNotes(s, nsets = 1) {
   const lines = [];
   const pre = nsets > 1 ? `set ${s.sensor_set}: ` : "";
-  if (s.bound_rms_deg !== null && s.bound_rms_deg !== undefined) lines.push(`<li data-k="bound">${pre}Uncertainty (Cramér-Rao bound): RMS ${fmt(s.bound_rms_deg, 3, "°")}, worst ${fmt(s.bound_max_deg, 3, "°")} over the sphere</li>`);
+  if (s.bound_determined === false) lines.push(`<li data-k="bound">${pre}Uncertainty (Cramér-Rao bound): not determined (the shots do not pin the calibration down)</li>`);
+  else if (s.bound_rms_deg !== null && s.bound_rms_deg !== undefined) lines.push(`<li data-k="bound">${pre}Uncertainty (Cramér-Rao bound): RMS ${fmt(s.bound_rms_deg, 3, "°")}, worst ${fmt(s.bound_max_deg, 3, "°")} over the sphere</li>`);
   if (s.sigma_g !== null && s.sigma_g !== undefined) lines.push(`<li data-k="noise">${pre}Noise: G ${fmt(s.sigma_g, 1)}, M ${fmt(s.sigma_m, 1)} counts</li>`);
   if (s.outliers !== null && s.outliers !== undefined) {
     const w = s.outlier_weights || [];
