@@ -177,3 +177,37 @@ def test_npz_members_are_never_inflated_past_their_check(monkeypatch: pytest.Mon
     with pytest.raises(ParseError):
         distoxcal.load(R / "npz-bomb-240mb.npz")
     assert "m.npy" not in opened
+
+
+def test_a_wal_database_leaves_nothing_beside_it(tmp_path: Path) -> None:
+    """r3 (issue 21 item 11): importing a WAL-mode TopoDroid database left -shm and -wal files
+    beside the caver's file; it is read immutable, and the file is not changed."""
+    p = tmp_path / "device10.sqlite"
+    shutil.copy(R / "topodroid-wal.sqlite", p)
+    before = p.read_bytes()
+    with Store(tmp_path / "s.sqlite") as st:
+        st.import_topodroid(p)
+        assert len(st.calibrations()) == 4
+    assert sorted(x.name for x in tmp_path.iterdir() if x.name.startswith("device10")) == [
+        "device10.sqlite"]
+    assert p.read_bytes() == before
+
+
+@pytest.mark.parametrize("what", ["calibration file", "database"])
+def test_a_file_over_20_mb_is_refused_before_it_is_read(tmp_path: Path, what: str) -> None:
+    """r3-topodroid-many-rows.py, r3-sap6-huge.py: a 134 MB database took 3.9 GB, a 28 MB SAP6
+    JSON 1.6 GB. Any file over 20 MB (the workbench's limit) is refused from its size (a sparse
+    file here: nothing of it is read)."""
+    from distoxcal.io import MAX_FILE
+
+    p = tmp_path / ("huge.json" if what == "calibration file" else "device10.sqlite")
+    with open(p, "wb") as f:
+        f.write(b"SQLite format 3\x00" if what == "database" else b'{"mag": [[')
+        f.truncate(MAX_FILE + 1)
+    with pytest.raises(ParseError) as e:
+        if what == "database":
+            topodroid_db.read(p)
+        else:
+            distoxcal.load(p)
+    assert e.value.path == str(p)
+    assert f"has {MAX_FILE + 1} bytes: at most {MAX_FILE}" in str(e.value)

@@ -17,9 +17,11 @@ from typing import IO, Any
 
 from distoxcal.errors import OptionError, ParseError, UnknownFormatError
 from distoxcal.io import pockettopo, sap, sexytopo, simple_csv, topodroid_csv, topolinux
+from distoxcal.io._fields import MAX_FILE
 from distoxcal.shots import Shots
 
-__all__ = ["FORMATS", "Format", "Source", "dumps", "format_for", "load", "save", "writable"]
+__all__ = ["FORMATS", "MAX_FILE", "Format", "Source", "dumps", "format_for", "load", "save",
+           "too_large", "writable"]
 
 
 @dataclass(frozen=True)
@@ -90,19 +92,36 @@ Source = str | os.PathLike[str] | bytes | bytearray | memoryview | IO[bytes] | I
 """What :func:`load` reads: a path, bytes, or a file open in binary or text mode."""
 
 
+def too_large(size: int, path: str) -> ParseError:
+    """The refusal of a file of ``size`` bytes, over :data:`MAX_FILE`."""
+    return ParseError(f"the file has {size} bytes: at most {MAX_FILE} ({MAX_FILE >> 20} MB) are "
+                      "read, and no calibration file is that large", path=path, value=size)
+
+
 def _bytes(source: Source, name: str | None) -> tuple[bytes | str, str, str | None]:
-    """The content, the name for messages, and the real path (None unless a path was given)."""
+    """The content, the name for messages, and the real path (None unless a path was given);
+    at most :data:`MAX_FILE` bytes, checked before the content is read."""
     if isinstance(source, (str, os.PathLike)):
         p = os.fspath(source)
         with open(p, "rb") as f:
-            return f.read(), name or p, p
+            size = os.fstat(f.fileno()).st_size
+            if size > MAX_FILE:
+                raise too_large(size, name or p)
+            raw = f.read(MAX_FILE + 1)
+        if len(raw) > MAX_FILE:  # a file that grew, or a device
+            raise too_large(len(raw), name or p)
+        return raw, name or p, p
     if isinstance(source, (bytes, bytearray, memoryview)):
+        if len(source) > MAX_FILE:
+            raise too_large(len(source), name or "<bytes>")
         return bytes(source), name or "<bytes>", None
     if hasattr(source, "read"):
-        data = source.read()
+        data = source.read(MAX_FILE + 1)
         own = getattr(source, "name", None)
         label = name or (own if isinstance(own, str) else "<file>")
         if isinstance(data, (str, bytes)):
+            if len(data) > MAX_FILE:
+                raise too_large(len(data), label)
             return data, label, None
     raise OptionError("source", type(source).__name__,
                       "a path, bytes, or a file open for reading")

@@ -13,12 +13,16 @@ import warnings
 
 from distoxcal.errors import DistoxcalWarning, ParseError
 
-__all__ = ["GROUP_LIMIT", "MAX_CHARS", "READING_LIMIT", "integer", "note", "short"]
+__all__ = ["GROUP_LIMIT", "MAX_CHARS", "MAX_FILE", "READING_LIMIT", "integer", "note", "short"]
 
 READING_LIMIT = 32768
 """A raw reading lies within -32768..32768 (+32768 is TopoDroid's saturation marker)."""
 GROUP_LIMIT = 2**31 - 1
 """A group number lies within -GROUP_LIMIT..GROUP_LIMIT (a 32-bit integer, as the tools keep)."""
+MAX_FILE = 20 * 1024 * 1024
+"""The largest file read, in bytes (20 MB, as the workbench's uploads): a calibration of a
+hundred thousand shots is a few MB in every format; a larger file is refused before it is read,
+so that memory stays bounded whatever is given."""
 MAX_CHARS = 40
 """An integer field longer than this is out of range whatever it holds."""
 _DIGITS = re.compile(r"[+-]?[0-9]+")

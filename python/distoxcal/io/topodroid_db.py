@@ -20,10 +20,12 @@ and a shot time before 1970 or after the year 9999 reads as NaN.
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import sqlite3
-from collections.abc import Mapping
+from array import array
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
@@ -32,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from distoxcal.errors import ParseError
-from distoxcal.io._fields import short
+from distoxcal.io._fields import MAX_FILE, short
 from distoxcal.shots import Shots
 
 __all__ = ["CALIBS_DEFAULTS", "GMS_DEFAULTS", "Calibration", "Database", "Device", "decode_coeff",
@@ -244,6 +246,8 @@ def read(source: str | os.PathLike[str] | bytes, *, name: str | None = None) -> 
     """
     if isinstance(source, (bytes, bytearray, memoryview)):
         p = name or "<bytes>"
+        if len(source) > MAX_FILE:
+            raise _too_large(len(source), p)
         data = bytearray(source)
         if data[18:20] == b"\x02\x02":  # WAL mode: SQLite opens the bytes in memory only as
             data[18:20] = b"\x01\x01"  # a rollback-journal database, the same pages else
@@ -258,7 +262,13 @@ def read(source: str | os.PathLike[str] | bytes, *, name: str | None = None) -> 
         path = os.fspath(source)
         if not Path(path).is_file():
             raise FileNotFoundError(2, "no such file", path)
-        uri = Path(path).resolve().as_uri() + "?mode=ro"
+        size = Path(path).stat().st_size
+        if size > MAX_FILE:
+            raise _too_large(size, p)
+        # read-only, and immutable unless TopoDroid left a journal beside it: SQLite would
+        # otherwise make -shm and -wal files beside the caver's file for a WAL database
+        journal = any(Path(path + s).exists() for s in ("-wal", "-journal"))
+        uri = Path(path).resolve().as_uri() + ("?mode=ro" if journal else "?mode=ro&immutable=1")
         try:
             conn = sqlite3.connect(uri, uri=True)
         except sqlite3.Error as e:
@@ -272,6 +282,12 @@ def read(source: str | os.PathLike[str] | bytes, *, name: str | None = None) -> 
         raise ParseError(f"not a readable TopoDroid database ({e})", path=p) from None
     finally:
         conn.close()
+
+
+def _too_large(size: int, path: str) -> ParseError:
+    return ParseError(f"the database has {size} bytes: at most {MAX_FILE} ({MAX_FILE >> 20} MB) "
+                      "are read; a device database of years of calibrations is a few MB",
+                      path=path, value=size)
 
 
 def _read(conn: sqlite3.Connection, p: str) -> Database:
@@ -307,13 +323,25 @@ def _read(conn: sqlite3.Connection, p: str) -> Database:
     qc = _select(have_c, want_c, CALIBS_DEFAULTS, blob=("coeff",))
     qg = _select(have_g, want_g, GMS_DEFAULTS)
 
-    # one pass over gms for all calibrations (a query each would scan the table each time)
-    by_calib: dict[Any, list[sqlite3.Row]] = {}
-    for row in conn.execute(f"SELECT calibId AS calib_id_, {qg} FROM gms ORDER BY id"):
-        by_calib.setdefault(row["calib_id_"], []).append(row)
+    # one pass over gms for all calibrations (a query each would scan the table each time),
+    # in calibId order, each calibration's rows turned into arrays as they come: nothing holds
+    # more than one row as Python objects (134 MB of gms once took 3.9 GB)
+    calib_rows = conn.execute(f"SELECT {qc} FROM calibs ORDER BY id").fetchall()
+    heads: dict[int, tuple[int, str]] = {}  # calibs.id: its sensors and name, for the shots
+    for r in calib_rows:
+        cid = _num(r["id"], int, None, p, "calibs: ", "calibs.id")
+        if cid is not None:
+            heads[cid] = (_num(r["sensors"], int, 1, p, f"calibs id {cid}: ", "calibs.sensors"),
+                          _text(r["name"]))
     notes: list[str] = []
+    by_calib: dict[int, tuple[Shots, np.ndarray, np.ndarray, np.ndarray]] = {}
+    rows = conn.execute(f"SELECT calibId AS calib_id_, {qg} FROM gms ORDER BY calibId, id")
+    for key, group in itertools.groupby(rows, key=lambda r: r["calib_id_"]):
+        if isinstance(key, (int, float)) and key in heads and int(key) not in by_calib:
+            cid = int(key)  # rows of no calibration are left alone, as TopoDroid does
+            by_calib[cid] = _shots(group, cid, heads[cid][0], p, heads[cid][1], notes)
     calibs: list[Calibration] = []
-    for row in conn.execute(f"SELECT {qc} FROM calibs ORDER BY id").fetchall():
+    for row in calib_rows:
         d = {k: row[k] for k in row.keys()}  # noqa: SIM118 - sqlite3.Row has no items()
         cid = _num(d["id"], int, None, p, "calibs: ", "calibs.id")
         if cid is None:
@@ -336,7 +364,8 @@ def _read(conn: sqlite3.Connection, p: str) -> Database:
 
         block = decode_coeff(d["coeff"], stored_as=str(d["coeff_type"]), path=p,
                              where=f"calibs id {cid}: calibs.")
-        shots, ids, errs, times = _shots(by_calib.get(cid, []), cid, sensors, p, name, notes)
+        shots, ids, errs, times = by_calib.get(cid) or _shots(iter(()), cid, sensors, p, name,
+                                                              notes)
         calibs.append(Calibration(
             id=cid, name=name, day=_text(d["day"]), device=_text(d["device"]),
             comment=_text(d["comment"]), algo=num("algo", int), sensors=sensors,
@@ -349,20 +378,23 @@ def _read(conn: sqlite3.Connection, p: str) -> Database:
                     missing_columns=MappingProxyType(missing), warnings=tuple(notes))
 
 
-def _shots(rows: list[sqlite3.Row], cid: int, sensors: int, p: str, name: str,
+def _shots(rows: Iterable[sqlite3.Row], cid: int, sensors: int, p: str, name: str,
            notes: list[str]) -> tuple[Shots, np.ndarray, np.ndarray, np.ndarray]:
-    raw, raw2, groups, status, ids, errs, times = [], [], [], [], [], [], []
-    seen: set[int] = set()
+    """One calibration's rows of gms (in id order), each checked, into compact arrays."""
+    raw, raw2, groups, ids, errs, times = (array("q"), array("q"), array("q"), array("q"),
+                                           array("d"), array("d"))
+    status = array("b")
+    last: int | None = None
     bad_errors: list[int] = []
     bad_times: list[int] = []
     for row in rows:
         d = {k: row[k] for k in row.keys()}  # noqa: SIM118
         gid = _num(d["id"], int, None, p, f"gms calibId {cid}: ", "gms.id")
-        if gid is None or gid in seen or gid < 1:
-            what = "no" if gid is None else "a repeated" if gid in seen else "a non-positive"
+        if gid is None or gid == last or gid < 1:
+            what = "no" if gid is None else "a repeated" if gid == last else "a non-positive"
             raise ParseError(f"gms calibId {cid}: a row has {what} id", path=p, field="gms.id",
                              value=gid)
-        seen.add(gid)
+        last = gid
         where = f"gms calibId {cid} id {gid}: "
 
         def val(col: str, kind: type, default: Any = None, _d: dict[str, Any] = d,
@@ -382,8 +414,8 @@ def _shots(rows: list[sqlite3.Row], cid: int, sensors: int, p: str, name: str,
                                  field=f"gms.{col}", value=v)
             return v
 
-        raw.append([reading(c) for c in _RAW1])
-        raw2.append([reading(c) for c in _RAW2])
+        raw.extend([reading(c) for c in _RAW1])
+        raw2.extend([reading(c) for c in _RAW2])
         groups.append(val("grp", int, 0))
         st = val("status", int, 0)
         if st not in (0, 1):
@@ -399,21 +431,30 @@ def _shots(rows: list[sqlite3.Row], cid: int, sensors: int, p: str, name: str,
         t = val("time", int, 0)
         if not 0 <= t <= MAX_TIME:
             bad_times.append(gid)
-            t = math.nan
-        times.append(t)
+            times.append(math.nan)
+        else:
+            times.append(float(t))
     for what, bad, col in (("a non-finite error", bad_errors, "gms.error"),
                            ("a time before 1970 or after 9999", bad_times, "gms.time")):
         if bad:
             notes.append(f"{p}: gms calibId {cid}: {len(bad)} shot(s) have {what} ({col}, "
                          f"ids {_ids(bad)}): read as unknown")
-    n = len(raw)
+    n = len(ids)
+    order = np.sort(np.frombuffer(ids, dtype=np.int64))
+    if n > 1 and (order[1:] == order[:-1]).any():  # an id as text beside the same as a number
+        gid = int(order[1:][order[1:] == order[:-1]][0])
+        raise ParseError(f"gms calibId {cid}: a row has a repeated id", path=p, field="gms.id",
+                         value=gid)
     shots = Shots.from_arrays(
-        np.array(raw, dtype=np.int64).reshape(n, 6), groups=groups, status=status,
-        raw2=np.array(raw2, dtype=np.int64).reshape(n, 6) if sensors == 2 else None,
+        np.frombuffer(raw, dtype=np.int64).reshape(n, 6).copy(),
+        groups=np.frombuffer(groups, dtype=np.int64).copy(),
+        status=np.frombuffer(status, dtype=np.int8).copy(),
+        raw2=np.frombuffer(raw2, dtype=np.int64).reshape(n, 6).copy() if sensors == 2 else None,
         meta={"name": name}, source=f"{p}#calibs.id={cid}",
     )
-    return (shots, np.array(ids, dtype=np.int64), np.array(errs, dtype=np.float64),
-            np.array(times, dtype=np.float64))
+    return (shots, np.frombuffer(ids, dtype=np.int64).copy(),
+            np.frombuffer(errs, dtype=np.float64).copy(),
+            np.frombuffer(times, dtype=np.float64).copy())
 
 
 def _ids(ids: list[int]) -> str:

@@ -6,7 +6,7 @@ from urllib.parse import quote
 
 import distoxcal
 from distoxcal.errors import ParseError
-from distoxcal.io import FORMATS, dumps
+from distoxcal.io import FORMATS, MAX_FILE, dumps
 from distoxcal.shots import Shots
 from distoxcal.store import ShotTable, StoredResult, export_options
 
@@ -14,7 +14,7 @@ __all__ = ["MAX_UPLOAD", "SUFFIX", "attachment", "export_text", "read_upload", "
 
 SUFFIX = {f.name: f.suffixes[0] for f in FORMATS.values()}
 """The file suffix of each format's export (the format's own first suffix)."""
-MAX_UPLOAD = 20 * 1024 * 1024
+MAX_UPLOAD = MAX_FILE
 """The largest file the workbench imports, in bytes."""
 
 
