@@ -256,8 +256,9 @@ def register(sub: Any) -> None:
                     help="with --user: the caver's pointing scatter (default 0.3 degrees)")
     si.add_argument("--mistake", action="append", default=[], metavar="KIND@SHOT[:SIZE]",
                     help="with --user: a mistake at that shot, e.g. moved@23:4 (KIND moved, "
-                         "skipped-roll, iron-field, iron-angle or doubled-roll; SIZE in degrees, for "
-                         "iron-field the fraction |M| is off, e.g. 0.03; repeatable)")
+                         "skipped-roll, iron-field, iron-angle or doubled-roll; SIZE in "
+                         "degrees, for iron-field the fraction |M| is off, e.g. 0.03; "
+                         "repeatable)")
     si.add_argument("--for", dest="duration", type=_seconds, default=None, metavar="SECONDS",
                     help="stop after this long")
     si.add_argument("--path", help="where to put the terminal's link (default: a temporary "
