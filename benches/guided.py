@@ -18,16 +18,24 @@ import itertools
 import platform
 import time
 import warnings
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 import distoxcal
-from distoxcal.device.sim.caver import Caver, GuidedRun, guided_session, one_of_each
+from distoxcal.coverage import WARN_BELOW, coverage
+from distoxcal.device.sim.caver import (
+    Caver,
+    GuidedRun,
+    Mistake,
+    doubled_roll,
+    one_of_each,
+)
 from distoxcal.fields import gm_angle
 from distoxcal.guidance import Guide
 from distoxcal.guidance.fitting import quick_refit as _quick_fit  # the guide's own quick fit
-from distoxcal.simulate import FV
+from distoxcal.simulate import FV, Truth, _truth
 
 ACCEPT = {"moved": ("moved",), "skipped-roll": ("doubled-roll",),
           "iron-field": ("iron-field", "iron-angle"), "iron-angle": ("iron-angle", "iron-field"),
@@ -39,10 +47,10 @@ def named_in_time(run: GuidedRun, caver: Caver
     """Each mistake made (its kind, its size, named in time?), the shots named without a
     mistake, and a line for each mistake not named in time (when it was named, if ever)."""
     start = next((u.shot for u in run.updates if u.fit is not None and u.shot), 10**9)
-    made = {t.number: t for t in caver.made}
+    made = {t.number: t for t in caver.made if t.number <= run.taken}
     mistakes = []
     late = []
-    for t in caver.made:
+    for t in made.values():
         deadline = max(t.number, start) + 2
         named_at = [u.shot for u in run.updates if u.shot is not None for p in u.problems
                     if t.number in p.shots and p.code in ACCEPT[t.mistake or ""]]
@@ -89,24 +97,104 @@ MAX_SHOTS = {0.3: 80, 0.15: 120}
 needs about 1.5 times the standard 56 shots, so 120 lets most sessions reach it."""
 
 
-def session(seed: int, target: float, with_mistakes: bool) -> dict[str, Any]:
-    """One guided session and what came of it."""
-    mistakes = one_of_each(seed) if with_mistakes else []
-    caver = Caver(seed, mistakes=mistakes)
-    guide = Guide(target=target)
-    run = guided_session(caver, guide, max_shots=MAX_SHOTS[target])
+@dataclass(frozen=True)
+class QuadraticM(Truth):
+    """A truth the fitted models cannot represent: the magnetometer reads the field scaled by
+    ``1 + k (u . m)^2``, m the field's unit direction in the instrument's frame and u a fixed
+    unit vector."""
+
+    u: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0]))
+    k: float = 0.003
+
+    def raw(self, g_unit: np.ndarray, m_unit: np.ndarray) -> np.ndarray:
+        """Raw counts of unit fields, the magnetometer's reading scaled."""
+        m = np.atleast_2d(m_unit)
+        scale = 1.0 + self.k * (m @ self.u) ** 2
+        return super().raw(g_unit, m * scale[:, None])
+
+
+CASES = {
+    "careful": "careful cavers, the standard truth",
+    "mistakes": "one mistake of each kind (moved, skipped roll, |M|, G-M angle) and a doubled "
+                "roll",
+    "nl003": "non-linear terms nL, sd 0.003 per axis (the running fit has none)",
+    "nl01": "non-linear terms nL, sd 0.01 per axis",
+    "mquad": "a magnetometer scaled by 1 + 0.003 (u . m)^2",
+}
+"""The cases: what the caver and the instrument are."""
+
+
+def make_caver(seed: int, case: str) -> Caver:
+    """The caver of a case: its instrument's truth and its mistakes."""
+    mistakes: list[Mistake] = []
+    truth = None
+    if case == "mistakes":
+        mistakes = one_of_each(seed)
+        mistakes.append(doubled_roll(seed, mistakes))
+    elif case in ("nl003", "nl01"):
+        rng = np.random.default_rng(30_000 + seed)
+        truth = _truth(rng, 0.003 if case == "nl003" else 0.01)
+    elif case == "mquad":
+        rng = np.random.default_rng(40_000 + seed)
+        t = _truth(rng, 0.0)
+        u = rng.normal(size=3)
+        truth = QuadraticM(t.aG, t.bG, t.aM, t.bM, t.nL, t.dip, u / np.linalg.norm(u))
+    return Caver(seed, mistakes=mistakes, truth=truth)
+
+
+def final(shots: Any) -> Any:
+    """The calibration ``device calibrate`` computes at the stop."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        final = distoxcal.calibrate(guide.shots(), algorithm="auto", family="x310",
-                                    firmware=FIRMWARE)
+        return distoxcal.calibrate(shots, algorithm="auto", family="x310", firmware=FIRMWARE)
+
+
+def session(seed: int, target: float, case: str) -> dict[str, Any]:
+    """One guided session and what came of it: stopped by the rule (the bound), and, shots
+    going on after it, where the angle coverage also reaches TopoDroid's 95%."""
+    caver = make_caver(seed, case)
+    guide = Guide(target=target)
+    caver.follow(lambda: guide.next)
+    updates: list[Any] = []
+    max_shots = MAX_SHOTS[target]
+    at_rule: dict[str, Any] | None = None
+    at_cov: dict[str, Any] | None = None
+    while len(caver.taken) < max_shots:
+        raw, raw2 = caver.take()
+        updates.append(guide.add(raw, raw2))
+        for p in updates[-1].new_problems:
+            if p.code != "doubled-roll" and p.shots[0] in guide.numbers:
+                updates.append(guide.delete(p.shots[0]))
+        if not guide.last.stop.ready:
+            continue
+        shots = guide.shots()
+        cov = coverage(shots).raw
+        if at_rule is None:
+            r = final(shots)
+            at_rule = {"shots": len(caver.taken), "true": caver.score(r.coefficients),
+                       "coverage": cov, "updates": len(updates)}
+        if cov >= WARN_BELOW:
+            r = final(shots)
+            at_cov = {"shots": len(caver.taken), "true": caver.score(r.coefficients)}
+            break
+    run = GuidedRun(tuple(updates[:at_rule["updates"]] if at_rule else updates),
+                    "target" if at_rule else "max-shots",
+                    at_rule["shots"] if at_rule else len(caver.taken))
+    if at_rule is None:
+        r = final(guide.shots())
+        at_rule = {"shots": len(caver.taken), "true": caver.score(r.coefficients),
+                   "coverage": coverage(guide.shots()).raw}
     named, false, late = named_in_time(run, caver)
     dev, fault, clean = true_angles(caver)
     times = [u.elapsed_ms for u in run.updates if u.event == "shot" and u.fit is not None]
-    return {"shots": run.taken, "reason": run.stop_reason, "true": caver.score(final.coefficients),
-            "running_true": caver.score(guide.last.fit.coefficients) if guide.last.fit else None,
-            "mistakes": named, "false": false, "late": late, "times": times, "true_angle": dev,
-            "angle_fault": fault, "clean": clean,
-            "worst": guide.last.fit.bound_worst_deg if guide.last.fit else None}
+    doubled = [ok for kind, _, ok in named if kind == "doubled-roll"]
+    return {"shots": run.taken, "reason": run.stop_reason, "true": at_rule["true"],
+            "coverage": at_rule["coverage"],
+            "cov_shots": None if at_cov is None else at_cov["shots"],
+            "cov_true": None if at_cov is None else at_cov["true"],
+            "mistakes": [m for m in named if m[0] != "doubled-roll"], "doubled": doubled,
+            "false": false, "late": late, "times": times, "true_angle": dev,
+            "angle_fault": fault, "clean": clean}
 
 
 def fixed(seed: int) -> dict[str, Any]:
@@ -201,7 +289,8 @@ def main() -> None:
     """Run every case and print the table."""
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--sessions", type=int, default=100)
-    ap.add_argument("--cases", default="careful:0.3,careful:0.15,mistakes:0.3,mistakes:0.15,fixed",
+    ap.add_argument("--cases", default=",".join(
+        [f"{c}:{x}" for c in CASES for x in ("0.3", "0.15")] + ["fixed"]),
                     help="the cases to run, comma-separated (to share them between processes)")
     ap.add_argument("--times", action="store_true",
                     help="print every update's time too (to pool those of several processes)")
@@ -224,38 +313,46 @@ def main() -> None:
           f"{platform.python_version()}, date {time.strftime('%Y-%m-%d')}, {n} sessions per case, "
           f"seeds {seeds.start} to {seeds.stop - 1}")
     print("| case | target (max shots) | stopped by rule | shots to stop, median | 95th pct | "
-          "true RMS at "
-          "stop, median | 95th pct | true RMS <= target | mistakes named in time | sessions "
-          "naming a clean shot |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+          "true RMS at stop, median | 95th pct | true RMS <= target (of those stopped) | "
+          "coverage at stop, median | with coverage >= 95% too: reached | shots, median | "
+          "95th pct | true RMS <= target | mistakes named in time | doubled roll named | "
+          "sessions naming a clean shot |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     times: list[float] = []
     notes: list[str] = []
-    for label, with_m in (("careful", False), ("with mistakes", True)):
+    for case in CASES:
         for target in (0.3, 0.15):
-            if f"{'mistakes' if with_m else 'careful'}:{target:g}" not in cases:
+            if f"{case}:{target:g}" not in cases:
                 continue
             t0 = time.perf_counter()
-            rs = [session(s, target, with_m) for s in seeds]
+            rs = [session(s, target, case) for s in seeds]
             shots = np.array([r["shots"] for r in rs])
             true = np.array([r["true"] for r in rs])
             by_rule = [r for r in rs if r["reason"] == "target"]
             honest = np.mean([r["true"] <= target for r in by_rule]) if by_rule else float("nan")
+            cov = [r for r in rs if r["cov_shots"] is not None]
+            cov_shots = np.array([r["cov_shots"] for r in cov]) if cov else np.array([np.nan])
+            cov_honest = np.mean([r["cov_true"] <= target for r in cov]) if cov else np.nan
             made = sum(len(r["mistakes"]) for r in rs)
             named = sum(ok for r in rs for _, _, ok in r["mistakes"])
+            doubled = [all(r["doubled"]) for r in rs if r["doubled"]]
             false = sum(1 for r in rs if r["false"])
             for r in rs:
                 times += r["times"]
-            print(f"| {label} | {target} ({MAX_SHOTS[target]}) | {len(by_rule)}/{n} | "
-                  f"{np.median(shots):.0f} | "
-                  f"{np.percentile(shots, 95):.0f} | {np.median(true):.3f} | "
-                  f"{np.percentile(true, 95):.3f} | {100 * honest:.0f}% of those stopped by "
-                  f"the rule | {named}/{made} | {false}/{n} |", flush=True)
-            print(f"<!-- {label} {target}: {time.perf_counter() - t0:.0f} s -->", flush=True)
-            notes.append(angle_report(label, target, rs))
+            print(f"| {case} | {target} ({MAX_SHOTS[target]}) | {len(by_rule)}/{n} | "
+                  f"{np.median(shots):.0f} | {np.percentile(shots, 95):.0f} | "
+                  f"{np.median(true):.3f} | {np.percentile(true, 95):.3f} | "
+                  f"{100 * honest:.0f}% | {np.median([r['coverage'] for r in rs]):.1f}% | "
+                  f"{len(cov)}/{n} | {np.median(cov_shots):.0f} | "
+                  f"{np.percentile(cov_shots, 95):.0f} | {100 * cov_honest:.0f}% | "
+                  f"{named}/{made} | {sum(doubled)}/{len(doubled)} | {false}/{n} |",
+                  flush=True)
+            print(f"<!-- {case} {target}: {time.perf_counter() - t0:.0f} s -->", flush=True)
+            notes.append(angle_report(case, target, rs))
             if args.misses:
                 for seed, r in zip(seeds, rs, strict=True):
                     for line in r["late"]:
-                        print(f"<!-- {label} {target}, seed {seed}: {line} -->", flush=True)
+                        print(f"<!-- {case} {target}, seed {seed}: {line} -->", flush=True)
     if "fixed" in cases:
         fx = np.array([fixed(s)["true"] for s in seeds])
         print(f"| fixed 56-shot protocol, same cavers (careful) | - | - | 56 | 56 | "

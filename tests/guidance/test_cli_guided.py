@@ -43,6 +43,27 @@ def _check_written(d: dict, sim: SimulatedInstrument, caver: Caver, db: Path,
         assert st.backups(calibration=d["calibration"])[0].block.hex() == d["backup"]
 
 
+def test_json_lines_stream_every_update_then_the_summary(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    # A script follows the session from its JSON lines: each update as it comes, with what to
+    # shoot next. --json printed only the summary at the end, without any next direction, and
+    # its problems were only those still open.
+    caver = Caver(5, mistakes=[Mistake("moved", 21, 6.0)])
+    sim = SimulatedInstrument("x310", shots=caver, shot_interval=INTERVAL, retransmit=0.05)
+    with cli_link(sim, monkeypatch, FAST) as link:
+        code = main(["device", "calibrate", *link, "--instrument", "mine", "--add-instrument",
+                     "--calib", "jl", "--yes", "--json-lines", "--db", str(tmp_path / "s.db")])
+    *updates, summary = [json.loads(x) for x in capsys.readouterr().out.splitlines()]
+    assert code == 0 and updates[0]["event"] == "start" and updates[0]["n_shots"] == 0
+    assert [u["n_shots"] for u in updates[1:]] == list(range(1, len(updates)))
+    assert all(u["next"]["text"] and "direction" in u["next"] for u in updates)
+    assert updates[-1]["stop"]["ready"] and summary["stop_reason"] == "target"
+    assert summary["written"] and summary["shots"] == len(updates) - 1
+    moved = [p for p in summary["named"] if p["code"] == "moved"]
+    assert [p["shots"] for p in moved] == [[21]] and 21 <= moved[0]["named_at"] <= 23
+
+
 @pytest.mark.parametrize("family", ["a3", "x310", "ble", "cavway"])
 def test_device_calibrate_a_whole_session(family: str, tmp_path: Path,
                                           monkeypatch: pytest.MonkeyPatch,
@@ -215,6 +236,11 @@ def test_single_keys_at_the_terminal(tmp_path: Path) -> None:
     deleted = [int(s) for s, k in zip(table.seq, table.shots.status, strict=True) if k]
     assert 3 in deleted and len(deleted) >= 2
     assert d["shots"] <= len(table.seq) - 2
+    # each deletion said, d's the last shot shown when it was pressed (it said nothing)
+    import re
+
+    said = [int(k) for k in re.findall(rb"deleted shot (\d+)", err)]
+    assert sorted(said) == sorted(deleted) and said[-1] == 3 and said[0] >= 20, err
 
 
 def test_a_result_whose_bound_is_above_the_target_says_so(tmp_path: Path,

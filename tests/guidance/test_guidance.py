@@ -225,6 +225,9 @@ def test_a_clean_session_names_nothing_and_stops_honestly(seed: int) -> None:
     assert caver.score(u.fit.coefficients) <= DEFAULT_TARGET
     # the stop rule held only at the last update
     assert not any(x.stop.ready for x in run.updates[:-1])
+    # its words say what the target bounds and what not (it read as a largest error)
+    assert "RMS direction error over all directions is within 0.3 deg 19 times in 20" in \
+        u.stop.text and "not the largest" in u.stop.text
 
 
 def test_a_clean_shot_is_not_named_under_a_fit_not_yet_settled() -> None:
@@ -271,6 +274,17 @@ def test_four_mistakes_in_one_session_are_each_named() -> None:
         run = guided_session(caver, guide, max_shots=80)
         assert all(_named_in_time(run, caver).values()), seed
         assert run.stop_reason == "target"
+
+
+def test_every_problem_named_is_kept_with_its_shot_when_it_is_gone() -> None:
+    # The summary listed only the problems still open at the end; the shot named and deleted
+    # (as a careful caver does) was gone from it.
+    caver, guide = Caver(21, mistakes=[Mistake("moved", 6, 5.0)]), Guide()
+    run = guided_session(caver, guide, max_shots=80)
+    named = [(at, p.code, p.shots) for at, p in guide.named]
+    assert named and named[0][1:] == ("moved", (6,)) and 16 <= named[0][0] <= 19
+    assert 6 not in guide.numbers and not any(6 in p.shots for p in guide.last.problems)
+    assert run.stop_reason == "target"
 
 
 # -- deleting ---------------------------------------------------------------------------------

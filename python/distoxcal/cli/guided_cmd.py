@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import json
 import os
 import queue
 import sys
@@ -62,6 +63,10 @@ def add_calibrate(verbs: Any, add_link: Callable[[argparse.ArgumentParser], None
                    help="write without asking (never a result judged bad: that needs --force)")
     p.add_argument("--force", action="store_true",
                    help="write a result whose verdict is bad all the same")
+    p.add_argument("--json-lines", action="store_true",
+                   help="stream the session as JSON lines on standard output: each update "
+                        "(the shot placed, the problems, what to shoot next, the running fit "
+                        "and the stop) as it comes, then the summary as the last line")
     add_new_instrument(p)
     add_link(p)
     p.set_defaults(run=run_calibrate)
@@ -75,6 +80,9 @@ class _Keys:
         self._old: Any = None
         self._fd = -1
         self._stop = threading.Event()
+        self.shown: int | None = None
+        """The last shot the caver was shown: what ``d`` deletes, even when a shot more has
+        come in since the key was pressed."""
 
     @contextlib.contextmanager
     def reading(self) -> Iterator[_Keys]:
@@ -115,7 +123,7 @@ class _Keys:
                     number = None
                 continue
             if ch == "d":
-                self.actions.put(("delete-last", None))
+                self.actions.put(("delete-shown", self.shown))
             elif ch == "n":
                 sys.stderr.write("shot to delete (number, Enter): ")
                 sys.stderr.flush()
@@ -125,6 +133,12 @@ class _Keys:
 
     def pending(self) -> bool:
         return not self.actions.empty()
+
+
+def _line(obj: Any) -> None:
+    """One JSON line on standard output, flushed (``--json-lines``)."""
+    sys.stdout.write(json.dumps(obj, allow_nan=False, separators=(",", ":")) + "\n")
+    sys.stdout.flush()
 
 
 def _show(u: Any, quiet: bool) -> None:
@@ -171,6 +185,21 @@ def _compute_and_write(args: argparse.Namespace, gs: Any, link: str, quiet: bool
     return stored, pf, outcome, code if outcome.ok else EXIT_FAILED
 
 
+def _delete_shown(gs: Any, number: int | None, show: Callable[[Any], None]) -> None:
+    """``d``: delete the last shot shown when the key was pressed, and say which (shots that
+    came in after it stay)."""
+    if number is None or number not in gs.guide.numbers:
+        if not gs.guide.numbers:
+            raise OptionError("d", "the last shot", "a session with a shot")
+        number = gs.guide.numbers[-1]
+    later = [k for k in gs.guide.numbers if k > number]
+    show(gs.delete(number))
+    sys.stderr.write(f"deleted shot {number}" + (
+        f" (shot{'s' if len(later) > 1 else ''} {', '.join(map(str, later))} came in after "
+        "it and stay)" if later else "") + "\n")
+    sys.stderr.flush()
+
+
 def run_calibrate(args: argparse.Namespace) -> int:
     """Run ``device calibrate``."""
     from distoxcal.cli.device_cmd import _matched, _session, link_option
@@ -181,7 +210,19 @@ def run_calibrate(args: argparse.Namespace) -> int:
     opts = {"target": args.target, "max_shots": args.max_shots,
             "shot_timeout": args.shot_timeout, "remote_shot": args.remote_shot}
     check_options(**opts)  # before anything is connected, made or switched
-    quiet = bool(args.json)
+    lines = bool(args.json_lines)
+    if lines and args.json:
+        raise OptionError("--json-lines", True, "not with --json (the last line is the summary)")
+    quiet = bool(args.json) or lines
+
+    keys = _Keys()
+
+    def show(u: Any) -> None:
+        keys.shown = max((p.number for p in u.placements), default=None)
+        if lines:
+            _line(u.to_dict())
+        _show(u, quiet)
+
     with _session(args, calibration=args.calib) as (dev, ident, s):
         # the remote shot needs the firmware: refused before a calibration is made
         check_options(**opts, family_name=dev.family.key, firmware=ident.firmware.short)
@@ -199,12 +240,11 @@ def run_calibrate(args: argparse.Namespace) -> int:
             sys.stderr.write(f"calibration {cal.name} on {inst.name}"
                              + ("" if created else f", resumed with {u.n_shots} shots") + "\n"
                              + KEYS + "\n")
-            _show(u, quiet)
-        keys = _Keys()
+        show(u)
         reason = None
         with keys.reading():
             while reason is None:
-                reason = gs.take(on_update=lambda x: _show(x, quiet), should_pause=keys.pending)
+                reason = gs.take(on_update=show, should_pause=keys.pending)
                 if reason is None and gs.paused:
                     break
                 while not keys.actions.empty():
@@ -212,10 +252,11 @@ def run_calibrate(args: argparse.Namespace) -> int:
                     try:
                         if what == "stop":
                             gs.stop()
-                        elif what == "delete-last":
-                            _show(gs.delete_last(), quiet)
+                        elif what == "delete-shown":
+                            _delete_shown(gs, n, show)
                         elif n is not None:
-                            _show(gs.delete(n), quiet)
+                            show(gs.delete(n))
+                            sys.stderr.write(f"deleted shot {n}\n")
                     except OptionError as e:
                         sys.stderr.write(f"{e}\n")
         stored = pf = outcome = None
@@ -248,7 +289,9 @@ def run_calibrate(args: argparse.Namespace) -> int:
     for note in summary.notes:
         if note not in shown:
             sys.stderr.write(f"note: {note}\n")
-    if args.json:
+    if lines:
+        _line(summary.to_dict())
+    elif args.json:
         print_json(summary.to_dict())
     elif stored is not None:
         print(f"{summary.shots} shots, stopped: {summary.stop_reason}; "

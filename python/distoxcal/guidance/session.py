@@ -163,6 +163,7 @@ class Guide:
         self._fit_start: int | None = None  # the shot count when the running fit started
         self._reopen = False  # the last shot's update named a new shot: judge every shot
         self._history: list[tuple[int, float, float, float]] = []
+        self._log: list[tuple[int, Problem]] = []
         self.last: Update = self._update("start", None)
 
     # -- the caver's actions ---------------------------------------------------------------------
@@ -205,6 +206,13 @@ class Guide:
     def taken(self) -> int:
         """Shots taken in the session, the deleted ones too (the highest number so far)."""
         return self._count
+
+    @property
+    def named(self) -> tuple[tuple[int, Problem], ...]:
+        """Every problem named during the session, with the shot it was named at (the shot
+        just taken, or the last one kept at a deletion), in order: those since cleared or
+        deleted too."""
+        return tuple(self._log)
 
     @property
     def numbers(self) -> tuple[int, ...]:
@@ -328,6 +336,9 @@ class Guide:
             self._reopen = bool(named - self._ever)
         self._ever |= named
         new = tuple(p for p in problems if (p.code, p.shots) not in self._named)
+        at = shot if event == "shot" and shot is not None else (
+            self._shots[-1].number if self._shots else 0)
+        self._log += [(at, p) for p in new]
         self._named = keys
         told = {g.shots for g in group_status if g.complete and g.spread_deg is not None}
         completed = tuple(g for g in group_status if g.shots in told - self._told)

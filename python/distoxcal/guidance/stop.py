@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from distoxcal.guidance.fitting import FIT_FROM
 from distoxcal.guidance.values import FitStatus, GroupStatus, StopStatus
+from distoxcal.guidance.words import enough_words
 
 __all__ = ["MIN_CONSISTENT_GROUPS", "stop_status"]
 
@@ -26,18 +27,17 @@ def stop_status(fit: FitStatus | None, groups: tuple[GroupStatus, ...], target: 
         need.append(f"the running calibration starts at {FIT_FROM} shots" + (
             ", a named shot left out of them" if n_shots >= FIT_FROM else ""))
     elif fit.bound_worst_deg > target:
-        need.append(f"the worst direction's bound is {fit.bound_worst_deg:.2f} deg, above "
-                    f"the target {target:g}")
+        need.append(f"the error expected in the worst-determined direction is "
+                    f"{fit.bound_worst_deg:.2f} deg, above the target {target:g}")
     elif not bound_ok:
-        need.append(f"the RMS error may still be {fit.bound_rms95_deg:.2f} deg (19 times "
-                    f"in 20), above the target {target:g}")
+        need.append(f"the RMS error over all directions may still be "
+                    f"{fit.bound_rms95_deg:.2f} deg (19 calibrations in 20 stay within it), "
+                    f"above the target {target:g}")
     if not groups_ok:
         need.append(f"{good} of {MIN_CONSISTENT_GROUPS} complete consistent groups")
     if fit is not None and not verdict_ok:
         need.append(f"the verdict is {fit.verdict.level} ("
                     + ", ".join(fit.verdict.codes) + ")")
     ready = bound_ok and groups_ok and verdict_ok
-    text = ("enough: the worst direction and the RMS error (19 times in 20) are within "
-            f"the target, {good} groups are complete and consistent, and the verdict is good"
-            if ready else "not yet: " + "; ".join(need))
+    text = enough_words(target, good) if ready else "not yet: " + "; ".join(need)
     return StopStatus(ready, bound_ok, groups_ok, verdict_ok, good, text)

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from distoxcal.guidance.design import DIRECTIONS, Direction
 
-__all__ = ["direction_words", "doubled_roll_words", "missing_words", "new_direction_words",
-           "roll_words"]
+__all__ = ["direction_words", "doubled_roll_words", "enough_words", "missing_words",
+           "new_direction_words", "roll_words"]
 
 
 def direction_words(d: int | None) -> str:
@@ -63,3 +63,13 @@ def new_direction_words(d: Direction, free: list[float], *, first: bool = False,
     heads = ", ".join(f"{h:.0f}" for h in sorted(free))
     return (f"new direction: {kind}, any heading not yet taken (best {d.heading:.0f} deg from "
             f"the first shot's; free: {heads}), any roll")
+
+
+def enough_words(target: float, good: int) -> str:
+    """The stop's words: what the target bounds (an RMS error over all directions, 19
+    calibrations in 20) and what it does not (the largest error in any one direction)."""
+    return (f"enough: the RMS direction error over all directions is within {target:g} deg "
+            "19 times in 20, and the error expected in the worst-determined direction is "
+            f"within it too; {good} groups are complete and consistent, and the verdict is "
+            "good. The target bounds an RMS error, not the largest: a single direction can "
+            "err more")

@@ -108,6 +108,9 @@ class SessionSummary:
     preflight: dict[str, Any] | None = None
     notes: list[str] = field(default_factory=list)
     last: dict[str, Any] | None = None
+    named: list[dict[str, Any]] = field(default_factory=list)
+    """Every problem named during the session (``to_dict`` with ``named_at``, the shot it was
+    named at), those since cleared or deleted too."""
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dict."""
@@ -115,7 +118,7 @@ class SessionSummary:
                 "shots": self.shots, "stop_reason": self.stop_reason, "paused": self.paused,
                 "result": self.result, "written": self.written, "write": self.write,
                 "backup": self.backup, "backup_id": self.backup_id, "mode_off": self.mode_off,
-                "preflight": self.preflight, "notes": self.notes,
+                "preflight": self.preflight, "notes": self.notes, "named": self.named,
                 "guidance": None if self.last is None else {
                     k: self.last[k] for k in ("n_shots", "filled", "fit", "stop", "next",
                                               "missing", "problems", "history")}}
@@ -334,7 +337,8 @@ class GuidedSession:
             backup=None if self.backup is None else self.backup.hex(),
             backup_id=self.backup_id, mode_off=mode_off,
             preflight=None if pf is None else pf.to_dict(), notes=list(self.notes),
-            last=self.guide.last.to_dict())
+            last=self.guide.last.to_dict(),
+            named=[{**p.to_dict(), "named_at": at} for at, p in self.guide.named])
 
 
 def _result_bound(stored: Any) -> tuple[float | None, float | None]:
