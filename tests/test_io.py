@@ -224,7 +224,8 @@ def test_writers_say_what_they_leave_out_as_data(tmp_path: Path) -> None:
     s = load(DATA / "formats/topodroid-export.csv")  # has deleted shots
     text, notes = distoxcal.io.dumps(s, "sexytopo")
     assert text.startswith("[")
-    assert len(notes) == 1 and f"{int(s.status.sum())} deleted shots left out" in notes[0]
+    assert f"{int(s.status.sum())} deleted shots left out" in notes[0]
+    assert all("cannot carry the groups" in n for n in notes[1:])
     assert save(s, tmp_path / "x.json") == notes
     assert load(tmp_path / "x.json").raw.shape[0] == len(s) - int(s.status.sum())
 

@@ -95,9 +95,17 @@ def write_read(shots: Shots, d: Path, fmt: str) -> Shots:
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # said as data, not as a warning
         notes = save(shots, p, format=fmt)
-    assert bool(notes) == dropped  # leaving shots out is said, never silent
+    left_out = [n for n in notes if "left out" in n]
+    assert bool(left_out) == dropped  # leaving shots out is said, never silent
     if dropped:
-        assert str(len(shots) - kept) in notes[0]
+        assert str(len(shots) - kept) in left_out[0]
+    # the rest names what the fit needs and the format cannot carry (issue 21 item 9)
+    second = [n for n in notes if "the second set is lost" in n]
+    assert bool(second) == (shots.raw2 is not None and "raw2" not in FORMATS[fmt].carries)
+    others = set(notes) - set(left_out) - set(second)
+    assert all("cannot carry the groups" in n for n in others), notes
+    if {"groups", "positive_groups"} & FORMATS[fmt].carries:
+        assert not others
     return load(p, format=fmt)
 
 

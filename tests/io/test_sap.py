@@ -181,7 +181,8 @@ def test_deleted_shots_are_left_out_and_said(tmp_path: Path) -> None:
     a = load(CAL / "ab.json")
     a = a.replace(status=[1] + [0] * 23)
     text, notes = distoxcal.io.dumps(a, "sap5-cal")
-    assert notes == ("1 deleted shots left out: SAP5's .cal cannot mark them",)
+    assert notes[0] == "1 deleted shots left out: SAP5's .cal cannot mark them"
+    assert "cannot carry the groups: read back, its 23 shots come" in notes[1]
     b = sap.read_cal("x.cal", text)
     assert len(b) == 23 and b.warnings  # 23 shots are not SAP's layout
 

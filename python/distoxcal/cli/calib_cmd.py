@@ -436,12 +436,14 @@ def run_export(args: argparse.Namespace) -> int:
         tab = st.shots(cal)
         stored = st.latest_result(cal)
     opts = export_options(stored, tab.error_deg) if fmt == "topodroid-csv" else {}
-    for note in distoxcal.save(tab.shots, args.file, format=fmt, **opts):
+    notes = distoxcal.save(tab.shots, args.file, format=fmt, **opts)  # says what is lost
+    for note in notes:
         sys.stderr.write(f"warning: {note}\n")
     written = len(distoxcal.load(args.file, format=fmt))  # what the file really holds
     if args.json:
         print_json({"calibration": cal.name, "instrument": cal.instrument, "file": args.file,
-                    "format": fmt, "shots": written, "coefficients": bool(opts)})
+                    "format": fmt, "shots": written, "coefficients": bool(opts),
+                    "warnings": list(notes)})
     else:
         print(f"wrote {written} shots of {cal.name} to {args.file} ({fmt})")
     return 0

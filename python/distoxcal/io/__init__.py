@@ -15,7 +15,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
-from distoxcal.errors import OptionError, ParseError, UnknownFormatError
+import numpy as np
+
+from distoxcal.errors import DistoxcalError, OptionError, ParseError, UnknownFormatError
 from distoxcal.io import pockettopo, sap, sexytopo, simple_csv, topodroid_csv, topolinux
 from distoxcal.io._fields import MAX_FILE
 from distoxcal.shots import Shots
@@ -260,7 +262,45 @@ def dumps(shots: Shots, format: str, **options: Any) -> tuple[str, tuple[str, ..
     writer = FORMATS[format].write
     assert writer is not None
     text = writer(shots, notes=notes, **options)
+    notes += _lost(shots, text, format)
     return text, tuple(notes)
+
+
+def _lost(shots: Shots, text: str, format: str) -> list[str]:
+    """What a calibration's file in ``format`` cannot carry that its fit needs, found by reading
+    the text back: the groups (SAP's files keep only SAP's layout, PocketTopo's only runs of
+    shots) and the second sensor set. Each is said, so that an export that would not read back
+    to the same fit is never silent."""
+    what = FORMATS[format].description
+    data = text.encode("utf-8")
+    if len(data) > MAX_FILE:
+        return [f"the file has {len(data)} bytes: over the {MAX_FILE >> 20} MB that distoxcal "
+                "reads, it cannot be imported again"]
+    try:
+        back = FORMATS[format].read("export", text, None) if FORMATS[format].beside \
+            else FORMATS[format].read("export", text)
+    except DistoxcalError as e:
+        return [f"the file does not read back ({e})"]
+    out = []
+    if shots.raw2 is not None and back.raw2 is None:
+        out.append(f"{what} holds one sensor set: the second set is lost")
+    kept, kept_back = shots.groups[shots.status == 0], back.groups[back.status == 0]
+    if len(kept) == len(kept_back):
+        a, b = np.maximum(kept, 0), np.maximum(kept_back, 0)  # group <= 0: no group
+        fours = np.arange(len(b)) // 4 + 1  # calibrate's default for shots without groups
+        a, b = (a if a.any() else fours), (b if b.any() else fours)
+        pairs = set(zip(a.tolist(), b.tolist(), strict=True))
+        if bool(np.any((a == 0) != (b == 0))) or len(pairs) != len(set(a.tolist())) \
+                or len(pairs) != len(set(b.tolist())):
+            how = "without groups (calibrated in fours, in order)" if not kept_back.any() \
+                else "grouped otherwise"
+            why = (" (SAP's files hold groups only as SAP's layout: 8 single shots, then runs "
+                   "of 8 rolls)" if "layout_groups" in FORMATS[format].carries else
+                   " (PocketTopo's file holds a group as a run of shots)"
+                   if "group_runs" in FORMATS[format].carries else "")
+            out.append(f"{what} cannot carry the groups: read back, its {len(b)} shots come "
+                       f"{how}{why}, and its fit is not the calibration's")
+    return out
 
 
 def save(shots: Shots, path: str | os.PathLike[str], format: str | None = None,

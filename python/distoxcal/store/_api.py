@@ -255,6 +255,7 @@ class Store:
                                        comment=str(meta.get("comment", "")), algorithm=algo,
                                        sensors=shots.sensor_sets,
                                        origin=f"file:{shots.source}" if shots.source else "")
+                stored_shots.keep_file_meta(self._db, cal, shots.meta)
             stored_shots.add(self._db, cal, shots, progress=progress)
             return calibrations.get(self._db, cal.id)
 

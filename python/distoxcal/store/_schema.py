@@ -175,6 +175,11 @@ MIGRATIONS: tuple[Migration, ...] = (
         "ALTER TABLE instruments ADD COLUMN axes2 TEXT",
         "ALTER TABLE calibrations ADD COLUMN site TEXT",
     )),
+    # What an imported file said of itself that its writer needs again (SAP's firmware, conf,
+    # field scale and sensor axes: keys ``sap:...``), as JSON: an export then keeps it.
+    Migration("0010_calibration_file_meta", (
+        "ALTER TABLE calibrations ADD COLUMN file_meta TEXT NOT NULL DEFAULT '{}'",
+    )),
 )
 """Every schema step, in the order applied."""
 

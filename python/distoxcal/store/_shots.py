@@ -6,6 +6,7 @@ brings it back exactly as it was.
 
 from __future__ import annotations
 
+import json
 import math
 import sqlite3
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -23,8 +24,8 @@ from distoxcal.store._database import Database
 from distoxcal.store._errors import NotFoundError, StoreError, StoreInputError
 from distoxcal.store._jsonable import FORMAT_VERSION, finite
 
-__all__ = ["CHUNK", "ShotTable", "add", "load", "search", "set_errors", "set_groups",
-           "set_status"]
+__all__ = ["CHUNK", "FILE_META", "ShotTable", "add", "file_meta", "keep_file_meta", "load",
+           "search", "set_errors", "set_groups", "set_status"]
 
 RAW1 = ("gx", "gy", "gz", "mx", "my", "mz")
 RAW2 = ("gx2", "gy2", "gz2", "mx2", "my2", "mz2")
@@ -235,6 +236,7 @@ def _table(db: Database, cal: Calibration, rows: list[sqlite3.Row]) -> ShotTable
             "instrument": cal.instrument, "topodroid:algo": algo}
     if device is not None and device[0]:
         meta["device"] = device[0]
+    meta.update(file_meta(db, cal))
     shots = Shots.from_arrays(a[:, 1:7].astype(np.int64), groups=a[:, 13].astype(np.int64),
                               status=a[:, 14].astype(np.int8), raw2=raw2, meta=meta,
                               source=f"{db.path}:{cal.name}")
@@ -306,3 +308,36 @@ def search(db: Database, cal: Calibration, min_error_deg: float = 1.0) -> list[t
         "AND grp > 0 AND error_deg >= ? ORDER BY error_deg DESC, seq",
         (cal.id, float(min_error_deg))).fetchall()
     return [(int(r[0]), int(r[1]), float(r[2])) for r in rows]
+
+
+FILE_META = ("sap:",)
+"""The prefixes of the ``Shots.meta`` keys an imported file's calibration keeps for its export."""
+
+
+def keep_file_meta(db: Database, cal: Calibration, meta: Mapping[str, Any]) -> None:
+    """Keep what a file said of itself that its writer needs again (SAP's firmware, conf, field
+    scale, axes) with the calibration it made."""
+    kept = {k: v for k, v in meta.items() if k.startswith(FILE_META)}
+    if kept:
+        db.conn.execute("UPDATE calibrations SET file_meta = ? WHERE id = ?",
+                        (json.dumps(_plain(kept)), cal.id))
+
+
+def file_meta(db: Database, cal: Calibration) -> dict[str, Any]:
+    """The file meta kept with ``cal`` (empty if none, or if it was damaged)."""
+    try:
+        row = db.conn.execute("SELECT file_meta FROM calibrations WHERE id = ?",
+                              (cal.id,)).fetchone()
+        got = json.loads(row[0]) if row is not None and row[0] else {}
+    except (ValueError, sqlite3.OperationalError):  # damaged; a schema before the column
+        return {}
+    return {k: v for k, v in got.items() if k.startswith(FILE_META)} if isinstance(got, dict) \
+        else {}
+
+
+def _plain(v: Any) -> Any:
+    if isinstance(v, Mapping):
+        return {str(k): _plain(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_plain(x) for x in v]
+    return v
