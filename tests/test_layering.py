@@ -132,6 +132,15 @@ def test_the_device_layer_uses_no_guidance_but_in_the_simulator() -> None:
     assert not bad, sorted(bad)
 
 
+@pytest.mark.parametrize("layer", ["cli", "web"])
+def test_front_ends_reach_the_instrument_through_the_workflow(layer: str) -> None:
+    """``cli`` and ``web`` never import ``device`` (the simulator aside): ``workflow`` is the
+    door, and re-exports what they need of it."""
+    bad = {f"{f.relative_to(PKG)}: {m}" for f in files_of(layer) for m in imported(f)
+           if _forbidden(m, _pkgs("device")) and not _forbidden(m, _pkgs("device.sim"))}
+    assert not bad, sorted(bad)
+
+
 def test_only_the_api_imports_the_engine() -> None:
     api = set(files_of("top"))
     bad = {str(f.relative_to(PKG)) for f in PKG.rglob("*.py") if f not in api
@@ -194,6 +203,10 @@ def import_loops(root: Path = PKG) -> list[list[str]]:
                 if len(comp) > 1:
                     loops.append(sorted(comp))
     return sorted(loops)
+
+
+def test_no_import_loop() -> None:
+    assert import_loops() == []
 
 
 def test_the_loop_finder_sees_a_loop_through_a_function(tmp_path: Path) -> None:

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from distoxcal.cli import device_cmd
+from distoxcal.cli import connecting
 from distoxcal.cli.main import main
 from distoxcal.device import Device, Settings, connect
 from distoxcal.device.sim import PtyServer, SimulatedInstrument, fake_client_factory
@@ -40,7 +40,7 @@ def cli_link(sim: SimulatedInstrument, monkeypatch: pytest.MonkeyPatch,
         with PtyServer(sim) as server:
             yield ["--port", server.path, "--family", fam, *fast]
     else:
-        monkeypatch.setattr(device_cmd, "CLIENT_FACTORY", fake_client_factory(sim))
+        monkeypatch.setattr(connecting, "CLIENT_FACTORY", fake_client_factory(sim))
         yield ["--ble", f"SIM-{fam}", "--family", fam, *fast]
 
 

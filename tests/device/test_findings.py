@@ -204,15 +204,15 @@ def test_a_link_too_lossy_for_a_shot_says_so(
         capsys: pytest.CaptureFixture[str]) -> None:
     db = _store_knowing_the_x310(tmp_path)
     sim = _x310()
-    from distoxcal.cli import device_cmd
     from distoxcal.device.identity import identify
+    from distoxcal.workflow import connecting
 
     def then_lossy(dev: Any) -> Any:  # identified over a clean link; then it loses bytes
         ident = identify(dev)
         sim.faults = Faults(drop_one_in=2, seed=3)
         return ident
 
-    monkeypatch.setattr(device_cmd, "identify", then_lossy)
+    monkeypatch.setattr(connecting, "identify", then_lossy)
     with cli_link(sim, monkeypatch) as link:
         code = main(["device", "download", "--calib", "c", "--idle", "1", "--db", db, *link])
     out = capsys.readouterr()

@@ -287,13 +287,13 @@ def test_without_calib_each_session_gets_a_calibration_of_its_own(
 def test_ctrl_c_at_the_write_question_switches_the_mode_off_and_writes_nothing(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
         capsys: pytest.CaptureFixture[str]) -> None:
-    from distoxcal.cli import device_cmd
+    from distoxcal.cli import options
     from distoxcal.cli.main import EXIT_INTERRUPTED
 
     def ctrl_c(*_: object) -> None:
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(device_cmd, "_confirm", ctrl_c)
+    monkeypatch.setattr(options, "confirm", ctrl_c)
     caver = Caver(21)
     sim = SimulatedInstrument("x310", shots=caver, shot_interval=INTERVAL, retransmit=0.05)
     before = sim.image

@@ -13,102 +13,33 @@ prints.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import sys
 import time
-from collections.abc import Iterator
 from typing import TYPE_CHECKING, Any
 
-from distoxcal.cli.options import add_json, print_json
-from distoxcal.device import (
+from distoxcal.cli.connecting import link_option, matched, session
+from distoxcal.cli.options import (
+    add_json,
+    add_link,
+    add_new_instrument,
+    add_yes,
+    confirm,
+    print_json,
+    seconds,
+)
+from distoxcal.errors import OptionError
+from distoxcal.workflow import (
     FAMILIES,
     CalibrationShot,
-    Device,
     DeviceError,
-    Settings,
-    connect,
-    decode_image,
-    image_to_block,
     list_serial_ports,
-    read_coefficients,
     scan_ble,
 )
-from distoxcal.device.ble_link import ClientFactory
-from distoxcal.device.identity import Identity, IdentityError, identify
-from distoxcal.device.settings import CAVWAY_MODES
-from distoxcal.errors import OptionError
 
 if TYPE_CHECKING:
-    from distoxcal.store import Store
-    from distoxcal.workflow import Preflight, WriteOutcome
+    from distoxcal.workflow import CoefficientsRead, Preflight, WriteOutcome
 
-__all__ = ["CLIENT_FACTORY", "register"]
-
-CLIENT_FACTORY: ClientFactory | None = None
-"""The GATT client behind ``--ble`` (None: bleak's). Tests put the simulator's fake here."""
-
-
-# -- options ------------------------------------------------------------------------------------
-def _seconds(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number of seconds: {text!r}") from None
-    if not v >= 0 or v == float("inf"):
-        raise argparse.ArgumentTypeError(f"not a number of seconds: {text!r}")
-    return v
-
-
-def _add_link(p: argparse.ArgumentParser) -> None:
-    g = p.add_mutually_exclusive_group()
-    g.add_argument("--port", metavar="PATH",
-                   help="serial port: /dev/rfcomm0, /dev/tty.DistoX-1234, COM5, or the path "
-                        "'device simulate' prints (default: the one serial port that can be "
-                        "the instrument)")
-    g.add_argument("--ble", "--address", dest="ble", metavar="ADDRESS",
-                   help="Bluetooth LE address of the instrument (default: the one the store "
-                        "keeps for it, else the one BLE instrument in range)")
-    p.add_argument("--family", choices=list(FAMILIES),
-                   help="a3 (DistoX A3), x310 (DistoX2), ble (DistoX BLE), cavway (Cavway X1); "
-                        "default: the store's, for a known --instrument or address; on a "
-                        "--port, the one the instrument's firmware tells (a3 or x310)")
-    p.add_argument("--instrument", metavar="NAME",
-                   help="the instrument's name in the store (default: the one that matches: "
-                        "the calibration's, then its serial's DistoX-nnnn, then its address)")
-    p.add_argument("--timeout", type=_seconds, default=None, metavar="SECONDS",
-                   help="wait for each reply (default 2; 5 for writes)")
-    p.add_argument("--gap", type=_seconds, default=0.05, metavar="SECONDS",
-                   help="silence that ends a packet on a serial link (default 0.05)")
-    p.add_argument("--settle", type=_seconds, default=0.7, metavar="SECONDS",
-                   help="wait after a mode command before reading the mode back (default 0.7)")
-    p.add_argument("--trigger", choices=("0x38", "0x35"), default="0x38",
-                   help="remote-shot opcode of a DistoX2: 0x38 (TopoDroid's, default) or 0x35 "
-                        "(Heeb's notes); unverified on hardware")
-    p.add_argument("--cavway-mode", choices=CAVWAY_MODES, default="toggle",
-                   help="how to switch a Cavway's calibration mode (disputed; default toggle, "
-                        "TopoDroid's 0x32); the mode is read back in any case")
-    _add_db(p)
-    add_json(p)
-
-
-def _add_db(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--db", metavar="PATH", default=argparse.SUPPRESS,
-                   help="the store's database file (default: $DISTOXCAL_DB, else the user's "
-                        "data folder)")
-
-
-def _add_new_instrument(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--add-instrument", action="store_true",
-                   help="add the instrument to the store if it does not know it (named "
-                        "--instrument, else DistoX-nnnn after its serial, else its address)")
-
-
-def _add_yes(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--yes", action=argparse.BooleanOptionalAction, default=False,
-                   help="write without asking")
-    p.add_argument("--backup", metavar="FILE",
-                   help="also write the instrument's block, read before writing, to this JSON "
-                        "file")
+__all__ = ["register"]
 
 
 def register(sub: Any) -> None:
@@ -125,21 +56,21 @@ def register(sub: Any) -> None:
                                       "--ble, the BLE instruments in range.")
     sc.add_argument("--ble", action=argparse.BooleanOptionalAction, default=True,
                     help="scan for BLE instruments too (default: yes)")
-    sc.add_argument("--timeout", type=_seconds, default=5.0, metavar="SECONDS",
+    sc.add_argument("--timeout", type=seconds, default=5.0, metavar="SECONDS",
                     help="BLE scan time (default 5)")
     add_json(sc)
     sc.set_defaults(run=run_scan)
 
     inf = verbs.add_parser("info", help="family, firmware, hardware, mode, coefficients",
                            description="Show what the instrument says about itself.")
-    _add_link(inf)
+    add_link(inf)
     inf.set_defaults(run=run_info)
 
     mo = verbs.add_parser("mode", help="calibration mode on, off, or its status",
                           description="Switch calibration mode on or off and read it back, or "
                                       "show it.")
     mo.add_argument("state", choices=("on", "off", "status"))
-    _add_link(mo)
+    add_link(mo)
     mo.set_defaults(run=run_mode)
 
     dl = verbs.add_parser("download", help="download calibration shots into the store",
@@ -153,14 +84,14 @@ def register(sub: Any) -> None:
                                       "--add-instrument.")
     dl.add_argument("--calib", metavar="NAME", required=True, help="the calibration")
     dl.add_argument("--count", type=int, metavar="N", help="stop after N shots")
-    dl.add_argument("--idle", type=_seconds, default=10.0, metavar="SECONDS",
+    dl.add_argument("--idle", type=seconds, default=10.0, metavar="SECONDS",
                     help="stop when nothing new comes for this long (default 10; 0: until "
                          "interrupted); the first shot is waited for 6 s at least, as the "
                          "instrument sends it again only every 5 s")
     dl.add_argument("--mode", action=argparse.BooleanOptionalAction, default=False,
                     help="switch calibration mode on first (default: no)")
-    _add_new_instrument(dl)
-    _add_link(dl)
+    add_new_instrument(dl)
+    add_link(dl)
     dl.set_defaults(run=run_download)
 
     rc = verbs.add_parser("read-coeff", help="show the instrument's coefficients",
@@ -171,8 +102,8 @@ def register(sub: Any) -> None:
                     help="keep them as a backup of the instrument in the store")
     rc.add_argument("--calib", metavar="NAME", help="with --store: note the backup as read for "
                                                     "this calibration")
-    _add_new_instrument(rc)
-    _add_link(rc)
+    add_new_instrument(rc)
+    add_link(rc)
     rc.set_defaults(run=run_read_coeff)
 
     wc = verbs.add_parser("write-coeff", help="write a calibration's coefficients safely",
@@ -198,8 +129,8 @@ def register(sub: Any) -> None:
                     help="instead of NAME: write back the backup with this id")
     wc.add_argument("--force", action="store_true",
                     help="write a calibration whose verdict is 'bad'")
-    _add_yes(wc)
-    _add_link(wc)
+    add_yes(wc)
+    add_link(wc)
     wc.set_defaults(run=run_write_coeff)
 
     rs = verbs.add_parser("reset", help="write the neutral (factory) block, after a backup",
@@ -209,20 +140,20 @@ def register(sub: Any) -> None:
                                       "and a confirmation.")
     rs.add_argument("--store", action="store_true",
                     help="keep the backup in the store, as a backup of the instrument")
-    _add_yes(rs)
-    _add_link(rs)
+    add_yes(rs)
+    add_link(rs)
     rs.set_defaults(run=run_reset)
 
     sh = verbs.add_parser("shot", help="take a calibration shot remotely",
                           description="Laser on, take a shot, and download it (into --calib "
                                       "NAME if given).")
     sh.add_argument("--calib", metavar="NAME", help="store the shot in this calibration")
-    sh.add_argument("--wait", type=_seconds, default=0.5, metavar="SECONDS",
+    sh.add_argument("--wait", type=seconds, default=0.5, metavar="SECONDS",
                     help="between laser on and the shot (default 0.5)")
-    sh.add_argument("--idle", type=_seconds, default=10.0, metavar="SECONDS",
+    sh.add_argument("--idle", type=seconds, default=10.0, metavar="SECONDS",
                     help="how long to wait for the shot (default 10; 6 at least)")
-    _add_new_instrument(sh)
-    _add_link(sh)
+    add_new_instrument(sh)
+    add_link(sh)
     sh.set_defaults(run=run_shot)
 
     si = verbs.add_parser("simulate", help="serve a simulated instrument on a pseudo-terminal",
@@ -236,10 +167,10 @@ def register(sub: Any) -> None:
     si.add_argument("--seed", type=int, default=1, help="seed of the simulated shots")
     si.add_argument("--no-shots", dest="no_shots", action="store_true",
                     help="hold no shots")
-    si.add_argument("--interval", type=_seconds, default=None, metavar="SECONDS",
+    si.add_argument("--interval", type=seconds, default=None, metavar="SECONDS",
                     help="take a new shot this often in calibration mode, instead of holding "
                          "them all from the start")
-    si.add_argument("--retransmit", type=_seconds, default=5.0, metavar="SECONDS",
+    si.add_argument("--retransmit", type=seconds, default=5.0, metavar="SECONDS",
                     help="repeat an unacknowledged packet this often (default 5, as the "
                          "instruments do)")
     si.add_argument("--faults", default="", metavar="SPEC",
@@ -258,7 +189,7 @@ def register(sub: Any) -> None:
                     help="with --user: a mistake at that shot, e.g. moved@23:4 (KIND moved, "
                          "skipped-roll, iron-field or iron-angle; SIZE in degrees, for "
                          "iron-field the fraction |M| is off, e.g. 0.03; repeatable)")
-    si.add_argument("--for", dest="duration", type=_seconds, default=None, metavar="SECONDS",
+    si.add_argument("--for", dest="duration", type=seconds, default=None, metavar="SECONDS",
                     help="stop after this long")
     si.add_argument("--path", help="where to put the terminal's link (default: a temporary "
                                    "folder)")
@@ -266,148 +197,13 @@ def register(sub: Any) -> None:
 
     from distoxcal.cli.guided_cmd import add_calibrate
 
-    add_calibrate(verbs, _add_link, _add_new_instrument)
+    add_calibrate(verbs, add_link, add_new_instrument)
 
 
 # -- helpers ------------------------------------------------------------------------------------
-def _settings(args: argparse.Namespace) -> Settings:
-    t = args.timeout
-    return Settings(read_timeout=2.0 if t is None else t, write_timeout=5.0 if t is None else t,
-                    gap=args.gap, mode_settle=args.settle, trigger=int(args.trigger, 16),
-                    cavway_mode=args.cavway_mode)
-
-
-class _Session:
-    """One verb's instrument (identified) and, opened when first needed, the store."""
-
-    def __init__(self, args: argparse.Namespace) -> None:
-        self.args = args
-        self._store: Store | None = None
-        self.device: Device | None = None
-        self.identity: Identity | None = None
-
-    @property
-    def store(self) -> Store:
-        """The store of ``--db`` (opened on first use: verbs that need none never import it)."""
-        if self._store is None:
-            from distoxcal.store import Store
-
-            self._store = Store(getattr(self.args, "db", None))
-        return self._store
-
-    def family(self, calibration: str | None) -> str:
-        """``--family``, checked against the store's family for what is named; else the
-        store's; else, on a serial port, the one its firmware tells (A3 or DistoX2)."""
-        from distoxcal.workflow import known_family
-
-        a = self.args
-        known = None
-        if a.instrument is not None or calibration is not None or a.ble is not None:
-            known = known_family(self.store, instrument=a.instrument, calibration=calibration,
-                                 address=a.ble)
-        if a.family and known is not None and known.key != a.family:
-            raise IdentityError(f"--family {a.family}, but the store has this instrument as a "
-                                f"{known.title}: nothing was done")
-        if a.family:
-            return str(a.family)
-        if known is None and a.port is not None:
-            # A serial port: a DistoX A3 or a DistoX2, told apart by the firmware it reports;
-            # the connection that asked is the verb's.
-            from distoxcal.device import open_serial
-
-            self.device = open_serial(a.port, _settings(a))
-            fam = self.device.family
-            sys.stderr.write(f"family: {fam.key} (a {fam.title}, by its firmware)\n")
-            return fam.key
-        if known is None:
-            raise OptionError("--family", None, "one of " + ", ".join(FAMILIES)
-                                                + " (the store does not know this instrument)")
-        return known.key
-
-    def close(self) -> None:
-        if self.device is not None:
-            self.device.close()
-        if self._store is not None:
-            self._store.close()
-
-
-@contextlib.contextmanager
-def _session(args: argparse.Namespace, *,
-             calibration: str | None = None,
-             backup: int | None = None) -> Iterator[tuple[Device, Identity, _Session]]:
-    """The instrument a verb means, connected and identified, with the store. A ``backup`` to
-    write back names its own instrument when ``--instrument`` does not."""
-    s = _Session(args)
-    try:
-        chosen = None
-        if backup is not None and args.instrument is None:
-            args.instrument = s.store.instrument(s.store.backup(backup).instrument_id).name
-        unlinked = args.port is None and args.ble is None
-        if unlinked and args.instrument is None and calibration is None and not args.family:
-            from distoxcal.workflow.linking import LinkNotFoundError
-
-            raise LinkNotFoundError("no link given, and no instrument named to find it by "
-                                    "(--instrument NAME, --family F)")
-        family = s.family(calibration)
-        if unlinked:
-            chosen = _choose_link(args, s, family, calibration)
-        if s.device is None:  # else the family was asked over it
-            s.device = connect(family, port=args.port, ble=args.ble, settings=_settings(args),
-                               client_factory=CLIENT_FACTORY)
-        s.identity = identify(s.device)
-        if chosen is not None:
-            from distoxcal.workflow.linking import check_found
-
-            check_found(s.store, chosen, s.identity, instrument=args.instrument,
-                        calibration=calibration)
-        yield s.device, s.identity, s
-    finally:
-        s.close()
-
-
-def _choose_link(args: argparse.Namespace, s: _Session, family: str,
-                 calibration: str | None) -> Any:
-    """Fill in ``--port`` or ``--ble`` from the store or a scan, and say so."""
-    from distoxcal.instruments import family as get_family
-    from distoxcal.workflow.linking import choose_link
-
-    def tell(what: str) -> None:
-        sys.stderr.write(what + "\n")
-        sys.stderr.flush()
-
-    chosen = choose_link(s.store, get_family(family), instrument=args.instrument,
-                         calibration=calibration, on_scan=tell)
-    args.port, args.ble = chosen.port, chosen.ble
-    tell(f"link: {chosen.option()} ({chosen.how})")
-    return chosen
-
-
-def link_option(args: argparse.Namespace) -> str:
-    """The link of this command as options, with ``--db`` if given: for a hint to go on."""
-    link = f"--port {args.port}" if args.port else f"--ble {args.ble}"
-    return link + (f" --db {args.db}" if getattr(args, "db", None) else "")
-
-
-def _confirm(args: argparse.Namespace, question: str) -> None:
-    if args.yes:
-        return
-    if not sys.stdin.isatty():
-        raise OptionError("--yes", False, f"--yes to confirm ({question}): no terminal to ask")
-    sys.stderr.write(f"{question} [y/N] ")
-    sys.stderr.flush()
-    if sys.stdin.readline().strip().lower() not in ("y", "yes"):
-        raise OptionError("confirmation", "no", "yes")
-
-
-def _image_dict(family: str, image: bytes) -> dict[str, Any]:
-    sets = decode_image(family, image)
-    return {"image_hex": image.hex(), "coeff_hex": image_to_block(family, image).hex(),
-            "sets": [{k: v.tolist() for k, v in s.items() if k != "block"} for s in sets]}
-
-
-def _image_text(family: str, image: bytes) -> str:
+def _image_text(read: CoefficientsRead) -> str:
     lines = []
-    sets = decode_image(family, image)
+    sets = read.sets()
     for i, s in enumerate(sets, start=1):
         if len(sets) > 1:
             lines.append(f"sensor set {i}")
@@ -416,13 +212,8 @@ def _image_text(family: str, image: bytes) -> str:
             for k, axis in enumerate("xyz"):
                 lines.append(f"{sensor}{axis}  " + "  ".join(f"{v:8.4f}" for v in (b[k], *a[k])))
         lines.append("NL  " + "  ".join(f"{v:8.4f}" for v in s["nL"]))
-    lines.append(f"block {image_to_block(family, image).hex()}")
+    lines.append(f"block {read.block.hex()}")
     return "\n".join(lines)
-
-
-def _matched(inst: Any, identity: Identity, made: bool) -> None:
-    what = "added" if made else "matched"
-    sys.stderr.write(f"instrument {inst.name} {what}: {identity.describe()}\n")
 
 
 def _restore_hint(args: argparse.Namespace) -> str:
@@ -472,14 +263,15 @@ def run_scan(args: argparse.Namespace) -> int:
 
 def run_info(args: argparse.Namespace) -> int:
     """Run ``device info``."""
-    with _session(args) as (dev, ident, _):
+    from distoxcal.workflow import read_backup
+
+    with session(args) as (dev, ident, _):
         mode = dev.calibration_mode()
-        image = read_coefficients(dev)
-        fam = dev.family
+        read = read_backup(dev, ident)
         d: dict[str, Any] = {**ident.to_dict(), "link": dev.link.name,
                              "calibration_mode": mode,
-                             "nonlinear_supported": fam.supports_nonlinear(ident.firmware),
-                             "coeff_hex": image_to_block(fam, image).hex()}
+                             "nonlinear_supported": dev.family.supports_nonlinear(ident.firmware),
+                             "coeff_hex": read.block.hex()}
     if args.json:
         print_json(d)
     else:
@@ -487,13 +279,13 @@ def run_info(args: argparse.Namespace) -> int:
         print(f"identified: {ident.how}")
         print(f"calibration mode {'on' if mode else 'off'}; non-linear term "
               f"{'supported' if d['nonlinear_supported'] else 'not supported'}")
-        print(_image_text(fam.name, image))
+        print(_image_text(read))
     return 0
 
 
 def run_mode(args: argparse.Namespace) -> int:
     """Run ``device mode on|off|status``."""
-    with _session(args) as (dev, _, _s):
+    with session(args) as (dev, _, _s):
         before = dev.calibration_mode()
         state = before if args.state == "status" else dev.set_calibration_mode(args.state == "on")
     if args.json:
@@ -533,12 +325,12 @@ def run_download(args: argparse.Namespace) -> int:
 
     if args.count is not None and args.count < 1:
         raise OptionError("--count", args.count, "a positive number")
-    with _session(args, calibration=args.calib) as (dev, ident, s):
+    with session(args, calibration=args.calib) as (dev, ident, s):
         st = s.store
         cal, inst, created, made = open_calibration(
             st, ident, args.calib, instrument=args.instrument, address=args.ble,
             add_instrument=args.add_instrument)
-        _matched(inst, ident, made)
+        matched(inst, ident, made)
         if args.mode:
             dev.set_calibration_mode(True)
         progress = _Progress(args.json, int(cal.n_shots))
@@ -561,31 +353,22 @@ def run_download(args: argparse.Namespace) -> int:
 
 def run_read_coeff(args: argparse.Namespace) -> int:
     """Run ``device read-coeff``."""
-    from distoxcal.workflow import match_instrument
+    from distoxcal.workflow import read_backup
 
     if args.calib and not args.store:
         raise OptionError("--calib", args.calib, "--store as well")
-    with _session(args, calibration=args.calib) as (dev, ident, s):
-        image = read_coefficients(dev)
-        fam = dev.family.name
-        stored = None
-        if args.store:
-            st = s.store
-            cal = None if args.calib is None else st.calibration(args.calib,
-                                                                 instrument=args.instrument)
-            inst, made = match_instrument(st, ident, name=args.instrument, calibration=cal,
-                                          address=args.ble, create=args.add_instrument)
-            _matched(inst, ident, made)
-            stored = st.add_backup(inst.id, image_to_block(fam, image),
-                                   calibration=None if cal is None else cal.id,
-                                   origin=f"read from {dev.link.name}",
-                                   read_at=time.time()).id
+    with session(args, calibration=args.calib) as (dev, ident, s):
+        read = read_backup(dev, ident, s.store if args.store else None, calibration=args.calib,
+                           instrument=args.instrument, address=args.ble,
+                           create=args.add_instrument)
+        if read.instrument is not None:
+            matched(read.instrument, ident, read.instrument_added)
     if args.json:
-        print_json({"family": fam, **_image_dict(fam, image), "backup_id": stored})
+        print_json(read.to_dict())
     else:
-        print(_image_text(fam, image))
-        if stored is not None:
-            print(f"kept as backup {stored}")
+        print(_image_text(read))
+        if read.backup_id is not None:
+            print(f"kept as backup {read.backup_id}")
     return 0
 
 
@@ -596,7 +379,7 @@ def _checked(pf: Preflight, args: argparse.Namespace, link: str) -> None:
         sys.stderr.write(f"warning: {w}\n")
     if pf.errors:
         raise WriteRefusedError(pf.errors)
-    _confirm(args, pf.question(link))
+    confirm(args, pf.question(link))
 
 
 def run_write_coeff(args: argparse.Namespace) -> int:
@@ -604,7 +387,7 @@ def run_write_coeff(args: argparse.Namespace) -> int:
     from distoxcal.workflow import (
         match_instrument,
         preflight,
-        source_from_backup,
+        restore_source,
         source_from_file,
         source_from_store,
         write,
@@ -615,21 +398,15 @@ def run_write_coeff(args: argparse.Namespace) -> int:
         raise OptionError("NAME/--file/--restore", None,
                           "one of a calibration NAME, --file FILE, --restore BACKUP")
     source = source_from_file(args.file) if args.file else None
-    with _session(args, calibration=args.name, backup=args.restore) as (dev, ident, s):
+    with session(args, calibration=args.name, backup=args.restore) as (dev, ident, s):
         inst = None
         if args.name is not None:
             source = source_from_store(s.store, args.name, instrument=args.instrument,
                                        result_id=args.result)
             inst, _ = match_instrument(s.store, ident, calibration=source.calibration)
         elif args.restore is not None:
-            source = source_from_backup(s.store, args.restore, instrument=args.instrument)
-            # the backup's own instrument: _session named it, or source_from_backup checked it
-            inst = s.store.instrument(args.instrument)
-            from distoxcal.workflow.linking import check_not_other
-            from distoxcal.workflow.matching import check_family
-
-            check_family(inst, ident.family)
-            check_not_other(s.store, inst, ident, dev.link.name)
+            source, inst = restore_source(s.store, args.restore, ident, dev.link.name,
+                                          instrument=args.instrument)
         elif args.instrument is not None:
             inst, _ = match_instrument(s.store, ident, name=args.instrument)
         assert source is not None
@@ -643,23 +420,27 @@ def run_write_coeff(args: argparse.Namespace) -> int:
 
 def run_reset(args: argparse.Namespace) -> int:
     """Run ``device reset``."""
-    from distoxcal.device import neutral_block
-    from distoxcal.workflow import WriteSource, match_instrument, preflight, write
+    from distoxcal.workflow import (
+        CAVWAY_RESET_INFO,
+        WriteSource,
+        match_instrument,
+        neutral_block,
+        preflight,
+        write,
+    )
 
     if not args.store and not args.backup:
         raise OptionError("--store/--backup", None,
                           "somewhere to keep the backup: --store or --backup FILE")
-    with _session(args) as (dev, ident, s):
+    with session(args) as (dev, ident, s):
         inst = None
         if args.store:
             inst, made = match_instrument(s.store, ident, name=args.instrument, address=args.ble)
-            _matched(inst, ident, made)
+            matched(inst, ident, made)
         source = WriteSource(neutral_block(dev.family), "the neutral block", is_backup=True)
         pf = preflight(source, dev.family, ident.firmware)
-        _confirm(args, f"reset the coefficients of the {dev.family.title} on {dev.link.name} "
+        confirm(args, f"reset the coefficients of the {dev.family.title} on {dev.link.name} "
                        "to neutral?")
-        from distoxcal.device.coefficients import CAVWAY_RESET_INFO
-
         r = write(dev, pf, store=s.store if inst else None,
                   instrument=None if inst is None else inst.id, backup_file=args.backup,
                   restore_hint=_restore_hint(args),
@@ -669,9 +450,9 @@ def run_reset(args: argparse.Namespace) -> int:
 
 def run_shot(args: argparse.Namespace) -> int:
     """Run ``device shot``."""
-    from distoxcal.device import download
+    from distoxcal.workflow import download
 
-    with _session(args, calibration=args.calib) as (dev, ident, s):
+    with session(args, calibration=args.calib) as (dev, ident, s):
         got: list[CalibrationShot] = []
         dev.laser(True)
         time.sleep(args.wait)
@@ -681,7 +462,7 @@ def run_shot(args: argparse.Namespace) -> int:
             cal, inst, _, made = open_calibration(
                 s.store, ident, args.calib, instrument=args.instrument, address=args.ble,
                 add_instrument=args.add_instrument)
-            _matched(inst, ident, made)
+            matched(inst, ident, made)
             dev.trigger()
             download_into(s.store, dev, cal, count=1, idle=args.idle,
                           on_shot=lambda shot, _: got.append(shot))
@@ -711,8 +492,8 @@ def run_shot(args: argparse.Namespace) -> int:
 
 def run_simulate(args: argparse.Namespace) -> int:
     """Run ``device simulate``."""
-    from distoxcal.device import Version
     from distoxcal.device.sim import Faults, PtyServer, SimulatedInstrument, simulated_shots
+    from distoxcal.workflow import Version
 
     faults = Faults.parse(args.faults)
     firmware = Version.parse(args.firmware) if args.firmware else None

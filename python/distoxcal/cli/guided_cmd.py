@@ -138,8 +138,8 @@ def _show(u: Any, quiet: bool) -> None:
 def _compute_and_write(args: argparse.Namespace, gs: Any, link: str, quiet: bool,
                        shown: set[str]) -> tuple[Any, Any, Any, int]:
     """Compute, show, check, ask and write: (stored, pre-flight, write outcome, exit code)."""
-    from distoxcal.cli.device_cmd import _confirm
     from distoxcal.cli.main import EXIT_BAD_VERDICT, EXIT_FAILED, EXIT_OK
+    from distoxcal.cli.options import confirm
 
     code = EXIT_OK
     outcome = None
@@ -161,7 +161,7 @@ def _compute_and_write(args: argparse.Namespace, gs: Any, link: str, quiet: bool
             first.verdict.level == "bad" else EXIT_FAILED
         return stored, pf, outcome, code
     try:
-        _confirm(args, pf.question(link))
+        confirm(args, pf.question(link))
     except OptionError as e:
         sys.stderr.write(f"not written: {e}\n")
         return stored, pf, outcome, code
@@ -173,7 +173,7 @@ def _compute_and_write(args: argparse.Namespace, gs: Any, link: str, quiet: bool
 
 def run_calibrate(args: argparse.Namespace) -> int:
     """Run ``device calibrate``."""
-    from distoxcal.cli.device_cmd import _matched, _session, link_option
+    from distoxcal.cli.connecting import link_option, matched, session
     from distoxcal.cli.main import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK
     from distoxcal.workflow import open_calibration
     from distoxcal.workflow.guided import GuidedSession, check_options, default_name
@@ -182,7 +182,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
             "shot_timeout": args.shot_timeout, "remote_shot": args.remote_shot}
     check_options(**opts)  # before anything is connected, made or switched
     quiet = bool(args.json)
-    with _session(args, calibration=args.calib) as (dev, ident, s):
+    with session(args, calibration=args.calib) as (dev, ident, s):
         # the remote shot needs the firmware: refused before a calibration is made
         check_options(**opts, family_name=dev.family.key, firmware=ident.firmware.short)
         st = s.store
@@ -190,7 +190,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
         cal, inst, created, made = open_calibration(
             st, ident, name, instrument=args.instrument, address=args.ble,
             add_instrument=args.add_instrument)
-        _matched(inst, ident, made)
+        matched(inst, ident, made)
         gs = GuidedSession(st, dev, cal, inst, target=args.target, max_shots=args.max_shots,
                            remote_shot=args.remote_shot, firmware=ident.firmware.short,
                            shot_timeout=args.shot_timeout)

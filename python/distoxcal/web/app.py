@@ -15,10 +15,10 @@ from fastapi.responses import FileResponse, Response
 from fastapi.staticfiles import StaticFiles
 
 from distoxcal import __version__
-from distoxcal.device import Settings
 from distoxcal.web import errors, routes_device, routes_results, routes_store
 from distoxcal.web.security import HEADER, TokenGuard, new_token
 from distoxcal.web.state import Workbench
+from distoxcal.workflow import Settings
 
 __all__ = ["STATIC", "create_app", "plotly_js"]
 

@@ -13,46 +13,35 @@ from __future__ import annotations
 
 import secrets
 import threading
-import time
 from collections.abc import Iterator
 from contextlib import contextmanager, suppress
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
-from distoxcal.device import (
-    Device,
-    Settings,
-    connect,
-    decode_image,
-    image_to_block,
-    list_serial_ports,
-    open_serial,
-    read_coefficients,
-)
-from distoxcal.device.ble_link import ClientFactory
-from distoxcal.device.family import FAMILIES, get_family
-from distoxcal.device.identity import Identity, identify
 from distoxcal.store import NotFoundError
 from distoxcal.web.errors import ApiError
 from distoxcal.web.models import Connect, Download
 from distoxcal.workflow import (
+    FAMILIES,
+    ClientFactory,
+    Device,
+    Identity,
+    LinkNotFoundError,
+    Settings,
+    Simulator,
+    check_family,
     download_into,
+    get_family,
+    list_serial_ports,
     match_instrument,
     open_calibration,
+    open_instrument,
     preflight,
-    source_from_backup,
+    read_backup,
+    restore_source,
     source_from_store,
     write,
 )
-from distoxcal.workflow.linking import (
-    LinkChoice,
-    LinkNotFoundError,
-    check_found,
-    check_not_other,
-    choose_link,
-    keep_address,
-)
-from distoxcal.workflow.matching import check_family
 
 if TYPE_CHECKING:
     from distoxcal.web.state import Workbench
@@ -191,101 +180,38 @@ class DeviceManager:
         return {"serial": list_serial_ports(), "families": list(FAMILIES)}
 
     def connect(self, req: Connect) -> dict[str, Any]:
-        """Open a connection (closing the one before) and read firmware and mode."""
+        """Open a connection (closing the one before) and read firmware and mode, by the one
+        door the command line opens it by too (:func:`distoxcal.workflow.open_instrument`)."""
         with self._lock:
             self.disconnect()
-            inst = None
-            if req.instrument_id is not None:
-                with self.workbench.store() as st:
-                    inst = st.instrument(req.instrument_id)
-            server = sim = None
-            chosen = None
-            # The family asked for, else the instrument's, else asked of the instrument on a
-            # serial port (the command line's rule, device.open_serial).
-            known = req.family or (inst.family if inst is not None and inst.family in FAMILIES
-                                   else None)
-            if known is None and req.transport != "serial":
-                raise ApiError(422, "the family of a BLE or a simulated instrument: nothing "
-                                    "over the link tells a DistoX BLE from a Cavway X1",
-                               "family")
-            if req.transport in ("serial", "ble"):
-                chosen = self._link(req, inst, known)
-                if known is None:
-                    assert chosen.port is not None
-                    dev = open_serial(chosen.port, self.settings)
-                else:
-                    dev = connect(known, port=chosen.port, ble=chosen.ble,
-                                  settings=self.settings, client_factory=CLIENT_FACTORY)
-            else:
-                assert known is not None
-                dev, server, sim = self._simulated(req, known)
-            fam_key = dev.family.key
+            simulated = req.transport == "simulated"
+            with self.workbench.store() as st:
+                try:
+                    conn = open_instrument(
+                        st, family=req.family, port=req.port if req.transport == "serial"
+                        else None, ble=req.address if req.transport == "ble" else None,
+                        transport=req.transport, instrument=req.instrument_id,
+                        simulator=Simulator(req.seed, req.shot_interval) if simulated else None,
+                        settings=self.settings, client_factory=CLIENT_FACTORY)
+                except LinkNotFoundError as e:
+                    field, what = (("port", "serial port (the list offers those found)")
+                                   if req.transport == "serial" else ("address", "BLE address"))
+                    raise ApiError(422, f"{e.reason}: fill in the {what}", field) from None
             try:
-                ident = identify(dev)
-                if inst is not None:
-                    check_family(inst, ident.family)
-                    with self.workbench.store() as st:
-                        if chosen is not None:
-                            check_found(st, chosen, ident, instrument=inst.name)
-                        if req.transport == "ble":
-                            keep_address(st, inst, dev.link.name)
-                fw = ident.firmware
-                mode = dev.calibration_mode()
+                mode = conn.device.calibration_mode()
             except BaseException:
-                dev.close()
-                if server is not None:
-                    server.stop()
+                conn.close()
                 raise
+            dev, ident = conn.device, conn.identity
+            fam_key = dev.family.key
             self.session = DeviceSession(
                 family=fam_key, transport=req.transport, device=dev, link=dev.link.name,
-                firmware=str(fw), instrument_id=req.instrument_id, identity=ident,
-                server=server, simulator=sim, calibration_mode=mode)
-            self.emit("connected", family=fam_key, link=dev.link.name, firmware=str(fw),
-                      calibration_mode=mode, identity=ident.to_dict())
+                firmware=str(ident.firmware), instrument_id=req.instrument_id, identity=ident,
+                server=conn.server, simulator=conn.simulator, calibration_mode=mode)
+            self.emit("connected", family=fam_key, link=dev.link.name,
+                      firmware=str(ident.firmware), calibration_mode=mode,
+                      identity=ident.to_dict())
             return self.status()
-
-    def _link(self, req: Connect, inst: Any, family: str | None) -> LinkChoice:
-        """The port or address asked for; left empty, the instrument's stored address, or the
-        one port or BLE instrument a scan finds (the command line's rule)."""
-        serial = req.transport == "serial"
-        given = req.port if serial else req.address
-        if given:
-            return LinkChoice(given if serial else None, None if serial else given, "given")
-        field, what = (("port", "serial port (the list offers those found)") if serial
-                       else ("address", "BLE address"))
-        # a family still to be asked of the instrument is an A3 or a DistoX2: a serial port
-        fam = get_family(family or "x310")
-        if fam.link != req.transport:
-            raise ApiError(422, f"a {fam.title} is reached by "
-                                f"{'BLE' if fam.link == 'ble' else 'a serial port'}", field)
-        try:
-            with self.workbench.store() as st:
-                return choose_link(st, fam, instrument=None if inst is None else inst.name)
-        except LinkNotFoundError as e:
-            raise ApiError(422, f"{e.reason}: fill in the {what}", field) from None
-
-    def _simulated(self, req: Connect, family: str) -> tuple[Device, Any, Any]:
-        from distoxcal.device.sim import (
-            PtyServer,
-            SimulatedInstrument,
-            fake_client_factory,
-            simulated_shots,
-        )
-
-        fam = get_family(family)
-        sim = SimulatedInstrument(fam, shots=simulated_shots(req.seed,
-                                                             two_sensors=fam.sensor_sets == 2),
-                                  shot_interval=req.shot_interval)
-        if fam.link == "serial":
-            server = PtyServer(sim).start()
-            try:
-                return connect(fam, port=server.path, settings=self.settings), server, sim
-            except BaseException:
-                server.stop()
-                raise
-        dev = connect(fam, ble=f"SIM:{fam.name}", settings=self.settings,
-                      client_factory=fake_client_factory(sim))
-        return dev, None, sim
 
     def disconnect(self) -> dict[str, Any]:
         """Close the connection, if any: a guided session running on it is paused first (its
@@ -331,20 +257,13 @@ class DeviceManager:
 
     def read_coefficients(self, store_in: int | None = None) -> dict[str, Any]:
         """The instrument's coefficients; with ``store_in``, kept as a backup of the instrument,
-        read for that calibration."""
+        read for that calibration (:func:`distoxcal.workflow.read_backup`, as ``device
+        read-coeff --store`` keeps it)."""
         with self._exclusive() as s:
-            image = read_coefficients(s.device)
-        block = image_to_block(s.family, image)
-        stored = None
-        if store_in is not None:
+            if store_in is None:
+                return read_backup(s.device, s.identity).to_dict()
             with self.workbench.store() as st:
-                cal = st.calibration(store_in)
-                inst, _ = match_instrument(st, s.identity, calibration=cal)
-                stored = st.add_backup(inst.id, block, calibration=cal.id,
-                                       origin=f"read from {s.link}", read_at=time.time()).id
-        sets = decode_image(s.family, image)
-        return {"image_hex": image.hex(), "coeff_hex": block.hex(), "backup_id": stored,
-                "sets": [{k: v.tolist() for k, v in c.items() if k != "block"} for c in sets]}
+                return read_backup(s.device, s.identity, st, calibration=store_in).to_dict()
 
     # -- download -------------------------------------------------------------------------------
     def start_download(self, req: Download) -> dict[str, Any]:
@@ -468,11 +387,8 @@ class DeviceManager:
         """Write a backup of the connected instrument back (after a backup of what it holds)."""
         s = self._session()
         with self.workbench.store() as st:
-            b = st.backup(backup_id)
-            inst = st.instrument(b.instrument_id)
-            check_family(inst, s.identity.family)
-            check_not_other(st, inst, s.identity, s.link)
-            pf = preflight(source_from_backup(st, backup_id), s.family, s.identity.firmware)
+            source, inst = restore_source(st, backup_id, s.identity, s.link)
+            pf = preflight(source, s.family, s.identity.firmware)
             with self._exclusive(), s.writing:
                 w = write(s.device, pf, store=st, instrument=inst.id,
                           restore_hint=_RESTORE_HINT)

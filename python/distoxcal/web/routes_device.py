@@ -11,10 +11,10 @@ from fastapi import APIRouter, Header, Query, Request
 from fastapi.responses import StreamingResponse
 from starlette.concurrency import run_in_threadpool
 
-from distoxcal.device import scan_ble
 from distoxcal.web.device_session import DeviceManager
 from distoxcal.web.guided_session import GuidedRunner, GuidedStart
 from distoxcal.web.models import MAX_ID, Connect, Download, Mode, Upload, UploadCheck
+from distoxcal.workflow import scan_ble
 
 __all__ = ["router"]
 

@@ -10,10 +10,10 @@ from typing import Any
 
 import uvicorn
 
-from distoxcal.device import Settings
 from distoxcal.errors import OptionError
 from distoxcal.web.app import create_app
 from distoxcal.web.security import new_token
+from distoxcal.workflow import Settings
 
 __all__ = ["HOST", "WorkbenchServer"]
 

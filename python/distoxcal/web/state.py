@@ -13,8 +13,8 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
 
-from distoxcal.device import Settings
 from distoxcal.store import Store, resolve_path
+from distoxcal.workflow import Settings
 
 __all__ = ["Workbench"]
 

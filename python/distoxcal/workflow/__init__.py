@@ -5,17 +5,48 @@ in order, with the resume state in the same transaction), one way to find the in
 command means (:mod:`~distoxcal.workflow.matching`: from the calibration, the name, the serial or
 the address; never made unless asked) and one coefficient write (:mod:`~distoxcal.workflow.
 writing`: one pre-flight with the same checks and warnings everywhere, a backup kept as a block
-read from the instrument, the write, the read-back and the restore). This package may import the
-store and the device layer; neither imports it.
+read from the instrument, the write, the read-back and the restore). One door opens the instrument
+(:mod:`~distoxcal.workflow.connecting`: the family, the link and the identity, checked against the
+store) and one reading keeps a backup (:mod:`~distoxcal.workflow.backups`). This package may import
+the store and the device layer; neither imports it. What the front ends need of the device layer
+(its settings, families, errors and coefficient images) is re-exported here: the command line and
+the workbench never import ``distoxcal.device`` (its simulator aside).
 """
 
+from distoxcal.device import (
+    FAMILIES,
+    CalibrationShot,
+    Device,
+    DeviceError,
+    Settings,
+    Version,
+    decode_image,
+    download,
+    image_to_block,
+    list_serial_ports,
+    neutral_block,
+    scan_ble,
+)
+from distoxcal.device.ble_link import ClientFactory
+from distoxcal.device.coefficients import CAVWAY_RESET_INFO
+from distoxcal.device.family import get_family
+from distoxcal.device.identity import Identity, IdentityError
+from distoxcal.device.settings import CAVWAY_MODES
+from distoxcal.workflow.backups import CoefficientsRead, read_backup, restore_source
+from distoxcal.workflow.connecting import (
+    Connection,
+    FamilyNeededError,
+    Simulator,
+    open_instrument,
+)
 from distoxcal.workflow.downloading import (
     DownloadOutcome,
     download_into,
     open_calibration,
     unused_calibration_name,
 )
-from distoxcal.workflow.matching import known_family, match_instrument
+from distoxcal.workflow.linking import LinkChoice, LinkNotFoundError
+from distoxcal.workflow.matching import check_family, known_family, match_instrument
 from distoxcal.workflow.writing import (
     MEAN_ERROR_WARNING_DEG,
     Preflight,
@@ -30,17 +61,45 @@ from distoxcal.workflow.writing import (
 )
 
 __all__ = [
+    "CAVWAY_MODES",
+    "CAVWAY_RESET_INFO",
+    "FAMILIES",
     "MEAN_ERROR_WARNING_DEG",
+    "CalibrationShot",
+    "ClientFactory",
+    "CoefficientsRead",
+    "Connection",
+    "Device",
+    "DeviceError",
     "DownloadOutcome",
+    "FamilyNeededError",
+    "Identity",
+    "IdentityError",
+    "LinkChoice",
+    "LinkNotFoundError",
     "Preflight",
+    "Settings",
+    "Simulator",
+    "Version",
     "WriteOutcome",
     "WriteRefusedError",
     "WriteSource",
+    "check_family",
+    "decode_image",
+    "download",
     "download_into",
+    "get_family",
+    "image_to_block",
     "known_family",
+    "list_serial_ports",
     "match_instrument",
+    "neutral_block",
     "open_calibration",
+    "open_instrument",
     "preflight",
+    "read_backup",
+    "restore_source",
+    "scan_ble",
     "source_from_backup",
     "source_from_file",
     "source_from_store",
