@@ -21,6 +21,8 @@ from distoxcal.result import CalibrationResult
 from distoxcal.shots import Shots
 from distoxcal.site import Site, field_at
 from distoxcal.verdict import Verdict, fit_reasons, judge
+from distoxcal.verdict_field import GroupField, direction_change_deg, group_fields, leave_out
+from distoxcal.verdict_mirror import mirrored_raw
 
 __all__ = [
     "ALGORITHMS",
@@ -264,6 +266,12 @@ def calibrate(
         notes.append(f"cross-validation skipped: {groups_n} groups, more than "
                      f"{CROSSVAL_MAX_GROUPS} (it refits once per group)")
         cv_on, off = False, f"as cross-validation is skipped for {groups_n} groups"
+    g_all, left = g, _iron_groups(shots, g, sensor_set) if algorithm in ("auto", "ml") else None
+    if left is not None:
+        g = left[1]
+        notes.append(f"{_groups_text(left[0])} left out of the fit: "
+                     f"{'its' if len(left[0]) == 1 else 'their'} field is off the other "
+                     "groups' (see the verdict's field-anomaly)")
     if algorithm == "auto":
         engine, d = _choose(shots, g, opts, family, firmware, allow_nonlinear,
                             None if cv_on else off, notes)
@@ -287,6 +295,7 @@ def calibrate(
     elif d["max_iterations"] < max_iterations:
         notes.append(f"max_iterations={max_iterations!r} is above the engine's limit: "
                      f"lowered to {d['max_iterations']}")
+    engine_used = engine
     nl = engine in ("nonlinear", "ml-nonlinear")
     engine = "ml" if engine == "ml-nonlinear" else engine
     settings: dict[str, Any] = {"nonlinear": nl}
@@ -301,14 +310,54 @@ def calibrate(
         settings.update(beta=float(beta), gamma=float(gamma))
     dip = None if field is None else field.dip_deg
 
+    changed = "" if left is None else _change(shots, g_all, engine_used, opts, d)
+
     def verdict_of(r: CalibrationResult) -> Verdict:
-        return judge(shots, r, expected_dip=dip)
+        return judge(shots, r, expected_dip=dip, left_out=() if left is None else left[0],
+                     changed=changed)
 
     # Every result carries its verdict (distoxcal.verdict): what to trust, and why not. It is
     # judged the first time it is read (it costs far more than a linear fit).
     return CalibrationResult._from_engine(d, algorithm=engine, policy=policy, groups=g,
                                           sensor_set=sensor_set, settings=settings,
                                           warnings=tuple(notes), judge=verdict_of)
+
+
+def _set_shots(shots: Shots, sensor_set: int) -> Shots:
+    return shots if sensor_set == 1 else shots.replace(raw=shots.raw2, raw2=None)
+
+
+def _iron_groups(shots: Shots, g: np.ndarray,
+                 sensor_set: int) -> tuple[list[GroupField], np.ndarray] | None:
+    """The groups whose field is off the others' (:mod:`distoxcal.verdict_field`) and the
+    groups without them, where the rest still determines the calibration; else None."""
+    one = _set_shots(shots, sensor_set)
+    if mirrored_raw(one.raw_f64, np.where((g > 0) & (one.status == 0), g, 0)):
+        return None  # a fit of mirrored frames is wrong everywhere: no group is to blame
+    named = group_fields(one.raw_f64, g, one.status)
+    kept = leave_out(one, g, named) if named else None
+    return None if kept is None else (named, kept)
+
+
+def _groups_text(named: list[GroupField]) -> str:
+    return ("group " if len(named) == 1 else "groups ") + ", ".join(
+        f"{x.group} (shots {x.numbers()})" for x in named)
+
+
+def _change(shots: Shots, g_all: np.ndarray, engine: str, opts: Mapping[str, Any],
+            d: Mapping[str, Any]) -> str:
+    """What leaving the groups out changed: the mean error, and how far directions moved."""
+    try:
+        before = _core.fit(shots.raw_f64, g_all, shots.status, bound=False,
+                           **_engine_kw(shots, engine, opts))
+    except DistoxcalError:
+        return ""
+    one = _set_shots(shots, int(opts["sensor_set"]))
+    raw = one.raw_f64[(g_all > 0) & (one.status == 0)]
+    moved = direction_change_deg(Coefficients.from_vector(before["coefficients"]).apply(raw),
+                                 Coefficients.from_vector(d["coefficients"]).apply(raw))
+    return (f": with them the mean error was {before['delta_deg']:.2f}°, "
+            f"without {d['delta_deg']:.2f}°, and directions moved by {moved:.2f}° RMS")
 
 
 def _choose(shots: Shots, g: np.ndarray, opts: Mapping[str, Any], family: str | None,

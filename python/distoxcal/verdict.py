@@ -19,7 +19,7 @@ the judge, which also gives every public name of the others.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -34,6 +34,7 @@ from distoxcal.verdict_design import (
     design_bound,
     sane,
 )
+from distoxcal.verdict_field import GroupField, field_reason, group_fields
 from distoxcal.verdict_mirror import (
     ANGLE_LIMIT,
     BAD_ROTATION_DEG,
@@ -174,7 +175,10 @@ def fit_reasons(coefficients: Mapping[str, Any] | Coefficients, dip_deg: float, 
     return out
 
 
-def _field_reason(shots: Shots, result: CalibrationResult) -> Reason | None:
+def _field_reason(shots: Shots, result: CalibrationResult,
+                  named: set[int] | frozenset[int] = frozenset()) -> Reason | None:
+    """``outlier-shots`` or ``field-anomaly`` from single shots, those of groups already
+    ``named`` by the group test aside."""
     use = (np.asarray(result.groups) > 0) & (np.asarray(shots.status) == 0)
     if not sane(result.coefficients.aG, result.coefficients.aM) or use.sum() < 8:
         return None
@@ -183,7 +187,8 @@ def _field_reason(shots: Shots, result: CalibrationResult) -> Reason | None:
     ang = gm_angle(gm)
     dev_m = np.abs(mag / _median(mag) - 1)
     dev_a = np.abs(ang - _median(ang))
-    off = (dev_m > FIELD_STRENGTH) | (dev_a > FIELD_ANGLE_DEG)
+    off = ((dev_m > FIELD_STRENGTH) | (dev_a > FIELD_ANGLE_DEG)) \
+        & ~np.isin(np.flatnonzero(use), list(named))
     count = int(off.sum())
     if count == 0:
         return None
@@ -208,7 +213,7 @@ def _field_reason(shots: Shots, result: CalibrationResult) -> Reason | None:
 
 
 def judge(shots: Shots, result: CalibrationResult, *, expected_dip: float | None = None,
-          fixes: bool = True) -> Verdict:
+          fixes: bool = True, left_out: Sequence[GroupField] = (), changed: str = "") -> Verdict:
     """The verdict on a calibration result of these shots.
 
     Parameters
@@ -222,6 +227,9 @@ def judge(shots: Shots, result: CalibrationResult, *, expected_dip: float | None
     fixes : bool
         Name the ``--axes`` changes that would unmirror mirrored frames (a dozen quick linear
         fits; only run when the frames are mirrored).
+    left_out, changed : optional
+        The groups :func:`distoxcal.calibrate` left out of the fit for their field
+        (:mod:`distoxcal.verdict_field`), and what leaving them out changed, in words.
 
     """
     if result.sensor_set == 2 and shots.raw2 is not None:
@@ -319,10 +327,18 @@ def judge(shots: Shots, result: CalibrationResult, *, expected_dip: float | None
             f"Shots {', '.join(map(str, idx[:8]))} have a reading at the sensor's limit: their "
             "value is clipped and wrong. Delete them or take them again away from magnetic "
             "disturbances.", float(len(idx)), 0.0))
+    if left_out:
+        reasons.append(field_reason(left_out, left_out=True, changed=changed))
     if not fatal and not mirrored:
-        field_reason = _field_reason(shots, result)
-        if field_reason is not None:
-            reasons.append(field_reason)
+        named = group_fields(shots.raw_f64, groups, shots.status,
+                             nonlinear=bool(result.settings.get("nonlinear")))
+        if named:
+            reasons.append(field_reason(
+                named, left_out=False, suggest=result.choice is None and result.algorithm != "ml"))
+        near_iron = {i for x in named for i in x.shots}
+        shot_reason = _field_reason(shots, result, near_iron)
+        if shot_reason is not None:
+            reasons.append(shot_reason)
     if expected_dip is not None and not fatal and math.isfinite(result.figures.dip_deg):
         diff = abs(float(result.figures.dip_deg) - float(expected_dip))
         if diff > DIP_MISMATCH_DEG:

@@ -21,7 +21,7 @@ if TYPE_CHECKING:
     from distoxcal.shots import Shots
 
 __all__ = ["ANGLE_LIMIT", "BAD_ROTATION_DEG", "MIRROR_LIMIT", "angle_consistency", "axis_fixes",
-           "frame_rotation_deg", "turn_agreement"]
+           "frame_rotation_deg", "mirrored_raw", "turn_agreement"]
 
 MIRROR_LIMIT = 0.0
 """Agreement of the senses in which G and M turn within roll groups below which the frames are
@@ -106,6 +106,18 @@ def angle_consistency(raw: np.ndarray) -> float | None:
         variants.append(_angle_spread(g, mi))
     best = min(variants)
     return spread / best if best > 0 else None
+
+
+def mirrored_raw(raw: np.ndarray, groups: np.ndarray) -> bool:
+    """Whether the raw shots alone say the frames are mirrored (:func:`turn_agreement` below
+    :data:`MIRROR_LIMIT` or :func:`angle_consistency` above :data:`ANGLE_LIMIT`)."""
+    if not np.all(np.isfinite(raw)):
+        return False
+    agree = turn_agreement(raw, groups)
+    if agree is not None and agree < MIRROR_LIMIT:
+        return True
+    steady = angle_consistency(raw[np.asarray(groups) > 0])
+    return steady is not None and steady > ANGLE_LIMIT
 
 
 def frame_rotation_deg(a_g: np.ndarray, a_m: np.ndarray) -> tuple[float, float]:

@@ -191,7 +191,9 @@ def test_field_anomaly_from_iron_near_several_shots() -> None:
     r = _calibrate(shots, "ml")
     assert r.verdict is not None and "field-anomaly" in r.verdict.codes
     reason = next(x for x in r.verdict.reasons if x.code == "field-anomaly")
-    assert "11, 12, 13, 14, 15, 16" in reason.text
+    # Shots 11 to 16 are most of groups 3 and 4: both are named, and left out by ml.
+    assert "group 4 (shots 13, 14, 15, 16)" in reason.text
+    assert "group 3 (shots 9, 10, 11, 12)" in reason.text and "left out" in reason.text
 
 
 def test_verdict_round_trips_in_the_result_json() -> None:
@@ -364,3 +366,36 @@ def test_the_simulated_cavway_reads_one_field_in_both_sets() -> None:
     assert abs(one.figures.dip_deg - two.figures.dip_deg) < 0.5
     caver = Caver(4302, two_sensors=True)
     assert caver.second is not None and caver.second.dip == caver.truth.dip
+
+
+@pytest.mark.parametrize("path", GOOD, ids=lambda p: f"{p.parent.name}/{p.name}")
+def test_no_station_of_a_good_set_is_near_iron(path: Path) -> None:
+    """Each group's field against the fit of the others: the real sets' groups hold within
+    a third of the limits in strength and dip (LWB-RR1: 1.4% of 1.5%, the closest)."""
+    from distoxcal.calibrate import resolve_groups
+    from distoxcal.verdict_field import GROUP_DIP_DEG, GROUP_STRENGTH, group_fields
+
+    shots = distoxcal.load(path)
+    _, g = resolve_groups(shots, None)
+    assert group_fields(shots.raw_f64, g, shots.status) == []
+    assert GROUP_STRENGTH == 0.015 and GROUP_DIP_DEG == 1.75
+
+
+def test_a_station_near_iron_is_named_and_left_out() -> None:
+    """One group with |M| 4% stronger and the dip 2.5° steeper: linear keeps TopoDroid's
+    numbers and names it (doubtful); auto and ml leave it out and say what that changed, and
+    their calibration is then better than linear's."""
+    sim = simulate(4310, sigma_g=30, sigma_m=60, point=0.2, iron=[(6, 0.04, 2.5)])
+    lin = _calibrate(sim.shots, "linear")
+    assert lin.verdict is not None and lin.verdict.level == "doubtful"
+    (reason,) = [x for x in lin.verdict.reasons if x.code == "field-anomaly"]
+    assert "group 6 (shots 21, 22, 23, 24)" in reason.text and "--algorithm auto" in reason.text
+    assert lin.groups.tolist() == sim.shots.groups.tolist()  # TopoDroid's fit, all shots
+    for algorithm in ("auto", "ml"):
+        r = _calibrate(sim.shots, algorithm)
+        assert r.verdict is not None and r.verdict.level == "good", r.verdict.text()
+        (reason,) = [x for x in r.verdict.reasons if x.code == "field-anomaly"]
+        assert "group 6 (shots 21, 22, 23, 24)" in reason.text and "left out" in reason.text
+        assert "directions moved by" in reason.text
+        assert np.all(r.groups[20:24] == 0) and np.all(r.groups[sim.shots.groups != 6] > 0)
+        assert sim.score(r.angles(sim.test_raw)) < 0.8 * sim.score(lin.angles(sim.test_raw))
