@@ -23,6 +23,7 @@ from distoxcal.site import Site, field_at
 from distoxcal.verdict import Verdict, fit_reasons, judge
 from distoxcal.verdict_field import GroupField, direction_change_deg, group_fields, leave_out
 from distoxcal.verdict_mirror import mirrored_raw
+from distoxcal.verdict_model import nonlinearity_of
 
 __all__ = [
     "ALGORITHMS",
@@ -311,10 +312,13 @@ def calibrate(
     dip = None if field is None else field.dip_deg
 
     changed = "" if left is None else _change(shots, g_all, engine_used, opts, d)
+    accepts: tuple[bool | None, str] = (None, "no instrument given")
+    if family is not None or allow_nonlinear:
+        accepts = nonlinear_allowed(family, firmware, allow_nonlinear=allow_nonlinear)
 
     def verdict_of(r: CalibrationResult) -> Verdict:
         return judge(shots, r, expected_dip=dip, left_out=() if left is None else left[0],
-                     changed=changed)
+                     changed=changed, nonlinear=accepts)
 
     # Every result carries its verdict (distoxcal.verdict): what to trust, and why not. It is
     # judged the first time it is read (it costs far more than a linear fit).
@@ -436,6 +440,14 @@ def _choose(shots: Shots, g: np.ndarray, opts: Mapping[str, Any], family: str | 
         scores[n]["verdict"] = "bad"
     if bad and len(bad) < len(rated):
         rated = [(n, r) for n, r in rated if n not in bad]
+    # Non-linear terms where the instrument accepts them and a linear model is too simple.
+    test = (nonlinearity_of(fits["linear"], fits["nonlinear"], g, shots.status)
+            if "linear" in fits and "nonlinear" in fits else None)
+    curved = [(n, r) for n, r in rated if n in ("nonlinear", "ml-nonlinear")]
+    if test is not None and test.too_simple and curved:
+        rated = curved
+        why = (f"{why}; non-linear terms, as a linear model is too simple (F ratio "
+               f"{test.ratio:.1f} over {test.limit:.0f})")
     if not rated:
         # The shots cannot be calibrated at all: say why, as the algorithms do.
         raise failures[0]

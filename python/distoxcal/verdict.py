@@ -44,6 +44,7 @@ from distoxcal.verdict_mirror import (
     frame_rotation_deg,
     turn_agreement,
 )
+from distoxcal.verdict_model import model_reason, nonlinearity
 from distoxcal.verdict_values import LEVELS, Reason, Verdict, _median
 
 if TYPE_CHECKING:
@@ -213,7 +214,8 @@ def _field_reason(shots: Shots, result: CalibrationResult,
 
 
 def judge(shots: Shots, result: CalibrationResult, *, expected_dip: float | None = None,
-          fixes: bool = True, left_out: Sequence[GroupField] = (), changed: str = "") -> Verdict:
+          fixes: bool = True, left_out: Sequence[GroupField] = (), changed: str = "",
+          nonlinear: tuple[bool | None, str] = (None, "no instrument given")) -> Verdict:
     """The verdict on a calibration result of these shots.
 
     Parameters
@@ -230,6 +232,9 @@ def judge(shots: Shots, result: CalibrationResult, *, expected_dip: float | None
     left_out, changed : optional
         The groups :func:`distoxcal.calibrate` left out of the fit for their field
         (:mod:`distoxcal.verdict_field`), and what leaving them out changed, in words.
+    nonlinear : (bool or None, str)
+        Whether the instrument accepts non-linear terms (None: no instrument given) and why,
+        for ``model-too-simple``'s way out.
 
     """
     if result.sensor_set == 2 and shots.raw2 is not None:
@@ -336,6 +341,11 @@ def judge(shots: Shots, result: CalibrationResult, *, expected_dip: float | None
             reasons.append(field_reason(
                 named, left_out=False, suggest=result.choice is None and result.algorithm != "ml"))
         near_iron = {i for x in named for i in x.shots}
+        if not result.settings.get("nonlinear"):
+            clean = np.where(np.isin(groups, [x.group for x in named]), 0, groups)
+            test = nonlinearity(shots.raw_f64, clean, shots.status)
+            if test is not None and test.too_simple:
+                reasons.append(model_reason(test, *nonlinear))
         shot_reason = _field_reason(shots, result, near_iron)
         if shot_reason is not None:
             reasons.append(shot_reason)

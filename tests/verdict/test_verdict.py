@@ -49,7 +49,10 @@ def _calibrate(shots: Any, algorithm: str, **kw: Any) -> CalibrationResult:
         return distoxcal.calibrate(shots, algorithm=algorithm, **kw)
 
 
-@pytest.mark.parametrize("path", GOOD, ids=lambda p: f"{p.parent.name}/{p.name}")
+LINEAR_GOOD = [p for p in GOOD if p.parent.name != "nonlinear"]
+
+
+@pytest.mark.parametrize("path", LINEAR_GOOD, ids=lambda p: f"{p.parent.name}/{p.name}")
 @pytest.mark.parametrize("algorithm", ALGORITHMS)
 def test_real_and_clean_sets_are_good(path: Path, algorithm: str) -> None:
     r = _calibrate(path, algorithm)
@@ -399,3 +402,22 @@ def test_a_station_near_iron_is_named_and_left_out() -> None:
         assert "directions moved by" in reason.text
         assert np.all(r.groups[20:24] == 0) and np.all(r.groups[sim.shots.groups != 6] > 0)
         assert sim.score(r.angles(sim.test_raw)) < 0.8 * sim.score(lin.angles(sim.test_raw))
+
+
+def test_a_model_too_simple_is_doubtful_and_names_the_way_out() -> None:
+    """The synthetic non-linear set (true non-linear terms 0.038, 0.030, 0.005): its linear
+    calibration is 0.53° off the truth and was judged good. Without an instrument, auto cannot
+    use non-linear terms: doubtful, naming --instrument; with a DistoX2 of firmware 2.5 auto
+    uses them and it is good (0.12° off the truth)."""
+    path = DATA / "synthetic/nonlinear/calib.csv"
+    for algorithm in ALGORITHMS:
+        r = _calibrate(path, algorithm)
+        assert r.verdict is not None and r.verdict.level == "doubtful"
+        assert r.verdict.codes == ("model-too-simple",), r.verdict.text()
+        assert "--instrument" in r.verdict.reasons[0].text
+    r = _calibrate(path, "auto", family="distox2", firmware="2.5")
+    assert r.settings["nonlinear"] and r.verdict is not None and r.verdict.level == "good"
+    r = _calibrate(path, "linear", family="distox2", firmware="2.1")
+    assert r.verdict is not None and "update its firmware" in r.verdict.reasons[0].text
+    r = _calibrate(path, "nonlinear")
+    assert r.verdict is not None and r.verdict.level == "good" and r.verdict.reasons == ()

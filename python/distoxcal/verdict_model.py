@@ -1,0 +1,99 @@
+"""A model too simple: a sensor whose non-linearity a linear calibration cannot follow.
+
+An accelerometer that is not quite linear (Heeb's quadratic G term, ``calibration.md`` 4.1)
+leaves a linear calibration errors with a pattern of their own: they grow with the square of
+each axis's reading, where noise is the same in every orientation. :func:`nonlinearity` fits
+the shots both ways (Heeb's linear and non-linear algorithms, as TopoDroid computes them) and
+measures how much of the linear fit's error the three non-linear terms take away, against what
+three more unknowns would take away from noise alone (an F ratio: about 1 for noise, in practice
+below 1 here because the shots' errors are not independent).
+
+The limit, :data:`NONLINEAR_LIMIT`, lies above every linear instrument here and below the
+sensors whose linear calibration is half a degree off (see the README's "The verdict").
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from distoxcal.verdict_values import Reason
+
+__all__ = ["NONLINEAR_LIMIT", "Nonlinearity", "model_reason", "nonlinearity", "nonlinearity_of"]
+
+NONLINEAR_LIMIT = 5.0
+"""The F ratio above which the non-linear terms explain more than noise could: simulated
+linear sensors (noise of 30 and 60 counts, 0.2° pointing) stay under 0.5, the real sets here
+under 3.3 (LWB-RR1, 1.5 for distox2-a); a sensor with non-linear terms of 0.01 whose linear
+calibration is over 0.5° off comes out at 5.6 and more, one of 0.03 at 15 on average."""
+
+
+@dataclass(frozen=True)
+class Nonlinearity:
+    """The F ratio of the non-linear terms, and its limit."""
+
+    ratio: float
+    limit: float = NONLINEAR_LIMIT
+
+    @property
+    def too_simple(self) -> bool:
+        """Whether a linear calibration is a model too simple for these shots."""
+        return bool(self.ratio > self.limit)
+
+
+def _sum_sq(d: Mapping[str, Any]) -> tuple[float, int]:
+    e = np.asarray(d["shot_errors_deg"], dtype=np.float64)
+    e = e[np.isfinite(e)]
+    return float(np.sum(e * e)), len(e)
+
+
+def nonlinearity_of(linear: Mapping[str, Any], nonlinear: Mapping[str, Any],
+                    groups: np.ndarray, status: np.ndarray) -> Nonlinearity | None:
+    """The F ratio from a linear and a non-linear fit of the same shots (``_core.fit``'s
+    dicts); None where there are too few shots to tell."""
+    lin, n = _sum_sq(linear)
+    nl, _ = _sum_sq(nonlinear)
+    use = (np.asarray(groups) > 0) & (np.asarray(status) == 0)
+    k = len(np.unique(np.asarray(groups)[use]))
+    # Each shot's error has two degrees of freedom; each group's direction takes two, the
+    # calibration 24 and the non-linear terms 3.
+    dof = 2 * n - 2 * k - 27
+    if dof < 10 or not nl > 0 or not np.isfinite(lin):
+        return None
+    return Nonlinearity(max(lin - nl, 0.0) / 3.0 / (nl / dof))
+
+
+def nonlinearity(raw: np.ndarray, groups: np.ndarray, status: np.ndarray) -> Nonlinearity | None:
+    """:func:`nonlinearity_of` the shots' own two Heeb fits."""
+    from distoxcal import _core
+
+    try:
+        fits = [_core.fit(raw, groups, status, algorithm=a, bound=False)
+                for a in ("linear", "nonlinear")]
+    except Exception:  # shots that cannot be fitted are judged elsewhere
+        return None
+    return nonlinearity_of(fits[0], fits[1], groups, status)
+
+
+def model_reason(test: Nonlinearity, accepted: bool | None, why: str) -> Reason:
+    """``model-too-simple``: the test failed for a linear calibration. ``accepted`` and
+    ``why`` are what the instrument registry says of non-linear terms (None: no instrument)."""
+    head = (f"The calibration's errors follow the pattern a not quite linear accelerometer "
+            f"leaves (its non-linear terms take away {test.ratio:.0f} times what noise alone "
+            f"would; limit {test.limit:.0f}), which a linear calibration cannot follow: "
+            "directions can be half a degree or more off where the error looks small.")
+    if accepted:
+        out = (f" This instrument accepts non-linear terms ({why}): compute with --algorithm "
+               "nonlinear, or auto, which uses them when this test fails.")
+    elif accepted is None:
+        out = (" If your instrument accepts non-linear terms (a DistoX2 from firmware 2.3, a "
+               "DistoX BLE), name it (--instrument NAME, or --family and --firmware) or give "
+               "--allow-nonlinear, and auto uses them; if it does not, ask its maker for a "
+               "firmware that does.")
+    else:
+        out = (f" This instrument cannot use them ({why}): update its firmware to one that "
+               "accepts non-linear terms (a DistoX2 from 2.3), then compute again.")
+    return Reason("model-too-simple", "doubtful", head + out, test.ratio, test.limit)
