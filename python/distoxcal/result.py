@@ -259,6 +259,36 @@ class CalibrationResult:
         """The same result with more warnings (and the same verdict, judged when asked)."""
         return dataclasses.replace(self, warnings=(*self.warnings, *more))
 
+    def options(self) -> dict[str, Any]:
+        """The options of :func:`distoxcal.calibrate` this result was computed with, so that
+        ``calibrate(shots, **result.options())`` computes it again from the same shots: the
+        algorithm (the one ``auto`` chose), the groups as the array it fitted, ``eps`` and
+        ``max_iterations`` as the engine ran them, the sensor set, the algorithm's own settings
+        (``nonlinear``, ``loss``, ``f_scale``, ``outlier_threshold`` of ml; ``beta``, ``gamma``
+        of min) and the axis maps and site it was computed with.
+
+        Examples
+        --------
+        >>> import distoxcal
+        >>> shots = distoxcal.load("tests/data/real/distox2-a.csv")
+        >>> r = distoxcal.calibrate(shots, algorithm="ml", loss="huber", groups="four")
+        >>> again = distoxcal.calibrate(shots, **r.options())
+        >>> again.coefficients.block == r.coefficients.block, r.options()["loss"]
+        (True, 'huber')
+
+        """
+        s = self.settings
+        out: dict[str, Any] = {"algorithm": self.algorithm, "groups": np.asarray(self.groups),
+                               "eps": self.eps, "max_iterations": self.max_iterations,
+                               "sensor_set": self.sensor_set}
+        if self.algorithm == "ml":
+            out["nonlinear"] = bool(s.get("nonlinear", False))
+            out.update({k: s[k] for k in ("loss", "f_scale", "outlier_threshold") if k in s})
+        elif self.algorithm == "min":
+            out.update({k: s[k] for k in ("beta", "gamma") if k in s})
+        out.update({k: s[k] for k in ("axes", "axes2", "site", "date") if k in s})
+        return out
+
     # -- status, scipy style ------------------------------------------------------------------
     @property
     def success(self) -> bool:

@@ -147,15 +147,8 @@ def run_crossval(args: argparse.Namespace) -> int:
 
     with open_store(args) as st:
         cal, shots, r = latest(st, args.name, args.instrument)
-    opts: dict[str, Any] = {"algorithm": r.algorithm, "groups": r.groups, "eps": r.eps,
-                            "max_iterations": r.max_iterations, "sensor_set": r.sensor_set}
-    for k in ("loss", "f_scale", "beta", "gamma"):
-        if k in r.settings:
-            opts[k] = r.settings[k]
-    if r.algorithm == "ml":
-        opts["nonlinear"] = bool(r.settings.get("nonlinear", False))
     t0 = time.perf_counter()
-    cv = cross_validate(shots, **opts)
+    cv = cross_validate(shots, **r.options())
     ms = (time.perf_counter() - t0) * 1e3
     if args.json:
         print_json({**cv, "milliseconds": ms})

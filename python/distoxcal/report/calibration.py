@@ -46,13 +46,7 @@ def report_data(shots: Shots, result: CalibrationResult, *, title: str | None = 
         from distoxcal.calibrate import cross_validate
         from distoxcal.result import CrossValidation
 
-        opts: dict[str, Any] = {"algorithm": result.algorithm, "groups": result.groups,
-                                "sensor_set": result.sensor_set, "eps": result.eps,
-                                "max_iterations": result.max_iterations}
-        for k in ("nonlinear", "loss", "f_scale", "beta", "gamma"):
-            if k in result.settings and (k != "nonlinear" or result.algorithm == "ml"):
-                opts[k] = result.settings[k]
-        cv = cross_validate(shots, **opts)
+        cv = cross_validate(shots, **result.options())
         if cv["crossval"] is not None:  # None where it cannot run (too few groups)
             result = dataclasses.replace(result, crossval=CrossValidation(
                 logo=cv["crossval"], in_sample=cv["in_sample"]))

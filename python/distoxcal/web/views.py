@@ -185,16 +185,7 @@ def crossval_figures(stored: StoredResult, table: ShotTable) -> dict[str, Any]:
             sets.append({"sensor_set": r.sensor_set, "in_sample": _spread(r.crossval.in_sample),
                          "crossval": _spread(r.crossval)})
             continue
-        st = dict(r.settings)
-        kw: dict[str, Any] = {}
-        if r.algorithm == "ml":
-            kw = {k: st[k] for k in ("loss", "f_scale", "outlier_threshold") if k in st}
-            kw["nonlinear"] = bool(st.get("nonlinear", False))
-        if r.algorithm == "min":
-            kw = {k: st[k] for k in ("beta", "gamma") if k in st}
-        again = distoxcal.calibrate(shots, algorithm=r.algorithm, groups=np.asarray(r.groups),
-                                    eps=max(r.eps, 1e-6), max_iterations=max(r.max_iterations, 10),
-                                    sensor_set=r.sensor_set, crossval=True, **kw)
+        again = distoxcal.calibrate(shots, **r.options(), crossval=True)
         reproduced = reproduced and again.coefficients.block == r.coefficients.block
         sets.append({"sensor_set": r.sensor_set, "in_sample": _spread(None if again.crossval is None
                                                      else again.crossval.in_sample),
