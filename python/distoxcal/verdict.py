@@ -34,7 +34,7 @@ from distoxcal.verdict_design import (
     design_bound,
     sane,
 )
-from distoxcal.verdict_field import GroupField, field_reason, group_fields
+from distoxcal.verdict_field import GroupField, field_reason, group_fields, sensor_sets_reason
 from distoxcal.verdict_mirror import (
     ANGLE_LIMIT,
     BAD_ROTATION_DEG,
@@ -237,6 +237,8 @@ def judge(shots: Shots, result: CalibrationResult, *, expected_dip: float | None
         for ``model-too-simple``'s way out.
 
     """
+    raw2 = shots.raw2_f64
+    both = None if raw2 is None else (shots.raw_f64, raw2)
     if result.sensor_set == 2 and shots.raw2 is not None:
         shots = shots.replace(raw=shots.raw2, raw2=None)
     groups = np.asarray(result.groups)
@@ -349,6 +351,11 @@ def judge(shots: Shots, result: CalibrationResult, *, expected_dip: float | None
         shot_reason = _field_reason(shots, result, near_iron)
         if shot_reason is not None:
             reasons.append(shot_reason)
+    if both is not None and not fatal and not mirrored:
+        sets = sensor_sets_reason(*both, groups, shots.status,
+                                  nonlinear=bool(result.settings.get("nonlinear")))
+        if sets is not None:
+            reasons.append(sets)
     if expected_dip is not None and not fatal and math.isfinite(result.figures.dip_deg):
         diff = abs(float(result.figures.dip_deg) - float(expected_dip))
         if diff > DIP_MISMATCH_DEG:

@@ -32,8 +32,9 @@ if TYPE_CHECKING:
     from distoxcal.shots import Shots
 
 __all__ = ["GROUP_DIP_DEG", "GROUP_GRAVITY", "GROUP_STRENGTH", "MIN_FIELD_GROUPS",
-           "MIN_GROUPS_LEFT", "NOISE_FACTOR", "GroupField", "direction_change_deg",
-           "field_reason", "group_fields", "leave_out"]
+           "MIN_GROUPS_LEFT", "NOISE_FACTOR", "SENSOR_DIP_DEG", "GroupField",
+           "direction_change_deg", "field_reason", "group_fields", "leave_out",
+           "sensor_sets_reason"]
 
 GROUP_STRENGTH = 0.015
 """Relative deviation of a group's mean |M| from the other groups' below which it is never
@@ -268,3 +269,58 @@ def field_reason(named: Sequence[GroupField], *, left_out: bool, changed: str = 
                   f"can be off by a degree or more where the error looks small. Take "
                   f"{'that direction' if one else 'those directions'} again away from metal."
                   + how, worst, 1.0)
+
+
+SENSOR_DIP_DEG = 1.0
+"""Difference of the two sensor sets' calibrated dips (degrees) below which it is never named:
+both sets read one field, and a good calibration's dip holds to a few tenths of a degree (the
+simulated Cavway's two sets: within 0.1°)."""
+
+
+def sensor_sets_reason(raw: np.ndarray, raw2: np.ndarray, groups: np.ndarray,
+                       status: np.ndarray, *, nonlinear: bool = False) -> Reason | None:
+    """``sensor-sets-disagree`` where the two sensor sets of one instrument (a Cavway X1) see
+    different fields: their dips, or their groups' strengths, differ by more than the noise
+    allows (limits: :data:`NOISE_FACTOR` standard errors, at least :data:`SENSOR_DIP_DEG` and
+    :data:`GROUP_STRENGTH`). Both fitted alike (Heeb's, as TopoDroid), so the test does not
+    depend on the algorithm."""
+    groups = np.asarray(groups, dtype=np.int64)
+    use = (groups > 0) & (np.asarray(status) == 0)
+    if use.sum() < 8:
+        return None
+    algorithm = "nonlinear" if nonlinear else "linear"
+    one = _fields(np.ascontiguousarray(raw, dtype=np.float64), groups, status, algorithm)
+    two = _fields(np.ascontiguousarray(raw2, dtype=np.float64), groups, status, algorithm)
+    if one is None or two is None:
+        return None
+    (mag1, dip1, _), (mag2, dip2, _) = _measures(one[use]), _measures(two[use])
+    n = int(use.sum())
+    d1, d2 = _median(dip1), _median(dip2)
+    se = math.sqrt(float(np.var(dip1) + np.var(dip2)) / n)
+    dip_limit = max(SENSOR_DIP_DEG, NOISE_FACTOR * se)
+    # The same field's strength, station by station: each set's groups relative to its median.
+    ks = np.unique(groups[use])
+    rel = np.array([_median(mag1[groups[use] == k]) / _median(mag1)
+                    - _median(mag2[groups[use] == k]) / _median(mag2) for k in ks])
+    noise = math.sqrt(float(np.var(mag1 / _median(mag1)) + np.var(mag2 / _median(mag2))))
+    size = float(np.median(np.unique(groups[use], return_counts=True)[1]))
+    strength_limit = max(GROUP_STRENGTH, NOISE_FACTOR * noise / math.sqrt(size))
+    worst = int(np.argmax(np.abs(rel))) if len(rel) else 0
+    off_dip = abs(d1 - d2) > dip_limit
+    off_strength = len(rel) > 0 and abs(rel[worst]) > strength_limit
+    if not (off_dip or off_strength):
+        return None
+    what = []
+    if off_dip:
+        what.append(f"a dip of {d1:.1f}° in sensor set 1 and {d2:.1f}° in set 2 (limit "
+                    f"{dip_limit:.1f}° apart)")
+    if off_strength:
+        what.append(f"a field {abs(rel[worst]):.1%} apart in strength at group {int(ks[worst])} "
+                    f"(limit {strength_limit:.1%})")
+    return Reason("sensor-sets-disagree", "doubtful",
+                  f"The instrument's two sensor sets see different fields at one site: "
+                  f"{' and '.join(what)}. Both read the same Earth, so one set's sensor is "
+                  "faulty, miswired (--axes2) or near a magnet in the instrument. Check both "
+                  "against a few surveyed directions (distoxcal check-targets) before writing.",
+                  max(abs(d1 - d2) / dip_limit, abs(rel[worst]) / strength_limit
+                      if len(rel) else 0.0), 1.0)

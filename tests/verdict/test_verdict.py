@@ -421,3 +421,29 @@ def test_a_model_too_simple_is_doubtful_and_names_the_way_out() -> None:
     assert r.verdict is not None and "update its firmware" in r.verdict.reasons[0].text
     r = _calibrate(path, "nonlinear")
     assert r.verdict is not None and r.verdict.level == "good" and r.verdict.reasons == ()
+
+
+def test_two_sensor_sets_that_see_different_fields_are_doubtful() -> None:
+    """A second sensor set whose field dips 5° less than the first's (what the simulator's
+    second truth drew before, by up to 14°): one set is faulty, and the verdict of either says
+    so; the simulated Cavway's own two sets agree."""
+    sim = simulate(4330, two_sensors=True)
+    assert sim.second is not None
+    for s in (1, 2):
+        r = _calibrate(sim.shots, "linear", sensor_set=s)
+        assert r.verdict is not None and r.verdict.level == "good", r.verdict.text()
+    f = sim.truth.fields(sim.shots.raw_f64)
+    g = f[:, :3] / np.linalg.norm(f[:, :3], axis=1, keepdims=True)
+    m = f[:, 3:] / np.linalg.norm(f[:, 3:], axis=1, keepdims=True)
+    axis = np.cross(g, m)
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    t = np.radians(5.0)  # turn m away from g: the angle between them grows, the dip shrinks
+    along = axis * np.sum(axis * m, axis=1, keepdims=True)
+    m2 = m * np.cos(t) + np.cross(axis, m) * np.sin(t) + along * (1 - np.cos(t))
+    raw2 = np.rint(sim.second.raw(g, m2)).astype(np.int64)
+    shots = sim.shots.replace(raw2=raw2)
+    for s in (1, 2):
+        r = _calibrate(shots, "linear", sensor_set=s)
+        assert r.verdict is not None and r.verdict.level == "doubtful"
+        (reason,) = [x for x in r.verdict.reasons if x.code == "sensor-sets-disagree"]
+        assert "a dip of" in reason.text and "in set 2" in reason.text
