@@ -192,7 +192,7 @@ def session(seed: int, target: float, case: str) -> dict[str, Any]:
             "coverage": at_rule["coverage"],
             "cov_shots": None if at_cov is None else at_cov["shots"],
             "cov_true": None if at_cov is None else at_cov["true"],
-            "mistakes": [m for m in named if m[0] != "doubled-roll"], "doubled": doubled,
+            "mistakes": named, "doubled": doubled,
             "false": false, "late": late, "times": times, "true_angle": dev,
             "angle_fault": fault, "clean": clean}
 

@@ -21,7 +21,7 @@ from distoxcal.shots import Shots
 if TYPE_CHECKING:
     from distoxcal.result import CalibrationResult
 
-__all__ = ["WARN_BELOW", "CoverageReport", "coverage", "disc_images"]
+__all__ = ["WARN_BELOW", "CoverageReport", "coverage", "disc_images", "raw_coverage"]
 
 WARN_BELOW = 95.0
 """Coverage (percent) below which TopoDroid warns before writing coefficients."""
@@ -58,6 +58,14 @@ class CoverageReport:
         """The percentages."""
         return {"raw": self.raw, "calibrated": self.calibrated, "g": self.g, "m": self.m,
                 "roll": self.roll}
+
+
+def raw_coverage(shots: Shots) -> float:
+    """TopoDroid's angle coverage (percent) of the raw shots in their own groups, alone: the
+    figure :attr:`CoverageReport.raw` and its warning give, without the other four (the live
+    guidance asks for it at every shot)."""
+    pct, _ = _core.coverage(shots.raw_f64, shots.groups, shots.status, "raw")
+    return float(pct)
 
 
 def coverage(shots: Shots, result: CalibrationResult | None = None) -> CoverageReport:

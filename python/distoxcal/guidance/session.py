@@ -35,6 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from distoxcal.coverage import raw_coverage
 from distoxcal.errors import OptionError
 from distoxcal.guidance.checks import (
     UNFITTED_K,
@@ -327,7 +328,12 @@ class Guide:
         elif event == "delete":
             self._history = [h for h in self._history if h[0] < n] + (
                 [bound_point(n, fit)] if fit is not None else [])
-        stop = stop_status(fit, group_status, self.target, len(self._shots))
+        cover = None
+        if fit is not None:
+            in_fit = Shots.from_arrays(np.rint(raw).astype(np.int64), groups=groups,
+                                       status=[1 if i in held else 0 for i in range(len(raw))])
+            cover = raw_coverage(in_fit)
+        stop = stop_status(fit, group_status, self.target, len(self._shots), cover)
         keys = {(p.code, p.shots) for p in problems}
         named = {p.shots[0] for p in problems if p.code != "doubled-roll"}
         if event == "shot":

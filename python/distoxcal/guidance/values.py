@@ -133,7 +133,8 @@ class FitStatus:
 
 @dataclass(frozen=True)
 class StopStatus:
-    """The stop rule: whether it holds, and each of its three conditions with what is missing."""
+    """The stop rule (:mod:`distoxcal.guidance.stop`): whether it holds, and each of its four
+    conditions (the bound, the groups, the verdict, the angle coverage) with what is missing."""
 
     ready: bool
     bound_ok: bool
@@ -141,11 +142,16 @@ class StopStatus:
     verdict_ok: bool
     consistent_groups: int
     text: str
+    coverage_ok: bool = False
+    coverage: float | None = None
+    """TopoDroid's angle coverage of the kept shots, percent (None before the running fit)."""
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dict."""
         return {"ready": self.ready, "bound_ok": self.bound_ok, "groups_ok": self.groups_ok,
                 "verdict_ok": self.verdict_ok, "consistent_groups": self.consistent_groups,
+                "coverage_ok": self.coverage_ok,
+                "coverage": None if self.coverage is None else round(self.coverage, 2),
                 "text": self.text}
 
 

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from distoxcal.guidance.design import DIRECTIONS, Direction
 
-__all__ = ["direction_words", "doubled_roll_words", "enough_words", "missing_words",
-           "new_direction_words", "roll_words"]
+__all__ = ["coverage_words", "direction_words", "doubled_roll_words", "enough_words",
+           "missing_words", "new_direction_words", "roll_words"]
 
 
 def direction_words(d: int | None) -> str:
@@ -65,11 +65,17 @@ def new_direction_words(d: Direction, free: list[float], *, first: bool = False,
             f"the first shot's; free: {heads}), any roll")
 
 
-def enough_words(target: float, good: int) -> str:
+def enough_words(target: float, good: int, coverage: float) -> str:
     """The stop's words: what the target bounds (an RMS error over all directions, 19
     calibrations in 20) and what it does not (the largest error in any one direction)."""
     return (f"enough: the RMS direction error over all directions is within {target:g} deg "
             "19 times in 20, and the error expected in the worst-determined direction is "
-            f"within it too; {good} groups are complete and consistent, and the verdict is "
-            "good. The target bounds an RMS error, not the largest: a single direction can "
-            "err more")
+            f"within it too; {good} groups are complete and consistent, the verdict is good, "
+            f"and the angle coverage is {coverage:.1f}%. The target bounds an RMS error, not "
+            "the largest: a single direction can err more")
+
+
+def coverage_words(coverage: float) -> str:
+    """What the stop still needs of the angle coverage."""
+    return (f"the angle coverage is {coverage:.1f}%, below the 95% a write asks for (the "
+            "missing directions below)")
