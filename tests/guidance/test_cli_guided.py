@@ -78,7 +78,12 @@ def test_device_calibrate_a_whole_session(family: str, tmp_path: Path,
                           "--add-instrument", "--calib", "c1", "--yes", "--json",
                           "--db", str(db)])
     _check_written(d, sim, caver, db, before)
-    assert d["shots"] <= 56 and d["guidance"]["stop"]["ready"]
+    assert d["shots"] <= 64 and d["guidance"]["stop"]["ready"]
+    # one rule for enough: a session stopped by it meets no coverage warning at the write
+    # (it stopped at 30 shots, and the write then warned "angle coverage 67.6% is below 95%")
+    stop = d["guidance"]["stop"]
+    assert stop["coverage_ok"] and stop["coverage"] >= 95.0 and "coverage" in stop["text"]
+    assert not [w for w in d["preflight"]["warnings"] if "coverage" in w], d["preflight"]
 
 
 def test_a_bad_result_is_never_written_with_yes_alone(tmp_path: Path,
@@ -247,9 +252,14 @@ def test_a_result_whose_bound_is_above_the_target_says_so(tmp_path: Path,
                                                            monkeypatch: pytest.MonkeyPatch,
                                                            capsys: pytest.CaptureFixture[str]
                                                            ) -> None:
-    # The README's simulated session (seed 3, a shot moved 5 deg at shot 22, a DistoX2 whose
-    # firmware takes non-linear terms): the stop rule holds under the running fit, and auto then
-    # chooses a non-linear fit, whose 27 coefficients leave a larger bound than the target.
+    # The stop rule holds under the running fit, and auto then chooses a fit whose bound is
+    # above the target (a non-linear one: its 27 coefficients leave a larger bound). The
+    # README's session (seed 3, a shot moved 5 deg at shot 22) met it when the stop came at 30
+    # shots; asked for the coverage too, it stops at some 50, where auto chooses linear (no
+    # bound): the result's bound is stood in for, as a non-linear one's was (0.351).
+    from distoxcal.workflow import guided
+
+    monkeypatch.setattr(guided, "_result_bound", lambda stored: (0.259, 0.351))
     caver = Caver(3, mistakes=[Mistake("moved", 22, 5.0)])
     sim = SimulatedInstrument("x310", shots=caver, shot_interval=INTERVAL, retransmit=0.05)
     db = tmp_path / "s.db"

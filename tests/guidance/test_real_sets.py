@@ -1,8 +1,9 @@
 """The real calibration sets replayed shot by shot through the guide, in the order taken.
 
-Where the stop rule holds, the calibration at the stop must agree with the full set's within the
-stop's own figure: the RMS direction error it says a calibration of those shots stays within 19
-times in 20. For LWB-RR1-gyflip, whose targets were surveyed, both are checked against them.
+Where the stop rule holds (and where the bound alone would have stopped, the coverage aside),
+the calibration at the stop must agree with the full set's within the stop's own figure: the
+RMS direction error it says a calibration of those shots stays within 19 times in 20. For
+LWB-RR1-gyflip, whose targets were surveyed, both are checked against them.
 """
 
 from __future__ import annotations
@@ -53,29 +54,38 @@ def rms_between(a: distoxcal.Coefficients, full: distoxcal.CalibrationResult,
     return float(np.degrees(np.sqrt(np.mean(np.arccos(np.clip(cos, -1, 1)) ** 2))))
 
 
-def replay(shots: distoxcal.Shots) -> Guide | None:
-    """The guide at the shot where its stop rule first holds (None: it never does)."""
+def replay(shots: distoxcal.Shots, *, coverage: bool = True) -> Guide | None:
+    """The guide at the shot where its stop rule first holds (None: it never does); without
+    ``coverage``, where all of it but the angle coverage holds (the stop of the bound alone)."""
     guide = Guide()
     for raw in shots.raw.tolist():
-        if guide.add(raw).stop.ready:
+        s = guide.add(raw).stop
+        if s.ready or (not coverage and s.bound_ok and s.groups_ok and s.verdict_ok):
             return guide
     return None
+
+
+# Where the rule stops (shots kept), and where the bound alone would have: the sets whose own
+# full design stays under TopoDroid's 95% angle coverage (tl2012-a 79.6%, tl2012-b 76.5%,
+# LWB-RR1-gyflip 84.4%) are never enough, and distox2-b's noise keeps its bound up.
+STOPS = {"distox2-a": (53, 48), "distox2-b": (None, None), "tl2012-a": (None, 43),
+         "tl2012-b": (None, 36), "LWB-RR1-gyflip": (None, 37)}
 
 
 @pytest.mark.parametrize("name", list(SETS))
 def test_the_stop_on_a_real_set_is_within_its_own_figure_of_the_full_set(name: str) -> None:
     shots = distoxcal.load(SETS[name])
-    guide = replay(shots)
-    if guide is None:
-        # distox2-b never stops within its 56 shots (its own noise keeps the bound high): the
-        # rule not holding is no wrong stop. The others must stop before the end.
-        assert name == "distox2-b"
-        return
-    fit = guide.last.fit
-    assert fit is not None and guide.last.n_shots < len(shots)
-    assert rms_between(fit.coefficients, ml(shots)) <= fit.bound_rms95_deg, name
-    if name == "LWB-RR1-gyflip":
-        targets = read_group_targets(PONY / "truth.csv")
-        got = check_targets(shots, targets, {"stop": ml(guide.shots()), "full": ml(shots)})
-        stop, full = (c.targets.rms_deg for c in got.checks if c.targets is not None)
-        assert abs(stop - full) <= 0.05, (stop, full)
+    full = ml(shots)
+    for coverage, expected in zip((True, False), STOPS[name], strict=True):
+        guide = replay(shots, coverage=coverage)
+        assert (None if guide is None else guide.last.n_shots) == expected
+        if guide is None:
+            continue
+        fit = guide.last.fit
+        assert fit is not None
+        assert rms_between(fit.coefficients, full) <= fit.bound_rms95_deg, (name, coverage)
+        if name == "LWB-RR1-gyflip":
+            targets = read_group_targets(PONY / "truth.csv")
+            got = check_targets(shots, targets, {"stop": ml(guide.shots()), "full": full})
+            stop, whole = (c.targets.rms_deg for c in got.checks if c.targets is not None)
+            assert abs(stop - whole) <= 0.05, (stop, whole)

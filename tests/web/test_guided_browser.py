@@ -101,3 +101,40 @@ def test_a_named_shot_is_deleted_from_its_problem(page: Any, server: WorkbenchSe
         table = st.shots("moved")
         deleted = [int(n) for n, k in zip(table.seq, table.shots.status, strict=True) if k]
     assert deleted == [22]
+
+
+def test_a_reload_keeps_the_session_and_a_finished_one_can_still_be_written(
+        page: Any, server: WorkbenchServer) -> None:
+    # Reloaded mid-session, the panel shows the session where it is and follows it on; reloaded
+    # after the end, it shows the summary and its plots, and Write works (it forgot them, and
+    # Write answered "Compute first" while GET /api/device/guided still held the result).
+    sim = SimulatedInstrument("x310", shots=Caver(16), shot_interval=0.25, retransmit=0.05)
+    with PtyServer(sim) as pty:
+        _connect(page, server, pty)
+        page.fill("#guided-form [name=new_name]", "reloaded")
+        page.click("#guided-start")
+        page.wait_for_function("parseInt(document.querySelector('#guided-stop-rule')"
+                               ".textContent) >= 18", timeout=60_000, polling=100)
+        page.reload()
+        page.wait_for_selector('main[data-ready="/instrument"]')
+        page.wait_for_selector("#guided")
+        # drawn from the server's session at once, then moving on with its events
+        page.wait_for_function("parseInt(document.querySelector('#guided-stop-rule')"
+                               ".textContent) >= 18", timeout=10_000, polling=100)
+        page.wait_for_selector("#guided-result .okmsg", timeout=120_000)
+        page.reload()
+        page.wait_for_selector('main[data-ready="/instrument"]')
+        page.wait_for_selector("#guided-result .okmsg", timeout=10_000)
+        shot(page, "guided-reloaded-after-the-end")
+        assert page.inner_text("#guided-result").startswith("Stopped (target)")
+        assert page.inner_text("#guided-next").startswith("Stop: enough")
+        curve = page.evaluate("""() => { const el = document.getElementById('guided-curve');
+            return {n: el.data[0].x.length, range: el.layout.yaxis.range}; }""")
+        assert curve["n"] > 10 and curve["range"][0] == 0 and curve["range"][1] <= 0.9
+        page.on("dialog", lambda d: d.accept())
+        page.click("#guided-write")
+        end = time.monotonic() + 30
+        while "written" not in page.inner_text("#guided-result") and time.monotonic() < end:
+            time.sleep(0.1)
+        assert "written" in page.inner_text("#guided-result"), page.inner_text("#guided-result")
+    assert not sim.calibration_mode

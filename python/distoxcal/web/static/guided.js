@@ -38,7 +38,7 @@ const RINGS = (() => {
   out.push(ring([...Array(37).keys()].map((k) => unit(0, k * 5 - 90)), "heading 0"));
   out.push({ type: "scatter3d", mode: "text", name: "labels", hoverinfo: "skip",
     x: [1.1, 0, 0], y: [0, 0, 0], z: [0, 1.12, -1.12], text: ["first shot's heading", "up", "down"],
-    textfont: { size: 10, color: "#777" } });
+    textfont: { size: 14, color: "#555" } });
   return out;
 })();
 
@@ -49,14 +49,14 @@ function draw(u) {
   const shots = u.placements.filter((p) => !p.held_out).map((p) => unit(p.heading, p.clino));
   Plotly.react("guided-sphere", [
     { type: "scatter3d", mode: "markers+text", name: "design", x: pts.map((p) => p[0]), y: pts.map((p) => p[1]), z: pts.map((p) => p[2]),
-      text: counts.map((c) => `${c}/4`), textposition: "top center", textfont: { size: 11, color: "#333" },
+      text: counts.map((c) => `${c}/4`), textposition: "top center", textfont: { size: 14, color: "#222" },
       marker: { size: 10, color: counts, cmin: 0, cmax: 4, colorscale: [[0, "#d0d0d0"], [1, "#1a7f37"]] } },
     { type: "scatter3d", mode: "markers", name: "shots", x: shots.map((p) => p[0]), y: shots.map((p) => p[1]), z: shots.map((p) => p[2]),
       marker: { size: 3, color: "#1f4e9c" } },
     ...RINGS],
   { title: { text: `${u.filled} of 56 slots` }, margin: { l: 0, r: 0, t: 30, b: 0 }, showlegend: false,
     scene: { xaxis: { visible: false }, yaxis: { visible: false }, zaxis: { visible: false }, aspectmode: "cube",
-      camera: { eye: { x: 0.95, y: -0.95, z: 0.5 } } } },
+      camera: { eye: { x: 1.25, y: -1.25, z: 0.2 } } } },
   { displayModeBar: false });
   const g = u.groups.length ? u.groups[u.groups.length - 1] : null;
   const rolls = g ? u.placements.filter((p) => p.group === g.group) : [];
@@ -68,12 +68,15 @@ function draw(u) {
   { title: { text: g ? `roll of the group (shots ${g.shots.join(", ")})` : "roll" }, showlegend: false, margin: { l: 20, r: 20, t: 40, b: 20 },
     polar: { radialaxis: { visible: false, range: [0, 1] }, angularaxis: { direction: "clockwise" } } }, { displayModeBar: false });
   const h = u.history;
+  // The y axis spans the target's region (up to 3 times the target at most): the first points,
+  // tens of degrees at 16 shots, run off the top rather than flatten the target line on zero.
+  const top = Math.min(3 * u.target, Math.max(1.5 * u.target, ...h.map((p) => Math.max(p[1] ?? 0, p[3] ?? 0))));
   Plotly.react("guided-curve", [
     { x: h.map((p) => p[0]), y: h.map((p) => p[1]), mode: "lines+markers", name: "worst direction" },
     { x: h.map((p) => p[0]), y: h.map((p) => p[2]), mode: "lines", name: "RMS" },
     { x: h.map((p) => p[0]), y: h.map((p) => p[3]), mode: "lines", name: "RMS, 19 times in 20", line: { dash: "dot" } },
     { x: [16, Math.max(56, u.n_shots)], y: [u.target, u.target], mode: "lines", name: "target", line: { dash: "dash", color: "#888" } }],
-  { title: { text: "uncertainty (Cramér-Rao bound), deg" }, xaxis: { title: { text: "shots" } }, yaxis: { rangemode: "tozero" },
+  { title: { text: "uncertainty (Cramér-Rao bound), deg" }, xaxis: { title: { text: "shots" } }, yaxis: { range: [0, top] },
     margin: { l: 40, r: 10, t: 40, b: 70 }, legend: { orientation: "h", y: -0.3 } }, { displayModeBar: false });
   const main = document.getElementById("guided");
   main.querySelector("#guided-next").innerHTML = u.stop.ready ? `<b>Stop:</b> ${esc(u.stop.text)}`
@@ -107,19 +110,24 @@ function mount() {
   const say = (t, cls = "muted") => { panel.querySelector("#guided-result").innerHTML = `<p class="${cls}">${t}</p>`; };
   const guard = (work) => async () => { try { await work(); } catch (err) { say(esc(err instanceof ApiError ? err.text() : err), "error"); } };
   let resultId = null;
-  get("/api/device").then((s) => {
-    const source = new EventSource(`/api/device/events?after=${s.last_event}`);
-    source.addEventListener("guided", (e) => { if (e.data) draw(JSON.parse(e.data)); });
-    source.addEventListener("guided-done", (e) => {
-      if (!e.data) return;
-      const d = JSON.parse(e.data);
+  const done = (d) => {
       resultId = d.result_id;
       say(d.result ? `Stopped (${esc(d.stop_reason)}) after ${d.shots} shots. Result ${d.result_id}: verdict <b>${esc(d.result.verdict.level)}</b>, `
         + `uncertainty ${fmt(d.result.bound_rms_deg ?? d.result.running_bound_rms_deg, 3)} deg RMS, `
         + `${fmt(d.result.bound_worst_deg ?? d.result.running_bound_worst_deg, 3)} worst. Calibration mode ${d.mode_off ? "off" : "still on"}.`
           + (d.notes.length ? ` Note: ${esc(d.notes.join("; "))}.` : "")
         : `Stopped (${esc(d.stop_reason)}) after ${d.shots} shots; ${esc(d.notes.join("; "))}`, d.result ? "okmsg" : "muted");
-    });
+  };
+  // The session as the server holds it: after a reload the last update (running or not) and,
+  // once ended, its summary with the result to write; then the events from there on.
+  get("/api/device/guided").then((g) => {
+    if (g.update) draw(g.update);
+    if (g.summary) done(g.summary);
+  }).catch(() => {});
+  get("/api/device").then((s) => {
+    const source = new EventSource(`/api/device/events?after=${s.last_event}`);
+    source.addEventListener("guided", (e) => { if (e.data) draw(JSON.parse(e.data)); });
+    source.addEventListener("guided-done", (e) => { if (e.data) done(JSON.parse(e.data)); });
     window.addEventListener("hashchange", () => source.close(), { once: true });
   });
   panel.querySelector("#guided-form").onsubmit = async (ev) => {
