@@ -84,14 +84,14 @@ def test_every_fault_leaves_one_whole_block_or_says_what(family: str, tmp_path: 
             window = 10.0 if kind == "drop40" else WINDOW
             with served(sim, settings=SETTINGS) as dev:
                 try:
-                    identify(dev)
+                    ident = identify(dev)
                 except DeviceError:  # too lossy to say what it is: nothing is written
                     assert sim.image == old and sim.writes == 0
                     seen_kinds.add(kind + ":unidentified")
                     continue
                 try:
                     r = write(dev, pf, store=st, instrument=inst.id, window=window,
-                              info=info)
+                              info=info, identity=ident)
                 except DeviceError as e:
                     # nothing could be read before writing: nothing was written
                     assert "nothing was written" in str(e), (kind, faults, e)
@@ -114,6 +114,15 @@ def test_every_fault_leaves_one_whole_block_or_says_what(family: str, tmp_path: 
                 # what it holds, as said, is what it holds
                 if "it holds" in r.message and "was last read back" not in r.message:
                     assert describe_image(family, sim.image, new, old) in r.message, trial
+                # the write stays in the journal, unfinished, with both images; the next trial
+                # is another (simulated) instrument of the same serial: closed by hand here
+                (open_write,) = st.open_writes(instrument=inst.id)
+                assert (open_write.old_image, open_write.new_image) == (old, new), trial
+                assert "unfinished" in r.message, trial
+                with st.claim_instrument(open_write.key, instrument=inst.id, family=family,
+                                         link="test", writer="test") as c:
+                    c.settle(open_write, "a new simulated instrument")
+            assert not st.open_writes(instrument=inst.id), trial
             seen_kinds.add(f"{kind}:{r.holds}")
     # the link that stays gone was met, and every kind that comes back ended whole
     # the link that stays gone was met in the middle of a write, and said so

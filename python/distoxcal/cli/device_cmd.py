@@ -32,6 +32,7 @@ from distoxcal.device import (
     list_serial_ports,
     read_coefficients,
     scan_ble,
+    set_port_holder,
 )
 from distoxcal.device.ble_link import ClientFactory
 from distoxcal.device.identity import Identity, IdentityError, identify
@@ -87,6 +88,9 @@ def _add_link(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cavway-mode", choices=CAVWAY_MODES, default="toggle",
                    help="how to switch a Cavway's calibration mode (disputed; default toggle, "
                         "TopoDroid's 0x32); the mode is read back in any case")
+    from distoxcal.cli.unfinished import add_option
+
+    add_option(p)
     _add_db(p)
     add_json(p)
 
@@ -285,6 +289,7 @@ class _Session:
         self._store: Store | None = None
         self.device: Device | None = None
         self.identity: Identity | None = None
+        self.unfinished: list[Any] = []  # journaled writes left open (device info shows them)
 
     @property
     def store(self) -> Store:
@@ -338,6 +343,7 @@ def _session(args: argparse.Namespace, *,
     """The instrument a verb means, connected and identified, with the store. A ``backup`` to
     write back names its own instrument when ``--instrument`` does not."""
     s = _Session(args)
+    set_port_holder(f"distoxcal device {args.verb}")
     try:
         chosen = None
         if backup is not None and args.instrument is None:
@@ -360,6 +366,9 @@ def _session(args: argparse.Namespace, *,
 
             check_found(s.store, chosen, s.identity, instrument=args.instrument,
                         calibration=calibration)
+        from distoxcal.cli.unfinished import settle_unfinished
+
+        s.unfinished = settle_unfinished(args, s)[0]
         yield s.device, s.identity, s
     finally:
         s.close()
@@ -472,14 +481,15 @@ def run_scan(args: argparse.Namespace) -> int:
 
 def run_info(args: argparse.Namespace) -> int:
     """Run ``device info``."""
-    with _session(args) as (dev, ident, _):
+    with _session(args) as (dev, ident, s):
         mode = dev.calibration_mode()
         image = read_coefficients(dev)
         fam = dev.family
         d: dict[str, Any] = {**ident.to_dict(), "link": dev.link.name,
                              "calibration_mode": mode,
                              "nonlinear_supported": fam.supports_nonlinear(ident.firmware),
-                             "coeff_hex": image_to_block(fam, image).hex()}
+                             "coeff_hex": image_to_block(fam, image).hex(),
+                             "unfinished_writes": [e.to_dict() for e in s.unfinished]}
     if args.json:
         print_json(d)
     else:
@@ -488,6 +498,9 @@ def run_info(args: argparse.Namespace) -> int:
         print(f"calibration mode {'on' if mode else 'off'}; non-linear term "
               f"{'supported' if d['nonlinear_supported'] else 'not supported'}")
         print(_image_text(fam.name, image))
+        for e in s.unfinished:
+            print(f"UNFINISHED WRITE: {e.describe()}, never ended: the instrument may hold a "
+                  "mix of two blocks (--unfinished restore or finish settles it)")
     return 0
 
 
@@ -581,7 +594,8 @@ def run_read_coeff(args: argparse.Namespace) -> int:
                                    origin=f"read from {dev.link.name}",
                                    read_at=time.time()).id
     if args.json:
-        print_json({"family": fam, **_image_dict(fam, image), "backup_id": stored})
+        print_json({"family": fam, **_image_dict(fam, image), "backup_id": stored,
+                    "unfinished_writes": [e.to_dict() for e in s.unfinished]})
     else:
         print(_image_text(fam, image))
         if stored is not None:
@@ -635,9 +649,9 @@ def run_write_coeff(args: argparse.Namespace) -> int:
         assert source is not None
         pf = preflight(source, dev.family, ident.firmware, force=args.force)
         _checked(pf, args, dev.link.name)
-        r = write(dev, pf, store=s.store if inst is not None else None,
-                  instrument=None if inst is None else inst.id, backup_file=args.backup,
-                  restore_hint=_restore_hint(args))
+        r = write(dev, pf, store=s.store, instrument=None if inst is None else inst.id,
+                  backup_file=args.backup, restore_hint=_restore_hint(args), identity=ident,
+                  writer="device write-coeff")
     return _write_report(args, pf, r)
 
 
@@ -660,9 +674,9 @@ def run_reset(args: argparse.Namespace) -> int:
                        "to neutral?")
         from distoxcal.device.coefficients import CAVWAY_RESET_INFO
 
-        r = write(dev, pf, store=s.store if inst else None,
-                  instrument=None if inst is None else inst.id, backup_file=args.backup,
-                  restore_hint=_restore_hint(args),
+        r = write(dev, pf, store=s.store, instrument=None if inst is None else inst.id,
+                  backup_file=args.backup, restore_hint=_restore_hint(args), identity=ident,
+                  writer="device reset",
                   info=CAVWAY_RESET_INFO if dev.family.key == "cavway" else None)
     return _write_report(args, None, r)
 

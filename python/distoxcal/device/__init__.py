@@ -46,7 +46,13 @@ from distoxcal.device.errors import (
 )
 from distoxcal.device.family import FAMILIES, Family, Version, get_family
 from distoxcal.device.link import Link
-from distoxcal.device.serial_link import SerialLink, list_serial_ports, may_be_instrument
+from distoxcal.device.serial_link import (
+    PortBusyError,
+    SerialLink,
+    list_serial_ports,
+    may_be_instrument,
+    set_port_holder,
+)
 from distoxcal.device.settings import Settings
 from distoxcal.device.x310 import X310Device
 from distoxcal.errors import OptionError
@@ -71,6 +77,7 @@ __all__ = [
     "EchoMismatchError",
     "Family",
     "Link",
+    "PortBusyError",
     "SerialLink",
     "Settings",
     "UnsupportedError",
@@ -92,6 +99,7 @@ __all__ = [
     "read_coefficients",
     "reset_coefficients",
     "scan_ble",
+    "set_port_holder",
     "write_coefficients",
 ]
 

@@ -2,17 +2,29 @@
 
 Bluetooth SPP ports (``/dev/rfcomm*``, ``/dev/tty.DistoX-*``, ``COMn``) and the simulator's
 pseudo-terminals.
+
+A port is opened exclusively: on POSIX with pyserial's ``exclusive`` (an ``flock`` on the
+terminal), on Windows as every port is. Two programs talking to one instrument at once could
+interleave their memory writes; the second is refused, and told who holds the port when it is
+a distoxcal process (each notes itself, while it holds a port, in a file of the temporary
+folder: :func:`port_holder`).
 """
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
+import os
 import re
+import sys
+import tempfile
 import time
 from typing import Any
 
 from distoxcal.device.errors import DeviceError, DisconnectedError
 
-__all__ = ["SerialLink", "list_serial_ports", "may_be_instrument"]
+__all__ = ["PortBusyError", "SerialLink", "list_serial_ports", "may_be_instrument",
+           "port_holder", "set_port_holder"]
 
 _POLL = 0.005  # s: how long one pyserial read blocks; bounds the timing resolution of read()
 
@@ -31,6 +43,80 @@ def _errors() -> tuple[type[BaseException], ...]:
     except ImportError:  # Windows
         return errs
     return (*errs, termios.error)
+
+
+class PortBusyError(DeviceError):
+    """Another program holds the port (``holder`` names it, when it is a distoxcal process);
+    nothing was sent (exit 1, HTTP 409)."""
+
+    http_status = 409
+
+    def __init__(self, port: str, holder: str | None) -> None:
+        self.port = port
+        self.holder = holder
+        who = holder or "another program (a workbench, another distoxcal command, a terminal)"
+        super().__init__(f"{port}: in use by {who}: nothing was sent; close it there, or wait "
+                         "for it to end")
+
+
+def _note_path(port: str) -> str:
+    real = os.path.realpath(port)
+    name = hashlib.sha1(real.encode("utf-8", "surrogateescape")).hexdigest()[:16]
+    uid = os.getuid() if hasattr(os, "getuid") else 0
+    return os.path.join(tempfile.gettempdir(), f"distoxcal-ports-{uid}", name)
+
+
+_holder: list[str] = []
+
+
+def set_port_holder(name: str) -> None:
+    """How this process names itself to another that finds a port it holds busy (``the
+    workbench``, ``distoxcal device write-coeff``)."""
+    _holder[:] = [name]
+
+
+def _who() -> str:
+    prog = _holder[0] if _holder else " ".join(
+        os.path.basename(a) for a in sys.argv[:2] if a and not a.startswith("-")) or "python"
+    return f"{prog} (process {os.getpid()}, since {time.strftime('%H:%M:%S')})"
+
+
+def port_holder(port: str) -> str | None:
+    """The distoxcal process that noted it holds ``port``, in words; None if none lives."""
+    try:
+        with open(_note_path(port), encoding="utf-8") as fh:
+            pid_text, _, who = fh.read().partition("\n")
+        pid = int(pid_text)
+    except (OSError, ValueError):
+        return None
+    if pid == os.getpid():
+        return who.strip() or None
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return None
+    except OSError:
+        pass
+    return who.strip() or None
+
+
+def _note_held(port: str) -> None:
+    path = _note_path(port)
+    with contextlib.suppress(OSError):
+        os.makedirs(os.path.dirname(path), mode=0o700, exist_ok=True)
+        tmp = f"{path}.{os.getpid()}"
+        with open(tmp, "w", encoding="utf-8") as fh:
+            fh.write(f"{os.getpid()}\n{_who()}")
+        os.replace(tmp, path)
+
+
+def _note_released(port: str) -> None:
+    path = _note_path(port)
+    with contextlib.suppress(OSError, ValueError):
+        with open(path, encoding="utf-8") as fh:
+            if int(fh.read().partition("\n")[0]) != os.getpid():
+                return
+        os.unlink(path)
 
 
 class SerialLink:
@@ -67,18 +153,24 @@ class SerialLink:
         if self._port is not None:
             return
         serial = _serial()
+        extra = {"exclusive": True} if os.name == "posix" else {}
         try:
             self._port = serial.Serial(self._port_name, self._baudrate, timeout=_POLL,
-                                       write_timeout=5.0)
+                                       write_timeout=5.0, **extra)
         except (serial.SerialException, OSError) as e:
+            busy = "exclusively lock" in str(e) or (os.name == "nt" and "denied" in str(e))
+            if busy:
+                raise PortBusyError(self._port_name, port_holder(self._port_name)) from None
             raise DeviceError(f"{self._port_name}: cannot open: {e}"
                               + _rfcomm_hint(self._port_name, e)) from None
+        _note_held(self._port_name)
         self._port.reset_input_buffer()
 
     def close(self) -> None:
         """Close the port."""
         port, self._port = self._port, None
         if port is not None:
+            _note_released(self._port_name)
             try:
                 port.close()
             except _errors():

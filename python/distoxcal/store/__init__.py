@@ -19,6 +19,13 @@ from distoxcal.store._errors import (
     StoreInputError,
 )
 from distoxcal.store._instruments import Instrument
+from distoxcal.store._journal import (
+    JournalEntry,
+    UnfinishedWriteError,
+    WriteClaim,
+    WriterBusyError,
+    instrument_key,
+)
 from distoxcal.store._jsonable import FORMAT_VERSION, finite
 from distoxcal.store._paths import default_path, resolve_path
 from distoxcal.store._results import FIGURES, StoredResult, export_options
@@ -38,6 +45,7 @@ __all__ = [
     "DuplicateNameError",
     "ImportReport",
     "Instrument",
+    "JournalEntry",
     "NotEmptyError",
     "NotFoundError",
     "SchemaError",
@@ -46,8 +54,12 @@ __all__ = [
     "StoreError",
     "StoreInputError",
     "StoredResult",
+    "UnfinishedWriteError",
+    "WriteClaim",
+    "WriterBusyError",
     "default_path",
     "export_options",
     "finite",
+    "instrument_key",
     "resolve_path",
 ]

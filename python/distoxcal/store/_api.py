@@ -19,6 +19,7 @@ from distoxcal.store import _backups as backups
 from distoxcal.store import _calibrations as calibrations
 from distoxcal.store import _downloads as downloads
 from distoxcal.store import _instruments as instruments
+from distoxcal.store import _journal as journal
 from distoxcal.store import _results as results
 from distoxcal.store import _shots as stored_shots
 from distoxcal.store import _topodroid as topodroid
@@ -475,6 +476,27 @@ class Store:
     def backup(self, backup_id: int) -> Backup:
         """The backup with that id."""
         return backups.get(self._db, backup_id)
+
+    # -- the write journal ---------------------------------------------------------------------
+    def claim_instrument(self, key: str, *, instrument: InstrumentRef | None, family: str,
+                         link: str, writer: str) -> journal.WriteClaim:
+        """Take the write lock of the instrument ``key`` (:func:`~distoxcal.store._journal.
+        instrument_key`) for a coefficient write by ``writer`` (its name in messages).
+
+        The claim's ``unfinished`` lists the writes of that instrument left open by writers now
+        gone. Raises :class:`~distoxcal.store.WriterBusyError`, naming the writer, when another
+        one holds the instrument.
+        """
+        inst = None if instrument is None else self.instrument(instrument)
+        return journal.claim(self._db, key=key, instrument_id=None if inst is None else inst.id,
+                             family=family, link=link, writer=writer)
+
+    def open_writes(self, *, key: str | None = None,
+                    instrument: InstrumentRef | None = None) -> list[journal.JournalEntry]:
+        """Journaled writes not closed: under way, or unfinished (their writer gone)."""
+        inst = None if instrument is None else self.instrument(instrument)
+        return journal.open_entries(self._db, key=key,
+                                    instrument_id=None if inst is None else inst.id)
 
     # -- downloads -----------------------------------------------------------------------------
     def add_downloaded_shots(self, cal: CalibrationRef, shots: Shots,

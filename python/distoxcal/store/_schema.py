@@ -28,6 +28,10 @@ Tables
 ``downloads``
     where the last download into a calibration stopped (JSON), written in the same transaction
     as the shots it brought.
+``writes``
+    the write journal: each coefficient write (the instrument's key, its link, what was
+    written, by which process, the image read before and the one written), opened before the
+    first memory write and closed with its outcome; one left open is an unfinished write.
 """
 
 from __future__ import annotations
@@ -174,6 +178,27 @@ MIGRATIONS: tuple[Migration, ...] = (
         "ALTER TABLE instruments ADD COLUMN axes TEXT",
         "ALTER TABLE instruments ADD COLUMN axes2 TEXT",
         "ALTER TABLE calibrations ADD COLUMN site TEXT",
+    )),
+    # The write journal (store/_journal.py): a coefficient write is recorded before its first
+    # memory write, and closed once the instrument was read back holding one whole block.
+    Migration("0009_write_journal", (
+        """CREATE TABLE writes (
+            id INTEGER PRIMARY KEY,
+            key TEXT NOT NULL,
+            instrument_id INTEGER REFERENCES instruments (id) ON DELETE SET NULL,
+            family TEXT NOT NULL,
+            link TEXT NOT NULL,
+            what TEXT NOT NULL,
+            writer TEXT NOT NULL,
+            pid INTEGER NOT NULL,
+            host TEXT NOT NULL,
+            old_image BLOB,
+            new_image BLOB,
+            started TEXT NOT NULL,
+            ended TEXT,
+            outcome TEXT
+        )""",
+        "CREATE INDEX writes_open ON writes (key) WHERE ended IS NULL",
     )),
 )
 """Every schema step, in the order applied."""

@@ -28,6 +28,7 @@ from distoxcal.device import (
     list_serial_ports,
     open_serial,
     read_coefficients,
+    set_port_holder,
 )
 from distoxcal.device.ble_link import ClientFactory
 from distoxcal.device.family import FAMILIES, get_family
@@ -44,6 +45,7 @@ from distoxcal.workflow import (
     source_from_store,
     write,
 )
+from distoxcal.workflow.journaled import claim_for, device_key, settle, unfinished_message
 from distoxcal.workflow.linking import (
     LinkChoice,
     LinkNotFoundError,
@@ -62,6 +64,8 @@ __all__ = ["DeviceManager", "DeviceSession", "Event"]
 _EVENTS_KEPT = 5000
 _RESTORE_HINT = ("POST /api/device/restore?backup_id={id} (or distoxcal device write-coeff "
                  "--restore {id})")
+_WRITER = "the workbench"
+"""How the workbench names itself to a second writer (the write lock, the port)."""
 
 
 @dataclass(frozen=True)
@@ -139,6 +143,7 @@ class DeviceManager:
         self._events: list[Event] = []
         self._next_event = 1
         self._changed = threading.Condition()
+        set_port_holder(_WRITER)
 
     # -- events ---------------------------------------------------------------------------------
     def emit(self, kind: str, **data: Any) -> Event:
@@ -178,12 +183,31 @@ class DeviceManager:
             "nonlinear_supported": fam.supports_nonlinear(s.device.firmware()),
             "sensor_sets": fam.sensor_sets, "instrument_id": s.instrument_id,
             "identity": s.identity.to_dict(),
+            "unfinished_writes": self._open_writes(s),
             "download": None if dl is None else {
                 "calibration_id": dl.calibration_id, "name": dl.name,
                 "running": dl.thread.is_alive(), "taken": dl.taken, "reason": dl.reason,
                 "error": dl.error},
             "last_event": self.last_event,
         }
+
+    def _open_writes(self, s: DeviceSession) -> list[dict[str, Any]]:
+        """The connected instrument's journaled writes not ended (under way, or unfinished)."""
+        with self.workbench.store() as st:
+            return [{**e.to_dict(), "message": unfinished_message(e, None)}
+                    for e in st.open_writes(key=device_key(s.device, s.identity))]
+
+    def settle_unfinished(self, action: str) -> dict[str, Any]:
+        """Settle the unfinished writes of the connected instrument: ``restore`` writes the old
+        block back, ``finish`` the new one (where it holds one whole block, either closes it)."""
+        done = []
+        with self._exclusive() as s, self.workbench.store() as st, \
+                claim_for(st, s.device, s.identity, writer=_WRITER) as c, s.writing:
+            for e in list(c.unfinished):
+                done.append(settle(s.device, c, e, action).to_dict())
+        for d in done:
+            self.emit("unfinished", **d)
+        return {**self.status(), "settled": done}
 
     @staticmethod
     def ports() -> dict[str, Any]:
@@ -439,12 +463,18 @@ class DeviceManager:
         if s.instrument_id is not None and cal.instrument_id != s.instrument_id:
             notes.append(f"calibration {cal.name!r} is of instrument {cal.instrument!r}, not "
                          "of the one connected")
+        errors = list(pf.errors)
+        with self.workbench.store() as st:
+            errors += [unfinished_message(e, None) + ": restore the old block or finish the "
+                       "write first (POST /api/device/unfinished)"
+                       for e in st.open_writes(key=device_key(s.device, s.identity))
+                       if e.sent_anything]
         code = None
-        if not pf.errors:
+        if not errors:
             code = secrets.token_hex(8)
             s.pending = {code: res.id}
         return {"result_id": res.id, "calibration": cal.name, "coeff_hex": res.block.hex(),
-                "errors": list(pf.errors), "warnings": notes, "confirm": code,
+                "errors": errors, "warnings": notes, "confirm": code,
                 "verdict": pf.source.verdict, "question": pf.question(s.link)}
 
     def upload(self, result_id: int, confirm: str) -> dict[str, Any]:
@@ -460,7 +490,7 @@ class DeviceManager:
             inst, _ = match_instrument(st, s.identity, calibration=cal)
             with s.writing:
                 w = write(s.device, pf, store=st, instrument=inst.id,
-                          restore_hint=_RESTORE_HINT)
+                          restore_hint=_RESTORE_HINT, identity=s.identity, writer=_WRITER)
         self.emit("upload", result_id=res.id, ok=w.ok, holds=w.holds, message=w.message)
         return {**w.to_dict(), "ok": w.ok}
 
@@ -475,6 +505,6 @@ class DeviceManager:
             pf = preflight(source_from_backup(st, backup_id), s.family, s.identity.firmware)
             with self._exclusive(), s.writing:
                 w = write(s.device, pf, store=st, instrument=inst.id,
-                          restore_hint=_RESTORE_HINT)
+                          restore_hint=_RESTORE_HINT, identity=s.identity, writer=_WRITER)
         self.emit("upload", backup_id=backup_id, ok=w.ok, holds=w.holds, message=w.message)
         return {**w.to_dict(), "ok": w.ok}

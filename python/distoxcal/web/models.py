@@ -31,6 +31,7 @@ __all__ = [
     "Mode",
     "Regroup",
     "SeqList",
+    "Unfinished",
     "Upload",
     "UploadCheck",
 ]
@@ -219,6 +220,12 @@ class UploadCheck(_Body):
     """The result whose coefficients would be written to the instrument."""
 
     result_id: Id
+
+
+class Unfinished(_Body):
+    """What to do with an unfinished write: write the old block back, or the new one."""
+
+    action: Literal["restore", "finish"]
 
 
 class Upload(_Body):

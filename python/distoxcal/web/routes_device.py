@@ -14,7 +14,15 @@ from starlette.concurrency import run_in_threadpool
 from distoxcal.device import scan_ble
 from distoxcal.web.device_session import DeviceManager
 from distoxcal.web.guided_session import GuidedRunner, GuidedStart
-from distoxcal.web.models import MAX_ID, Connect, Download, Mode, Upload, UploadCheck
+from distoxcal.web.models import (
+    MAX_ID,
+    Connect,
+    Download,
+    Mode,
+    Unfinished,
+    Upload,
+    UploadCheck,
+)
 
 __all__ = ["router"]
 
@@ -106,6 +114,14 @@ def upload(request: Request, body: Upload) -> dict[str, Any]:
     ``unknown`` when the link stayed gone (``message`` then says what it may hold and how to
     restore the backup)."""
     return _dm(request).upload(body.result_id, body.confirm)
+
+
+@router.post("/unfinished", summary="Settle an unfinished write")
+def unfinished(request: Request, body: Unfinished) -> dict[str, Any]:
+    """A coefficient write that was never ended (its process killed, the power cut) may have
+    left the instrument holding a mix of two blocks: ``restore`` writes the old block back,
+    ``finish`` the new one, and either is read back. ``settled`` says what was done."""
+    return _dm(request).settle_unfinished(body.action)
 
 
 @router.post("/restore", summary="Write a backup back")

@@ -27,11 +27,12 @@ from distoxcal.device import (
     is_nonlinear,
     write_coefficients,
 )
-from distoxcal.device.coefficients import cavway_info
+from distoxcal.device.coefficients import block_to_image, cavway_info, image_info
+from distoxcal.device.identity import Identity
 from distoxcal.errors import DistoxcalError, OptionError, ParseError
 from distoxcal.instruments import Family, Version, family
 from distoxcal.result import CalibrationResult
-from distoxcal.store import Store
+from distoxcal.store import Store, UnfinishedWriteError, WriteClaim
 
 __all__ = ["MEAN_ERROR_WARNING_DEG", "Preflight", "WriteOutcome", "WriteRefusedError",
            "WriteSource", "preflight",
@@ -278,20 +279,56 @@ def _write_backup_file(path: str, fam: Family, image: bytes) -> None:
 def write(device: Device, pf: Preflight, *, store: Store | None = None, instrument: Any = None,
           backup_file: str | None = None, window: float | None = None,
           restore_hint: str = "distoxcal device write-coeff --restore {id}",
-          info: bytes | None = None) -> WriteOutcome:
+          info: bytes | None = None, identity: Identity | None = None,
+          writer: str = "distoxcal") -> WriteOutcome:
     """Write a checked block: backup first (to the store for ``instrument``, and/or to
     ``backup_file``), then write, read back, restore on any mismatch.
+
+    With a ``store``, the write is journaled there (:mod:`distoxcal.workflow.journaled`): the
+    instrument's write lock is taken first (a second writer is refused, naming this one,
+    ``writer``), the old and the new image are recorded before the first memory write, and the
+    row is closed once the instrument holds one whole block. A write the instrument's journal
+    holds unfinished is settled first (:func:`~distoxcal.workflow.journaled.settle`): until it
+    is, this raises :class:`~distoxcal.store.UnfinishedWriteError` and sends nothing.
 
     Refuses a pre-flight with errors. ``restore_hint`` is the command that writes a stored backup
     back (``{id}`` is its id), named when the instrument could not be brought back to one block.
     ``info`` is the Cavway's cali-info to write (default: made from the result's figures, or
-    the instrument's own for a backup).
+    the instrument's own for a backup). ``identity`` is the instrument's (asked if not given).
     """
     if pf.errors:
         raise WriteRefusedError(pf.errors)
     fam = device.family
     if fam.key != pf.family.key:
         raise OptionError("family", fam.key, f"the pre-flight's {pf.family.key}")
+    if store is None:
+        return _write(device, pf, None, None, None, backup_file, window, restore_hint, info)
+    from distoxcal.workflow.journaled import claim_for, unfinished_message
+
+    with claim_for(store, device, identity, instrument=instrument, writer=writer) as claim:
+        if claim.unfinished:
+            e = claim.unfinished[0]
+            raise UnfinishedWriteError(e, unfinished_message(e, None)
+                                       + ": finish it or restore the old block first; nothing "
+                                         "was written")
+        claim.begin(pf.source.what)
+        try:
+            out = _write(device, pf, store, instrument, claim, backup_file, window,
+                         restore_hint, info)
+        except BaseException:
+            mine = claim.entry()
+            if mine is not None and not mine.sent_anything:
+                claim.close("nothing sent")
+            raise
+        if out.holds in ("new", "old"):
+            claim.close(out.holds)
+        return out
+
+
+def _write(device: Device, pf: Preflight, store: Store | None, instrument: Any,
+           claim: WriteClaim | None, backup_file: str | None, window: float | None,
+           restore_hint: str, info: bytes | None) -> WriteOutcome:
+    fam = device.family
     src = pf.source
     if info is None and fam.key == "cavway" and not src.is_backup and src.figures:
         f = src.figures
@@ -309,6 +346,11 @@ def write(device: Device, pf: Preflight, *, store: Store | None = None, instrume
             backup_id.append(int(b.id))
         if backup_file:
             _write_backup_file(backup_file, fam, image)
+        if claim is not None:  # journaled last: from here on, memory writes may be sent
+            new = block_to_image(fam, src.block, info if info is not None
+                                 else image_info(fam, image))
+            if new != image:
+                claim.record_images(image, new)
 
     try:
         r = write_coefficients(device, src.block, info=info, on_backup=keep, window=window)
@@ -319,6 +361,10 @@ def write(device: Device, pf: Preflight, *, store: Store | None = None, instrume
                f"to write the backup back: distoxcal device write-coeff --file {backup_file}"
                if backup_file else
                f"the block it held before: {image_to_block(fam, e.backup).hex()}")
-        return WriteOutcome("unknown", f"{e}; {how}", True, False, b"", e.backup, bid, str(e))
+        journal = ("; the write stays in the store's journal as unfinished: the next command "
+                   "on this instrument finishes it or writes the old block back"
+                   if claim is not None else "")
+        return WriteOutcome("unknown", f"{e}; {how}{journal}", True, False, b"", e.backup, bid,
+                            str(e))
     return WriteOutcome(r.holds, r.message, r.written, r.restored, r.image, r.backup,
                         backup_id[0] if backup_id else None, r.error)

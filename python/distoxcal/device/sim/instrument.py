@@ -15,7 +15,7 @@ import struct
 import threading
 import time
 from collections import deque
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 
 from distoxcal.device.cavway_packet import CAVWAY_SHOT, encode_cavway
 from distoxcal.device.coefficients import CAVWAY_RESET_INFO, block_to_image, neutral_block
@@ -151,7 +151,11 @@ class SimulatedInstrument:
         self.acks = 0
         self.retransmissions = 0
         self.shots_taken = 0
+        self.bytes_in = 0
         self.log: list[str] = []
+        self.on_input: Callable[[int], None] | None = None
+        """Called with :attr:`bytes_in` after each chunk the host sent is taken in (tests stop
+        a host at a chosen byte this way, e.g. to kill it mid-write)."""
 
         self.memory[0xE000:0xE004] = bytes([self.firmware.major, self.firmware.minor,
                                             self.firmware.patch, 0])
@@ -320,6 +324,10 @@ class SimulatedInstrument:
             self._inbuf += data
             self._last_in = now
             self._process(now)
+            self.bytes_in += len(data)
+            hook = self.on_input
+        if hook is not None:
+            hook(self.bytes_in)
 
     def _process(self, now: float) -> None:
         if self.family.link == "ble":
