@@ -139,3 +139,75 @@ def test_topodroid_database_is_read_in_one_pass(monkeypatch: pytest.MonkeyPatch)
     td = topodroid_db.read(DATA / "formats/topodroid-device10.sqlite")
     assert len(td.calibrations) == 4
     assert len([s for s in statements if "FROM gms" in s]) == 1
+
+
+@pytest.mark.parametrize(("name", "says"), [
+    ("npz-bomb-240mb.npz", "declares 240000128 bytes inflated: more than the 8388608 taken"),
+    ("npz-claims-huge.npz", "claims shape (1000000000000,), 8000000000000 bytes: more than"),
+    ("npz-raw-pickle.npz", "member 'm.npy' is not a NumPy array (no .npy header)"),
+])
+def test_hostile_npz_is_one_clean_error(name: str, says: str,
+                                        capsys: pytest.CaptureFixture[str]) -> None:
+    """A zip bomb, a header claiming 10^12 float64, pickles for arrays (issue 21 item 4): one
+    ParseError naming file and field, before anything is inflated or unpickled."""
+    from distoxcal.cli.main import main
+
+    p = R / name
+    with pytest.raises(ParseError) as e:
+        distoxcal.load(p)
+    assert (e.value.path, e.value.field) == (str(p), "m") and says in str(e.value)
+    assert main(["calibrate", str(p)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and says in err and "Traceback" not in err
+    assert not Path("/tmp/distoxcal-npz/PWNED_UNPICKLED").exists()
+
+
+def test_npz_members_are_never_inflated_past_their_check(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The bomb's member is refused from its declared size: not a byte of it is inflated."""
+    import zipfile
+
+    opened: list[str] = []
+    real = zipfile.ZipFile.open
+
+    def spy(self: zipfile.ZipFile, name: Any, *a: Any, **k: Any) -> Any:
+        opened.append(getattr(name, "filename", name))
+        return real(self, name, *a, **k)
+
+    monkeypatch.setattr(zipfile.ZipFile, "open", spy)
+    with pytest.raises(ParseError):
+        distoxcal.load(R / "npz-bomb-240mb.npz")
+    assert "m.npy" not in opened
+
+
+def test_a_wal_database_leaves_nothing_beside_it(tmp_path: Path) -> None:
+    """r3 (issue 21 item 11): importing a WAL-mode TopoDroid database left -shm and -wal files
+    beside the caver's file; it is read immutable, and the file is not changed."""
+    p = tmp_path / "device10.sqlite"
+    shutil.copy(R / "topodroid-wal.sqlite", p)
+    before = p.read_bytes()
+    with Store(tmp_path / "s.sqlite") as st:
+        st.import_topodroid(p)
+        assert len(st.calibrations()) == 4
+    assert sorted(x.name for x in tmp_path.iterdir() if x.name.startswith("device10")) == [
+        "device10.sqlite"]
+    assert p.read_bytes() == before
+
+
+@pytest.mark.parametrize("what", ["calibration file", "database"])
+def test_a_file_over_20_mb_is_refused_before_it_is_read(tmp_path: Path, what: str) -> None:
+    """r3-topodroid-many-rows.py, r3-sap6-huge.py: a 134 MB database took 3.9 GB, a 28 MB SAP6
+    JSON 1.6 GB. Any file over 20 MB (the workbench's limit) is refused from its size (a sparse
+    file here: nothing of it is read)."""
+    from distoxcal.io import MAX_FILE
+
+    p = tmp_path / ("huge.json" if what == "calibration file" else "device10.sqlite")
+    with open(p, "wb") as f:
+        f.write(b"SQLite format 3\x00" if what == "database" else b'{"mag": [[')
+        f.truncate(MAX_FILE + 1)
+    with pytest.raises(ParseError) as e:
+        if what == "database":
+            topodroid_db.read(p)
+        else:
+            distoxcal.load(p)
+    assert e.value.path == str(p)
+    assert f"has {MAX_FILE + 1} bytes: at most {MAX_FILE}" in str(e.value)
