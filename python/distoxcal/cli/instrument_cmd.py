@@ -1,4 +1,5 @@
-"""``distoxcal instrument add|list|show|rename|set|delete``: the instruments of the store."""
+"""``distoxcal instrument add|list|show|backups|rename|set|delete``: the instruments of the
+store."""
 
 from __future__ import annotations
 
@@ -62,14 +63,23 @@ def register(sub: Any) -> None:
     se.set_defaults(run=run_set)
 
     de = verbs.add_parser("delete", help="delete an instrument",
-                          description="Delete an instrument. One with calibrations is deleted "
-                                      "only with --force, which deletes them too.")
+                          description="Delete an instrument. One with calibrations or "
+                                      "coefficient backups (the blocks it held before writes) "
+                                      "is deleted only with --force, which deletes them too.")
     de.add_argument("name", metavar="NAME")
     de.add_argument("--force", action=argparse.BooleanOptionalAction, default=False,
-                    help="delete its calibrations too")
+                    help="delete its calibrations and backups too")
     de.set_defaults(run=run_delete)
 
-    for q in (a, ls, sh, rn, se, de):
+    bk = verbs.add_parser("backups", help="list an instrument's coefficient backups",
+                          description="List the coefficient blocks kept of an instrument: "
+                                      "read before each write, or by read-coeff --store. "
+                                      "distoxcal device write-coeff --restore ID writes one "
+                                      "back.")
+    bk.add_argument("name", metavar="NAME")
+    bk.set_defaults(run=run_backups)
+
+    for q in (a, ls, sh, rn, se, de, bk):
         add_db(q)
         add_json(q)
 
@@ -110,6 +120,10 @@ def run_show(args: argparse.Namespace) -> int:
         cals = st.calibrations(instrument=inst.id)
         d = st.instrument_dict(inst)
         d["calibration_list"] = [st.calibration_dict(c) for c in cals]
+        kept = st.backups(instrument=inst.id)
+        d["backup_list"] = [b.to_dict() for b in kept]
+        opened = st.open_writes(instrument=inst.id)
+        d["unfinished_writes"] = [e.to_dict() for e in opened]
     if args.json:
         print_json(d)
         return 0
@@ -124,6 +138,30 @@ def run_show(args: argparse.Namespace) -> int:
     if cals:
         print(table([(c.name, c.date, c.n_shots, c.n_deleted, c.algorithm) for c in cals],
                     ("name", "date", "shots", "deleted", "algorithm")))
+    _print_backups(kept, inst.name)
+    for e in opened:
+        print(f"UNFINISHED WRITE: {e.describe()}, never ended: any distoxcal device verb on the "
+              "instrument settles it")
+    return 0
+
+
+def _print_backups(kept: list[Any], name: str) -> None:
+    print(f"{len(kept)} coefficient backup(s)")
+    if kept:
+        print(table([(b.id, b.read_at, b.origin, b.coeff_hex[:16] + "...") for b in kept],
+                    ("id", "read", "origin", "block")))
+        print(f"write one back: distoxcal device write-coeff --restore ID --instrument {name}")
+
+
+def run_backups(args: argparse.Namespace) -> int:
+    """Run ``instrument backups``."""
+    with open_store(args) as st:
+        inst = st.instrument(args.name)
+        kept = st.backups(instrument=inst.id)
+    if args.json:
+        print_json({"instrument": inst.name, "backups": [b.to_dict() for b in kept]})
+    else:
+        _print_backups(kept, inst.name)
     return 0
 
 
@@ -158,9 +196,12 @@ def run_delete(args: argparse.Namespace) -> int:
     """Run ``instrument delete``."""
     with open_store(args) as st:
         inst = st.instrument(args.name)
+        kept = len(st.backups(instrument=inst.id))
         n = st.delete_instrument(inst.name, force=args.force)
     if args.json:
-        print_json({"deleted": inst.name, "calibrations_deleted": n})
+        print_json({"deleted": inst.name, "calibrations_deleted": n, "backups_deleted": kept})
     else:
-        print(f"deleted instrument {inst.name}" + (f" and {n} calibration(s)" if n else ""))
+        gone = ([f"{n} calibration(s)"] if n else []) + (
+            [f"{kept} coefficient backup(s)"] if kept else [])
+        print(f"deleted instrument {inst.name}" + (" and " + " and ".join(gone) if gone else ""))
     return 0

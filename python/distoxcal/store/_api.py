@@ -120,7 +120,8 @@ class Store:
         and the web API show of an instrument."""
         inst = self.instrument(name_or_id)
         return {**inst.to_dict(), "calibrations": instruments.count_calibrations(self._db,
-                                                                                 inst.id)}
+                                                                                 inst.id),
+                "backups": instruments.count_backups(self._db, inst.id)}
 
     def instrument_by_address(self, address: str) -> Instrument | None:
         """The first instrument with that Bluetooth address (ignoring case), or None."""
@@ -152,7 +153,8 @@ class Store:
                                   axes=axes, axes2=axes2)
 
     def delete_instrument(self, name: InstrumentRef, *, force: bool = False) -> int:
-        """Delete an instrument; with ``force`` its calibrations too (returns how many)."""
+        """Delete an instrument; one with calibrations or coefficient backups only with
+        ``force``, which deletes them too (returns how many calibrations)."""
         return instruments.delete(self._db, self.instrument(name).name, force=force)
 
     # -- calibrations --------------------------------------------------------------------------

@@ -192,20 +192,41 @@ def update(db: Database, name: str, *, family: str | None = None, address: str |
 
 
 def delete(db: Database, name: str, *, force: bool = False) -> int:
-    """Delete an instrument; with ``force`` its calibrations too. Returns how many went with it.
+    """Delete an instrument; with ``force`` its calibrations and its coefficient backups too.
+    Returns how many calibrations went with it.
 
     Raises
     ------
     NotEmptyError
-        The instrument has calibrations and ``force`` is not set.
+        The instrument has calibrations or backups (named) and ``force`` is not set.
 
     """
     with db.atomic() as c:
         inst = find(db, name)
         n = c.execute("SELECT count(*) FROM calibrations WHERE instrument_id = ?",
                       (inst.id,)).fetchone()[0]
-        if n and not force:
-            raise NotEmptyError(f"instrument {inst.name!r} has {n} calibration(s); "
-                                "delete them first, or force it (--force)")
+        kept = [int(r[0]) for r in c.execute(
+            "SELECT id FROM backups WHERE instrument_id = ? ORDER BY id", (inst.id,))]
+        if (n or kept) and not force:
+            what = [f"{n} calibration(s)"] if n else []
+            if kept:
+                what.append(f"{len(kept)} coefficient backup(s) ({_ids(kept)}: the blocks it "
+                            "held before writes, kept nowhere else; distoxcal instrument "
+                            f"backups {inst.name} lists them)")
+            raise NotEmptyError(f"instrument {inst.name!r} has " + " and ".join(what)
+                                + "; delete them first, or force it (--force), which deletes "
+                                  "them too")
         c.execute("DELETE FROM instruments WHERE id = ?", (inst.id,))
         return int(n)
+
+
+def _ids(ids: list[int]) -> str:
+    shown = ", ".join(map(str, ids[:10]))
+    return ("backup " if len(ids) == 1 else "backups ") + shown + (
+        f" and {len(ids) - 10} more" if len(ids) > 10 else "")
+
+
+def count_backups(db: Database, instrument_id: int) -> int:
+    """How many coefficient backups the instrument has."""
+    return int(db.conn.execute("SELECT count(*) FROM backups WHERE instrument_id = ?",
+                               (instrument_id,)).fetchone()[0])

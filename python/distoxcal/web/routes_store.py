@@ -73,12 +73,16 @@ def add_instrument(request: Request, body: InstrumentNew) -> dict[str, Any]:
 
 @router.get("/instruments/{instrument_id}", tags=["instruments"], summary="An instrument")
 def get_instrument(request: Request, instrument_id: int) -> dict[str, Any]:
-    """An instrument and its calibrations."""
+    """An instrument, its calibrations, its coefficient backups (``backup_list``: the blocks
+    read from it, before each write or on request; ``POST /api/device/restore?backup_id=ID``
+    writes one back) and its journaled writes not ended (``unfinished_writes``)."""
     with _wb(request).store() as st:
         inst = st.instrument(_check_id(instrument_id, "instrument"))
         d = st.instrument_dict(inst)
         d["calibration_list"] = [st.calibration_dict(c)
                                  for c in st.calibrations(instrument=inst.id)]
+        d["backup_list"] = [b.to_dict() for b in st.backups(instrument=inst.id)]
+        d["unfinished_writes"] = [e.to_dict() for e in st.open_writes(instrument=inst.id)]
         return d
 
 
@@ -102,11 +106,13 @@ def change_instrument(request: Request, instrument_id: int,
                summary="Delete an instrument")
 def delete_instrument(request: Request, instrument_id: int,
                       force: bool = False) -> dict[str, Any]:
-    """Delete an instrument; one with calibrations only with ``force`` (and them with it)."""
+    """Delete an instrument; one with calibrations or coefficient backups only with ``force``
+    (and them with it; without, 409 names them)."""
     with _wb(request).store() as st, st.atomic():
         inst = st.instrument(_check_id(instrument_id, "instrument"))
+        kept = len(st.backups(instrument=inst.id))
         n = st.delete_instrument(inst.name, force=force)
-        return {"deleted": inst.name, "calibrations": n}
+        return {"deleted": inst.name, "calibrations": n, "backups": kept}
 
 
 # -- calibrations -------------------------------------------------------------------------------

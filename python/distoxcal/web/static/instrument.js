@@ -46,9 +46,33 @@ export async function instrumentPage(params) {
     el.innerHTML = s.connected
       ? `<p class="okmsg" id="connected">Connected: <b>${esc(s.title)}</b> on <span class="mono">${esc(s.link)}</span>, firmware ${esc(s.firmware)}${s.nonlinear_supported ? ", takes non-linear terms" : ", linear only"}.</p>`
       : '<p class="muted" id="not-connected">Not connected.</p>';
+    // A write its process never ended (killed, a power cut): the caver settles it here.
+    const open = s.connected ? (s.unfinished_writes || []) : [];
+    if (open.length) {
+      el.insertAdjacentHTML("beforeend", `<div id="unfinished">${open.map((w) => `<p class="error">${esc(w.message)}</p>`).join("")}
+        <div class="row"><button id="unfinished-restore" class="primary">Write the old block back</button><button id="unfinished-finish">Finish the new block</button></div></div>`);
+      for (const action of ["restore", "finish"]) {
+        el.querySelector(`#unfinished-${action}`).onclick = async () => {
+          try { const r = await post("/api/device/unfinished", { action }); showStatus(r); logLine(r.settled.map((x) => x.message).join("; ")); } catch (err) { alertBox(err); }
+        };
+      }
+    }
+    if (s.connected && s.instrument_id) showBackups(s.instrument_id);
     main.querySelector("#mode-state").innerHTML = s.connected ? `Calibration mode <span class="pill ${s.calibration_mode ? "on" : "off"}" id="mode-pill">${s.calibration_mode ? "on" : "off"}</span>` : '<span class="muted">–</span>';
     const dl = s.download;
     main.querySelector("#download-state").textContent = dl ? `${dl.running ? "downloading into" : "downloaded into"} ${dl.name}: ${dl.taken} shot(s)${dl.reason ? ` (${dl.reason})` : ""}${dl.error ? `: ${dl.error}` : ""}` : "";
+  };
+  // The connected instrument's backups (the blocks read before each write), each with its restore.
+  const showBackups = async (id) => {
+    const el = main.querySelector("#device-status");
+    const inst = await get(`/api/instruments/${id}`);
+    el.querySelector("#backups")?.remove();
+    el.insertAdjacentHTML("beforeend", `<div id="backups"><h3>Backups of ${esc(inst.name)}</h3>${inst.backup_list.length ? `<div class="scroll"><table><tr><th class="num">id</th><th>read</th><th>origin</th><th></th></tr>${inst.backup_list.map((b) => `<tr><td class="num">${b.id}</td><td>${esc(b.read_at)}</td><td>${esc(b.origin)}</td><td><button data-backup="${b.id}">Restore</button></td></tr>`).join("")}</table></div>` : '<p class="muted">none yet</p>'}</div>`);
+    for (const b of el.querySelectorAll("[data-backup]")) {
+      b.onclick = async () => {
+        try { const w = await post(`/api/device/restore?backup_id=${b.dataset.backup}`); logLine(w.message, w.ok ? "" : "error"); } catch (err) { alertBox(err); }
+      };
+    }
   };
   showStatus(status);
 
