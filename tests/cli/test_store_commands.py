@@ -95,7 +95,7 @@ def test_calibration_verbs_and_ambiguity(db: str, capsys: pytest.CaptureFixture[
               "--comment", "cave", "--algorithm", "linear")["date"] == "2026-01-02"
     js(capsys, db, "calib", "new", "JAN", "--instrument", "b", "--sensors", "2")
     for argv in (("calib", "show", "jan"), ("shot", "list", "jan"), ("calib", "compute", "jan"),
-                 ("calib", "delete", "jan"), ("shot", "delete", "jan", "1")):
+                 ("calib", "delete", "jan", "--yes"), ("shot", "delete", "jan", "1")):
         code, out, err = run(capsys, db, *argv)
         assert code == EXIT_BAD_INPUT and "ambiguous" in err and "--instrument" in err, argv
         assert out == ""
@@ -106,7 +106,8 @@ def test_calibration_verbs_and_ambiguity(db: str, capsys: pytest.CaptureFixture[
     assert js(capsys, db, "calib", "list", "--instrument", "a")["calibrations"][0]["comment"] \
         == "cave"
     assert js(capsys, db, "calib", "rename", "jan", "feb", "--instrument", "a")["name"] == "feb"
-    assert js(capsys, db, "calib", "delete", "jan")["instrument"] == "b"  # no longer ambiguous
+    # no longer ambiguous
+    assert js(capsys, db, "calib", "delete", "jan", "--yes")["instrument"] == "b"
     code, _, err = run(capsys, db, "calib", "show", "jan")
     assert code == EXIT_BAD_INPUT and "no calibration 'jan'" in err
 

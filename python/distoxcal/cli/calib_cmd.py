@@ -86,8 +86,10 @@ def register(sub: Any) -> None:
     rn.set_defaults(run=run_rename)
 
     de = verbs.add_parser("delete", help="delete a calibration",
-                          description="Delete a calibration with its shots and results.")
+                          description="Delete a calibration with its shots and results, after a "
+                                      "confirmation (asked on a terminal; --yes in a script).")
     de.add_argument("name", metavar="NAME")
+    de.add_argument("--yes", action="store_true", help="delete without asking")
     add_instrument(de)
     de.set_defaults(run=run_delete)
 
@@ -337,6 +339,17 @@ def run_delete(args: argparse.Namespace) -> int:
     """Run ``calib delete``."""
     with open_store(args) as st:
         cal = st.calibration(args.name, instrument=args.instrument)
+        question = (f"delete calibration {cal.name} of {cal.instrument} with its {cal.n_shots} "
+                    "shots and every result? This cannot be undone.")
+        if not args.yes:
+            if not sys.stdin.isatty():
+                raise OptionError("--yes", False, f"--yes to confirm ({question}): no terminal "
+                                                  "to ask; nothing was deleted")
+            sys.stderr.write(f"{question} [y/N] ")
+            sys.stderr.flush()
+            if sys.stdin.readline().strip().lower() not in ("y", "yes"):
+                sys.stderr.write("nothing was deleted\n")
+                return 1
         st.delete_calibration(cal)
     if args.json:
         print_json({"deleted": cal.name, "instrument": cal.instrument, "shots": cal.n_shots})

@@ -298,6 +298,9 @@ class _Session:
             from distoxcal.store import Store
 
             self._store = Store(getattr(self.args, "db", None))
+            from distoxcal.cli.store_common import new_store_note
+
+            new_store_note(self._store)
         return self._store
 
     def family(self, calibration: str | None) -> str:

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import sqlite3
 import sys
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import NoReturn
 
 from distoxcal import __version__
@@ -63,6 +64,18 @@ def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
     return p
 
 
+@contextlib.contextmanager
+def _listening(tell: Callable[[str], None]) -> Iterator[None]:
+    """Told, while a command runs, when the store makes it wait for another process."""
+    from distoxcal.notices import listeners
+
+    listeners.append(tell)
+    try:
+        yield
+    finally:
+        listeners.remove(tell)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit code."""
     argv = sys.argv[1:] if argv is None else list(argv)
@@ -73,7 +86,17 @@ def main(argv: Sequence[str] | None = None) -> int:
                      **__: object) -> None:
         sys.stderr.write(f"warning: {message}\n")
 
-    with warnings.catch_warnings():
+    if getattr(args, "db", None) == "":
+        # an unset variable (--db "$DB"): the default store would be used without a word
+        sys.stderr.write("error: --db '': expected the store's file (leave --db out for the "
+                         "default store, $DISTOXCAL_DB or the user's data folder)\n")
+        return EXIT_BAD_INPUT
+
+    def waiting(message: str) -> None:
+        sys.stderr.write(f"note: {message}\n")
+        sys.stderr.flush()
+
+    with warnings.catch_warnings(), _listening(waiting):
         warnings.simplefilter("always", DistoxcalWarning)
         warnings.showwarning = show_warning
         try:

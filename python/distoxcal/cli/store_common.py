@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import bisect
 import re
+import sys
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from typing import TYPE_CHECKING, Any
@@ -28,12 +29,19 @@ def add_instrument(p: argparse.ArgumentParser, help: str | None = None) -> None:
                    help=help or "the instrument, where two have a calibration of that name")
 
 
+def new_store_note(st: Store) -> None:
+    """Say so when a command made a new, empty store (a mistyped --db shows here)."""
+    if st.created:
+        sys.stderr.write(f"note: a new, empty store: {st.path}\n")
+
+
 @contextmanager
 def open_store(args: argparse.Namespace) -> Iterator[Store]:
     """The store of ``--db`` (or its default), closed afterwards."""
     from distoxcal.store import Store
 
     st = Store(getattr(args, "db", None))
+    new_store_note(st)
     try:
         yield st
     finally:

@@ -11,6 +11,7 @@ from distoxcal.grouping import DEFAULT_TOLERANCE, GROUP_POLICIES
 from distoxcal.store._api import Store
 from distoxcal.store._backups import Backup
 from distoxcal.store._calibrations import ALGORITHM_CHOICES, Calibration
+from distoxcal.store._database import StoreBusyError, StoreUnwritableError
 from distoxcal.store._errors import (
     AmbiguousNameError,
     DuplicateNameError,
@@ -52,8 +53,10 @@ __all__ = [
     "SchemaError",
     "ShotTable",
     "Store",
+    "StoreBusyError",
     "StoreError",
     "StoreInputError",
+    "StoreUnwritableError",
     "StoredResult",
     "UnfinishedWriteError",
     "WriteClaim",

@@ -77,6 +77,11 @@ class Store:
         """The database file."""
         return os.fspath(self._db.path)
 
+    @property
+    def created(self) -> bool:
+        """Whether this opening made the file: a new, empty store."""
+        return self._db.created
+
     def close(self) -> None:
         """Close the database."""
         self._db.close()
