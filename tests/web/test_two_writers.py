@@ -176,3 +176,25 @@ def test_the_workbench_finds_an_unfinished_write_and_settles_it(
         assert r.json()["unfinished_writes"] == []
         check = client.post("/api/device/upload/check", json={"result_id": res["id"]}).json()
         assert check["errors"] == [] and check["confirm"], check
+
+
+def test_a_second_download_on_a_busy_port_stores_nothing(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # Issue 26 item 10: the second download printed pyserial's "device reports readiness to
+    # read but returned no data" and left an empty calibration behind.
+    from distoxcal.device import set_port_holder
+
+    sim = SimulatedInstrument("x310")
+    db = tmp_path / "s.sqlite"
+    Store(db).close()
+    with PtyServer(sim) as pty:
+        set_port_holder("distoxcal device download")
+        first = connect("x310", port=pty.path, settings=FAST)
+        code = main(["device", "download", "--calib", "two", "--add-instrument", "--port",
+                     pty.path, "--family", "x310", "--db", str(db), "--idle", "1"])
+        first.close()
+    err = capsys.readouterr().err
+    assert code == 1 and "in use by distoxcal device download" in err, err
+    assert "readiness" not in err
+    with Store(db) as st:
+        assert st.calibrations() == [] and st.instruments() == []
