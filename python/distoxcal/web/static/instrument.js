@@ -67,7 +67,7 @@ export async function instrumentPage(params) {
     const el = main.querySelector("#device-status");
     const inst = await get(`/api/instruments/${id}`);
     el.querySelector("#backups")?.remove();
-    el.insertAdjacentHTML("beforeend", `<div id="backups"><h3>Backups of ${esc(inst.name)}</h3>${inst.backup_list.length ? `<div class="scroll"><table><tr><th class="num">id</th><th>read</th><th>origin</th><th></th></tr>${inst.backup_list.map((b) => `<tr><td class="num">${b.id}</td><td>${esc(b.read_at)}</td><td>${esc(b.origin)}</td><td><button data-backup="${b.id}">Restore</button></td></tr>`).join("")}</table></div>` : '<p class="muted">none yet</p>'}</div>`);
+    el.insertAdjacentHTML("beforeend", `<div id="backups"><h3>Backups of ${esc(inst.name)}</h3>${(inst.backup_list || []).length ? `<div class="scroll"><table><tr><th class="num">id</th><th>read</th><th>origin</th><th></th></tr>${inst.backup_list.map((b) => `<tr><td class="num">${b.id}</td><td>${esc(b.read_at)}</td><td>${esc(b.origin)}</td><td><button data-backup="${b.id}">Restore</button></td></tr>`).join("")}</table></div>` : '<p class="muted">none yet</p>'}</div>`);
     for (const b of el.querySelectorAll("[data-backup]")) {
       b.onclick = async () => {
         try { const w = await post(`/api/device/restore?backup_id=${b.dataset.backup}`); logLine(w.message, w.ok ? "" : "error"); } catch (err) { alertBox(err); }
