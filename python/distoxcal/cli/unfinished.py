@@ -38,10 +38,10 @@ def _ask(question: str) -> str | None:
     return {"r": "restore", "restore": "restore", "f": "finish", "finish": "finish"}.get(answer)
 
 
-def settle_unfinished(args: argparse.Namespace, session: Any) -> tuple[list[JournalEntry],
-                                                                       list[Settled]]:
-    """Settle the unfinished writes of the session's instrument; returns those left open (only
-    ``device info`` leaves any) and those settled. Told on standard error."""
+def settle_unfinished(args: argparse.Namespace, session: Any, dev: Any,
+                      identity: Any) -> tuple[list[JournalEntry], list[Settled]]:
+    """Settle the unfinished writes of the instrument on ``dev``; returns those left open (only
+    the verbs that look leave any) and those settled. Told on standard error."""
     from distoxcal.store import resolve_path
 
     db = getattr(args, "db", None)
@@ -49,8 +49,7 @@ def settle_unfinished(args: argparse.Namespace, session: Any) -> tuple[list[Jour
         return [], []  # no store, no journal: nothing is made for a look
     left: list[JournalEntry] = []
     done: list[Settled] = []
-    dev = session.device
-    with claim_for(session.store, dev, session.identity, writer=f"device {args.verb}") as c:
+    with claim_for(session.store, dev, identity, writer=f"device {args.verb}") as c:
         for e in list(c.unfinished):
             image = dev.read_image() if e.sent_anything else None
             msg = unfinished_message(e, image)

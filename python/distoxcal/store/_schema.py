@@ -200,6 +200,11 @@ MIGRATIONS: tuple[Migration, ...] = (
         )""",
         "CREATE INDEX writes_open ON writes (key) WHERE ended IS NULL",
     )),
+    # What an imported file said of itself that its writer needs again (SAP's firmware, conf,
+    # field scale and sensor axes: keys ``sap:...``), as JSON: an export then keeps it.
+    Migration("0010_calibration_file_meta", (
+        "ALTER TABLE calibrations ADD COLUMN file_meta TEXT NOT NULL DEFAULT '{}'",
+    )),
 )
 """Every schema step, in the order applied."""
 

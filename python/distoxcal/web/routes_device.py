@@ -11,7 +11,6 @@ from fastapi import APIRouter, Header, Query, Request
 from fastapi.responses import StreamingResponse
 from starlette.concurrency import run_in_threadpool
 
-from distoxcal.device import scan_ble
 from distoxcal.web.device_session import DeviceManager
 from distoxcal.web.guided_session import GuidedRunner, GuidedStart
 from distoxcal.web.models import (
@@ -23,6 +22,7 @@ from distoxcal.web.models import (
     Upload,
     UploadCheck,
 )
+from distoxcal.workflow import scan_ble
 
 __all__ = ["router"]
 
