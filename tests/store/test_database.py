@@ -39,8 +39,18 @@ def test_path_order(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
     assert resolve_path(tmp_path / "arg.sqlite") == tmp_path / "arg.sqlite"
 
 
-def test_folder_is_made_and_pragmas_set(tmp_path: Path) -> None:
-    with Database(tmp_path / "a" / "b" / "s.sqlite") as d:
+def test_folder_is_made_and_pragmas_set(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # the default place's folder is made; any other missing folder is a mistyped path
+    # (issue 21 item 11), refused
+    from distoxcal.store import StoreInputError, default_path
+
+    monkeypatch.delenv("DISTOXCAL_DB", raising=False)
+    monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path / "a" / "b"))
+    with pytest.raises(StoreInputError, match="no folder"):
+        Database(tmp_path / "c" / "s.sqlite")
+    assert not (tmp_path / "c").exists()
+    with Database() as d:
+        assert d.path == default_path() and d.path.parent.is_dir()
         assert d.conn.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
         assert d.conn.execute("PRAGMA foreign_keys").fetchone()[0] == 1
         assert d.conn.execute("PRAGMA busy_timeout").fetchone()[0] >= 10_000

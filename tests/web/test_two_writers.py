@@ -14,6 +14,7 @@ import os
 import sys
 import threading
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import httpx
@@ -96,31 +97,32 @@ def test_a_second_writer_over_another_link_is_refused_naming_the_first(
     # the second writer while the first writes, and names it.
     sim = SimulatedInstrument("ble", serial=4321, ble_name="DistoX-4321")
     one = connect("ble", ble="SIM:one", settings=FAST, client_factory=fake_client_factory(sim))
-    two = connect("ble", ble="SIM:two", settings=FAST, client_factory=fake_client_factory(sim))
+    # the second writer's link: one that cannot send (it must be refused before it would)
+    two: Any = SimpleNamespace(family=one.family, link=SimpleNamespace(name="SIM:two"))
     new = bytes(range(48)) + b"\xff" * 4
     pf = preflight(WriteSource(new, "the new block"), "ble", sim.firmware)
     refused: list[str] = []
     with Store(tmp_path / "s.sqlite") as st, Store(tmp_path / "s.sqlite") as st2:
         inst = st.add_instrument("cave", family="ble")
         slow = one.write_memory
+        ident = identify(one)
 
         def second_writer(address: int, data: bytes) -> None:
             try:  # while the first writes: the second is refused before it sends anything
-                write(two, pf, store=st2, instrument=inst.id, identity=identify(two),
+                write(two, pf, store=st2, instrument=inst.id, identity=ident,
                       writer="distoxcal device write-coeff")
             except WriterBusyError as e:
                 refused.append(str(e))
             slow(address, data)
 
         one.write_memory = second_writer  # type: ignore[method-assign]
-        r = write(one, pf, store=st, instrument=inst.id, identity=identify(one),
+        r = write(one, pf, store=st, instrument=inst.id, identity=ident,
                   writer="the workbench")
         assert r.ok and sim.image == new
         assert len(refused) == 1 and "the workbench" in refused[0], refused
         assert "busy" in refused[0] and "the new block" in refused[0]
         assert st.open_writes() == []
     one.close()
-    two.close()
 
 
 @pytest.mark.parametrize("family", ["x310"])
