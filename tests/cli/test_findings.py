@@ -41,7 +41,8 @@ def test_validate_is_headed_a_against_b(db: str, capsys: pytest.CaptureFixture[s
     """Issue 10 finding 7: ``calib validate jan feb`` was headed "feb against jan"."""
     run(capsys, db, "instrument", "add", "dx", "--family", "x310")
     for name, f in (("jan", A), ("feb", B)):
-        run(capsys, db, "calib", "import", f, "--name", name, "--instrument", "dx")
+        run(capsys, db, "calib", "import", "--add-instrument",
+            f, "--name", name, "--instrument", "dx")
         assert run(capsys, db, "calib", "compute", name, "--algorithm", "linear")[0] in (0, 3)
     code, out, _ = run(capsys, db, "calib", "validate", "jan", "feb")
     assert code == 0 and out.splitlines()[0] == "Validation of jan against feb"
@@ -110,7 +111,7 @@ def test_after_a_backup_the_commands_use_the_computed_result(
     from distoxcal.store import Store
 
     run(capsys, db, "instrument", "add", "dx", "--family", "x310", "--firmware", "2.5")
-    run(capsys, db, "calib", "import", A, "--name", "jan", "--instrument", "dx")
+    run(capsys, db, "calib", "import", "--add-instrument", A, "--name", "jan", "--instrument", "dx")
     computed = js(capsys, db, "calib", "compute", "jan", "--algorithm", "linear")["result"]
     with Store(db) as st:  # as device write-coeff keeps the block it replaces
         st.add_backup("dx", bytes(52), calibration="jan", origin="backup:serial before result")

@@ -28,7 +28,7 @@ def test_cli_json_and_api_give_the_same_objects(tmp_path: Path,
         return json.loads(out)
 
     cli("instrument", "add", "X310-1", "--family", "DistoX2", "--firmware", "2.5")
-    cli("calib", "import", str(DATA / "real/distox2-a.csv"), "--name", "jan",
+    cli("calib", "import", "--add-instrument", str(DATA / "real/distox2-a.csv"), "--name", "jan",
         "--instrument", "X310-1")
     cli("shot", "delete", "jan", "3")
     cli("calib", "compute", "jan", "--algorithm", "linear")

@@ -113,7 +113,7 @@ def test_calibration_verbs_and_ambiguity(db: str, capsys: pytest.CaptureFixture[
 
 def test_import_compute_show(db: str, capsys: pytest.CaptureFixture[str]) -> None:
     run(capsys, db, "instrument", "add", "dx")
-    d = js(capsys, db, "calib", "import", A, "--name", "jan")
+    d = js(capsys, db, "calib", "import", A, "--name", "jan")  # dx is known: no flag needed
     assert (d["imported"], d["shots"]) == (56, 56)
     code, out, err = run(capsys, db, "calib", "compute", "jan", "--algorithm", "linear",
                          "--groups", "four")
@@ -141,7 +141,8 @@ def test_import_compute_show(db: str, capsys: pytest.CaptureFixture[str]) -> Non
 
 def test_not_converged_is_stored_all_the_same(db: str,
                                              capsys: pytest.CaptureFixture[str]) -> None:
-    run(capsys, db, "calib", "import", str(DATA / "real/distox1-c.csv"), "--instrument", "a3")
+    run(capsys, db, "calib", "import", "--add-instrument",
+        str(DATA / "real/distox1-c.csv"), "--instrument", "a3")
     code, out, err = run(capsys, db, "calib", "compute", "distox1-c", "--algorithm", "linear",
                          "--groups", "four", "--json")
     # Not converged, and judged bad (its raw G and M frames are mirror images): the bad
@@ -153,10 +154,11 @@ def test_not_converged_is_stored_all_the_same(db: str,
 
 def test_bad_file_names_file_line_field_and_changes_nothing(
         db: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    run(capsys, db, "calib", "import", A, "--instrument", "dx")
+    run(capsys, db, "calib", "import", "--add-instrument", A, "--instrument", "dx")
     p = tmp_path / "bad.csv"
     p.write_text("gx,gy,gz,mx,my,mz,group\n1,2,3,4,5,6,1\n1,2,3,4,5,abc,1\n")
-    code, _, err = run(capsys, db, "calib", "import", str(p), "--instrument", "dx")
+    code, _, err = run(capsys, db, "calib", "import", "--add-instrument",
+                       str(p), "--instrument", "dx")
     assert code == EXIT_BAD_INPUT and f"{p}:3: field mz" in err
     assert [c["name"] for c in js(capsys, db, "calib", "list")["calibrations"]] == ["distox2-a"]
 
@@ -171,7 +173,8 @@ def test_store_path_that_is_not_a_store(tmp_path: Path, capsys: pytest.CaptureFi
 
 
 def test_shot_list_modes_and_flags(db: str, capsys: pytest.CaptureFixture[str]) -> None:
-    run(capsys, db, "calib", "import", str(DATA / "real/distox1-c.csv"), "--instrument", "a3")
+    run(capsys, db, "calib", "import", "--add-instrument",
+        str(DATA / "real/distox1-c.csv"), "--instrument", "a3")
     _code, out, _ = run(capsys, db, "shot", "list", "distox1-c")
     assert "2 saturated" in out.splitlines()[0]
     lines = out.splitlines()
@@ -195,7 +198,7 @@ def test_shot_list_modes_and_flags(db: str, capsys: pytest.CaptureFixture[str]) 
 
 
 def test_far_flag_and_group_verbs(db: str, capsys: pytest.CaptureFixture[str]) -> None:
-    run(capsys, db, "calib", "import", A, "--name", "jan", "--instrument", "dx")
+    run(capsys, db, "calib", "import", "--add-instrument", A, "--name", "jan", "--instrument", "dx")
     # move shot 5 (first of group 2) into group 1: it points the other way, so it is far
     js(capsys, db, "shot", "group", "jan", "5", "--set", "1")
     d = js(capsys, db, "shot", "list", "jan")
@@ -223,7 +226,7 @@ def test_far_flag_and_group_verbs(db: str, capsys: pytest.CaptureFixture[str]) -
 
 
 def test_delete_undelete_search(db: str, capsys: pytest.CaptureFixture[str]) -> None:
-    run(capsys, db, "calib", "import", A, "--name", "jan", "--instrument", "dx")
+    run(capsys, db, "calib", "import", "--add-instrument", A, "--name", "jan", "--instrument", "dx")
     code, out, _ = run(capsys, db, "shot", "search", "jan")
     assert "no grouped shot" in out  # nothing computed yet
     js(capsys, db, "calib", "compute", "jan", "--algorithm", "linear", "--groups", "four")
@@ -295,7 +298,7 @@ def test_export_says_how_many_shots_it_wrote(db: str, tmp_path: Path,
 
 def test_set_verbs(db: str, capsys: pytest.CaptureFixture[str]) -> None:
     run(capsys, db, "instrument", "add", "dx", "--family", "X310")
-    run(capsys, db, "calib", "import", A, "--name", "jan")
+    run(capsys, db, "calib", "import", "--add-instrument", A, "--name", "jan")
     d = js(capsys, db, "instrument", "set", "dx", "--firmware", "2.4", "--comment", "club's")
     assert (d["family"], d["firmware"], d["comment"]) == ("x310", "2.4", "club's")
     d = js(capsys, db, "calib", "set", "jan", "--groups", "first16", "--eps", "1e-5",
@@ -314,7 +317,7 @@ def test_set_verbs(db: str, capsys: pytest.CaptureFixture[str]) -> None:
 
 def test_export_writes_the_computed_coefficients(db: str, tmp_path: Path,
                                                  capsys: pytest.CaptureFixture[str]) -> None:
-    run(capsys, db, "calib", "import", A, "--name", "jan", "--instrument", "dx")
+    run(capsys, db, "calib", "import", "--add-instrument", A, "--name", "jan", "--instrument", "dx")
     js(capsys, db, "calib", "compute", "jan", "--algorithm", "linear", "--groups", "four")
     out = tmp_path / "jan.csv"
     js(capsys, db, "calib", "export", "jan", str(out))

@@ -209,7 +209,8 @@ def _through_the_command_line(tmp_path: Path, simulator: Any,
     assert "jan" in report.read_text(encoding="utf-8")
     cv = cli.json("calib", "crossval", "jan")
     assert cv
-    cli.json("calib", "import", str(SECOND), "--name", "feb", "--instrument", "X310-1")
+    cli.json("calib", "import", "--add-instrument",
+             str(SECOND), "--name", "feb", "--instrument", "X310-1")
     cli.json("calib", "compute", "feb", "--algorithm", "linear")
     v = cli.json("calib", "validate", "jan", "feb")
     assert v

@@ -160,12 +160,14 @@ def test_store_export_then_import(fmt: str, tmp_path: Path) -> None:
 
     db = tmp_path / "s.sqlite"
     src = DATA / "formats/topodroid-export.csv"
-    assert main(["--db", str(db), "calib", "import", str(src), "--instrument", "dx"]) == 0
+    assert main(["--db", str(db), "calib", "import", "--add-instrument",
+                 str(src), "--instrument", "dx"]) == 0
     out = tmp_path / f"out{FORMATS[fmt].suffixes[0]}"
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DistoxcalWarning)
         assert main(["--db", str(db), "calib", "export", "DX2A", str(out), "--format", fmt]) == 0
-    assert main(["--db", str(db), "calib", "import", str(out), "--format", fmt, "--name",
+    assert main(["--db", str(db), "calib", "import", "--add-instrument",
+                 str(out), "--format", fmt, "--name",
                  "back", "--instrument", "dx"]) == 0
     with Store(db) as s:
         a, b = s.shots("DX2A").shots, s.shots("back").shots

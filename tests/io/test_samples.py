@@ -45,7 +45,8 @@ def close_to(r: Any, ref: dict[str, Any], *, errors: bool = False) -> None:
 
 def test_topodroid_export(st: Store) -> None:
     e = EXPECT["topodroid-export.csv"]
-    cal = st.import_shots(distoxcal.load(F / "topodroid-export.csv"), instrument="dx")
+    cal = st.import_shots(distoxcal.load(F / "topodroid-export.csv"), instrument="dx",
+                          create_instrument=True)
     assert (cal.name, cal.n_shots) == (e["name"], e["shots"])
     t = st.shots(cal)
     assert np.flatnonzero(t.shots.status).tolist() == e["deleted"]
@@ -57,7 +58,7 @@ def test_topodroid_export(st: Store) -> None:
 def test_topodroid_export_two_sensors(st: Store) -> None:
     e = EXPECT["topodroid-export-two-sensors.csv"]
     cal = st.import_shots(distoxcal.load(F / "topodroid-export-two-sensors.csv"),
-                          instrument="cw")
+                          instrument="cw", create_instrument=True)
     assert (cal.name, cal.n_shots, cal.sensors) == (e["name"], e["shots"], e["sensor_sets"])
     stored = st.compute(cal)
     assert len(stored.block) == 104  # type: ignore[arg-type]
@@ -68,7 +69,7 @@ def test_topodroid_export_two_sensors(st: Store) -> None:
 def test_pockettopo(st: Store) -> None:
     e = EXPECT["pockettopo-export.txt"]
     s = distoxcal.load(F / "pockettopo-export.txt")
-    cal = st.import_shots(s, name="pt", instrument="dx")
+    cal = st.import_shots(s, name="pt", instrument="dx", create_instrument=True)
     assert cal.n_shots == e["shots"]
     ref = read_json(DATA / e["reference"])
     assert st.shots(cal).shots.groups.tolist() == ref["groups"]
@@ -79,7 +80,7 @@ def test_pockettopo(st: Store) -> None:
 def test_sexytopo(st: Store, policy: str) -> None:
     e = EXPECT["sexytopo-calibration.json"]
     cal = st.import_shots(distoxcal.load(F / "sexytopo-calibration.json"), name="sx",
-                          instrument="dx")
+                          instrument="dx", create_instrument=True)
     assert cal.n_shots == e["shots"]
     ref = read_json(DATA / f"reference/distox2-b.{policy}.linear.json")
     close_to(st.compute(cal, algorithm="linear", groups=policy).results[0], ref, errors=True)
@@ -93,7 +94,7 @@ def test_topolinux_is_the_csv_of_its_set(st: Store) -> None:
     np.testing.assert_array_equal(a.raw, b.raw)
     np.testing.assert_array_equal(a.groups, b.groups)
     assert a.raw[20, 0] == 32767 and a.raw[35, 4] == -32767
-    cal = st.import_shots(a, name="c", instrument="a3")
+    cal = st.import_shots(a, name="c", instrument="a3", create_instrument=True)
     ref = read_json(DATA / "reference/distox1-c.four.linear.json")
     r = st.compute(cal, algorithm="linear").results[0]
     assert not r.converged and r.iterations == ref["iterations"]

@@ -37,7 +37,8 @@ WORKER = textwrap.dedent("""
 
     while barrier != "-" and not __import__("os").path.exists(barrier):
         time.sleep(0.01)
-    st.import_shots(shots, name=name, instrument="I", append=True, progress=progress)
+    st.import_shots(shots, name=name, instrument="I", create_instrument=True, append=True,
+                    progress=progress)
     print("done", flush=True)
 """)
 
@@ -118,8 +119,8 @@ def test_two_cli_imports_at_once(tmp_path: Path) -> None:
     csv.write_text("gx,gy,gz,mx,my,mz,group\n"
                    + "".join(",".join(map(str, r)) + ",0\n" for r in raw))
     exe = Path(sys.executable).with_name("distoxcal")
-    cmd = [str(exe), "--db", str(db), "calib", "import", str(csv), "--name", "x",
-           "--instrument", "I", "--append", "--json"]
+    cmd = [str(exe), "--db", str(db), "calib", "import", "--add-instrument", str(csv),
+           "--name", "x", "--instrument", "I", "--append", "--json"]
     ps = [subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
           for _ in range(2)]
     res = [p.communicate(timeout=60) for p in ps]

@@ -121,7 +121,8 @@ def test_import_keeps_every_shot_and_reads_back(st: Store) -> None:
 
 def test_import_two_sensor_sets(st: Store) -> None:
     s = distoxcal.load(DATA / "synthetic/two-sensors/calib.csv")
-    cal = st.import_shots(s, name="cw", instrument="cavway")  # the instrument is made
+    # the instrument is made
+    cal = st.import_shots(s, name="cw", instrument="cavway", create_instrument=True)
     assert cal.sensors == 2 and st.instrument("cavway").family == "cavway"
     t = st.shots(cal)
     assert t.shots.raw2 is not None and s.raw2 is not None
@@ -221,7 +222,7 @@ def test_results_reopen_equal_and_in_order(st: Store) -> None:
 
 def test_two_sensor_compute_stores_a_104_byte_block(st: Store) -> None:
     st.import_shots(distoxcal.load(DATA / "synthetic/two-sensors/calib.csv"), name="cw",
-                    instrument="cavway")
+                    instrument="cavway", create_instrument=True)
     both = st.compute("cw")
     assert len(both.block) == 104 and both.sensor_set is None  # type: ignore[arg-type]
     for k, r in enumerate(both.results, start=1):

@@ -70,7 +70,8 @@ def test_the_instruments_map_applies_to_its_calibrations(
     assert code == 0 and d["axes"] == G_FIX and d["axes2"] is None
     code, text, _ = run(capsys, "--db", db, "instrument", "show", "pony")
     assert f"axes: {G_FIX}" in text
-    assert run(capsys, "--db", db, "calib", "import", RR1, "--name", "rr1", "--instrument",
+    assert run(capsys, "--db", db, "calib", "import", "--add-instrument",
+               RR1, "--name", "rr1", "--instrument",
                "pony")[0] == 0
     fixed = distoxcal.calibrate(PONY / "LWB-RR1-gyflip.csv", algorithm="linear")
     code, d, _ = run(capsys, "--db", db, "calib", "compute", "rr1", "--algorithm", "linear",
@@ -107,7 +108,8 @@ def test_the_instruments_map_applies_to_its_calibrations(
 def test_a_calibrations_site(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     db = str(tmp_path / "s.sqlite")
     run(capsys, "--db", db, "instrument", "add", "pony", "--axes", G_FIX)
-    run(capsys, "--db", db, "calib", "import", RR1, "--name", "rr1", "--instrument", "pony")
+    run(capsys, "--db", db, "calib", "import", "--add-instrument",
+        RR1, "--name", "rr1", "--instrument", "pony")
     code, _, err = run(capsys, "--db", db, "calib", "set", "rr1", "--site", "91,0")
     assert code == 2 and "site='91,0'" in err
     code, d, _ = run(capsys, "--db", db, "calib", "set", "rr1", "--site", "47.5,13.6,1600",

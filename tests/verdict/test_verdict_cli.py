@@ -38,7 +38,8 @@ def test_calib_compute_exits_4_on_a_bad_verdict(tmp_path: Path,
                                                 capsys: pytest.CaptureFixture[str]) -> None:
     db = str(tmp_path / "t.sqlite")
     assert main(["--db", db, "instrument", "add", "pony", "--family", "other"]) == 0
-    assert main(["--db", db, "calib", "import", str(EXT / "ponycal-lwb-rr1/LWB-RR1.csv"),
+    assert main(["--db", db, "calib", "import", "--add-instrument",
+                 str(EXT / "ponycal-lwb-rr1/LWB-RR1.csv"),
                  "--name", "rr1", "--instrument", "pony"]) == 0
     capsys.readouterr()
     assert main(["--db", db, "calib", "compute", "rr1", "--json"]) == EXIT_BAD_VERDICT

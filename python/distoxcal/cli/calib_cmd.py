@@ -120,7 +120,10 @@ def register(sub: Any) -> None:
     im.add_argument("--format", choices=list(FORMATS), help="file format (default: guessed)")
     im.add_argument("--name", help="the calibration's name (default: the file's, else its stem)")
     add_instrument(im, "its instrument (default: by the file's device address, else the only "
-                       "one; made if missing)")
+                       "one)")
+    im.add_argument("--add-instrument", action="store_true",
+                    help="add the instrument to the store if it does not know it (named "
+                         "--instrument, else after the file's device address)")
     im.add_argument("--append", action=argparse.BooleanOptionalAction, default=False,
                     help="add the shots to the calibration of that name if it exists")
     im.set_defaults(run=run_import)
@@ -416,7 +419,7 @@ def run_import(args: argparse.Namespace) -> int:
         sys.stderr.write(f"warning: {note}\n")
     with open_store(args) as st:
         cal = st.import_shots(shots, name=args.name, instrument=args.instrument,
-                              append=args.append)
+                              append=args.append, create_instrument=args.add_instrument)
         d = st.calibration_dict(cal)
     if args.json:
         d["file"] = args.file

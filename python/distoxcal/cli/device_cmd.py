@@ -229,7 +229,9 @@ def _write_report(args: argparse.Namespace, pf: Preflight | None, r: WriteOutcom
                     "warnings": [] if pf is None else list(pf.warnings)})
     elif r.ok:
         what = "the neutral block" if pf is None else pf.source.what
-        print(f"the instrument holds the new block ({what}): {r.message}"
+        holds = ("the block written back" if pf is not None and pf.source.is_backup
+                 else "the new block")
+        print(f"the instrument holds {holds} ({what}): {r.message}"
               + ("" if r.backup_id is None else f"; backup {r.backup_id} kept"))
     if not r.ok:
         sys.stderr.write(f"error: {r.message}\n")
@@ -401,11 +403,16 @@ def run_write_coeff(args: argparse.Namespace) -> int:
         raise OptionError("NAME/--file/--restore", None,
                           "one of a calibration NAME, --file FILE, --restore BACKUP")
     source = source_from_file(args.file) if args.file else None
+    if args.name is not None:  # what to write is checked before anything is connected
+        from distoxcal.cli.store_common import open_store
+
+        with open_store(args) as st:
+            source = source_from_store(st, args.name, instrument=args.instrument,
+                                       result_id=args.result)
     with session(args, calibration=args.name, backup=args.restore) as (dev, ident, s):
         inst = None
         if args.name is not None:
-            source = source_from_store(s.store, args.name, instrument=args.instrument,
-                                       result_id=args.result)
+            assert source is not None
             inst, _ = match_instrument(s.store, ident, calibration=source.calibration)
         elif args.restore is not None:
             source, inst = restore_source(s.store, args.restore, ident, dev.link.name,

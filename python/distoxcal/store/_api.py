@@ -207,7 +207,7 @@ class Store:
     def import_shots(self, shots: Shots, *, name: str | None = None,
                      instrument: InstrumentRef | None = None, append: bool = False,
                      algorithm: str | None = None, progress: Progress | None = None,
-                     create_instrument: bool = True) -> Calibration:
+                     create_instrument: bool = False) -> Calibration:
         """Store shots read from a file as a new calibration, or append them, in one transaction.
 
         Parameters
@@ -226,7 +226,8 @@ class Store:
             auto.
         create_instrument : bool
             Make the instrument (named ``instrument``, or after the file's device address) when
-            no instrument fits.
+            no instrument fits; without it, an instrument the store does not have is refused
+            (a typo in its name never makes one).
         progress : callable, optional
             ``progress(done, total)`` after each batch of shots written.
 
@@ -263,9 +264,11 @@ class Store:
         if name is not None:
             try:
                 return instruments.lookup(self._db, name)
-            except NotFoundError:
+            except NotFoundError as e:
                 if not create or not isinstance(name, str):
-                    raise
+                    raise NotFoundError("instrument", name, "in the store: add it with "
+                                        "--add-instrument (or distoxcal instrument add)",
+                                        known=[i.name for i in self.instruments()]) from e
                 return instruments.add(self._db, name, address=address,
                                        family="cavway" if sensors == 2 else "other")
         if address:
@@ -278,6 +281,10 @@ class Store:
         if address and create:
             return instruments.add(self._db, address, address=address,
                                    family="cavway" if sensors == 2 else "other")
+        if address and not every:
+            raise StoreInputError(f"the file's instrument ({address}) is not in the store: add "
+                                  "it with --add-instrument, or say which instrument the shots "
+                                  "are of (--instrument)")
         raise StoreInputError("say which instrument the shots are of (--instrument)"
                               + ("" if every else "; there is none yet"))
 

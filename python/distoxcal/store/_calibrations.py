@@ -143,6 +143,14 @@ def lookup(db: Database, name_or_id: str | int | Calibration, *,
     return find(db, name_or_id, instrument=instrument)
 
 
+def _names(db: Database, instrument_id: int | None = None) -> list[str]:
+    """The calibrations' names (of one instrument), for "did you mean"."""
+    if instrument_id is None:
+        return [r[0] for r in db.conn.execute("SELECT name FROM calibrations")]
+    return [r[0] for r in db.conn.execute("SELECT name FROM calibrations WHERE instrument_id = ?",
+                                          (instrument_id,))]
+
+
 def find(db: Database, name: str, *, instrument: str | int | None = None) -> Calibration:
     """The calibration of that name (ignoring case), on ``instrument`` if given.
 
@@ -159,11 +167,12 @@ def find(db: Database, name: str, *, instrument: str | int | None = None) -> Cal
         r = db.conn.execute(f"{_SELECT} WHERE c.name = ? AND c.instrument_id = ?",
                             (name, inst.id)).fetchone()
         if r is None:
-            raise NotFoundError("calibration", name, f"on instrument {inst.name!r}")
+            raise NotFoundError("calibration", name, f"on instrument {inst.name!r}",
+                                known=_names(db, inst.id))
         return _row(r)
     rows = db.conn.execute(f"{_SELECT} WHERE c.name = ? ORDER BY i.name", (name,)).fetchall()
     if not rows:
-        raise NotFoundError("calibration", name)
+        raise NotFoundError("calibration", name, known=_names(db))
     if len(rows) > 1:
         raise AmbiguousNameError(name, [r["instrument"] for r in rows])
     return _row(rows[0])

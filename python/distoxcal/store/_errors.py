@@ -48,10 +48,29 @@ class NotFoundError(StoreInputError, LookupError):
 
     http_status = 404
 
-    def __init__(self, kind: str, name: object, where: str = "") -> None:
+    def __init__(self, kind: str, name: object, where: str = "", *,
+                 known: Sequence[str] = ()) -> None:
         self.kind = kind
         self.name = name
-        super().__init__(f"no {kind} {name!r}" + (f" {where}" if where else ""))
+        self.suggestions = tuple(close_names(name, known)) if isinstance(name, str) else ()
+        """Names of ``known`` close to ``name``: what a typo likely meant."""
+        what = f"no {kind}" if name is None else f"no {kind} {name!r}"
+        mean = "" if not self.suggestions else "; did you mean " + " or ".join(
+            map(repr, self.suggestions)) + "?"
+        super().__init__(what + (f" {where}" if where else "") + mean)
+
+
+def close_names(name: str, known: Sequence[str]) -> list[str]:
+    """The names of ``known`` close to ``name`` (ignoring case), closest first, at most three.
+
+    >>> close_names("my-x3", ["my-x310", "cave-club", "MY-X31"])
+    ['MY-X31', 'my-x310']
+    """
+    import difflib
+
+    by_lower = {k.lower(): k for k in known}
+    return [by_lower[m] for m in difflib.get_close_matches(name.lower(), by_lower, n=3,
+                                                           cutoff=0.6)]
 
 
 class AmbiguousNameError(StoreInputError):

@@ -139,7 +139,8 @@ def find(db: Database, name: str) -> Instrument:
     """The instrument of that name (ignoring case); raises NotFoundError."""
     r = db.conn.execute("SELECT * FROM instruments WHERE name = ?", (name,)).fetchone()
     if r is None:
-        raise NotFoundError("instrument", name)
+        raise NotFoundError("instrument", name,
+                            known=[k[0] for k in db.conn.execute("SELECT name FROM instruments")])
     return _row(r)
 
 

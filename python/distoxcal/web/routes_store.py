@@ -218,7 +218,8 @@ async def import_file(
                 raise ApiError(422, "say which instrument the shots are of: pick one, or name "
                                     "a new one", "instrument_id")
             cal = st.import_shots(shots_, name=name.strip() if name and name.strip() else None,
-                                  instrument=inst, append=append)
+                                  instrument=inst, append=append,
+                                  create_instrument=True)  # the form names a new one
             d = st.calibration_dict(cal)
             d.update(file=filename, imported=len(shots_), warnings=notes)
             return {"calibration": d, "calibrations": [d], "warnings": notes}

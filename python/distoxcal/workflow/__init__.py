@@ -46,7 +46,12 @@ from distoxcal.workflow.downloading import (
     unused_calibration_name,
 )
 from distoxcal.workflow.linking import LinkChoice, LinkNotFoundError
-from distoxcal.workflow.matching import check_family, known_family, match_instrument
+from distoxcal.workflow.matching import (
+    KnownAsError,
+    check_family,
+    known_family,
+    match_instrument,
+)
 from distoxcal.workflow.writing import (
     MEAN_ERROR_WARNING_DEG,
     Preflight,
@@ -75,6 +80,7 @@ __all__ = [
     "FamilyNeededError",
     "Identity",
     "IdentityError",
+    "KnownAsError",
     "LinkChoice",
     "LinkNotFoundError",
     "Preflight",

@@ -27,7 +27,15 @@ from contextlib import suppress
 from dataclasses import dataclass
 from typing import Any, Literal
 
-from distoxcal.device import FAMILIES, Device, Settings, connect, open_serial
+from distoxcal.device import (
+    FAMILIES,
+    Device,
+    DeviceError,
+    DeviceTimeoutError,
+    Settings,
+    connect,
+    open_serial,
+)
 from distoxcal.device.ble_link import ClientFactory
 from distoxcal.device.family import get_family
 from distoxcal.device.identity import Identity, IdentityError, identify
@@ -223,7 +231,10 @@ def open_instrument(
     kind: Transport = ("simulated" if sim is not None else
                        "serial" if choice.port is not None else "ble")
     try:
-        identity = identify(device)
+        try:
+            identity = identify(device)
+        except DeviceTimeoutError as e:
+            raise _no_answer_as(e, device.family, family is not None, choice) from e
         if inst is not None:
             check_family(inst, identity.family)
             if kind != "simulated":
@@ -237,6 +248,22 @@ def open_instrument(
             server.stop()
         raise
     return Connection(device, identity, choice, kind, inst, server, sim)
+
+
+def _no_answer_as(e: DeviceTimeoutError, fam: Family, given: bool,
+                  choice: LinkChoice) -> DeviceError:
+    """What a silence at the first question likely means: not the family it was asked as."""
+    where = choice.port or choice.ble
+    if given and choice.port is not None and fam.link == "ble":
+        return DeviceError(f"{e}: nothing at {where} answers as a {fam.title}. A {fam.title} "
+                           "talks BLE (--ble ADDRESS); on a serial port, leave the family out "
+                           "and the instrument tells its own (a DistoX A3 or a DistoX2)")
+    if given:
+        return DeviceError(f"{e}: nothing at {where} answers as a {fam.title}: is it one? (on "
+                           "a serial port, leave the family out and the instrument tells its "
+                           "own; else check that it is on and in range)")
+    return DeviceError(f"{e}: the instrument at {where} does not answer; check that it is on "
+                       "and in range")
 
 
 def _meant(st: _Store, instrument: str | int | None,

@@ -14,7 +14,13 @@ from typing import Any
 
 import numpy as np
 
-from distoxcal.device import CalibrationShot, Device, DownloadState, download
+from distoxcal.device import (
+    CalibrationShot,
+    Device,
+    DisconnectedError,
+    DownloadState,
+    download,
+)
 from distoxcal.device.identity import Identity
 from distoxcal.errors import OptionError
 from distoxcal.shots import Shots
@@ -144,6 +150,11 @@ def download_into(
         reason, events = report.reason, list(report.events)
     except KeyboardInterrupt:
         reason, events = "interrupted", []
+    except DisconnectedError as e:
+        # the shots that came are stored, each once: say how many, and how to go on
+        raise DisconnectedError(f"{e}; {taken} shot(s) of this download were stored in "
+                                f"{cal.name} ({total} in all), none lost: download again to "
+                                "resume where it stopped") from e
     rejected = device.stats.rejected - rejected0
     if rejected:
         lossy = (f"{rejected} damaged packet(s) were rejected on the way"

@@ -11,12 +11,13 @@ from __future__ import annotations
 from typing import Any
 
 from distoxcal.device.identity import Identity, IdentityError
-from distoxcal.errors import OptionError
+from distoxcal.errors import DistoxcalError, OptionError
 from distoxcal.instruments import Family, family
 from distoxcal.store import Instrument, NotFoundError, Store
 from distoxcal.workflow.linking import keep_address, meant_instrument
 
-__all__ = ["check_family", "known_family", "match_instrument", "stored_family"]
+__all__ = ["KnownAsError", "check_family", "known_family", "match_instrument",
+           "stored_family"]
 
 
 def stored_family(inst: Instrument) -> Family | None:
@@ -76,12 +77,54 @@ def match_instrument(st: Store, identity: Identity, *, name: str | None = None,
     if inst is not None:
         check_family(inst, identity.family)
         return keep_address(st, inst, address), False
-    new_name = name or identity.default_name or address or fallback_name
-    if not create or new_name is None:
-        raise NotFoundError("instrument", identity.default_name or address or "",
-                            f"in the store is this {identity.describe()}: name it with "
-                            "--instrument NAME, or add it with --add-instrument")
+    key = identity.default_name or address
+    if not create:  # (a name given and not found was refused above, with its "did you mean")
+        raise NotFoundError("instrument", key, f"in the store is this {identity.describe()}: "
+                            "name it with --instrument NAME, or add it with --add-instrument")
+    if name is not None:
+        _check_not_known(st, identity, name, address)
+    new_name = name or key or fallback_name or _unused_name(st, identity.family.title)
     fw = identity.firmware.short
     return st.add_instrument(new_name, family=identity.family.key, address=address,
                              firmware=fw), True
+
+
+class KnownAsError(DistoxcalError):
+    """The instrument connected is in the store under another name than the one given to add:
+    ``known`` is the instrument of the store, ``asked`` the name given (exit 2, HTTP 409)."""
+
+    exit_code = 2
+    http_status = 409
+
+    def __init__(self, known: Instrument, asked: str, why: str) -> None:
+        self.known = known
+        self.asked = asked
+        super().__init__(f"this instrument is {known.name} in the store ({why}): nothing was "
+                         f"added; use --instrument {known.name}, or rename it first: distoxcal "
+                         f"instrument rename {known.name} {asked}")
+
+
+def _check_not_known(st: Store, identity: Identity, name: str, address: str | None) -> None:
+    """Refuse to add, as ``name``, an instrument the store knows by its serial or address."""
+    if identity.default_name is not None:
+        try:
+            known = st.instrument(identity.default_name)
+        except NotFoundError:
+            pass
+        else:
+            raise KnownAsError(known, name, f"by its serial: a {identity.describe()}"
+                               if identity.serial is not None else
+                               f"by its name {identity.default_name}")
+    by_address = None if address is None else st.instrument_by_address(address)
+    if by_address is not None:
+        raise KnownAsError(by_address, name, f"by its address {address}")
+
+
+def _unused_name(st: Store, base: str) -> str:
+    """``base``, or ``base-2``, ``base-3``... : the first name the store has no instrument of."""
+    names = {i.name.lower() for i in st.instruments()}
+    n = 1
+    while (f"{base}-{n}" if n > 1 else base).lower() in names:
+        n += 1
+    return f"{base}-{n}" if n > 1 else base
 
