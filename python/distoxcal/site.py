@@ -135,7 +135,8 @@ def parse_date(value: str | _dt.date | float | None, *, option: str = "date") ->
         return float(value)
     if isinstance(value, str):
         v = value.strip()
-        m = re.fullmatch(r"(\d{4})-(\d{1,2})(?:-(\d{1,2}))?", v)
+        m = (re.fullmatch(r"(\d{4})-(\d{1,2})(?:-(\d{1,2}))?", v)
+             or re.fullmatch(r"(\d{4})[./](\d{1,2})[./](\d{1,2})", v))  # TopoDroid's dots
         try:
             if m:
                 return decimal_year(_dt.date(int(m.group(1)), int(m.group(2)),
@@ -147,14 +148,16 @@ def parse_date(value: str | _dt.date | float | None, *, option: str = "date") ->
     raise OptionError(option, value, "a date such as 2022-07-01, 2022-07 or 2022.5")
 
 
-def file_date(value: Any) -> float | None:
-    """A file's date as a decimal year, or None where it has none the models can read."""
-    if value is None or value == "":
+def file_date(value: Any, *, option: str = "date") -> float | None:
+    """A file's or a calibration's date as a decimal year, or None where it has none.
+
+    A date that is there but is no date (``yesterday``, ``NaN``, ``2026-13-45``) is an
+    :class:`OptionError`, never taken as today's: the field model depends on it.
+    """
+    if value is None or (isinstance(value, str) and not value.strip()):
         return None
-    try:
-        return parse_date(value if isinstance(value, (str, _dt.date, float, int)) else str(value))
-    except OptionError:
-        return None
+    return parse_date(value if isinstance(value, (str, _dt.date, float, int)) else str(value),
+                      option=option)
 
 
 def decimal_year(d: _dt.date) -> float:

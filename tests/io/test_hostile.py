@@ -211,3 +211,31 @@ def test_a_file_over_20_mb_is_refused_before_it_is_read(tmp_path: Path, what: st
             distoxcal.load(p)
     assert e.value.path == str(p)
     assert f"has {MAX_FILE + 1} bytes: at most {MAX_FILE}" in str(e.value)
+
+
+@pytest.mark.parametrize(("name", "src"), [
+    ("topodroid-cr-only.csv", "formats/topodroid-export.csv"),
+    ("topolinux-cr-only.txt", "real/distox1-c.topolinux.txt"),
+    ("pockettopo-cr-only.txt", "formats/pockettopo-export.txt"),
+])
+def test_cr_only_line_ends_read(name: str, src: str) -> None:
+    """Issue 21 item 11: TopoDroid CSV, TopoLinux and PocketTopo files with CR-only line ends
+    (old Macs) failed; they read as the files they were made from."""
+    a, b = distoxcal.load(R / name), distoxcal.load(DATA / src)
+    np.testing.assert_array_equal(a.raw, b.raw)
+    np.testing.assert_array_equal(a.groups, b.groups)
+    assert {k: a.meta[k] for k in ("name", "date")} == {k: b.meta[k] for k in ("name", "date")} \
+        if "name" in b.meta else True
+
+
+def test_a_cfg_with_a_byte_order_mark_is_read() -> None:
+    """Issue 21 item 11: IB.cfg with a UTF-8 BOM was "bad JSON"; it gives the axes."""
+    s = distoxcal.load(R / "sap6-bom.json")
+    assert s.warnings == ()  # the .cfg was read, not the usual axes taken
+    assert (s.meta["sap:mag_axes"], s.meta["sap:grav_axes"]) == ("+X+Y-Z", "-Y-X+Z")
+
+
+def test_a_cal_with_a_10_kb_name_is_read() -> None:
+    """Issue 21 item 11: ai.json with a 10 kB name was "not a known calibration file"."""
+    s = distoxcal.load(R / "sap5-10kb-name.cal")
+    assert s.meta["name"] == "n" * 10000 and len(s) == 24

@@ -119,7 +119,7 @@ def test_two_cli_imports_at_once(tmp_path: Path) -> None:
                    + "".join(",".join(map(str, r)) + ",0\n" for r in raw))
     exe = Path(sys.executable).with_name("distoxcal")
     cmd = [str(exe), "--db", str(db), "calib", "import", str(csv), "--name", "x",
-           "--instrument", "I", "--append", "--json"]
+           "--instrument", "I", "--append", "--force", "--json"]  # one file twice
     ps = [subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
           for _ in range(2)]
     res = [p.communicate(timeout=60) for p in ps]

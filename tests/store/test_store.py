@@ -109,7 +109,8 @@ def test_import_keeps_every_shot_and_reads_back(st: Store) -> None:
     s = distoxcal.load(DATA / "formats/topodroid-export.csv")
     cal = st.import_shots(s)
     assert (cal.name, cal.instrument, cal.n_shots, cal.n_deleted) == ("DX2A", "X310-1", 56, 1)
-    assert cal.date == "2026.11.20" and cal.comment == "written from the format description"
+    # TopoDroid writes 2026.11.20: the store keeps the day as ISO (issue 21 item 11)
+    assert cal.date == "2026-11-20" and cal.comment == "written from the format description"
     assert cal.algorithm == "linear"
     t = st.shots("dx2a")
     np.testing.assert_array_equal(t.shots.raw, s.raw)
@@ -135,7 +136,9 @@ def test_append_continues_the_numbers(st: Store) -> None:
     st.import_shots(s, name="jan", instrument="X310-1")
     with pytest.raises(DuplicateNameError):
         st.import_shots(s, name="jan", instrument="X310-1")
-    cal = st.import_shots(s, name="JAN", instrument="X310-1", append=True)
+    with pytest.raises(OptionError, match="all 56 are in it"):  # the same file twice
+        st.import_shots(s, name="JAN", instrument="X310-1", append=True)
+    cal = st.import_shots(s, name="JAN", instrument="X310-1", append=True, force=True)
     assert cal.n_shots == 112
     assert st.shots(cal).seq.tolist() == list(range(1, 113))
 

@@ -123,6 +123,8 @@ def register(sub: Any) -> None:
                        "one; made if missing)")
     im.add_argument("--append", action=argparse.BooleanOptionalAction, default=False,
                     help="add the shots to the calibration of that name if it exists")
+    im.add_argument("--force", action="store_true",
+                    help="with --append, add shots that are all in the calibration already")
     im.set_defaults(run=run_import)
 
     from distoxcal.cli import calib_judge
@@ -416,7 +418,7 @@ def run_import(args: argparse.Namespace) -> int:
         sys.stderr.write(f"warning: {note}\n")
     with open_store(args) as st:
         cal = st.import_shots(shots, name=args.name, instrument=args.instrument,
-                              append=args.append)
+                              append=args.append, force=args.force)
         d = st.calibration_dict(cal)
     if args.json:
         d["file"] = args.file

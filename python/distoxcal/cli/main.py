@@ -73,7 +73,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                      **__: object) -> None:
         sys.stderr.write(f"warning: {message}\n")
 
-    with warnings.catch_warnings():
+    from distoxcal.cli.terminal import shown_streams
+
+    with warnings.catch_warnings(), shown_streams():
         warnings.simplefilter("always", DistoxcalWarning)
         warnings.showwarning = show_warning
         try:

@@ -196,6 +196,9 @@ def load(source: Source, *, name: str | None = None, format: str | None = None) 
                     text = _text(data, label)
                 except ParseError as e:  # perhaps a binary format's: try those
                     not_text = e
+                else:
+                    if "\r" in text:  # CR-only line ends (old Macs, some exports), or CRLF
+                        text = text.replace("\r\n", "\n").replace("\r", "\n")
             if not_text is not None:
                 if format is not None:
                     raise not_text

@@ -43,7 +43,7 @@ from typing import Any
 import numpy as np
 
 from distoxcal.errors import OptionError, ParseError
-from distoxcal.io._fields import note, short
+from distoxcal.io._fields import MAX_FILE, note, short
 from distoxcal.shots import Shots
 
 __all__ = ["COUNTS_PER_G", "SAP6_GRAV_AXES", "SAP6_MAG_AXES", "STANDARD_GRAVITY", "TO_DISTOX",
@@ -199,7 +199,8 @@ def sniff_sap6(text: str) -> bool:
 
 
 def _cfg_axes(path: str, cfg: Path) -> tuple[str, str]:
-    text = cfg.read_text(encoding="utf-8", errors="replace")
+    with open(cfg, "rb") as f:  # a companion of a few hundred bytes: bounded all the same
+        text = f.read(MAX_FILE).decode("utf-8-sig", errors="replace")  # a BOM is no error
     obj = _json(str(cfg), text)
     calib: dict[str, Any] = obj["calib"] if isinstance(obj.get("calib"), dict) else {}
     found = []
@@ -282,7 +283,7 @@ def write_sap6(shots: Shots, *, notes: list[str] | None = None) -> str:
 def sniff_cal(text: str) -> bool:
     """Whether the text is a JSON object with a ``shots`` object (SAP5's ``.cal``)."""
     head = text.lstrip()
-    return head.startswith("{") and '"shots"' in head[:4096] and (
+    return head.startswith("{") and '"shots"' in head[:200000] and (
         '"mag"' in head[:200000] and '"grav"' in head[:200000]) and not sniff_sap6(text)
 
 

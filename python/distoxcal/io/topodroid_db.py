@@ -33,9 +33,10 @@ from typing import Any
 
 import numpy as np
 
-from distoxcal.errors import ParseError
+from distoxcal.errors import OptionError, ParseError
 from distoxcal.io._fields import MAX_FILE, short
 from distoxcal.shots import Shots
+from distoxcal.text import check_date, unsafe
 
 __all__ = ["CALIBS_DEFAULTS", "GMS_DEFAULTS", "Calibration", "Database", "Device", "decode_coeff",
            "read"]
@@ -366,9 +367,19 @@ def _read(conn: sqlite3.Connection, p: str) -> Database:
                              where=f"calibs id {cid}: calibs.")
         shots, ids, errs, times = by_calib.get(cid) or _shots(iter(()), cid, sensors, p, name,
                                                               notes)
+        day, comment = _text(d["day"]), _text(d["comment"])
+        try:
+            day = check_date(day) or ""
+        except OptionError:
+            notes.append(f"{p}: {where}calibs.day {short(day)} is not a day: read as unknown")
+            day = ""
+        if unsafe(comment) is not None:
+            notes.append(f"{p}: {where}calibs.comment holds control characters: each read as a "
+                         "space")
+            comment = "".join(" " if unsafe(ch) else ch for ch in comment)
         calibs.append(Calibration(
-            id=cid, name=name, day=_text(d["day"]), device=_text(d["device"]),
-            comment=_text(d["comment"]), algo=num("algo", int), sensors=sensors,
+            id=cid, name=name, day=day, device=_text(d["device"]),
+            comment=comment, algo=num("algo", int), sensors=sensors,
             error=num("error", float), max_error=num("max_error", float),
             iterations=num("iterations", int), stddev=num("stddev", float),
             delta_bh=num("delta_bh", float), dip=num("dip", float), roll=num("roll", float),

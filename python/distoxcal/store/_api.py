@@ -13,8 +13,9 @@ import numpy as np
 from distoxcal import grouping
 from distoxcal import instruments as registry
 from distoxcal.calibrate import ALGORITHMS, POLICIES, calibrate
-from distoxcal.errors import OptionError
+from distoxcal.errors import OptionError, ParseError
 from distoxcal.io import topodroid_db
+from distoxcal.io._fields import short
 from distoxcal.shots import DELETED, NORMAL, Shots
 from distoxcal.store import _backups as backups
 from distoxcal.store import _calibrations as calibrations
@@ -30,6 +31,7 @@ from distoxcal.store._errors import NotFoundError, StoreInputError
 from distoxcal.store._instruments import Instrument
 from distoxcal.store._results import StoredResult
 from distoxcal.store._shots import Progress, ShotTable
+from distoxcal.text import check_date, check_text
 
 __all__ = ["Store"]
 
@@ -207,8 +209,12 @@ class Store:
     def import_shots(self, shots: Shots, *, name: str | None = None,
                      instrument: InstrumentRef | None = None, append: bool = False,
                      algorithm: str | None = None, progress: Progress | None = None,
-                     create_instrument: bool = True) -> Calibration:
+                     create_instrument: bool = True, force: bool = False) -> Calibration:
         """Store shots read from a file as a new calibration, or append them, in one transaction.
+
+        Appending shots that are all in the calibration already (the same file imported twice)
+        is refused unless ``force``. The file's date and comment are checked (a real day, no
+        control characters): a bad one is a ParseError naming the file.
 
         Parameters
         ----------
@@ -227,11 +233,14 @@ class Store:
         create_instrument : bool
             Make the instrument (named ``instrument``, or after the file's device address) when
             no instrument fits.
+        force : bool
+            Append shots even when every one is in the calibration already.
         progress : callable, optional
             ``progress(done, total)`` after each batch of shots written.
 
         """
         meta = shots.meta
+        file_text(shots)
         nm = name or meta.get("name") or (
             os.path.splitext(os.path.basename(shots.source))[0] if shots.source else None)
         if not nm:
@@ -249,9 +258,11 @@ class Store:
                     cal = calibrations.find(self._db, nm, instrument=inst.id)
                 except NotFoundError:
                     cal = None
+                if cal is not None and not force:
+                    stored_shots.refuse_repeats(self._db, cal, shots)
             if cal is None:
                 cal = calibrations.new(self._db, nm, instrument=inst.id,
-                                       date=meta.get("date") or None,
+                                       date=check_date(meta.get("date") or None),
                                        comment=str(meta.get("comment", "")), algorithm=algo,
                                        sensors=shots.sensor_sets,
                                        origin=f"file:{shots.source}" if shots.source else "")
@@ -496,3 +507,19 @@ class Store:
     def download_state(self, cal: CalibrationRef) -> dict[str, Any] | None:
         """Where the last download into the calibration stopped, or None."""
         return downloads.get(self._db, self.calibration(cal).id)
+
+
+def file_text(shots: Shots) -> None:
+    """The date and comment a file gives, checked before they are stored: a ParseError naming
+    the file and the field (a date such as ``2026-13-45`` or ``yesterday``, an ESC in a
+    comment)."""
+    for key, check in (("date", check_date), ("comment", check_text)):
+        v = shots.meta.get(key)
+        if v is None or v == "":
+            continue
+        try:
+            check(str(v), key)
+        except OptionError as e:
+            why = str(e).split(": expected ", 1)[-1]
+            raise ParseError(f"the file's {key} {short(str(v))} is refused: expected {why}",
+                             path=shots.source or None, field=key, value=short(str(v))) from None

@@ -22,6 +22,7 @@ from distoxcal.store._errors import (
     StoreError,
 )
 from distoxcal.store._jsonable import FORMAT_VERSION, finite
+from distoxcal.text import check_date, check_text
 
 __all__ = ["ALGORITHM_CHOICES", "SETTINGS", "Calibration", "check_settings", "delete", "find",
            "get", "list_all", "new", "rename", "set_settings"]
@@ -218,7 +219,8 @@ def new(db: Database, name: str, *, instrument: str | int, date: str | None = No
     if sensors not in (1, 2) or isinstance(sensors, bool):
         raise OptionError("sensors", sensors, "1 or 2")
     s = check_settings(settings or {})
-    day = date if date is not None else _dt.date.today().isoformat()
+    comment = check_text(comment, "comment") or ""
+    day = check_date(date) if date is not None else _dt.date.today().isoformat()
     with db.atomic() as c:
         inst = instruments.lookup(db, instrument)
         if c.execute("SELECT 1 FROM calibrations WHERE instrument_id = ? AND name = ?",
@@ -253,6 +255,7 @@ def set_settings(db: Database, cal: Calibration, *, algorithm: str | None = None
     (``LAT,LON[,ALT]``; "" or "none" removes it)."""
     if algorithm is not None:
         check_algorithm(algorithm)
+    comment, date = check_text(comment, "comment"), check_date(date)
     merged = check_settings({**cal.settings, **(settings or {})})
     where = None
     if site is not None and site.strip().lower() not in ("", "none"):

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import datetime as _dt
 import sqlite3
-import unicodedata
 from dataclasses import dataclass
 from typing import Any
 
@@ -13,6 +12,7 @@ from distoxcal.errors import OptionError
 from distoxcal.store._database import Database
 from distoxcal.store._errors import DuplicateNameError, NotEmptyError, NotFoundError, StoreError
 from distoxcal.store._jsonable import FORMAT_VERSION
+from distoxcal.text import check_text, unsafe
 
 __all__ = ["Instrument", "add", "delete", "find", "find_by_address", "get", "list_all",
            "lookup", "rename", "update"]
@@ -60,8 +60,9 @@ def check_name(name: str, what: str = "name") -> str:
     """``name`` stripped; raises OptionError when it is empty or holds control characters."""
     if not isinstance(name, str) or not name.strip():
         raise OptionError(what, name, "a non-empty name")
-    if any(unicodedata.category(ch) in ("Cc", "Cs") for ch in name):
-        raise OptionError(what, name, "a name without control characters (NUL, tab, newline)")
+    if unsafe(name) is not None:
+        raise OptionError(what, name, "a name without control or invisible characters (NUL, "
+                                      "tab, newline, U+202E, U+200B)")
     return name.strip()
 
 
@@ -106,6 +107,8 @@ def add(db: Database, name: str, *, family: str = "other", address: str | None =
     name = check_name(name)
     family = check_family(family)
     maps = (check_axes(axes, "axes"), check_axes(axes2, "axes2"))
+    address, firmware = check_text(address, "address"), check_text(firmware, "firmware")
+    comment = check_text(comment, "comment") or ""
     with db.atomic() as c:
         if c.execute("SELECT 1 FROM instruments WHERE name = ?", (name,)).fetchone():
             raise DuplicateNameError("instrument", name)
@@ -179,6 +182,8 @@ def update(db: Database, name: str, *, family: str | None = None, address: str |
     """Change an instrument's family, address, firmware, comment or axis maps (None: unchanged;
     an axis map of "" or "none" removes it)."""
     fam = None if family is None else check_family(family)
+    address, firmware, comment = (check_text(v, k) for k, v in (
+        ("address", address), ("firmware", firmware), ("comment", comment)))
     maps = {k: check_axes(v, k) for k, v in (("axes", axes), ("axes2", axes2)) if v is not None}
     with db.atomic() as c:
         inst = find(db, name)

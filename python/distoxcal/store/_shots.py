@@ -25,7 +25,7 @@ from distoxcal.store._errors import NotFoundError, StoreError, StoreInputError
 from distoxcal.store._jsonable import FORMAT_VERSION, finite
 
 __all__ = ["CHUNK", "FILE_META", "ShotTable", "add", "file_meta", "keep_file_meta", "load",
-           "search", "set_errors", "set_groups", "set_status"]
+           "refuse_repeats", "search", "set_errors", "set_groups", "set_status"]
 
 RAW1 = ("gx", "gy", "gz", "mx", "my", "mz")
 RAW2 = ("gx2", "gy2", "gz2", "mx2", "my2", "mz2")
@@ -341,3 +341,23 @@ def _plain(v: Any) -> Any:
     if isinstance(v, (list, tuple)):
         return [_plain(x) for x in v]
     return v
+
+
+def refuse_repeats(db: Database, cal: Calibration, shots: Shots) -> None:
+    """Refuse to append ``shots`` that are every one in ``cal`` already, readings and all (the
+    same file imported twice doubles every shot, and the fit counts each twice)."""
+    if not len(shots):
+        return
+    rows = db.conn.execute(f"SELECT {', '.join(RAW1)} FROM shots WHERE calibration_id = ?",
+                           (cal.id,)).fetchall()
+    have: dict[tuple[int, ...], int] = {}
+    for r in rows:
+        have[tuple(r)] = have.get(tuple(r), 0) + 1
+    for row in shots.raw.tolist():
+        k = tuple(row)
+        if have.get(k, 0) < 1:
+            return
+        have[k] -= 1
+    raise OptionError("append", True, f"shots not in calibration {cal.name!r} already: all "
+                      f"{len(shots)} are in it, the same readings (the same file imported "
+                      "twice?); give --force to add them again")
