@@ -112,8 +112,9 @@ def _engine_kw(shots: Shots, engine: str, opts: Mapping[str, Any]) -> dict[str, 
     }
 
 
-def _spread(d: Mapping[str, Any]) -> dict[str, Any]:
-    return {"mean_deg": d["mean_deg"], "rms_deg": d["rms_deg"], "max_deg": d["max_deg"]}
+def _spread(s: _core.Spread | None) -> dict[str, Any]:
+    assert s is not None
+    return {"mean_deg": s.mean_deg, "rms_deg": s.rms_deg, "max_deg": s.max_deg}
 
 
 def calibrate(
@@ -253,9 +254,12 @@ def calibrate(
         notes.append(f"cross-validation skipped: {groups_n} groups, more than "
                      f"{CROSSVAL_MAX_GROUPS} (it refits once per group)")
         cv_on, off = False, f"as cross-validation is skipped for {groups_n} groups"
+    choice: str | None = None
+    candidates: dict[str, Any] | None = None
+    with_cv = True
     if algorithm == "auto":
-        engine, d = _choose(shots, g, opts, family, firmware, allow_nonlinear,
-                            None if cv_on else off, notes)
+        engine, d, choice, candidates, with_cv = _choose(
+            shots, g, opts, family, firmware, allow_nonlinear, None if cv_on else off, notes)
     else:
         engine = "ml-nonlinear" if algorithm == "ml" and nonlinear else algorithm
         if algorithm == "nonlinear" and family is not None:
@@ -265,17 +269,17 @@ def calibrate(
                              "terms")
         d = _core.fit(shots.raw_f64, g, shots.status, crossval=cv_on,
                       **_engine_kw(shots, engine, opts))
-    if "crossval_error" in d:
+    if with_cv and d.crossval_error is not None:
         notes.append(f"cross-validation could not run, its figures are left out: "
-                     f"{d.pop('crossval_error')}")
-    if d["eps"] != eps:
-        notes.append(f"eps={eps!r} is below {_core.MIN_EPS}: raised to {d['eps']}")
-    if d["max_iterations"] > max_iterations:
+                     f"{d.crossval_error}")
+    if d.eps != eps:
+        notes.append(f"eps={eps!r} is below {_core.MIN_EPS}: raised to {d.eps}")
+    if d.max_iterations > max_iterations:
         notes.append(f"max_iterations={max_iterations!r} is below "
-                     f"{_core.MIN_MAX_ITERATIONS}: raised to {d['max_iterations']}")
-    elif d["max_iterations"] < max_iterations:
+                     f"{_core.MIN_MAX_ITERATIONS}: raised to {d.max_iterations}")
+    elif d.max_iterations < max_iterations:
         notes.append(f"max_iterations={max_iterations!r} is above the engine's limit: "
-                     f"lowered to {d['max_iterations']}")
+                     f"lowered to {d.max_iterations}")
     nl = engine in ("nonlinear", "ml-nonlinear")
     engine = "ml" if engine == "ml-nonlinear" else engine
     settings: dict[str, Any] = {"nonlinear": nl}
@@ -297,41 +301,41 @@ def calibrate(
     # judged the first time it is read (it costs far more than a linear fit).
     return CalibrationResult._from_engine(d, algorithm=engine, policy=policy, groups=g,
                                           sensor_set=sensor_set, settings=settings,
-                                          warnings=tuple(notes), judge=verdict_of)
+                                          warnings=tuple(notes), judge=verdict_of,
+                                          crossval=with_cv, choice=choice,
+                                          candidates=candidates)
 
 
 def _choose(shots: Shots, g: np.ndarray, opts: Mapping[str, Any], family: str | None,
             firmware: str | None, allow_nonlinear: bool, cv_off: str | None,
-            notes: list[str]) -> tuple[str, dict[str, Any]]:
+            notes: list[str]) -> tuple[str, _core.Fit, str, dict[str, Any], bool]:
     """``auto``: the cross-validated choice among the candidates the instrument accepts.
 
     The candidate with the lowest leave-one-group-out RMS wins; a simpler one within 2% wins
     over it. Where cross-validation is off or cannot run, the simplest candidate the instrument
     accepts (``cv_off`` says why it is off). Returns the chosen engine algorithm and its fit,
-    with ``choice`` (why) and the ``candidates`` weighed.
+    the ``choice`` (why), the ``candidates`` weighed, and whether the fit's cross-validation
+    is the result's.
     """
     ok, why = nonlinear_allowed(family, firmware, allow_nonlinear=allow_nonlinear)
     accepted = [(name, engine) for name, engine, nl in _CANDIDATES if ok or not nl]
     simplest, simplest_engine = accepted[0]
 
-    def fit(engine: str, cv: bool) -> dict[str, Any]:
-        out: dict[str, Any] = _core.fit(shots.raw_f64, g, shots.status, crossval=cv,
-                                        **_engine_kw(shots, engine, opts))
-        return out
+    def fit(engine: str, cv: bool) -> _core.Fit:
+        return _core.fit(shots.raw_f64, g, shots.status, crossval=cv,
+                         **_engine_kw(shots, engine, opts))
 
-    def take_simplest(reason: str, d: dict[str, Any] | None = None) -> tuple[str, dict[str, Any]]:
+    def take_simplest(reason: str, d: _core.Fit | None = None
+                      ) -> tuple[str, _core.Fit, str, dict[str, Any], bool]:
         d = fit(simplest_engine, False) if d is None else d
-        d.pop("crossval_error", None)
-        d.pop("logo", None)
-        d.pop("in_sample", None)
-        d["choice"] = f"{simplest}: the simplest candidate the instrument accepts, {reason}; {why}"
-        d["candidates"] = {simplest: {}}
-        return simplest_engine, d
+        return (simplest_engine, d,
+                f"{simplest}: the simplest candidate the instrument accepts, {reason}; {why}",
+                {simplest: {}}, False)
 
     if cv_off is not None:
         return take_simplest(cv_off)
     scores: dict[str, dict[str, Any]] = {}
-    fits: dict[str, dict[str, Any]] = {}
+    fits: dict[str, _core.Fit] = {}
     failures: list[DistoxcalError] = []
     for name, engine in accepted:
         try:
@@ -340,13 +344,13 @@ def _choose(shots: Shots, g: np.ndarray, opts: Mapping[str, Any], family: str | 
             scores[name] = {"error": str(e)}
             failures.append(e)
             continue
-        if "crossval_error" in d:
+        if d.crossval_error is not None:
             # Too few groups to leave one out: no candidate can be cross-validated.
-            notes.append(f"cross-validation could not run: {d['crossval_error']}")
+            notes.append(f"cross-validation could not run: {d.crossval_error}")
             return take_simplest("as cross-validation cannot run on these shots",
                                  d if name == simplest else None)
         fits[name] = d
-        scores[name] = {"in_sample": _spread(d["in_sample"]), "crossval": _spread(d["logo"])}
+        scores[name] = {"in_sample": _spread(d.in_sample), "crossval": _spread(d.logo)}
     rated = [(n, s["crossval"]["rms_deg"]) for n, s in scores.items()
              if "crossval" in s and math.isfinite(s["crossval"]["rms_deg"])]
     if fits and not rated:
@@ -355,8 +359,8 @@ def _choose(shots: Shots, g: np.ndarray, opts: Mapping[str, Any], family: str | 
                              fits.get(simplest))
     # Never choose a candidate judged bad from its own fit when another is not.
     bad = {n for n, _ in rated if any(
-        x.level == "bad" for x in fit_reasons(Coefficients.from_vector(fits[n]["coefficients"]),
-                                              float(fits[n]["dip_deg"]), True))}
+        x.level == "bad" for x in fit_reasons(Coefficients.from_vector(fits[n].coefficients),
+                                              float(fits[n].dip_deg), True))}
     for n in bad:
         scores[n]["verdict"] = "bad"
     if bad and len(bad) < len(rated):
@@ -373,10 +377,7 @@ def _choose(shots: Shots, g: np.ndarray, opts: Mapping[str, Any], family: str | 
                if lowest != best else "")
     reason = (f"{best}: leave-one-group-out RMS {dict(rated)[best]:.3f}°{simpler}"
               + (f" (against {others})" if others else "") + f"; {why}")
-    d = fits[best]
-    d["choice"] = reason
-    d["candidates"] = scores
-    return engine, d
+    return engine, fits[best], reason, scores, True
 
 
 def cross_validate(shots: Shots | str | os.PathLike[str], **options: Any) -> dict[str, Any]:

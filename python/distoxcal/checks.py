@@ -65,7 +65,8 @@ def check_survey(survey: Survey | str | os.PathLike[str], *, roll_spread_deg: fl
     d = _core.check_survey(list(s.from_), list(s.to), s.length.tolist(), s.azimuth.tolist(),
                            s.clino.tolist(), roll_spread_deg=float(roll_spread_deg),
                            back_deg=float(back_deg))
-    return SurveyCheck(legs=d["legs"], triangles=d["triangles"],
+    return SurveyCheck(legs=[leg._asdict() for leg in d.legs],
+                       triangles=[t._asdict() for t in d.triangles],
                        roll_spread_deg=float(roll_spread_deg), back_deg=float(back_deg))
 
 
@@ -101,8 +102,10 @@ def check_raw(checks: RawChecks | str | os.PathLike[str],
     c = checks if isinstance(checks, RawChecks) else read_raw_checks(checks)
     out = []
     for name, r in calibrations.items():
-        d = _core.raw_check(c.shots.raw_f64, c.shots.status, list(c.legs), list(c.back),
-                            coefficient_vector(r))
+        rc = _core.raw_check(c.shots.raw_f64, c.shots.status, list(c.legs), list(c.back),
+                             coefficient_vector(r))
+        d: dict[str, Any] = rc._asdict()
+        d["legs"] = [leg._asdict() for leg in rc.legs]
         for leg in d["legs"]:
             leg["roll_flagged"] = leg["spread_rms_deg"] > roll_spread_deg
             leg["back_flagged"] = leg["back_deg"] is not None and leg["back_deg"] > back_deg

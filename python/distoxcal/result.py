@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from distoxcal import _core
 from distoxcal.coefficients import NAMES, Coefficients
 from distoxcal.errors import ParseError
 from distoxcal.verdict import Verdict
@@ -62,6 +63,11 @@ def _ro(a: npt.ArrayLike, dtype: Any = np.float64) -> np.ndarray:
 
 def _spread(d: Mapping[str, Any]) -> Mapping[str, float]:
     return MappingProxyType({k: float(d[k]) for k in _SPREAD})
+
+
+def _spread_of(s: _core.Spread) -> Mapping[str, float]:
+    return MappingProxyType({"mean_deg": s.mean_deg, "rms_deg": s.rms_deg,
+                             "max_deg": s.max_deg})
 
 
 @dataclass(frozen=True, eq=False)
@@ -179,43 +185,35 @@ class CalibrationResult:
 
     @classmethod
     def _from_engine(
-        cls, d: Mapping[str, Any], *, algorithm: str, policy: str, groups: np.ndarray,
+        cls, d: _core.Fit, *, algorithm: str, policy: str, groups: np.ndarray,
         sensor_set: int, settings: Mapping[str, Any], warnings: tuple[str, ...] = (),
-        judge: Callable[[CalibrationResult], Verdict] | None = None,
+        judge: Callable[[CalibrationResult], Verdict] | None = None, crossval: bool = True,
+        choice: str | None = None, candidates: Mapping[str, Any] | None = None,
     ) -> CalibrationResult:
-        """Build from the dict of ``_core.fit`` (internal); ``judge`` gives the verdict, called
-        the first time it is read."""
-        errors = np.asarray(d["shot_errors_deg"])
+        """Build from the engine's fit (internal); ``judge`` gives the verdict, called the
+        first time it is read; ``crossval`` False leaves the fit's cross-validation out."""
+        errors = d.shot_errors_deg
         errors.setflags(write=False)
         ml = None
-        if "weights" in d:
-            w = np.asarray(d["weights"])
+        if (e := d.ml) is not None:
+            w = e.weights
             w.setflags(write=False)
-            ml = MlExtras(outliers=tuple(int(i) for i in d["outliers"]), weights=w,
-                          bound_rms_deg=d.get("bound_rms_deg"),
-                          bound_max_deg=d.get("bound_max_deg"),
-                          sigma_g=d.get("sigma_g"), sigma_m=d.get("sigma_m"))
-        mn = MinExtras(d["objective"], d["gradient_max"]) if "objective" in d else None
+            ml = MlExtras(tuple(e.outliers), w, e.bound_rms_deg, e.bound_max_deg, e.sigma_g,
+                          e.sigma_m)
+        mn = None if (m := d.min) is None else MinExtras(m.objective, m.gradient_max)
         cv = None
-        if "logo" in d:
-            cv = CrossValidation(logo=_spread(d["logo"]), in_sample=_spread(d["in_sample"]))
-        for k in ("saturated", "g_zero"):
-            d[k].setflags(write=False)
+        if crossval and (logo := d.logo) is not None and (ins := d.in_sample) is not None:
+            cv = CrossValidation(logo=_spread_of(logo), in_sample=_spread_of(ins))
+        saturated, g_zero = d.saturated, d.g_zero
+        saturated.setflags(write=False)
+        g_zero.setflags(write=False)
         return cls(
-            algorithm=algorithm, policy=policy, groups=groups, sensor_set=sensor_set,
-            iterations=int(d["iterations"]), converged=bool(d["converged"]),
-            message=str(d["message"]), eps=float(d["eps"]),
-            max_iterations=int(d["max_iterations"]),
-            coefficients=Coefficients.from_vector(d["coefficients"]),
-            figures=Figures(delta_deg=d["delta_deg"], delta_stddev_deg=d["delta_stddev_deg"],
-                            max_error_deg=d["max_error_deg"], delta_bh=d["delta_bh"],
-                            dip_deg=d["dip_deg"], roll_diff_deg=d["roll_diff_deg"],
-                            roll_diff_topodroid_deg=d["roll_diff_topodroid_deg"],
-                            shot_errors_deg=errors),
-            saturated=d["saturated"], g_zero=d["g_zero"],
-            settings=MappingProxyType(dict(settings)), crossval=cv, ml=ml, min=mn,
-            choice=d.get("choice"), candidates=d.get("candidates"),
-            warnings=tuple(warnings), _judge=judge,
+            algorithm, policy, groups, sensor_set, d.iterations, d.converged, d.message, d.eps,
+            d.max_iterations, Coefficients.from_vector(d.coefficients),
+            Figures(d.delta_deg, d.delta_stddev_deg, d.max_error_deg, d.delta_bh, d.dip_deg,
+                    d.roll_diff_deg, d.roll_diff_topodroid_deg, errors),
+            saturated, g_zero, MappingProxyType(dict(settings)), cv, ml, mn, choice,
+            candidates, tuple(warnings), None, FORMAT_VERSION, judge,
         )
 
     @property

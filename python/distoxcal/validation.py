@@ -28,9 +28,8 @@ def coefficient_vector(r: CalibrationResult | Coefficients | Any) -> np.ndarray:
     return Coefficients(**{k: getattr(r, k) for k in NAMES}).vector
 
 
-def _stats(d: dict[str, Any]) -> dict[str, Any]:
-    return {"mean_deg": d["mean_deg"], "stddev_deg": d["stddev_deg"], "max_deg": d["max_deg"],
-            "values_deg": np.asarray(d["values_deg"])}
+def _stats(s: _core.ErrorStats) -> dict[str, Any]:
+    return s._asdict()
 
 
 @dataclass(frozen=True, eq=False)
@@ -62,8 +61,8 @@ def validate(a: Shots, ra: CalibrationResult, b: Shots, rb: CalibrationResult) -
     """
     d = _core.validate((a.raw_f64, ra.groups, a.status), ra.coefficients.vector,
                        (b.raw_f64, rb.groups, b.status), rb.coefficients.vector)
-    return Validation(b_on_a=_stats(d["b_on_a"]), a_on_b=_stats(d["a_on_b"]),
-                      difference=_stats(d["difference"]))
+    return Validation(b_on_a=_stats(d.b_on_a), a_on_b=_stats(d.a_on_b),
+                      difference=_stats(d.difference))
 
 
 def sensor_difference(shots: Shots, r1: CalibrationResult,
@@ -115,6 +114,6 @@ def diagnostics(shots: Shots, result: CalibrationResult) -> Diagnostics:
         sd = ref.std()
         return np.asarray(np.abs(v - ref.mean()) > 3 * sd) if sd > 0 else np.zeros(len(v), bool)
 
-    return Diagnostics(g_norm=d["g_norm"], m_norm=d["m_norm"], gm_angle_deg=d["gm_angle_deg"],
-                       g_flag=flag(d["g_norm"]), m_flag=flag(d["m_norm"]),
-                       angle_flag=flag(d["gm_angle_deg"]))
+    return Diagnostics(g_norm=d.g_norm, m_norm=d.m_norm, gm_angle_deg=d.gm_angle_deg,
+                       g_flag=flag(d.g_norm), m_flag=flag(d.m_norm),
+                       angle_flag=flag(d.gm_angle_deg))

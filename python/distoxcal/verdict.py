@@ -341,12 +341,12 @@ def axis_fixes(shots: Shots, groups: np.ndarray) -> list[str]:
                           bound=False)
         except Exception:
             continue
-        c = Coefficients.from_vector(d["coefficients"])
+        c = Coefficients.from_vector(d.coefficients)
         if not np.all(np.isfinite(c.vector)):
             continue
         angle, det = frame_rotation_deg(c.aG, c.aM)
         if det > 0 and angle < 45.0:
-            found.append((float(d["delta_deg"] or 0.0), _axes_text(perm, signs)))
+            found.append((float(d.delta_deg or 0.0), _axes_text(perm, signs)))
     return [t for _, t in sorted(found)]
 
 

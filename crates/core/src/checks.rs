@@ -123,108 +123,187 @@ fn mean_dir(v: &[Vector3<f64>]) -> Vector3<f64> {
 /// Runs the three checks on survey shots. Shots between the same two stations form one leg,
 /// wherever they appear: those in the direction first surveyed are its forward shots, the others
 /// its back shots.
+///
+/// It takes time linear in the shots for the legs, and for the triangles `O(E·√E)` in the
+/// station pairs `E` in the worst case (each pair is met from its end of lower degree), linear
+/// for a survey's sparse network, plus the sort of the triangles found.
 #[must_use]
 pub fn check(shots: &[SurveyShot], settings: &CheckSettings) -> CheckReport {
-    let mut order: Vec<(String, String)> = Vec::new();
-    let mut by_leg: HashMap<(String, String), Vec<Vector3<f64>>> = HashMap::new();
-    for s in shots.iter().filter(|s| s.length > 0.0) {
-        let key = (s.from.clone(), s.to.clone());
-        if !by_leg.contains_key(&key) {
-            order.push(key.clone());
+    let net = Network::of(shots);
+    let legs = net.legs(settings);
+    let triangles = net.triangles(settings);
+    CheckReport { legs, triangles }
+}
+
+/// A station pair `(from, to)` by station numbers, with the vectors of its shots.
+type Pair = ((u32, u32), Vec<Vector3<f64>>);
+
+/// Survey shots by station pair, stations numbered in order of first appearance.
+struct Network<'a> {
+    /// Station names by number.
+    names: Vec<&'a str>,
+    /// Station pairs `(from, to)` in order of first appearance, each with its shot vectors.
+    pairs: Vec<Pair>,
+    /// The index in `pairs` of each pair.
+    index: HashMap<(u32, u32), usize>,
+}
+
+impl<'a> Network<'a> {
+    fn of(shots: &'a [SurveyShot]) -> Self {
+        let mut names: Vec<&str> = Vec::new();
+        let mut number: HashMap<&str, u32> = HashMap::new();
+        let mut station = |name: &'a str, names: &mut Vec<&'a str>| {
+            *number.entry(name).or_insert_with(|| {
+                names.push(name);
+                u32::try_from(names.len() - 1).expect("fewer than 2^32 stations")
+            })
+        };
+        let mut pairs: Vec<Pair> = Vec::new();
+        let mut index: HashMap<(u32, u32), usize> = HashMap::new();
+        for s in shots.iter().filter(|s| s.length > 0.0) {
+            let key = (station(&s.from, &mut names), station(&s.to, &mut names));
+            let k = *index.entry(key).or_insert_with(|| {
+                pairs.push((key, Vec::new()));
+                pairs.len() - 1
+            });
+            pairs[k].1.push(s.vector());
         }
-        by_leg.entry(key).or_default().push(s.vector());
+        Self {
+            names,
+            pairs,
+            index,
+        }
     }
-    let mut legs: Vec<LegCheck> = Vec::new();
-    let mut seen: Vec<(String, String)> = Vec::new();
-    for k in &order {
-        let rev = (k.1.clone(), k.0.clone());
-        if seen.contains(&rev) {
-            continue;
-        }
-        seen.push(k.clone());
-        let fwd = &by_leg[k];
-        let back = if rev != *k { by_leg.get(&rev) } else { None };
-        let mut spread: Vec<f64> = Vec::new();
-        for set in std::iter::once(fwd).chain(back) {
-            let m = mean_dir(set);
-            spread.extend(set.iter().map(|w| w.angle(&m).to_degrees()));
-        }
-        let rms = (spread.iter().map(|a| a * a).sum::<f64>() / spread.len() as f64).sqrt();
-        let max = spread.iter().copied().fold(0.0, f64::max);
-        let back_deg = back.map(|b| mean_dir(fwd).angle(&(-mean_dir(b))).to_degrees());
-        let all = fwd.len() + back.map_or(0, Vec::len);
-        legs.push(LegCheck {
-            from: k.0.clone(),
-            to: k.1.clone(),
-            shots: fwd.len(),
-            back_shots: back.map_or(0, Vec::len),
-            length: fwd
-                .iter()
-                .chain(back.into_iter().flatten())
-                .map(|w| w.norm())
-                .sum::<f64>()
-                / all as f64,
-            spread_deg: spread,
-            spread_rms_deg: rms,
-            spread_max_deg: max,
-            roll_flagged: max > settings.roll_spread_deg,
-            back_deg,
-            back_flagged: back_deg.is_some_and(|a| a > settings.back_deg),
-        });
+
+    /// The shots of pair `key`, if any.
+    fn shots(&self, key: (u32, u32)) -> Option<&Vec<Vector3<f64>>> {
+        self.index.get(&key).map(|&k| &self.pairs[k].1)
     }
-    // One vector per station pair: the mean of the forward shots and the reversed back shots.
-    let mut edges: HashMap<(String, String), Vector3<f64>> = HashMap::new();
-    for k in &order {
-        let (a, b) = (k.0.clone(), k.1.clone());
-        if a == b {
-            continue;
+
+    /// The leg checks: one per pair whose reverse was not met before it.
+    fn legs(&self, settings: &CheckSettings) -> Vec<LegCheck> {
+        let mut legs = Vec::new();
+        for (k, ((a, b), fwd)) in self.pairs.iter().enumerate() {
+            let rev = self.index.get(&(*b, *a)).copied();
+            if a != b && rev.is_some_and(|r| r < k) {
+                continue;
+            }
+            let back = rev.filter(|_| a != b).map(|r| &self.pairs[r].1);
+            let mut spread: Vec<f64> = Vec::new();
+            for set in std::iter::once(fwd).chain(back) {
+                let m = mean_dir(set);
+                spread.extend(set.iter().map(|w| w.angle(&m).to_degrees()));
+            }
+            let rms = (spread.iter().map(|a| a * a).sum::<f64>() / spread.len() as f64).sqrt();
+            let max = spread.iter().copied().fold(0.0, f64::max);
+            let back_deg = back.map(|b| mean_dir(fwd).angle(&(-mean_dir(b))).to_degrees());
+            let all = fwd.len() + back.map_or(0, Vec::len);
+            legs.push(LegCheck {
+                from: self.names[*a as usize].to_owned(),
+                to: self.names[*b as usize].to_owned(),
+                shots: fwd.len(),
+                back_shots: back.map_or(0, Vec::len),
+                length: fwd
+                    .iter()
+                    .chain(back.into_iter().flatten())
+                    .map(|w| w.norm())
+                    .sum::<f64>()
+                    / all as f64,
+                spread_deg: spread,
+                spread_rms_deg: rms,
+                spread_max_deg: max,
+                roll_flagged: max > settings.roll_spread_deg,
+                back_deg,
+                back_flagged: back_deg.is_some_and(|a| a > settings.back_deg),
+            });
         }
-        let mut all: Vec<Vector3<f64>> = by_leg[k].clone();
-        if let Some(back) = by_leg.get(&(b.clone(), a.clone())) {
-            all.extend(back.iter().map(|w| -w));
-        }
-        let mean = all.iter().sum::<Vector3<f64>>() / all.len() as f64;
-        edges.entry((a.clone(), b.clone())).or_insert(mean);
-        edges.entry((b, a)).or_insert(-mean);
+        legs
     }
-    let mut stations: Vec<String> = Vec::new();
-    for k in &order {
-        for s in [&k.0, &k.1] {
-            if !stations.contains(s) {
-                stations.push(s.clone());
+
+    /// One vector per station pair, both ways: the mean of the forward shots and the reversed
+    /// back shots of the pair first met.
+    fn edges(&self) -> HashMap<(u32, u32), Vector3<f64>> {
+        let mut edges = HashMap::with_capacity(2 * self.pairs.len());
+        for ((a, b), fwd) in &self.pairs {
+            if a == b {
+                continue;
+            }
+            let mut all: Vec<Vector3<f64>> = fwd.clone();
+            if let Some(back) = self.shots((*b, *a)) {
+                all.extend(back.iter().map(|w| -w));
+            }
+            let mean = all.iter().sum::<Vector3<f64>>() / all.len() as f64;
+            edges.entry((*a, *b)).or_insert(mean);
+            edges.entry((*b, *a)).or_insert(-mean);
+        }
+        edges
+    }
+
+    /// Every triangle of stations pairwise joined, each once, its stations in order of first
+    /// appearance, the triangles in order of their stations.
+    fn triangles(&self, settings: &CheckSettings) -> Vec<Triangle> {
+        let edges = self.edges();
+        let n = self.names.len();
+        let mut neighbours: Vec<Vec<u32>> = vec![Vec::new(); n];
+        for &(a, b) in edges.keys() {
+            neighbours[a as usize].push(b);
+        }
+        // Each pair is directed from the end of lower (degree, number) to the other: every
+        // station then has at most √(2E) pairs out, and every triangle is met once, from its
+        // lowest station in that order.
+        let rank = |s: u32| (neighbours[s as usize].len(), s);
+        let out: Vec<Vec<u32>> = (0..n)
+            .map(|s| {
+                let s = s as u32;
+                let mut v: Vec<u32> = neighbours[s as usize]
+                    .iter()
+                    .copied()
+                    .filter(|&t| rank(t) > rank(s))
+                    .collect();
+                v.sort_unstable();
+                v
+            })
+            .collect();
+        let mut found: Vec<[u32; 3]> = Vec::new();
+        let mut mark = vec![false; n];
+        for u in 0..n {
+            for &v in &out[u] {
+                mark[v as usize] = true;
+            }
+            for &v in &out[u] {
+                for &w in &out[v as usize] {
+                    if mark[w as usize] {
+                        let mut t = [u as u32, v, w];
+                        t.sort_unstable();
+                        found.push(t);
+                    }
+                }
+            }
+            for &v in &out[u] {
+                mark[v as usize] = false;
             }
         }
-    }
-    let mut triangles = Vec::new();
-    for (x, sx) in stations.iter().enumerate() {
-        for (y, sy) in stations.iter().enumerate().skip(x + 1) {
-            let Some(a) = edges.get(&(sx.clone(), sy.clone())) else {
-                continue;
-            };
-            for sz in stations.iter().skip(y + 1) {
-                let (Some(b), Some(c)) = (
-                    edges.get(&(sy.clone(), sz.clone())),
-                    edges.get(&(sz.clone(), sx.clone())),
-                ) else {
-                    continue;
-                };
+        found.sort_unstable();
+        found
+            .into_iter()
+            .map(|[x, y, z]| {
+                let (a, b, c) = (edges[&(x, y)], edges[&(y, z)], edges[&(z, x)]);
                 let closure = (a + b + c).norm();
                 let lengths = [a.norm(), b.norm(), c.norm()];
                 let loop_length: f64 = lengths.iter().sum();
                 let deg =
                     (closure / lengths.iter().map(|l| l * l).sum::<f64>().sqrt()).to_degrees();
-                triangles.push(Triangle {
-                    stations: [sx.clone(), sy.clone(), sz.clone()],
+                Triangle {
+                    stations: [x, y, z].map(|s| self.names[s as usize].to_owned()),
                     closure,
                     loop_length,
                     percent: 100.0 * closure / loop_length,
                     closure_deg: deg,
                     flagged: deg > settings.back_deg,
-                });
-            }
-        }
+                }
+            })
+            .collect()
     }
-    CheckReport { legs, triangles }
 }
 
 /// The checks of one leg of raw check shots under a calibration.

@@ -11,8 +11,8 @@ use nalgebra::Vector3;
 use crate::angles::direction;
 use crate::coeff::Coefficients;
 use crate::error::Error;
+use crate::geometry::{opt, roll_difference, turn};
 use crate::grouping::runs;
-use crate::heeb::{opt, roll_difference, turn};
 use crate::shot::Shot;
 
 /// The figures of a calibration on its shots. Angles in degrees.
@@ -34,6 +34,31 @@ pub struct Figures {
     pub roll_diff_topodroid_deg: Option<f64>,
     /// Per-shot error in shot order; `None` for shots not in the fit.
     pub shot_errors_deg: Vec<Option<f64>>,
+}
+
+/// Refuses a calibration with a non-finite coefficient or figure: such a result is never a
+/// calibration (it would be written as zeros), whatever its termination says.
+pub fn refuse_non_finite(c: &Coefficients, f: &Figures) -> Result<(), Error> {
+    let figures = [
+        Some(f.max_error_deg),
+        Some(f.delta_bh),
+        Some(f.dip_deg),
+        f.delta_deg,
+        f.delta_stddev_deg,
+    ];
+    let errors = f.shot_errors_deg.iter().copied();
+    if !c.is_finite()
+        || !figures
+            .into_iter()
+            .chain(errors)
+            .flatten()
+            .all(f64::is_finite)
+    {
+        return Err(Error::Degenerate {
+            what: "the fit came out non-finite: the shots do not determine a calibration",
+        });
+    }
+    Ok(())
 }
 
 fn pair(s: f64, c: f64) -> (f64, f64) {

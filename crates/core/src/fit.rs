@@ -4,11 +4,13 @@
 use crate::coeff::Coefficients;
 use crate::crossval::{self, Spread};
 use crate::error::Error;
+pub use crate::figures::refuse_non_finite;
 use crate::figures::{evaluate, Figures};
-use crate::heeb::{self, HeebSettings, Termination};
+use crate::heeb::{self, HeebSettings};
 use crate::min::{self, MinSettings};
 use crate::ml::{self, Bound, MlSettings};
 use crate::shot::Shot;
+use crate::termination::Termination;
 
 /// A calibration algorithm.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -88,31 +90,6 @@ pub struct FitReport {
     pub figures: Figures,
     /// What only this algorithm reports.
     pub extras: Extras,
-}
-
-/// Refuses a calibration with a non-finite coefficient or figure: such a result is never a
-/// calibration (it would be written as zeros), whatever its termination says.
-pub fn refuse_non_finite(c: &Coefficients, f: &Figures) -> Result<(), Error> {
-    let figures = [
-        Some(f.max_error_deg),
-        Some(f.delta_bh),
-        Some(f.dip_deg),
-        f.delta_deg,
-        f.delta_stddev_deg,
-    ];
-    let errors = f.shot_errors_deg.iter().copied();
-    if !c.is_finite()
-        || !figures
-            .into_iter()
-            .chain(errors)
-            .flatten()
-            .all(f64::is_finite)
-    {
-        return Err(Error::Degenerate {
-            what: "the fit came out non-finite: the shots do not determine a calibration",
-        });
-    }
-    Ok(())
 }
 
 /// Fits sensor set `set` of `shots` with `algorithm`.

@@ -28,8 +28,8 @@ use nalgebra::{DMatrix, DVector, Dyn, Matrix3, Owned, Vector3};
 use crate::coeff::Coefficients;
 use crate::error::Error;
 use crate::grouping::runs;
-use crate::heeb::Termination;
 use crate::shot::Shot;
+use crate::termination::Termination;
 
 /// Number of parameters: aG (8, symmetric in y, z), bG (3), aM (9), bM (3), d.
 pub const PARAMS: usize = 24;
@@ -257,10 +257,10 @@ impl MinProblem {
                 m.push(r.m_scaled());
             }
         }
-        if g.len() < crate::heeb::MIN_SHOTS {
+        if g.len() < crate::shot::MIN_SHOTS {
             return Err(Error::TooFewShots {
                 found: g.len(),
-                needed: crate::heeb::MIN_SHOTS,
+                needed: crate::shot::MIN_SHOTS,
             });
         }
         let runs = runs(&groups, |i| shots[i].in_fit())

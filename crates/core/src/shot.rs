@@ -10,6 +10,8 @@ pub const FM: f64 = 16384.0;
 pub const FN: f64 = 2796.0;
 /// A reading whose absolute value reaches this is at the 16-bit limit: saturated.
 pub const SATURATION: f64 = 32767.0;
+/// Fewest usable shots, and fewest grouped shots, a calibration needs.
+pub const MIN_SHOTS: usize = 16;
 
 /// Decodes a 16-bit word as TopoDroid does (`calibration.md` §1.1): a value above 32768 becomes
 /// negative; 0x8000 stays +32768, the saturation marker.

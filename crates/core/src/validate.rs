@@ -6,9 +6,10 @@ use nalgebra::Vector3;
 use crate::angles::direction;
 use crate::coeff::Coefficients;
 use crate::error::Error;
+use crate::geometry::turn;
 use crate::grouping::runs;
-use crate::heeb::{turn, MIN_SHOTS};
 use crate::shot::Shot;
+use crate::shot::MIN_SHOTS;
 
 /// Mean, population standard deviation and maximum of per-shot angles, degrees, with the angles.
 #[derive(Debug, Clone, PartialEq)]

@@ -773,9 +773,9 @@ def _quick_fit(raw: np.ndarray, groups: np.ndarray, held: set[int]) -> Coefficie
                           bound=False)
         except (DistoxcalError, ValueError):
             continue
-        c = Coefficients.from_vector(d["coefficients"])
+        c = Coefficients.from_vector(d.coefficients)
         if np.all(np.isfinite(c.vector)) and np.linalg.cond(c.aG) < 1e3 and \
-                np.linalg.cond(c.aM) < 1e3 and bool(d.get("converged", True)):
+                np.linalg.cond(c.aM) < 1e3 and d.converged:
             return c
     return None
 

@@ -28,9 +28,9 @@
 
 use nalgebra::{Matrix3, Vector3};
 
-use super::lanes::{add, cross, dot, norm, sub, Lanes, Real, V3};
-use super::{ideal, turned};
 use crate::coeff::Coefficients;
+use crate::geometry::{ideal, turned};
+use crate::lanes::{add, cross, dot, norm, sub, Lanes, Real, V3};
 use crate::shot::FV;
 
 /// Each class's run count is padded to a multiple of this, a multiple of every lane count.
@@ -1164,16 +1164,16 @@ mod tests {
             let (mut gs, mut ms) = (gf, mf);
             for &i in &run[1..] {
                 let (g, m) = big(i);
-                let (tg, tm) = crate::heeb::turn(&g, &m, &gf, &mf);
+                let (tg, tm) = crate::geometry::turn(&g, &m, &gf, &mf);
                 gs += tg;
                 ms += tm;
             }
-            let (gi, mi) = crate::heeb::opt(&gs, &ms, s, cos);
+            let (gi, mi) = crate::geometry::opt(&gs, &ms, s, cos);
             sa += ms.cross(&gi).norm();
             ca += ms.dot(&gi);
             for &i in run {
                 let (g, m) = big(i);
-                let (x, y) = crate::heeb::turn(&gi, &mi, &g, &m);
+                let (x, y) = crate::geometry::turn(&gi, &mi, &g, &m);
                 sx += x;
                 xg += x * (scaled(i).0 - g_mean).transpose();
                 residual += (x - g).norm_squared() + (y - m).norm_squared();

@@ -6,7 +6,7 @@ use nalgebra::{DMatrix, SMatrix, Vector3};
 
 use super::model::{frame, predict, Inverse, P};
 use super::solver::Solver;
-use super::Vars;
+use super::unknowns::Vars;
 use crate::angles::direction;
 
 /// The predicted direction error of a calibration over the sphere.

@@ -4,7 +4,8 @@
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 
 use super::model::{frame, row_columns, shot_model, Inverse, NL, P};
-use super::{Data, MlSettings, Vars};
+use super::settings::MlSettings;
+use super::unknowns::{Data, Vars};
 use crate::shot::FV;
 
 /// How one minimisation ended.

@@ -7,7 +7,7 @@
 use std::ops::{Add, Div, Mul, Neg, Sub};
 
 /// What the algorithm's helpers compute with: `f64`, or [`Lanes`] of them.
-pub(super) trait Real:
+pub(crate) trait Real:
     Copy
     + Add<Output = Self>
     + Sub<Output = Self>
@@ -35,7 +35,7 @@ impl Real for f64 {
 
 /// `L` numbers, one per shot or run, operated on element by element.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub(super) struct Lanes<const L: usize>(pub [f64; L]);
+pub(crate) struct Lanes<const L: usize>(pub [f64; L]);
 
 macro_rules! lanewise {
     ($trait:ident, $f:ident, $op:tt) => {
@@ -87,11 +87,11 @@ impl<const L: usize> Real for Lanes<L> {
 }
 
 /// A 3-vector of [`Real`]s.
-pub(super) type V3<T> = [T; 3];
+pub(crate) type V3<T> = [T; 3];
 
 /// `a × b`, as nalgebra computes it.
 #[inline(always)]
-pub(super) fn cross<T: Real>(a: V3<T>, b: V3<T>) -> V3<T> {
+pub(crate) fn cross<T: Real>(a: V3<T>, b: V3<T>) -> V3<T> {
     [
         a[1] * b[2] - a[2] * b[1],
         a[2] * b[0] - a[0] * b[2],
@@ -101,36 +101,36 @@ pub(super) fn cross<T: Real>(a: V3<T>, b: V3<T>) -> V3<T> {
 
 /// `a·b`.
 #[inline(always)]
-pub(super) fn dot<T: Real>(a: V3<T>, b: V3<T>) -> T {
+pub(crate) fn dot<T: Real>(a: V3<T>, b: V3<T>) -> T {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 
 /// `k·a`.
 #[inline(always)]
-pub(super) fn scale<T: Real>(k: T, a: V3<T>) -> V3<T> {
+pub(crate) fn scale<T: Real>(k: T, a: V3<T>) -> V3<T> {
     [k * a[0], k * a[1], k * a[2]]
 }
 
 /// `a + b`.
 #[inline(always)]
-pub(super) fn add<T: Real>(a: V3<T>, b: V3<T>) -> V3<T> {
+pub(crate) fn add<T: Real>(a: V3<T>, b: V3<T>) -> V3<T> {
     [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
 }
 
 /// `a − b`.
 #[inline(always)]
-pub(super) fn sub<T: Real>(a: V3<T>, b: V3<T>) -> V3<T> {
+pub(crate) fn sub<T: Real>(a: V3<T>, b: V3<T>) -> V3<T> {
     [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
 }
 
 /// `|a|`.
 #[inline(always)]
-pub(super) fn norm<T: Real>(a: V3<T>) -> T {
+pub(crate) fn norm<T: Real>(a: V3<T>) -> T {
     dot(a, a).sqrt()
 }
 
 /// `a/|a|`, with one division.
 #[inline(always)]
-pub(super) fn unit<T: Real>(a: V3<T>) -> V3<T> {
+pub(crate) fn unit<T: Real>(a: V3<T>) -> V3<T> {
     scale(T::splat(1.0) / norm(a), a)
 }
