@@ -38,6 +38,20 @@ FORMAT_VERSION = 1
 _SPREAD = ("mean_deg", "rms_deg", "max_deg")
 
 
+BOUND_LIMIT_DEG = 90.0
+"""A Cramér-Rao bound over this many degrees (or not finite) says nothing: no direction can be
+more than 180 degrees wrong, and an RMS of 90 is the error of a direction drawn at random. Such
+a bound is kept as NaN and shown as "not determined"."""
+
+
+def _bound_figure(x: Any) -> float | None:
+    """A bound figure as kept: None where not computed, NaN where not determined."""
+    if x is None:
+        return None
+    f = float(x)
+    return f if math.isfinite(f) and abs(f) <= BOUND_LIMIT_DEG else math.nan
+
+
 def _opt_float(x: Any) -> float | None:
     if x is None:
         return None
@@ -114,7 +128,8 @@ class CrossValidation(Mapping[str, float]):
 class MlExtras:
     """What the maximum-likelihood fit adds: ``outliers`` (0-based shot indices), ``weights``
     (per shot, NaN outside the fit), the Cramér-Rao bound ``bound_rms_deg`` and
-    ``bound_max_deg`` (None when not computed) and the noise ``sigma_g``, ``sigma_m`` (counts)."""
+    ``bound_max_deg`` (None when not computed, NaN when not determined: see
+    :data:`BOUND_LIMIT_DEG`) and the noise ``sigma_g``, ``sigma_m`` (counts)."""
 
     outliers: tuple[int, ...]
     weights: np.ndarray
@@ -122,6 +137,14 @@ class MlExtras:
     bound_max_deg: float | None
     sigma_g: float | None
     sigma_m: float | None
+
+    @property
+    def bound_determined(self) -> bool | None:
+        """Whether the bound says something (None: not computed)."""
+        if self.bound_rms_deg is None:
+            return None
+        return all(x is not None and math.isfinite(x)
+                   for x in (self.bound_rms_deg, self.bound_max_deg))
 
 
 @dataclass(frozen=True)
@@ -198,8 +221,8 @@ class CalibrationResult:
         if (e := d.ml) is not None:
             w = e.weights
             w.setflags(write=False)
-            ml = MlExtras(tuple(e.outliers), w, e.bound_rms_deg, e.bound_max_deg, e.sigma_g,
-                          e.sigma_m)
+            ml = MlExtras(tuple(e.outliers), w, _bound_figure(e.bound_rms_deg),
+                          _bound_figure(e.bound_max_deg), e.sigma_g, e.sigma_m)
         mn = None if (m := d.min) is None else MinExtras(m.objective, m.gradient_max)
         cv = None
         if crossval and (logo := d.logo) is not None and (ins := d.in_sample) is not None:
@@ -208,12 +231,15 @@ class CalibrationResult:
         saturated.setflags(write=False)
         g_zero.setflags(write=False)
         return cls(
-            algorithm, policy, groups, sensor_set, d.iterations, d.converged, d.message, d.eps,
-            d.max_iterations, Coefficients.from_vector(d.coefficients),
-            Figures(d.delta_deg, d.delta_stddev_deg, d.max_error_deg, d.delta_bh, d.dip_deg,
-                    d.roll_diff_deg, d.roll_diff_topodroid_deg, errors),
-            saturated, g_zero, MappingProxyType(dict(settings)), cv, ml, mn, choice,
-            candidates, tuple(warnings), None, FORMAT_VERSION, judge,
+            algorithm=algorithm, policy=policy, groups=groups, sensor_set=sensor_set,
+            iterations=d.iterations, converged=d.converged, message=d.message, eps=d.eps,
+            max_iterations=d.max_iterations,
+            coefficients=Coefficients.from_vector(d.coefficients),
+            figures=Figures(d.delta_deg, d.delta_stddev_deg, d.max_error_deg, d.delta_bh,
+                            d.dip_deg, d.roll_diff_deg, d.roll_diff_topodroid_deg, errors),
+            saturated=saturated, g_zero=g_zero, settings=MappingProxyType(dict(settings)),
+            crossval=cv, ml=ml, min=mn, choice=choice, candidates=candidates,
+            warnings=tuple(warnings), _judge=judge,
         )
 
     @property
@@ -305,6 +331,7 @@ class CalibrationResult:
                                                         for i in ml.outliers],
             "bound_rms_deg": None if ml is None else _opt_float(ml.bound_rms_deg),
             "bound_max_deg": None if ml is None else _opt_float(ml.bound_max_deg),
+            "bound_determined": None if ml is None else ml.bound_determined,
             "sigma_g": None if ml is None else _opt_float(ml.sigma_g),
             "sigma_m": None if ml is None else _opt_float(ml.sigma_m),
             "objective": None if self.min is None else _opt_float(self.min.objective),
@@ -343,8 +370,10 @@ class CalibrationResult:
                 ml = MlExtras(
                     outliers=tuple(int(i) for i in d["outliers"]),
                     weights=_ro([np.nan if w is None else w for w in d.get("weights") or []]),
-                    bound_rms_deg=_opt_float(d.get("bound_rms_deg")),
-                    bound_max_deg=_opt_float(d.get("bound_max_deg")),
+                    bound_rms_deg=math.nan if d.get("bound_determined") is False
+                    else _opt_float(d.get("bound_rms_deg")),
+                    bound_max_deg=math.nan if d.get("bound_determined") is False
+                    else _opt_float(d.get("bound_max_deg")),
                     sigma_g=_opt_float(d.get("sigma_g")), sigma_m=_opt_float(d.get("sigma_m")))
             mn = None
             if d.get("objective") is not None:
