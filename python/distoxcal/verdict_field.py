@@ -127,6 +127,32 @@ def _measures(f: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             np.linalg.norm(f[:, :3], axis=1))
 
 
+def _medians(x: np.ndarray, label: np.ndarray, count: np.ndarray) -> tuple[np.ndarray,
+                                                                           np.ndarray]:
+    """Each group's median of ``x`` and the median of all the other groups' values, for
+    groups ``label`` (0 to K-1, one a value) of ``count`` values each: a sort of all the
+    values and one of each group, not a median per group in a loop."""
+    k = len(count)
+    order = np.argsort(x, kind="stable")
+    xs, ls = x[order], label[order]
+    # Each group's values, sorted: row j holds group j's in order, padded with +inf.
+    pad = np.full((k, int(count.max())), np.inf)
+    by_group = np.argsort(ls, kind="stable")  # grouped, each group's values still in order
+    rank = np.empty(len(x), dtype=np.int64)
+    rank[by_group] = np.arange(len(x)) - (np.cumsum(count) - count)[ls[by_group]]
+    pad[ls, rank] = xs
+    rows = np.arange(k)
+    lo, hi = (count - 1) // 2, count // 2
+    own = (pad[rows, lo] + pad[rows, hi]) / 2
+    # The others' median: the values in order without group j's, at the middle rank(s).
+    keep = ls[None, :] != rows[:, None]
+    cum = np.cumsum(keep, axis=1)
+    n = len(x) - count
+    at_lo = np.argmax(cum >= ((n - 1) // 2 + 1)[:, None], axis=1)
+    at_hi = np.argmax(cum >= (n // 2 + 1)[:, None], axis=1)
+    return own, (xs[at_lo] + xs[at_hi]) / 2
+
+
 def _judge(raw: np.ndarray, groups: np.ndarray, status: np.ndarray,
            algorithm: str) -> list[tuple[GroupField, float]]:
     """Every group of two shots or more, each judged by a fit of the others, with how far the
@@ -139,40 +165,40 @@ def _judge(raw: np.ndarray, groups: np.ndarray, status: np.ndarray,
     full = _fields(raw, groups, status, algorithm)
     if full is None:
         return []
+    judged_at = use & np.isin(groups, ks)
+    label = np.searchsorted(ks, groups[judged_at])
+    count = np.bincount(label, minlength=len(ks))
     # The noise: each shot's |M|, dip and |G| about its own group's mean (the field of one
     # station is one, so only noise and the calibration's error across rolls spread them).
     spread = []
-    for x, relative in zip(_measures(full), (True, False, True), strict=True):
-        dev, dof = [], 0
-        for k in ks:
-            at = use & (groups == k)
-            v = x[at] / np.mean(x[at]) if relative else x[at]
-            dev.append(v - np.mean(v))
-            dof += int(at.sum()) - 1
-        spread.append(math.sqrt(float(np.sum(np.square(np.concatenate(dev)))) / max(dof, 1)))
+    for x, relative in zip(_measures(full[judged_at]), (True, False, True), strict=True):
+        mean = np.bincount(label, weights=x, minlength=len(ks)) / count
+        v = x / mean[label] - 1.0 if relative else x - mean[label]
+        spread.append(math.sqrt(float(np.sum(v * v)) / max(int(np.sum(count - 1)), 1)))
     s_m, s_d, s_g = spread
+    root = np.sqrt(count)
+    limits = (np.maximum(GROUP_STRENGTH, NOISE_FACTOR * s_m / root),
+              np.maximum(GROUP_DIP_DEG, NOISE_FACTOR * s_d / root),
+              np.maximum(GROUP_GRAVITY, NOISE_FACTOR * s_g / root))
+    shots_of = [tuple(int(i) for i in np.flatnonzero(judged_at)[label == j])
+                for j in range(len(ks))]
     out = []
-    for k in ks:
+    for j, k in enumerate(ks):
         f = _fields(raw, np.where(groups == k, 0, groups), status, algorithm)
         if f is None:
             continue
-        mag, dip, grav = _measures(f)
-        judged = []
-        for j in ks:
-            at = use & (groups == j)
-            rest = use & (groups != j)
-            n = int(at.sum())
-            judged.append(GroupField(
-                group=int(j), shots=tuple(int(i) for i in np.flatnonzero(at)),
-                strength=float(_median(mag[at]) / _median(mag[rest]) - 1),
-                dip_deg=float(_median(dip[at]) - _median(dip[rest])),
-                gravity=float(_median(grav[at]) / _median(grav[rest]) - 1),
-                strength_limit=max(GROUP_STRENGTH, NOISE_FACTOR * s_m / math.sqrt(n)),
-                dip_limit=max(GROUP_DIP_DEG, NOISE_FACTOR * s_d / math.sqrt(n)),
-                gravity_limit=max(GROUP_GRAVITY, NOISE_FACTOR * s_g / math.sqrt(n))))
-        mine = next(x for x in judged if x.group == k)
-        others = sum(x.excess ** 2 for x in judged if x.group != k)
-        out.append((mine, others))
+        mag, dip, grav = _measures(f[judged_at])
+        (m_own, m_rest), (d_own, d_rest), (g_own, g_rest) = (
+            _medians(mag, label, count), _medians(dip, label, count),
+            _medians(grav, label, count))
+        dev = (m_own / m_rest - 1, d_own - d_rest, g_own / g_rest - 1)
+        excess = np.max(np.stack([np.abs(d) / lim for d, lim in zip(dev, limits,
+                                                                     strict=True)]), axis=0)
+        mine = GroupField(group=int(k), shots=shots_of[j], strength=float(dev[0][j]),
+                          dip_deg=float(dev[1][j]), gravity=float(dev[2][j]),
+                          strength_limit=float(limits[0][j]), dip_limit=float(limits[1][j]),
+                          gravity_limit=float(limits[2][j]))
+        out.append((mine, float(np.sum(excess ** 2) - excess[j] ** 2)))
     return out
 
 
