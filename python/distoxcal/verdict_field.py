@@ -32,8 +32,9 @@ if TYPE_CHECKING:
     from distoxcal.shots import Shots
 
 __all__ = ["GROUP_DIP_DEG", "GROUP_GRAVITY", "GROUP_STRENGTH", "MIN_FIELD_GROUPS",
-           "MIN_GROUPS_LEFT", "NOISE_FACTOR", "GroupField", "direction_change_deg",
-           "field_reason", "group_fields", "leave_out"]
+           "MIN_GROUPS_LEFT", "NOISE_FACTOR", "SENSOR_DIP_DEG", "GroupField",
+           "direction_change_deg", "field_reason", "group_fields", "leave_out",
+           "sensor_sets_reason"]
 
 GROUP_STRENGTH = 0.015
 """Relative deviation of a group's mean |M| from the other groups' below which it is never
@@ -114,7 +115,7 @@ def _fields(raw: np.ndarray, groups: np.ndarray, status: np.ndarray,
         d = _core.fit(raw, groups, status, algorithm=algorithm, bound=False)
     except Exception:  # a fit of the others that cannot run judges nothing
         return None
-    c = Coefficients.from_vector(d["coefficients"])
+    c = Coefficients.from_vector(d.coefficients)
     if not np.all(np.isfinite(c.vector)):
         return None
     return c.apply(raw)
@@ -124,6 +125,32 @@ def _measures(f: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """|M|, dip (degrees) and |G| of calibrated fields."""
     return (np.linalg.norm(f[:, 3:], axis=1), 90.0 - gm_angle(f),
             np.linalg.norm(f[:, :3], axis=1))
+
+
+def _medians(x: np.ndarray, label: np.ndarray, count: np.ndarray) -> tuple[np.ndarray,
+                                                                           np.ndarray]:
+    """Each group's median of ``x`` and the median of all the other groups' values, for
+    groups ``label`` (0 to K-1, one a value) of ``count`` values each: a sort of all the
+    values and one of each group, not a median per group in a loop."""
+    k = len(count)
+    order = np.argsort(x, kind="stable")
+    xs, ls = x[order], label[order]
+    # Each group's values, sorted: row j holds group j's in order, padded with +inf.
+    pad = np.full((k, int(count.max())), np.inf)
+    by_group = np.argsort(ls, kind="stable")  # grouped, each group's values still in order
+    rank = np.empty(len(x), dtype=np.int64)
+    rank[by_group] = np.arange(len(x)) - (np.cumsum(count) - count)[ls[by_group]]
+    pad[ls, rank] = xs
+    rows = np.arange(k)
+    lo, hi = (count - 1) // 2, count // 2
+    own = (pad[rows, lo] + pad[rows, hi]) / 2
+    # The others' median: the values in order without group j's, at the middle rank(s).
+    keep = ls[None, :] != rows[:, None]
+    cum = np.cumsum(keep, axis=1)
+    n = len(x) - count
+    at_lo = np.argmax(cum >= ((n - 1) // 2 + 1)[:, None], axis=1)
+    at_hi = np.argmax(cum >= (n // 2 + 1)[:, None], axis=1)
+    return own, (xs[at_lo] + xs[at_hi]) / 2
 
 
 def _judge(raw: np.ndarray, groups: np.ndarray, status: np.ndarray,
@@ -138,40 +165,40 @@ def _judge(raw: np.ndarray, groups: np.ndarray, status: np.ndarray,
     full = _fields(raw, groups, status, algorithm)
     if full is None:
         return []
+    judged_at = use & np.isin(groups, ks)
+    label = np.searchsorted(ks, groups[judged_at])
+    count = np.bincount(label, minlength=len(ks))
     # The noise: each shot's |M|, dip and |G| about its own group's mean (the field of one
     # station is one, so only noise and the calibration's error across rolls spread them).
     spread = []
-    for x, relative in zip(_measures(full), (True, False, True), strict=True):
-        dev, dof = [], 0
-        for k in ks:
-            at = use & (groups == k)
-            v = x[at] / np.mean(x[at]) if relative else x[at]
-            dev.append(v - np.mean(v))
-            dof += int(at.sum()) - 1
-        spread.append(math.sqrt(float(np.sum(np.square(np.concatenate(dev)))) / max(dof, 1)))
+    for x, relative in zip(_measures(full[judged_at]), (True, False, True), strict=True):
+        mean = np.bincount(label, weights=x, minlength=len(ks)) / count
+        v = x / mean[label] - 1.0 if relative else x - mean[label]
+        spread.append(math.sqrt(float(np.sum(v * v)) / max(int(np.sum(count - 1)), 1)))
     s_m, s_d, s_g = spread
+    root = np.sqrt(count)
+    limits = (np.maximum(GROUP_STRENGTH, NOISE_FACTOR * s_m / root),
+              np.maximum(GROUP_DIP_DEG, NOISE_FACTOR * s_d / root),
+              np.maximum(GROUP_GRAVITY, NOISE_FACTOR * s_g / root))
+    shots_of = [tuple(int(i) for i in np.flatnonzero(judged_at)[label == j])
+                for j in range(len(ks))]
     out = []
-    for k in ks:
+    for j, k in enumerate(ks):
         f = _fields(raw, np.where(groups == k, 0, groups), status, algorithm)
         if f is None:
             continue
-        mag, dip, grav = _measures(f)
-        judged = []
-        for j in ks:
-            at = use & (groups == j)
-            rest = use & (groups != j)
-            n = int(at.sum())
-            judged.append(GroupField(
-                group=int(j), shots=tuple(int(i) for i in np.flatnonzero(at)),
-                strength=float(_median(mag[at]) / _median(mag[rest]) - 1),
-                dip_deg=float(_median(dip[at]) - _median(dip[rest])),
-                gravity=float(_median(grav[at]) / _median(grav[rest]) - 1),
-                strength_limit=max(GROUP_STRENGTH, NOISE_FACTOR * s_m / math.sqrt(n)),
-                dip_limit=max(GROUP_DIP_DEG, NOISE_FACTOR * s_d / math.sqrt(n)),
-                gravity_limit=max(GROUP_GRAVITY, NOISE_FACTOR * s_g / math.sqrt(n))))
-        mine = next(x for x in judged if x.group == k)
-        others = sum(x.excess ** 2 for x in judged if x.group != k)
-        out.append((mine, others))
+        mag, dip, grav = _measures(f[judged_at])
+        (m_own, m_rest), (d_own, d_rest), (g_own, g_rest) = (
+            _medians(mag, label, count), _medians(dip, label, count),
+            _medians(grav, label, count))
+        dev = (m_own / m_rest - 1, d_own - d_rest, g_own / g_rest - 1)
+        excess = np.max(np.stack([np.abs(d) / lim for d, lim in zip(dev, limits,
+                                                                     strict=True)]), axis=0)
+        mine = GroupField(group=int(k), shots=shots_of[j], strength=float(dev[0][j]),
+                          dip_deg=float(dev[1][j]), gravity=float(dev[2][j]),
+                          strength_limit=float(limits[0][j]), dip_limit=float(limits[1][j]),
+                          gravity_limit=float(limits[2][j]))
+        out.append((mine, float(np.sum(excess ** 2) - excess[j] ** 2)))
     return out
 
 
@@ -268,3 +295,58 @@ def field_reason(named: Sequence[GroupField], *, left_out: bool, changed: str = 
                   f"can be off by a degree or more where the error looks small. Take "
                   f"{'that direction' if one else 'those directions'} again away from metal."
                   + how, worst, 1.0)
+
+
+SENSOR_DIP_DEG = 1.0
+"""Difference of the two sensor sets' calibrated dips (degrees) below which it is never named:
+both sets read one field, and a good calibration's dip holds to a few tenths of a degree (the
+simulated Cavway's two sets: within 0.1°)."""
+
+
+def sensor_sets_reason(raw: np.ndarray, raw2: np.ndarray, groups: np.ndarray,
+                       status: np.ndarray, *, nonlinear: bool = False) -> Reason | None:
+    """``sensor-sets-disagree`` where the two sensor sets of one instrument (a Cavway X1) see
+    different fields: their dips, or their groups' strengths, differ by more than the noise
+    allows (limits: :data:`NOISE_FACTOR` standard errors, at least :data:`SENSOR_DIP_DEG` and
+    :data:`GROUP_STRENGTH`). Both fitted alike (Heeb's, as TopoDroid), so the test does not
+    depend on the algorithm."""
+    groups = np.asarray(groups, dtype=np.int64)
+    use = (groups > 0) & (np.asarray(status) == 0)
+    if use.sum() < 8:
+        return None
+    algorithm = "nonlinear" if nonlinear else "linear"
+    one = _fields(np.ascontiguousarray(raw, dtype=np.float64), groups, status, algorithm)
+    two = _fields(np.ascontiguousarray(raw2, dtype=np.float64), groups, status, algorithm)
+    if one is None or two is None:
+        return None
+    (mag1, dip1, _), (mag2, dip2, _) = _measures(one[use]), _measures(two[use])
+    n = int(use.sum())
+    d1, d2 = _median(dip1), _median(dip2)
+    se = math.sqrt(float(np.var(dip1) + np.var(dip2)) / n)
+    dip_limit = max(SENSOR_DIP_DEG, NOISE_FACTOR * se)
+    # The same field's strength, station by station: each set's groups relative to its median.
+    ks = np.unique(groups[use])
+    rel = np.array([_median(mag1[groups[use] == k]) / _median(mag1)
+                    - _median(mag2[groups[use] == k]) / _median(mag2) for k in ks])
+    noise = math.sqrt(float(np.var(mag1 / _median(mag1)) + np.var(mag2 / _median(mag2))))
+    size = float(np.median(np.unique(groups[use], return_counts=True)[1]))
+    strength_limit = max(GROUP_STRENGTH, NOISE_FACTOR * noise / math.sqrt(size))
+    worst = int(np.argmax(np.abs(rel))) if len(rel) else 0
+    off_dip = abs(d1 - d2) > dip_limit
+    off_strength = len(rel) > 0 and abs(rel[worst]) > strength_limit
+    if not (off_dip or off_strength):
+        return None
+    what = []
+    if off_dip:
+        what.append(f"a dip of {d1:.1f}° in sensor set 1 and {d2:.1f}° in set 2 (limit "
+                    f"{dip_limit:.1f}° apart)")
+    if off_strength:
+        what.append(f"a field {abs(rel[worst]):.1%} apart in strength at group {int(ks[worst])} "
+                    f"(limit {strength_limit:.1%})")
+    return Reason("sensor-sets-disagree", "doubtful",
+                  f"The instrument's two sensor sets see different fields at one site: "
+                  f"{' and '.join(what)}. Both read the same Earth, so one set's sensor is "
+                  "faulty, miswired (--axes2) or near a magnet in the instrument. Check both "
+                  "against a few surveyed directions (distoxcal check-targets) before writing.",
+                  max(abs(d1 - d2) / dip_limit, abs(rel[worst]) / strength_limit
+                      if len(rel) else 0.0), 1.0)
