@@ -88,7 +88,7 @@ def test_the_field_model_never_takes_today_for_a_date_that_is_none(tmp_path: Pat
     now the compute says the date is no date."""
     db = tmp_path / "s.sqlite"
     with Store(db) as st:
-        st.import_shots(distoxcal.load(A), name="jan", instrument="cave")
+        st.import_shots(distoxcal.load(A), name="jan", instrument="cave", create_instrument=True)
         st.update_calibration("jan", site="45.7,13.8")
     conn = sqlite3.connect(db)
     conn.execute("UPDATE calibrations SET day = 'NaN'")
