@@ -162,7 +162,13 @@ def calibrate(
     algorithm : {"auto", "linear", "nonlinear", "min", "ml"}
         Beat Heeb's linear or non-linear algorithm; TopoDroid's error minimisation ("min");
         robust maximum likelihood ("ml"); or "auto", which picks among linear, non-linear and
-        ml by leave-one-group-out error and by what the instrument accepts, and says why.
+        ml by leave-one-group-out error and by what the instrument accepts, and says why (a
+        cross-validation below its own in-sample error has failed and chooses nothing; where
+        the instrument accepts them and a linear model is too simple for the shots,
+        :mod:`distoxcal.verdict_model`, only non-linear candidates are weighed). "auto" and
+        "ml" leave out of the fit a group whose field is off the others' (a station near
+        iron, :mod:`distoxcal.verdict_field`) where the rest still determines the calibration,
+        and the verdict says what that changed.
     groups : {"file", "four", "first16", "angle"} or array of int, optional
         The file's groups, TopoDroid's groups of four, PocketTopo's first 16 in fours then one
         group per shot, groups by the laser direction (a shot more than 40° from its group's
