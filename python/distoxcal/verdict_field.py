@@ -115,7 +115,7 @@ def _fields(raw: np.ndarray, groups: np.ndarray, status: np.ndarray,
         d = _core.fit(raw, groups, status, algorithm=algorithm, bound=False)
     except Exception:  # a fit of the others that cannot run judges nothing
         return None
-    c = Coefficients.from_vector(d["coefficients"])
+    c = Coefficients.from_vector(d.coefficients)
     if not np.all(np.isfinite(c.vector)):
         return None
     return c.apply(raw)
