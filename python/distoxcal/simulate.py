@@ -141,6 +141,8 @@ class Simulation:
         """``truth.json``'s content."""
         d = self.truth.to_dict()
         d.update({k: self.settings[k] for k in ("seed", "sigma_g", "sigma_m", "point")})
+        if self.settings.get("iron"):
+            d["iron"] = self.settings["iron"]
         d["outlier_shots"] = list(self.outlier_shots)
         if self.second is not None:
             d["second"] = self.second.to_dict()
@@ -214,7 +216,7 @@ def simulate(
     rolls : int
         Rolls per direction, evenly spaced, each with U(-15, 15) degrees of scatter.
     two_sensors : bool
-        Add a second sensor set with its own truth (as a Cavway X1 has).
+        Add a second sensor set with its own truth (as a Cavway X1 has), in the same field.
     test_shots : int
         Noise-free test shots in uniformly random orientations.
     truth : Truth, optional

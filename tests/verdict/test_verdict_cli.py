@@ -105,3 +105,18 @@ def test_a_stopped_fit_is_bad_and_shows_no_meaningless_angle(
     assert main(["calibrate", ab, "--algorithm", "ml", "--json"]) == EXIT_BAD_VERDICT
     d = json.loads(capsys.readouterr().out)
     assert d["bound_determined"] is False and d["bound_rms_deg"] is None
+
+
+def test_simulate_a_station_near_iron_from_the_command_line(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "iron"
+    assert main(["simulate", str(out), "--seed", "4340", "--iron", "5:0.04:2.5", "--sigma-g",
+                 "30", "--sigma-m", "60", "--point", "0.2"]) == EXIT_OK
+    capsys.readouterr()
+    assert json.loads((out / "truth.json").read_text())["iron"] == [[5, 0.04, 2.5]]
+    assert main(["calibrate", str(out / "calib.csv"), "--algorithm", "linear", "--json"]) == 0
+    v = json.loads(capsys.readouterr().out)["verdict"]
+    assert v["level"] == "doubtful"
+    assert any(r["code"] == "field-anomaly" and "group 5 (shots 17, 18, 19, 20)" in r["text"]
+               for r in v["reasons"])
+    assert main(["simulate", str(out), "--seed", "1", "--iron", "5:x"]) == 2

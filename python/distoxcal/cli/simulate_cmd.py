@@ -45,7 +45,11 @@ def register(sub: Any) -> None:
     p.add_argument("--clino-span", type=float, default=180.0, metavar="DEG",
                    help="degrees the clinos span (default 180; 0: every shot level)")
     p.add_argument("--two-sensors", action=argparse.BooleanOptionalAction, default=False,
-                   help="a second sensor set with its own truth (Cavway X1)")
+                   help="a second sensor set with its own truth, in the same field (Cavway X1)")
+    p.add_argument("--iron", action="append", default=[], metavar="GROUP:STRENGTH:DIP",
+                   help="a station near iron: every shot of direction GROUP (1-based) reads a "
+                        "field STRENGTH (a fraction, e.g. 0.04) stronger and DIP degrees "
+                        "steeper (negative: weaker, shallower); may be given more than once")
     add_json(p)
     p.set_defaults(run=run)
 
@@ -58,10 +62,18 @@ def run(args: argparse.Namespace) -> int:
         if len(parts) != 2:
             raise OptionError("--swap", args.swap, "two axes of one sensor, e.g. mx,my")
         swap = (parts[0], parts[1])
+    iron = []
+    for text in args.iron:
+        try:
+            k, f, d = text.split(":")
+            iron.append((int(k), float(f), float(d)))
+        except ValueError:
+            raise OptionError("--iron", text, "GROUP:STRENGTH:DIP, e.g. 3:0.04:2.5") from None
     sim = simulate(args.seed, sigma_g=args.sigma_g, sigma_m=args.sigma_m, point=args.point,
                    outliers=args.outliers, nl=args.nl, directions=args.directions,
                    rolls=args.rolls, two_sensors=args.two_sensors, flip=tuple(args.flip),
-                   swap=swap, roll_span=args.roll_span, clino_span=args.clino_span)
+                   swap=swap, roll_span=args.roll_span, clino_span=args.clino_span,
+                   iron=iron)
     files = sim.save(args.outdir)
     if args.json:
         print_json({"files": [str(f) for f in files], "shots": len(sim.shots),
