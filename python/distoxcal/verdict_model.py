@@ -10,6 +10,8 @@ below 1 here because the shots' errors are not independent).
 
 The limit, :data:`NONLINEAR_LIMIT`, lies above every linear instrument here and below the
 sensors whose linear calibration is half a degree off (see the README's "The verdict").
+Cross-validation was weighed too and does not tell: its excess over the in-sample error is what
+the ml fit's bound predicts, about alike for linear and non-linear sensors (BENCHMARKS.md).
 """
 
 from __future__ import annotations
