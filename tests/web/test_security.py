@@ -6,9 +6,11 @@ import httpx
 import pytest
 
 from distoxcal.web import WorkbenchServer
-from distoxcal.web.security import COOKIE, host_allowed
+from distoxcal.web.security import host_allowed, public
 
 from .conftest import dump
+
+OLD_COOKIE = "distoxcal_token"  # the cookie the workbench set until issue 21, 7
 
 
 def test_listens_on_loopback_only(server: WorkbenchServer) -> None:
@@ -17,14 +19,48 @@ def test_listens_on_loopback_only(server: WorkbenchServer) -> None:
     assert "?token=" in server.url and len(server.token) >= 32
 
 
-@pytest.mark.parametrize("path", ["/", "/api/instruments", "/openapi.json", "/static/app.js",
-                                  "/static/plotly.min.js", "/api/device"])
-def test_without_the_token_everything_is_refused(server: WorkbenchServer, path: str) -> None:
+@pytest.mark.parametrize("path", ["/api/instruments", "/openapi.json", "/api/device",
+                                  "/api/version", "/api/calibrations/1/report"])
+def test_without_the_token_the_api_is_refused(server: WorkbenchServer, path: str) -> None:
     r = httpx.get(server.base + path)
     assert r.status_code == 403
     assert "token" in r.text
     wrong = httpx.get(server.base + path, headers={"X-Distoxcal-Token": "0" * 48})
     assert wrong.status_code == 403
+
+
+@pytest.mark.parametrize("path", ["/", "/static/app.js", "/static/api.js",
+                                  "/static/plotly.min.js"])
+def test_the_pages_code_is_served_without_the_token_and_holds_no_data(
+        server: WorkbenchServer, path: str) -> None:
+    # a page reloaded without the token in its address reads it back from its own storage
+    r = httpx.get(server.base + path)
+    assert r.status_code == 200
+    assert server.token not in r.text and server.db_path not in r.text
+    assert "set-cookie" not in r.headers
+
+
+@pytest.mark.parametrize("raw", ["/static/../api/instruments", "/static/..%2fapi/instruments",
+                                 "/static/%2e%2e/api/instruments", "/static//../../openapi.json",
+                                 "/static/../../../etc/passwd"])
+def test_the_public_pages_lead_nowhere_else(server: WorkbenchServer, raw: str) -> None:
+    import socket
+
+    with socket.create_connection(("127.0.0.1", server.port), timeout=10) as sock:
+        sock.sendall(f"GET {raw} HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n"
+                     .encode())
+        got = b""
+        while chunk := sock.recv(65536):
+            got += chunk
+    status = int(got.split(b" ", 2)[1])
+    assert status in (403, 404), got[:300]
+    assert b"instruments" not in got.split(b"\r\n\r\n", 1)[1] and b"root:" not in got
+
+
+def test_public() -> None:
+    assert public("GET", "/") and public("HEAD", "/static/style.css")
+    assert not public("POST", "/static/app.js") and not public("GET", "/api/version")
+    assert not public("GET", "/openapi.json") and not public("GET", "/staticx")
 
 
 @pytest.mark.parametrize("host", ["evil.example", "evil.example:8000", "127.0.0.1.evil.example",
@@ -46,23 +82,32 @@ def test_local_hosts_with_the_token_pass(server: WorkbenchServer, host: str) -> 
     assert r.json() == {"instruments": []}
 
 
-def test_the_token_by_header_bearer_cookie_and_query(server: WorkbenchServer) -> None:
+def test_the_token_by_header_bearer_and_query_never_a_cookie(server: WorkbenchServer) -> None:
     url = server.base + "/api/instruments"
+    assert httpx.get(url, headers={"X-Distoxcal-Token": server.token}).status_code == 200
     assert httpx.get(url, headers={"Authorization": f"Bearer {server.token}"}).status_code == 200
-    assert httpx.get(url, cookies={COOKIE: server.token}).status_code == 200
     assert httpx.get(url, params={"token": server.token}).status_code == 200
+    # a cookie is sent to every server on 127.0.0.1, whatever its port: it is no credential
+    assert httpx.get(url, cookies={OLD_COOKIE: server.token}).status_code == 403
 
 
-def test_the_printed_url_sets_the_cookie_and_drops_the_token(server: WorkbenchServer) -> None:
+def test_the_printed_url_serves_the_page_and_sets_no_cookie(server: WorkbenchServer) -> None:
     r = httpx.get(server.url, follow_redirects=False)
-    assert r.status_code == 303
-    assert r.headers["location"] == "/"
-    cookie = r.headers["set-cookie"]
-    assert f"{COOKIE}={server.token}" in cookie
-    assert "HttpOnly" in cookie and "SameSite=Strict" in cookie
-    with httpx.Client(base_url=server.base, follow_redirects=True) as c:
-        assert c.get(server.url.replace(server.base, "")).status_code == 200  # redirect, cookie
-        assert c.get("/api/instruments").status_code == 200
+    assert r.status_code == 200 and "<main" in r.text
+    assert "set-cookie" not in r.headers
+    assert r.headers["referrer-policy"] == "no-referrer"  # the address holds the token
+    assert r.headers["cache-control"] == "no-store"
+    wrong = httpx.get(f"{server.base}/?token={'1' * 48}")
+    assert wrong.status_code == 403 and "not the token" in wrong.text
+
+
+@pytest.mark.parametrize("path", ["/", "/static/app.js", "/api/version"])
+def test_no_answer_may_be_framed_by_another_page(server: WorkbenchServer, path: str) -> None:
+    # framed by a page of another port, the workbench would run with the token it keeps
+    for headers in ({"X-Distoxcal-Token": server.token}, {}):
+        r = httpx.get(server.base + path, headers=headers)
+        assert r.headers["x-frame-options"] == "DENY", (path, r.status_code)
+        assert "frame-ancestors 'none'" in r.headers["content-security-policy"]
 
 
 def test_a_request_from_another_site_changes_nothing(server: WorkbenchServer) -> None:
@@ -88,9 +133,9 @@ def test_host_allowed() -> None:
 def _post_instrument(server: WorkbenchServer, origin: str | None, name: str,
                      cookie: bool = False) -> httpx.Response:
     headers = {} if origin is None else {"Origin": origin}
-    if cookie:
+    if cookie:  # as a browser that still holds the cookie of an older workbench sends it
         return httpx.post(server.base + "/api/instruments", json={"name": name},
-                          headers=headers, cookies={COOKIE: server.token})
+                          headers=headers, cookies={OLD_COOKIE: server.token})
     headers["X-Distoxcal-Token"] = server.token
     return httpx.post(server.base + "/api/instruments", json={"name": name}, headers=headers)
 
@@ -113,7 +158,7 @@ def test_only_the_workbench_s_own_origin_may_write(server: WorkbenchServer, orig
 
 @pytest.mark.parametrize("host", ["127.0.0.1", "localhost", "LOCALHOST"])
 def test_the_workbench_s_own_origins_may_write(server: WorkbenchServer, host: str) -> None:
-    r = _post_instrument(server, f"http://{host}:{server.port}", f"mine-{host}", cookie=True)
+    r = _post_instrument(server, f"http://{host}:{server.port}", f"mine-{host}")
     assert r.status_code == 201, r.text
 
 
@@ -126,24 +171,17 @@ def test_a_multipart_import_from_another_port_is_refused(server: WorkbenchServer
     from .conftest import ONE_SET
 
     before = dump(server.db_path)
-    r = httpx.post(server.base + "/api/import", cookies={COOKIE: server.token},
-                   headers={"Origin": "http://127.0.0.1:9999"},
+    r = httpx.post(server.base + "/api/import",
+                   headers={"Origin": "http://127.0.0.1:9999", "X-Distoxcal-Token": server.token},
                    files={"file": ("a.csv", ONE_SET.read_bytes())}, data={"instrument": "X"})
     assert r.status_code == 403
     assert dump(server.db_path) == before
 
 
 @pytest.mark.parametrize("path", ["//evil.example/x", "///evil.example/x", "/\\evil.example/x",
-                                  "//evil.example", "/%2F%2Fevil.example/x"])
-def test_the_redirect_that_drops_the_token_stays_on_the_workbench(server: WorkbenchServer,
-                                                                  path: str) -> None:
+                                  "//evil.example", "/%2F%2Fevil.example/x", "/"])
+def test_the_printed_url_redirects_nowhere(server: WorkbenchServer, path: str) -> None:
+    # the token is taken from the address by the page itself: no redirect that could lead away
     with httpx.Client(base_url=server.base) as c:
         r = c.get(f"{path}?token={server.token}", follow_redirects=False)
-    assert r.status_code == 303
-    location = r.headers["location"]
-    assert location.startswith("/") and not location.startswith("//")
-    assert not location.startswith("/\\")
-    # a browser resolves it against the workbench, and stays there
-    from urllib.parse import urljoin, urlsplit
-
-    assert urlsplit(urljoin(server.base + "/", location)).netloc == f"127.0.0.1:{server.port}"
+    assert not 300 <= r.status_code < 400 and "location" not in r.headers, r.status_code

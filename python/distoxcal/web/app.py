@@ -29,8 +29,8 @@ STATIC = Path(__file__).parent / "static"
 DESCRIPTION = """The JSON API of the distoxcal workbench: the pages are built on it.
 
 Every request needs the token that `distoxcal ui` prints, in the `X-Distoxcal-Token` header, as
-`Authorization: Bearer TOKEN`, or in the cookie the first page sets; and a `Host` header of
-`localhost` or `127.0.0.1`. Bad input is refused with 422 and the field named in
+`Authorization: Bearer TOKEN`, or as `?token=` (never a cookie: cookies do not know ports); and
+a `Host` header of `localhost` or `127.0.0.1`. Bad input is refused with 422 and the field named in
 `detail[].loc`; nothing is stored then. A request body is at most 1 MB, a file upload at most
 20 MB (413 beyond).
 """

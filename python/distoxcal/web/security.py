@@ -1,16 +1,24 @@
 """Who may talk to the workbench: a request needs the token and a local ``Host`` header.
 
 As Jupyter does, the server makes a random token and prints a URL that carries it
-(``?token=...``). The first page opened with it gets the token as a cookie (``HttpOnly``,
-``SameSite=Strict``) and is sent on to the same address without it; later requests carry the
-cookie, or the token in an ``X-Distoxcal-Token`` or ``Authorization: Bearer`` header. Without the
-token every request is refused (403), and so is one whose ``Host`` header is not ``localhost`` or
-``127.0.0.1`` (a page of some other site reaching the server through DNS rebinding). A request
-that changes something and names an ``Origin`` must come from the workbench's own pages:
-``http://127.0.0.1:PORT`` or ``http://localhost:PORT`` on the workbench's own port; any other
-origin, ``null`` too, is refused (a page served on another local port is another site). Scripts,
-which send the token header and no ``Origin``, are let through. So no other web page can drive it.
-The redirect that drops the token stays on the workbench.
+(``?token=...``). The token is never put in a cookie: cookies do not know ports, so a cookie set
+by the workbench on ``127.0.0.1`` would be sent to every other server on ``127.0.0.1``, and a
+second workbench would overwrite the first one's. The page opened with the printed URL keeps the
+token in its own origin's ``localStorage`` (which another port, another origin, cannot read),
+drops it from the address, and sends it with each request in the ``X-Distoxcal-Token`` header;
+scripts send that header, or ``Authorization: Bearer``. The token in the query is taken too, for
+what a page cannot send a header with (the event stream, a report opened in a new tab).
+
+Without the token every request of the API is refused (403); the pages' own code (``/`` and
+``/static/``, which hold no data) is served without it, so that a page reloaded without the
+token in its address can read it back. A request whose ``Host`` header is not ``localhost`` or
+``127.0.0.1`` (a page of some other site reaching the server through DNS rebinding) is refused,
+the pages too. A request that changes something and names an ``Origin`` must come from the
+workbench's own pages: ``http://127.0.0.1:PORT`` or ``http://localhost:PORT`` on the
+workbench's own port; any other origin, ``null`` too, is refused (a page served on another local
+port is another site). Scripts, which send the token header and no ``Origin``, are let through.
+No page of the workbench may be framed by another page (``frame-ancestors 'none'``), and no
+address is sent on as a referrer. So no other web page can drive it.
 """
 
 from __future__ import annotations
@@ -19,19 +27,23 @@ import hmac
 import json
 import secrets
 from collections.abc import Awaitable, Callable, MutableMapping
-from http.cookies import SimpleCookie
 from typing import Any
-from urllib.parse import parse_qsl, quote, urlencode, urlsplit
+from urllib.parse import parse_qsl, urlsplit
 
-__all__ = ["ALLOWED_HOSTS", "COOKIE", "HEADER", "TokenGuard", "host_allowed", "new_token",
-           "origin_allowed"]
+__all__ = ["ALLOWED_HOSTS", "HEADER", "PUBLIC", "TokenGuard", "host_allowed", "new_token",
+           "origin_allowed", "public"]
 
 ALLOWED_HOSTS = ("localhost", "127.0.0.1")
 """Host names a request may carry in its ``Host`` header."""
-COOKIE = "distoxcal_token"
-"""The cookie that carries the token after the first page."""
 HEADER = "x-distoxcal-token"
-"""The request header that may carry the token (scripts and tests)."""
+"""The request header that carries the token (the pages, scripts and tests)."""
+PUBLIC = ("/static/",)
+"""Path prefixes served without the token (besides ``/``): the pages' code, no data."""
+_HEADERS = [(b"referrer-policy", b"no-referrer"), (b"x-content-type-options", b"nosniff"),
+            (b"x-frame-options", b"DENY"),
+            (b"content-security-policy", b"frame-ancestors 'none'"),
+            (b"cross-origin-opener-policy", b"same-origin")]
+"""Sent with every answer: no framing by another page, no address as a referrer."""
 
 Scope = MutableMapping[str, Any]
 Message = MutableMapping[str, Any]
@@ -93,9 +105,18 @@ def origin_allowed(origin: str, port: int | None) -> bool:
             and not parts.path and not parts.query and not parts.username)
 
 
-def _on_site(path: str) -> str:
-    """A path to redirect to that stays on this server: one leading slash, never ``//host``."""
-    return "/" + quote(path, safe="/").lstrip("/")
+def public(method: str, path: str) -> bool:
+    """Whether a request may go without the token: reading the pages' code (``/``, ``/static/``).
+
+    Examples
+    --------
+    >>> public("GET", "/"), public("GET", "/static/app.js"), public("GET", "/api/version")
+    (True, True, False)
+    >>> public("POST", "/"), public("GET", "//evil.example/static/x")
+    (False, False)
+
+    """
+    return method in ("GET", "HEAD") and (path == "/" or path.startswith(PUBLIC))
 
 
 class TokenGuard:
@@ -142,26 +163,26 @@ class TokenGuard:
             return
         query = dict(parse_qsl(scope.get("query_string", b"").decode("latin-1"),
                                keep_blank_values=True))
-        if self._matches(query.get("token")) and not api and method in ("GET", "HEAD"):
-            # The printed URL: keep the token as a cookie, and drop it from the address.
-            rest = urlencode([(k, v) for k, v in query.items() if k != "token"])
-            await _redirect_with_cookie(send, _on_site(path) + (f"?{rest}" if rest else ""),
-                                        self.token)
-            return
-        cookie = SimpleCookie()
-        try:
-            cookie.load(headers.get("cookie", ""))
-        except Exception:  # a malformed cookie header carries no token
-            cookie = SimpleCookie()
         auth = headers.get("authorization", "")
         bearer = auth[7:].strip() if auth.lower().startswith("bearer ") else None
-        given = [headers.get(HEADER), bearer, query.get("token"),
-                 cookie[COOKIE].value if COOKIE in cookie else None]
-        if not any(self._matches(t) for t in given):
+        given = [headers.get(HEADER), bearer, query.get("token")]
+        if "token" in query and not api and not self._matches(query.get("token")):
+            # a page opened with a token that is not this server's: say so, not an empty page
+            await _refuse(send, api, 403, "refused: this is not the token of the URL that "
+                                          "'distoxcal ui' printed")
+            return
+        if not public(method, path) and not any(self._matches(t) for t in given):
             await _refuse(send, api, 403, "refused: this needs the token of the URL that "
                                           "'distoxcal ui' printed")
             return
-        await self.app(scope, receive, send)
+
+        async def guarded(message: Message) -> None:
+            if message["type"] == "http.response.start":
+                message = dict(message)
+                message["headers"] = [*message.get("headers", []), *_HEADERS]
+            await send(message)
+
+        await self.app(scope, receive, guarded)
 
 
 def _own_port(scope: Scope) -> int | None:
@@ -182,14 +203,6 @@ async def _refuse(send: Send, api: bool, status: int, message: str) -> None:
     await send({"type": "http.response.start", "status": status,
                 "headers": [(b"content-type", ctype),
                             (b"content-length", str(len(body)).encode()),
-                            (b"cache-control", b"no-store")]})
+                            (b"cache-control", b"no-store"), *_HEADERS]})
     await send({"type": "http.response.body", "body": body})
 
-
-async def _redirect_with_cookie(send: Send, location: str, token: str) -> None:
-    cookie = f"{COOKIE}={token}; Path=/; HttpOnly; SameSite=Strict"
-    await send({"type": "http.response.start", "status": 303,
-                "headers": [(b"location", location.encode("latin-1")),
-                            (b"set-cookie", cookie.encode("latin-1")),
-                            (b"content-length", b"0"), (b"cache-control", b"no-store")]})
-    await send({"type": "http.response.body", "body": b""})

@@ -21,13 +21,41 @@ export class ApiError extends Error {
   text() { return this.entries().map((e) => (e.field ? `${e.field}: ` : "") + e.message).join("; "); }
 }
 
+// The token: the printed URL brings it (?token=...); it is kept in this origin's localStorage,
+// which no other port can read, dropped from the address, and sent with each request as a
+// header. Never a cookie: cookies do not know ports, so every server on 127.0.0.1 would get it.
+const TOKEN_KEY = "distoxcal-token";
+
+function takeToken() {
+  const url = new URL(location.href);
+  const given = url.searchParams.get("token");
+  if (given) {
+    try { localStorage.setItem(TOKEN_KEY, given); } catch (_) { /* storage off: this page only */ }
+    url.searchParams.delete("token");
+    history.replaceState(history.state, "", url.pathname + url.search + url.hash);
+    return given;
+  }
+  try { return localStorage.getItem(TOKEN_KEY) || ""; } catch (_) { return ""; }
+}
+
+export const token = takeToken();
+
+// The headers that carry the token, for a fetch.
+export function authHeaders(extra = {}) { return { ...extra, "X-Distoxcal-Token": token }; }
+
+// A URL of this server with the token in its query: for what cannot send a header (an
+// EventSource, a link that opens in a new tab).
+export function withToken(url) {
+  return url + (url.includes("?") ? "&" : "?") + "token=" + encodeURIComponent(token);
+}
+
 async function parse(resp) {
   const type = resp.headers.get("content-type") || "";
   return type.includes("json") ? resp.json() : resp.text();
 }
 
 export async function api(method, url, body) {
-  const init = { method, headers: {}, credentials: "same-origin" };
+  const init = { method, headers: authHeaders(), credentials: "omit" };
   if (body instanceof FormData) {
     init.body = body;
   } else if (body !== undefined) {

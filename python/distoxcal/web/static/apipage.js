@@ -1,5 +1,5 @@
 // The JSON API's page: the OpenAPI schema as a table.
-import { esc, get } from "./api.js";
+import { esc, get, withToken } from "./api.js";
 import { main } from "./ui.js";
 
 export async function apiPage() {
@@ -9,6 +9,6 @@ export async function apiPage() {
     for (const [method, op] of Object.entries(ops)) rows.push(`<tr><td class="mono">${method.toUpperCase()}</td><td class="mono">${esc(path)}</td><td>${esc(op.summary || "")}</td><td class="small">${esc((op.description || "").split("\n")[0])}</td></tr>`);
   }
   main.innerHTML = `<h1>The JSON API</h1><section class="panel"><p>${esc(schema.info.description).replace(/\n\n/g, "<br><br>")}</p>
-    <p>The schema: <a href="/openapi.json" target="_blank">/openapi.json</a> (OpenAPI ${esc(schema.openapi)}).</p>
+    <p>The schema: <a href="${esc(withToken("/openapi.json"))}" target="_blank">/openapi.json</a> (OpenAPI ${esc(schema.openapi)}).</p>
     <table><tr><th>method</th><th>path</th><th>what</th><th>details</th></tr>${rows.join("")}</table></section>`;
 }

@@ -1,5 +1,5 @@
 // A calibration's page: its header, the compute form, the latest result, its shots and results.
-import { esc, fmt, get, onSubmit, patch, post, showErrors } from "./api.js";
+import { esc, fmt, get, onSubmit, patch, post, showErrors, withToken } from "./api.js";
 import * as plots from "./plots.js";
 import { ALGORITHMS, GROUPINGS, alertBox, check, closeModal, dialog, download, exportName, figuresTable, fillCrossval, main, mlNotes, modal, notes, renameCalibration, select, sensorDifference, text, verdictBox, view } from "./ui.js";
 
@@ -44,7 +44,7 @@ export async function calibration(id) {
     ${cal.comment ? `<span>${esc(cal.comment)}</span>` : ""}${cal.origin ? `<span class="muted small">${esc(cal.origin)}</span>` : ""}
     <button id="edit-cal">Edit</button>
     <span class="row"><select id="export-format" aria-label="export format">${fmts.formats.filter((f) => f.writes).map((f) => `<option>${f.name}</option>`).join("")}</select><button id="export">Export</button></span>
-    ${latest ? `<a href="/api/calibrations/${id}/report" target="_blank" id="report-link">Report</a>` : ""}
+    ${latest ? `<a href="${esc(withToken(`/api/calibrations/${id}/report`))}" target="_blank" id="report-link">Report</a>` : ""}
     <a href="#/validate?a=${id}">Validate against another</a>
   </section>
   <div class="grid">

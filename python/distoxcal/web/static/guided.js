@@ -2,7 +2,7 @@
 // run by the workbench (POST /api/device/guided) and followed on the instrument's event stream
 // (its "guided" and "guided-done" events): the sphere of the design filling slot by slot, the
 // roll of the current group on a dial, the bound against the shots, the next shot, the problems.
-import { ApiError, esc, fmt, get, post } from "./api.js";
+import { ApiError, esc, fmt, get, post, withToken } from "./api.js";
 
 const PANEL = `<section class="panel" id="guided"><h2>Guided calibration</h2>
   <form id="guided-form" class="row" autocomplete="off">
@@ -108,7 +108,7 @@ function mount() {
   const guard = (work) => async () => { try { await work(); } catch (err) { say(esc(err instanceof ApiError ? err.text() : err), "error"); } };
   let resultId = null;
   get("/api/device").then((s) => {
-    const source = new EventSource(`/api/device/events?after=${s.last_event}`);
+    const source = new EventSource(withToken(`/api/device/events?after=${s.last_event}`));
     source.addEventListener("guided", (e) => { if (e.data) draw(JSON.parse(e.data)); });
     source.addEventListener("guided-done", (e) => {
       if (!e.data) return;

@@ -1,5 +1,5 @@
 // The instrument's page: connect, calibration mode, download, write coefficients, events.
-import { ApiError, esc, fmt, get, onSubmit, post } from "./api.js";
+import { ApiError, esc, fmt, get, onSubmit, post, withToken } from "./api.js";
 import { alertBox, check, coefficientTable, families, familyList, familyOf, familyTitle, main, modal, notes, page, select, text } from "./ui.js";
 
 export async function instrumentPage(params) {
@@ -55,7 +55,7 @@ export async function instrumentPage(params) {
   const log = main.querySelector("#event-log");
   const live = main.querySelector("#live-shots");
   const logLine = (t, cls = "") => { const p = document.createElement("div"); p.className = `event ${cls}`; p.textContent = `${new Date().toLocaleTimeString()} ${t}`; log.prepend(p); };
-  const source = new EventSource(`/api/device/events?after=${status.last_event}`);
+  const source = new EventSource(withToken(`/api/device/events?after=${status.last_event}`));
   const refresh = async () => showStatus(await get("/api/device"));
   source.addEventListener("shot", (e) => {
     const d = JSON.parse(e.data);

@@ -3,19 +3,28 @@
 
 const CONFIG = { displaylogo: false, responsive: true };
 
+// Text from files and users as Plotly shows it: Plotly takes a subset of HTML in titles, labels
+// and hover text (a name holding <a href=...> became a live link), and it turns entities back
+// into the characters (only these three: a quote would stay escaped), so that escaped text is
+// shown exactly as it is.
+export function plotText(s) {
+  return String(s ?? "").replace(/[&<>]/g, (c) => ({ "&": "&amp;", "<": "&lt;", ">": "&gt;" }[c]));
+}
+
 export function groupColour(g) {
   if (g <= 0) return "#888";
   return `hsl(${(g * 137.508) % 360}, 68%, 42%)`;
 }
 
-// TopoDroid's histogram: 0.1° bins, a yellow line at 0.5°, a red one at 1.0°.
+// TopoDroid's histogram: 0.1° bins, a yellow line at 0.5°, a red one at 1.0°. The title is
+// text (a calibration's name may be in it), never markup.
 export function histogram(el, h, title = "Error histogram", xmax = 2) {
   const x = h.counts.map((_, i) => (i + 0.5) * h.bin_deg);
   const traces = [{ type: "bar", x, y: h.counts, width: h.bin_deg * 0.92,
                     marker: { color: "#2f62b6" }, name: "shots",
                     hovertemplate: "%{x:.2f}°: %{y} shots<extra></extra>" }];
   const layout = {
-    title: { text: title + (h.over ? ` (${h.over} over ${xmax}°)` : ""), font: { size: 14 } },
+    title: { text: plotText(title) + (h.over ? ` (${h.over} over ${xmax}°)` : ""), font: { size: 14 } },
     margin: { l: 45, r: 15, t: 40, b: 40 }, bargap: 0,
     xaxis: { title: { text: "error (°)" }, range: [0, xmax] },
     yaxis: { title: { text: "shots" }, rangemode: "tozero" },

@@ -1,6 +1,6 @@
 // The pieces every page of the workbench shares: form fields, dialogs, the families, the verdict
 // and the figures of a result.
-import { ApiError, esc, fmt, get, onSubmit, patch } from "./api.js";
+import { ApiError, authHeaders, esc, fmt, get, onSubmit, patch } from "./api.js";
 
 export const main = document.getElementById("main");
 export const dialog = document.getElementById("dialog");
@@ -61,7 +61,7 @@ export function confirmBox(message, ok = "OK", danger = false) {
 }
 
 export async function download(url, fallbackName) {
-  const resp = await fetch(url, { credentials: "same-origin" });
+  const resp = await fetch(url, { headers: authHeaders(), credentials: "omit" });
   if (!resp.ok) {
     const data = await resp.json().catch(() => ({ detail: resp.statusText }));
     throw new ApiError(resp.status, data.detail, data.field);
