@@ -19,7 +19,7 @@ the judge, which also gives every public name of the others.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -34,6 +34,7 @@ from distoxcal.verdict_design import (
     design_bound,
     sane,
 )
+from distoxcal.verdict_field import GroupField, field_reason, group_fields
 from distoxcal.verdict_mirror import (
     ANGLE_LIMIT,
     BAD_ROTATION_DEG,
@@ -43,6 +44,7 @@ from distoxcal.verdict_mirror import (
     frame_rotation_deg,
     turn_agreement,
 )
+from distoxcal.verdict_model import model_reason, nonlinearity
 from distoxcal.verdict_values import LEVELS, Reason, Verdict, _median
 
 if TYPE_CHECKING:
@@ -64,6 +66,7 @@ __all__ = [
     "MIN_GROUPS",
     "MIRROR_LIMIT",
     "SINGULAR_CONDITION",
+    "UNCONVERGED_ERROR_DEG",
     "DesignBound",
     "Reason",
     "Verdict",
@@ -100,6 +103,12 @@ FIELD_SHOTS = 3
 """Anomalous shots needed for ``field-anomaly``: one or two wild shots are outliers (ml names and
 down-weights them); iron near the site disturbs several."""
 
+UNCONVERGED_ERROR_DEG = 1.0
+"""Mean error (TopoDroid's average error) above which a fit that did not converge is bad: a
+good calibration's shots agree within about half a degree, and a fit stopped at its iteration
+limit with over a degree left has not found the instrument's calibration (SAP's ``ab.json``:
+5.7° and 1.4°, where TopoDroid's and ml's limits stopped it)."""
+
 MIN_GROUPS = 8
 """Roll groups (two or more shots) below which the calibration rests on too few directions: with
 fewer, one bad group tips the fit and leaving one group out says little. The standard design
@@ -107,8 +116,10 @@ has 14."""
 
 
 def fit_reasons(coefficients: Mapping[str, Any] | Coefficients, dip_deg: float, converged: bool,
-                iterations: int | None = None) -> list[Reason]:
-    """The reasons that come from a fit alone (its coefficients, dip and convergence).
+                iterations: int | None = None, mean_error_deg: float | None = None
+                ) -> list[Reason]:
+    """The reasons that come from a fit alone (its coefficients, dip, convergence and mean
+    error, TopoDroid's average error).
 
     ``coefficients`` gives ``aG bG aM bM nL`` by name, as a result's coefficients or a dict do.
     ``auto`` uses these to pass over a candidate that is bad.
@@ -150,13 +161,25 @@ def fit_reasons(coefficients: Mapping[str, Any] | Coefficients, dip_deg: float, 
                               "raw axis of one sensor is reversed.", angle, BAD_ROTATION_DEG))
     if not converged:
         it = f" after {iterations} iterations" if iterations is not None else ""
-        out.append(Reason("not-converged", "doubtful",
-                          f"The fit did not converge{it}: the coefficients may be far from the "
-                          "best. Look for bad shots or groups, or take the calibration again."))
+        if mean_error_deg is not None and not mean_error_deg <= UNCONVERGED_ERROR_DEG:
+            out.append(Reason("not-converged", "bad",
+                              f"The fit did not converge{it}, and its shots still disagree by "
+                              f"{mean_error_deg:.2f}° on average: the coefficients are not a "
+                              "calibration but where the fit stopped, and every figure of it "
+                              "means nothing. Look for bad shots or groups, or take the "
+                              "calibration again.", mean_error_deg, UNCONVERGED_ERROR_DEG))
+        else:
+            out.append(Reason("not-converged", "doubtful",
+                              f"The fit did not converge{it}: the coefficients may be far from "
+                              "the best. Look for bad shots or groups, or take the calibration "
+                              "again."))
     return out
 
 
-def _field_reason(shots: Shots, result: CalibrationResult) -> Reason | None:
+def _field_reason(shots: Shots, result: CalibrationResult,
+                  named: set[int] | frozenset[int] = frozenset()) -> Reason | None:
+    """``outlier-shots`` or ``field-anomaly`` from single shots, those of groups already
+    ``named`` by the group test aside."""
     use = (np.asarray(result.groups) > 0) & (np.asarray(shots.status) == 0)
     if not sane(result.coefficients.aG, result.coefficients.aM) or use.sum() < 8:
         return None
@@ -165,7 +188,8 @@ def _field_reason(shots: Shots, result: CalibrationResult) -> Reason | None:
     ang = gm_angle(gm)
     dev_m = np.abs(mag / _median(mag) - 1)
     dev_a = np.abs(ang - _median(ang))
-    off = (dev_m > FIELD_STRENGTH) | (dev_a > FIELD_ANGLE_DEG)
+    off = ((dev_m > FIELD_STRENGTH) | (dev_a > FIELD_ANGLE_DEG)) \
+        & ~np.isin(np.flatnonzero(use), list(named))
     count = int(off.sum())
     if count == 0:
         return None
@@ -190,7 +214,8 @@ def _field_reason(shots: Shots, result: CalibrationResult) -> Reason | None:
 
 
 def judge(shots: Shots, result: CalibrationResult, *, expected_dip: float | None = None,
-          fixes: bool = True) -> Verdict:
+          fixes: bool = True, left_out: Sequence[GroupField] = (), changed: str = "",
+          nonlinear: tuple[bool | None, str] = (None, "no instrument given")) -> Verdict:
     """The verdict on a calibration result of these shots.
 
     Parameters
@@ -204,13 +229,20 @@ def judge(shots: Shots, result: CalibrationResult, *, expected_dip: float | None
     fixes : bool
         Name the ``--axes`` changes that would unmirror mirrored frames (a dozen quick linear
         fits; only run when the frames are mirrored).
+    left_out, changed : optional
+        The groups :func:`distoxcal.calibrate` left out of the fit for their field
+        (:mod:`distoxcal.verdict_field`), and what leaving them out changed, in words.
+    nonlinear : (bool or None, str)
+        Whether the instrument accepts non-linear terms (None: no instrument given) and why,
+        for ``model-too-simple``'s way out.
 
     """
     if result.sensor_set == 2 and shots.raw2 is not None:
         shots = shots.replace(raw=shots.raw2, raw2=None)
     groups = np.asarray(result.groups)
     reasons = fit_reasons(result.coefficients, float(result.figures.dip_deg),
-                          bool(result.converged), int(result.iterations))
+                          bool(result.converged), int(result.iterations),
+                          result.figures.delta_deg)
     fatal = any(r.code in ("non-finite", "degenerate-fit") for r in reasons)
     mirrored = [r for r in reasons if r.code == "mirrored-axes"]
     # The design is judged from the raw orientations (raw axes are the device's within some
@@ -300,10 +332,23 @@ def judge(shots: Shots, result: CalibrationResult, *, expected_dip: float | None
             f"Shots {', '.join(map(str, idx[:8]))} have a reading at the sensor's limit: their "
             "value is clipped and wrong. Delete them or take them again away from magnetic "
             "disturbances.", float(len(idx)), 0.0))
+    if left_out:
+        reasons.append(field_reason(left_out, left_out=True, changed=changed))
     if not fatal and not mirrored:
-        field_reason = _field_reason(shots, result)
-        if field_reason is not None:
-            reasons.append(field_reason)
+        named = group_fields(shots.raw_f64, groups, shots.status,
+                             nonlinear=bool(result.settings.get("nonlinear")))
+        if named:
+            reasons.append(field_reason(
+                named, left_out=False, suggest=result.choice is None and result.algorithm != "ml"))
+        near_iron = {i for x in named for i in x.shots}
+        if not result.settings.get("nonlinear"):
+            clean = np.where(np.isin(groups, [x.group for x in named]), 0, groups)
+            test = nonlinearity(shots.raw_f64, clean, shots.status)
+            if test is not None and test.too_simple:
+                reasons.append(model_reason(test, *nonlinear))
+        shot_reason = _field_reason(shots, result, near_iron)
+        if shot_reason is not None:
+            reasons.append(shot_reason)
     if expected_dip is not None and not fatal and math.isfinite(result.figures.dip_deg):
         diff = abs(float(result.figures.dip_deg) - float(expected_dip))
         if diff > DIP_MISMATCH_DEG:

@@ -28,7 +28,8 @@ from distoxcal.guidance.design import nearest_direction, roll_slot, unit_vectors
 from distoxcal.verdict import design_bound
 
 ACCEPT = {"moved": ("moved",), "skipped-roll": ("doubled-roll",),
-          "iron-field": ("iron-field", "iron-angle"), "iron-angle": ("iron-angle", "iron-field")}
+          "iron-field": ("iron-field", "iron-angle"), "iron-angle": ("iron-angle", "iron-field"),
+          "doubled-roll": ("doubled-roll",)}
 
 
 def _named_in_time(run, caver) -> dict[int, bool]:  # type: ignore[no-untyped-def]
@@ -362,7 +363,8 @@ def test_the_expected_direction_scatter_is_that_of_the_sensors_noise(clino: floa
     # The moved limit rests on each shot's expected scatter, carried from the sensors' noise to
     # its direction: against 4000 readings of one orientation with 40 counts of noise on every
     # axis, calibrated with the known truth (the simulator's, not the guidance's).
-    from distoxcal.guidance.session import _direction_noise, _laser_units
+    from distoxcal.guidance.statistics import direction_noise as _direction_noise
+    from distoxcal.guidance.statistics import laser_units as _laser_units
     from distoxcal.simulate import FV, _rot, _truth
 
     rng = np.random.default_rng(int(abs(clino) * 10 + dip))
