@@ -123,6 +123,8 @@ def register(sub: Any) -> None:
                        "one; made if missing)")
     im.add_argument("--append", action=argparse.BooleanOptionalAction, default=False,
                     help="add the shots to the calibration of that name if it exists")
+    im.add_argument("--force", action="store_true",
+                    help="with --append, add shots that are all in the calibration already")
     im.set_defaults(run=run_import)
 
     from distoxcal.cli import calib_judge
@@ -416,7 +418,7 @@ def run_import(args: argparse.Namespace) -> int:
         sys.stderr.write(f"warning: {note}\n")
     with open_store(args) as st:
         cal = st.import_shots(shots, name=args.name, instrument=args.instrument,
-                              append=args.append)
+                              append=args.append, force=args.force)
         d = st.calibration_dict(cal)
     if args.json:
         d["file"] = args.file
@@ -436,12 +438,14 @@ def run_export(args: argparse.Namespace) -> int:
         tab = st.shots(cal)
         stored = st.latest_result(cal)
     opts = export_options(stored, tab.error_deg) if fmt == "topodroid-csv" else {}
-    for note in distoxcal.save(tab.shots, args.file, format=fmt, **opts):
+    notes = distoxcal.save(tab.shots, args.file, format=fmt, **opts)  # says what is lost
+    for note in notes:
         sys.stderr.write(f"warning: {note}\n")
     written = len(distoxcal.load(args.file, format=fmt))  # what the file really holds
     if args.json:
         print_json({"calibration": cal.name, "instrument": cal.instrument, "file": args.file,
-                    "format": fmt, "shots": written, "coefficients": bool(opts)})
+                    "format": fmt, "shots": written, "coefficients": bool(opts),
+                    "warnings": list(notes)})
     else:
         print(f"wrote {written} shots of {cal.name} to {args.file} ({fmt})")
     return 0
