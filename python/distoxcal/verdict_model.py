@@ -10,17 +10,21 @@ below 1 here because the shots' errors are not independent).
 
 The limit, :data:`NONLINEAR_LIMIT`, lies above every linear instrument here and below the
 sensors whose linear calibration is half a degree off (see the README's "The verdict").
+Cross-validation was weighed too and does not tell: its excess over the in-sample error is what
+the ml fit's bound predicts, about alike for linear and non-linear sensors (BENCHMARKS.md).
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from distoxcal.verdict_values import Reason
+
+if TYPE_CHECKING:
+    from distoxcal._core import Fit
 
 __all__ = ["NONLINEAR_LIMIT", "Nonlinearity", "model_reason", "nonlinearity", "nonlinearity_of"]
 
@@ -44,16 +48,16 @@ class Nonlinearity:
         return bool(self.ratio > self.limit)
 
 
-def _sum_sq(d: Mapping[str, Any]) -> tuple[float, int]:
-    e = np.asarray(d["shot_errors_deg"], dtype=np.float64)
+def _sum_sq(d: Fit) -> tuple[float, int]:
+    e = np.asarray(d.shot_errors_deg, dtype=np.float64)
     e = e[np.isfinite(e)]
     return float(np.sum(e * e)), len(e)
 
 
-def nonlinearity_of(linear: Mapping[str, Any], nonlinear: Mapping[str, Any],
-                    groups: np.ndarray, status: np.ndarray) -> Nonlinearity | None:
+def nonlinearity_of(linear: Fit, nonlinear: Fit, groups: np.ndarray,
+                    status: np.ndarray) -> Nonlinearity | None:
     """The F ratio from a linear and a non-linear fit of the same shots (``_core.fit``'s
-    dicts); None where there are too few shots to tell."""
+    results); None where there are too few shots to tell."""
     lin, n = _sum_sq(linear)
     nl, _ = _sum_sq(nonlinear)
     use = (np.asarray(groups) > 0) & (np.asarray(status) == 0)

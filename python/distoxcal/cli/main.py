@@ -96,7 +96,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stderr.write(f"note: {message}\n")
         sys.stderr.flush()
 
-    with warnings.catch_warnings(), _listening(waiting):
+    from distoxcal.cli.terminal import shown_streams
+
+    with warnings.catch_warnings(), shown_streams(), _listening(waiting):
         warnings.simplefilter("always", DistoxcalWarning)
         warnings.showwarning = show_warning
         try:
