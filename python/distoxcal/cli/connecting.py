@@ -42,6 +42,8 @@ class Session:
         self.args = args
         self._store: Store | None = None
         self.connection: Connection | None = None
+        self.unfinished: list[Any] = []
+        """Journaled writes to the instrument left open (``device info`` shows them)."""
 
     @property
     def store(self) -> Store:
@@ -50,6 +52,9 @@ class Session:
             from distoxcal.store import Store
 
             self._store = Store(getattr(self.args, "db", None))
+            from distoxcal.cli.store_common import new_store_note
+
+            new_store_note(self._store)
         return self._store
 
     def close(self) -> None:
@@ -71,8 +76,10 @@ def session(args: argparse.Namespace, *, calibration: str | None = None,
     """The instrument a verb means, connected and identified, with the store. ``--port`` and
     ``--ble`` are filled in with the link found (for the hints to go on); ``--instrument`` with
     the instrument of the ``backup`` to write back, when not given."""
-    from distoxcal.workflow import FAMILIES, FamilyNeededError, open_instrument
+    from distoxcal.cli.unfinished import settle_unfinished
+    from distoxcal.workflow import FAMILIES, FamilyNeededError, open_instrument, set_port_holder
 
+    set_port_holder(f"distoxcal device {args.verb}")
     s = Session(args)
     try:
         try:
@@ -88,6 +95,8 @@ def session(args: argparse.Namespace, *, calibration: str | None = None,
         args.port, args.ble = conn.link.port, conn.link.ble
         if backup is not None and args.instrument is None and conn.instrument is not None:
             args.instrument = conn.instrument.name
+        # a journaled write to it that never ended is settled (or shown) before anything else
+        s.unfinished = settle_unfinished(args, s, conn.device, conn.identity)[0]
         yield conn.device, conn.identity, s
     finally:
         s.close()

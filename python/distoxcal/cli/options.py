@@ -70,6 +70,9 @@ def add_link(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cavway-mode", choices=CAVWAY_MODES, default="toggle",
                    help="how to switch a Cavway's calibration mode (disputed; default toggle, "
                         "TopoDroid's 0x32); the mode is read back in any case")
+    from distoxcal.cli.unfinished import add_option
+
+    add_option(p)
     add_db(p)
     add_json(p)
 

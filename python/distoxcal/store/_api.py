@@ -13,13 +13,15 @@ import numpy as np
 from distoxcal import grouping
 from distoxcal import instruments as registry
 from distoxcal.calibrate import ALGORITHMS, POLICIES, calibrate
-from distoxcal.errors import OptionError
+from distoxcal.errors import OptionError, ParseError
 from distoxcal.io import topodroid_db
+from distoxcal.io._fields import short
 from distoxcal.shots import DELETED, NORMAL, Shots
 from distoxcal.store import _backups as backups
 from distoxcal.store import _calibrations as calibrations
 from distoxcal.store import _downloads as downloads
 from distoxcal.store import _instruments as instruments
+from distoxcal.store import _journal as journal
 from distoxcal.store import _results as results
 from distoxcal.store import _shots as stored_shots
 from distoxcal.store import _topodroid as topodroid
@@ -30,6 +32,7 @@ from distoxcal.store._errors import NotFoundError, StoreInputError
 from distoxcal.store._instruments import Instrument
 from distoxcal.store._results import StoredResult
 from distoxcal.store._shots import Progress, ShotTable
+from distoxcal.text import check_date, check_text
 
 __all__ = ["Store"]
 
@@ -76,6 +79,11 @@ class Store:
         """The database file."""
         return os.fspath(self._db.path)
 
+    @property
+    def created(self) -> bool:
+        """Whether this opening made the file: a new, empty store."""
+        return self._db.created
+
     def close(self) -> None:
         """Close the database."""
         self._db.close()
@@ -119,7 +127,8 @@ class Store:
         and the web API show of an instrument."""
         inst = self.instrument(name_or_id)
         return {**inst.to_dict(), "calibrations": instruments.count_calibrations(self._db,
-                                                                                 inst.id)}
+                                                                                 inst.id),
+                "backups": instruments.count_backups(self._db, inst.id)}
 
     def instrument_by_address(self, address: str) -> Instrument | None:
         """The first instrument with that Bluetooth address (ignoring case), or None."""
@@ -151,7 +160,8 @@ class Store:
                                   axes=axes, axes2=axes2)
 
     def delete_instrument(self, name: InstrumentRef, *, force: bool = False) -> int:
-        """Delete an instrument; with ``force`` its calibrations too (returns how many)."""
+        """Delete an instrument; one with calibrations or coefficient backups only with
+        ``force``, which deletes them too (returns how many calibrations)."""
         return instruments.delete(self._db, self.instrument(name).name, force=force)
 
     # -- calibrations --------------------------------------------------------------------------
@@ -207,8 +217,12 @@ class Store:
     def import_shots(self, shots: Shots, *, name: str | None = None,
                      instrument: InstrumentRef | None = None, append: bool = False,
                      algorithm: str | None = None, progress: Progress | None = None,
-                     create_instrument: bool = True) -> Calibration:
+                     create_instrument: bool = False, force: bool = False) -> Calibration:
         """Store shots read from a file as a new calibration, or append them, in one transaction.
+
+        Appending shots that are all in the calibration already (the same file imported twice)
+        is refused unless ``force``. The file's date and comment are checked (a real day, no
+        control characters): a bad one is a ParseError naming the file.
 
         Parameters
         ----------
@@ -226,12 +240,16 @@ class Store:
             auto.
         create_instrument : bool
             Make the instrument (named ``instrument``, or after the file's device address) when
-            no instrument fits.
+            no instrument fits; without it, an instrument the store does not have is refused
+            (a typo in its name never makes one).
+        force : bool
+            Append shots even when every one is in the calibration already.
         progress : callable, optional
             ``progress(done, total)`` after each batch of shots written.
 
         """
         meta = shots.meta
+        file_text(shots)
         nm = name or meta.get("name") or (
             os.path.splitext(os.path.basename(shots.source))[0] if shots.source else None)
         if not nm:
@@ -249,9 +267,11 @@ class Store:
                     cal = calibrations.find(self._db, nm, instrument=inst.id)
                 except NotFoundError:
                     cal = None
+                if cal is not None and not force:
+                    stored_shots.refuse_repeats(self._db, cal, shots)
             if cal is None:
                 cal = calibrations.new(self._db, nm, instrument=inst.id,
-                                       date=meta.get("date") or None,
+                                       date=check_date(meta.get("date") or None),
                                        comment=str(meta.get("comment", "")), algorithm=algo,
                                        sensors=shots.sensor_sets,
                                        origin=f"file:{shots.source}" if shots.source else "")
@@ -264,9 +284,11 @@ class Store:
         if name is not None:
             try:
                 return instruments.lookup(self._db, name)
-            except NotFoundError:
+            except NotFoundError as e:
                 if not create or not isinstance(name, str):
-                    raise
+                    raise NotFoundError("instrument", name, "in the store: add it with "
+                                        "--add-instrument (or distoxcal instrument add)",
+                                        known=[i.name for i in self.instruments()]) from e
                 return instruments.add(self._db, name, address=address,
                                        family="cavway" if sensors == 2 else "other")
         if address:
@@ -279,6 +301,10 @@ class Store:
         if address and create:
             return instruments.add(self._db, address, address=address,
                                    family="cavway" if sensors == 2 else "other")
+        if address and not every:
+            raise StoreInputError(f"the file's instrument ({address}) is not in the store: add "
+                                  "it with --add-instrument, or say which instrument the shots "
+                                  "are of (--instrument)")
         raise StoreInputError("say which instrument the shots are of (--instrument)"
                               + ("" if every else "; there is none yet"))
 
@@ -477,6 +503,27 @@ class Store:
         """The backup with that id."""
         return backups.get(self._db, backup_id)
 
+    # -- the write journal ---------------------------------------------------------------------
+    def claim_instrument(self, key: str, *, instrument: InstrumentRef | None, family: str,
+                         link: str, writer: str) -> journal.WriteClaim:
+        """Take the write lock of the instrument ``key`` (:func:`~distoxcal.store._journal.
+        instrument_key`) for a coefficient write by ``writer`` (its name in messages).
+
+        The claim's ``unfinished`` lists the writes of that instrument left open by writers now
+        gone. Raises :class:`~distoxcal.store.WriterBusyError`, naming the writer, when another
+        one holds the instrument.
+        """
+        inst = None if instrument is None else self.instrument(instrument)
+        return journal.claim(self._db, key=key, instrument_id=None if inst is None else inst.id,
+                             family=family, link=link, writer=writer)
+
+    def open_writes(self, *, key: str | None = None,
+                    instrument: InstrumentRef | None = None) -> list[journal.JournalEntry]:
+        """Journaled writes not closed: under way, or unfinished (their writer gone)."""
+        inst = None if instrument is None else self.instrument(instrument)
+        return journal.open_entries(self._db, key=key,
+                                    instrument_id=None if inst is None else inst.id)
+
     # -- downloads -----------------------------------------------------------------------------
     def add_downloaded_shots(self, cal: CalibrationRef, shots: Shots,
                              times: Iterable[float | None] | None,
@@ -496,3 +543,19 @@ class Store:
     def download_state(self, cal: CalibrationRef) -> dict[str, Any] | None:
         """Where the last download into the calibration stopped, or None."""
         return downloads.get(self._db, self.calibration(cal).id)
+
+
+def file_text(shots: Shots) -> None:
+    """The date and comment a file gives, checked before they are stored: a ParseError naming
+    the file and the field (a date such as ``2026-13-45`` or ``yesterday``, an ESC in a
+    comment)."""
+    for key, check in (("date", check_date), ("comment", check_text)):
+        v = shots.meta.get(key)
+        if v is None or v == "":
+            continue
+        try:
+            check(str(v), key)
+        except OptionError as e:
+            why = str(e).split(": expected ", 1)[-1]
+            raise ParseError(f"the file's {key} {short(str(v))} is refused: expected {why}",
+                             path=shots.source or None, field=key, value=short(str(v))) from None

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import datetime as _dt
 import sqlite3
-import unicodedata
 from dataclasses import dataclass
 from typing import Any
 
@@ -13,6 +12,7 @@ from distoxcal.errors import OptionError
 from distoxcal.store._database import Database
 from distoxcal.store._errors import DuplicateNameError, NotEmptyError, NotFoundError, StoreError
 from distoxcal.store._jsonable import FORMAT_VERSION
+from distoxcal.text import check_text, unsafe
 
 __all__ = ["Instrument", "add", "delete", "find", "find_by_address", "get", "list_all",
            "lookup", "rename", "update"]
@@ -60,8 +60,9 @@ def check_name(name: str, what: str = "name") -> str:
     """``name`` stripped; raises OptionError when it is empty or holds control characters."""
     if not isinstance(name, str) or not name.strip():
         raise OptionError(what, name, "a non-empty name")
-    if any(unicodedata.category(ch) in ("Cc", "Cs") for ch in name):
-        raise OptionError(what, name, "a name without control characters (NUL, tab, newline)")
+    if unsafe(name) is not None:
+        raise OptionError(what, name, "a name without control or invisible characters (NUL, "
+                                      "tab, newline, U+202E, U+200B)")
     return name.strip()
 
 
@@ -106,6 +107,8 @@ def add(db: Database, name: str, *, family: str = "other", address: str | None =
     name = check_name(name)
     family = check_family(family)
     maps = (check_axes(axes, "axes"), check_axes(axes2, "axes2"))
+    address, firmware = check_text(address, "address"), check_text(firmware, "firmware")
+    comment = check_text(comment, "comment") or ""
     with db.atomic() as c:
         if c.execute("SELECT 1 FROM instruments WHERE name = ?", (name,)).fetchone():
             raise DuplicateNameError("instrument", name)
@@ -139,7 +142,8 @@ def find(db: Database, name: str) -> Instrument:
     """The instrument of that name (ignoring case); raises NotFoundError."""
     r = db.conn.execute("SELECT * FROM instruments WHERE name = ?", (name,)).fetchone()
     if r is None:
-        raise NotFoundError("instrument", name)
+        raise NotFoundError("instrument", name,
+                            known=[k[0] for k in db.conn.execute("SELECT name FROM instruments")])
     return _row(r)
 
 
@@ -179,6 +183,8 @@ def update(db: Database, name: str, *, family: str | None = None, address: str |
     """Change an instrument's family, address, firmware, comment or axis maps (None: unchanged;
     an axis map of "" or "none" removes it)."""
     fam = None if family is None else check_family(family)
+    address, firmware, comment = (check_text(v, k) for k, v in (
+        ("address", address), ("firmware", firmware), ("comment", comment)))
     maps = {k: check_axes(v, k) for k, v in (("axes", axes), ("axes2", axes2)) if v is not None}
     with db.atomic() as c:
         inst = find(db, name)
@@ -192,20 +198,41 @@ def update(db: Database, name: str, *, family: str | None = None, address: str |
 
 
 def delete(db: Database, name: str, *, force: bool = False) -> int:
-    """Delete an instrument; with ``force`` its calibrations too. Returns how many went with it.
+    """Delete an instrument; with ``force`` its calibrations and its coefficient backups too.
+    Returns how many calibrations went with it.
 
     Raises
     ------
     NotEmptyError
-        The instrument has calibrations and ``force`` is not set.
+        The instrument has calibrations or backups (named) and ``force`` is not set.
 
     """
     with db.atomic() as c:
         inst = find(db, name)
         n = c.execute("SELECT count(*) FROM calibrations WHERE instrument_id = ?",
                       (inst.id,)).fetchone()[0]
-        if n and not force:
-            raise NotEmptyError(f"instrument {inst.name!r} has {n} calibration(s); "
-                                "delete them first, or force it (--force)")
+        kept = [int(r[0]) for r in c.execute(
+            "SELECT id FROM backups WHERE instrument_id = ? ORDER BY id", (inst.id,))]
+        if (n or kept) and not force:
+            what = [f"{n} calibration(s)"] if n else []
+            if kept:
+                what.append(f"{len(kept)} coefficient backup(s) ({_ids(kept)}: the blocks it "
+                            "held before writes, kept nowhere else; distoxcal instrument "
+                            f"backups {inst.name} lists them)")
+            raise NotEmptyError(f"instrument {inst.name!r} has " + " and ".join(what)
+                                + "; delete them first, or force it (--force), which deletes "
+                                  "them too")
         c.execute("DELETE FROM instruments WHERE id = ?", (inst.id,))
         return int(n)
+
+
+def _ids(ids: list[int]) -> str:
+    shown = ", ".join(map(str, ids[:10]))
+    return ("backup " if len(ids) == 1 else "backups ") + shown + (
+        f" and {len(ids) - 10} more" if len(ids) > 10 else "")
+
+
+def count_backups(db: Database, instrument_id: int) -> int:
+    """How many coefficient backups the instrument has."""
+    return int(db.conn.execute("SELECT count(*) FROM backups WHERE instrument_id = ?",
+                               (instrument_id,)).fetchone()[0])

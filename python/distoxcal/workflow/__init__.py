@@ -26,6 +26,7 @@ from distoxcal.device import (
     list_serial_ports,
     neutral_block,
     scan_ble,
+    set_port_holder,
 )
 from distoxcal.device.ble_link import ClientFactory
 from distoxcal.device.coefficients import CAVWAY_RESET_INFO
@@ -46,7 +47,12 @@ from distoxcal.workflow.downloading import (
     unused_calibration_name,
 )
 from distoxcal.workflow.linking import LinkChoice, LinkNotFoundError
-from distoxcal.workflow.matching import check_family, known_family, match_instrument
+from distoxcal.workflow.matching import (
+    KnownAsError,
+    check_family,
+    known_family,
+    match_instrument,
+)
 from distoxcal.workflow.writing import (
     MEAN_ERROR_WARNING_DEG,
     Preflight,
@@ -75,6 +81,7 @@ __all__ = [
     "FamilyNeededError",
     "Identity",
     "IdentityError",
+    "KnownAsError",
     "LinkChoice",
     "LinkNotFoundError",
     "Preflight",
@@ -100,6 +107,7 @@ __all__ = [
     "read_backup",
     "restore_source",
     "scan_ble",
+    "set_port_holder",
     "source_from_backup",
     "source_from_file",
     "source_from_store",
