@@ -1,10 +1,10 @@
 """Start-up of the command line: the whole process of a command, against a bare numpy import.
 
-Run from the project root with the built .venv: ``.venv/bin/python benches/startup.py``. Each
-command runs once to warm the file cache, then ``RUNS`` times; the median wall time and the
-median CPU time (user and system, less disturbed by other work on the machine) are printed, in
-seconds and against numpy's. ``--help`` loads every command's modules, as every command
-did before the command line imported only the command that runs.
+Run from the project root with the built .venv: ``.venv/bin/python benches/startup.py
+[ROUNDS]``. Each command runs once to warm the file cache, then ``ROUNDS`` rounds run every
+command once each, interleaved, so that the load of a shared machine falls on all alike; the
+best and median CPU time (user and system, less disturbed by other work) and wall time are
+printed as a Markdown table, with the CPU median against numpy's.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import sys
 import time
 from pathlib import Path
 
-RUNS = 10
+RUNS = 15
 BIN = Path(sys.executable).parent
 FILE = "tests/data/real/distox2-a.csv"
 CASES = {
@@ -26,27 +26,38 @@ CASES = {
         str(BIN / "distoxcal"), "calibrate", FILE, "--algorithm", "linear", "--no-crossval"],
     "calibrate FILE (defaults: auto, cross-validation)": [
         str(BIN / "distoxcal"), "calibrate", FILE],
-    "--help (every command's modules)": [str(BIN / "distoxcal"), "--help"],
+    "--help": [str(BIN / "distoxcal"), "--help"],
 }
 
 
 def main() -> None:
-    """Print the median, fastest and slowest run of each case."""
-    base = None
-    for name, cmd in CASES.items():
+    """Print the best and the median wall and CPU time of each case, rounds interleaved."""
+    import os
+
+    rounds = int(sys.argv[1]) if len(sys.argv) > 1 else RUNS
+    load0 = os.getloadavg()
+    for cmd in CASES.values():
         subprocess.run(cmd, capture_output=True, check=True)
-        times, cpu = [], []
-        for _ in range(RUNS):
+    times: dict[str, list[float]] = {k: [] for k in CASES}
+    cpu: dict[str, list[float]] = {k: [] for k in CASES}
+    for _ in range(rounds):
+        for name, cmd in CASES.items():
             r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
             t = time.perf_counter()
             subprocess.run(cmd, capture_output=True, check=True)
-            times.append(time.perf_counter() - t)
+            times[name].append(time.perf_counter() - t)
             r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
-            cpu.append(r1.ru_utime + r1.ru_stime - r0.ru_utime - r0.ru_stime)
-        med, cmed = statistics.median(times), statistics.median(cpu)
-        base = base or (med, cmed)
-        print(f"{name:50s} wall {med:.3f} s ({med / base[0]:.2f}x), "
-              f"CPU {cmed:.3f} s ({cmed / base[1]:.2f}x); wall min {min(times):.3f}")
+            cpu[name].append(r1.ru_utime + r1.ru_stime - r0.ru_utime - r0.ru_stime)
+    base = statistics.median(cpu["python -c 'import numpy'"])
+    print(f"{rounds} rounds, the cases interleaved; load average before "
+          f"{' '.join(f'{x:.2f}' for x in load0)}, after "
+          f"{' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    print("| command | CPU best / median | CPU median against numpy | wall best / median |")
+    print("|---|---|---|---|")
+    for name in CASES:
+        c, w = cpu[name], times[name]
+        print(f"| `{name}` | {min(c):.3f} / {statistics.median(c):.3f} s | "
+              f"{statistics.median(c) / base:.2f}x | {min(w):.3f} / {statistics.median(w):.3f} s |")
 
 
 if __name__ == "__main__":

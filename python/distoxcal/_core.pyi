@@ -119,6 +119,8 @@ class Fit:
     def logo(self) -> Spread | None: ...
     @property
     def crossval_error(self) -> str | None: ...
+    @property
+    def ungrouped(self) -> int: ...
     def _asdict(self) -> dict[str, Any]: ...
 
 @final
@@ -255,6 +257,14 @@ def min_residuals(
     *,
     beta: float = 3.0,
     gamma: float = 0.05,
+) -> npt.NDArray[np.float64]: ...
+def time_engine(
+    raw: npt.NDArray[np.float64],
+    groups: npt.NDArray[np.int64],
+    status: npt.NDArray[np.int8],
+    *,
+    algorithm: str = "linear",
+    calls: int = 1000,
 ) -> npt.NDArray[np.float64]: ...
 def min_params(coefficients: npt.NDArray[np.float64], d: float) -> npt.NDArray[np.float64]: ...
 def assign_groups(

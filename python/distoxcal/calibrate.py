@@ -96,15 +96,31 @@ def fit_coefficients(raw: npt.ArrayLike, groups: npt.ArrayLike, status: npt.Arra
     return Coefficients.from_vector(d.coefficients), d.converged
 
 
+def _positive(v: object) -> bool:
+    """A finite number above zero (a bool is not a number here)."""
+    return (type(v) is float or (isinstance(v, (int, float)) and not isinstance(v, bool))) \
+        and 0 < v < math.inf
+
+
+def _at_least_zero(v: object) -> bool:
+    """A finite number, zero or more."""
+    return (type(v) is float or (isinstance(v, (int, float)) and not isinstance(v, bool))) \
+        and 0 <= v < math.inf
+
+
+#: The options' defaults, checked once here rather than on every call (the common case).
+_DEFAULTS = (1e-6, 200, 1, "soft_l1", 3.0, 3.0, 0.05, 25.0)
+
+
 def _check_options(algorithm: str, eps: float, max_iterations: int, sensor_set: int,
                    loss: str, f_scale: float, beta: float, gamma: float) -> None:
     if algorithm not in ALGORITHMS:
         raise OptionError("algorithm", algorithm, ALGORITHMS)
     for name, v in (("eps", eps), ("f_scale", f_scale)):
-        if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v) or v <= 0:
+        if not _positive(v):
             raise OptionError(name, v, "a positive number")
     for name, v in (("beta", beta), ("gamma", gamma)):
-        if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v) or v < 0:
+        if not _at_least_zero(v):
             raise OptionError(name, v, "a number >= 0")
     if not isinstance(max_iterations, (int, np.integer)) or isinstance(max_iterations, bool) \
             or max_iterations < 1:
@@ -116,13 +132,14 @@ def _check_options(algorithm: str, eps: float, max_iterations: int, sensor_set: 
 
 
 def _engine_kw(shots: Shots, engine: str, opts: Mapping[str, Any]) -> dict[str, Any]:
+    # The options are checked numbers: the binding takes an int or a numpy number for a float.
+    n = opts["max_iterations"]
     return {
-        "algorithm": engine, "eps": float(opts["eps"]),
-        "max_iterations": int(min(opts["max_iterations"], 2**32 - 1)),
-        "beta": float(opts["beta"]), "gamma": float(opts["gamma"]), "loss": opts["loss"],
-        "f_scale": float(opts["f_scale"]), "raw2": shots.raw2_f64,
-        "outlier_threshold": float(opts["outlier_threshold"]),
-        "sensor_set": opts["sensor_set"],
+        "algorithm": engine, "eps": opts["eps"],
+        "max_iterations": n if type(n) is int and n < 2**32 else int(min(n, 2**32 - 1)),
+        "beta": opts["beta"], "gamma": opts["gamma"], "loss": opts["loss"],
+        "f_scale": opts["f_scale"], "raw2": shots.raw2_f64,
+        "outlier_threshold": opts["outlier_threshold"], "sensor_set": opts["sensor_set"],
     }
 
 
@@ -235,9 +252,12 @@ def calibrate(
     '5709086e17001dff'
 
     """
-    _check_options(algorithm, eps, max_iterations, sensor_set, loss, f_scale, beta, gamma)
-    if not isinstance(outlier_threshold, (int, float)) or not outlier_threshold > 0:
-        raise OptionError("outlier_threshold", outlier_threshold, "a positive number")
+    if (eps, max_iterations, sensor_set, loss, f_scale, beta, gamma, outlier_threshold) \
+            != _DEFAULTS or type(max_iterations) is not int or type(sensor_set) is not int \
+            or algorithm not in ALGORITHMS:
+        _check_options(algorithm, eps, max_iterations, sensor_set, loss, f_scale, beta, gamma)
+        if not isinstance(outlier_threshold, (int, float)) or not outlier_threshold > 0:
+            raise OptionError("outlier_threshold", outlier_threshold, "a positive number")
     ax, ax2 = parse_optional(axes, "axes"), parse_optional(axes2, "axes2")
     field = None
     if site is not None:
@@ -248,7 +268,8 @@ def calibrate(
         from distoxcal.io import load
 
         shots = load(shots)
-    shots = apply_axes(shots, ax, ax2)
+    if ax is not None or ax2 is not None:
+        shots = apply_axes(shots, ax, ax2)
     if sensor_set == 2 and shots.raw2 is None:
         raise OptionError("sensor_set", sensor_set, "1: these shots have one sensor set")
     policy, g = resolve_groups(shots, groups)
@@ -256,11 +277,6 @@ def calibrate(
             "loss": loss, "f_scale": f_scale, "sensor_set": sensor_set,
             "outlier_threshold": outlier_threshold}
     notes: list[str] = []
-    ungrouped = int(np.count_nonzero((g == 0) & (shots.status == 0)))
-    if policy in ("file", "custom") and ungrouped:
-        notes.append(f"{ungrouped} shot(s) have no group (group 0) and are left out of the fit, "
-                     "as TopoDroid leaves them: give them groups (distoxcal shot group, or "
-                     "groups='four') to use them")
     cv_on = crossval if crossval is not None else algorithm == "auto"
     off = "as cross-validation is off"
     groups_n = len(_core.group_runs(g, (shots.status == 0) & (g > 0))) if cv_on else 0
@@ -289,6 +305,13 @@ def calibrate(
                              "terms")
         d = _core.fit(shots.raw_f64, g, shots.status, crossval=cv_on,
                       **_engine_kw(shots, engine, opts))
+    # Counted by the engine on the groups it fitted, unless groups were left out since.
+    ungrouped = d.ungrouped if left is None else int(
+        np.count_nonzero((g_all == 0) & (shots.status == 0)))
+    if policy in ("file", "custom") and ungrouped:
+        notes.insert(0, f"{ungrouped} shot(s) have no group (group 0) and are left out of the "
+                     "fit, as TopoDroid leaves them: give them groups (distoxcal shot group, or "
+                     "groups='four') to use them")
     if with_cv and d.crossval_error is not None:
         notes.append(f"cross-validation could not run, its figures are left out: "
                      f"{d.crossval_error}")
@@ -304,8 +327,9 @@ def calibrate(
     nl = engine in ("nonlinear", "ml-nonlinear")
     engine = "ml" if engine == "ml-nonlinear" else engine
     settings: dict[str, Any] = {"nonlinear": nl}
-    settings.update({k: str(a) for k, a in (("axes", ax), ("axes2", ax2))
-                     if a is not None and not a.is_identity})
+    if ax is not None or ax2 is not None:
+        settings.update({k: str(a) for k, a in (("axes", ax), ("axes2", ax2))
+                         if a is not None and not a.is_identity})
     if field is not None:
         settings.update(site=str(field.site), date=field.date)
     if engine == "ml":

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
@@ -26,6 +26,7 @@ __all__ = ["NAMES", "Coefficients"]
 NAMES = ("aG", "bG", "aM", "bM", "nL")
 """The coefficients' names, in the order of the vector."""
 _SHAPES = {"aG": (3, 3), "bG": (3,), "aM": (3, 3), "bM": (3,), "nL": (3,)}
+_PARTS = {"aG": (0, 9), "bG": (9, 12), "aM": (12, 21), "bM": (21, 24), "nL": (24, 27)}
 
 
 def _ro(a: npt.ArrayLike, shape: tuple[int, ...], name: str) -> np.ndarray:
@@ -79,6 +80,28 @@ class Coefficients:
             object.__setattr__(obj, name, part)
         object.__setattr__(obj, "_vector", a)
         return obj
+
+    @classmethod
+    def _of_engine(cls, a: np.ndarray) -> Coefficients:
+        """From the engine's fresh, read-only vector of 27 float64, taken as it is: the five
+        arrays are made from it when first read (a calibration's hot path reads none)."""
+        obj = object.__new__(cls)
+        obj.__dict__["_vector"] = a
+        return obj
+
+    if not TYPE_CHECKING:
+
+        def __getattr__(self, name: str) -> np.ndarray:
+            # Only for the fields _of_engine leaves to be made: read-only views of the vector.
+            part = _PARTS.get(name)
+            v = self.__dict__.get("_vector")
+            if part is None or v is None:
+                raise AttributeError(name)
+            out = v[part[0]:part[1]]
+            if name in ("aG", "aM"):
+                out = out.reshape(3, 3)
+            self.__dict__[name] = out
+            return out
 
     @classmethod
     def from_block(cls, block: bytes) -> Coefficients:

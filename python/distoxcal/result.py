@@ -214,33 +214,35 @@ class CalibrationResult:
         choice: str | None = None, candidates: Mapping[str, Any] | None = None,
     ) -> CalibrationResult:
         """Build from the engine's fit (internal); ``judge`` gives the verdict, called the
-        first time it is read; ``crossval`` False leaves the fit's cross-validation out."""
-        errors = d.shot_errors_deg
-        errors.setflags(write=False)
+        first time it is read; ``crossval`` False leaves the fit's cross-validation out.
+        ``settings`` (a dict the result then owns) and ``warnings`` are taken as they are."""
+        # The engine's arrays come read-only.
         ml = None
         if (e := d.ml) is not None:
-            w = e.weights
-            w.setflags(write=False)
-            ml = MlExtras(tuple(e.outliers), w, _bound_figure(e.bound_rms_deg),
+            ml = MlExtras(tuple(e.outliers), e.weights, _bound_figure(e.bound_rms_deg),
                           _bound_figure(e.bound_max_deg), e.sigma_g, e.sigma_m)
         mn = None if (m := d.min) is None else MinExtras(m.objective, m.gradient_max)
         cv = None
         if crossval and (logo := d.logo) is not None and (ins := d.in_sample) is not None:
             cv = CrossValidation(logo=_spread_of(logo), in_sample=_spread_of(ins))
-        saturated, g_zero = d.saturated, d.g_zero
-        saturated.setflags(write=False)
-        g_zero.setflags(write=False)
-        return cls(
+        # The frozen values are filled in directly, as their generated __init__ would (it sets
+        # each field through object.__setattr__, a few microseconds a result).
+        figures = object.__new__(Figures)
+        figures.__dict__.update(
+            delta_deg=d.delta_deg, delta_stddev_deg=d.delta_stddev_deg,
+            max_error_deg=d.max_error_deg, delta_bh=d.delta_bh, dip_deg=d.dip_deg,
+            roll_diff_deg=d.roll_diff_deg, roll_diff_topodroid_deg=d.roll_diff_topodroid_deg,
+            shot_errors_deg=d.shot_errors_deg)
+        r = object.__new__(cls)
+        r.__dict__.update(
             algorithm=algorithm, policy=policy, groups=groups, sensor_set=sensor_set,
             iterations=d.iterations, converged=d.converged, message=d.message, eps=d.eps,
             max_iterations=d.max_iterations,
-            coefficients=Coefficients.from_vector(d.coefficients),
-            figures=Figures(d.delta_deg, d.delta_stddev_deg, d.max_error_deg, d.delta_bh,
-                            d.dip_deg, d.roll_diff_deg, d.roll_diff_topodroid_deg, errors),
-            saturated=saturated, g_zero=g_zero, settings=MappingProxyType(dict(settings)),
+            coefficients=Coefficients._of_engine(d.coefficients), figures=figures,
+            saturated=d.saturated, g_zero=d.g_zero, settings=MappingProxyType(settings),
             crossval=cv, ml=ml, min=mn, choice=choice, candidates=candidates,
-            warnings=tuple(warnings), _judge=judge,
-        )
+            warnings=warnings, _verdict=None, format_version=FORMAT_VERSION, _judge=judge)
+        return r
 
     @property
     def verdict(self) -> Verdict | None:

@@ -59,7 +59,8 @@ def nonlinearity_of(linear: Fit, nonlinear: Fit, groups: np.ndarray,
     lin, n = _sum_sq(linear)
     nl, _ = _sum_sq(nonlinear)
     use = (np.asarray(groups) > 0) & (np.asarray(status) == 0)
-    k = len(np.unique(np.asarray(groups)[use]))
+    # A set, not np.unique: that imports numpy.ma (some 15 ms of every command's start).
+    k = len(set(np.asarray(groups)[use].tolist()))
     # Each shot's error has two degrees of freedom; each group's direction takes two, the
     # calibration 24 and the non-linear terms 3.
     dof = 2 * n - 2 * k - 27

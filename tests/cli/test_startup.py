@@ -40,3 +40,52 @@ def test_store_commands_do_not_import_the_device_layer(tmp_path: object) -> None
     assert code == 0 and "distoxcal.store" in mods
     assert not [m for m in mods if m.startswith(("distoxcal.device", "distoxcal.web",
                                                  "asyncio"))]
+
+
+HELP_PROBE = """
+import json, sys
+from distoxcal.cli.main import main
+try:
+    main(["--help"])
+except SystemExit as e:
+    code = e.code
+print(json.dumps({"code": code, "modules": sorted(sys.modules)}))
+"""
+
+
+def test_the_help_imports_no_command_and_not_numpy() -> None:
+    # issue 22: `distoxcal --help` imported every command's modules and took longer than
+    # `calibrate FILE`; it lists the commands from their summaries alone.
+    out = subprocess.run([sys.executable, "-c", HELP_PROBE], capture_output=True, text=True,
+                         check=True, timeout=120).stdout
+    d = json.loads(out.strip().splitlines()[-1])
+    assert d["code"] == 0
+    assert [m for m in d["modules"] if (m.startswith("distoxcal.cli.") and m.endswith("_cmd"))
+            or m in ("numpy", "sqlite3", "distoxcal.calibrate", "distoxcal.store")] == []
+
+
+def test_the_help_lists_each_command_as_it_registers() -> None:
+    import argparse
+
+    from distoxcal.cli.main import COMMANDS, SUMMARIES, build_parser
+
+    def listed(p: argparse.ArgumentParser) -> dict[str, str | None]:
+        sub = next(a for a in p._actions if isinstance(a, argparse._SubParsersAction))
+        return {a.dest: a.help for a in sub._choices_actions}
+
+    assert set(SUMMARIES) == set(COMMANDS)
+    assert listed(build_parser()) == SUMMARIES == listed(build_parser(["--help"]))
+
+
+def test_the_api_imports_lazily() -> None:
+    code = ("import sys, distoxcal, distoxcal.calibrate, distoxcal.simulate; "
+            "print('numpy' in sys.modules, callable(distoxcal.calibrate), "
+            "callable(distoxcal.simulate), distoxcal.Shots.__name__)")
+    out = subprocess.run([sys.executable, "-c", "import sys, distoxcal; "
+                          "print(sorted(m for m in sys.modules if m.startswith('distoxcal')))"],
+                         capture_output=True, text=True, check=True, timeout=60).stdout
+    assert out.strip() == "['distoxcal', 'distoxcal._version']"
+    # Importing the modules named as the API's functions leaves the functions in place.
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, timeout=60).stdout
+    assert out.split() == ["True", "True", "True", "Shots"]

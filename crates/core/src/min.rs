@@ -407,17 +407,20 @@ impl MinProblem {
     }
 }
 
-/// Gauss-Newton steps from Levenberg-Marquardt's result, solved by SVD, while they lower E: the
-/// minimiser stops once E no longer changes in the 15th digit, and these take the gradient on
-/// down to rounding.
+/// Gauss-Newton steps from Levenberg-Marquardt's result while they lower E: the minimiser is
+/// stopped once E changes by less than 1e-10 relative, and these take the gradient on down to
+/// rounding. Each step solves the normal equations `JᵀJ·δ = −Jᵀr` (24 unknowns) by their
+/// eigenvectors, leaving out the directions `J` does not see (each matrix's scale, which its
+/// fixed size takes away): a least-squares solve of the whole Jacobian gives the same step at
+/// many times the cost.
 fn polish(problem: &mut MinProblem) {
     let mut e = problem.objective();
     let mut grad = problem.gradient().amax();
-    for _ in 0..5 {
+    for _ in 0..8 {
         let (Some(r), Some(j)) = (problem.residuals(), problem.jacobian()) else {
             return;
         };
-        let Ok(step) = j.svd(true, true).solve(&(-r), 1e-14) else {
+        let Some(step) = normal_step(&j, &r) else {
             return;
         };
         let before = problem.p.clone();
@@ -430,6 +433,23 @@ fn polish(problem: &mut MinProblem) {
         }
         (e, grad) = (e2, g2);
     }
+}
+
+/// The Gauss-Newton step `−(JᵀJ)⁺·Jᵀr`, eigenvalues below 1e-12 of the largest left out.
+fn normal_step(j: &DMatrix<f64>, r: &DVector<f64>) -> Option<DVector<f64>> {
+    let jtj = j.tr_mul(j);
+    let jtr = j.tr_mul(r);
+    let eig = jtj.symmetric_eigen();
+    let top = eig.eigenvalues.amax();
+    if !(top.is_finite() && top > 0.0) {
+        return None;
+    }
+    let q = &eig.eigenvectors;
+    let mut coords = q.tr_mul(&jtr);
+    for (c, &l) in coords.iter_mut().zip(eig.eigenvalues.iter()) {
+        *c = if l > 1e-12 * top { -*c / l } else { 0.0 };
+    }
+    Some(q * coords)
 }
 
 /// Minimises E for sensor set `set` of `shots`, from `start` (Heeb's linear calibration,
@@ -455,9 +475,12 @@ pub fn calibrate(
         .sum::<f64>()
         / problem.g.len() as f64;
     problem.set_params(&params_of(&c0, d0));
+    // Levenberg-Marquardt brings the parameters near the minimum, where Gauss-Newton steps
+    // (polish) converge fast; asked for the last digits itself, it took twice as many steps
+    // (42 evaluations on distox2-a against 19), each a QR of the whole Jacobian.
     let lm = LevenbergMarquardt::new()
-        .with_ftol(1e-15)
-        .with_xtol(1e-15)
+        .with_ftol(1e-10)
+        .with_xtol(1e-10)
         .with_gtol(1e-15)
         .with_patience(settings.patience);
     let (mut problem, report) = lm.minimize(problem);

@@ -4,7 +4,10 @@
 use distoxcal_core::{self as core, Coefficients, Reading, Shot, Status};
 use nalgebra::{Matrix3, Vector3};
 use numpy::ndarray::ArrayView2;
-use numpy::{IntoPyArray, PyReadonlyArray1, PyReadonlyArray2};
+use numpy::npyffi::flags::NPY_ARRAY_WRITEABLE;
+use numpy::{
+    Element, IntoPyArray, PyArray1, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods,
+};
 use pyo3::prelude::*;
 
 use crate::errors::{argument_error, engine_error};
@@ -97,7 +100,7 @@ pub fn coefficients_vec<'py>(py: Python<'py>, c: &Coefficients) -> Bound<'py, Py
         v.extend(b.iter());
     }
     v.extend(c.n_l.iter());
-    v.into_pyarray(py).into_any()
+    frozen(py, v)
 }
 
 /// Coefficients from a flat vector of 27: aG (9, row-major), bG, aM (9), bM, nL.
@@ -123,11 +126,7 @@ pub fn coefficients_of_vec(v: &PyReadonlyArray1<'_, f64>) -> PyResult<Coefficien
 
 /// Per-shot figures as an array, NaN for `None`.
 pub fn optional_errors<'py>(py: Python<'py>, v: &[Option<f64>]) -> Bound<'py, PyAny> {
-    v.iter()
-        .map(|e| e.unwrap_or(f64::NAN))
-        .collect::<Vec<_>>()
-        .into_pyarray(py)
-        .into_any()
+    frozen(py, v.iter().map(|e| e.unwrap_or(f64::NAN)).collect())
 }
 
 /// Refuses a sensor set the shots do not have.
@@ -161,4 +160,16 @@ pub fn flag_arrays<'py>(py: Python<'py>, shots: &[Shot]) -> (Bound<'py, PyAny>, 
         sat.into_pyarray(py).into_any(),
         gz.into_pyarray(py).into_any(),
     )
+}
+
+/// `v` as a read-only numpy array: a result's arrays are values, as the Python API hands them
+/// out (cleared here, the Python side need not call `setflags` on each).
+pub fn frozen<'py, T: Element>(py: Python<'py>, v: Vec<T>) -> Bound<'py, PyAny> {
+    // Copied into numpy's own memory: cheaper, for a result's small arrays, than handing numpy
+    // the vector with an owner object.
+    let a: Bound<'py, PyArray1<T>> = PyArray1::from_slice(py, &v);
+    // SAFETY: the array was just made and nothing else holds it; clearing WRITEABLE is what
+    // numpy's PyArray_CLEARFLAGS does.
+    unsafe { (*a.as_array_ptr()).flags &= !NPY_ARRAY_WRITEABLE };
+    a.into_any()
 }

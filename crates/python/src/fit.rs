@@ -3,11 +3,13 @@
 use distoxcal_core::fit::{Algorithm, Extras, FitSettings};
 use distoxcal_core::min::MinSettings;
 use distoxcal_core::ml::{Loss, MlSettings};
-use distoxcal_core::{self as core, Coefficients, HeebSettings};
+use distoxcal_core::{self as core, Coefficients, HeebSettings, Status};
 use nalgebra::{Matrix3, Vector3};
 use numpy::{IntoPyArray, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyBytes;
+use std::hint::black_box;
+use std::time::Instant;
 
 use crate::convert::{
     check_set, coefficients_of_vec, coefficients_vec, flag_arrays, optional_errors, shots_from,
@@ -113,15 +115,14 @@ pub fn fit<'py>(
         bound,
         outlier_threshold,
     )?;
-    let (rep, cv) = py
-        .detach(|| {
-            let rep = core::fit::fit(&shots, sensor_set, alg, &settings)?;
-            let cv = crossval.then(|| {
-                core::fit::cross_validate(&shots, sensor_set, alg, &settings, &rep.coefficients)
-            });
-            Ok((rep, cv))
-        })
-        .map_err(engine_error)?;
+    let work = || {
+        let rep = core::fit::fit(&shots, sensor_set, alg, &settings)?;
+        let cv = crossval.then(|| {
+            core::fit::cross_validate(&shots, sensor_set, alg, &settings, &rep.coefficients)
+        });
+        Ok::<_, core::Error>((rep, cv))
+    };
+    let (rep, cv) = py.detach(work).map_err(engine_error)?;
     let (min, ml) = match rep.extras {
         Extras::Heeb => (None, None),
         Extras::Min {
@@ -168,6 +169,10 @@ pub fn fit<'py>(
         None => {}
     }
     let (saturated, g_zero) = flag_arrays(py, &shots);
+    let ungrouped = shots
+        .iter()
+        .filter(|s| s.group == 0 && s.status == Status::Normal)
+        .count();
     let f = rep.figures;
     Ok(Fit {
         coefficients: coefficients_vec(py, &rep.coefficients).unbind(),
@@ -192,6 +197,7 @@ pub fn fit<'py>(
         in_sample,
         logo,
         crossval_error,
+        ungrouped,
     })
 }
 
@@ -265,4 +271,35 @@ pub fn min_params<'py>(
         .to_vec()
         .into_pyarray(py)
         .into_any())
+}
+
+/// Times the engine alone, for the benchmark of the Python API against it
+/// (`benches/api_vs_engine.py`): `calls` fits of the shots with `algorithm` and the default
+/// settings, each timed on its own, with the GIL released; returns the seconds of each. The
+/// shots are converted once, before the first.
+#[pyfunction]
+#[pyo3(signature = (raw, groups, status, *, algorithm="linear", calls=1000))]
+pub fn time_engine<'py>(
+    py: Python<'py>,
+    raw: PyReadonlyArray2<'py, f64>,
+    groups: PyReadonlyArray1<'py, i64>,
+    status: PyReadonlyArray1<'py, i8>,
+    algorithm: &str,
+    calls: usize,
+) -> PyResult<Bound<'py, PyAny>> {
+    let shots = shots_from(&raw, &groups, &status, None)?;
+    let (alg, settings) = fit_options(algorithm, 1e-6, 200, 3.0, 0.05, "soft_l1", 3.0, true, 25.0)?;
+    let times = py
+        .detach(|| {
+            (0..calls)
+                .map(|_| {
+                    let t = Instant::now();
+                    let r = core::fit::fit(black_box(&shots), 1, alg, &settings);
+                    let took = t.elapsed().as_secs_f64();
+                    black_box(r).map(|_| took)
+                })
+                .collect::<Result<Vec<f64>, _>>()
+        })
+        .map_err(engine_error)?;
+    Ok(times.into_pyarray(py).into_any())
 }

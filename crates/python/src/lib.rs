@@ -32,6 +32,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(fit::fit, m)?)?;
     m.add_function(wrap_pyfunction!(fit::min_residuals, m)?)?;
     m.add_function(wrap_pyfunction!(fit::min_params, m)?)?;
+    m.add_function(wrap_pyfunction!(fit::time_engine, m)?)?;
     m.add_function(wrap_pyfunction!(quality::coverage_grid, m)?)?;
     m.add_function(wrap_pyfunction!(quality::coverage, m)?)?;
     m.add_function(wrap_pyfunction!(quality::validate, m)?)?;

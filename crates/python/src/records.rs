@@ -47,7 +47,8 @@ record! {
     /// aM, bM, nL) and its 52-byte block, how the fit ended, Heeb's settings as applied, its
     /// figures (`shot_errors_deg` NaN outside the fit), the shots' flags, what only its
     /// algorithm reports (`min`, `ml`), and the cross-validation when asked for (`in_sample` and
-    /// `logo`, or `crossval_error`, why it could not run).
+    /// `logo`, or `crossval_error`, why it could not run), and how many normal shots have no
+    /// group (group 0, left out of the fit).
     Fit {
         coefficients: Py<PyAny>,
         block: Py<PyBytes>,
@@ -71,6 +72,7 @@ record! {
         in_sample: Option<Py<Spread>>,
         logo: Option<Py<Spread>>,
         crossval_error: Option<String>,
+        ungrouped: usize,
     }
 }
 

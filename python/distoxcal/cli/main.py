@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import sqlite3
 import sys
 import warnings
 from collections.abc import Sequence
@@ -27,8 +26,26 @@ COMMANDS = {"calibrate": "calibrate_cmd", "check": "check_cmd", "check-raw": "ch
             "instrument": "instrument_cmd", "calib": "calib_cmd", "shot": "shot_cmd",
             "import-topodroid": "import_topodroid_cmd", "device": "device_cmd", "ui": "ui_cmd"}
 """Each command and the module of ``distoxcal.cli`` that registers it. A module is imported
-only when its command runs (or for the help of them all), so that a command pays for its own
-modules and not for the others' (the device layer, the store, the web)."""
+only when its command runs, so that a command pays for its own modules and not for the others'
+(the device layer, the store, the web)."""
+
+SUMMARIES = {
+    "calibrate": "compute a calibration from a file of shots",
+    "check": "check a calibration with survey shots",
+    "check-raw": "judge raw check shots under calibrations",
+    "check-targets": "check calibrations against shots taken at surveyed targets: the absolute "
+                     "error that no figure of the fit shows",
+    "simulate": "write simulated calibration shots, their truth and a test set",
+    "instrument": "the store's instruments",
+    "calib": "the store's calibrations",
+    "shot": "a calibration's shots",
+    "import-topodroid": "import TopoDroid's device database",
+    "device": "talk to an instrument (or a simulated one)",
+    "ui": "the web workbench in the browser",
+}
+"""Each command's line in ``distoxcal --help``, which lists them without importing their
+modules; each module registers its command with the same words (``tests/cli/test_startup.py``
+holds them equal)."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -50,13 +67,19 @@ def _command_of(argv: Sequence[str]) -> str | None:
 
 
 def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
-    """The command-line parser: with ``argv`` naming a command, that command's only."""
+    """The command-line parser: with ``argv`` naming a command, that command's only; with an
+    ``argv`` naming none (``--help``, a mistyped command), only the list of the commands;
+    without ``argv``, every command's."""
     p = _Parser(prog="distoxcal", description="Calibration workbench for DistoX instruments.")
     p.add_argument("--version", action="version", version=f"distoxcal {__version__}")
     p.add_argument("--db", metavar="PATH", default=None, help=DB_HELP)
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
     name = None if argv is None else _command_of(argv)
+    if argv is not None and name not in COMMANDS:
+        for command, summary in SUMMARIES.items():
+            sub.add_parser(command, help=summary, add_help=False)
+        return p
     chosen = [COMMANDS[name]] if name in COMMANDS else list(COMMANDS.values())
     for module in dict.fromkeys(chosen):
         importlib.import_module(f"distoxcal.cli.{module}").register(sub)
@@ -100,7 +123,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             where = f"{e.filename}: " if e.filename else ""
             sys.stderr.write(f"error: {where}{e.strerror or e}\n")
             return EXIT_FAILED
-        except sqlite3.Error as e:
+        except Exception as e:
+            # A database error (sqlite3 is imported only by the commands that use it).
+            sqlite3 = sys.modules.get("sqlite3")
+            if sqlite3 is None or not isinstance(e, sqlite3.Error):
+                raise
             from distoxcal.store import resolve_path
 
             sys.stderr.write(f"error: database {resolve_path(getattr(args, 'db', None))}: "
