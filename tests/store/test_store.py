@@ -109,7 +109,8 @@ def test_import_keeps_every_shot_and_reads_back(st: Store) -> None:
     s = distoxcal.load(DATA / "formats/topodroid-export.csv")
     cal = st.import_shots(s)
     assert (cal.name, cal.instrument, cal.n_shots, cal.n_deleted) == ("DX2A", "X310-1", 56, 1)
-    assert cal.date == "2026.11.20" and cal.comment == "written from the format description"
+    # TopoDroid's "2026.11.20", as the ISO date every other calibration has (issue 26, 3)
+    assert cal.date == "2026-11-20" and cal.comment == "written from the format description"
     assert cal.algorithm == "linear"
     t = st.shots("dx2a")
     np.testing.assert_array_equal(t.shots.raw, s.raw)

@@ -343,3 +343,32 @@ def test_an_instrument_s_axis_maps_and_a_calibration_s_site(
     assert dump(server.db_path) == before
     r = client.patch(f"/api/calibrations/{cal['id']}", json={"site": ""})
     assert r.json()["site"] is None
+
+
+def test_the_compute_form_s_axis_map_is_calibrate_s_axes(client: httpx.Client) -> None:
+    # issue 26, 5: the mirrored verdict says "compute it again with --axes", so the web can
+    import distoxcal
+
+    cid = imported(client)["id"]
+    mirrored = "gx,gy,gz,mx,-my,mz"
+    r = client.post(f"/api/calibrations/{cid}/compute",
+                    json={"algorithm": "linear", "axes": mirrored})
+    assert r.status_code == 201, r.text
+    want = distoxcal.calibrate(distoxcal.load(ONE_SET), algorithm="linear", axes=mirrored)
+    got = r.json()["result"]["delta_deg"]
+    assert got == pytest.approx(want.figures.delta_deg, abs=1e-9)
+    plain = client.post(f"/api/calibrations/{cid}/compute", json={"algorithm": "linear"})
+    assert plain.json()["result"]["delta_deg"] != pytest.approx(got, abs=1e-3)
+    before = client.get(f"/api/calibrations/{cid}/results").json()
+    r = client.post(f"/api/calibrations/{cid}/compute", json={"axes": "gx,gy"})
+    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "axes"]
+    assert client.get(f"/api/calibrations/{cid}/results").json() == before
+
+
+def test_the_favicon_is_served(client: httpx.Client) -> None:
+    # issue 26, 5: a browser asks /favicon.ico on every page, the report's too: a 404 was a
+    # console error
+    for path in ("/favicon.ico", "/favicon.svg"):
+        r = client.get(path)
+        assert r.status_code == 200 and r.headers["content-type"].startswith("image/svg+xml")
+        assert r.text.startswith("<svg")

@@ -305,3 +305,28 @@ def test_a_disconnect_waits_for_a_write_under_way(client: httpx.Client, server: 
     assert (got["ok"], got["holds"]) == (True, "new"), got
     assert read_back and read_back[-1] < closed  # the link closed after the read-back
     assert sim.image == block_to_image("x310", bytes.fromhex(res["coeff_hex"]))
+
+
+def test_a_download_with_calibration_mode_off_says_why_and_can_switch_it_on(
+        client: httpx.Client) -> None:
+    # issue 26, 4: it sat at "0 shot(s)" with no hint, and the mode could not be switched
+    r = client.post("/api/device/connect", json={"family": "x310", "transport": "simulated",
+                                                 "shot_interval": 0.05})
+    assert r.json()["calibration_mode"] is False
+    r = client.post("/api/device/download", json={"new_name": "off", "add_instrument": True})
+    assert r.status_code == 202, r.text
+    time.sleep(0.3)
+    dl = client.get("/api/device").json()["download"]
+    assert dl["running"] and dl["taken"] == 0
+    assert "calibration mode is off" in dl["hint"]
+    assert client.post("/api/device/download/stop").status_code == 200
+    # as the command line's --mode: switched on first, and the shots come
+    r = client.post("/api/device/download", json={"new_name": "on", "count": 3, "mode": True})
+    assert r.status_code == 202, r.text
+    assert r.json()["calibration_mode"] is True
+    _wait(lambda: not client.get("/api/device").json()["download"]["running"])
+    dl = client.get("/api/device").json()["download"]
+    assert (dl["taken"], dl["hint"]) == (3, None)
+    # "Stop" after the download ended is no refusal: it tells how the download ended
+    r = client.post("/api/device/download/stop")
+    assert r.status_code == 200 and r.json()["download"]["taken"] == 3

@@ -5,6 +5,7 @@ from __future__ import annotations
 import datetime as _dt
 import json
 import math
+import re
 import sqlite3
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -180,6 +181,13 @@ def list_all(db: Database, *, instrument: str | int | None = None) -> list[Calib
     return [_row(r) for r in rows]
 
 
+def iso_day(day: str) -> str:
+    """A date as ISO's "2026-11-21", which TopoDroid writes "2026.11.21"; any other kept as
+    given."""
+    m = re.fullmatch(r"(\d{4})[./](\d{1,2})[./](\d{1,2})", day.strip())
+    return f"{m[1]}-{int(m[2]):02d}-{int(m[3]):02d}" if m else day
+
+
 def new(db: Database, name: str, *, instrument: str | int, date: str | None = None,
         comment: str = "", algorithm: str = "auto", sensors: int = 1,
         settings: Mapping[str, Any] | None = None, origin: str = "") -> Calibration:
@@ -218,7 +226,7 @@ def new(db: Database, name: str, *, instrument: str | int, date: str | None = No
     if sensors not in (1, 2) or isinstance(sensors, bool):
         raise OptionError("sensors", sensors, "1 or 2")
     s = check_settings(settings or {})
-    day = date if date is not None else _dt.date.today().isoformat()
+    day = iso_day(date) if date is not None else _dt.date.today().isoformat()
     with db.atomic() as c:
         inst = instruments.lookup(db, instrument)
         if c.execute("SELECT 1 FROM calibrations WHERE instrument_id = ? AND name = ?",

@@ -97,6 +97,13 @@ def create_app(db: str | os.PathLike[str] | None = None, *, token: str | None = 
     def index() -> FileResponse:
         return FileResponse(STATIC / "index.html", headers={"Cache-Control": "no-store"})
 
+    @app.get("/favicon.ico", include_in_schema=False)
+    @app.get("/favicon.svg", include_in_schema=False)
+    def favicon() -> FileResponse:
+        # browsers ask for /favicon.ico whatever the page says: a 404 there is a console error
+        return FileResponse(STATIC / "favicon.svg", media_type="image/svg+xml",
+                            headers={"Cache-Control": "max-age=86400"})
+
     @app.get("/static/plotly.min.js", include_in_schema=False)
     def plotly() -> Response:
         return FileResponse(plotly_js(), media_type="text/javascript",

@@ -181,7 +181,7 @@ class DeviceManager:
             "download": None if dl is None else {
                 "calibration_id": dl.calibration_id, "name": dl.name,
                 "running": dl.thread.is_alive(), "taken": dl.taken, "reason": dl.reason,
-                "error": dl.error},
+                "error": dl.error, "hint": _download_hint(dl, s.calibration_mode)},
             "last_event": self.last_event,
         }
 
@@ -379,6 +379,9 @@ class DeviceManager:
                                        "'add the instrument to the store' to add it",
                                        "add_instrument") from None
                     s.instrument_id = inst.id
+            if req.mode and not s.calibration_mode:
+                s.calibration_mode = s.device.set_calibration_mode(True)
+                self.emit("mode", calibration_mode=s.calibration_mode)
             stop = threading.Event()
             dl = _Download(cal.id, cal.name, threading.Thread(), stop)
             dl.thread = threading.Thread(target=self._run_download, args=(s, dl, cal, req),
@@ -412,8 +415,9 @@ class DeviceManager:
         """Stop the download and wait for it to end."""
         s = self._session()
         dl = s.download
-        if dl is None or not dl.thread.is_alive():
+        if dl is None:
             raise ApiError(409, "no download is running")
+        # one that has ended already (its count reached, idle, an error) is stopped: say how
         dl.stop.set()
         dl.thread.join(10)
         return self.status()
@@ -478,3 +482,12 @@ class DeviceManager:
                           restore_hint=_RESTORE_HINT)
         self.emit("upload", backup_id=backup_id, ok=w.ok, holds=w.holds, message=w.message)
         return {**w.to_dict(), "ok": w.ok}
+
+
+def _download_hint(dl: _Download, calibration_mode: bool) -> str | None:
+    """Why a running download gets no shots, when the reason is known: calibration mode off."""
+    if dl.thread.is_alive() and not calibration_mode and dl.taken == 0:
+        return ("calibration mode is off, so the instrument sends no calibration shots: stop "
+                "the download and start it again with 'switch calibration mode on first' "
+                "ticked, or switch the mode on at the instrument")
+    return None

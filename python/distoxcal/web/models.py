@@ -179,6 +179,10 @@ class Compute(_Body):
     eps: Eps | None = None
     max_iterations: Iterations | None = None
     sensor_set: Literal[1, 2] | None = None
+    axes: AxisMap | None = None
+    """This computation's axis map (as ``calibrate --axes``), in place of the instrument's."""
+    axes2: AxisMap | None = None
+    """The same for the second sensor set."""
 
 
 class Connect(_Body):
@@ -213,6 +217,9 @@ class Download(_Body):
     """Stop after this many seconds without a shot; 0: until stopped."""
     add_instrument: bool = False
     """A new calibration on an instrument the store does not know: add it (else refused)."""
+    mode: bool = False
+    """Switch calibration mode on first, as the command line's ``download --mode`` does: with
+    the mode off the instrument sends no calibration shots."""
 
 
 class UploadCheck(_Body):

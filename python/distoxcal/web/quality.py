@@ -37,7 +37,8 @@ def coverage_for(stored: StoredResult, table: ShotTable) -> dict[str, Any]:
 
     ``raw_percent`` (what TopoDroid checks before a write), ``calibrated_percent`` (with the
     non-linear term), ``g_percent``, ``m_percent``, ``roll_percent``, and ``discs``: upper and
-    lower hemisphere, raw and calibrated, as grids of cell values (0 covered, 1 uncovered).
+    lower hemisphere, raw and calibrated, as grids of cell values (0 covered, 1 uncovered);
+    ``sensor_set``, the set they are of (a two-set result's first), of ``sensor_sets``.
     """
     from distoxcal import coverage as mod
 
@@ -55,7 +56,10 @@ def coverage_for(stored: StoredResult, table: ShotTable) -> dict[str, Any]:
             continue
         upper, lower = mod.disc_images(values, DISC_SIZE)
         discs.append({"kind": kind, "upper": _clean(upper), "lower": _clean(lower)})
-    return {"available": True, "raw_percent": cov.raw, "calibrated_percent": cov.calibrated,
+    # of a two-set result, the first set's shots and coefficients: say so
+    sensor_set = stored.results[0].sensor_set if stored.results else 1
+    return {"available": True, "sensor_set": sensor_set, "sensor_sets": len(stored.results),
+            "raw_percent": cov.raw, "calibrated_percent": cov.calibrated,
             "g_percent": cov.g, "m_percent": cov.m, "roll_percent": cov.roll,
             "warning": cov.warning, "discs": discs}
 

@@ -32,8 +32,10 @@ def compute(request: Request, calibration_id: int, body: Compute) -> dict[str, A
     """
     with _wb(request).store() as st:
         cal = _calibration(st, calibration_id)
+        maps = {k: v for k, v in (("axes", body.axes), ("axes2", body.axes2)) if v is not None}
         stored = st.compute(cal, algorithm=body.algorithm, groups=body.groups, eps=body.eps,
-                            max_iterations=body.max_iterations, sensor_set=body.sensor_set)
+                            max_iterations=body.max_iterations, sensor_set=body.sensor_set,
+                            **maps)
         cal_d = st.calibration_dict(cal)
     return {"result": stored.to_dict(sets=False), "calibration": cal_d,
             "warnings": compute_warnings(stored)}

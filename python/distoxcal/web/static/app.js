@@ -9,10 +9,32 @@ import { checksPage } from "./checks.js";
 import { instrumentPage } from "./instrument.js";
 import { apiPage } from "./apipage.js";
 
+// -- the header's menu (a phone shows the pages behind it) ----------------------------------------
+const header = document.querySelector("header");
+const menuButton = document.getElementById("menu-button");
+function openMenu(on) { header.classList.toggle("open", on); menuButton.setAttribute("aria-expanded", String(on)); }
+menuButton.onclick = () => openMenu(!header.classList.contains("open"));
+document.addEventListener("click", (ev) => { if (!header.contains(ev.target)) openMenu(false); });
+
+// Every table scrolls inside its panel when the screen is narrower than it: one that is in no
+// scroll box yet gets one, whenever a page or a part of it is drawn.
+function boxTables() {
+  for (const t of main.querySelectorAll("table")) {
+    if (t.closest(".scroll")) continue;
+    const box = document.createElement("div");
+    box.className = "scroll";
+    t.replaceWith(box);
+    box.appendChild(t);
+  }
+}
+new MutationObserver(boxTables).observe(main, { childList: true, subtree: true });
+
 // -- router -------------------------------------------------------------------------------------
+let shown = null; // the page shown: a new one opens at its top, one drawn again stays where it was
 async function route() {
   if (page.leave) { page.leave(); page.leave = null; }
   closeModal();
+  openMenu(false);
   delete main.dataset.ready;
   const hash = location.hash.replace(/^#/, "") || "/";
   const [path, query] = hash.split("?");
@@ -29,6 +51,8 @@ async function route() {
     else if (parts[0] === "instrument") await instrumentPage(params);
     else if (parts[0] === "api") await apiPage();
     else main.innerHTML = "<p>No such page.</p>";
+    if (shown !== hash) window.scrollTo(0, 0);
+    shown = hash;
     main.dataset.ready = hash;
   } catch (err) {
     main.innerHTML = `<p class="error" id="page-error">${esc(err instanceof ApiError ? err.text() : err)}</p>`;

@@ -1,7 +1,7 @@
 // A calibration's page: its header, the compute form, the latest result, its shots and results.
 import { esc, fmt, get, onSubmit, patch, post, showErrors } from "./api.js";
 import * as plots from "./plots.js";
-import { ALGORITHMS, GROUPINGS, alertBox, check, closeModal, dialog, download, exportName, figuresTable, fillCrossval, main, mlNotes, modal, notes, renameCalibration, select, sensorDifference, text, verdictBox, view } from "./ui.js";
+import { ALGORITHMS, AXES_PLACEHOLDER, GROUPINGS, alertBox, check, closeModal, dialog, download, exportName, figuresTable, fillCrossval, main, mlNotes, modal, notes, renameCalibration, select, sensorDifference, text, verdictBox, view } from "./ui.js";
 
 // -- a calibration ------------------------------------------------------------------------------
 const RAW_MODES = [["none", "no raw data"], ["gm-dec", "G and M, decimal"], ["gm-hex", "G and M, hex"],
@@ -37,9 +37,10 @@ export async function calibration(id) {
     get("/api/formats"), get(`/api/calibrations/${id}/shots` + (view.minError !== null ? `?min_error=${view.minError}` : ""))]);
   const latest = cal.latest_result;
   const st = cal.settings;
+  const last = view.compute[id] || {}; // the compute form keeps what was last asked of it
   main.innerHTML = `<h1>Calibration ${esc(cal.name)} <span class="muted">on ${esc(cal.instrument)}</span></h1>
   <section class="panel row" id="cal-head">
-    <span>date <b>${esc(cal.date || "–")}</b></span><span>algorithm <b>${esc(cal.algorithm)}</b> (now ${esc(cal.default_algorithm)})</span>
+    <span>date <b>${esc(cal.date || "–")}</b></span><span id="cal-algorithm">algorithm <b>${esc(cal.algorithm)}</b>${latest && latest.algorithm && latest.algorithm !== cal.algorithm ? ` <span class="muted">(the latest result: ${esc(latest.algorithm)})</span>` : ""}</span>
     <span>${cal.sensors} sensor set${cal.sensors > 1 ? "s" : ""}</span><span id="cal-site">site <b>${esc(cal.site || "–")}</b></span><span id="shot-count"><b>${cal.shots}</b> shots, <b>${cal.deleted}</b> deleted</span>
     ${cal.comment ? `<span>${esc(cal.comment)}</span>` : ""}${cal.origin ? `<span class="muted small">${esc(cal.origin)}</span>` : ""}
     <button id="edit-cal">Edit</button>
@@ -50,11 +51,13 @@ export async function calibration(id) {
   <div class="grid">
     <section class="panel" id="compute"><h2>Compute</h2>
       <form id="compute-form" class="row" autocomplete="off">
-        ${select("algorithm", "algorithm", [["", `the calibration's (${cal.default_algorithm})`], ...ALGORITHMS])}
-        ${select("groups", "grouping", [["", st.groups ? `the calibration's (${st.groups})` : "stored groups, else four"], ...GROUPINGS])}
-        ${text("eps", "exit error", "", `placeholder="${st.eps ?? "1e-6"}" size="8"`)}
-        ${text("max_iterations", "max. iterations", "", `placeholder="${st.max_iterations ?? 200}" size="6"`)}
-        ${cal.sensors === 2 ? select("sensor_set", "sensor set", [["", "both"], [1, "1"], [2, "2"]], "", "data-int") : ""}
+        ${select("algorithm", "algorithm", [["", `the calibration's (${cal.algorithm})`], ...ALGORITHMS], last.algorithm ?? "")}
+        ${select("groups", "grouping", [["", st.groups ? `the calibration's (${st.groups})` : "stored groups, else four"], ...GROUPINGS], last.groups ?? "")}
+        ${text("eps", "exit error", last.eps ?? "", `placeholder="${st.eps ?? "1e-6"}" size="8"`)}
+        ${text("max_iterations", "max. iterations", last.max_iterations ?? "", `placeholder="${st.max_iterations ?? 200}" size="6"`)}
+        ${text("axes", "axis map (--axes)", last.axes ?? "", `placeholder="the instrument's" size="18" title="negate or swap raw axes for this computation, e.g. ${AXES_PLACEHOLDER}"`)}
+        ${cal.sensors === 2 ? text("axes2", "axis map, set 2 (--axes2)", last.axes2 ?? "", `placeholder="the instrument's" size="18"`) : ""}
+        ${cal.sensors === 2 ? select("sensor_set", "sensor set", [["", "both"], [1, "1"], [2, "2"]], last.sensor_set ?? "", "data-int") : ""}
         <button class="primary" id="compute-button">Compute</button></form>
       <div id="compute-notes"></div>
     </section>
@@ -110,6 +113,7 @@ export async function calibration(id) {
     } catch (err) { alertBox(err); }
   };
   onSubmit(main.querySelector("#compute-form"), async (v) => {
+    view.compute[id] = { ...v };
     const r = await post(`/api/calibrations/${id}/compute`, v);
     await calibration(id);
     main.querySelector("#compute-notes").innerHTML = `<p class="okmsg" id="computed">Computed result ${r.result.id}.</p>${notes(r.warnings.map((w) => `warning: ${w}`))}`;
@@ -139,7 +143,7 @@ function drawHistory(el, results) {
     ["max. iterations", (r) => r.max_iterations ?? "–"], ["iterations", (r) => r.iterations ?? "–"],
     ["converged", (r) => (r.converged === null ? "–" : r.converged ? "yes" : '<span class="error">no</span>')],
     ["average error", (r) => fmt(r.delta_deg, 3, "°")], ["error stddev", (r) => fmt(r.delta_stddev_deg, 3, "°")],
-    ["max. error", (r) => fmt(r.max_error_deg, 3, "°")], ["BH delta", (r) => fmt(r.delta_bh, 3)],
+    ["max. error", (r) => fmt(r.max_error_deg, 3, "°")], ["Heeb's delta", (r) => fmt(r.delta_bh, 3)],
     ["magn. dip", (r) => fmt(r.dip_deg, 2, "°")], ["roll diff.", (r) => fmt(r.roll_diff_deg, 2, "°")],
     ["non-linear", (r) => (r.nonlinear ? "yes" : "no")],
     ["block", (r) => `<span class="mono small">${esc((r.coeff_hex || "–").slice(0, 16))}…</span>`],

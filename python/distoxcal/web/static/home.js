@@ -2,6 +2,19 @@
 import { ApiError, api, del, esc, fmt, get, onSubmit, patch, post } from "./api.js";
 import { AXES_PLACEHOLDER, STORE_ALGORITHMS, alertBox, axisMaps, check, closeModal, confirmBox, dialog, download, exportName, families, familyOf, familyOptions, familyTitle, field, main, modal, notes, page, renameCalibration, select, text } from "./ui.js";
 
+// Whose files the import reads, from the formats distoxcal.io reads (GET /api/formats):
+// "TopoDroid, CSV, TopoLinux, ..., SAP5".
+function readers(formats) {
+  return [...new Set(formats.map((f) => (f.description.includes("'s ") ? f.description.split("'s ")[0] : "CSV")))].join(", ");
+}
+
+// The latest result's verdict, in a word and its colour: a bad calibration stands out in the list.
+function verdictCell(r) {
+  const level = r && r.verdict && r.verdict.level;
+  if (!level) return `<td class="muted">${r ? "imported" : "–"}</td>`;
+  return `<td class="nowrap"><span class="pill verdict-${esc(level)}" data-k="verdict">${esc(level)}</span></td>`;
+}
+
 export async function home() {
   const [ins, cals, fmts] = await Promise.all([get("/api/instruments"), get("/api/calibrations"), get("/api/formats"), families()]);
   const instOptions = ins.instruments.map((i) => [i.id, i.name]);
@@ -24,7 +37,7 @@ export async function home() {
   <div class="grid">
     <section class="panel" id="import"><h2>Import a file</h2>
       <form id="import-form" class="row" autocomplete="off">
-        ${field("file", "file (CSV, TopoDroid, TopoLinux, PocketTopo, SexyTopo, device10.sqlite)", '<input type="file" id="f-file" name="file">')}
+        ${field("file", `file (${readers(fmts.formats)}, or TopoDroid's device10.sqlite)`, '<input type="file" id="f-file" name="file">')}
         ${select("format", "format", [["", "found from the file"], ...fmtOptions])}
         ${text("name", "calibration name", "", 'placeholder="the file\'s"')}
         ${select("instrument_id", "instrument", [["", "by the file, or the only one"], ...instOptions], "", "data-int")}
@@ -36,10 +49,10 @@ export async function home() {
     </section>
   </div>
   <section class="panel" id="calibrations"><h2>Calibrations</h2>
-    ${cals.calibrations.length ? `<div class="scroll"><table><tr><th>instrument</th><th>name</th><th>date</th><th class="num">shots</th><th class="num">deleted</th><th>algorithm</th><th class="num">average error</th><th class="num">results</th><th>export</th><th></th></tr>
+    ${cals.calibrations.length ? `<div class="scroll"><table><tr><th>instrument</th><th>name</th><th>date</th><th class="num">shots</th><th class="num">deleted</th><th>algorithm</th><th class="num">average error</th><th>verdict</th><th class="num">results</th><th>export</th><th></th></tr>
     ${cals.calibrations.map((c) => `<tr data-id="${c.id}"><td>${esc(c.instrument)}</td><td><a href="#/calibration/${c.id}">${esc(c.name)}</a></td>
-      <td>${esc(c.date)}</td><td class="num">${c.shots}</td><td class="num">${c.deleted}</td><td>${esc(c.algorithm)}</td>
-      <td class="num">${c.latest_result ? fmt(c.latest_result.delta_deg, 3, "°") : "–"}</td><td class="num">${c.latest_result ? "✓" : ""}</td>
+      <td class="date">${esc(c.date)}</td><td class="num">${c.shots}</td><td class="num">${c.deleted}</td><td>${esc(c.algorithm)}</td>
+      <td class="num">${c.latest_result ? fmt(c.latest_result.delta_deg, 3, "°") : "–"}</td>${verdictCell(c.latest_result)}<td class="num">${c.latest_result ? "✓" : ""}</td>
       <td><div class="row nowrap"><select class="fmt" aria-label="format">${exportFormats.map((v) => `<option>${v}</option>`).join("")}</select><button data-act="export">Export</button></div></td>
       <td><div class="row nowrap"><button data-act="edit-cal">Rename</button><button data-act="del-cal" class="danger">Delete</button></div></td></tr>`).join("")}</table></div>`
       : '<p class="muted">No calibration yet.</p>'}

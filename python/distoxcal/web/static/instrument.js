@@ -29,7 +29,7 @@ export async function instrumentPage(params) {
     <section class="panel" id="download"><h2>Download</h2>
       <form id="download-form" class="row" autocomplete="off">
         ${select("calibration_id", "into calibration", [["", "a new one:"], ...cals.calibrations.map((c) => [c.id, `${c.name} (${c.instrument}, ${c.shots} shots)`])], "", "data-int")}
-        ${text("new_name", "new calibration", "")}${check("add_instrument", "add the instrument to the store if it is new")}${text("count", "at most (shots)", "", 'size="5"')}${text("idle", "stop when idle (s, 0: never)", "0", 'size="4"')}
+        ${text("new_name", "new calibration", "")}${check("add_instrument", "add the instrument to the store if it is new")}${check("mode", "switch calibration mode on first", !status.calibration_mode)}${text("count", "at most (shots)", "", 'size="5"')}${text("idle", "stop when idle (s, 0: never)", "0", 'size="4"')}
         <button class="primary" id="download-start">Start</button><button type="button" id="download-stop">Stop</button></form>
       <p id="download-state" class="muted"></p>
       <div class="scroll" style="max-height:22rem"><table id="live-shots"><tr><th class="num">#</th><th class="num">gx</th><th class="num">gy</th><th class="num">gz</th><th class="num">mx</th><th class="num">my</th><th class="num">mz</th></tr></table></div>
@@ -48,7 +48,12 @@ export async function instrumentPage(params) {
       : '<p class="muted" id="not-connected">Not connected.</p>';
     main.querySelector("#mode-state").innerHTML = s.connected ? `Calibration mode <span class="pill ${s.calibration_mode ? "on" : "off"}" id="mode-pill">${s.calibration_mode ? "on" : "off"}</span>` : '<span class="muted">–</span>';
     const dl = s.download;
-    main.querySelector("#download-state").textContent = dl ? `${dl.running ? "downloading into" : "downloaded into"} ${dl.name}: ${dl.taken} shot(s)${dl.reason ? ` (${dl.reason})` : ""}${dl.error ? `: ${dl.error}` : ""}` : "";
+    const state = main.querySelector("#download-state");
+    state.textContent = dl ? `${dl.running ? "downloading into" : "downloaded into"} ${dl.name}: ${dl.taken} shot(s)${dl.reason ? ` (${dl.reason})` : ""}${dl.error ? `: ${dl.error}` : ""}` : "";
+    // why no shot comes, when the reason is known (calibration mode off)
+    state.classList.toggle("warning", Boolean(dl && dl.hint));
+    if (dl && dl.hint) state.textContent += `. No shots come: ${dl.hint}.`;
+    main.querySelector("#download-stop").disabled = !(dl && dl.running);
   };
   showStatus(status);
 
@@ -107,11 +112,15 @@ export async function instrumentPage(params) {
     showStatus(await post("/api/device/download", v));
   });
   main.querySelector("#download-stop").onclick = async () => {
+    // a download that has ended meanwhile (its count reached) needs no stop: show how it ended
+    const now = await get("/api/device");
+    if (!(now.download && now.download.running)) { showStatus(now); return; }
     try { showStatus(await post("/api/device/download/stop")); } catch (err) { alertBox(err); }
   };
   onSubmit(main.querySelector("#upload-form"), async (v) => {
-    const c = await post("/api/device/upload/check", v);
     const out = main.querySelector("#upload-result");
+    out.innerHTML = ""; // what the last check or write said is not about this one
+    const c = await post("/api/device/upload/check", v);
     if (c.errors.length) { out.innerHTML = `<p class="error">Cannot write:</p>${notes(c.errors, "error")}`; return; }
     const d = modal(`<h2>Write coefficients</h2><p>${esc(c.question)}</p>${c.warnings.length ? `<p class="warning">Warnings:</p>${notes(c.warnings)}` : "<p>No warnings.</p>"}
       <p class="small">The instrument's coefficients are read and kept as a backup first, then the new ones are written and read back; on any mismatch the old ones are written back.</p>

@@ -13,8 +13,7 @@ export async function result(id) {
     ${r.sets.map((s) => `<section class="panel"><h2>Coefficients${r.sets.length > 1 ? `, sensor set ${s.sensor_set}` : ""}</h2>${coefficientTable(s)}
       ${verdictBox(s.verdict)}${figuresTable(s, r.sets.length > 1 ? "" : "res")}${s.choice ? `<p class="small muted">auto: ${esc(s.choice)}</p>` : ""}
       ${mlNotes(s)}${resultWarnings([s])}</section>`).join("")}
-    ${r.sensor_difference ? `<section class="panel">${sensorDifference(r.sensor_difference)}</section>` : ""}
-    <section class="panel"><h2>Errors</h2><div id="cv"></div><div id="hist" class="plot"></div></section>
+    <section class="panel"><h2>Errors</h2>${sensorDifference(r.sensor_difference)}<div id="cv"></div><div id="hist" class="plot"></div></section>
   </div>
   <div class="grid">
     <section class="panel"><h2>Per group</h2><div id="groups-plot" class="plot"></div>
@@ -25,7 +24,7 @@ export async function result(id) {
   </div>
   <div class="grid">
     <section class="panel"><div class="row"><span>colour by</span>${select("colour", "", [["group", "group"], ["error", "error"]], view.colourBy)}</div><div id="sphere" class="plot tall"></div></section>
-    <section class="panel"><h2>Coverage</h2><div id="coverage">${r.coverage && r.coverage.available ? `
+    <section class="panel"><h2 id="coverage-title">Coverage${r.coverage && r.coverage.sensor_sets > 1 ? ` of sensor set ${r.coverage.sensor_set}` : ""}</h2><div id="coverage">${r.coverage && r.coverage.available ? `
       <div class="row"><table class="figures" id="coverage-figures"><tr><td>raw</td><td id="cov-raw">${fmt(r.coverage.raw_percent, 1, " %")}</td><td>calibrated</td><td>${fmt(r.coverage.calibrated_percent, 1, " %")}</td>
         <td>G</td><td>${fmt(r.coverage.g_percent, 1, " %")}</td><td>M</td><td>${fmt(r.coverage.m_percent, 1, " %")}</td><td>roll</td><td>${fmt(r.coverage.roll_percent, 1, " %")}</td></tr></table>
         ${r.coverage.discs.length > 1 ? select("cover-kind", "discs", r.coverage.discs.map((d) => [d.kind, d.kind])) : ""}</div>

@@ -117,7 +117,7 @@ export function figuresTable(s, id = "") {
   const p = id ? `id="${id}-` : "";
   const row = (key, label, value) => `<tr><td>${label}</td><td ${p ? `${p}${key}"` : ""}>${value}</td></tr>`;
   return `<table class="figures">
-    ${row("delta", "Average error", `${fmt(s.delta_deg, 3, "°")} <span class="muted">(BH delta ${fmt(s.delta_bh, 3)})</span>`)}
+    ${row("delta", "Average error", `${fmt(s.delta_deg, 3, "°")} <span class="muted" title="Beat Heeb's figure of the fit, as TopoDroid computes it">(Heeb's delta ${fmt(s.delta_bh, 3)})</span>`)}
     ${row("stddev", "Error stddev", fmt(s.delta_stddev_deg, 3, "°"))}
     ${row("max", "Max. error", fmt(s.max_error_deg, 3, "°"))}
     ${row("iterations", "Iterations", `${s.iterations ?? "–"} ${s.converged === false ? '<span class="error">not converged</span>' : ""}`)}
@@ -186,7 +186,7 @@ export function renameCalibration(cal, after) {
 }
 
 // What the calibration and result pages remember while the workbench is open.
-export const view = { raw: "none", deleted: false, minError: null, colourBy: "group" };
+export const view = { raw: "none", deleted: false, minError: null, colourBy: "group", compute: {} };
 
 export function coefficientTable(s) {
   const f = (x) => fmt(x, 4);

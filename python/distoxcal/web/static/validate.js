@@ -19,7 +19,7 @@ export async function validatePage(params) {
     const out = main.querySelector("#validation");
     const stat = (label, s) => `<tr><td>${label}</td><td class="num">${fmt(s.mean_deg, 3, "°")}</td><td class="num">${fmt(s.stddev_deg, 3, "°")}</td><td class="num">${fmt(s.max_deg, 3, "°")}</td><td class="num">${s.values_deg.length}</td></tr>`;
     out.innerHTML = `<div class="grid">${col(r.a)}${col(r.b)}</div>
-      <section class="panel" id="validation-result">${val.available ? `<h2>Validation of ${esc(r.b.name)} against ${esc(r.a.name)}</h2>
+      <section class="panel" id="validation-result">${val.available ? `<h2 id="validation-title">Validation of ${esc(r.a.name)} against ${esc(r.b.name)}</h2>
         <table><tr><th></th><th class="num">mean</th><th class="num">stddev</th><th class="num">max</th><th class="num">shots</th></tr>
         ${stat(`accuracy of ${esc(r.b.name)} on the shots of ${esc(r.a.name)}`, val.b_on_a)}${stat(`accuracy of ${esc(r.a.name)} on the shots of ${esc(r.b.name)}`, val.a_on_b)}
         ${stat("direction difference over both", val.difference)}</table>
