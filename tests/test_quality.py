@@ -237,5 +237,5 @@ def test_report_html_and_pdf(tmp_path: Path) -> None:
     data = pdf.read_bytes()
     import re
 
-    # summary, histogram, two coverage pages, and the shot table (45 shots a page)
-    assert data[:5] == b"%PDF-" and len(re.findall(rb"/Type\s*/Page(?!s)", data)) == 6
+    # the summary, the figures (histogram and both coverages), the shot table (45 shots a page)
+    assert data[:5] == b"%PDF-" and len(re.findall(rb"/Type\s*/Page(?!s)", data)) == 4

@@ -8,6 +8,7 @@ import base64
 import datetime as _dt
 import html
 import os
+import textwrap
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -80,6 +81,9 @@ def _rows(d: ReportData) -> list[list[str]]:
     return out
 
 
+A4 = (8.27, 11.69)
+"""An A4 page in inches, every page of the PDF."""
+
 HEADER = ["#", "group", "error°", "azimuth°", "clino°", "roll°", "|G|", "|M|", "G-M°", "flags"]
 
 
@@ -99,8 +103,8 @@ def _summary(d: ReportData) -> list[tuple[str, str]]:
     rows += [
         ("algorithm", r.algorithm + (f" ({r.choice})" if r.choice else "")),
         ("groups", f"{r.policy}; sensor set {r.sensor_set}"),
-        ("settings", f"eps {r.eps:g}, max iterations {r.max_iterations}"
-                     + "".join(f", {k} {v}" for k, v in r.settings.items())),
+        ("settings", f"exit error {r.eps:g}, at most {r.max_iterations} iterations"
+                     + "".join(f", {_setting_words(k, v)}" for k, v in r.settings.items())),
         ("iterations", f"{r.iterations} ({r.message})"),
         ("average error (TopoDroid)", f"{f(fig.delta_deg)}° ± {f(fig.delta_stddev_deg)}°, "
                                       f"max {fig.max_error_deg:.3f}°"),
@@ -122,6 +126,23 @@ def _summary(d: ReportData) -> list[tuple[str, str]]:
         rows.append(("outliers", ", ".join(str(i + 1) for i in ml.outliers) or "none"))
     rows.append(("coefficient block", r.coefficients.block.hex()))
     return rows
+
+
+def _setting_words(key: str, value: Any) -> str:
+    """An algorithm's setting in a caver's words ("nonlinear False" is a program's)."""
+    if key == "nonlinear":
+        return "the quadratic G term fitted" if value else "no quadratic G term"
+    if key == "loss":
+        return f"robust fit ({value} loss)"
+    if key == "f_scale":
+        return f"shots beyond {value:g} times the noise weigh less"
+    if key == "outlier_threshold":
+        return f"a shot is an outlier beyond {value:g} times the noise squared"
+    if key == "beta":
+        return f"G·M weight {value:g}"
+    if key == "gamma":
+        return f"group weight {value:g}"
+    return f"{key.replace('_', ' ')} {value}"
 
 
 def _coefficients(r: CalibrationResult) -> list[list[str]]:
@@ -193,18 +214,21 @@ table.shots td:last-child {{ text-align: left; color: #a40000; }}
 def _pdf(d: ReportData, path: Path) -> None:
     from matplotlib.backends.backend_pdf import PdfPages
 
-    from distoxcal.report.plots import _plt, coverage_figure, histogram_figure
+    from distoxcal.report.plots import _plt, draw_coverage, draw_histogram
 
     plt = _plt()
     with PdfPages(path) as pdf:
-        fig = plt.figure(figsize=(8.27, 11.69))
+        fig = plt.figure(figsize=A4)
         fig.text(0.07, 0.95, d.title, fontsize=18, weight="bold")
         y = 0.91
         for k, v in _summary(d):
-            fig.text(0.07, y, k, fontsize=9, weight="bold")
-            wrapped = [v[i:i + 52] for i in range(0, len(v), 52)] or [""]
-            for part in wrapped:
-                fig.text(0.40, y, part, fontsize=9, family="monospace")
+            # at spaces, never inside a word ("firm ware", "rol l"); a hex block has none
+            keys, values = textwrap.wrap(k, 30) or [""], textwrap.wrap(v, 52) or [""]
+            for n in range(max(len(keys), len(values))):
+                if n < len(keys):
+                    fig.text(0.07, y, keys[n], fontsize=9, weight="bold")
+                if n < len(values):
+                    fig.text(0.40, y, values[n], fontsize=9, family="monospace")
                 y -= 0.022
         y -= 0.02
         fig.text(0.07, y, "Coefficients (b, then the matrix row)", fontsize=11, weight="bold")
@@ -213,14 +237,22 @@ def _pdf(d: ReportData, path: Path) -> None:
             fig.text(0.07, y, "  ".join(f"{c:>8}" for c in row), fontsize=9, family="monospace")
         pdf.savefig(fig)
         plt.close(fig)
-        for f in (histogram_figure(d.result), coverage_figure(d.coverage),
-                  coverage_figure(d.coverage, calibrated=True)):
-            pdf.savefig(f)
-            plt.close(f)
+        # the figures on one A4 page, as every other page: the histogram, then both coverages
+        fig = plt.figure(figsize=A4)
+        grid = fig.add_gridspec(3, 2, left=0.1, right=0.92, top=0.95, bottom=0.05,
+                                hspace=0.6, wspace=0.1)
+        draw_histogram(fig.add_subplot(grid[0, :]), d.result)
+        for at, calibrated in ((1, False), (2, True)):
+            axes = [fig.add_subplot(grid[at, k]) for k in (0, 1)]
+            title = draw_coverage(axes, d.coverage, calibrated=calibrated)
+            axes[0].annotate(title, (1.05, 1.2), xycoords="axes fraction", ha="center",
+                             fontsize=11)
+        pdf.savefig(fig)
+        plt.close(fig)
         rows = _rows(d)
         per_page = 45
         for start in range(0, len(rows), per_page):
-            fig = plt.figure(figsize=(8.27, 11.69))
+            fig = plt.figure(figsize=A4)
             ax = fig.add_axes((0.03, 0.03, 0.94, 0.94))
             ax.set_axis_off()
             widths = [0.05, 0.06, 0.07, 0.08, 0.07, 0.07, 0.08, 0.08, 0.07, 0.27]
