@@ -24,7 +24,7 @@ def test_text_output(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["calibrate", A, "--groups", "four", "--algorithm", "linear"]) == 0
     out = capsys.readouterr().out
     assert "Gx   0.0996   1.7192   0.0014  -0.0139" in out
-    assert "Average error: 0.4245° (BH delta 0.759)" in out
+    assert "Average error: 0.4245° (Heeb's delta 0.759)" in out
     assert "Iterations: 37 (converged)" in out
     assert "5709086e17001dff82fe4100" in out
     assert "Error histogram" in out

@@ -41,7 +41,7 @@ def coefficients_text(r: CalibrationResult) -> str:
     lines += [
         "",
         f"Algorithm: {r.algorithm}, groups {r.policy}, sensor set {r.sensor_set}",
-        f"Average error: {num(f.delta_deg)}° (BH delta {f.delta_bh:.3f})",
+        f"Average error: {num(f.delta_deg)}° (Heeb's delta {f.delta_bh:.3f})",
         f"Error stddev: {num(f.delta_stddev_deg)}°",
         f"Max. error: {f.max_error_deg:.4f}°",
         f"Iterations: {r.iterations} ({r.message})",

@@ -112,8 +112,9 @@ class Verdict:
                 "bad": "Verdict: BAD - do not write this calibration to the instrument"}
         lines = [head[self.level]]
         if self.design_ratio is not None:
-            lines.append(f"  the shots' design leaves {self.design_ratio:.2f} x the uncertainty "
-                         "of the standard 14 directions x 4 rolls")
+            lines.append(f"  the directions shot leave the calibration {self.design_ratio:.2f} "
+                         "times as uncertain as the standard 56 shots (14 directions at 4 "
+                         "rolls) would")
         for r in self.reasons:
             lines += textwrap.wrap(f"{r.code} ({r.level}): {r.text}", width=98,
                                    initial_indent="  ", subsequent_indent="    ",

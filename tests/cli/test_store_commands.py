@@ -126,7 +126,7 @@ def test_import_compute_show(db: str, capsys: pytest.CaptureFixture[str]) -> Non
     assert d["coeff_hex"][:16] == ref["coeff_hex"][:16]
     assert d["result"]["sets"][0]["iterations"] == 37
     code, out, _ = run(capsys, db, "calib", "show", "jan")
-    assert "Average error: 0.4245° (BH delta 0.759)" in out and "Error histogram" in out
+    assert "Average error: 0.4245° (Heeb's delta 0.759)" in out and "Error histogram" in out
     first = d["result"]["id"]
     js(capsys, db, "calib", "compute", "jan", "--algorithm", "nonlinear", "--eps", "1e-5")
     rs = js(capsys, db, "calib", "results", "jan")["results"]

@@ -20,7 +20,11 @@ def register(sub: Any) -> None:
     """Add the command to the parser."""
     p = sub.add_parser("calibrate", help="compute a calibration from a file of shots",
                        description="Compute a calibration from a file of calibration shots.")
-    p.add_argument("file", metavar="FILE", help="calibration shots (simple CSV, TopoDroid CSV)")
+    p.add_argument("file", metavar="FILE",
+                   help="calibration shots in any format distoxcal reads, found from the "
+                        f"content ({', '.join(FORMATS)}; --format names one); TopoDroid's "
+                        "device10.sqlite goes into the store with distoxcal "
+                        "import-topodroid")
     p.add_argument("--format", choices=list(FORMATS), help="file format (default: guessed)")
     p.add_argument("--algorithm", choices=ALGORITHMS, default="auto",
                    help="auto (default: chosen by cross-validated error and what the instrument "
@@ -171,7 +175,8 @@ def run(args: argparse.Namespace) -> int:
         if second is not None and difference is not None:
             print("\nSensor set 2:")
             print(coefficients_text(second))
-            print(f"Dir. diff. {difference['mean_deg']:.3f} ± {difference['stddev_deg']:.3f}° "
+            print("Direction difference of the two sensor sets: "
+                  f"{difference['mean_deg']:.3f} ± {difference['stddev_deg']:.3f}° "
                   f"(max {difference['max_deg']:.3f}°)")
         if expected is not None:
             print(expected.describe(r.figures.dip_deg))

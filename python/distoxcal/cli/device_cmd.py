@@ -734,8 +734,8 @@ def run_simulate(args: argparse.Namespace) -> int:
     server = PtyServer(sim, path=args.path).start()
     print(server.path, flush=True)
     sys.stderr.write(f"serving a simulated {sim.family.title} (firmware {sim.firmware}) with "
-                     f"{sim.pending} packet(s) waiting; use --port {server.path} --family "
-                     f"{args.family}; Ctrl-C stops\n")
+                     f"{sim.pending} shot(s) in its memory to download; use --port "
+                     f"{server.path} --family {args.family}; Ctrl-C stops\n")
     sys.stderr.flush()
     end = None if args.duration is None else time.monotonic() + args.duration
     try:

@@ -42,7 +42,7 @@ def stored_text(sets: Sequence[Any], figures: Mapping[str, Any]) -> str:
     it = figures.get("iterations")
     lines += [
         f"Average error: {_num(figures.get('delta_deg'))}° "
-        f"(BH delta {_num(figures.get('delta_bh'), '{:.3f}')})",
+        f"(Heeb's delta {_num(figures.get('delta_bh'), '{:.3f}')})",
         f"Error stddev: {_num(figures.get('delta_stddev_deg'))}°",
         f"Max. error: {_num(figures.get('max_error_deg'))}°",
         f"Iterations: {'n/a' if it is None else it}",
