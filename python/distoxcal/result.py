@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from distoxcal import _core
 from distoxcal.coefficients import NAMES, Coefficients
 from distoxcal.errors import ParseError
 from distoxcal.verdict import Verdict
@@ -35,6 +36,20 @@ FORMAT_VERSION = 1
 """Version of the dict and JSON form written by :meth:`CalibrationResult.to_dict`."""
 
 _SPREAD = ("mean_deg", "rms_deg", "max_deg")
+
+
+BOUND_LIMIT_DEG = 90.0
+"""A Cramér-Rao bound over this many degrees (or not finite) says nothing: no direction can be
+more than 180 degrees wrong, and an RMS of 90 is the error of a direction drawn at random. Such
+a bound is kept as NaN and shown as "not determined"."""
+
+
+def _bound_figure(x: Any) -> float | None:
+    """A bound figure as kept: None where not computed, NaN where not determined."""
+    if x is None:
+        return None
+    f = float(x)
+    return f if math.isfinite(f) and abs(f) <= BOUND_LIMIT_DEG else math.nan
 
 
 def _opt_float(x: Any) -> float | None:
@@ -62,6 +77,11 @@ def _ro(a: npt.ArrayLike, dtype: Any = np.float64) -> np.ndarray:
 
 def _spread(d: Mapping[str, Any]) -> Mapping[str, float]:
     return MappingProxyType({k: float(d[k]) for k in _SPREAD})
+
+
+def _spread_of(s: _core.Spread) -> Mapping[str, float]:
+    return MappingProxyType({"mean_deg": s.mean_deg, "rms_deg": s.rms_deg,
+                             "max_deg": s.max_deg})
 
 
 @dataclass(frozen=True, eq=False)
@@ -108,7 +128,8 @@ class CrossValidation(Mapping[str, float]):
 class MlExtras:
     """What the maximum-likelihood fit adds: ``outliers`` (0-based shot indices), ``weights``
     (per shot, NaN outside the fit), the Cramér-Rao bound ``bound_rms_deg`` and
-    ``bound_max_deg`` (None when not computed) and the noise ``sigma_g``, ``sigma_m`` (counts)."""
+    ``bound_max_deg`` (None when not computed, NaN when not determined: see
+    :data:`BOUND_LIMIT_DEG`) and the noise ``sigma_g``, ``sigma_m`` (counts)."""
 
     outliers: tuple[int, ...]
     weights: np.ndarray
@@ -116,6 +137,14 @@ class MlExtras:
     bound_max_deg: float | None
     sigma_g: float | None
     sigma_m: float | None
+
+    @property
+    def bound_determined(self) -> bool | None:
+        """Whether the bound says something (None: not computed)."""
+        if self.bound_rms_deg is None:
+            return None
+        return all(x is not None and math.isfinite(x)
+                   for x in (self.bound_rms_deg, self.bound_max_deg))
 
 
 @dataclass(frozen=True)
@@ -179,42 +208,37 @@ class CalibrationResult:
 
     @classmethod
     def _from_engine(
-        cls, d: Mapping[str, Any], *, algorithm: str, policy: str, groups: np.ndarray,
+        cls, d: _core.Fit, *, algorithm: str, policy: str, groups: np.ndarray,
         sensor_set: int, settings: Mapping[str, Any], warnings: tuple[str, ...] = (),
-        judge: Callable[[CalibrationResult], Verdict] | None = None,
+        judge: Callable[[CalibrationResult], Verdict] | None = None, crossval: bool = True,
+        choice: str | None = None, candidates: Mapping[str, Any] | None = None,
     ) -> CalibrationResult:
-        """Build from the dict of ``_core.fit`` (internal); ``judge`` gives the verdict, called
-        the first time it is read."""
-        errors = np.asarray(d["shot_errors_deg"])
+        """Build from the engine's fit (internal); ``judge`` gives the verdict, called the
+        first time it is read; ``crossval`` False leaves the fit's cross-validation out."""
+        errors = d.shot_errors_deg
         errors.setflags(write=False)
         ml = None
-        if "weights" in d:
-            w = np.asarray(d["weights"])
+        if (e := d.ml) is not None:
+            w = e.weights
             w.setflags(write=False)
-            ml = MlExtras(outliers=tuple(int(i) for i in d["outliers"]), weights=w,
-                          bound_rms_deg=d.get("bound_rms_deg"),
-                          bound_max_deg=d.get("bound_max_deg"),
-                          sigma_g=d.get("sigma_g"), sigma_m=d.get("sigma_m"))
-        mn = MinExtras(d["objective"], d["gradient_max"]) if "objective" in d else None
+            ml = MlExtras(tuple(e.outliers), w, _bound_figure(e.bound_rms_deg),
+                          _bound_figure(e.bound_max_deg), e.sigma_g, e.sigma_m)
+        mn = None if (m := d.min) is None else MinExtras(m.objective, m.gradient_max)
         cv = None
-        if "logo" in d:
-            cv = CrossValidation(logo=_spread(d["logo"]), in_sample=_spread(d["in_sample"]))
-        for k in ("saturated", "g_zero"):
-            d[k].setflags(write=False)
+        if crossval and (logo := d.logo) is not None and (ins := d.in_sample) is not None:
+            cv = CrossValidation(logo=_spread_of(logo), in_sample=_spread_of(ins))
+        saturated, g_zero = d.saturated, d.g_zero
+        saturated.setflags(write=False)
+        g_zero.setflags(write=False)
         return cls(
             algorithm=algorithm, policy=policy, groups=groups, sensor_set=sensor_set,
-            iterations=int(d["iterations"]), converged=bool(d["converged"]),
-            message=str(d["message"]), eps=float(d["eps"]),
-            max_iterations=int(d["max_iterations"]),
-            coefficients=Coefficients.from_vector(d["coefficients"]),
-            figures=Figures(delta_deg=d["delta_deg"], delta_stddev_deg=d["delta_stddev_deg"],
-                            max_error_deg=d["max_error_deg"], delta_bh=d["delta_bh"],
-                            dip_deg=d["dip_deg"], roll_diff_deg=d["roll_diff_deg"],
-                            roll_diff_topodroid_deg=d["roll_diff_topodroid_deg"],
-                            shot_errors_deg=errors),
-            saturated=d["saturated"], g_zero=d["g_zero"],
-            settings=MappingProxyType(dict(settings)), crossval=cv, ml=ml, min=mn,
-            choice=d.get("choice"), candidates=d.get("candidates"),
+            iterations=d.iterations, converged=d.converged, message=d.message, eps=d.eps,
+            max_iterations=d.max_iterations,
+            coefficients=Coefficients.from_vector(d.coefficients),
+            figures=Figures(d.delta_deg, d.delta_stddev_deg, d.max_error_deg, d.delta_bh,
+                            d.dip_deg, d.roll_diff_deg, d.roll_diff_topodroid_deg, errors),
+            saturated=saturated, g_zero=g_zero, settings=MappingProxyType(dict(settings)),
+            crossval=cv, ml=ml, min=mn, choice=choice, candidates=candidates,
             warnings=tuple(warnings), _judge=judge,
         )
 
@@ -235,6 +259,36 @@ class CalibrationResult:
     def with_warnings(self, *more: str) -> CalibrationResult:
         """The same result with more warnings (and the same verdict, judged when asked)."""
         return dataclasses.replace(self, warnings=(*self.warnings, *more))
+
+    def options(self) -> dict[str, Any]:
+        """The options of :func:`distoxcal.calibrate` this result was computed with, so that
+        ``calibrate(shots, **result.options())`` computes it again from the same shots: the
+        algorithm (the one ``auto`` chose), the groups as the array it fitted, ``eps`` and
+        ``max_iterations`` as the engine ran them, the sensor set, the algorithm's own settings
+        (``nonlinear``, ``loss``, ``f_scale``, ``outlier_threshold`` of ml; ``beta``, ``gamma``
+        of min) and the axis maps and site it was computed with.
+
+        Examples
+        --------
+        >>> import distoxcal
+        >>> shots = distoxcal.load("tests/data/real/distox2-a.csv")
+        >>> r = distoxcal.calibrate(shots, algorithm="ml", loss="huber", groups="four")
+        >>> again = distoxcal.calibrate(shots, **r.options())
+        >>> again.coefficients.block == r.coefficients.block, r.options()["loss"]
+        (True, 'huber')
+
+        """
+        s = self.settings
+        out: dict[str, Any] = {"algorithm": self.algorithm, "groups": np.asarray(self.groups),
+                               "eps": self.eps, "max_iterations": self.max_iterations,
+                               "sensor_set": self.sensor_set}
+        if self.algorithm == "ml":
+            out["nonlinear"] = bool(s.get("nonlinear", False))
+            out.update({k: s[k] for k in ("loss", "f_scale", "outlier_threshold") if k in s})
+        elif self.algorithm == "min":
+            out.update({k: s[k] for k in ("beta", "gamma") if k in s})
+        out.update({k: s[k] for k in ("axes", "axes2", "site", "date") if k in s})
+        return out
 
     # -- status, scipy style ------------------------------------------------------------------
     @property
@@ -307,6 +361,7 @@ class CalibrationResult:
                                                         for i in ml.outliers],
             "bound_rms_deg": None if ml is None else _opt_float(ml.bound_rms_deg),
             "bound_max_deg": None if ml is None else _opt_float(ml.bound_max_deg),
+            "bound_determined": None if ml is None else ml.bound_determined,
             "sigma_g": None if ml is None else _opt_float(ml.sigma_g),
             "sigma_m": None if ml is None else _opt_float(ml.sigma_m),
             "objective": None if self.min is None else _opt_float(self.min.objective),
@@ -345,8 +400,10 @@ class CalibrationResult:
                 ml = MlExtras(
                     outliers=tuple(int(i) for i in d["outliers"]),
                     weights=_ro([np.nan if w is None else w for w in d.get("weights") or []]),
-                    bound_rms_deg=_opt_float(d.get("bound_rms_deg")),
-                    bound_max_deg=_opt_float(d.get("bound_max_deg")),
+                    bound_rms_deg=math.nan if d.get("bound_determined") is False
+                    else _opt_float(d.get("bound_rms_deg")),
+                    bound_max_deg=math.nan if d.get("bound_determined") is False
+                    else _opt_float(d.get("bound_max_deg")),
                     sigma_g=_opt_float(d.get("sigma_g")), sigma_m=_opt_float(d.get("sigma_m")))
             mn = None
             if d.get("objective") is not None:

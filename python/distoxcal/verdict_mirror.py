@@ -21,7 +21,7 @@ if TYPE_CHECKING:
     from distoxcal.shots import Shots
 
 __all__ = ["ANGLE_LIMIT", "BAD_ROTATION_DEG", "MIRROR_LIMIT", "angle_consistency", "axis_fixes",
-           "frame_rotation_deg", "turn_agreement"]
+           "frame_rotation_deg", "mirrored_raw", "turn_agreement"]
 
 MIRROR_LIMIT = 0.0
 """Agreement of the senses in which G and M turn within roll groups below which the frames are
@@ -108,6 +108,18 @@ def angle_consistency(raw: np.ndarray) -> float | None:
     return spread / best if best > 0 else None
 
 
+def mirrored_raw(raw: np.ndarray, groups: np.ndarray) -> bool:
+    """Whether the raw shots alone say the frames are mirrored (:func:`turn_agreement` below
+    :data:`MIRROR_LIMIT` or :func:`angle_consistency` above :data:`ANGLE_LIMIT`)."""
+    if not np.all(np.isfinite(raw)):
+        return False
+    agree = turn_agreement(raw, groups)
+    if agree is not None and agree < MIRROR_LIMIT:
+        return True
+    steady = angle_consistency(raw[np.asarray(groups) > 0])
+    return steady is not None and steady > ANGLE_LIMIT
+
+
 def frame_rotation_deg(a_g: np.ndarray, a_m: np.ndarray) -> tuple[float, float]:
     """The angle (degrees) by which a fit turns the G frame against the M frame, and the sign of
     the determinant of that turn (-1: the frames are mirrored)."""
@@ -161,10 +173,10 @@ def axis_fixes(shots: Shots, groups: np.ndarray) -> list[str]:
                           bound=False)
         except Exception:
             continue
-        c = Coefficients.from_vector(d["coefficients"])
+        c = Coefficients.from_vector(d.coefficients)
         if not np.all(np.isfinite(c.vector)):
             continue
         angle, det = frame_rotation_deg(c.aG, c.aM)
         if det > 0 and angle < 45.0:
-            found.append((float(d["delta_deg"] or 0.0), _axes_text(perm, signs)))
+            found.append((float(d.delta_deg or 0.0), _axes_text(perm, signs)))
     return [t for _, t in sorted(found)]

@@ -181,7 +181,8 @@ def test_deleted_shots_are_left_out_and_said(tmp_path: Path) -> None:
     a = load(CAL / "ab.json")
     a = a.replace(status=[1] + [0] * 23)
     text, notes = distoxcal.io.dumps(a, "sap5-cal")
-    assert notes == ("1 deleted shots left out: SAP5's .cal cannot mark them",)
+    assert notes[0] == "1 deleted shots left out: SAP5's .cal cannot mark them"
+    assert "cannot carry the groups: read back, its 23 shots come" in notes[1]
     b = sap.read_cal("x.cal", text)
     assert len(b) == 23 and b.warnings  # 23 shots are not SAP's layout
 
@@ -266,3 +267,14 @@ def test_sap5_devices_agree_on_the_dip() -> None:
     r = distoxcal.calibrate(load(NPZ / "pu.npz"), algorithm="linear", crossval=False)
     assert r.figures.dip_deg == pytest.approx(float(np.mean(dips)), abs=0.3)
     assert 66 < np.mean(dips) < 67.5
+
+
+@pytest.mark.parametrize("name", ["sap6-crlf.json", "sap6-tabs.json"])
+def test_sap6_with_crlf_or_tabs_is_recognised(name: str) -> None:
+    """IB.json pretty-printed with CRLF line ends or tab indents (issue 21 item 10) is SAP6's
+    JSON without --format, the same shots as the file itself."""
+    from ..conftest import DATA
+
+    s = load(DATA / "repro" / name)
+    assert s.warnings and "no " in s.warnings[0] and ".cfg beside the file" in s.warnings[0]
+    np.testing.assert_array_equal(s.raw, load(SAP6 / "IB.json").raw)

@@ -15,11 +15,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
-from distoxcal.errors import OptionError, ParseError, UnknownFormatError
+import numpy as np
+
+from distoxcal.errors import DistoxcalError, OptionError, ParseError, UnknownFormatError
 from distoxcal.io import pockettopo, sap, sexytopo, simple_csv, topodroid_csv, topolinux
+from distoxcal.io._fields import MAX_FILE
 from distoxcal.shots import Shots
 
-__all__ = ["FORMATS", "Format", "Source", "dumps", "format_for", "load", "save", "writable"]
+__all__ = ["FORMATS", "MAX_FILE", "Format", "Source", "dumps", "format_for", "load", "save",
+           "too_large", "writable"]
 
 
 @dataclass(frozen=True)
@@ -83,23 +87,43 @@ FORMATS: dict[str, Format] = {
 """Formats by name, in the order :func:`load` tries them."""
 
 
+SQLITE_MAGIC = b"SQLite format 3\x00"
+"""How a SQLite database (TopoDroid's device10.sqlite) begins."""
+
 Source = str | os.PathLike[str] | bytes | bytearray | memoryview | IO[bytes] | IO[str]
 """What :func:`load` reads: a path, bytes, or a file open in binary or text mode."""
 
 
+def too_large(size: int, path: str) -> ParseError:
+    """The refusal of a file of ``size`` bytes, over :data:`MAX_FILE`."""
+    return ParseError(f"the file has {size} bytes: at most {MAX_FILE} ({MAX_FILE >> 20} MB) are "
+                      "read, and no calibration file is that large", path=path, value=size)
+
+
 def _bytes(source: Source, name: str | None) -> tuple[bytes | str, str, str | None]:
-    """The content, the name for messages, and the real path (None unless a path was given)."""
+    """The content, the name for messages, and the real path (None unless a path was given);
+    at most :data:`MAX_FILE` bytes, checked before the content is read."""
     if isinstance(source, (str, os.PathLike)):
         p = os.fspath(source)
         with open(p, "rb") as f:
-            return f.read(), name or p, p
+            size = os.fstat(f.fileno()).st_size
+            if size > MAX_FILE:
+                raise too_large(size, name or p)
+            raw = f.read(MAX_FILE + 1)
+        if len(raw) > MAX_FILE:  # a file that grew, or a device
+            raise too_large(len(raw), name or p)
+        return raw, name or p, p
     if isinstance(source, (bytes, bytearray, memoryview)):
+        if len(source) > MAX_FILE:
+            raise too_large(len(source), name or "<bytes>")
         return bytes(source), name or "<bytes>", None
     if hasattr(source, "read"):
-        data = source.read()
+        data = source.read(MAX_FILE + 1)
         own = getattr(source, "name", None)
         label = name or (own if isinstance(own, str) else "<file>")
         if isinstance(data, (str, bytes)):
+            if len(data) > MAX_FILE:
+                raise too_large(len(data), label)
             return data, label, None
     raise OptionError("source", type(source).__name__,
                       "a path, bytes, or a file open for reading")
@@ -182,6 +206,11 @@ def load(source: Source, *, name: str | None = None, format: str | None = None) 
         shots = f.read(label, content, folder) if f.beside else f.read(label, content)
         return shots if shots.source == label else shots.replace(source=label)
     if not_text is not None:
+        if isinstance(data, bytes) and data.startswith(SQLITE_MAGIC):
+            raise ParseError("a SQLite database, not a calibration file: TopoDroid's device "
+                             "database (device10.sqlite) is read whole by `distoxcal "
+                             "import-topodroid FILE` (Store.import_topodroid in Python)",
+                             path=label) from None
         raise not_text
     raise UnknownFormatError(label, [f.name for f in candidates])
 
@@ -233,7 +262,45 @@ def dumps(shots: Shots, format: str, **options: Any) -> tuple[str, tuple[str, ..
     writer = FORMATS[format].write
     assert writer is not None
     text = writer(shots, notes=notes, **options)
+    notes += _lost(shots, text, format)
     return text, tuple(notes)
+
+
+def _lost(shots: Shots, text: str, format: str) -> list[str]:
+    """What a calibration's file in ``format`` cannot carry that its fit needs, found by reading
+    the text back: the groups (SAP's files keep only SAP's layout, PocketTopo's only runs of
+    shots) and the second sensor set. Each is said, so that an export that would not read back
+    to the same fit is never silent."""
+    what = FORMATS[format].description
+    data = text.encode("utf-8")
+    if len(data) > MAX_FILE:
+        return [f"the file has {len(data)} bytes: over the {MAX_FILE >> 20} MB that distoxcal "
+                "reads, it cannot be imported again"]
+    try:
+        back = FORMATS[format].read("export", text, None) if FORMATS[format].beside \
+            else FORMATS[format].read("export", text)
+    except DistoxcalError as e:
+        return [f"the file does not read back ({e})"]
+    out = []
+    if shots.raw2 is not None and back.raw2 is None:
+        out.append(f"{what} holds one sensor set: the second set is lost")
+    kept, kept_back = shots.groups[shots.status == 0], back.groups[back.status == 0]
+    if len(kept) == len(kept_back):
+        a, b = np.maximum(kept, 0), np.maximum(kept_back, 0)  # group <= 0: no group
+        fours = np.arange(len(b)) // 4 + 1  # calibrate's default for shots without groups
+        a, b = (a if a.any() else fours), (b if b.any() else fours)
+        pairs = set(zip(a.tolist(), b.tolist(), strict=True))
+        if bool(np.any((a == 0) != (b == 0))) or len(pairs) != len(set(a.tolist())) \
+                or len(pairs) != len(set(b.tolist())):
+            how = "without groups (calibrated in fours, in order)" if not kept_back.any() \
+                else "grouped otherwise"
+            why = (" (SAP's files hold groups only as SAP's layout: 8 single shots, then runs "
+                   "of 8 rolls)" if "layout_groups" in FORMATS[format].carries else
+                   " (PocketTopo's file holds a group as a run of shots)"
+                   if "group_runs" in FORMATS[format].carries else "")
+            out.append(f"{what} cannot carry the groups: read back, its {len(b)} shots come "
+                       f"{how}{why}, and its fit is not the calibration's")
+    return out
 
 
 def save(shots: Shots, path: str | os.PathLike[str], format: str | None = None,

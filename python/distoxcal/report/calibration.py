@@ -19,6 +19,7 @@ import numpy as np
 from distoxcal.coverage import CoverageReport, coverage
 from distoxcal.result import CalibrationResult
 from distoxcal.shots import Shots
+from distoxcal.summary import NOT_DETERMINED
 from distoxcal.validation import Diagnostics, diagnostics
 
 __all__ = ["ReportData", "report_data", "write_report"]
@@ -46,13 +47,7 @@ def report_data(shots: Shots, result: CalibrationResult, *, title: str | None = 
         from distoxcal.calibrate import cross_validate
         from distoxcal.result import CrossValidation
 
-        opts: dict[str, Any] = {"algorithm": result.algorithm, "groups": result.groups,
-                                "sensor_set": result.sensor_set, "eps": result.eps,
-                                "max_iterations": result.max_iterations}
-        for k in ("nonlinear", "loss", "f_scale", "beta", "gamma"):
-            if k in result.settings and (k != "nonlinear" or result.algorithm == "ml"):
-                opts[k] = result.settings[k]
-        cv = cross_validate(shots, **opts)
+        cv = cross_validate(shots, **result.options())
         if cv["crossval"] is not None:  # None where it cannot run (too few groups)
             result = dataclasses.replace(result, crossval=CrossValidation(
                 logo=cv["crossval"], in_sample=cv["in_sample"]))
@@ -119,9 +114,11 @@ def _summary(d: ReportData) -> list[tuple[str, str]]:
                      f"%, G {d.coverage.g:.1f}%, M {d.coverage.m:.1f}%, roll "
                      f"{d.coverage.roll:.1f}%"),
     ]
-    if ml is not None and ml.bound_rms_deg is not None:
+    if ml is not None and ml.bound_determined:
         rows.append(("uncertainty (Cramér-Rao bound)",
                      f"RMS {ml.bound_rms_deg:.3f}°, worst {f(ml.bound_max_deg)}°"))
+    elif ml is not None and ml.bound_determined is False:
+        rows.append(("uncertainty (Cramér-Rao bound)", NOT_DETERMINED))
     if ml is not None:
         rows.append(("outliers", ", ".join(str(i + 1) for i in ml.outliers) or "none"))
     rows.append(("coefficient block", r.coefficients.block.hex()))
@@ -214,10 +211,10 @@ table.shots td:last-child {{ text-align: left; color: #a40000; }}
 def _pdf(d: ReportData, path: Path) -> None:
     from matplotlib.backends.backend_pdf import PdfPages
 
-    from distoxcal.report.plots import _plt, draw_coverage, draw_histogram
+    from distoxcal.report.plots import _plt, draw_coverage, draw_histogram, plain_text
 
     plt = _plt()
-    with PdfPages(path) as pdf:
+    with plain_text(), PdfPages(path) as pdf:
         fig = plt.figure(figsize=A4)
         fig.text(0.07, 0.95, d.title, fontsize=18, weight="bold")
         y = 0.91
