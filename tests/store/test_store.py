@@ -109,7 +109,7 @@ def test_import_keeps_every_shot_and_reads_back(st: Store) -> None:
     s = distoxcal.load(DATA / "formats/topodroid-export.csv")
     cal = st.import_shots(s)
     assert (cal.name, cal.instrument, cal.n_shots, cal.n_deleted) == ("DX2A", "X310-1", 56, 1)
-    # TopoDroid's "2026.11.20", as the ISO date every other calibration has (issue 26, 3)
+    # TopoDroid writes 2026.11.20: the store keeps the day as ISO (issue 21 item 11)
     assert cal.date == "2026-11-20" and cal.comment == "written from the format description"
     assert cal.algorithm == "linear"
     t = st.shots("dx2a")
@@ -122,7 +122,8 @@ def test_import_keeps_every_shot_and_reads_back(st: Store) -> None:
 
 def test_import_two_sensor_sets(st: Store) -> None:
     s = distoxcal.load(DATA / "synthetic/two-sensors/calib.csv")
-    cal = st.import_shots(s, name="cw", instrument="cavway")  # the instrument is made
+    # the instrument is made
+    cal = st.import_shots(s, name="cw", instrument="cavway", create_instrument=True)
     assert cal.sensors == 2 and st.instrument("cavway").family == "cavway"
     t = st.shots(cal)
     assert t.shots.raw2 is not None and s.raw2 is not None
@@ -136,7 +137,9 @@ def test_append_continues_the_numbers(st: Store) -> None:
     st.import_shots(s, name="jan", instrument="X310-1")
     with pytest.raises(DuplicateNameError):
         st.import_shots(s, name="jan", instrument="X310-1")
-    cal = st.import_shots(s, name="JAN", instrument="X310-1", append=True)
+    with pytest.raises(OptionError, match="all 56 are in it"):  # the same file twice
+        st.import_shots(s, name="JAN", instrument="X310-1", append=True)
+    cal = st.import_shots(s, name="JAN", instrument="X310-1", append=True, force=True)
     assert cal.n_shots == 112
     assert st.shots(cal).seq.tolist() == list(range(1, 113))
 
@@ -222,7 +225,7 @@ def test_results_reopen_equal_and_in_order(st: Store) -> None:
 
 def test_two_sensor_compute_stores_a_104_byte_block(st: Store) -> None:
     st.import_shots(distoxcal.load(DATA / "synthetic/two-sensors/calib.csv"), name="cw",
-                    instrument="cavway")
+                    instrument="cavway", create_instrument=True)
     both = st.compute("cw")
     assert len(both.block) == 104 and both.sensor_set is None  # type: ignore[arg-type]
     for k, r in enumerate(both.results, start=1):

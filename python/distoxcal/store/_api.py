@@ -13,8 +13,9 @@ import numpy as np
 from distoxcal import grouping
 from distoxcal import instruments as registry
 from distoxcal.calibrate import ALGORITHMS, POLICIES, calibrate
-from distoxcal.errors import OptionError
+from distoxcal.errors import OptionError, ParseError
 from distoxcal.io import topodroid_db
+from distoxcal.io._fields import short
 from distoxcal.shots import DELETED, NORMAL, Shots
 from distoxcal.store import _backups as backups
 from distoxcal.store import _calibrations as calibrations
@@ -30,6 +31,7 @@ from distoxcal.store._errors import NotFoundError, StoreInputError
 from distoxcal.store._instruments import Instrument
 from distoxcal.store._results import StoredResult
 from distoxcal.store._shots import Progress, ShotTable
+from distoxcal.text import check_date, check_text
 
 __all__ = ["Store"]
 
@@ -207,8 +209,12 @@ class Store:
     def import_shots(self, shots: Shots, *, name: str | None = None,
                      instrument: InstrumentRef | None = None, append: bool = False,
                      algorithm: str | None = None, progress: Progress | None = None,
-                     create_instrument: bool = True) -> Calibration:
+                     create_instrument: bool = False, force: bool = False) -> Calibration:
         """Store shots read from a file as a new calibration, or append them, in one transaction.
+
+        Appending shots that are all in the calibration already (the same file imported twice)
+        is refused unless ``force``. The file's date and comment are checked (a real day, no
+        control characters): a bad one is a ParseError naming the file.
 
         Parameters
         ----------
@@ -226,12 +232,16 @@ class Store:
             auto.
         create_instrument : bool
             Make the instrument (named ``instrument``, or after the file's device address) when
-            no instrument fits.
+            no instrument fits; without it, an instrument the store does not have is refused
+            (a typo in its name never makes one).
+        force : bool
+            Append shots even when every one is in the calibration already.
         progress : callable, optional
             ``progress(done, total)`` after each batch of shots written.
 
         """
         meta = shots.meta
+        file_text(shots)
         nm = name or meta.get("name") or (
             os.path.splitext(os.path.basename(shots.source))[0] if shots.source else None)
         if not nm:
@@ -249,9 +259,11 @@ class Store:
                     cal = calibrations.find(self._db, nm, instrument=inst.id)
                 except NotFoundError:
                     cal = None
+                if cal is not None and not force:
+                    stored_shots.refuse_repeats(self._db, cal, shots)
             if cal is None:
                 cal = calibrations.new(self._db, nm, instrument=inst.id,
-                                       date=meta.get("date") or None,
+                                       date=check_date(meta.get("date") or None),
                                        comment=str(meta.get("comment", "")), algorithm=algo,
                                        sensors=shots.sensor_sets,
                                        origin=f"file:{shots.source}" if shots.source else "")
@@ -264,9 +276,11 @@ class Store:
         if name is not None:
             try:
                 return instruments.lookup(self._db, name)
-            except NotFoundError:
+            except NotFoundError as e:
                 if not create or not isinstance(name, str):
-                    raise
+                    raise NotFoundError("instrument", name, "in the store: add it with "
+                                        "--add-instrument (or distoxcal instrument add)",
+                                        known=[i.name for i in self.instruments()]) from e
                 return instruments.add(self._db, name, address=address,
                                        family="cavway" if sensors == 2 else "other")
         if address:
@@ -279,6 +293,10 @@ class Store:
         if address and create:
             return instruments.add(self._db, address, address=address,
                                    family="cavway" if sensors == 2 else "other")
+        if address and not every:
+            raise StoreInputError(f"the file's instrument ({address}) is not in the store: add "
+                                  "it with --add-instrument, or say which instrument the shots "
+                                  "are of (--instrument)")
         raise StoreInputError("say which instrument the shots are of (--instrument)"
                               + ("" if every else "; there is none yet"))
 
@@ -496,3 +514,19 @@ class Store:
     def download_state(self, cal: CalibrationRef) -> dict[str, Any] | None:
         """Where the last download into the calibration stopped, or None."""
         return downloads.get(self._db, self.calibration(cal).id)
+
+
+def file_text(shots: Shots) -> None:
+    """The date and comment a file gives, checked before they are stored: a ParseError naming
+    the file and the field (a date such as ``2026-13-45`` or ``yesterday``, an ESC in a
+    comment)."""
+    for key, check in (("date", check_date), ("comment", check_text)):
+        v = shots.meta.get(key)
+        if v is None or v == "":
+            continue
+        try:
+            check(str(v), key)
+        except OptionError as e:
+            why = str(e).split(": expected ", 1)[-1]
+            raise ParseError(f"the file's {key} {short(str(v))} is refused: expected {why}",
+                             path=shots.source or None, field=key, value=short(str(v))) from None
