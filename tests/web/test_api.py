@@ -366,9 +366,9 @@ def test_the_compute_form_s_axis_map_is_calibrate_s_axes(client: httpx.Client) -
 
 
 def test_the_favicon_is_served(client: httpx.Client) -> None:
-    # issue 26, 5: a browser asks /favicon.ico on every page, the report's too: a 404 was a
-    # console error
-    for path in ("/favicon.ico", "/favicon.svg"):
-        r = client.get(path)
+    # issue 26, 5: a browser asks /favicon.ico of every page without an icon, the report's too,
+    # without the token: a 404 was a console error
+    for path in ("/favicon.ico", "/static/favicon.svg"):
+        r = httpx.get(str(client.base_url) + path)
         assert r.status_code == 200 and r.headers["content-type"].startswith("image/svg+xml")
         assert r.text.startswith("<svg")

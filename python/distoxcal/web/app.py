@@ -100,7 +100,6 @@ def create_app(db: str | os.PathLike[str] | None = None, *, token: str | None = 
         return FileResponse(STATIC / "index.html", headers={"Cache-Control": "no-store"})
 
     @app.get("/favicon.ico", include_in_schema=False)
-    @app.get("/favicon.svg", include_in_schema=False)
     def favicon() -> FileResponse:
         # browsers ask for /favicon.ico whatever the page says: a 404 there is a console error
         return FileResponse(STATIC / "favicon.svg", media_type="image/svg+xml",

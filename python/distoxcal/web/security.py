@@ -106,7 +106,8 @@ def origin_allowed(origin: str, port: int | None) -> bool:
 
 
 def public(method: str, path: str) -> bool:
-    """Whether a request may go without the token: reading the pages' code (``/``, ``/static/``).
+    """Whether a request may go without the token: reading the pages' code (``/``, ``/static/``)
+    and the icon a browser asks of every page (``/favicon.ico``).
 
     Examples
     --------
@@ -116,7 +117,8 @@ def public(method: str, path: str) -> bool:
     (False, False)
 
     """
-    return method in ("GET", "HEAD") and (path == "/" or path.startswith(PUBLIC))
+    return method in ("GET", "HEAD") and (path in ("/", "/favicon.ico")
+                                          or path.startswith(PUBLIC))
 
 
 class TokenGuard:
