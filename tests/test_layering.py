@@ -111,7 +111,8 @@ def _pkgs(*names: str) -> tuple[str, ...]:
     ("top", _pkgs("guidance", "store", "device", "workflow", "report", "cli", "web")),
     ("io", _pkgs("guidance", "store", "device", "workflow", "report", "cli", "web")),
     ("guidance", _pkgs("io", "store", "device", "workflow", "report", "cli", "web")),
-    ("store", _pkgs("guidance", "device", "workflow", "report", "cli", "web")),
+    # the store stores: it never computes (the workflow calls the API, then the store)
+    ("store", _pkgs("calibrate", "guidance", "device", "workflow", "report", "cli", "web")),
     ("device", _pkgs("store", "workflow", "report", "cli", "web")),
     ("workflow", _pkgs("report", "cli", "web")),
     ("report", _pkgs("store", "device", "workflow", "cli", "web")),

@@ -10,7 +10,7 @@
 from distoxcal import errors
 from distoxcal._version import __version__
 from distoxcal.axes import Axes
-from distoxcal.calibrate import ALGORITHMS, POLICIES, calibrate, cross_validate
+from distoxcal.calibrate import ALGORITHMS, POLICIES, calibrate, calibrate_sets, cross_validate
 from distoxcal.errors import DistoxcalError, DistoxcalWarning, OptionError, ParseError
 from distoxcal.io import load, save
 from distoxcal.result import CalibrationResult
@@ -33,6 +33,7 @@ __all__ = [
     "Targets",
     "__version__",
     "calibrate",
+    "calibrate_sets",
     "check_targets",
     "cross_validate",
     "errors",

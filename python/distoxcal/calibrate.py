@@ -31,6 +31,7 @@ __all__ = [
     "LOSSES",
     "POLICIES",
     "calibrate",
+    "calibrate_sets",
     "cross_validate",
     "fit_coefficients",
     "nonlinear_allowed",
@@ -81,6 +82,30 @@ def resolve_groups(shots: Shots, groups: str | npt.ArrayLike | None, *,
     arr = np.array(arr, dtype=np.int64)
     arr.setflags(write=False)
     return "custom", arr
+
+
+def calibrate_sets(shots: Shots | str | os.PathLike[str], *, sensor_set: int | None = None,
+                   **options: Any) -> tuple[CalibrationResult, ...]:
+    """Calibrate every sensor set of the shots at once: one result per set, set 1 first.
+
+    Shots with two sensor sets (a Cavway X1) give two results, whose blocks joined are the
+    instrument's 104 bytes; ``sensor_set`` picks one. ``options`` are :func:`calibrate`'s.
+
+    Examples
+    --------
+    >>> r1, r2 = calibrate_sets("tests/data/synthetic/two-sensors/calib.csv", algorithm="linear")
+    >>> (r1.sensor_set, r2.sensor_set), len(r1.coefficients.block + r2.coefficients.block)
+    ((1, 2), 104)
+
+    """
+    if isinstance(shots, (str, os.PathLike)):
+        from distoxcal.io import load
+
+        shots = load(shots)
+    if sensor_set is not None and sensor_set not in (1, 2):
+        raise OptionError("sensor_set", sensor_set, "1 or 2")
+    sets = [sensor_set] if sensor_set else list(range(1, shots.sensor_sets + 1))
+    return tuple(calibrate(shots, sensor_set=s, **options) for s in sets)
 
 
 def fit_coefficients(raw: npt.ArrayLike, groups: npt.ArrayLike, status: npt.ArrayLike, *,

@@ -14,6 +14,7 @@ import distoxcal
 from distoxcal.cli.main import EXIT_BAD_INPUT, EXIT_FAILED, main
 from distoxcal.device import block_to_image, image_to_block, neutral_block
 from distoxcal.device.sim import Faults, SimulatedInstrument
+from distoxcal.workflow import compute
 
 from .conftest import (
     FAMILIES,
@@ -215,7 +216,7 @@ def test_download_write_read_through_the_store(family: str, tmp_path: Path,
             table = st.shots("cave")
             want = list(rows(shots_file(family)))
             assert [tuple(int(v) for v in r) for r in table.shots.raw] == [w[0] for w in want]
-            stored = st.compute("cave", algorithm="linear", groups="four")
+            stored = compute(st, "cave", algorithm="linear", groups="four")
         d = run_json(capsys, ["device", "write-coeff", "cave", "--yes", "--db", db, *link,
                               "--json"])
         assert d["holds"] == "new"
@@ -293,7 +294,7 @@ def test_low_coverage_is_warned_of(tmp_path: Path, monkeypatch: pytest.MonkeyPat
     with Store(db) as st:
         st.add_instrument("X1", family="X310")
         st.import_shots(few, name="few", instrument="X1")
-        st.compute("few", algorithm="linear", groups="four")
+        compute(st, "few", algorithm="linear", groups="four")
     sim = SimulatedInstrument("x310")
     before = sim.image
     with cli_link(sim, monkeypatch) as link:

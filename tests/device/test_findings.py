@@ -20,6 +20,7 @@ from distoxcal.cli.main import EXIT_BAD_INPUT, EXIT_FAILED, main
 from distoxcal.device import image_to_block
 from distoxcal.device.sim import DEFAULT_SERIAL, Faults, SimulatedInstrument, rows
 from distoxcal.store import Store
+from distoxcal.workflow import compute
 
 from .conftest import DATA, ONE_SET, RETRANSMIT
 from .test_cli_device import FAST, cli_link, run_json
@@ -45,7 +46,7 @@ def _store_with_result(db: str, family: str = "x310", firmware: str = "2.5") -> 
     with Store(db) as st:
         st.add_instrument("SIMX", family=family, firmware=firmware)
         st.import_shots(distoxcal.load(ONE_SET), name="jan", instrument="SIMX")
-        return int(st.compute("jan", algorithm="linear").id)
+        return int(compute(st, "jan", algorithm="linear").id)
 
 
 def test_a_second_write_writes_the_computed_block_again(

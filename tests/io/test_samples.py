@@ -14,6 +14,7 @@ import distoxcal
 from distoxcal.errors import ParseError
 from distoxcal.io import topodroid_db
 from distoxcal.store import Store
+from distoxcal.workflow import compute
 
 from ..conftest import DATA, read_json
 
@@ -51,7 +52,7 @@ def test_topodroid_export(st: Store) -> None:
     t = st.shots(cal)
     assert np.flatnonzero(t.shots.status).tolist() == e["deleted"]
     assert np.flatnonzero(t.shots.groups < 0).tolist() == e["negative_group"]
-    r = st.compute(cal, algorithm="linear").results[0]
+    r = compute(st, cal, algorithm="linear").results[0]
     close_to(r, e["linear_fit_of_normal_shots"])
 
 
@@ -60,7 +61,7 @@ def test_topodroid_export_two_sensors(st: Store) -> None:
     cal = st.import_shots(distoxcal.load(F / "topodroid-export-two-sensors.csv"),
                           instrument="cw", create_instrument=True)
     assert (cal.name, cal.n_shots, cal.sensors) == (e["name"], e["shots"], e["sensor_sets"])
-    stored = st.compute(cal)
+    stored = compute(st, cal)
     assert len(stored.block) == 104  # type: ignore[arg-type]
     for r, key in zip(stored.results, ("set1", "set2"), strict=True):
         close_to(r, read_json(DATA / e[key]), errors=True)
@@ -73,7 +74,7 @@ def test_pockettopo(st: Store) -> None:
     assert cal.n_shots == e["shots"]
     ref = read_json(DATA / e["reference"])
     assert st.shots(cal).shots.groups.tolist() == ref["groups"]
-    close_to(st.compute(cal, algorithm="linear").results[0], ref, errors=True)
+    close_to(compute(st, cal, algorithm="linear").results[0], ref, errors=True)
 
 
 @pytest.mark.parametrize("policy", ["four", "first16"])
@@ -83,7 +84,7 @@ def test_sexytopo(st: Store, policy: str) -> None:
                           instrument="dx", create_instrument=True)
     assert cal.n_shots == e["shots"]
     ref = read_json(DATA / f"reference/distox2-b.{policy}.linear.json")
-    close_to(st.compute(cal, algorithm="linear", groups=policy).results[0], ref, errors=True)
+    close_to(compute(st, cal, algorithm="linear", groups=policy).results[0], ref, errors=True)
     np.testing.assert_array_equal(st.shots(cal).shots.raw,
                                   distoxcal.load(DATA / "real/distox2-b.csv").raw)
 
@@ -96,7 +97,7 @@ def test_topolinux_is_the_csv_of_its_set(st: Store) -> None:
     assert a.raw[20, 0] == 32767 and a.raw[35, 4] == -32767
     cal = st.import_shots(a, name="c", instrument="a3", create_instrument=True)
     ref = read_json(DATA / "reference/distox1-c.four.linear.json")
-    r = st.compute(cal, algorithm="linear").results[0]
+    r = compute(st, cal, algorithm="linear").results[0]
     assert not r.converged and r.iterations == ref["iterations"]
     assert r.saturated[[20, 35]].all()
 
@@ -150,7 +151,7 @@ def test_topodroid_database_keeps_everything(st: Store) -> None:
 def test_topodroid_database_dx2b_fit(st: Store) -> None:
     st.import_topodroid(TD_DB)
     fit = EXPECT["topodroid-device10.sqlite"]["DX2B_linear_fit_of_normal_shots"]
-    stored = st.compute("DX2B", algorithm="linear")
+    stored = compute(st, "DX2B", algorithm="linear")
     close_to(stored.results[0], fit)
     assert stored.coeff_hex == fit["coeff_hex"]
 
@@ -208,7 +209,7 @@ def test_oldest_schema_imports_with_defaults(st: Store, tmp_path: Path) -> None:
     assert all(st.latest_result(c) is None for c in st.calibrations())
     fit = EXPECT["topodroid-device10.sqlite"]["DX2B_linear_fit_of_normal_shots"]
     # with no status column DX2B's two deleted shots are normal: the fit differs
-    r = st.compute("DX2B", algorithm="linear").results[0]
+    r = compute(st, "DX2B", algorithm="linear").results[0]
     assert r.figures.delta_deg != pytest.approx(fit["delta_deg"], abs=1e-4)
 
 

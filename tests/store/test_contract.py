@@ -14,6 +14,7 @@ from distoxcal.errors import OptionError
 from distoxcal.shots import Shots
 from distoxcal.store import NotFoundError, Store, StoreError
 from distoxcal.store import _schema as schema
+from distoxcal.workflow import compute
 
 from ..conftest import DATA
 
@@ -45,7 +46,7 @@ def test_a_backup_is_never_the_latest_result(st: Store) -> None:
     """Issue 10 finding 1, issue 13 defect 1: a block read from the instrument before a write
     stays a backup; the calibration's latest (computed) result is still the computed one."""
     st.import_shots(distoxcal.load(A), name="jan", instrument="X310-1")
-    computed = st.compute("jan", algorithm="linear")
+    computed = compute(st, "jan", algorithm="linear")
     old = bytes(range(52))
     b = st.add_backup("X310-1", old, calibration="jan", origin="backup:serial before result",
                       read_at=0)
@@ -69,7 +70,7 @@ def _old_store(path: Path) -> None:
             old._db.conn.execute("INSERT INTO instruments (name, family, firmware, created) "
                                 "VALUES ('X1', 'X310', '2.5', '')")
             old.import_shots(distoxcal.load(A), name="jan", instrument="X1")
-            old.compute("jan", algorithm="linear")
+            compute(old, "jan", algorithm="linear")
             old._db.conn.execute(
                 "INSERT INTO results (calibration_id, created, origin, block) SELECT id, "
                 "'2025-01-02T03:04:05+00:00', 'backup:serial before result 1', "

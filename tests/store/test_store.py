@@ -19,6 +19,7 @@ from distoxcal.store import (
     Store,
     StoreInputError,
 )
+from distoxcal.workflow import compute
 
 from ..conftest import DATA, read_json
 
@@ -181,7 +182,7 @@ def test_bad_file_leaves_the_store_as_it_was(st: Store, tmp_path: Path) -> None:
 def test_delete_compute_undelete_compute_gives_the_reference_back(st: Store) -> None:
     ref = read_json(DATA / "reference/distox2-a.four.linear.json")
     st.import_shots(distoxcal.load(A), name="jan", instrument="X310-1")
-    first = st.compute("jan", algorithm="linear", groups="four")
+    first = compute(st, "jan", algorithm="linear", groups="four")
     compare(first.results[0], ref)
     t0 = st.shots("jan")
     assert st.delete_shots("jan", [4, 18, 30]) == 3
@@ -189,13 +190,13 @@ def test_delete_compute_undelete_compute_gives_the_reference_back(st: Store) -> 
     t1 = st.shots("jan")
     np.testing.assert_array_equal(t1.shots.raw, t0.shots.raw)  # a delete changes nothing else
     np.testing.assert_array_equal(t1.shots.groups, t0.shots.groups)
-    mid = st.compute("jan", algorithm="linear", groups="four")
+    mid = compute(st, "jan", algorithm="linear", groups="four")
     r = mid.results[0]
     assert np.isnan(r.figures.shot_errors_deg[[3, 17, 29]]).all()
     assert r.figures.delta_deg != pytest.approx(ref["delta_deg"], abs=1e-4)
     assert np.isnan(st.shots("jan").error_deg[[3, 17, 29]]).all()
     assert st.undelete_shots("jan", [4, 18, 30]) == 3
-    last = st.compute("jan", algorithm="linear", groups="four")
+    last = compute(st, "jan", algorithm="linear", groups="four")
     compare(last.results[0], ref)
     assert last.coeff_hex == first.coeff_hex
     np.testing.assert_allclose(st.shots("jan").error_deg, ref["shot_errors_deg"], atol=1e-3)
@@ -205,8 +206,8 @@ def test_delete_compute_undelete_compute_gives_the_reference_back(st: Store) -> 
 
 def test_results_reopen_equal_and_in_order(st: Store) -> None:
     st.import_shots(distoxcal.load(A), name="jan", instrument="X310-1")
-    a = st.compute("jan", algorithm="linear", groups="four")
-    b = st.compute("jan", algorithm="nonlinear", groups="first16", eps=1e-5,
+    a = compute(st, "jan", algorithm="linear", groups="four")
+    b = compute(st, "jan", algorithm="nonlinear", groups="first16", eps=1e-5,
                    max_iterations=150)
     direct = distoxcal.calibrate(distoxcal.load(A), algorithm="nonlinear", groups="first16",
                                  eps=1e-5, max_iterations=150)
@@ -226,16 +227,16 @@ def test_results_reopen_equal_and_in_order(st: Store) -> None:
 def test_two_sensor_compute_stores_a_104_byte_block(st: Store) -> None:
     st.import_shots(distoxcal.load(DATA / "synthetic/two-sensors/calib.csv"), name="cw",
                     instrument="cavway", create_instrument=True)
-    both = st.compute("cw")
+    both = compute(st, "cw")
     assert len(both.block) == 104 and both.sensor_set is None  # type: ignore[arg-type]
     for k, r in enumerate(both.results, start=1):
         ref = read_json(DATA / f"reference/synthetic-two-sensors.set{k}.linear.json")
         np.testing.assert_allclose(r.coefficients.aM, ref["aM"], atol=1e-4)
         assert r.sensor_set == k and r.algorithm == "linear"
-    one = st.compute("cw", sensor_set=2)
+    one = compute(st, "cw", sensor_set=2)
     assert len(one.block) == 52 and one.block == both.block[52:]  # type: ignore[index,arg-type]
     with pytest.raises(OptionError):
-        st.compute("cw", sensor_set=3)
+        compute(st, "cw", sensor_set=3)
 
 
 def test_stored_auto_is_calibrates_auto(st: Store) -> None:
@@ -245,7 +246,7 @@ def test_stored_auto_is_calibrates_auto(st: Store) -> None:
     for inst, fw in (("new-x310", "2.5"), ("old-x310", "2.2")):
         st.add_instrument(inst, family="X310", firmware=fw)
         st.import_shots(shots, name="c", instrument=inst, algorithm="auto")
-        stored = st.compute("c", instrument=inst).results[0]
+        stored = compute(st, "c", instrument=inst).results[0]
         direct = distoxcal.calibrate(shots, algorithm="auto", family="x310", firmware=fw)
         assert (stored.algorithm, stored.coefficients) == (direct.algorithm, direct.coefficients)
         assert stored.choice == direct.choice
@@ -255,7 +256,7 @@ def test_stored_auto_is_calibrates_auto(st: Store) -> None:
 def test_settings_are_the_defaults_of_compute(st: Store) -> None:
     cal = st.import_shots(distoxcal.load(A), name="jan", instrument="X310-1")
     st.update_calibration(cal, algorithm="linear", settings={"groups": "first16", "eps": 1e-5})
-    r = st.compute("jan")
+    r = compute(st, "jan")
     assert (r.policy, r.eps) == ("first16", 1e-5)
     with pytest.raises(OptionError):
         st.update_calibration(cal, colour="red")
@@ -263,7 +264,7 @@ def test_settings_are_the_defaults_of_compute(st: Store) -> None:
 
 def test_search_worst_first(st: Store) -> None:
     st.import_shots(distoxcal.load(A), name="jan", instrument="X310-1")
-    r = st.compute("jan", algorithm="linear", groups="four").results[0]
+    r = compute(st, "jan", algorithm="linear", groups="four").results[0]
     st.regroup("jan", "four")
     found = st.search("jan", 1.0)
     errs = r.figures.shot_errors_deg

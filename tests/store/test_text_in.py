@@ -12,6 +12,7 @@ import distoxcal
 from distoxcal.cli.main import main
 from distoxcal.errors import OptionError, ParseError
 from distoxcal.store import Store
+from distoxcal.workflow import compute
 
 from ..conftest import DATA
 
@@ -95,7 +96,7 @@ def test_the_field_model_never_takes_today_for_a_date_that_is_none(tmp_path: Pat
     conn.commit()
     conn.close()
     with Store(db) as st, pytest.raises(OptionError) as e:
-        st.compute("jan", algorithm="linear")
+        compute(st, "jan", algorithm="linear")
     assert e.value.option == "date" and e.value.value == "NaN"
 
 

@@ -8,6 +8,7 @@ import pytest
 import distoxcal
 from distoxcal.axes import IDENTITY, Axes, apply_axes
 from distoxcal.errors import OptionError
+from distoxcal.workflow import compute
 
 from ..conftest import DATA
 
@@ -105,7 +106,7 @@ def test_an_instruments_second_map_applies_to_its_second_set() -> None:
         st.add_instrument("cw", family="cavway", axes2="gx,gy,gz,mx,-my,mz")
         assert st.instrument("cw").axes2 == "gx,gy,gz,mx,-my,mz"
         st.import_shots(wired, name="c", instrument="cw")
-        stored = st.compute("c", algorithm="linear", sensor_set=2)
+        stored = compute(st, "c", algorithm="linear", sensor_set=2)
         expect = distoxcal.calibrate(good, algorithm="linear", sensor_set=2)
         assert stored.results[0].coefficients.block == expect.coefficients.block
         assert stored.results[0].settings["axes2"] == "gx,gy,gz,mx,-my,mz"

@@ -370,10 +370,11 @@ def run_compute(args: argparse.Namespace) -> int:
     with open_store(args) as st:
         cal = st.calibration(args.name, instrument=args.instrument)
         from distoxcal.cli.calibrate_cmd import algorithm_options
+        from distoxcal.workflow import compute
 
-        stored = st.compute(cal, algorithm=args.algorithm, groups=args.groups, eps=args.eps,
-                            max_iterations=args.max_iterations, sensor_set=args.sensor_set,
-                            **algorithm_options(args))
+        stored = compute(st, cal, algorithm=args.algorithm, groups=args.groups, eps=args.eps,
+                         max_iterations=args.max_iterations, sensor_set=args.sensor_set,
+                         **algorithm_options(args))
         cal = st.calibration(cal)
         shots = st.shots(cal) if args.shots and not args.json else None
         d = st.calibration_dict(cal)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import os
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from typing import Any
 
@@ -12,10 +12,10 @@ import numpy as np
 
 from distoxcal import grouping
 from distoxcal import instruments as registry
-from distoxcal.calibrate import ALGORITHMS, POLICIES, calibrate
 from distoxcal.errors import OptionError, ParseError
 from distoxcal.io import topodroid_db
 from distoxcal.io._fields import short
+from distoxcal.result import CalibrationResult
 from distoxcal.shots import DELETED, NORMAL, Shots
 from distoxcal.store import _backups as backups
 from distoxcal.store import _calibrations as calibrations
@@ -62,7 +62,8 @@ class Store:
     >>> _ = st.add_instrument("X310-1", family="X310")
     >>> cal = st.import_shots(distoxcal.load("tests/data/real/distox2-a.csv"), name="jan",
     ...                       instrument="X310-1")
-    >>> stored = st.compute("jan", groups="four")
+    >>> from distoxcal.workflow import compute
+    >>> stored = compute(st, "jan", groups="four")
     >>> stored.figures["iterations"], len(stored.block)
     (37, 52)
     >>> st.close()
@@ -386,64 +387,22 @@ class Store:
                                    min_error_deg)
 
     # -- results -------------------------------------------------------------------------------
-    def compute(self, name: CalibrationRef, *, instrument: str | int | None = None,
-                algorithm: str | None = None, groups: str | None = None,
-                eps: float | None = None, max_iterations: int | None = None,
-                sensor_set: int | None = None, **options: Any) -> StoredResult:
-        """Compute the calibration from its stored shots and store the result and shot errors.
-
-        Options as :func:`distoxcal.calibrate` (``options`` takes the rest of them); those not
-        given come from the calibration's settings, then calibrate's defaults. With
-        ``algorithm="auto"`` (a calibration's default) this is exactly
-        ``calibrate(shots, algorithm="auto", **calibrate_options(instrument))``: the
-        cross-validated choice among the algorithms the instrument accepts. A calibration with
-        two sensor sets computes both (a 104-byte block) unless ``sensor_set`` picks one. Each
-        shot's stored error becomes its error in this computation (the mean of the two sets'
-        when both).
-        """
-        if algorithm is not None and algorithm not in ALGORITHMS:
-            raise OptionError("algorithm", algorithm, ALGORITHMS)
-        if groups is not None and groups not in POLICIES:
-            raise OptionError("groups", groups, POLICIES)
-        if sensor_set is not None and sensor_set not in (1, 2):
-            raise OptionError("sensor_set", sensor_set, "1 or 2")
+    def add_computed(self, name: CalibrationRef, computed: Sequence[CalibrationResult],
+                     shot_seqs: Sequence[int], *,
+                     instrument: str | int | None = None) -> StoredResult:
+        """Store a computation of the calibration, in one transaction: its results (one, or one
+        per sensor set, set 1 first) from the shots ``shot_seqs`` (in the results' order), and
+        each shot's error in it (the mean of the two sets' when both). The store computes
+        nothing: :func:`distoxcal.workflow.compute` does, and calls this."""
         with self._db.atomic():
             cal = self.calibration(name, instrument=instrument)
-            if sensor_set == 2 and cal.sensors != 2:
-                raise OptionError("sensor_set", sensor_set, "1: this calibration has one set")
-            table = stored_shots.load(self._db, cal)
-            if len(table) == 0:
-                raise StoreInputError(f"calibration {cal.name!r} has no shots")
-            st = cal.settings
-            opts: dict[str, Any] = {
-                "algorithm": algorithm or cal.algorithm,
-                "groups": groups or st.get("groups"),
-                "eps": eps if eps is not None else st.get("eps", 1e-6),
-                "max_iterations": max_iterations if max_iterations is not None
-                else st.get("max_iterations", 200),
-            }
-            if opts["algorithm"] == "auto" and "family" not in options:
-                opts.update(self.calibrate_options(cal.instrument_id))
-            # The instrument's axis maps apply unless the options give their own.
-            inst = self.instrument(cal.instrument_id)
-            maps = (("axes", inst.axes), ("axes2", inst.axes2 if cal.sensors == 2 else None))
-            opts.pop("axes", None)
-            opts.pop("axes2", None)
-            opts.update({k: v for k, v in maps if v and k not in options})
-            if cal.site and "site" not in options:  # its verdict weighs the site's dip
-                from distoxcal.site import file_date
-
-                opts.update(site=cal.site, date=file_date(cal.date))
-            opts.update(options)
-            sets = [sensor_set] if sensor_set else ([1, 2] if cal.sensors == 2 else [1])
-            computed = [calibrate(table.shots, sensor_set=s, **opts) for s in sets]
-            stored = results.add(self._db, cal, computed, table.seq.tolist())
+            stored = results.add(self._db, cal, computed, list(shot_seqs))
             errs = np.vstack([r.figures.shot_errors_deg for r in computed])
             have = ~np.isnan(errs)
             count = have.sum(axis=0)
             total = np.where(have, errs, 0.0).sum(axis=0)
             mean = np.where(count > 0, total / np.maximum(count, 1), np.nan)
-            stored_shots.set_errors(self._db, cal, dict(zip(table.seq.tolist(), mean.tolist(),
+            stored_shots.set_errors(self._db, cal, dict(zip(list(shot_seqs), mean.tolist(),
                                                            strict=True)))
             return stored
 

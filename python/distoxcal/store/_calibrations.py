@@ -11,8 +11,8 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any
 
-from distoxcal.calibrate import POLICIES
 from distoxcal.errors import OptionError
+from distoxcal.grouping import POLICIES
 from distoxcal.store import _instruments as instruments
 from distoxcal.store._database import Database
 from distoxcal.store._errors import (

@@ -31,10 +31,13 @@ def compute(request: Request, calibration_id: int, body: Compute) -> dict[str, A
     did not converge is stored all the same, and says so. ``warnings`` lists what was adjusted
     (an exit error below 1e-6 is raised to it).
     """
+    from distoxcal.workflow import compute as compute_stored
+
     with _wb(request).store() as st:
         cal = _calibration(st, calibration_id)
-        stored = st.compute(cal, algorithm=body.algorithm, groups=body.groups, eps=body.eps,
-                            max_iterations=body.max_iterations, sensor_set=body.sensor_set)
+        stored = compute_stored(st, cal, algorithm=body.algorithm, groups=body.groups,
+                                eps=body.eps, max_iterations=body.max_iterations,
+                                sensor_set=body.sensor_set)
         cal_d = st.calibration_dict(cal)
     return {"result": stored.to_dict(sets=False), "calibration": cal_d,
             "warnings": compute_warnings(stored)}

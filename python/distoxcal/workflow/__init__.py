@@ -7,10 +7,11 @@ the address; never made unless asked) and one coefficient write (:mod:`~distoxca
 writing`: one pre-flight with the same checks and warnings everywhere, a backup kept as a block
 read from the instrument, the write, the read-back and the restore). One door opens the instrument
 (:mod:`~distoxcal.workflow.connecting`: the family, the link and the identity, checked against the
-store) and one reading keeps a backup (:mod:`~distoxcal.workflow.backups`). This package may import
-the store and the device layer; neither imports it. What the front ends need of the device layer
-(its settings, families, errors and coefficient images) is re-exported here: the command line and
-the workbench never import ``distoxcal.device`` (its simulator aside).
+store), one computation stores a result (:mod:`~distoxcal.workflow.computing`: the store
+stores, the API computes) and one reading keeps a backup (:mod:`~distoxcal.workflow.backups`).
+This package may import the store and the device layer; neither imports it. What the front ends
+need of the device layer (its settings, families, errors and coefficient images) is re-exported
+here: the command line and the workbench never import ``distoxcal.device`` (its simulator aside).
 """
 
 from distoxcal.device import (
@@ -33,6 +34,7 @@ from distoxcal.device.family import get_family
 from distoxcal.device.identity import Identity, IdentityError
 from distoxcal.device.settings import CAVWAY_MODES
 from distoxcal.workflow.backups import CoefficientsRead, read_backup, restore_source
+from distoxcal.workflow.computing import compute, compute_options
 from distoxcal.workflow.connecting import (
     Connection,
     FamilyNeededError,
@@ -91,6 +93,8 @@ __all__ = [
     "WriteRefusedError",
     "WriteSource",
     "check_family",
+    "compute",
+    "compute_options",
     "decode_image",
     "download",
     "download_into",

@@ -275,7 +275,9 @@ class GuidedSession:
             # A shot a problem names and the caver kept is left out, as the running fit did.
             self.st.delete_shots(self.cal.id, held)
             self.notes.append("left out as named: shots " + ", ".join(map(str, held)))
-        stored = self.st.compute(self.cal.id, algorithm="auto", groups="file")
+        from distoxcal.workflow.computing import compute
+
+        stored = compute(self.st, self.cal.id, algorithm="auto", groups="file")
         self.computed = stored
         _, worst = _result_bound(stored)
         fit = self.guide.last.fit
