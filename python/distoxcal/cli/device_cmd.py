@@ -268,13 +268,14 @@ def run_info(args: argparse.Namespace) -> int:
     """Run ``device info``."""
     from distoxcal.workflow import read_backup
 
-    with session(args) as (dev, ident, _):
+    with session(args) as (dev, ident, s):
         mode = dev.calibration_mode()
         read = read_backup(dev, ident)
         d: dict[str, Any] = {**ident.to_dict(), "link": dev.link.name,
                              "calibration_mode": mode,
                              "nonlinear_supported": dev.family.supports_nonlinear(ident.firmware),
-                             "coeff_hex": read.block.hex()}
+                             "coeff_hex": read.block.hex(),
+                             "unfinished_writes": [e.to_dict() for e in s.unfinished]}
     if args.json:
         print_json(d)
     else:
@@ -283,6 +284,9 @@ def run_info(args: argparse.Namespace) -> int:
         print(f"calibration mode {'on' if mode else 'off'}; non-linear term "
               f"{'supported' if d['nonlinear_supported'] else 'not supported'}")
         print(_image_text(read))
+        for e in s.unfinished:
+            print(f"UNFINISHED WRITE: {e.describe()}, never ended: the instrument may hold a "
+                  "mix of two blocks (--unfinished restore or finish settles it)")
     return 0
 
 
@@ -369,7 +373,7 @@ def run_read_coeff(args: argparse.Namespace) -> int:
         if read.instrument is not None:
             matched(read.instrument, ident, read.instrument_added)
     if args.json:
-        print_json(read.to_dict())
+        print_json({**read.to_dict(), "unfinished_writes": [e.to_dict() for e in s.unfinished]})
     else:
         print(_image_text(read))
         if read.backup_id is not None:
@@ -422,9 +426,9 @@ def run_write_coeff(args: argparse.Namespace) -> int:
         assert source is not None
         pf = preflight(source, dev.family, ident.firmware, force=args.force)
         _checked(pf, args, dev.link.name)
-        r = write(dev, pf, store=s.store if inst is not None else None,
-                  instrument=None if inst is None else inst.id, backup_file=args.backup,
-                  restore_hint=_restore_hint(args))
+        r = write(dev, pf, store=s.store, instrument=None if inst is None else inst.id,
+                  backup_file=args.backup, restore_hint=_restore_hint(args), identity=ident,
+                  writer="device write-coeff")
     return _write_report(args, pf, r)
 
 
@@ -451,9 +455,9 @@ def run_reset(args: argparse.Namespace) -> int:
         pf = preflight(source, dev.family, ident.firmware)
         confirm(args, f"reset the coefficients of the {dev.family.title} on {dev.link.name} "
                        "to neutral?")
-        r = write(dev, pf, store=s.store if inst else None,
-                  instrument=None if inst is None else inst.id, backup_file=args.backup,
-                  restore_hint=_restore_hint(args),
+        r = write(dev, pf, store=s.store, instrument=None if inst is None else inst.id,
+                  backup_file=args.backup, restore_hint=_restore_hint(args), identity=ident,
+                  writer="device reset",
                   info=CAVWAY_RESET_INFO if dev.family.key == "cavway" else None)
     return _write_report(args, None, r)
 

@@ -27,6 +27,7 @@ from distoxcal.device import (
     list_serial_ports,
     neutral_block,
     scan_ble,
+    set_port_holder,
 )
 from distoxcal.device.ble_link import ClientFactory
 from distoxcal.device.coefficients import CAVWAY_RESET_INFO
@@ -110,6 +111,7 @@ __all__ = [
     "read_backup",
     "restore_source",
     "scan_ble",
+    "set_port_holder",
     "source_from_backup",
     "source_from_file",
     "source_from_store",
