@@ -142,7 +142,7 @@ def test_topodroid_database_is_read_in_one_pass(monkeypatch: pytest.MonkeyPatch)
 
 
 @pytest.mark.parametrize(("name", "says"), [
-    ("npz-bomb-240mb.npz", "declares 240000128 bytes inflated: more than the 8388608 taken"),
+    ("npz-bomb-240mb.npz", "declares 240000128 bytes inflated: more than the 10485760 taken"),
     ("npz-claims-huge.npz", "claims shape (1000000000000,), 8000000000000 bytes: more than"),
     ("npz-raw-pickle.npz", "member 'm.npy' is not a NumPy array (no .npy header)"),
 ])

@@ -199,6 +199,10 @@ def load(source: Source, *, name: str | None = None, format: str | None = None) 
                 else:
                     if "\r" in text:  # CR-only line ends (old Macs, some exports), or CRLF
                         text = text.replace("\r\n", "\n").replace("\r", "\n")
+                    raw = data if isinstance(data, bytes) else b""
+                    if not any(g.binary and (format is not None or g.sniff(raw))
+                               for g in candidates):
+                        data = b""  # no binary format will want the bytes: let them go
             if not_text is not None:
                 if format is not None:
                     raise not_text

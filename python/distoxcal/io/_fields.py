@@ -10,10 +10,15 @@ from __future__ import annotations
 
 import re
 import warnings
+from array import array
+from collections.abc import Iterable, Iterator
+
+import numpy as np
 
 from distoxcal.errors import DistoxcalWarning, ParseError
 
-__all__ = ["GROUP_LIMIT", "MAX_CHARS", "MAX_FILE", "READING_LIMIT", "integer", "note", "short"]
+__all__ = ["GROUP_LIMIT", "MAX_CHARS", "MAX_FILE", "READING_LIMIT", "Ints", "integer", "lines_of",
+           "note", "short"]
 
 READING_LIMIT = 32768
 """A raw reading lies within -32768..32768 (+32768 is TopoDroid's saturation marker)."""
@@ -86,3 +91,38 @@ def note(notes: list[str] | None, text: str) -> None:
         warnings.warn(text, DistoxcalWarning, stacklevel=4)
     else:
         notes.append(text)
+
+
+def lines_of(text: str, start: int = 1) -> Iterator[tuple[int, str]]:
+    r"""``(number, line)`` of every line of ``text`` split on ``\n`` only (the numbers an
+    editor shows), one at a time: a file of half a million lines is never held as a list."""
+    at, k = 0, start
+    while True:
+        end = text.find("\n", at)
+        if end < 0:
+            yield k, text[at:]
+            return
+        yield k, text[at:end]
+        at, k = end + 1, k + 1
+
+
+class Ints:
+    """Integers gathered as a reader meets them, 8 bytes each (a list of Python ints takes
+    about 36), as rows of ``width``."""
+
+    def __init__(self, width: int = 1) -> None:
+        self.width = width
+        self.data = array("q")
+
+    def add(self, values: Iterable[int]) -> None:
+        """Append one row (``width`` values)."""
+        self.data.extend(values)
+
+    def __len__(self) -> int:
+        return len(self.data) // self.width
+
+    def numpy(self) -> np.ndarray:
+        """The rows as an int64 array (``(n, width)``, or ``(n,)`` for a width of 1)."""
+        a = np.frombuffer(self.data, dtype=np.int64) if len(self.data) else \
+            np.zeros(0, dtype=np.int64)
+        return a.reshape(-1, self.width) if self.width > 1 else a

@@ -17,7 +17,7 @@ import re
 import numpy as np
 
 from distoxcal.errors import OptionError, ParseError
-from distoxcal.io._fields import integer, short
+from distoxcal.io._fields import Ints, integer, lines_of, short
 from distoxcal.io._fields import note as _note
 from distoxcal.shots import Shots
 
@@ -39,12 +39,14 @@ def sniff(text: str) -> bool:
 
 def read(path: str, text: str) -> Shots:
     """Parse PocketTopo's calibration text; ``path`` is for messages only."""
-    lines = text.split("\n")  # newlines only: line numbers as an editor counts them
-    raw: list[list[int]] = []
-    groups: list[int] = []
+    raw, groups = Ints(6), Ints()
+    last_line = 1
     group = 0
     last: str | None = None
-    for k, ln in enumerate(lines[1:], start=2):
+    for k, ln in lines_of(text):  # newlines only: line numbers as an editor counts them
+        last_line = k
+        if k == 1:
+            continue
         toks = ln.split()
         if not toks:
             continue
@@ -67,12 +69,11 @@ def read(path: str, text: str) -> Shots:
         if letter is None or letter.upper() != last:
             group += 1
         last = None if letter is None else letter.upper()
-        raw.append(vals)
-        groups.append(group)
-    if not raw:
-        raise ParseError("no shots after the header line", path=path, line=len(lines))
-    return Shots.from_arrays(np.array(raw, dtype=np.int64), groups=groups, meta={},
-                             source=path)
+        raw.add(vals)
+        groups.add((group,))
+    if not len(raw):
+        raise ParseError("no shots after the header line", path=path, line=last_line)
+    return Shots.from_arrays(raw.numpy(), groups=groups.numpy(), meta={}, source=path)
 
 
 def write(shots: Shots, *, notes: list[str] | None = None) -> str:

@@ -284,7 +284,7 @@ def sniff_cal(text: str) -> bool:
     """Whether the text is a JSON object with a ``shots`` object (SAP5's ``.cal``)."""
     head = text.lstrip()
     return head.startswith("{") and '"shots"' in head[:200000] and (
-        '"mag"' in head[:200000] and '"grav"' in head[:200000]) and not sniff_sap6(text)
+        '"mag"' in head and '"grav"' in head) and not sniff_sap6(text)  # after MBs of "mag"
 
 
 def read_cal(path: str, text: str) -> Shots:
@@ -336,9 +336,10 @@ def sniff_npz(data: bytes) -> bool:
     return data[:4] == b"PK\x03\x04"
 
 
-MAX_NPZ_ARRAY = 8 << 20
-"""The most bytes an array of an ``.npz`` may declare (a million readings of three float64:
-no calibration comes near it); a larger one is refused before anything is inflated."""
+MAX_NPZ_ARRAY = MAX_FILE // 2
+"""The most bytes an array of an ``.npz`` may declare (half of the largest file read: what
+either of the two arrays of a 20 MB file holds, 400,000 readings of three float64); a larger one
+is refused before anything is inflated."""
 MAX_NPZ_MEMBERS = 16
 """The most members an ``.npz`` may have (SAP5's have two)."""
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from distoxcal.errors import ParseError
-from distoxcal.io._fields import integer
+from distoxcal.io._fields import Ints, integer, lines_of
 from distoxcal.shots import Shots
 
 __all__ = ["read", "sniff", "write"]
@@ -33,11 +33,11 @@ def _int(s: str, path: str, line: int, field: str, limit: int | None = LIMIT) ->
 
 def read(path: str, text: str) -> Shots:
     """Parse the simple CSV; ``path`` is for messages only."""
-    lines = text.splitlines()
-    if not lines or not sniff(text):
+    first = next(((k, ln) for k, ln in lines_of(text) if ln.strip()), None)
+    if first is None or not sniff(text):
         raise ParseError("the header must start with gx,gy,gz,mx,my,mz", path=path, line=1)
-    start = next(i for i, ln in enumerate(lines) if ln.strip())
-    cols = [c.strip().lower() for c in lines[start].split(",")]
+    start = first[0] - 1  # the header's index (its line number is start + 1)
+    cols = [c.strip().lower() for c in first[1].split(",")]
     for c in cols:
         if c not in KNOWN:
             raise ParseError(f"unknown column {c!r}", path=path, line=start + 1, field=c, value=c)
@@ -51,32 +51,33 @@ def read(path: str, text: str) -> Shots:
     if "group" not in cols:
         raise ParseError("no group column", path=path, line=start + 1, field="group")
     idx = {c: i for i, c in enumerate(cols)}
-    raw, raw2, groups, status = [], [], [], []
-    for k, ln in enumerate(lines[start + 1:], start=start + 2):
-        if not ln.strip() or ln.lstrip().startswith("#"):
+    raw, raw2, groups, status = Ints(6), Ints(6), Ints(), Ints()
+    last = start + 1
+    for k, ln in lines_of(text):
+        last = k
+        if k <= start + 1 or not ln.strip() or ln.lstrip().startswith("#"):
             continue
         vals = [v.strip() for v in ln.split(",")]
         if len(vals) != len(cols):
             raise ParseError(f"expected {len(cols)} fields, got {len(vals)}", path=path, line=k)
-        raw.append([_int(vals[idx[c]], path, k, c) for c in FIRST])
+        raw.add([_int(vals[idx[c]], path, k, c) for c in FIRST])
         if two:
-            raw2.append([_int(vals[idx[c]], path, k, c) for c in SECOND])
-        groups.append(_int(vals[idx["group"]], path, k, "group", limit=None))
+            raw2.add([_int(vals[idx[c]], path, k, c) for c in SECOND])
+        groups.add((_int(vals[idx["group"]], path, k, "group", limit=None),))
         if "status" in idx:
             st = _int(vals[idx["status"]], path, k, "status", limit=None)
             if st not in (0, 1):
                 raise ParseError("status must be 0 or 1", path=path, line=k, field="status",
                                  value=st)
-            status.append(st)
+            status.add((st,))
         else:
-            status.append(0)
-    if not raw:
-        raise ParseError("no shots", path=path, line=len(lines))
+            status.add((0,))
+    if not len(raw):
+        raise ParseError("no shots", path=path, line=last - (text.endswith("\n")))
     return Shots.from_arrays(
-        np.array(raw, dtype=np.int64), groups=groups, status=status,
-        raw2=np.array(raw2, dtype=np.int64) if two else None, meta={}, source=path,
+        raw.numpy(), groups=groups.numpy(), status=status.numpy(),
+        raw2=raw2.numpy() if two else None, meta={}, source=path,
     )
-
 
 def write(shots: Shots, *, status: bool | None = None, notes: list[str] | None = None) -> str:
     """The simple CSV text of ``shots``.

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from distoxcal.errors import ParseError
-from distoxcal.io._fields import integer
+from distoxcal.io._fields import Ints, integer, lines_of
 from distoxcal.shots import Shots
 
 __all__ = ["read", "sniff", "write"]
@@ -99,7 +99,7 @@ def _result_lines(lines: list[tuple[int, str]], path: str) -> dict[str, Any]:
 
 def read(path: str, text: str) -> Shots:
     """Parse a TopoDroid calibration CSV; ``path`` is for messages only."""
-    lines = text.split("\n")
+    lines = text.split("\n", 9)  # the header's lines (the shots are read one at a time)
     if not lines or not sniff(text):
         raise ParseError("the first line must name TopoDroid", path=path, line=1)
     version = _version(lines[0], path)
@@ -128,16 +128,17 @@ def read(path: str, text: str) -> Shots:
         k += 1
     meta["topodroid:algo"] = algo
     meta["topodroid:sensors"] = sensors
-    raw: list[list[int]] = []
-    raw2: list[list[int]] = []
-    groups: list[int] = []
-    status: list[int] = []
+    raw, raw2, groups, status = Ints(6), Ints(6), Ints(), Ints()
+    last = len(lines)
     comments: list[tuple[int, str]] = []
     need_second = False
     names1 = ("gx", "gy", "gz", "mx", "my", "mz", "group")
     names2 = ("gx2", "gy2", "gz2", "mx2", "my2", "mz2")
-    for i in range(k, len(lines)):
-        ln = lines[i].rstrip("\r")
+    for num, whole in lines_of(text):
+        last = num
+        if num <= k:
+            continue
+        i, ln = num - 1, whole.rstrip("\r")
         if ln.startswith("#"):
             comments.append((i + 1, ln))
             continue
@@ -148,31 +149,31 @@ def read(path: str, text: str) -> Shots:
             if len(vals) != 6:
                 raise ParseError(f"expected the second sensor set's 6 fields, got {len(vals)}",
                                  path=path, line=i + 1)
-            raw2.append(_ints(vals, path, i + 1, names2))
+            raw2.add(_ints(vals, path, i + 1, names2))
             need_second = False
             continue
         if len(vals) < 8:
             raise ParseError(f"expected at least 8 fields, got {len(vals)}", path=path,
                              line=i + 1)
         v = _ints(vals[1:8], path, i + 1, names1)
-        raw.append(v[:6])
-        groups.append(v[6])
+        raw.add(v[:6])
+        groups.add((v[6],))
         st = 0
         if len(vals) > 12:
             st = 1 if integer(vals[12], path=path, line=i + 1, field="status",
                               limit=None) == 1 else 0
-        status.append(st)
+        status.add((st,))
         need_second = sensors == 2
     if need_second:
-        raise ParseError("the last shot lacks its second sensor set", path=path, line=len(lines))
-    if not raw:
-        raise ParseError("no data", path=path, line=len(lines))
+        raise ParseError("the last shot lacks its second sensor set", path=path, line=last)
+    if not len(raw):
+        raise ParseError("no data", path=path, line=last)
     result = _result_lines(comments, path)
     if result:
         meta["topodroid:result"] = result
     return Shots.from_arrays(
-        np.array(raw, dtype=np.int64), groups=groups, status=status,
-        raw2=np.array(raw2, dtype=np.int64) if sensors == 2 else None, meta=meta, source=path,
+        raw.numpy(), groups=groups.numpy(), status=status.numpy(),
+        raw2=raw2.numpy() if sensors == 2 else None, meta=meta, source=path,
     )
 
 

@@ -16,11 +16,12 @@ written as that same word and reads back as +32768. Groups at or below 0 all rea
 from __future__ import annotations
 
 import re
+from collections.abc import Iterator
 
 import numpy as np
 
 from distoxcal.errors import ParseError
-from distoxcal.io._fields import integer, short
+from distoxcal.io._fields import Ints, integer, lines_of, short
 from distoxcal.shots import Shots
 
 __all__ = ["read", "sniff", "write"]
@@ -30,18 +31,18 @@ _HEX = re.compile(r"(0[xX])?[0-9a-fA-F]{1,4}")
 _INT = re.compile(r"[+-]?[0-9]+")
 
 
-def _data_lines(text: str) -> list[tuple[int, str]]:
+def _data_lines(text: str) -> Iterator[tuple[int, str]]:
     # split on newlines only, so that line numbers are an editor's (not str.splitlines)
-    return [(k, ln.strip()) for k, ln in enumerate(text.split("\n"), start=1)
-            if ln.strip() and not ln.lstrip().startswith("#")]
+    return ((k, ln.strip()) for k, ln in lines_of(text)
+            if ln.strip() and not ln.lstrip().startswith("#"))
 
 
 def sniff(text: str) -> bool:
     """Whether the first data line is six hex words and two integers."""
-    lines = _data_lines(text[:4096])
-    if not lines:
+    first = next(_data_lines(text[:4096]), None)
+    if first is None:
         return False
-    toks = lines[0][1].split()
+    toks = first[1].split()
     return (len(toks) in (7, 8) and all(t[:2].lower() == "0x" and _HEX.fullmatch(t)
                                         for t in toks[:6])
             and all(_INT.fullmatch(t) for t in toks[6:]))
@@ -64,42 +65,33 @@ def _int(tok: str, path: str, line: int, field: str) -> int:
 
 def read(path: str, text: str) -> Shots:
     """Parse a TopoLinux calibration file; ``path`` is for messages only."""
-    rows = _data_lines(text)
-    if not rows:
-        raise ParseError("no shots", path=path, line=text.count("\n") + 1)
-    raw: list[list[int]] = []
-    tl_groups: list[int] = []
-    status: list[int] = []
-    for k, ln in rows:
+    raw, tl_groups, status = Ints(6), Ints(), Ints()
+    for k, ln in _data_lines(text):
         toks = ln.split()
         if len(toks) not in (7, 8):
             raise ParseError(f"expected 8 fields (six hex words, group, ignore), got {len(toks)}",
                              path=path, line=k)
-        raw.append([_word(t, path, k, n) for t, n in zip(toks[:6], NAMES, strict=True)])
+        raw.add([_word(t, path, k, n) for t, n in zip(toks[:6], NAMES, strict=True)])
         g = _int(toks[6], path, k, "group")
         if g < -2:
             raise ParseError("group must be -2 (not used), -1 (no group) or 0 and up",
                              path=path, line=k, field="group", value=g)
-        tl_groups.append(g)
+        tl_groups.add((g,))
         ign = _int(toks[7], path, k, "ignore") if len(toks) == 8 else 0
         if ign not in (0, 1):
             raise ParseError("ignore must be 0 or 1", path=path, line=k, field="ignore",
                              value=ign)
-        status.append(ign)
+        status.add((ign,))
+    if not len(raw):
+        raise ParseError("no shots", path=path, line=text.count("\n") + 1)
     # -1 shots each get a group of their own, numbered past every group of the file.
-    fresh = max((g + 1 for g in tl_groups), default=0)
-    groups = []
-    for g in tl_groups:
-        if g >= 0:
-            groups.append(g + 1)
-        elif g == -1:
-            fresh += 1
-            groups.append(fresh)
-        else:
-            groups.append(0)
-    return Shots.from_arrays(np.array(raw, dtype=np.int64), groups=groups, status=status,
-                             meta={}, source=path)
-
+    tl = tl_groups.numpy()
+    fresh = int(tl.max()) + 1  # past every group of the file
+    groups = np.where(tl >= 0, tl + 1, 0)
+    alone = np.flatnonzero(tl == -1)
+    groups[alone] = fresh + 1 + np.arange(len(alone))
+    return Shots.from_arrays(raw.numpy(), groups=groups, status=status.numpy(), meta={},
+                             source=path)
 
 def write(shots: Shots, *, notes: list[str] | None = None) -> str:
     """TopoLinux's text for ``shots`` (the first sensor set).
