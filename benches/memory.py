@@ -75,7 +75,8 @@ def npz(d: Path) -> Path:
     n = MAX_FILE // (2 * 3 * 8) - 1000
     rng = np.random.default_rng(2)
     p = d / "big.npz"
-    np.savez(p, m=rng.normal(0, 30, (3, n)), g=rng.normal(0, 0.5, (3, n)))
+    m, g = rng.normal(size=(3, n)), rng.normal(size=(3, n))
+    np.savez(p, m=50 * m / np.linalg.norm(m, axis=0), g=g / np.linalg.norm(g, axis=0))
     return p
 
 

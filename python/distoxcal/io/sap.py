@@ -32,11 +32,13 @@ the shots not deleted, in order, and the formats keep neither groups nor deleted
 from __future__ import annotations
 
 import io
+import itertools
 import json
 import math
 import re
 import zipfile
 import zlib
+from array import array
 from pathlib import Path
 from typing import Any
 
@@ -133,15 +135,12 @@ def _triples(path: str, text: str, value: Any, key: str, *, nested: bool,
     if not isinstance(value, list):
         raise ParseError(f"expected a list, got {short(value)}", path=path, line=line, field=key)
     if nested:
-        rows = value
-        for i, r in enumerate(rows):
+        for i, r in enumerate(value):
             if not (isinstance(r, list) and len(r) == 3):
                 raise ParseError(f"reading {i + 1} is not three numbers: {short(r)}", path=path,
                                  line=line, field=key, value=short(r))
-        flat = [x for r in rows for x in r]
-    else:
-        flat = value
-    vals = []
+    flat = itertools.chain.from_iterable(value) if nested else value
+    vals = array("d")  # 8 bytes a value, not a list's 32
     for i, x in enumerate(flat):
         if x is None and padded:
             vals.append(math.nan)
@@ -158,7 +157,7 @@ def _triples(path: str, text: str, value: Any, key: str, *, nested: bool,
     if not padded and len(vals) != 3 * n:
         raise ParseError(f"{len(vals)} values are not whole x, y, z triples", path=path,
                          line=line, field=key)
-    arr = np.array(vals[:3 * n], dtype=np.float64).reshape(n, 3)
+    arr = np.frombuffer(vals, dtype=np.float64, count=3 * n).reshape(n, 3)
     if padded:  # the padding ends the list; a gap before real readings is an error
         bad: np.ndarray = np.asarray(np.isnan(arr).any(axis=1))
         used = int(np.flatnonzero(~bad)[-1]) + 1 if (~bad).any() else 0
@@ -226,8 +225,8 @@ def read_sap6(path: str, text: str, folder: Path | None = None) -> Shots:
     for key in ("mag", "grav"):
         if key not in obj:
             raise ParseError(f"no {key!r} list", path=path, line=1, field=key)
-    m = _triples(path, text, obj["mag"], "mag", nested=True)
-    g = _triples(path, text, obj["grav"], "grav", nested=True) / STANDARD_GRAVITY
+    m = _triples(path, text, obj.pop("mag"), "mag", nested=True)  # each list let go once read
+    g = _triples(path, text, obj.pop("grav"), "grav", nested=True) / STANDARD_GRAVITY
     _pair(path, g, m, _line(text, "mag"))
     cfg = None if folder is None else folder / (Path(path).stem + ".cfg")
     warnings = []
@@ -294,8 +293,8 @@ def read_cal(path: str, text: str) -> Shots:
     if not isinstance(shots, dict) or "mag" not in shots or "grav" not in shots:
         raise ParseError("expected \"shots\": {\"mag\": [...], \"grav\": [...]}", path=path,
                          line=_line(text, "shots"), field="shots")
-    m = _triples(path, text, shots["mag"], "mag", nested=False, padded=True)
-    g = _triples(path, text, shots["grav"], "grav", nested=False, padded=True)
+    m = _triples(path, text, shots.pop("mag"), "mag", nested=False, padded=True)
+    g = _triples(path, text, shots.pop("grav"), "grav", nested=False, padded=True)
     _pair(path, g, m, _line(text, "mag"))
     meta: dict[str, Any] = {}
     if isinstance(obj.get("name"), str):

@@ -9,12 +9,13 @@ object are ignored.
 from __future__ import annotations
 
 import json
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
 
 from distoxcal.errors import OptionError, ParseError
-from distoxcal.io._fields import MAX_CHARS, short
+from distoxcal.io._fields import MAX_CHARS, Ints, short
 from distoxcal.io._fields import note as _note
 from distoxcal.shots import Shots
 
@@ -75,13 +76,18 @@ def _skip_ws(text: str, pos: int) -> int:
 
 def _elements(path: str, text: str, lines: _Lines | None = None) -> list[tuple[int, Any]]:
     """The array's elements with the line each starts on (``json`` alone gives no lines)."""
+    return list(_each_element(path, text, lines))
+
+
+def _each_element(path: str, text: str,
+                  lines: _Lines | None = None) -> Iterator[tuple[int, Any]]:
+    """:func:`_elements` one at a time: the reader never holds every shot's object at once."""
     dec = json.JSONDecoder(parse_int=_parse_int)
     at = (lines or _Lines(text)).at
     pos = _skip_ws(text, 0)
     if pos >= len(text) or text[pos] != "[":
         raise ParseError("expected a JSON array", path=path, line=at(pos))
     pos = _skip_ws(text, pos + 1)
-    out: list[tuple[int, Any]] = []
     if pos < len(text) and text[pos] == "]":
         pos += 1
     else:
@@ -93,7 +99,7 @@ def _elements(path: str, text: str, lines: _Lines | None = None) -> list[tuple[i
                                  value=text[e.pos:e.pos + 20]) from None
             except RecursionError:
                 raise ParseError("JSON nested too deeply", path=path, line=at(pos)) from None
-            out.append((at(pos), value))
+            yield at(pos), value
             pos = _skip_ws(text, end)
             if pos < len(text) and text[pos] == ",":
                 pos = _skip_ws(text, pos + 1)
@@ -105,13 +111,12 @@ def _elements(path: str, text: str, lines: _Lines | None = None) -> list[tuple[i
                              value=text[pos:pos + 20])
     if _skip_ws(text, pos) != len(text):
         raise ParseError("text after the array", path=path, line=at(pos))
-    return out
 
 
 def read(path: str, text: str) -> Shots:
     """Parse SexyTopo's calibration JSON; ``path`` is for messages only."""
-    raw: list[list[int]] = []
-    for line, obj in _elements(path, text):
+    raw = Ints(6)
+    for line, obj in _each_element(path, text):
         if not isinstance(obj, dict):
             raise ParseError(f"expected an object, got {type(obj).__name__}", path=path,
                              line=line)
@@ -130,10 +135,10 @@ def read(path: str, text: str) -> Shots:
                 raise ParseError(f"{v} is outside the 16-bit range", path=path, line=line,
                                  field=name, value=v)
             vals.append(v)
-        raw.append(vals)
-    if not raw:
+        raw.add(vals)
+    if not len(raw):
         raise ParseError("no shots", path=path, line=1)
-    return Shots.from_arrays(np.array(raw, dtype=np.int64), meta={}, source=path)
+    return Shots.from_arrays(raw.numpy(), meta={}, source=path)
 
 
 def write(shots: Shots, *, notes: list[str] | None = None) -> str:
