@@ -31,6 +31,7 @@ __all__ = [
     "LOSSES",
     "POLICIES",
     "calibrate",
+    "calibrate_sets",
     "cross_validate",
     "fit_coefficients",
     "nonlinear_allowed",
@@ -81,6 +82,30 @@ def resolve_groups(shots: Shots, groups: str | npt.ArrayLike | None, *,
     arr = np.array(arr, dtype=np.int64)
     arr.setflags(write=False)
     return "custom", arr
+
+
+def calibrate_sets(shots: Shots | str | os.PathLike[str], *, sensor_set: int | None = None,
+                   **options: Any) -> tuple[CalibrationResult, ...]:
+    """Calibrate every sensor set of the shots at once: one result per set, set 1 first.
+
+    Shots with two sensor sets (a Cavway X1) give two results, whose blocks joined are the
+    instrument's 104 bytes; ``sensor_set`` picks one. ``options`` are :func:`calibrate`'s.
+
+    Examples
+    --------
+    >>> r1, r2 = calibrate_sets("tests/data/synthetic/two-sensors/calib.csv", algorithm="linear")
+    >>> (r1.sensor_set, r2.sensor_set), len(r1.coefficients.block + r2.coefficients.block)
+    ((1, 2), 104)
+
+    """
+    if isinstance(shots, (str, os.PathLike)):
+        from distoxcal.io import load
+
+        shots = load(shots)
+    if sensor_set is not None and sensor_set not in (1, 2):
+        raise OptionError("sensor_set", sensor_set, "1 or 2")
+    sets = [sensor_set] if sensor_set else list(range(1, shots.sensor_sets + 1))
+    return tuple(calibrate(shots, sensor_set=s, **options) for s in sets)
 
 
 def fit_coefficients(raw: npt.ArrayLike, groups: npt.ArrayLike, status: npt.ArrayLike, *,
@@ -163,7 +188,13 @@ def calibrate(
     algorithm : {"auto", "linear", "nonlinear", "min", "ml"}
         Beat Heeb's linear or non-linear algorithm; TopoDroid's error minimisation ("min");
         robust maximum likelihood ("ml"); or "auto", which picks among linear, non-linear and
-        ml by leave-one-group-out error and by what the instrument accepts, and says why.
+        ml by leave-one-group-out error and by what the instrument accepts, and says why (a
+        cross-validation below its own in-sample error has failed and chooses nothing; where
+        the instrument accepts them and a linear model is too simple for the shots,
+        :mod:`distoxcal.verdict_model`, only non-linear candidates are weighed). "auto" and
+        "ml" leave out of the fit a group whose field is off the others' (a station near
+        iron, :mod:`distoxcal.verdict_field`) where the rest still determines the calibration,
+        and the verdict says what that changed.
     groups : {"file", "four", "first16", "angle"} or array of int, optional
         The file's groups, TopoDroid's groups of four, PocketTopo's first 16 in fours then one
         group per shot, groups by the laser direction (a shot more than 40° from its group's

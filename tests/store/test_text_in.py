@@ -12,6 +12,7 @@ import distoxcal
 from distoxcal.cli.main import main
 from distoxcal.errors import OptionError, ParseError
 from distoxcal.store import Store
+from distoxcal.workflow import compute
 
 from ..conftest import DATA
 
@@ -88,14 +89,14 @@ def test_the_field_model_never_takes_today_for_a_date_that_is_none(tmp_path: Pat
     now the compute says the date is no date."""
     db = tmp_path / "s.sqlite"
     with Store(db) as st:
-        st.import_shots(distoxcal.load(A), name="jan", instrument="cave")
+        st.import_shots(distoxcal.load(A), name="jan", instrument="cave", create_instrument=True)
         st.update_calibration("jan", site="45.7,13.8")
     conn = sqlite3.connect(db)
     conn.execute("UPDATE calibrations SET day = 'NaN'")
     conn.commit()
     conn.close()
     with Store(db) as st, pytest.raises(OptionError) as e:
-        st.compute("jan", algorithm="linear")
+        compute(st, "jan", algorithm="linear")
     assert e.value.option == "date" and e.value.value == "NaN"
 
 

@@ -229,7 +229,9 @@ def _write_report(args: argparse.Namespace, pf: Preflight | None, r: WriteOutcom
                     "warnings": [] if pf is None else list(pf.warnings)})
     elif r.ok:
         what = "the neutral block" if pf is None else pf.source.what
-        print(f"the instrument holds the new block ({what}): {r.message}"
+        holds = ("the block written back" if pf is not None and pf.source.is_backup
+                 else "the new block")
+        print(f"the instrument holds {holds} ({what}): {r.message}"
               + ("" if r.backup_id is None else f"; backup {r.backup_id} kept"))
     if not r.ok:
         sys.stderr.write(f"error: {r.message}\n")
@@ -266,13 +268,14 @@ def run_info(args: argparse.Namespace) -> int:
     """Run ``device info``."""
     from distoxcal.workflow import read_backup
 
-    with session(args) as (dev, ident, _):
+    with session(args) as (dev, ident, s):
         mode = dev.calibration_mode()
         read = read_backup(dev, ident)
         d: dict[str, Any] = {**ident.to_dict(), "link": dev.link.name,
                              "calibration_mode": mode,
                              "nonlinear_supported": dev.family.supports_nonlinear(ident.firmware),
-                             "coeff_hex": read.block.hex()}
+                             "coeff_hex": read.block.hex(),
+                             "unfinished_writes": [e.to_dict() for e in s.unfinished]}
     if args.json:
         print_json(d)
     else:
@@ -281,6 +284,9 @@ def run_info(args: argparse.Namespace) -> int:
         print(f"calibration mode {'on' if mode else 'off'}; non-linear term "
               f"{'supported' if d['nonlinear_supported'] else 'not supported'}")
         print(_image_text(read))
+        for e in s.unfinished:
+            print(f"UNFINISHED WRITE: {e.describe()}, never ended: the instrument may hold a "
+                  "mix of two blocks (--unfinished restore or finish settles it)")
     return 0
 
 
@@ -367,7 +373,7 @@ def run_read_coeff(args: argparse.Namespace) -> int:
         if read.instrument is not None:
             matched(read.instrument, ident, read.instrument_added)
     if args.json:
-        print_json(read.to_dict())
+        print_json({**read.to_dict(), "unfinished_writes": [e.to_dict() for e in s.unfinished]})
     else:
         print(_image_text(read))
         if read.backup_id is not None:
@@ -401,11 +407,16 @@ def run_write_coeff(args: argparse.Namespace) -> int:
         raise OptionError("NAME/--file/--restore", None,
                           "one of a calibration NAME, --file FILE, --restore BACKUP")
     source = source_from_file(args.file) if args.file else None
+    if args.name is not None:  # what to write is checked before anything is connected
+        from distoxcal.cli.store_common import open_store
+
+        with open_store(args) as st:
+            source = source_from_store(st, args.name, instrument=args.instrument,
+                                       result_id=args.result)
     with session(args, calibration=args.name, backup=args.restore) as (dev, ident, s):
         inst = None
         if args.name is not None:
-            source = source_from_store(s.store, args.name, instrument=args.instrument,
-                                       result_id=args.result)
+            assert source is not None
             inst, _ = match_instrument(s.store, ident, calibration=source.calibration)
         elif args.restore is not None:
             source, inst = restore_source(s.store, args.restore, ident, dev.link.name,
@@ -415,9 +426,9 @@ def run_write_coeff(args: argparse.Namespace) -> int:
         assert source is not None
         pf = preflight(source, dev.family, ident.firmware, force=args.force)
         _checked(pf, args, dev.link.name)
-        r = write(dev, pf, store=s.store if inst is not None else None,
-                  instrument=None if inst is None else inst.id, backup_file=args.backup,
-                  restore_hint=_restore_hint(args))
+        r = write(dev, pf, store=s.store, instrument=None if inst is None else inst.id,
+                  backup_file=args.backup, restore_hint=_restore_hint(args), identity=ident,
+                  writer="device write-coeff")
     return _write_report(args, pf, r)
 
 
@@ -444,9 +455,9 @@ def run_reset(args: argparse.Namespace) -> int:
         pf = preflight(source, dev.family, ident.firmware)
         confirm(args, f"reset the coefficients of the {dev.family.title} on {dev.link.name} "
                        "to neutral?")
-        r = write(dev, pf, store=s.store if inst else None,
-                  instrument=None if inst is None else inst.id, backup_file=args.backup,
-                  restore_hint=_restore_hint(args),
+        r = write(dev, pf, store=s.store, instrument=None if inst is None else inst.id,
+                  backup_file=args.backup, restore_hint=_restore_hint(args), identity=ident,
+                  writer="device reset",
                   info=CAVWAY_RESET_INFO if dev.family.key == "cavway" else None)
     return _write_report(args, None, r)
 

@@ -7,10 +7,11 @@ the address; never made unless asked) and one coefficient write (:mod:`~distoxca
 writing`: one pre-flight with the same checks and warnings everywhere, a backup kept as a block
 read from the instrument, the write, the read-back and the restore). One door opens the instrument
 (:mod:`~distoxcal.workflow.connecting`: the family, the link and the identity, checked against the
-store) and one reading keeps a backup (:mod:`~distoxcal.workflow.backups`). This package may import
-the store and the device layer; neither imports it. What the front ends need of the device layer
-(its settings, families, errors and coefficient images) is re-exported here: the command line and
-the workbench never import ``distoxcal.device`` (its simulator aside).
+store), one computation stores a result (:mod:`~distoxcal.workflow.computing`: the store
+stores, the API computes) and one reading keeps a backup (:mod:`~distoxcal.workflow.backups`).
+This package may import the store and the device layer; neither imports it. What the front ends
+need of the device layer (its settings, families, errors and coefficient images) is re-exported
+here: the command line and the workbench never import ``distoxcal.device`` (its simulator aside).
 """
 
 from distoxcal.device import (
@@ -26,6 +27,7 @@ from distoxcal.device import (
     list_serial_ports,
     neutral_block,
     scan_ble,
+    set_port_holder,
 )
 from distoxcal.device.ble_link import ClientFactory
 from distoxcal.device.coefficients import CAVWAY_RESET_INFO
@@ -33,6 +35,7 @@ from distoxcal.device.family import get_family
 from distoxcal.device.identity import Identity, IdentityError
 from distoxcal.device.settings import CAVWAY_MODES
 from distoxcal.workflow.backups import CoefficientsRead, read_backup, restore_source
+from distoxcal.workflow.computing import compute, compute_options
 from distoxcal.workflow.connecting import (
     Connection,
     FamilyNeededError,
@@ -46,7 +49,12 @@ from distoxcal.workflow.downloading import (
     unused_calibration_name,
 )
 from distoxcal.workflow.linking import LinkChoice, LinkNotFoundError
-from distoxcal.workflow.matching import check_family, known_family, match_instrument
+from distoxcal.workflow.matching import (
+    KnownAsError,
+    check_family,
+    known_family,
+    match_instrument,
+)
 from distoxcal.workflow.writing import (
     MEAN_ERROR_WARNING_DEG,
     Preflight,
@@ -75,6 +83,7 @@ __all__ = [
     "FamilyNeededError",
     "Identity",
     "IdentityError",
+    "KnownAsError",
     "LinkChoice",
     "LinkNotFoundError",
     "Preflight",
@@ -85,6 +94,8 @@ __all__ = [
     "WriteRefusedError",
     "WriteSource",
     "check_family",
+    "compute",
+    "compute_options",
     "decode_image",
     "download",
     "download_into",
@@ -100,6 +111,7 @@ __all__ = [
     "read_backup",
     "restore_source",
     "scan_ble",
+    "set_port_holder",
     "source_from_backup",
     "source_from_file",
     "source_from_store",
