@@ -7,8 +7,10 @@ wrong and what to do, in a caver's words. Each limit below says why it is where 
 calibration sets in ``tests/data`` stay clear of every one (``tests/verdict``).
 
 The verdict's rooms: its values (:mod:`distoxcal.verdict_values`), the mirror tests
-(:mod:`distoxcal.verdict_mirror`), the design bound (:mod:`distoxcal.verdict_design`) and here
-the judge, which also gives every public name of the others.
+(:mod:`distoxcal.verdict_mirror`), the design bound (:mod:`distoxcal.verdict_design`), the
+field of each station and of each sensor set (:mod:`distoxcal.verdict_field`), the model test
+(:mod:`distoxcal.verdict_model`) and here the judge, which also gives the public names of the
+first three.
 
 >>> import distoxcal
 >>> r = distoxcal.calibrate("tests/data/real/distox2-a.csv", algorithm="linear")
