@@ -86,8 +86,10 @@ def register(sub: Any) -> None:
     rn.set_defaults(run=run_rename)
 
     de = verbs.add_parser("delete", help="delete a calibration",
-                          description="Delete a calibration with its shots and results.")
+                          description="Delete a calibration with its shots and results, after a "
+                                      "confirmation (asked on a terminal; --yes in a script).")
     de.add_argument("name", metavar="NAME")
+    de.add_argument("--yes", action="store_true", help="delete without asking")
     add_instrument(de)
     de.set_defaults(run=run_delete)
 
@@ -120,7 +122,10 @@ def register(sub: Any) -> None:
     im.add_argument("--format", choices=list(FORMATS), help="file format (default: guessed)")
     im.add_argument("--name", help="the calibration's name (default: the file's, else its stem)")
     add_instrument(im, "its instrument (default: by the file's device address, else the only "
-                       "one; made if missing)")
+                       "one)")
+    im.add_argument("--add-instrument", action="store_true",
+                    help="add the instrument to the store if it does not know it (named "
+                         "--instrument, else after the file's device address)")
     im.add_argument("--append", action=argparse.BooleanOptionalAction, default=False,
                     help="add the shots to the calibration of that name if it exists")
     im.add_argument("--force", action="store_true",
@@ -339,6 +344,17 @@ def run_delete(args: argparse.Namespace) -> int:
     """Run ``calib delete``."""
     with open_store(args) as st:
         cal = st.calibration(args.name, instrument=args.instrument)
+        question = (f"delete calibration {cal.name} of {cal.instrument} with its {cal.n_shots} "
+                    "shots and every result? This cannot be undone.")
+        if not args.yes:
+            if not sys.stdin.isatty():
+                raise OptionError("--yes", False, f"--yes to confirm ({question}): no terminal "
+                                                  "to ask; nothing was deleted")
+            sys.stderr.write(f"{question} [y/N] ")
+            sys.stderr.flush()
+            if sys.stdin.readline().strip().lower() not in ("y", "yes"):
+                sys.stderr.write("nothing was deleted\n")
+                return 1
         st.delete_calibration(cal)
     if args.json:
         print_json({"deleted": cal.name, "instrument": cal.instrument, "shots": cal.n_shots})
@@ -367,10 +383,11 @@ def run_compute(args: argparse.Namespace) -> int:
     with open_store(args) as st:
         cal = st.calibration(args.name, instrument=args.instrument)
         from distoxcal.cli.calibrate_cmd import algorithm_options
+        from distoxcal.workflow import compute
 
-        stored = st.compute(cal, algorithm=args.algorithm, groups=args.groups, eps=args.eps,
-                            max_iterations=args.max_iterations, sensor_set=args.sensor_set,
-                            **algorithm_options(args))
+        stored = compute(st, cal, algorithm=args.algorithm, groups=args.groups, eps=args.eps,
+                         max_iterations=args.max_iterations, sensor_set=args.sensor_set,
+                         **algorithm_options(args))
         cal = st.calibration(cal)
         shots = st.shots(cal) if args.shots and not args.json else None
         d = st.calibration_dict(cal)
@@ -418,7 +435,8 @@ def run_import(args: argparse.Namespace) -> int:
         sys.stderr.write(f"warning: {note}\n")
     with open_store(args) as st:
         cal = st.import_shots(shots, name=args.name, instrument=args.instrument,
-                              append=args.append, force=args.force)
+                              append=args.append, force=args.force,
+                              create_instrument=args.add_instrument)
         d = st.calibration_dict(cal)
     if args.json:
         d["file"] = args.file

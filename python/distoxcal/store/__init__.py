@@ -11,6 +11,7 @@ from distoxcal.grouping import DEFAULT_TOLERANCE, GROUP_POLICIES
 from distoxcal.store._api import Store
 from distoxcal.store._backups import Backup
 from distoxcal.store._calibrations import ALGORITHM_CHOICES, Calibration
+from distoxcal.store._database import StoreBusyError, StoreUnwritableError
 from distoxcal.store._errors import (
     AmbiguousNameError,
     DuplicateNameError,
@@ -21,6 +22,13 @@ from distoxcal.store._errors import (
     StoreInputError,
 )
 from distoxcal.store._instruments import Instrument
+from distoxcal.store._journal import (
+    JournalEntry,
+    UnfinishedWriteError,
+    WriteClaim,
+    WriterBusyError,
+    instrument_key,
+)
 from distoxcal.store._jsonable import FORMAT_VERSION, finite
 from distoxcal.store._paths import default_path, resolve_path
 from distoxcal.store._results import FIGURES, StoredResult, export_options
@@ -39,16 +47,23 @@ __all__ = [
     "DuplicateNameError",
     "ImportReport",
     "Instrument",
+    "JournalEntry",
     "NotEmptyError",
     "NotFoundError",
     "SchemaError",
     "ShotTable",
     "Store",
+    "StoreBusyError",
     "StoreError",
     "StoreInputError",
+    "StoreUnwritableError",
     "StoredResult",
+    "UnfinishedWriteError",
+    "WriteClaim",
+    "WriterBusyError",
     "default_path",
     "export_options",
     "finite",
+    "instrument_key",
     "resolve_path",
 ]
