@@ -1,8 +1,8 @@
 """The workbench answers while a long request computes, and stops without waiting for it (issue
 21, 6: a survey check of 12,000 legs froze every request and SIGTERM; origin:
 ../shared/data/repro/r3-web-survey-freeze.sh). The times are measured by
-benches/web_responsive.py; here only the order of events is checked. The server stopped without
-waiting for a request in a worker thread already; what froze it was the engine holding the GIL."""
+benches/web_responsive.py; here only the order of events is checked. The request left unfinished
+is answered 503, "stopping" (it was a 500, with a traceback in the caver's terminal)."""
 
 from __future__ import annotations
 
@@ -48,6 +48,9 @@ def test_the_server_stops_while_a_request_still_computes(
         assert httpx.get(server.base + "/api/version", headers=head).status_code == 200
         assert server.stop() and not server.running
         assert not done.is_set(), "the server waited for the computation to end"
+        thread.join(30)
+        assert isinstance(answers[0], httpx.Response), answers
+        assert answers[0].status_code == 503 and "stopping" in answers[0].json()["detail"]
     finally:
         release.set()
         thread.join(30)

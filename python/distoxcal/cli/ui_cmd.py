@@ -77,6 +77,13 @@ def run_ui(args: argparse.Namespace) -> int:
             sys.stderr.write("error: the workbench did not stop in time; ending it\n")
             sys.stderr.flush()
             os._exit(1)
+        if threading.active_count() > 1:
+            # Stopped, the instrument and the store closed; what is left is a computation
+            # whose answer nobody will read (a survey check of a large file): it ends with the
+            # process now, not seconds later at the interpreter's exit.
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(0)
         return 0
     finally:
         for s, handler in old.items():

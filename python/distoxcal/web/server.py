@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import asyncio
+import json
 import os
 import socket
 import threading
 import time
+from collections.abc import Awaitable, Callable, MutableMapping
 from typing import Any
 
 import uvicorn
@@ -19,6 +22,43 @@ __all__ = ["HOST", "WorkbenchServer"]
 
 HOST = "127.0.0.1"
 """The only address the workbench listens on."""
+
+
+Scope = MutableMapping[str, Any]
+Message = MutableMapping[str, Any]
+ASGIApp = Callable[[Scope, Callable[[], Awaitable[Message]], Callable[[Message], Awaitable[None]]],
+                   Awaitable[None]]
+_STOPPING = json.dumps({"detail": "the workbench is stopping: this request was not finished",
+                        "field": None}).encode()
+
+
+class _StopAnswers:
+    """ASGI middleware: a request still unanswered when the server stops (uvicorn cancels it
+    after its graceful time) is answered 503 "stopping", not with a 500 and a traceback in the
+    caver's terminal. Its computation, if any, is left to end in its worker thread."""
+
+    def __init__(self, app: ASGIApp) -> None:
+        self.app = app
+
+    async def __call__(self, scope: Scope, receive: Callable[[], Awaitable[Message]],
+                       send: Callable[[Message], Awaitable[None]]) -> None:
+        started = False
+
+        async def watched(message: Message) -> None:
+            nonlocal started
+            started = started or message["type"] == "http.response.start"
+            await send(message)
+
+        try:
+            await self.app(scope, receive, watched)
+        except asyncio.CancelledError:
+            if scope["type"] != "http" or started:
+                raise
+            await send({"type": "http.response.start", "status": 503,
+                        "headers": [(b"content-type", b"application/json"),
+                                    (b"content-length", str(len(_STOPPING)).encode()),
+                                    (b"connection", b"close")]})
+            await send({"type": "http.response.body", "body": _STOPPING})
 
 
 def _socket(port: int) -> socket.socket:
@@ -70,7 +110,7 @@ class WorkbenchServer:
         self.app = create_app(db, token=self.token, device_settings=device_settings)
         self._sock = _socket(port or 0)
         self.port: int = self._sock.getsockname()[1]
-        config = uvicorn.Config(self.app, log_level=log_level, lifespan="on",
+        config = uvicorn.Config(_StopAnswers(self.app), log_level=log_level, lifespan="on",
                                 timeout_graceful_shutdown=2)
         self._server = uvicorn.Server(config)
         self._thread: threading.Thread | None = None
