@@ -216,6 +216,19 @@ def _instrument(tab: Any, world: dict[str, Any]) -> None:
     tab.wait_for_selector("#download-state:text('downloaded')")
     tab.click("#read-coeff")
     tab.wait_for_selector("#coeff-read table")
+    # issue 26, 5: a write refused ("Cannot write") leaves no stale message under the next one
+    tab.select_option("#upload-form [name=result_id]", str(world["r2"]))  # two sets, on an X310
+    tab.click("#upload-check")
+    tab.wait_for_selector("#upload-result .error")
+    tab.select_option("#upload-form [name=result_id]", str(world["ra"]))
+    tab.click("#upload-check")
+    tab.wait_for_selector("dialog[open] #upload-confirm")
+    assert tab.text_content("#upload-result") == ""
+    tab.click("#upload-cancel")
+    tab.wait_for_function(
+        "document.getElementById('upload-result').textContent === 'Not written.'")
+    # "Stop" after the download ended says how it ended, and opens no "Refused"
+    assert tab.is_disabled("#download-stop")
 
 
 def _api_page(tab: Any, world: dict[str, Any]) -> None:
