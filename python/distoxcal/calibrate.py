@@ -482,7 +482,8 @@ def _choose(shots: Shots, g: np.ndarray, opts: Mapping[str, Any], family: str | 
     if test is not None and test.too_simple and curved:
         rated = curved
         why = (f"{why}; non-linear terms, as a linear model is too simple (F ratio "
-               f"{test.ratio:.1f} over {test.limit:.0f})")
+               f"{test.ratio:.1f}, limit {test.limit:.0f}; largest term {test.term:.3f}, limit "
+               f"{test.term_limit:.3f})")
     if not rated:
         # The shots cannot be calibrated at all: say why, as the algorithms do.
         raise failures[0]

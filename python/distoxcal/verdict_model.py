@@ -6,7 +6,8 @@ each axis's reading, where noise is the same in every orientation. :func:`nonlin
 the shots both ways (Heeb's linear and non-linear algorithms, as TopoDroid computes them) and
 measures how much of the linear fit's error the three non-linear terms take away, against what
 three more unknowns would take away from noise alone (an F ratio: about 1 for noise, in practice
-below 1 here because the shots' errors are not independent).
+below 1 here because the shots' errors are not independent), and how large the terms the
+non-linear fit finds are (the pattern's size in the terms' own direction).
 
 The limit, :data:`NONLINEAR_LIMIT`, lies above every linear instrument here and below the
 sensors whose linear calibration is half a degree off (see the README's "The verdict").
@@ -26,7 +27,8 @@ from distoxcal.verdict_values import Reason
 if TYPE_CHECKING:
     from distoxcal._core import Fit
 
-__all__ = ["NONLINEAR_LIMIT", "Nonlinearity", "model_reason", "nonlinearity", "nonlinearity_of"]
+__all__ = ["NONLINEAR_LIMIT", "NONLINEAR_TERM", "Nonlinearity", "model_reason", "nonlinearity",
+           "nonlinearity_of"]
 
 NONLINEAR_LIMIT = 5.0
 """The F ratio above which the non-linear terms explain more than noise could: simulated
@@ -35,17 +37,29 @@ under 3.3 (LWB-RR1, 1.5 for distox2-a); a sensor with non-linear terms of 0.01 w
 calibration is over 0.5° off comes out at 5.6 and more, one of 0.03 at 15 on average."""
 
 
+NONLINEAR_TERM = 0.012
+"""The largest non-linear term of Heeb's non-linear fit above which the sensor is not linear,
+whatever the F ratio: a term on the laser's axis depends on the clino alone, the same for every
+roll of a group, so it hardly shows in how a group's shots disagree, but the fit still finds it.
+Simulated linear sensors give terms under 0.003, the real DistoX2 sets here under 0.009; the
+sensors of non-linear terms of 0.03 whose linear calibration is over 0.5° off with an F ratio
+under the limit give 0.014 and 0.015 (seeds 1001 to 1040)."""
+
+
 @dataclass(frozen=True)
 class Nonlinearity:
-    """The F ratio of the non-linear terms, and its limit."""
+    """The F ratio of the non-linear terms and the largest term the non-linear fit finds, with
+    their limits."""
 
     ratio: float
+    term: float = 0.0
     limit: float = NONLINEAR_LIMIT
+    term_limit: float = NONLINEAR_TERM
 
     @property
     def too_simple(self) -> bool:
         """Whether a linear calibration is a model too simple for these shots."""
-        return bool(self.ratio > self.limit)
+        return bool(self.ratio > self.limit or self.term > self.term_limit)
 
 
 def _sum_sq(d: Fit) -> tuple[float, int]:
@@ -67,7 +81,9 @@ def nonlinearity_of(linear: Fit, nonlinear: Fit, groups: np.ndarray,
     dof = 2 * n - 2 * k - 27
     if dof < 10 or not nl > 0 or not np.isfinite(lin):
         return None
-    return Nonlinearity(max(lin - nl, 0.0) / 3.0 / (nl / dof))
+    terms = np.abs(np.asarray(nonlinear.coefficients, dtype=np.float64)[24:27])
+    return Nonlinearity(max(lin - nl, 0.0) / 3.0 / (nl / dof),
+                        float(np.max(terms)) if np.all(np.isfinite(terms)) else 0.0)
 
 
 def nonlinearity(raw: np.ndarray, groups: np.ndarray, status: np.ndarray) -> Nonlinearity | None:
@@ -86,9 +102,10 @@ def model_reason(test: Nonlinearity, accepted: bool | None, why: str) -> Reason:
     """``model-too-simple``: the test failed for a linear calibration. ``accepted`` and
     ``why`` are what the instrument registry says of non-linear terms (None: no instrument)."""
     head = (f"The calibration's errors follow the pattern a not quite linear accelerometer "
-            f"leaves (its non-linear terms take away {test.ratio:.0f} times what noise alone "
-            f"would; limit {test.limit:.0f}), which a linear calibration cannot follow: "
-            "directions can be half a degree or more off where the error looks small.")
+            f"leaves (its non-linear terms take away {test.ratio:.1f} times what noise alone "
+            f"would, limit {test.limit:.0f}, and the largest of them is {test.term:.3f}, limit "
+            f"{test.term_limit:.3f}), which a linear calibration cannot follow: directions can "
+            "be half a degree or more off where the error looks small.")
     if accepted:
         out = (f" This instrument accepts non-linear terms ({why}): compute with --algorithm "
                "nonlinear, or auto, which uses them when this test fails.")

@@ -447,3 +447,25 @@ def test_two_sensor_sets_that_see_different_fields_are_doubtful() -> None:
         assert r.verdict is not None and r.verdict.level == "doubtful"
         (reason,) = [x for x in r.verdict.reasons if x.code == "sensor-sets-disagree"]
         assert "a dip of" in reason.text and "in set 2" in reason.text
+
+
+def test_a_non_linear_laser_axis_is_found_by_its_term() -> None:
+    """A non-linear term on the laser's axis depends on the clino alone: the shots of a group
+    disagree little (F ratio 2.5, under its limit), yet the linear calibration is 1.3° off.
+    The non-linear fit finds the term (over 0.012), so the verdict is doubtful, and auto with
+    a DistoX2 of firmware 2.5 uses the terms."""
+    from dataclasses import replace
+
+    from distoxcal.simulate import _truth
+    from distoxcal.verdict_model import NONLINEAR_LIMIT, NONLINEAR_TERM, nonlinearity
+
+    truth = replace(_truth(np.random.default_rng(4353), 0.0), nL=np.array([-0.06, 0.0, 0.0]))
+    sim = simulate(4353, sigma_g=30, sigma_m=60, point=0.2, truth=truth)
+    test = nonlinearity(sim.shots.raw_f64, sim.shots.groups, sim.shots.status)
+    assert test is not None and test.ratio < NONLINEAR_LIMIT and test.term > NONLINEAR_TERM
+    lin = _calibrate(sim.shots, "linear")
+    assert sim.score(lin.angles(sim.test_raw)) > 1.0
+    assert lin.verdict is not None and lin.verdict.codes == ("model-too-simple",)
+    r = _calibrate(sim.shots, "auto", family="distox2", firmware="2.5")
+    assert r.settings["nonlinear"]
+    assert sim.score(r.angles(sim.test_raw)) < 0.6 * sim.score(lin.angles(sim.test_raw))
