@@ -29,32 +29,31 @@ def test_without_the_token_the_api_is_refused(server: WorkbenchServer, path: str
     assert wrong.status_code == 403
 
 
-@pytest.mark.parametrize("path", ["/", "/static/app.js", "/static/api.js",
-                                  "/static/plotly.min.js"])
 def test_the_pages_code_is_served_without_the_token_and_holds_no_data(
-        server: WorkbenchServer, path: str) -> None:
+        server: WorkbenchServer) -> None:
     # a page reloaded without the token in its address reads it back from its own storage
-    r = httpx.get(server.base + path)
-    assert r.status_code == 200
-    assert server.token not in r.text and server.db_path not in r.text
-    assert "set-cookie" not in r.headers
+    for path in ("/", "/static/app.js", "/static/api.js", "/static/plotly.min.js"):
+        r = httpx.get(server.base + path)
+        assert r.status_code == 200, path
+        assert server.token not in r.text and server.db_path not in r.text
+        assert "set-cookie" not in r.headers
 
 
-@pytest.mark.parametrize("raw", ["/static/../api/instruments", "/static/..%2fapi/instruments",
-                                 "/static/%2e%2e/api/instruments", "/static//../../openapi.json",
-                                 "/static/../../../etc/passwd"])
-def test_the_public_pages_lead_nowhere_else(server: WorkbenchServer, raw: str) -> None:
+def test_the_public_pages_lead_nowhere_else(server: WorkbenchServer) -> None:
     import socket
 
-    with socket.create_connection(("127.0.0.1", server.port), timeout=10) as sock:
-        sock.sendall(f"GET {raw} HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n"
-                     .encode())
-        got = b""
-        while chunk := sock.recv(65536):
-            got += chunk
-    status = int(got.split(b" ", 2)[1])
-    assert status in (403, 404), got[:300]
-    assert b"instruments" not in got.split(b"\r\n\r\n", 1)[1] and b"root:" not in got
+    for raw in ("/static/../api/instruments", "/static/..%2fapi/instruments",
+                "/static/%2e%2e/api/instruments", "/static//../../openapi.json",
+                "/static/../../../etc/passwd"):
+        with socket.create_connection(("127.0.0.1", server.port), timeout=10) as sock:
+            sock.sendall(f"GET {raw} HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n"
+                         .encode())
+            got = b""
+            while chunk := sock.recv(65536):
+                got += chunk
+        status = int(got.split(b" ", 2)[1])
+        assert status in (403, 404), (raw, got[:300])
+        assert b"instruments" not in got.split(b"\r\n\r\n", 1)[1] and b"root:" not in got
 
 
 def test_public() -> None:
@@ -101,13 +100,13 @@ def test_the_printed_url_serves_the_page_and_sets_no_cookie(server: WorkbenchSer
     assert wrong.status_code == 403 and "not the token" in wrong.text
 
 
-@pytest.mark.parametrize("path", ["/", "/static/app.js", "/api/version"])
-def test_no_answer_may_be_framed_by_another_page(server: WorkbenchServer, path: str) -> None:
+def test_no_answer_may_be_framed_by_another_page(server: WorkbenchServer) -> None:
     # framed by a page of another port, the workbench would run with the token it keeps
-    for headers in ({"X-Distoxcal-Token": server.token}, {}):
-        r = httpx.get(server.base + path, headers=headers)
-        assert r.headers["x-frame-options"] == "DENY", (path, r.status_code)
-        assert "frame-ancestors 'none'" in r.headers["content-security-policy"]
+    for path in ("/", "/static/app.js", "/api/version"):
+        for headers in ({"X-Distoxcal-Token": server.token}, {}):
+            r = httpx.get(server.base + path, headers=headers)
+            assert r.headers["x-frame-options"] == "DENY", (path, r.status_code)
+            assert "frame-ancestors 'none'" in r.headers["content-security-policy"]
 
 
 def test_a_request_from_another_site_changes_nothing(server: WorkbenchServer) -> None:
@@ -178,10 +177,10 @@ def test_a_multipart_import_from_another_port_is_refused(server: WorkbenchServer
     assert dump(server.db_path) == before
 
 
-@pytest.mark.parametrize("path", ["//evil.example/x", "///evil.example/x", "/\\evil.example/x",
-                                  "//evil.example", "/%2F%2Fevil.example/x", "/"])
-def test_the_printed_url_redirects_nowhere(server: WorkbenchServer, path: str) -> None:
+def test_the_printed_url_redirects_nowhere(server: WorkbenchServer) -> None:
     # the token is taken from the address by the page itself: no redirect that could lead away
     with httpx.Client(base_url=server.base) as c:
-        r = c.get(f"{path}?token={server.token}", follow_redirects=False)
-    assert not 300 <= r.status_code < 400 and "location" not in r.headers, r.status_code
+        for path in ("//evil.example/x", "///evil.example/x", "/\\evil.example/x",
+                     "//evil.example", "/%2F%2Fevil.example/x", "/"):
+            r = c.get(f"{path}?token={server.token}", follow_redirects=False)
+            assert not 300 <= r.status_code < 400 and "location" not in r.headers, path
