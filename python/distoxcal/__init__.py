@@ -17,7 +17,13 @@ from distoxcal._version import __version__
 if _TYPE_CHECKING:
     from distoxcal import errors
     from distoxcal.axes import Axes
-    from distoxcal.calibrate import ALGORITHMS, POLICIES, calibrate, cross_validate
+    from distoxcal.calibrate import (
+        ALGORITHMS,
+        POLICIES,
+        calibrate,
+        calibrate_sets,
+        cross_validate,
+    )
     from distoxcal.errors import DistoxcalError, DistoxcalWarning, OptionError, ParseError
     from distoxcal.io import load, save
     from distoxcal.result import CalibrationResult
@@ -30,7 +36,8 @@ if _TYPE_CHECKING:
 _HOMES = {
     "errors": "distoxcal.errors", "Axes": "distoxcal.axes",
     "ALGORITHMS": "distoxcal.calibrate", "POLICIES": "distoxcal.calibrate",
-    "calibrate": "distoxcal.calibrate", "cross_validate": "distoxcal.calibrate",
+    "calibrate": "distoxcal.calibrate", "calibrate_sets": "distoxcal.calibrate",
+    "cross_validate": "distoxcal.calibrate",
     "DistoxcalError": "distoxcal.errors", "DistoxcalWarning": "distoxcal.errors",
     "OptionError": "distoxcal.errors", "ParseError": "distoxcal.errors",
     "load": "distoxcal.io", "save": "distoxcal.io", "CalibrationResult": "distoxcal.result",
@@ -87,6 +94,7 @@ __all__ = [
     "Targets",
     "__version__",
     "calibrate",
+    "calibrate_sets",
     "check_targets",
     "cross_validate",
     "errors",

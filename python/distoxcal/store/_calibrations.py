@@ -11,8 +11,8 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any
 
-from distoxcal.calibrate import POLICIES
 from distoxcal.errors import OptionError
+from distoxcal.grouping import POLICIES
 from distoxcal.store import _instruments as instruments
 from distoxcal.store._database import Database
 from distoxcal.store._errors import (
@@ -22,6 +22,7 @@ from distoxcal.store._errors import (
     StoreError,
 )
 from distoxcal.store._jsonable import FORMAT_VERSION, finite
+from distoxcal.text import check_date, check_text
 
 __all__ = ["ALGORITHM_CHOICES", "SETTINGS", "Calibration", "check_settings", "delete", "find",
            "get", "list_all", "new", "rename", "set_settings"]
@@ -143,6 +144,14 @@ def lookup(db: Database, name_or_id: str | int | Calibration, *,
     return find(db, name_or_id, instrument=instrument)
 
 
+def _names(db: Database, instrument_id: int | None = None) -> list[str]:
+    """The calibrations' names (of one instrument), for "did you mean"."""
+    if instrument_id is None:
+        return [r[0] for r in db.conn.execute("SELECT name FROM calibrations")]
+    return [r[0] for r in db.conn.execute("SELECT name FROM calibrations WHERE instrument_id = ?",
+                                          (instrument_id,))]
+
+
 def find(db: Database, name: str, *, instrument: str | int | None = None) -> Calibration:
     """The calibration of that name (ignoring case), on ``instrument`` if given.
 
@@ -159,11 +168,12 @@ def find(db: Database, name: str, *, instrument: str | int | None = None) -> Cal
         r = db.conn.execute(f"{_SELECT} WHERE c.name = ? AND c.instrument_id = ?",
                             (name, inst.id)).fetchone()
         if r is None:
-            raise NotFoundError("calibration", name, f"on instrument {inst.name!r}")
+            raise NotFoundError("calibration", name, f"on instrument {inst.name!r}",
+                                known=_names(db, inst.id))
         return _row(r)
     rows = db.conn.execute(f"{_SELECT} WHERE c.name = ? ORDER BY i.name", (name,)).fetchall()
     if not rows:
-        raise NotFoundError("calibration", name)
+        raise NotFoundError("calibration", name, known=_names(db))
     if len(rows) > 1:
         raise AmbiguousNameError(name, [r["instrument"] for r in rows])
     return _row(rows[0])
@@ -218,7 +228,8 @@ def new(db: Database, name: str, *, instrument: str | int, date: str | None = No
     if sensors not in (1, 2) or isinstance(sensors, bool):
         raise OptionError("sensors", sensors, "1 or 2")
     s = check_settings(settings or {})
-    day = date if date is not None else _dt.date.today().isoformat()
+    comment = check_text(comment, "comment") or ""
+    day = check_date(date) if date is not None else _dt.date.today().isoformat()
     with db.atomic() as c:
         inst = instruments.lookup(db, instrument)
         if c.execute("SELECT 1 FROM calibrations WHERE instrument_id = ? AND name = ?",
@@ -253,6 +264,7 @@ def set_settings(db: Database, cal: Calibration, *, algorithm: str | None = None
     (``LAT,LON[,ALT]``; "" or "none" removes it)."""
     if algorithm is not None:
         check_algorithm(algorithm)
+    comment, date = check_text(comment, "comment"), check_date(date)
     merged = check_settings({**cal.settings, **(settings or {})})
     where = None
     if site is not None and site.strip().lower() not in ("", "none"):

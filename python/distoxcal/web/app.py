@@ -29,8 +29,8 @@ STATIC = Path(__file__).parent / "static"
 DESCRIPTION = """The JSON API of the distoxcal workbench: the pages are built on it.
 
 Every request needs the token that `distoxcal ui` prints, in the `X-Distoxcal-Token` header, as
-`Authorization: Bearer TOKEN`, or in the cookie the first page sets; and a `Host` header of
-`localhost` or `127.0.0.1`. Bad input is refused with 422 and the field named in
+`Authorization: Bearer TOKEN`, or as `?token=` (never a cookie: cookies do not know ports); and
+a `Host` header of `localhost` or `127.0.0.1`. Bad input is refused with 422 and the field named in
 `detail[].loc`; nothing is stored then. A request body is at most 1 MB, a file upload at most
 20 MB (413 beyond).
 """
@@ -98,6 +98,12 @@ def create_app(db: str | os.PathLike[str] | None = None, *, token: str | None = 
     @app.get("/", include_in_schema=False)
     def index() -> FileResponse:
         return FileResponse(STATIC / "index.html", headers={"Cache-Control": "no-store"})
+
+    @app.get("/favicon.ico", include_in_schema=False)
+    def favicon() -> FileResponse:
+        # browsers ask for /favicon.ico whatever the page says: a 404 there is a console error
+        return FileResponse(STATIC / "favicon.svg", media_type="image/svg+xml",
+                            headers={"Cache-Control": "max-age=86400"})
 
     @app.get("/static/plotly.min.js", include_in_schema=False)
     def plotly() -> Response:

@@ -1,5 +1,5 @@
 // The instrument's page: connect, calibration mode, download, write coefficients, events.
-import { ApiError, esc, fmt, get, onSubmit, post } from "./api.js";
+import { ApiError, esc, fmt, get, onSubmit, post, withToken } from "./api.js";
 import { alertBox, check, coefficientTable, families, familyList, familyOf, familyTitle, main, modal, notes, page, select, text } from "./ui.js";
 
 export async function instrumentPage(params) {
@@ -29,7 +29,7 @@ export async function instrumentPage(params) {
     <section class="panel" id="download"><h2>Download</h2>
       <form id="download-form" class="row" autocomplete="off">
         ${select("calibration_id", "into calibration", [["", "a new one:"], ...cals.calibrations.map((c) => [c.id, `${c.name} (${c.instrument}, ${c.shots} shots)`])], "", "data-int")}
-        ${text("new_name", "new calibration", "")}${check("add_instrument", "add the instrument to the store if it is new")}${text("count", "at most (shots)", "", 'size="5"')}${text("idle", "stop when idle (s, 0: never)", "0", 'size="4"')}
+        ${text("new_name", "new calibration", "")}${check("add_instrument", "add the instrument to the store if it is new")}${check("mode", "switch calibration mode on first", !status.calibration_mode)}${text("count", "at most (shots)", "", 'size="5"')}${text("idle", "stop when idle (s, 0: never)", "0", 'size="4"')}
         <button class="primary" id="download-start">Start</button><button type="button" id="download-stop">Stop</button></form>
       <p id="download-state" class="muted"></p>
       <div class="scroll" style="max-height:22rem"><table id="live-shots"><tr><th class="num">#</th><th class="num">gx</th><th class="num">gy</th><th class="num">gz</th><th class="num">mx</th><th class="num">my</th><th class="num">mz</th></tr></table></div>
@@ -46,16 +46,45 @@ export async function instrumentPage(params) {
     el.innerHTML = s.connected
       ? `<p class="okmsg" id="connected">Connected: <b>${esc(s.title)}</b> on <span class="mono">${esc(s.link)}</span>, firmware ${esc(s.firmware)}${s.nonlinear_supported ? ", takes non-linear terms" : ", linear only"}.</p>`
       : '<p class="muted" id="not-connected">Not connected.</p>';
+    // A write its process never ended (killed, a power cut): the caver settles it here.
+    const open = s.connected ? (s.unfinished_writes || []) : [];
+    if (open.length) {
+      el.insertAdjacentHTML("beforeend", `<div id="unfinished">${open.map((w) => `<p class="error">${esc(w.message)}</p>`).join("")}
+        <div class="row"><button id="unfinished-restore" class="primary">Write the old block back</button><button id="unfinished-finish">Finish the new block</button></div></div>`);
+      for (const action of ["restore", "finish"]) {
+        el.querySelector(`#unfinished-${action}`).onclick = async () => {
+          try { const r = await post("/api/device/unfinished", { action }); showStatus(r); logLine(r.settled.map((x) => x.message).join("; ")); } catch (err) { alertBox(err); }
+        };
+      }
+    }
+    if (s.connected && s.instrument_id) showBackups(s.instrument_id);
     main.querySelector("#mode-state").innerHTML = s.connected ? `Calibration mode <span class="pill ${s.calibration_mode ? "on" : "off"}" id="mode-pill">${s.calibration_mode ? "on" : "off"}</span>` : '<span class="muted">–</span>';
     const dl = s.download;
-    main.querySelector("#download-state").textContent = dl ? `${dl.running ? "downloading into" : "downloaded into"} ${dl.name}: ${dl.taken} shot(s)${dl.reason ? ` (${dl.reason})` : ""}${dl.error ? `: ${dl.error}` : ""}` : "";
+    const state = main.querySelector("#download-state");
+    state.textContent = dl ? `${dl.running ? "downloading into" : "downloaded into"} ${dl.name}: ${dl.taken} shot(s)${dl.reason ? ` (${dl.reason})` : ""}${dl.error ? `: ${dl.error}` : ""}` : "";
+    // why no shot comes, when the reason is known (calibration mode off)
+    state.classList.toggle("warning", Boolean(dl && dl.hint));
+    if (dl && dl.hint) state.textContent += `. No shots come: ${dl.hint}.`;
+    main.querySelector("#download-stop").disabled = !(dl && dl.running);
+  };
+  // The connected instrument's backups (the blocks read before each write), each with its restore.
+  const showBackups = async (id) => {
+    const el = main.querySelector("#device-status");
+    const inst = await get(`/api/instruments/${id}`);
+    el.querySelector("#backups")?.remove();
+    el.insertAdjacentHTML("beforeend", `<div id="backups"><h3>Backups of ${esc(inst.name)}</h3>${(inst.backup_list || []).length ? `<div class="scroll"><table><tr><th class="num">id</th><th>read</th><th>origin</th><th></th></tr>${inst.backup_list.map((b) => `<tr><td class="num">${b.id}</td><td>${esc(b.read_at)}</td><td>${esc(b.origin)}</td><td><button data-backup="${b.id}">Restore</button></td></tr>`).join("")}</table></div>` : '<p class="muted">none yet</p>'}</div>`);
+    for (const b of el.querySelectorAll("[data-backup]")) {
+      b.onclick = async () => {
+        try { const w = await post(`/api/device/restore?backup_id=${b.dataset.backup}`); logLine(w.message, w.ok ? "" : "error"); } catch (err) { alertBox(err); }
+      };
+    }
   };
   showStatus(status);
 
   const log = main.querySelector("#event-log");
   const live = main.querySelector("#live-shots");
   const logLine = (t, cls = "") => { const p = document.createElement("div"); p.className = `event ${cls}`; p.textContent = `${new Date().toLocaleTimeString()} ${t}`; log.prepend(p); };
-  const source = new EventSource(`/api/device/events?after=${status.last_event}`);
+  const source = new EventSource(withToken(`/api/device/events?after=${status.last_event}`));
   const refresh = async () => showStatus(await get("/api/device"));
   source.addEventListener("shot", (e) => {
     const d = JSON.parse(e.data);
@@ -107,11 +136,15 @@ export async function instrumentPage(params) {
     showStatus(await post("/api/device/download", v));
   });
   main.querySelector("#download-stop").onclick = async () => {
+    // a download that has ended meanwhile (its count reached) needs no stop: show how it ended
+    const now = await get("/api/device");
+    if (!(now.download && now.download.running)) { showStatus(now); return; }
     try { showStatus(await post("/api/device/download/stop")); } catch (err) { alertBox(err); }
   };
   onSubmit(main.querySelector("#upload-form"), async (v) => {
-    const c = await post("/api/device/upload/check", v);
     const out = main.querySelector("#upload-result");
+    out.innerHTML = ""; // what the last check or write said is not about this one
+    const c = await post("/api/device/upload/check", v);
     if (c.errors.length) { out.innerHTML = `<p class="error">Cannot write:</p>${notes(c.errors, "error")}`; return; }
     const d = modal(`<h2>Write coefficients</h2><p>${esc(c.question)}</p>${c.warnings.length ? `<p class="warning">Warnings:</p>${notes(c.warnings)}` : "<p>No warnings.</p>"}
       <p class="small">The instrument's coefficients are read and kept as a backup first, then the new ones are written and read back; on any mismatch the old ones are written back.</p>

@@ -1,6 +1,6 @@
 // The pieces every page of the workbench shares: form fields, dialogs, the families, the verdict
 // and the figures of a result.
-import { ApiError, esc, fmt, get, onSubmit, patch } from "./api.js";
+import { ApiError, authHeaders, esc, fmt, get, onSubmit, patch } from "./api.js";
 
 export const main = document.getElementById("main");
 export const dialog = document.getElementById("dialog");
@@ -61,7 +61,7 @@ export function confirmBox(message, ok = "OK", danger = false) {
 }
 
 export async function download(url, fallbackName) {
-  const resp = await fetch(url, { credentials: "same-origin" });
+  const resp = await fetch(url, { headers: authHeaders(), credentials: "omit" });
   if (!resp.ok) {
     const data = await resp.json().catch(() => ({ detail: resp.statusText }));
     throw new ApiError(resp.status, data.detail, data.field);
@@ -118,7 +118,7 @@ export function figuresTable(s, id = "") {
   const p = id ? `id="${id}-` : "";
   const row = (key, label, value) => `<tr><td>${label}</td><td ${p ? `${p}${key}"` : ""}>${value}</td></tr>`;
   return `<table class="figures">
-    ${row("delta", "Average error", `${fmt(s.delta_deg, 3, "°")} <span class="muted">(BH delta ${fmt(s.delta_bh, 3)})</span>`)}
+    ${row("delta", "Average error", `${fmt(s.delta_deg, 3, "°")} <span class="muted" title="Beat Heeb's figure of the fit, as TopoDroid computes it">(Heeb's delta ${fmt(s.delta_bh, 3)})</span>`)}
     ${row("stddev", "Error stddev", fmt(s.delta_stddev_deg, 3, "°"))}
     ${row("max", "Max. error", fmt(s.max_error_deg, 3, "°"))}
     ${row("iterations", "Iterations", `${s.iterations ?? "–"} ${s.converged === false ? '<span class="error">not converged</span>' : ""}`)}
@@ -187,7 +187,7 @@ export function renameCalibration(cal, after) {
 }
 
 // What the calibration and result pages remember while the workbench is open.
-export const view = { raw: "none", deleted: false, minError: null, colourBy: "group" };
+export const view = { raw: "none", deleted: false, minError: null, colourBy: "group", compute: {} };
 
 export function coefficientTable(s) {
   const f = (x) => fmt(x, 4);
