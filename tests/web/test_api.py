@@ -159,6 +159,25 @@ def test_the_families_come_from_the_registry(client: httpx.Client) -> None:
     assert next(f for f in got if f["key"] == "cavway")["sensor_sets"] == 2
 
 
+def test_the_grouping_policies_come_from_the_api(client: httpx.Client) -> None:
+    # issue 22: the policies were listed in five places, and the page's compute form lacked
+    # angle; now one list (distoxcal.grouping) that the page reads from this endpoint
+    from distoxcal.calibrate import POLICIES
+    from distoxcal.grouping import DEFAULT_TOLERANCE
+
+    got = client.get("/api/policies").json()["policies"]
+    assert [p["name"] for p in got] == list(POLICIES) == ["file", "four", "first16", "angle"]
+    assert {p["name"]: p["tolerance"] for p in got}["angle"] == DEFAULT_TOLERANCE == 40.0
+    # the page's scripts list no policy and no tolerance of their own
+    import distoxcal.web
+
+    static = Path(distoxcal.web.__file__).parent / "static"
+    for js in static.glob("*.js"):
+        text = js.read_text()
+        assert '"first16"' not in text and '"by angle"' not in text, js.name
+        assert '"tolerance (°)", "40"' not in text, js.name
+
+
 @pytest.mark.parametrize("body", [
     '{"name": "\\ud800"}', '{"name": "n", "family": "X310", "firmware": NaN}',
     '{"name": "n", "firmware": Infinity}', '{"name": 1e400}', '{"\\ud800": 1}'])

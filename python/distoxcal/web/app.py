@@ -95,6 +95,15 @@ def create_app(db: str | os.PathLike[str] | None = None, *, token: str | None = 
              "nonlinear_since": None if f.nonlinear_since is None else str(f.nonlinear_since)}
             for f in FAMILIES.values()]}
 
+    @app.get("/api/policies", tags=["workbench"], summary="The grouping policies")
+    def policies() -> dict[str, Any]:
+        """Every grouping policy (:mod:`distoxcal.grouping`'s one list): its name (what the API
+        takes as ``groups`` or ``policy``), its words, and its default tolerance in degrees
+        (null: it takes none). ``file`` keeps the stored groups."""
+        from distoxcal.grouping import policies
+
+        return {"policies": policies()}
+
     @app.get("/", include_in_schema=False)
     def index() -> FileResponse:
         return FileResponse(STATIC / "index.html", headers={"Cache-Control": "no-store"})

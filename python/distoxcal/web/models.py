@@ -13,6 +13,7 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, Field
 
 from distoxcal.calibrate import ALGORITHMS, POLICIES
 from distoxcal.errors import OptionError
+from distoxcal.grouping import DEFAULT_TOLERANCE, check_tolerance
 from distoxcal.instruments import FAMILIES, FAMILY_KEYS
 from distoxcal.instruments import family as family_of
 from distoxcal.store import ALGORITHM_CHOICES, GROUP_POLICIES
@@ -73,7 +74,8 @@ Id = Annotated[int, Field(ge=1, le=MAX_ID)]
 Group = Annotated[int, Field(ge=-MAX_GROUP - 1, le=MAX_GROUP)]
 Eps = Annotated[float, Field(gt=0, le=1.0), AfterValidator(_finite)]
 Iterations = Annotated[int, Field(ge=1, le=MAX_ITERATIONS)]
-Tolerance = Annotated[float, Field(ge=0, le=180), AfterValidator(_finite)]
+Tolerance = Annotated[float, Field(ge=0, le=180), AfterValidator(_finite),
+                     AfterValidator(check_tolerance)]  # the bounds shown on the API page
 Family = Annotated[str, Field(max_length=40), AfterValidator(_family)]
 StoreAlgorithm = Literal[ALGORITHM_CHOICES]  # type: ignore[valid-type]
 Algorithm = Literal[ALGORITHMS]  # type: ignore[valid-type]
@@ -160,7 +162,7 @@ class GroupEdit(_Body):
 
     group: Group
     regroup: Literal["none", "four", "first16", "angle"] = "none"
-    tolerance: Tolerance = 40.0
+    tolerance: Tolerance = DEFAULT_TOLERANCE
 
 
 class Regroup(_Body):
@@ -169,7 +171,7 @@ class Regroup(_Body):
     policy: GroupPolicy | Literal["reset"] = "four"
     from_seq: Id | None = None
     start_group: Group | None = None
-    tolerance: Tolerance = 40.0
+    tolerance: Tolerance = DEFAULT_TOLERANCE
 
 
 class Compute(_Body):

@@ -1,6 +1,6 @@
 // The workbench's pages: a hash router over the JSON API of the same server, one script per page.
 import { ApiError, esc, get } from "./api.js";
-import { closeModal, main, page } from "./ui.js";
+import { closeModal, main, page, policies, policyList } from "./ui.js";
 import { home } from "./home.js";
 import { calibration } from "./calibration.js";
 import { result } from "./result.js";
@@ -21,6 +21,7 @@ async function route() {
   const nav = parts[0] || "home";
   for (const a of document.querySelectorAll("header nav a")) a.classList.toggle("active", a.dataset.nav === nav);
   try {
+    if (!policyList) await policies();
     if (!parts.length) await home();
     else if (parts[0] === "calibration") await calibration(Number(parts[1]));
     else if (parts[0] === "result") await result(Number(parts[1]));

@@ -1,7 +1,7 @@
 // A calibration's page: its header, the compute form, the latest result, its shots and results.
 import { esc, fmt, get, onSubmit, patch, post, showErrors, withToken } from "./api.js";
 import * as plots from "./plots.js";
-import { ALGORITHMS, GROUPINGS, alertBox, check, closeModal, dialog, download, exportName, figuresTable, fillCrossval, main, mlNotes, modal, notes, renameCalibration, select, sensorDifference, text, verdictBox, view } from "./ui.js";
+import { ALGORITHMS, alertBox, check, closeModal, dialog, download, exportName, figuresTable, fillCrossval, main, mlNotes, modal, notes, renameCalibration, groupings, select, sensorDifference, text, tolerance, verdictBox, view } from "./ui.js";
 
 // -- a calibration ------------------------------------------------------------------------------
 const RAW_MODES = [["none", "no raw data"], ["gm-dec", "G and M, decimal"], ["gm-hex", "G and M, hex"],
@@ -51,7 +51,7 @@ export async function calibration(id) {
     <section class="panel" id="compute"><h2>Compute</h2>
       <form id="compute-form" class="row" autocomplete="off">
         ${select("algorithm", "algorithm", [["", `the calibration's (${cal.default_algorithm})`], ...ALGORITHMS])}
-        ${select("groups", "grouping", [["", st.groups ? `the calibration's (${st.groups})` : "stored groups, else four"], ...GROUPINGS])}
+        ${select("groups", "grouping", [["", st.groups ? `the calibration's (${st.groups})` : "stored groups, else four"], ...groupings()])}
         ${text("eps", "exit error", "", `placeholder="${st.eps ?? "1e-6"}" size="8"`)}
         ${text("max_iterations", "max. iterations", "", `placeholder="${st.max_iterations ?? 200}" size="6"`)}
         ${cal.sensors === 2 ? select("sensor_set", "sensor set", [["", "both"], [1, "1"], [2, "2"]], "", "data-int") : ""}
@@ -68,8 +68,8 @@ export async function calibration(id) {
   <section class="panel" id="shots"><h2>Shots</h2>
     <div class="row" id="shot-controls">${select("raw", "raw data", RAW_MODES, view.raw)}${check("show-deleted", "show deleted", view.deleted)}
       <form id="search-form" class="row">${text("min_error", "search: error at least (°)", view.minError ?? "1.0", 'size="5"')}<button>Search</button><button type="button" id="search-clear">Clear</button></form>
-      <form id="regroup-form" class="row">${select("policy", "assign groups", [["four", "four at a time"], ["first16", "only first 16"], ["angle", "by angle"], ["reset", "reset to 0"]])}
-        ${text("tolerance", "tolerance (°)", "40", 'size="4"')}<button>Group</button></form></div>
+      <form id="regroup-form" class="row">${select("policy", "assign groups", [...groupings(false), ["reset", "reset to 0"]])}
+        ${text("tolerance", "tolerance (°)", tolerance(), 'size="4"')}<button>Group</button></form></div>
     ${LEGEND}<div class="scroll" id="shot-table"></div>
   </section>
   <section class="panel" id="history"><h2>Results, side by side</h2><div class="scroll" id="history-table"></div></section>`;
@@ -156,8 +156,8 @@ function datum(cal, s) {
     ${s.flags.length ? `<br><span class="warning">${s.flags.join(", ")}</span>` : ""}</p>
     ${deleted ? `<p>This shot is deleted.</p><div class="row"><button class="primary" id="undelete">Undelete</button><button id="datum-cancel">Cancel</button></div>`
     : `<form id="datum-form" class="row" autocomplete="off">${text("group", "group", s.group, 'size="5"')}
-      ${select("regroup", "then regroup the shots after it", [["none", "no"], ["four", "four at a time"], ["first16", "only first 16"], ["angle", "by angle"]])}
-      ${text("tolerance", "tolerance (°)", "40", 'size="4"')}
+      ${select("regroup", "then regroup the shots after it", [["none", "no"], ...groupings(false)])}
+      ${text("tolerance", "tolerance (°)", tolerance(), 'size="4"')}
       <button class="primary" id="datum-ok">OK</button><button type="button" class="danger" id="delete-shot">Delete</button><button type="button" id="datum-cancel">Cancel</button></form>`}`);
   dialog.querySelector("#datum-cancel").onclick = closeModal;
   if (deleted) {

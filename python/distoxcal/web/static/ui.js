@@ -38,7 +38,19 @@ export function familyOptions() { return familyList.map((f) => [f.key, f.title])
 export const ALGORITHMS = [["auto", "auto (by instrument and cross-validation)"], ["linear", "linear (Heeb)"],
   ["nonlinear", "non-linear (Heeb)"], ["min", "min (TopoDroid)"], ["ml", "maximum likelihood"]];
 export const STORE_ALGORITHMS = [["auto", "auto"], ["linear", "linear"], ["nonlinear", "non-linear"]];
-export const GROUPINGS = [["file", "the stored groups"], ["four", "four at a time (TopoDroid)"], ["first16", "only first 16 (PocketTopo)"]];
+// The grouping policies, as distoxcal.grouping lists them (GET /api/policies): name, words,
+// default tolerance. Loaded once, before the first page (app.js).
+export let policyList = null;
+export async function policies() {
+  if (!policyList) policyList = (await get("/api/policies")).policies;
+  return policyList;
+}
+// [name, words] of each policy; without "file" (the stored groups) where groups are assigned.
+export function groupings(withFile = true) {
+  return policyList.filter((p) => withFile || p.name !== "file").map((p) => [p.name, p.title]);
+}
+// The default tolerance (degrees) of the policy that takes one.
+export function tolerance() { return String(policyList.find((p) => p.tolerance !== null).tolerance); }
 
 export function notes(list, cls = "warning") {
   return list && list.length ? `<ul class="notes ${cls}">${list.map((n) => `<li>${esc(n)}</li>`).join("")}</ul>` : "";
@@ -175,7 +187,7 @@ export function renameCalibration(cal, after) {
   modal(`<h2>Calibration ${esc(cal.name)}</h2><form id="edit-form" class="row" autocomplete="off">
     ${text("name", "name", cal.name)}${text("date", "date", cal.date)}${text("comment", "comment", cal.comment)}
     ${select("algorithm", "algorithm", STORE_ALGORITHMS, cal.algorithm)}
-    ${select("groups", "default grouping", [["", "–"], ...GROUPINGS], cal.settings.groups || "")}
+    ${select("groups", "default grouping", [["", "–"], ...groupings()], cal.settings.groups || "")}
     ${text("eps", "default exit error", cal.settings.eps ?? "", 'size="8"')}
     ${text("max_iterations", "default max. iterations", cal.settings.max_iterations ?? "", 'size="6"')}
     ${text("site", "site (latitude, longitude[, altitude m])", cal.site || "", 'placeholder="47.5,13.6,1600" size="16"')}
