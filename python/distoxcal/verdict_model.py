@@ -46,6 +46,12 @@ sensors of non-linear terms of 0.03 whose linear calibration is over 0.5° off w
 under the limit give 0.014 and 0.015 (seeds 1001 to 1040)."""
 
 
+WILD_FACTOR = 4.0
+"""A shot whose error in the linear fit is over this many times the median shot's is wild and
+left out of the test: a non-linear sensor's errors grow smoothly with the orientation, a wild
+shot's alone (the median of a good set's errors is about 0.3°, its largest about 1°)."""
+
+
 @dataclass(frozen=True)
 class Nonlinearity:
     """The F ratio of the non-linear terms and the largest term the non-linear fit finds, with
@@ -91,11 +97,19 @@ def nonlinearity(raw: np.ndarray, groups: np.ndarray, status: np.ndarray) -> Non
     from distoxcal import _core
 
     try:
-        fits = [_core.fit(raw, groups, status, algorithm=a, bound=False)
-                for a in ("linear", "nonlinear")]
+        linear = _core.fit(raw, groups, status, algorithm="linear", bound=False)
+        # A wild shot (iron, a knock) at full weight bends both fits its own way: shots whose
+        # error is over WILD_FACTOR times the median are left out of the test.
+        e = np.asarray(linear.shot_errors_deg, dtype=np.float64)
+        med = float(np.median(e[np.isfinite(e)])) if np.any(np.isfinite(e)) else 0.0
+        wild = np.isfinite(e) & (e > WILD_FACTOR * med)
+        if wild.any():
+            groups = np.where(wild, 0, groups)
+            linear = _core.fit(raw, groups, status, algorithm="linear", bound=False)
+        nonlinear = _core.fit(raw, groups, status, algorithm="nonlinear", bound=False)
     except Exception:  # shots that cannot be fitted are judged elsewhere
         return None
-    return nonlinearity_of(fits[0], fits[1], groups, status)
+    return nonlinearity_of(linear, nonlinear, groups, status)
 
 
 def model_reason(test: Nonlinearity, accepted: bool | None, why: str) -> Reason:

@@ -469,3 +469,18 @@ def test_a_non_linear_laser_axis_is_found_by_its_term() -> None:
     r = _calibrate(sim.shots, "auto", family="distox2", firmware="2.5")
     assert r.settings["nonlinear"]
     assert sim.score(r.angles(sim.test_raw)) < 0.6 * sim.score(lin.angles(sim.test_raw))
+
+
+@pytest.mark.parametrize("seed", [4375, 4400])
+def test_wild_shots_do_not_make_a_model_too_simple(seed: int) -> None:
+    """Two wild shots at full weight bend Heeb's non-linear fit into a term of 0.02 on a
+    linear sensor: the model test leaves such shots out (ml is then good, linear only names
+    the shots)."""
+    from distoxcal.verdict_model import nonlinearity
+
+    sim = simulate(seed, outliers=2)
+    test = nonlinearity(sim.shots.raw_f64, sim.shots.groups, sim.shots.status)
+    assert test is not None and not test.too_simple
+    for algorithm in ("linear", "ml"):
+        r = _calibrate(sim.shots, algorithm)
+        assert r.verdict is not None and "model-too-simple" not in r.verdict.codes
