@@ -87,11 +87,13 @@ test: setup browser
 bench: setup
 	cargo bench -p distoxcal-core --bench heeb
 	$(PY) benches/python_api.py
+	$(PY) benches/api_vs_engine.py
 	$(PY) benches/accuracy.py --seeds 100
 	$(PY) benches/verdict.py --seeds 100
 	$(PY) benches/readers.py
 	$(PY) benches/sizes.py
 	$(PY) benches/startup.py
+	$(PY) benches/survey_check.py
 	$(PY) benches/guided.py --sessions 100 --times
 	$(PY) benches/guided.py --leverage 100
 	$(PY) benches/web_responsive.py

@@ -13,6 +13,7 @@ closures (``calibration.md`` 5.2, done right), and raw check shots judged under 
 
 from __future__ import annotations
 
+import gc
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -62,11 +63,20 @@ def check_survey(survey: Survey | str | os.PathLike[str], *, roll_spread_deg: fl
         if not isinstance(v, (int, float)) or not v > 0:
             raise OptionError(name, v, "a positive number of degrees")
     s = survey if isinstance(survey, Survey) else read_survey(survey)
-    d = _core.check_survey(list(s.from_), list(s.to), s.length.tolist(), s.azimuth.tolist(),
-                           s.clino.tolist(), roll_spread_deg=float(roll_spread_deg),
-                           back_deg=float(back_deg))
-    return SurveyCheck(legs=[leg._asdict() for leg in d.legs],
-                       triangles=[t._asdict() for t in d.triangles],
+    # Hundreds of thousands of small objects at once: the collector, run again and again over
+    # the growing heap, made this several times slower at 500,000 legs (none holds a cycle).
+    collecting = gc.isenabled()
+    gc.disable()
+    try:
+        d = _core.check_survey(list(s.from_), list(s.to), s.length.tolist(),
+                               s.azimuth.tolist(), s.clino.tolist(),
+                               roll_spread_deg=float(roll_spread_deg), back_deg=float(back_deg))
+        legs = [leg._asdict() for leg in d.legs]
+        triangles = [t._asdict() for t in d.triangles]
+    finally:
+        if collecting:
+            gc.enable()
+    return SurveyCheck(legs=legs, triangles=triangles,
                        roll_spread_deg=float(roll_spread_deg), back_deg=float(back_deg))
 
 
