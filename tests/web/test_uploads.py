@@ -24,3 +24,17 @@ def test_a_hostile_npz_is_a_422(client: httpx.Client, name: str, says: str) -> N
     assert r.status_code == 422, r.text
     d = r.json()["detail"][0]
     assert d["loc"] == ["body", "file"] and says in d["msg"]
+
+
+def test_the_same_file_appended_twice_is_refused_unless_forced(client: httpx.Client) -> None:
+    """r3-append-twice.sh, on the web: the second append doubled every shot."""
+    from .conftest import ONE_SET, imported
+
+    cal = imported(client)
+    with open(ONE_SET, "rb") as f:
+        r = client.post("/api/import", files={"file": (ONE_SET.name, f)},
+                        data={"instrument_id": "1", "append": "true", "name": cal["name"]})
+    assert r.status_code == 422, r.text
+    assert r.json()["detail"][0]["loc"] == ["body", "append"]
+    again = imported(client, instrument_id="1", append="true", force="true", name=cal["name"])
+    assert again["shots"] == 2 * cal["shots"] == 112

@@ -189,6 +189,7 @@ async def import_file(
     instrument_id: Annotated[int | None, Form(ge=1, le=MAX_ID)] = None,
     instrument: Annotated[str | None, Form(max_length=200)] = None,
     append: Annotated[bool, Form()] = False,
+    force: Annotated[bool, Form()] = False,
     skip_existing: Annotated[bool, Form()] = False,
 ) -> dict[str, Any]:
     """Import a file of shots as a new calibration, in one transaction.
@@ -196,7 +197,9 @@ async def import_file(
     The format is found from the file unless given. The instrument is ``instrument_id``, else
     the one named ``instrument`` (made if new), else the file's device address, else the only
     one. A TopoDroid device database brings every instrument and calibration it holds; one
-    already in the store is refused, or left as it is with ``skip_existing``.
+    already in the store is refused, or left as it is with ``skip_existing``. Appending shots
+    that are all in the calibration already (the same file twice) is refused (422, ``append``)
+    unless ``force``.
     """
     data = await file.read(MAX_UPLOAD + 1)  # the upload's size was checked as it came in
     filename = file.filename or "upload"
@@ -224,7 +227,7 @@ async def import_file(
                 raise ApiError(422, "say which instrument the shots are of: pick one, or name "
                                     "a new one", "instrument_id")
             cal = st.import_shots(shots_, name=name.strip() if name and name.strip() else None,
-                                  instrument=inst, append=append,
+                                  instrument=inst, append=append, force=force,
                                   create_instrument=True)  # the form names a new one
             d = st.calibration_dict(cal)
             d.update(file=filename, imported=len(shots_), warnings=notes)
