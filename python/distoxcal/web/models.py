@@ -161,7 +161,7 @@ class GroupEdit(_Body):
     """The datum dialog: a shot's new group, then optionally a regroup from that shot on."""
 
     group: Group
-    regroup: Literal["none", "four", "first16", "angle"] = "none"
+    regroup: GroupPolicy | Literal["none"] = "none"
     tolerance: Tolerance = DEFAULT_TOLERANCE
 
 
