@@ -345,7 +345,9 @@ def judge(shots: Shots, result: CalibrationResult, *, expected_dip: float | None
             reasons.append(field_reason(
                 named, left_out=False, suggest=result.choice is None and result.algorithm != "ml"))
         near_iron = {i for x in named for i in x.shots}
-        if not result.settings.get("nonlinear"):
+        # A design that does not pin the linear calibration down pins three more terms less:
+        # the model is then not what is judged (underdetermined says why).
+        if not result.settings.get("nonlinear") and design.ratio <= DESIGN_DOUBTFUL:
             clean = np.where(np.isin(groups, [x.group for x in named]), 0, groups)
             test = nonlinearity(shots.raw_f64, clean, shots.status)
             if test is not None and test.too_simple:
