@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import asyncio
+import concurrent.futures
 from collections.abc import Iterator
 from typing import Any
 
@@ -100,6 +101,8 @@ def test_the_application_never_sees_more_than_the_limit() -> None:
         assert sent["n"] >= total  # the rest was read and dropped, so that the answer arrives
         return out
 
-    out = asyncio.run(run())
+    # in a thread of its own: the browser tests' Playwright keeps a loop running in this one
+    with concurrent.futures.ThreadPoolExecutor(1) as pool:
+        out = pool.submit(asyncio.run, run()).result()
     assert seen and seen[0] <= limit_for("/api/checks/survey") + len(chunk)
     assert out[0]["status"] == 413 and b'"field": "file"' in out[1]["body"]
