@@ -27,3 +27,10 @@ def test_calibrate_names_its_figures_in_words(capsys: pytest.CaptureFixture[str]
     assert "Dir. diff." not in out and "BH delta" not in out
     assert "Direction difference of the two sensor sets: " in out
     assert "(Heeb's delta " in out
+
+
+def test_the_simulator_says_how_many_shots_it_holds(capsys: pytest.CaptureFixture[str]) -> None:
+    # it said "112 packet(s) waiting"
+    assert main(["device", "simulate", "--family", "x310", "--seed", "1", "--for", "0.05"]) == 0
+    err = capsys.readouterr().err
+    assert "packet(s) waiting" not in err and "112 shot(s) in its memory to download" in err
