@@ -95,9 +95,24 @@ def create_app(db: str | os.PathLike[str] | None = None, *, token: str | None = 
              "nonlinear_since": None if f.nonlinear_since is None else str(f.nonlinear_since)}
             for f in FAMILIES.values()]}
 
+    @app.get("/api/policies", tags=["workbench"], summary="The grouping policies")
+    def policies() -> dict[str, Any]:
+        """Every grouping policy (:mod:`distoxcal.grouping`'s one list): its name (what the API
+        takes as ``groups`` or ``policy``), its words, and its default tolerance in degrees
+        (null: it takes none). ``file`` keeps the stored groups."""
+        from distoxcal.grouping import policies
+
+        return {"policies": policies()}
+
     @app.get("/", include_in_schema=False)
     def index() -> FileResponse:
         return FileResponse(STATIC / "index.html", headers={"Cache-Control": "no-store"})
+
+    @app.get("/favicon.ico", include_in_schema=False)
+    def favicon() -> FileResponse:
+        # browsers ask for /favicon.ico whatever the page says: a 404 there is a console error
+        return FileResponse(STATIC / "favicon.svg", media_type="image/svg+xml",
+                            headers={"Cache-Control": "max-age=86400"})
 
     @app.get("/static/plotly.min.js", include_in_schema=False)
     def plotly() -> Response:
