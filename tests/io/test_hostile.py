@@ -239,3 +239,29 @@ def test_a_cal_with_a_10_kb_name_is_read() -> None:
     """Issue 21 item 11: ai.json with a 10 kB name was "not a known calibration file"."""
     s = distoxcal.load(R / "sap5-10kb-name.cal")
     assert s.meta["name"] == "n" * 10000 and len(s) == 24
+
+
+def test_topodroid_text_with_control_characters(tmp_path: Path) -> None:
+    """Issue 21 item 11 in TopoDroid's database: a comment with ESC or a newline is read with
+    spaces and a warning, a bad day as unknown, a name with ESC is refused naming the row."""
+    import sqlite3
+
+    p = tmp_path / "device10.sqlite"
+    shutil.copy(DATA / "formats/topodroid-device10.sqlite", p)
+    conn = sqlite3.connect(p)
+    conn.execute("UPDATE calibs SET comment = ?, day = 'yesterday' WHERE id = 1",
+                 ("a\x1b[2Jb\nc",))
+    conn.commit()
+    td = topodroid_db.read(p)
+    c = next(c for c in td.calibrations if c.id == 1)
+    assert (c.comment, c.day) == ("a [2Jb c", "")
+    assert any("calibs.comment holds control characters" in w for w in td.warnings)
+    assert any("calibs.day 'yesterday' is not a day" in w for w in td.warnings)
+    with Store(tmp_path / "s.sqlite") as st:
+        st.import_topodroid(p)
+    conn.execute("UPDATE calibs SET name = ? WHERE id = 1", ("x\x1b[31m",))
+    conn.commit()
+    conn.close()
+    with pytest.raises(ParseError) as e:
+        topodroid_db.read(p)
+    assert e.value.field == "calibs.name" and "calibs id 1" in str(e.value)

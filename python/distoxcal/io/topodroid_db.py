@@ -351,6 +351,9 @@ def _read(conn: sqlite3.Connection, p: str) -> Database:
         name = _text(d["name"])
         if not name:
             raise ParseError(f"{where}no name", path=p, field="calibs.name")
+        if unsafe(name) is not None:
+            raise ParseError(f"{where}the name {short(name)} holds a control or invisible "
+                             "character", path=p, field="calibs.name", value=short(name))
         sensors = _num(d["sensors"], int, 1, p, where, "calibs.sensors")
         if sensors not in (1, 2):
             raise ParseError(f"{where}sensors must be 1 or 2", path=p, field="calibs.sensors",
