@@ -1,7 +1,7 @@
 """The verdict benchmark (``make bench``): how often each level comes out, and how wrong each is.
 
 For every case, 100 simulated calibrations (seeds 2001 to 2100: the verdict's limits were tuned
-on seeds 1 to 8 and 1001 to 1040, its tests use 4100 on) computed with the case's algorithms;
+on seeds 1 to 8 and 1001 to 1100, its tests use 4100 on) computed with the case's algorithms;
 each verdict's level is counted with the true direction error of its calibration (RMS angle over
 the 400 noise-free test shots between calibrated and true laser direction). The goals: at most 1%
 ``good`` verdicts on calibrations whose true RMS error is over 1 degree (each listed), at most 5%
