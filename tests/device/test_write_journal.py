@@ -29,8 +29,10 @@ from distoxcal.store import Store
 from .conftest import FAMILIES
 from .test_write_faults import _blocks
 
-KILLS = 30
-"""Random kill moments per family (the issue asks for 30 or more)."""
+KILLS = 10
+"""Random kill moments per test; three tests per family make the 30 the issue asks for (three,
+so that parallel test workers share them)."""
+PARTS = 3
 LINK = ["--timeout", "0.3", "--gap", "0.002", "--settle", "0"]
 
 
@@ -65,10 +67,11 @@ def _killer(sim: SimulatedInstrument, pid: int, at: int) -> Callable[[int], None
     return hook
 
 
+@pytest.mark.parametrize("part", range(PARTS))
 @pytest.mark.parametrize("family", FAMILIES)
-def test_kill_9_mid_write_is_found_and_settled(family: str, tmp_path: Path,
+def test_kill_9_mid_write_is_found_and_settled(family: str, part: int, tmp_path: Path,
                                                capsys: pytest.CaptureFixture[str]) -> None:
-    rng = random.Random(f"kill-{family}")
+    rng = random.Random(f"kill-{family}-{part}")
     info = b"\x55\x01" + bytes(14) if family == "cavway" else None
     blocks = _blocks(family)
     images = tuple(block_to_image(family, b, info) for b in blocks)
