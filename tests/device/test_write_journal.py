@@ -16,6 +16,7 @@ import os
 import random
 import signal
 import sys
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -56,6 +57,21 @@ def _forked(argv: list[str]) -> int:
     return pid
 
 
+def _reap(pid: int, limit: float = 30.0) -> int:
+    """Wait for the child; one that has not ended within ``limit`` seconds is killed and the
+    test fails (a fork that met a lock held by another thread would otherwise hang it)."""
+    end = time.monotonic() + limit
+    while True:
+        done, status = os.waitpid(pid, os.WNOHANG)
+        if done:
+            return status
+        if time.monotonic() > end:
+            os.kill(pid, signal.SIGKILL)
+            os.waitpid(pid, 0)
+            pytest.fail(f"the forked command line (process {pid}) did not end")
+        time.sleep(0.002)
+
+
 def _killer(sim: SimulatedInstrument, pid: int, at: int) -> Callable[[int], None]:
     start = sim.bytes_in
 
@@ -93,8 +109,8 @@ def test_kill_9_mid_write_is_found_and_settled(family: str, part: int, tmp_path:
                 first.append(n - base)
 
         sim.on_input = watch
-        assert os.waitpid(_forked(["device", "write-coeff", "--file", files[1], *link,
-                                   "--instrument", "cave", "--yes"]), 0)[1] == 0
+        assert _reap(_forked(["device", "write-coeff", "--file", files[1], *link,
+                              "--instrument", "cave", "--yes"])) == 0
         sim.on_input = None
         assert sim.image == images[1]
         lo, hi = first[0] - 20, sim.bytes_in - base + 5
@@ -105,7 +121,7 @@ def test_kill_9_mid_write_is_found_and_settled(family: str, part: int, tmp_path:
             pid = _forked(["device", "write-coeff", "--file", files[target], *link,
                            "--instrument", "cave", "--yes"])
             sim.on_input = _killer(sim, pid, at)
-            os.waitpid(pid, 0)
+            _reap(pid)
             sim.on_input = None
             with Store(db) as st:
                 left = [e for e in st.open_writes() if e.sent_anything]

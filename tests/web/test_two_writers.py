@@ -10,9 +10,10 @@ refused with words that name the first.
 
 from __future__ import annotations
 
-import os
+import random
+import subprocess
 import sys
-import threading
+import time
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
@@ -30,61 +31,44 @@ from distoxcal.workflow import WriteSource, preflight, write
 
 from .conftest import DATA, FAST, imported
 
-ROUNDS = 10
-
-
-def _forked_cli(argv: list[str], err: Path) -> int:
-    pid = os.fork()
-    if pid == 0:
-        code = 1
-        try:
-            sys.stdout = open(os.devnull, "w")  # noqa: SIM115
-            sys.stderr = open(err, "w")  # noqa: SIM115
-            code = main(argv)
-            sys.stderr.flush()
-        finally:
-            os._exit(code)
-    return pid
+ROUNDS = 6
+CLI = "import sys; from distoxcal.cli.main import main; sys.exit(main(sys.argv[1:]))"
 
 
 def test_the_workbench_and_write_coeff_at_once(client: httpx.Client, server: WorkbenchServer,
                                                tmp_path: Path) -> None:
+    # The command line runs as its own process (a fork of this one, whose threads hold the
+    # web server's locks, could deadlock); the workbench's write starts at a random moment of
+    # its start-up and connection, so that in some rounds both talk at once.
     cals = [imported(client, DATA / "real/distox2-a.csv", name="jan"),
             imported(client, DATA / "real/distox2-b.csv", name="feb")]
     results = [client.post(f"/api/calibrations/{c['id']}/compute",
                            json={"algorithm": "linear"}).json()["result"] for c in cals]
     images = [block_to_image("x310", bytes.fromhex(r["coeff_hex"])) for r in results]
     sim = SimulatedInstrument("x310")
+    rng = random.Random(21)
     with PtyServer(sim, tick=0.0005) as pty:
         r = client.post("/api/device/connect", json={"family": "x310", "transport": "serial",
                                                      "port": pty.path})
         assert r.status_code == 200, r.text
-        err = tmp_path / "cli.err"
         for k in range(ROUNDS):
             web, cli = k % 2, 1 - k % 2
             check = client.post("/api/device/upload/check",
                                 json={"result_id": results[web]["id"]}).json()
-            got: dict[str, Any] = {}
-
-            def upload(w: int = web, code: str = check["confirm"],
-                       got: dict[str, Any] = got) -> None:
-                got.update(client.post("/api/device/upload", json={
-                    "result_id": results[w]["id"], "confirm": code}).json())
-
-            t = threading.Thread(target=upload)
-            t.start()
-            pid = _forked_cli(["device", "write-coeff", cals[cli]["name"], "--port", pty.path,
-                               "--db", str(server.db_path), "--yes", "--timeout", "0.3",
-                               "--gap", "0.002"], err)
-            _, status = os.waitpid(pid, 0)
-            t.join(30)
-            said = err.read_text()
-            cli_ok = os.WEXITSTATUS(status) == 0
+            proc = subprocess.Popen(
+                [sys.executable, "-c", CLI, "device", "write-coeff", cals[cli]["name"],
+                 "--port", pty.path, "--db", str(server.db_path), "--yes", "--timeout", "0.3",
+                 "--gap", "0.002"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                text=True)
+            time.sleep(rng.uniform(0.0, 1.5))
+            got = client.post("/api/device/upload", json={
+                "result_id": results[web]["id"], "confirm": check["confirm"]}).json()
+            _, said = proc.communicate(timeout=60)
             # exactly one whole block, and only its writer says it wrote it
             assert sim.image in images, (k, got, said)
             assert got.get("ok") is True and got.get("holds") == "new", (k, got)
             assert sim.image == images[web], (k, got, said)
-            assert not cli_ok, (k, said)
+            assert proc.returncode != 0, (k, said)
             assert "the workbench" in said and "nothing was sent" in said, (k, said)
         assert pty.error is None
     with Store(server.db_path) as st:
