@@ -19,6 +19,7 @@ from typing import Any
 
 import httpx
 import pytest
+import requests
 import schemathesis
 from hypothesis import HealthCheck, settings
 
@@ -45,8 +46,33 @@ def _seed(server: WorkbenchServer) -> None:
         c.post("/api/calibrations", json={"name": "empty", "instrument_id": 2})
 
 
+class Fuzzed:
+    """The seeded server, its store's template and what it holds, and one HTTP client of each
+    kind for all the cases (a new httpx client costs about 50 ms, the request itself 1 or 2)."""
+
+    def __init__(self, server: WorkbenchServer, template: Path) -> None:
+        self.server, self.template = server, template
+        self.seeded = dump(template)
+        self.dirty = False  # the store may differ from the template
+        self.client = httpx.Client(base_url=server.base, timeout=60,
+                                   headers={"X-Distoxcal-Token": server.token})
+        self.session = requests.Session()
+
+    def fresh(self) -> str:
+        """Put the store back as seeded, if a request may have changed it; returns its dump."""
+        if self.dirty:
+            _restore(self.server, self.template)
+            self.dirty = False
+        return self.seeded
+
+    def after(self, status: int) -> None:
+        """Note what a request with this answer may have left in the store: a refused one is
+        checked to have changed nothing, so only an accepted one needs a restore."""
+        self.dirty = self.dirty or status < 400
+
+
 @pytest.fixture(scope="module")
-def fuzzed() -> Iterator[tuple[WorkbenchServer, Path]]:
+def fuzzed() -> Iterator[Fuzzed]:
     with tempfile.TemporaryDirectory(prefix="distoxcal-fuzz-") as tmp, \
             WorkbenchServer(Path(tmp) / "store.sqlite", device_settings=FAST) as server:
         _seed(server)
@@ -56,7 +82,12 @@ def fuzzed() -> Iterator[tuple[WorkbenchServer, Path]]:
         src.backup(dst)
         src.close()
         dst.close()
-        yield server, template
+        f = Fuzzed(server, template)
+        try:
+            yield f
+        finally:
+            f.client.close()
+            f.session.close()
 
 
 # The database being busy (503) is a failure outside the workbench that it reports as such (the
@@ -80,12 +111,12 @@ def _restore(server: WorkbenchServer, template: Path) -> None:
 
 @schema.parametrize()
 @settings(max_examples=30, deadline=None, suppress_health_check=list(HealthCheck))
-def test_no_server_error_and_refusals_change_nothing(case: Any, fuzzed: Any) -> None:
-    server, template = fuzzed
-    _restore(server, template)
-    before = dump(server.db_path)
+def test_no_server_error_and_refusals_change_nothing(case: Any, fuzzed: Fuzzed) -> None:
+    server = fuzzed.server
+    before = fuzzed.fresh()
+    fuzzed.dirty = True  # until the answer says otherwise
     try:
-        response = case.call(base_url=server.base,
+        response = case.call(base_url=server.base, session=fuzzed.session,
                              headers={"X-Distoxcal-Token": server.token}, timeout=30)
         assert _not_a_crash(response.status_code), \
             f"{case.method} {case.formatted_path}: {response.status_code} {response.text[:300]}"
@@ -93,6 +124,8 @@ def test_no_server_error_and_refusals_change_nothing(case: Any, fuzzed: Any) -> 
             assert dump(server.db_path) == before, \
                 f"{case.method} {case.formatted_path} was refused ({response.status_code}) " \
                 "but changed the store"
+        fuzzed.dirty = False
+        fuzzed.after(response.status_code)
     finally:
         server.app.state.workbench.device.disconnect()
 
@@ -174,8 +207,8 @@ def _requests(method: str, path: str, info: dict[str, Any]) -> Iterator[dict[str
                    "filename": fname}
 
 
-def _send(server: WorkbenchServer, req: dict[str, Any]) -> httpx.Response:
-    headers = {"X-Distoxcal-Token": server.token}
+def _send(client: httpx.Client, req: dict[str, Any]) -> httpx.Response:
+    headers: dict[str, str] = {}
     kw: dict[str, Any] = {}
     if "json_text" in req:
         headers["Content-Type"] = "application/json"
@@ -195,9 +228,7 @@ def _send(server: WorkbenchServer, req: dict[str, Any]) -> httpx.Response:
                          + ONE_SET.read_bytes() + b"\r\n")
         kw["content"] = b"".join(parts) + f"--{boundary}--\r\n".encode()
         headers["Content-Type"] = f"multipart/form-data; boundary={boundary}"
-    with httpx.Client(base_url=server.base, headers=headers, timeout=60) as c:
-        request = c.build_request(req["method"], req["url"], **kw)
-        return c.send(request)
+    return client.send(client.build_request(req["method"], req["url"], headers=headers, **kw))
 
 
 OPERATIONS = _operations()
@@ -206,14 +237,14 @@ OPERATIONS = _operations()
 @pytest.mark.parametrize(("method", "path", "info"), OPERATIONS,
                          ids=[f"{m} {p}" for m, p, _ in OPERATIONS])
 def test_hostile_values_to_every_operation_are_refused_in_json(
-        method: str, path: str, info: dict[str, Any], fuzzed: Any) -> None:
-    server, template = fuzzed
+        method: str, path: str, info: dict[str, Any], fuzzed: Fuzzed) -> None:
+    server = fuzzed.server
     tried = 0
     for req in _requests(method, path, info):
-        _restore(server, template)
-        before = dump(server.db_path)
+        before = fuzzed.fresh()
+        fuzzed.dirty = True  # until the answer says otherwise
         try:
-            r = _send(server, req)
+            r = _send(fuzzed.client, req)
         finally:
             server.app.state.workbench.device.disconnect()
         tried += 1
@@ -223,9 +254,10 @@ def test_hostile_values_to_every_operation_are_refused_in_json(
             r.json()  # valid JSON, whatever was refused
         if r.status_code >= 400:
             assert dump(server.db_path) == before, f"{shown} was refused but changed the store"
+        fuzzed.dirty = False
+        fuzzed.after(r.status_code)
         if r.status_code < 300 and "filename" in req:
-            names = [c["name"] for c in httpx.get(
-                server.base + "/api/calibrations",
-                headers={"X-Distoxcal-Token": server.token}).json()["calibrations"]]
+            names = [c["name"] for c in
+                     fuzzed.client.get("/api/calibrations").json()["calibrations"]]
             assert all("\x00" not in n and n.isprintable() for n in names), names
     assert tried or method in ("GET", "HEAD"), f"no hostile request for {method} {path}"
