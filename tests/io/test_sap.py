@@ -173,18 +173,25 @@ def test_shots_from_elsewhere_round_trip_through_sap(tmp_path: Path) -> None:
         # the field comes back scaled to a mean magnitude of 16000 counts, its directions kept
         k = 16000 / np.linalg.norm(a.raw_f64[:, 3:], axis=1).mean()
         assert np.abs(b.raw[:, 3:] - a.raw[:, 3:] * k).max() <= 1, fmt
-        # distox2-a has 56 shots: 8 + 6 x 8, read in SAP's layout
-        assert b.groups.tolist()[:9] == list(range(1, 10))
+        # distox2-a's groups of four are not SAP's layout: the file holds them (issue 21 item 9)
+        np.testing.assert_array_equal(b.groups, a.groups)
+        assert b.warnings == () or fmt == "sap6"  # (no .cfg beside x.json)
 
 
 def test_deleted_shots_are_left_out_and_said(tmp_path: Path) -> None:
     a = load(CAL / "ab.json")
     a = a.replace(status=[1] + [0] * 23)
     text, notes = distoxcal.io.dumps(a, "sap5-cal")
-    assert notes[0] == "1 deleted shots left out: SAP5's .cal cannot mark them"
-    assert "cannot carry the groups: read back, its 23 shots come" in notes[1]
+    assert notes == ("1 deleted shots left out: SAP5's .cal cannot mark them",)
     b = sap.read_cal("x.cal", text)
-    assert len(b) == 23 and b.warnings  # 23 shots are not SAP's layout
+    # 23 shots are not SAP's layout: their groups are written, and read back
+    assert len(b) == 23 and b.warnings == ()
+    np.testing.assert_array_equal(b.groups, a.groups[1:])
+    bad = json.loads(text)
+    bad["groups"] = bad["groups"][:-1]
+    with pytest.raises(ParseError, match="expected a list of 23 groups") as e:
+        sap.read_cal("x.cal", json.dumps(bad))
+    assert e.value.field == "groups"
 
 
 @pytest.mark.parametrize(("text", "field", "says"), [

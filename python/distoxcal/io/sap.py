@@ -26,7 +26,9 @@ magnitude in the file is 16000 counts (the scale, counts per µT, is kept in
 SAP's calibration takes 24 shots: 8 in scattered directions, then two targets shot at 8 rolls
 each. A file of 8 + 8k shots reads with the first 8 in groups of their own (1 to 8) and each run
 of 8 after them as one group; any other count reads ungrouped, with a warning. The writers write
-the shots not deleted, in order, and the formats keep neither groups nor deleted shots.
+the shots not deleted, in order (the formats cannot mark deleted shots). Shots whose groups are
+not SAP's layout are written with one more key, ``"groups"`` (one integer a shot, in order),
+which a file distoxcal reads takes instead of the layout: an export reads back to the same fit.
 """
 
 from __future__ import annotations
@@ -45,7 +47,7 @@ from typing import Any
 import numpy as np
 
 from distoxcal.errors import OptionError, ParseError
-from distoxcal.io._fields import MAX_FILE, note, short
+from distoxcal.io._fields import GROUP_LIMIT, MAX_FILE, note, short
 from distoxcal.shots import Shots
 
 __all__ = ["COUNTS_PER_G", "SAP6_GRAV_AXES", "SAP6_MAG_AXES", "STANDARD_GRAVITY", "TO_DISTOX",
@@ -107,7 +109,8 @@ def _groups(n: int) -> tuple[list[int], list[str]]:
 
 
 def _counts(path: str, g_units: np.ndarray, m_ut: np.ndarray, *, meta: dict[str, Any],
-            device_axes: tuple[np.ndarray, np.ndarray], warnings: list[str]) -> Shots:
+            device_axes: tuple[np.ndarray, np.ndarray], warnings: list[str],
+            groups: list[int] | None = None) -> Shots:
     """Shots in DistoX counts from readings in g and µT in raw sensor axes."""
     mg, mm = (TO_DISTOX @ a for a in device_axes)
     g = g_units @ mg.T * COUNTS_PER_G
@@ -122,7 +125,7 @@ def _counts(path: str, g_units: np.ndarray, m_ut: np.ndarray, *, meta: dict[str,
         raise ParseError(f"shot {big[0] + 1} is outside the 16-bit range once in counts (a "
                          "reading far from the others)", path=path, field="grav/mag",
                          value=short(raw[big[0]].tolist()))
-    groups, notes = _groups(len(raw))
+    groups, notes = (groups, []) if groups is not None else _groups(len(raw))
     meta = {**meta, "sap:mag_counts_per_uT": k}
     return Shots.from_arrays(raw.astype(np.int64), groups=groups, meta=meta, source=path,
                              warnings=[*warnings, *notes])
@@ -190,6 +193,29 @@ def _pair(path: str, g: np.ndarray, m: np.ndarray, line: int) -> None:
         raise ParseError("no shots", path=path, line=line)
 
 
+def _file_groups(path: str, text: str, obj: dict[str, Any], n: int) -> list[int] | None:
+    """The ``groups`` a file written by distoxcal holds (one integer a shot), or None."""
+    if "groups" not in obj:
+        return None
+    v = obj["groups"]
+    line = _line(text, "groups")
+    if not isinstance(v, list) or len(v) != n:
+        raise ParseError(f"expected a list of {n} groups, one a shot, got {short(v)}", path=path,
+                         line=line, field="groups", value=short(v))
+    for i, x in enumerate(v):
+        if isinstance(x, bool) or not isinstance(x, int) or not -GROUP_LIMIT <= x <= GROUP_LIMIT:
+            raise ParseError(f"group {i + 1} is not a 32-bit integer: {short(x)}", path=path,
+                             line=line, field="groups", value=short(x))
+    return list(v)
+
+
+def _groups_to_write(shots: Shots) -> list[int] | None:
+    """The kept shots' groups, when SAP's layout would not give them back (else None: the file
+    stays as SAP writes it)."""
+    groups = [int(x) for x in shots.groups[shots.status == 0]]
+    return None if groups == _groups(len(groups))[0] else groups
+
+
 # -- SAP6: mag_cal's JSON ------------------------------------------------------------------------
 def sniff_sap6(text: str) -> bool:
     """Whether the text is a JSON object with ``mag`` and ``grav`` lists of triples."""
@@ -228,6 +254,7 @@ def read_sap6(path: str, text: str, folder: Path | None = None) -> Shots:
     m = _triples(path, text, obj.pop("mag"), "mag", nested=True)  # each list let go once read
     g = _triples(path, text, obj.pop("grav"), "grav", nested=True) / STANDARD_GRAVITY
     _pair(path, g, m, _line(text, "mag"))
+    groups = _file_groups(path, text, obj, len(m))
     cfg = None if folder is None else folder / (Path(path).stem + ".cfg")
     warnings = []
     if cfg is not None and cfg.is_file():
@@ -241,7 +268,7 @@ def read_sap6(path: str, text: str, folder: Path | None = None) -> Shots:
     meta = {"sap:mag_axes": mag_axes, "sap:grav_axes": grav_axes}
     return _counts(path, g, m, meta=meta, device_axes=(axes_matrix(grav_axes),
                                                        axes_matrix(mag_axes)),
-                   warnings=warnings)
+                   warnings=warnings, groups=groups)
 
 
 def _units(shots: Shots, notes: list[str] | None, fmt: str) -> tuple[np.ndarray, np.ndarray]:
@@ -268,13 +295,16 @@ def write_sap6(shots: Shots, *, notes: list[str] | None = None) -> str:
     field's scale is the one they were read with, else 50 µT for the mean magnitude.
     """
     g, m = _units(shots, notes, "SAP6's JSON")
-    out = {}
+    out: dict[str, Any] = {}
     for key, arr, axes, usual, scale in (
             ("mag", m, "sap:mag_axes", SAP6_MAG_AXES, 1.0),
             ("grav", g, "sap:grav_axes", SAP6_GRAV_AXES, STANDARD_GRAVITY)):
         a = shots.meta.get(axes, usual)
         mat = axes_matrix(a if isinstance(a, str) else usual)
         out[key] = [[round(float(x), 6) for x in row] for row in arr @ mat * scale]
+    groups = _groups_to_write(shots)
+    if groups is not None:
+        out["groups"] = groups
     return json.dumps(out) + "\n"
 
 
@@ -296,6 +326,7 @@ def read_cal(path: str, text: str) -> Shots:
     m = _triples(path, text, shots.pop("mag"), "mag", nested=False, padded=True)
     g = _triples(path, text, shots.pop("grav"), "grav", nested=False, padded=True)
     _pair(path, g, m, _line(text, "mag"))
+    groups = _file_groups(path, text, obj, len(m))
     meta: dict[str, Any] = {}
     if isinstance(obj.get("name"), str):
         meta["name"] = obj["name"]
@@ -303,7 +334,7 @@ def read_cal(path: str, text: str) -> Shots:
         if key in obj:
             meta[f"sap:{key}"] = obj[key]
     eye = np.eye(3)
-    return _counts(path, g, m, meta=meta, device_axes=(eye, eye), warnings=[])
+    return _counts(path, g, m, meta=meta, device_axes=(eye, eye), warnings=[], groups=groups)
 
 
 def _plain(v: Any) -> Any:
@@ -326,6 +357,9 @@ def write_cal(shots: Shots, *, notes: list[str] | None = None) -> str:
                     "grav": [round(float(x), 7) for x in g.ravel()]}
     if "sap:conf" in shots.meta:
         out["conf"] = _plain(shots.meta["sap:conf"])
+    groups = _groups_to_write(shots)
+    if groups is not None:
+        out["groups"] = groups
     return json.dumps(out, allow_nan=False) + "\n"
 
 
