@@ -134,3 +134,14 @@ def test_a_survey_check_is_what_the_stub_says() -> None:
     check_record(d)
     assert d.legs and d.triangles
     assert d.legs[0]._asdict()["from"] == "A"
+
+
+def test_the_default_options_give_what_they_give_spelt_out(shots: distoxcal.Shots) -> None:
+    # calibrate passes the engine no options when they are the defaults: the same result as
+    # with every option given (an np.int64 iteration limit takes the path that gives them).
+    for algorithm in ("linear", "nonlinear", "min", "ml"):
+        quick = distoxcal.calibrate(shots, algorithm=algorithm, groups="file")
+        spelt = distoxcal.calibrate(shots, algorithm=algorithm, groups="file",
+                                    max_iterations=np.int64(200))
+        assert quick == spelt, algorithm
+        assert quick.to_dict() == spelt.to_dict()

@@ -63,7 +63,8 @@ def resolve_groups(shots: Shots, groups: str | npt.ArrayLike | None, *,
     ``"angle"`` groups consecutive shots whose uncalibrated laser direction stays within
     ``tolerance`` degrees of their group's mean direction (the engine's policy).
     """
-    tolerance = check_tolerance(tolerance)
+    if tolerance is not ANGLE_TOLERANCE:  # the default is known good
+        tolerance = check_tolerance(tolerance)
     if groups is None:
         groups = "file" if shots.has_groups else "four"
     if isinstance(groups, str):
@@ -283,9 +284,10 @@ def calibrate(
     '5709086e17001dff'
 
     """
-    if (eps, max_iterations, sensor_set, loss, f_scale, beta, gamma, outlier_threshold) \
-            != _DEFAULTS or type(max_iterations) is not int or type(sensor_set) is not int \
-            or algorithm not in ALGORITHMS:
+    defaults = (eps, max_iterations, sensor_set, loss, f_scale, beta, gamma,
+                outlier_threshold) == _DEFAULTS and type(max_iterations) is int \
+        and type(sensor_set) is int
+    if not defaults or algorithm not in ALGORITHMS:
         _check_options(algorithm, eps, max_iterations, sensor_set, loss, f_scale, beta, gamma)
         if not isinstance(outlier_threshold, (int, float)) or not outlier_threshold > 0:
             raise OptionError("outlier_threshold", outlier_threshold, "a positive number")
@@ -334,8 +336,13 @@ def calibrate(
             if not ok:
                 notes.append(f"{why}: the instrument will ignore or misread the non-linear "
                              "terms")
-        d = _core.fit(shots.raw_f64, g, shots.status, crossval=cv_on,
-                      **_engine_kw(shots, engine, opts))
+        if defaults and shots.raw2 is None:
+            # The engine's defaults are these: the common call passes no more (each keyword
+            # costs the binding's parser time, a fraction of a microsecond).
+            d = _core.fit(shots.raw_f64, g, shots.status, algorithm=engine, crossval=cv_on)
+        else:
+            d = _core.fit(shots.raw_f64, g, shots.status, crossval=cv_on,
+                          **_engine_kw(shots, engine, opts))
     # Counted by the engine on the groups it fitted, unless groups were left out since.
     ungrouped = d.ungrouped if left is None else int(
         np.count_nonzero((g_all == 0) & (shots.status == 0)))
