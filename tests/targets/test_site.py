@@ -91,7 +91,10 @@ def test_file_dates_and_the_line_for_a_caver() -> None:
     from distoxcal.site import file_date
 
     assert file_date("2022-07-02") == pytest.approx(2022.5, abs=0.002)
-    assert file_date(None) is None and file_date("") is None and file_date("garbage") is None
+    assert file_date(None) is None and file_date("") is None
+    # a date that is there but is no date is refused, never taken as today's (issue 21, item 11)
+    with pytest.raises(OptionError, match="garbage"):
+        file_date("garbage")
     f = field_at("47.5,13.6,1600", "2022-07-01")
     line = f.describe(66.0)
     assert line.startswith("Dip 66.00° against 63.91° expected at 47.5,13.6,1600 (WMM-2020")
