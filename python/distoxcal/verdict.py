@@ -7,8 +7,10 @@ wrong and what to do, in a caver's words. Each limit below says why it is where 
 calibration sets in ``tests/data`` stay clear of every one (``tests/verdict``).
 
 The verdict's rooms: its values (:mod:`distoxcal.verdict_values`), the mirror tests
-(:mod:`distoxcal.verdict_mirror`), the design bound (:mod:`distoxcal.verdict_design`) and here
-the judge, which also gives every public name of the others.
+(:mod:`distoxcal.verdict_mirror`), the design bound (:mod:`distoxcal.verdict_design`), the
+field of each station and of each sensor set (:mod:`distoxcal.verdict_field`), the model test
+(:mod:`distoxcal.verdict_model`) and here the judge, which also gives the public names of the
+first three.
 
 >>> import distoxcal
 >>> r = distoxcal.calibrate("tests/data/real/distox2-a.csv", algorithm="linear")
@@ -343,7 +345,9 @@ def judge(shots: Shots, result: CalibrationResult, *, expected_dip: float | None
             reasons.append(field_reason(
                 named, left_out=False, suggest=result.choice is None and result.algorithm != "ml"))
         near_iron = {i for x in named for i in x.shots}
-        if not result.settings.get("nonlinear"):
+        # A design that does not pin the linear calibration down pins three more terms less:
+        # the model is then not what is judged (underdetermined says why).
+        if not result.settings.get("nonlinear") and design.ratio <= DESIGN_DOUBTFUL:
             clean = np.where(np.isin(groups, [x.group for x in named]), 0, groups)
             test = nonlinearity(shots.raw_f64, clean, shots.status)
             if test is not None and test.too_simple:

@@ -75,10 +75,10 @@ FORMATS: dict[str, Format] = {
                sexytopo.sniff, sexytopo.read, sexytopo.write, frozenset({"raw"})),
         Format("sap6", (".json",), "SAP6's calibration JSON (mag_cal), with the .cfg beside it",
                sap.sniff_sap6, sap.read_sap6, sap.write_sap6,
-               frozenset({"raw_scaled", "layout_groups"}), beside=True),
+               frozenset({"raw_scaled", "groups"}), beside=True),
         Format("sap5-cal", (".cal", ".json"), "SAP5's calibration file (.cal JSON)",
                sap.sniff_cal, sap.read_cal, sap.write_cal,
-               frozenset({"raw_scaled", "layout_groups", "name"})),
+               frozenset({"raw_scaled", "groups", "name"})),
         Format("sap5-npz", (".npz",), "SAP5's calibration test set (.npz, read only)",
                sap.sniff_npz, sap.read_npz, None, frozenset({"raw_scaled", "layout_groups"}),
                binary=True),
@@ -199,6 +199,10 @@ def load(source: Source, *, name: str | None = None, format: str | None = None) 
                 else:
                     if "\r" in text:  # CR-only line ends (old Macs, some exports), or CRLF
                         text = text.replace("\r\n", "\n").replace("\r", "\n")
+                    raw = data if isinstance(data, bytes) else b""
+                    if not any(g.binary and (format is not None or g.sniff(raw))
+                               for g in candidates):
+                        data = b""  # no binary format will want the bytes: let them go
             if not_text is not None:
                 if format is not None:
                     raise not_text

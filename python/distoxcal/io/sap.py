@@ -26,24 +26,28 @@ magnitude in the file is 16000 counts (the scale, counts per µT, is kept in
 SAP's calibration takes 24 shots: 8 in scattered directions, then two targets shot at 8 rolls
 each. A file of 8 + 8k shots reads with the first 8 in groups of their own (1 to 8) and each run
 of 8 after them as one group; any other count reads ungrouped, with a warning. The writers write
-the shots not deleted, in order, and the formats keep neither groups nor deleted shots.
+the shots not deleted, in order (the formats cannot mark deleted shots). Shots whose groups are
+not SAP's layout are written with one more key, ``"groups"`` (one integer a shot, in order),
+which a file distoxcal reads takes instead of the layout: an export reads back to the same fit.
 """
 
 from __future__ import annotations
 
 import io
+import itertools
 import json
 import math
 import re
 import zipfile
 import zlib
+from array import array
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from distoxcal.errors import OptionError, ParseError
-from distoxcal.io._fields import MAX_FILE, note, short
+from distoxcal.io._fields import GROUP_LIMIT, MAX_FILE, note, short
 from distoxcal.shots import Shots
 
 __all__ = ["COUNTS_PER_G", "SAP6_GRAV_AXES", "SAP6_MAG_AXES", "STANDARD_GRAVITY", "TO_DISTOX",
@@ -105,7 +109,8 @@ def _groups(n: int) -> tuple[list[int], list[str]]:
 
 
 def _counts(path: str, g_units: np.ndarray, m_ut: np.ndarray, *, meta: dict[str, Any],
-            device_axes: tuple[np.ndarray, np.ndarray], warnings: list[str]) -> Shots:
+            device_axes: tuple[np.ndarray, np.ndarray], warnings: list[str],
+            groups: list[int] | None = None) -> Shots:
     """Shots in DistoX counts from readings in g and µT in raw sensor axes."""
     mg, mm = (TO_DISTOX @ a for a in device_axes)
     g = g_units @ mg.T * COUNTS_PER_G
@@ -120,7 +125,7 @@ def _counts(path: str, g_units: np.ndarray, m_ut: np.ndarray, *, meta: dict[str,
         raise ParseError(f"shot {big[0] + 1} is outside the 16-bit range once in counts (a "
                          "reading far from the others)", path=path, field="grav/mag",
                          value=short(raw[big[0]].tolist()))
-    groups, notes = _groups(len(raw))
+    groups, notes = (groups, []) if groups is not None else _groups(len(raw))
     meta = {**meta, "sap:mag_counts_per_uT": k}
     return Shots.from_arrays(raw.astype(np.int64), groups=groups, meta=meta, source=path,
                              warnings=[*warnings, *notes])
@@ -133,15 +138,12 @@ def _triples(path: str, text: str, value: Any, key: str, *, nested: bool,
     if not isinstance(value, list):
         raise ParseError(f"expected a list, got {short(value)}", path=path, line=line, field=key)
     if nested:
-        rows = value
-        for i, r in enumerate(rows):
+        for i, r in enumerate(value):
             if not (isinstance(r, list) and len(r) == 3):
                 raise ParseError(f"reading {i + 1} is not three numbers: {short(r)}", path=path,
                                  line=line, field=key, value=short(r))
-        flat = [x for r in rows for x in r]
-    else:
-        flat = value
-    vals = []
+    flat = itertools.chain.from_iterable(value) if nested else value
+    vals = array("d")  # 8 bytes a value, not a list's 32
     for i, x in enumerate(flat):
         if x is None and padded:
             vals.append(math.nan)
@@ -158,7 +160,7 @@ def _triples(path: str, text: str, value: Any, key: str, *, nested: bool,
     if not padded and len(vals) != 3 * n:
         raise ParseError(f"{len(vals)} values are not whole x, y, z triples", path=path,
                          line=line, field=key)
-    arr = np.array(vals[:3 * n], dtype=np.float64).reshape(n, 3)
+    arr = np.frombuffer(vals, dtype=np.float64, count=3 * n).reshape(n, 3)
     if padded:  # the padding ends the list; a gap before real readings is an error
         bad: np.ndarray = np.asarray(np.isnan(arr).any(axis=1))
         used = int(np.flatnonzero(~bad)[-1]) + 1 if (~bad).any() else 0
@@ -189,6 +191,29 @@ def _pair(path: str, g: np.ndarray, m: np.ndarray, line: int) -> None:
                          line=line, field="mag")
     if not len(g):
         raise ParseError("no shots", path=path, line=line)
+
+
+def _file_groups(path: str, text: str, obj: dict[str, Any], n: int) -> list[int] | None:
+    """The ``groups`` a file written by distoxcal holds (one integer a shot), or None."""
+    if "groups" not in obj:
+        return None
+    v = obj["groups"]
+    line = _line(text, "groups")
+    if not isinstance(v, list) or len(v) != n:
+        raise ParseError(f"expected a list of {n} groups, one a shot, got {short(v)}", path=path,
+                         line=line, field="groups", value=short(v))
+    for i, x in enumerate(v):
+        if isinstance(x, bool) or not isinstance(x, int) or not -GROUP_LIMIT <= x <= GROUP_LIMIT:
+            raise ParseError(f"group {i + 1} is not a 32-bit integer: {short(x)}", path=path,
+                             line=line, field="groups", value=short(x))
+    return list(v)
+
+
+def _groups_to_write(shots: Shots) -> list[int] | None:
+    """The kept shots' groups, when SAP's layout would not give them back (else None: the file
+    stays as SAP writes it)."""
+    groups = [int(x) for x in shots.groups[shots.status == 0]]
+    return None if groups == _groups(len(groups))[0] else groups
 
 
 # -- SAP6: mag_cal's JSON ------------------------------------------------------------------------
@@ -226,9 +251,10 @@ def read_sap6(path: str, text: str, folder: Path | None = None) -> Shots:
     for key in ("mag", "grav"):
         if key not in obj:
             raise ParseError(f"no {key!r} list", path=path, line=1, field=key)
-    m = _triples(path, text, obj["mag"], "mag", nested=True)
-    g = _triples(path, text, obj["grav"], "grav", nested=True) / STANDARD_GRAVITY
+    m = _triples(path, text, obj.pop("mag"), "mag", nested=True)  # each list let go once read
+    g = _triples(path, text, obj.pop("grav"), "grav", nested=True) / STANDARD_GRAVITY
     _pair(path, g, m, _line(text, "mag"))
+    groups = _file_groups(path, text, obj, len(m))
     cfg = None if folder is None else folder / (Path(path).stem + ".cfg")
     warnings = []
     if cfg is not None and cfg.is_file():
@@ -242,7 +268,7 @@ def read_sap6(path: str, text: str, folder: Path | None = None) -> Shots:
     meta = {"sap:mag_axes": mag_axes, "sap:grav_axes": grav_axes}
     return _counts(path, g, m, meta=meta, device_axes=(axes_matrix(grav_axes),
                                                        axes_matrix(mag_axes)),
-                   warnings=warnings)
+                   warnings=warnings, groups=groups)
 
 
 def _units(shots: Shots, notes: list[str] | None, fmt: str) -> tuple[np.ndarray, np.ndarray]:
@@ -269,13 +295,16 @@ def write_sap6(shots: Shots, *, notes: list[str] | None = None) -> str:
     field's scale is the one they were read with, else 50 µT for the mean magnitude.
     """
     g, m = _units(shots, notes, "SAP6's JSON")
-    out = {}
+    out: dict[str, Any] = {}
     for key, arr, axes, usual, scale in (
             ("mag", m, "sap:mag_axes", SAP6_MAG_AXES, 1.0),
             ("grav", g, "sap:grav_axes", SAP6_GRAV_AXES, STANDARD_GRAVITY)):
         a = shots.meta.get(axes, usual)
         mat = axes_matrix(a if isinstance(a, str) else usual)
         out[key] = [[round(float(x), 6) for x in row] for row in arr @ mat * scale]
+    groups = _groups_to_write(shots)
+    if groups is not None:
+        out["groups"] = groups
     return json.dumps(out) + "\n"
 
 
@@ -284,7 +313,7 @@ def sniff_cal(text: str) -> bool:
     """Whether the text is a JSON object with a ``shots`` object (SAP5's ``.cal``)."""
     head = text.lstrip()
     return head.startswith("{") and '"shots"' in head[:200000] and (
-        '"mag"' in head[:200000] and '"grav"' in head[:200000]) and not sniff_sap6(text)
+        '"mag"' in head and '"grav"' in head) and not sniff_sap6(text)  # after MBs of "mag"
 
 
 def read_cal(path: str, text: str) -> Shots:
@@ -294,9 +323,10 @@ def read_cal(path: str, text: str) -> Shots:
     if not isinstance(shots, dict) or "mag" not in shots or "grav" not in shots:
         raise ParseError("expected \"shots\": {\"mag\": [...], \"grav\": [...]}", path=path,
                          line=_line(text, "shots"), field="shots")
-    m = _triples(path, text, shots["mag"], "mag", nested=False, padded=True)
-    g = _triples(path, text, shots["grav"], "grav", nested=False, padded=True)
+    m = _triples(path, text, shots.pop("mag"), "mag", nested=False, padded=True)
+    g = _triples(path, text, shots.pop("grav"), "grav", nested=False, padded=True)
     _pair(path, g, m, _line(text, "mag"))
+    groups = _file_groups(path, text, obj, len(m))
     meta: dict[str, Any] = {}
     if isinstance(obj.get("name"), str):
         meta["name"] = obj["name"]
@@ -304,7 +334,7 @@ def read_cal(path: str, text: str) -> Shots:
         if key in obj:
             meta[f"sap:{key}"] = obj[key]
     eye = np.eye(3)
-    return _counts(path, g, m, meta=meta, device_axes=(eye, eye), warnings=[])
+    return _counts(path, g, m, meta=meta, device_axes=(eye, eye), warnings=[], groups=groups)
 
 
 def _plain(v: Any) -> Any:
@@ -327,6 +357,9 @@ def write_cal(shots: Shots, *, notes: list[str] | None = None) -> str:
                     "grav": [round(float(x), 7) for x in g.ravel()]}
     if "sap:conf" in shots.meta:
         out["conf"] = _plain(shots.meta["sap:conf"])
+    groups = _groups_to_write(shots)
+    if groups is not None:
+        out["groups"] = groups
     return json.dumps(out, allow_nan=False) + "\n"
 
 
@@ -336,9 +369,10 @@ def sniff_npz(data: bytes) -> bool:
     return data[:4] == b"PK\x03\x04"
 
 
-MAX_NPZ_ARRAY = 8 << 20
-"""The most bytes an array of an ``.npz`` may declare (a million readings of three float64:
-no calibration comes near it); a larger one is refused before anything is inflated."""
+MAX_NPZ_ARRAY = MAX_FILE // 2
+"""The most bytes an array of an ``.npz`` may declare (half of the largest file read: what
+either of the two arrays of a 20 MB file holds, 400,000 readings of three float64); a larger one
+is refused before anything is inflated."""
 MAX_NPZ_MEMBERS = 16
 """The most members an ``.npz`` may have (SAP5's have two)."""
 
