@@ -414,24 +414,28 @@ impl MinProblem {
 /// fixed size takes away): a least-squares solve of the whole Jacobian gives the same step at
 /// many times the cost.
 fn polish(problem: &mut MinProblem) {
-    let mut e = problem.objective();
-    let mut grad = problem.gradient().amax();
+    let Some((mut r, mut j)) = problem.residuals().zip(problem.jacobian()) else {
+        return;
+    };
+    let mut e = r.norm_squared();
+    let mut grad = (j.tr_mul(&r) * 2.0).amax();
     for _ in 0..8 {
-        let (Some(r), Some(j)) = (problem.residuals(), problem.jacobian()) else {
-            return;
-        };
         let Some(step) = normal_step(&j, &r) else {
             return;
         };
         let before = problem.p.clone();
         problem.set_params(&(&before + &step));
-        let (e2, g2) = (problem.objective(), problem.gradient().amax());
+        let Some((r2, j2)) = problem.residuals().zip(problem.jacobian()) else {
+            problem.set_params(&before);
+            return;
+        };
+        let (e2, g2) = (r2.norm_squared(), (j2.tr_mul(&r2) * 2.0).amax());
         // Near the minimum E only changes by rounding: judge the step by the gradient then.
         if !(e2 <= e * (1.0 + 1e-12) && g2 < grad) {
             problem.set_params(&before);
             return;
         }
-        (e, grad) = (e2, g2);
+        (e, grad, r, j) = (e2, g2, r2, j2);
     }
 }
 
@@ -479,8 +483,8 @@ pub fn calibrate(
     // (polish) converge fast; asked for the last digits itself, it took twice as many steps
     // (42 evaluations on distox2-a against 19), each a QR of the whole Jacobian.
     let lm = LevenbergMarquardt::new()
-        .with_ftol(1e-10)
-        .with_xtol(1e-10)
+        .with_ftol(1e-8)
+        .with_xtol(1e-8)
         .with_gtol(1e-15)
         .with_patience(settings.patience);
     let (mut problem, report) = lm.minimize(problem);
