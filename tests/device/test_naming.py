@@ -61,6 +61,15 @@ def test_a_typo_in_the_instrument_makes_no_instrument(
     assert "did you mean 't'?" in capsys.readouterr().err
 
 
+def test_a_typo_in_a_device_verb_s_instrument_is_told_before_connecting(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    db = _store(tmp_path, "my-x310")
+    code = main(["device", "info", "--instrument", "my-x3", "--port",
+                 str(tmp_path / "no-such-port"), "--family", "x310", "--db", db])
+    err = capsys.readouterr().err
+    assert code == EXIT_BAD_INPUT and "did you mean 'my-x310'?" in err and "port" not in err, err
+
+
 def test_a_ble_instrument_is_added_unnamed(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     # item 9: "no instrument '' in the store ... add it with --add-instrument", with that

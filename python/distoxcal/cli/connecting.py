@@ -82,6 +82,8 @@ def session(args: argparse.Namespace, *, calibration: str | None = None,
     set_port_holder(f"distoxcal device {args.verb}")
     s = Session(args)
     try:
+        if args.instrument is not None and not getattr(args, "add_instrument", False):
+            s.store.instrument(args.instrument)  # a typo is told (did you mean) before connecting
         try:
             conn = open_instrument(lambda: s.store, family=args.family, port=args.port,
                                    ble=args.ble, instrument=args.instrument,
