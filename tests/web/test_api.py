@@ -159,6 +159,18 @@ def test_the_families_come_from_the_registry(client: httpx.Client) -> None:
     assert next(f for f in got if f["key"] == "cavway")["sensor_sets"] == 2
 
 
+def test_an_import_makes_an_instrument_only_when_it_is_named(client: httpx.Client) -> None:
+    # issue 26 item 7: the file's device address made an instrument nobody asked for
+    path = DATA / "formats" / "topodroid-export.csv"
+    with open(path, "rb") as f:
+        r = client.post("/api/import", files={"file": (path.name, f)})
+    assert r.status_code == 422 and "not in the store" in r.text, r.text
+    assert r.json()["detail"][0]["loc"] == ["body", "instrument_id"]
+    assert client.get("/api/instruments").json()["instruments"] == []
+    cal = imported(client, path, instrument="club")
+    assert cal["instrument"] == "club"
+
+
 def test_the_grouping_policies_come_from_the_api(client: httpx.Client) -> None:
     # issue 22: the policies were listed in five places, and the page's compute form lacked
     # angle; now one list (distoxcal.grouping) that the page reads from this endpoint

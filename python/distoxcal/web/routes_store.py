@@ -226,9 +226,14 @@ async def import_file(
             elif not shots_.meta.get("device") and len(st.instruments()) != 1:
                 raise ApiError(422, "say which instrument the shots are of: pick one, or name "
                                     "a new one", "instrument_id")
+            elif shots_.meta.get("device") and st.instrument_by_address(
+                    str(shots_.meta["device"])) is None:
+                # an instrument is made only when asked: by naming it (issue 26 item 7)
+                raise ApiError(422, f"the file's instrument ({shots_.meta['device']}) is not in "
+                                    "the store: pick it, or name it to add it", "instrument_id")
             cal = st.import_shots(shots_, name=name.strip() if name and name.strip() else None,
                                   instrument=inst, append=append, force=force,
-                                  create_instrument=True)  # the form names a new one
+                                  create_instrument=instrument_id is None and inst is not None)
             d = st.calibration_dict(cal)
             d.update(file=filename, imported=len(shots_), warnings=notes)
             return {"calibration": d, "calibrations": [d], "warnings": notes}
