@@ -75,6 +75,12 @@ class _Download:
     taken: int = 0
     reason: str | None = None
     error: str | None = None
+    ended: bool = False
+
+    @property
+    def running(self) -> bool:
+        """Whether it still downloads (its thread may live a moment longer)."""
+        return self.thread.is_alive() and not self.ended
 
 
 @dataclass
@@ -175,7 +181,7 @@ class DeviceManager:
             "unfinished_writes": self._open_writes(s),
             "download": None if dl is None else {
                 "calibration_id": dl.calibration_id, "name": dl.name,
-                "running": dl.thread.is_alive(), "taken": dl.taken, "reason": dl.reason,
+                "running": dl.running, "taken": dl.taken, "reason": dl.reason,
                 "error": dl.error, "hint": _download_hint(dl, s.calibration_mode)},
             "last_event": self.last_event,
         }
@@ -270,7 +276,7 @@ class DeviceManager:
     @contextmanager
     def _exclusive(self) -> Iterator[DeviceSession]:
         s = self._session()
-        if s.download is not None and s.download.thread.is_alive():
+        if s.download is not None and s.download.running:
             raise ApiError(409, "a download is running: stop it first")
         if not s.lock.acquire(timeout=30):
             raise ApiError(409, "the instrument is busy")
@@ -359,11 +365,16 @@ class DeviceManager:
                 out = download_into(st, s.device, cal, count=req.count, idle=req.idle,
                                     should_stop=dl.stop.is_set, on_shot=shot)
                 dl.reason = out.reason
-                self.emit("done", calibration_id=cal.id, taken=dl.taken, reason=out.reason,
-                          events=out.events, notes=out.notes, rejected=out.rejected)
+                end: tuple[str, dict[str, Any]] = ("done", {
+                    "calibration_id": cal.id, "taken": dl.taken, "reason": out.reason,
+                    "events": out.events, "notes": out.notes, "rejected": out.rejected})
             except Exception as e:
                 dl.reason, dl.error = "error", str(e)
-                self.emit("error", calibration_id=cal.id, taken=dl.taken, message=str(e))
+                end = ("error", {"calibration_id": cal.id, "taken": dl.taken, "message": str(e)})
+        # told once the instrument is free: a page that reads the status on this event sees the
+        # download ended (it saw it running, and Stop refused, while the thread was finishing)
+        dl.ended = True
+        self.emit(end[0], **end[1])
 
     def stop_download(self) -> dict[str, Any]:
         """Stop the download and wait for it to end."""
@@ -438,7 +449,7 @@ class DeviceManager:
 
 def _download_hint(dl: _Download, calibration_mode: bool) -> str | None:
     """Why a running download gets no shots, when the reason is known: calibration mode off."""
-    if dl.thread.is_alive() and not calibration_mode and dl.taken == 0:
+    if dl.running and not calibration_mode and dl.taken == 0:
         return ("calibration mode is off, so the instrument sends no calibration shots: stop "
                 "the download and start it again with 'switch calibration mode on first' "
                 "ticked, or switch the mode on at the instrument")
