@@ -408,7 +408,7 @@ impl MinProblem {
 }
 
 /// Gauss-Newton steps from Levenberg-Marquardt's result while they lower E: the minimiser is
-/// stopped once E changes by less than 1e-10 relative, and these take the gradient on down to
+/// stopped once E changes by less than 1e-8 relative, and these take the gradient on down to
 /// rounding. Each step solves the normal equations `JᵀJ·δ = −Jᵀr` (24 unknowns) by their
 /// eigenvectors, leaving out the directions `J` does not see (each matrix's scale, which its
 /// fixed size takes away): a least-squares solve of the whole Jacobian gives the same step at
@@ -481,7 +481,7 @@ pub fn calibrate(
     problem.set_params(&params_of(&c0, d0));
     // Levenberg-Marquardt brings the parameters near the minimum, where Gauss-Newton steps
     // (polish) converge fast; asked for the last digits itself, it took twice as many steps
-    // (42 evaluations on distox2-a against 19), each a QR of the whole Jacobian.
+    // (42 evaluations on distox2-a against 15), each a QR of the whole Jacobian.
     let lm = LevenbergMarquardt::new()
         .with_ftol(1e-8)
         .with_xtol(1e-8)
