@@ -43,6 +43,27 @@ def _check_written(d: dict, sim: SimulatedInstrument, caver: Caver, db: Path,
         assert st.backups(calibration=d["calibration"])[0].block.hex() == d["backup"]
 
 
+def test_json_lines_stream_every_update_then_the_summary(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    # A script follows the session from its JSON lines: each update as it comes, with what to
+    # shoot next. --json printed only the summary at the end, without any next direction, and
+    # its problems were only those still open.
+    caver = Caver(5, mistakes=[Mistake("moved", 21, 6.0)])
+    sim = SimulatedInstrument("x310", shots=caver, shot_interval=INTERVAL, retransmit=0.05)
+    with cli_link(sim, monkeypatch, FAST) as link:
+        code = main(["device", "calibrate", *link, "--instrument", "mine", "--add-instrument",
+                     "--calib", "jl", "--yes", "--json-lines", "--db", str(tmp_path / "s.db")])
+    *updates, summary = [json.loads(x) for x in capsys.readouterr().out.splitlines()]
+    assert code == 0 and updates[0]["event"] == "start" and updates[0]["n_shots"] == 0
+    assert [u["n_shots"] for u in updates[1:]] == list(range(1, len(updates)))
+    assert all(u["next"]["text"] and "direction" in u["next"] for u in updates)
+    assert updates[-1]["stop"]["ready"] and summary["stop_reason"] == "target"
+    assert summary["written"] and summary["shots"] == len(updates) - 1
+    moved = [p for p in summary["named"] if p["code"] == "moved"]
+    assert [p["shots"] for p in moved] == [[21]] and 21 <= moved[0]["named_at"] <= 23
+
+
 @pytest.mark.parametrize("family", ["a3", "x310", "ble", "cavway"])
 def test_device_calibrate_a_whole_session(family: str, tmp_path: Path,
                                           monkeypatch: pytest.MonkeyPatch,
@@ -57,7 +78,12 @@ def test_device_calibrate_a_whole_session(family: str, tmp_path: Path,
                           "--add-instrument", "--calib", "c1", "--yes", "--json",
                           "--db", str(db)])
     _check_written(d, sim, caver, db, before)
-    assert d["shots"] <= 56 and d["guidance"]["stop"]["ready"]
+    assert d["shots"] <= 64 and d["guidance"]["stop"]["ready"]
+    # one rule for enough: a session stopped by it meets no coverage warning at the write
+    # (it stopped at 30 shots, and the write then warned "angle coverage 67.6% is below 95%")
+    stop = d["guidance"]["stop"]
+    assert stop["coverage_ok"] and stop["coverage"] >= 95.0 and "coverage" in stop["text"]
+    assert not [w for w in d["preflight"]["warnings"] if "coverage" in w], d["preflight"]
 
 
 def test_a_bad_result_is_never_written_with_yes_alone(tmp_path: Path,
@@ -215,15 +241,25 @@ def test_single_keys_at_the_terminal(tmp_path: Path) -> None:
     deleted = [int(s) for s, k in zip(table.seq, table.shots.status, strict=True) if k]
     assert 3 in deleted and len(deleted) >= 2
     assert d["shots"] <= len(table.seq) - 2
+    # each deletion said, d's the last shot shown when it was pressed (it said nothing)
+    import re
+
+    said = [int(k) for k in re.findall(rb"deleted shot (\d+)", err)]
+    assert sorted(said) == sorted(deleted) and said[-1] == 3 and said[0] >= 20, err
 
 
 def test_a_result_whose_bound_is_above_the_target_says_so(tmp_path: Path,
                                                            monkeypatch: pytest.MonkeyPatch,
                                                            capsys: pytest.CaptureFixture[str]
                                                            ) -> None:
-    # The README's simulated session (seed 3, a shot moved 5 deg at shot 22, a DistoX2 whose
-    # firmware takes non-linear terms): the stop rule holds under the running fit, and auto then
-    # chooses a non-linear fit, whose 27 coefficients leave a larger bound than the target.
+    # The stop rule holds under the running fit, and auto then chooses a fit whose bound is
+    # above the target (a non-linear one: its 27 coefficients leave a larger bound). The
+    # README's session (seed 3, a shot moved 5 deg at shot 22) met it when the stop came at 30
+    # shots; asked for the coverage too, it stops at some 50, where auto chooses linear (no
+    # bound): the result's bound is stood in for, as a non-linear one's was (0.351).
+    from distoxcal.workflow import guided
+
+    monkeypatch.setattr(guided, "_result_bound", lambda stored: (0.259, 0.351))
     caver = Caver(3, mistakes=[Mistake("moved", 22, 5.0)])
     sim = SimulatedInstrument("x310", shots=caver, shot_interval=INTERVAL, retransmit=0.05)
     db = tmp_path / "s.db"
