@@ -265,3 +265,19 @@ def test_topodroid_text_with_control_characters(tmp_path: Path) -> None:
     with pytest.raises(ParseError) as e:
         topodroid_db.read(p)
     assert e.value.field == "calibs.name" and "calibs id 1" in str(e.value)
+
+
+@pytest.mark.parametrize(("line", "value", "field"), [
+    (4, "# 0", "date"), (4, "# 2026-13-45", "date"), (6, "# a\x1b[2Jb", "comment")])
+def test_topodroid_csv_header_text_is_refused_where_it_stands(
+        tmp_path: Path, line: int, value: str, field: str) -> None:
+    """A TopoDroid CSV whose date is no day, or whose comment holds a control character, is
+    refused by the reader naming its line and field (the hypothesis test met a date '0' that
+    the reader passed on and the store refused later, without a line)."""
+    src = (DATA / "repro/topodroid-huge-group.csv").read_text().split("\n")
+    src[line - 1] = value
+    p = tmp_path / "bad.csv"
+    p.write_text("\n".join(src))
+    with pytest.raises(ParseError) as e:
+        distoxcal.load(p)
+    assert (e.value.line, e.value.field) == (line, field)

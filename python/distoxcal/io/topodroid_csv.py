@@ -14,9 +14,10 @@ from typing import Any
 
 import numpy as np
 
-from distoxcal.errors import ParseError
+from distoxcal.errors import OptionError, ParseError
 from distoxcal.io._fields import Ints, integer, lines_of
 from distoxcal.shots import Shots
+from distoxcal.text import check_date, check_text
 
 __all__ = ["read", "sniff", "write"]
 
@@ -112,6 +113,13 @@ def read(path: str, text: str) -> Shots:
 
     meta: dict[str, Any] = {"name": field(2), "date": field(3), "device": field(4),
                             "comment": field(5), "topodroid:version": version}
+    for i, key, check in ((3, "date", check_date), (5, "comment", check_text)):
+        try:
+            check(meta[key], key)
+        except OptionError as e:
+            why = str(e).split(": expected ", 1)[-1]
+            raise ParseError(f"the {key} is refused: expected {why}", path=path,
+                             line=i + 1, field=key, value=meta[key]) from None
     k = 6
     algo = 0
     if k < len(lines) and lines[k].startswith("#"):
