@@ -49,7 +49,7 @@ DEMO_NAME := demo-distox2-a
 # user's data folder, or $$DISTOXCAL_DB), compute it there and show it.
 demo: setup
 	$(VENV)/bin/distoxcal calibrate $(DEMO_FILE) --groups four --no-shots
-	-$(VENV)/bin/distoxcal calib delete $(DEMO_NAME) --instrument demo-X310 >/dev/null 2>&1
+	-$(VENV)/bin/distoxcal calib delete $(DEMO_NAME) --instrument demo-X310 --yes >/dev/null 2>&1
 	$(VENV)/bin/distoxcal instrument show demo-X310 >/dev/null 2>&1 || \
 		$(VENV)/bin/distoxcal instrument add demo-X310 --family X310 --firmware 2.4
 	$(VENV)/bin/distoxcal calib import $(DEMO_FILE) --name $(DEMO_NAME) --instrument demo-X310
