@@ -84,7 +84,8 @@ class ParseError(DistoxcalError, ValueError):
 
 
 class OptionError(DistoxcalError, ValueError):
-    """A keyword option has a bad value: ``option``, ``value`` and ``choices`` say which."""
+    """A keyword option has a bad value: ``option``, ``value`` and ``choices`` say which, and
+    ``expected`` what a good one looks like."""
 
     exit_code = 2
     http_status = 422
@@ -94,6 +95,7 @@ class OptionError(DistoxcalError, ValueError):
         self.value = value
         self.choices = None if isinstance(expected, str) else tuple(expected)
         want = expected if isinstance(expected, str) else "one of " + ", ".join(map(repr, expected))
+        self.expected = want  # what a good value looks like, in words
         super().__init__(f"{option}={value!r}: expected {want}")
 
 

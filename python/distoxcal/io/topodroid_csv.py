@@ -117,8 +117,7 @@ def read(path: str, text: str) -> Shots:
         try:
             check(meta[key], key)
         except OptionError as e:
-            why = str(e).split(": expected ", 1)[-1]
-            raise ParseError(f"the {key} is refused: expected {why}", path=path,
+            raise ParseError(f"the {key} is refused: expected {e.expected}", path=path,
                              line=i + 1, field=key, value=meta[key]) from None
     k = 6
     algo = 0

@@ -515,6 +515,6 @@ def file_text(shots: Shots) -> None:
         try:
             check(str(v), key)
         except OptionError as e:
-            why = str(e).split(": expected ", 1)[-1]
-            raise ParseError(f"the file's {key} {short(str(v))} is refused: expected {why}",
+            raise ParseError(f"the file's {key} {short(str(v))} is refused: expected "
+                             f"{e.expected}",
                              path=shots.source or None, field=key, value=short(str(v))) from None
