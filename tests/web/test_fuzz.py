@@ -59,16 +59,17 @@ class Fuzzed:
         self.session = requests.Session()
 
     def fresh(self) -> str:
-        """Put the store back as seeded, if a request may have changed it; returns its dump."""
+        """Put the store back as seeded, if a request may have changed it, for the request
+        about to be sent (which may change it, until :meth:`settled`); returns its dump."""
         if self.dirty:
             _restore(self.server, self.template)
-            self.dirty = False
+        self.dirty = True
         return self.seeded
 
-    def after(self, status: int) -> None:
-        """Note what a request with this answer may have left in the store: a refused one is
-        checked to have changed nothing, so only an accepted one needs a restore."""
-        self.dirty = self.dirty or status < 400
+    def settled(self, status: int) -> None:
+        """The request answered ``status`` and passed its checks: a refused one was checked to
+        have changed nothing, so only an accepted one needs a restore."""
+        self.dirty = status < 400
 
 
 @pytest.fixture(scope="module")
@@ -114,7 +115,6 @@ def _restore(server: WorkbenchServer, template: Path) -> None:
 def test_no_server_error_and_refusals_change_nothing(case: Any, fuzzed: Fuzzed) -> None:
     server = fuzzed.server
     before = fuzzed.fresh()
-    fuzzed.dirty = True  # until the answer says otherwise
     try:
         response = case.call(base_url=server.base, session=fuzzed.session,
                              headers={"X-Distoxcal-Token": server.token}, timeout=30)
@@ -124,8 +124,7 @@ def test_no_server_error_and_refusals_change_nothing(case: Any, fuzzed: Fuzzed) 
             assert dump(server.db_path) == before, \
                 f"{case.method} {case.formatted_path} was refused ({response.status_code}) " \
                 "but changed the store"
-        fuzzed.dirty = False
-        fuzzed.after(response.status_code)
+        fuzzed.settled(response.status_code)
     finally:
         server.app.state.workbench.device.disconnect()
 
@@ -242,7 +241,6 @@ def test_hostile_values_to_every_operation_are_refused_in_json(
     tried = 0
     for req in _requests(method, path, info):
         before = fuzzed.fresh()
-        fuzzed.dirty = True  # until the answer says otherwise
         try:
             r = _send(fuzzed.client, req)
         finally:
@@ -254,8 +252,7 @@ def test_hostile_values_to_every_operation_are_refused_in_json(
             r.json()  # valid JSON, whatever was refused
         if r.status_code >= 400:
             assert dump(server.db_path) == before, f"{shown} was refused but changed the store"
-        fuzzed.dirty = False
-        fuzzed.after(r.status_code)
+        fuzzed.settled(r.status_code)
         if r.status_code < 300 and "filename" in req:
             names = [c["name"] for c in
                      fuzzed.client.get("/api/calibrations").json()["calibrations"]]
