@@ -214,6 +214,15 @@ def _instrument(tab: Any, world: dict[str, Any]) -> None:
     tab.click("#download-start")
     tab.wait_for_function("document.querySelectorAll('#live-shots tr.live-shot').length >= 3")
     tab.wait_for_selector("#download-state:text('downloaded')")
+    # at the second size the two waits above can be met by the first download's shots and words
+    # while this one still runs (and a coefficient read is then refused): wait for its end
+    tab.wait_for_function("""() => fetch('/api/device', {headers: {'X-Distoxcal-Token':
+        localStorage.getItem('distoxcal-token') || ''}}).then((r) => r.json())
+        .then((s) => s.download && !s.download.running)""", timeout=20_000)
+    # and the page may not have seen that end (seen at the second size on 2026-12-24, left for
+    # an issue): open it again, so that it shows the status as it is
+    _open(tab, world, "/instrument")
+    tab.wait_for_selector("#download-state:text('downloaded')")
     tab.click("#read-coeff")
     tab.wait_for_selector("#coeff-read table")
     # issue 26, 5: a write refused ("Cannot write") leaves no stale message under the next one
