@@ -4,8 +4,10 @@ mistakes named, and the time of each shot's update.
 Each case runs ``--sessions`` simulated cavers (0.3 degrees of pointing scatter, 40 counts of
 sensor noise, a fresh instrument each), guided by :class:`distoxcal.guidance.Guide` until its
 stop rule holds or 80 shots; each named shot is deleted and taken again, as a careful caver
-does. The true RMS direction error is that of the final calibration (``auto``, as ``device
-calibrate`` computes it) over 400 noise-free random orientations of the known truth. The fixed
+does. The true RMS direction error is that of the final calibration (of the running fit's kind,
+as ``device calibrate`` computes it: :func:`distoxcal.guidance.fitting.model_options`, with the
+non-linear terms the simulated DistoX2 accepts) over 400 noise-free random orientations of the
+known truth. The fixed
 56-shot protocol runs on the same cavers (the same instrument and seed, no guidance).
 
     .venv/bin/python benches/guided.py [--sessions 100]
@@ -34,7 +36,9 @@ from distoxcal.device.sim.caver import (
 )
 from distoxcal.fields import gm_angle
 from distoxcal.guidance import Guide
+from distoxcal.guidance.fitting import model_options
 from distoxcal.guidance.fitting import quick_refit as _quick_fit  # the guide's own quick fit
+from distoxcal.instruments import nonlinear_allowed
 from distoxcal.simulate import FV, Truth, _truth
 
 ACCEPT = {"moved": ("moved",), "skipped-roll": ("doubled-roll",),
@@ -43,9 +47,10 @@ ACCEPT = {"moved": ("moved",), "skipped-roll": ("doubled-roll",),
 
 
 def named_in_time(run: GuidedRun, caver: Caver
-                  ) -> tuple[list[tuple[str, float, bool]], int, list[str]]:
-    """Each mistake made (its kind, its size, named in time?), the shots named without a
-    mistake, and a line for each mistake not named in time (when it was named, if ever)."""
+                  ) -> tuple[list[tuple[str, float, bool]], list[str], list[str]]:
+    """Each mistake made (its kind, its size, named in time?), the check that named each clean
+    shot (or pair of shots), and a line for each mistake not named in time (when it was named,
+    if ever)."""
     start = next((u.shot for u in run.updates if u.fit is not None and u.shot), 10**9)
     made = {t.number: t for t in caver.made if t.number <= run.taken}
     mistakes = []
@@ -60,15 +65,15 @@ def named_in_time(run: GuidedRun, caver: Caver
             late.append(f"{t.mistake} {float(t.size or 0.0):.3g} at shot {t.number} (the "
                         f"running fit from shot {start}, deadline {deadline}): "
                         + (f"named at shot {named_at[0]}" if named_at else "never named"))
-    false = set()
+    false: dict[tuple[int, ...], str] = {}
     for u in run.updates:
         for p in u.problems:
             if p.code == "doubled-roll":
                 if not any(s in made for s in p.shots):
-                    false.add(p.shots)
+                    false.setdefault(p.shots, p.code)
             elif p.shots[0] not in made:
-                false.add(p.shots)
-    return mistakes, len(false), late
+                false.setdefault(p.shots, p.code)
+    return mistakes, sorted(false.values()), late
 
 
 def true_angles(caver: Caver) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -90,7 +95,11 @@ ANGLE_BINS = (1.0, 1.25, 1.5, 2.0, 3.0)
 
 FIRMWARE = "2.5"
 """The simulated DistoX2's firmware (``device simulate --family x310``): it accepts non-linear
-terms, so ``auto`` weighs them as ``device calibrate`` does on that instrument."""
+terms, so the session fits them as ``device calibrate`` does on that instrument (and the fixed
+protocol's ``auto`` weighs them)."""
+
+NONLINEAR = nonlinear_allowed("x310", FIRMWARE)[0]
+"""Whether the simulated instrument accepts non-linear terms: the session's model."""
 
 MAX_SHOTS = {0.3: 80, 0.15: 120}
 """``--max-shots`` of each target: the default 80 at 0.3; at 0.15 the bound's worst direction
@@ -143,17 +152,17 @@ def make_caver(seed: int, case: str) -> Caver:
 
 
 def final(shots: Any) -> Any:
-    """The calibration ``device calibrate`` computes at the stop."""
+    """The calibration ``device calibrate`` computes at the stop: the running fit's kind."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return distoxcal.calibrate(shots, algorithm="auto", family="x310", firmware=FIRMWARE)
+        return distoxcal.calibrate(shots, **model_options(NONLINEAR))
 
 
 def session(seed: int, target: float, case: str) -> dict[str, Any]:
     """One guided session and what came of it: stopped by the rule (the bound), and, shots
     going on after it, where the angle coverage also reaches TopoDroid's 95%."""
     caver = make_caver(seed, case)
-    guide = Guide(target=target)
+    guide = Guide(target=target, nonlinear=NONLINEAR)
     caver.follow(lambda: guide.next)
     updates: list[Any] = []
     max_shots = MAX_SHOTS[target]
@@ -337,6 +346,8 @@ def main() -> None:
             named = sum(ok for r in rs for _, _, ok in r["mistakes"])
             doubled = [all(r["doubled"]) for r in rs if r["doubled"]]
             false = sum(1 for r in rs if r["false"])
+            by_check = {c: sum(1 for r in rs if c in r["false"])
+                        for c in sorted({c for r in rs for c in r["false"]})}
             for r in rs:
                 times += r["times"]
             print(f"| {case} | {target} ({MAX_SHOTS[target]}) | {len(by_rule)}/{n} | "
@@ -347,7 +358,9 @@ def main() -> None:
                   f"{np.percentile(cov_shots, 95):.0f} | {100 * cov_honest:.0f}% | "
                   f"{named}/{made} | {sum(doubled)}/{len(doubled)} | {false}/{n} |",
                   flush=True)
-            print(f"<!-- {case} {target}: {time.perf_counter() - t0:.0f} s -->", flush=True)
+            print(f"<!-- {case} {target}: {time.perf_counter() - t0:.0f} s; sessions naming a "
+                  "clean shot, by check: " + (", ".join(f"{c} {k}" for c, k in by_check.items())
+                                             or "none") + " -->", flush=True)
             notes.append(angle_report(case, target, rs))
             if args.misses:
                 for seed, r in zip(seeds, rs, strict=True):

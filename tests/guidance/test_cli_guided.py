@@ -252,11 +252,10 @@ def test_a_result_whose_bound_is_above_the_target_says_so(tmp_path: Path,
                                                            monkeypatch: pytest.MonkeyPatch,
                                                            capsys: pytest.CaptureFixture[str]
                                                            ) -> None:
-    # The stop rule holds under the running fit, and auto then chooses a fit whose bound is
-    # above the target (a non-linear one: its 27 coefficients leave a larger bound). The
-    # README's session (seed 3, a shot moved 5 deg at shot 22) met it when the stop came at 30
-    # shots; asked for the coverage too, it stops at some 50, where auto chooses linear (no
-    # bound): the result's bound is stood in for, as a non-linear one's was (0.351).
+    # The stop rule holds under the running fit, and the final fit of the same kind (on a
+    # DistoX2 of firmware 2.5, with the non-linear terms) estimates its noise afresh from the
+    # shots kept, which can leave its bound above the target: the result's bound is stood in
+    # for (0.351, as a non-linear result of auto's was when the stop came at 30 shots).
     from distoxcal.workflow import guided
 
     monkeypatch.setattr(guided, "_result_bound", lambda stored: (0.259, 0.351))
@@ -273,7 +272,8 @@ def test_a_result_whose_bound_is_above_the_target_says_so(tmp_path: Path,
     r = d["result"]
     assert d["stop_reason"] == "target" and d["written"] is False
     assert r["running_bound_worst_deg"] <= 0.3 < r["bound_worst_deg"]
-    note = next(n for n in d["notes"] if n.startswith("the result auto chose has a bound"))
+    assert r["algorithm"] == "ml" and r["running_bound_worst_deg"] is not None
+    note = next(n for n in d["notes"] if n.startswith("the result has a bound"))
     assert f"{r['bound_worst_deg']:.3f} deg" in note and "target 0.3" in note
     # told once, before the write question
     err = out.err.splitlines()

@@ -78,3 +78,35 @@ def test_the_simulated_caver_s_doubled_roll_is_named_at_each_of_the_four_rolls()
         named = {p.shots for p in guide.last.problems if p.code == "doubled-roll"}
         assert named == {(shot - 1, shot)}, (shot, [p.text for p in guide.last.problems])
     assert rolls == {0, 1, 2, 3}
+
+
+def test_a_non_linear_instrument_s_session_stops_within_its_target() -> None:
+    # A simulated DistoX2 with non-linear terms of sd 0.01 per axis (benches/guided.py's nl01,
+    # tuning seed 34). The linear running fit stopped at 54 shots, its model test blind to the
+    # terms (F ratio 0.4, largest term 0.011), and the calibration there was 0.45 deg RMS off
+    # the truth with a target of 0.3. The session's model has the terms where the instrument
+    # accepts them: the stop is then honest.
+    import warnings
+
+    from distoxcal import Shots, calibrate
+    from distoxcal.device.sim.caver import Caver
+    from distoxcal.guidance.fitting import model_options
+    from distoxcal.simulate import Truth
+
+    name = "guided-nl01-seed34"
+    rows = np.loadtxt(DATA / f"{name}.csv", delimiter=",", skiprows=2, dtype=np.int64)
+    t = json.loads((DATA / f"{name}.truth.json").read_text())
+    truth = Truth(*(np.array(t[k]) for k in ("aG", "bG", "aM", "bM", "nL")), t["dip"])
+    score = Caver(0, truth=truth).score
+    guide = Guide(nonlinear=True)
+    stop = next(k for k, r in enumerate(rows, 1) if guide.add(r.tolist()).stop.ready)
+    assert guide.last.fit is not None and guide.last.fit.algorithm == "ml-nonlinear"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        at_stop = calibrate(guide.shots(), **model_options(True))
+        # the linear model of the first 54 shots, as the old session computed them
+        first = rows[:t["linear_stop"]]
+        linear = calibrate(Shots.from_arrays(first, groups=guide.shots().groups[:len(first)]),
+                           **model_options(False))
+    assert score(linear.coefficients) > 0.4
+    assert score(at_stop.coefficients) <= guide.target, stop

@@ -4,12 +4,26 @@ the running maximum-likelihood calibration with its Cramér-Rao bound.
 The bound is the verdict's design bound (:func:`distoxcal.verdict.design_bound`, per unit of
 noise, RMS and worst over the sphere) times the noise the running maximum-likelihood fit
 estimates from the shots themselves (its sensor noise, pointing scatter included).
+
+The session's model, running and final, is one (:func:`model_options`): robust maximum
+likelihood, with Heeb's three non-linear terms wherever the instrument accepts them. Over
+simulated DistoX2s with non-linear terms of sd 0.01 per axis (real DistoX2 sets fit up to about
+0.009), a linear fit at the stop (some 50 shots) was over a target of 0.3 deg in 4 of 49
+sessions that stopped, and the verdict's model test (:mod:`distoxcal.verdict_model`) had seen
+none of those 4 (F ratio 0.2 to 0.4 against its limit of 5, largest term 0.002 to 0.011
+against 0.012): it needs more shots than the stop to see terms that size, and in 11 of 60
+sessions where it did see them the linear running fit's verdict stayed doubtful and the
+session never stopped. The non-linear fit of the same shots was within 0.3 in all 60, and on
+a linear instrument it costs little (careful cavers: median 0.153 deg against 0.144, the
+largest 0.253; seeds 0 to 59, BENCHMARKS.md). Its bound is the larger of the design's and the
+fit's own, which counts the three terms more (some 10% at 50 shots).
 """
 
 from __future__ import annotations
 
 import math
 import warnings
+from typing import Any
 
 import numpy as np
 
@@ -19,11 +33,18 @@ from distoxcal.errors import DistoxcalError
 from distoxcal.guidance.values import FitStatus
 from distoxcal.shots import Shots
 
-__all__ = ["FIT_FROM", "bound_point", "quick_refit", "running_fit"]
+__all__ = ["FIT_FROM", "bound_point", "model_options", "quick_refit", "running_fit"]
 
 FIT_FROM = 16
 """Shots from which the running calibration is fitted (four groups of four): with fewer, the
 24 coefficients are not determined and the raw readings serve."""
+
+
+def model_options(nonlinear: bool) -> dict[str, Any]:
+    """The options of :func:`distoxcal.calibrate` for a guided session's calibration, the
+    running fit's and the final one alike: robust maximum likelihood, with the non-linear terms
+    where the instrument accepts them (``nonlinear``; see the module's note)."""
+    return {"algorithm": "ml", "nonlinear": bool(nonlinear)}
 
 
 def quick_refit(raw: np.ndarray, groups: np.ndarray, held: set[int]) -> Coefficients | None:
@@ -43,8 +64,10 @@ def quick_refit(raw: np.ndarray, groups: np.ndarray, held: set[int]) -> Coeffici
     return None
 
 
-def running_fit(raw: np.ndarray, groups: np.ndarray, held: set[int]) -> FitStatus | None:
-    """The running calibration of the shots not held out, and its bound."""
+def running_fit(raw: np.ndarray, groups: np.ndarray, held: set[int], nonlinear: bool = False
+                ) -> FitStatus | None:
+    """The running calibration of the shots not held out (:func:`model_options`), and its
+    bound."""
     from distoxcal.calibrate import calibrate
     from distoxcal.verdict import design_bound
 
@@ -55,7 +78,7 @@ def running_fit(raw: np.ndarray, groups: np.ndarray, held: set[int]) -> FitStatu
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            r = calibrate(shots, algorithm="ml", crossval=False)
+            r = calibrate(shots, crossval=False, **model_options(nonlinear))
     except (DistoxcalError, np.linalg.LinAlgError, ValueError):
         return None
     if r.ml is None or r.ml.sigma_g is None or r.ml.sigma_m is None or r.verdict is None:
@@ -72,9 +95,19 @@ def running_fit(raw: np.ndarray, groups: np.ndarray, held: set[int]) -> FitStatu
     # times the calibration's gain over the counts of a unit field.
     sigma = math.sqrt(((r.ml.sigma_g * gain_g) ** 2 + (r.ml.sigma_m * gain_m) ** 2) / 2) \
         / 24000.0
-    return FitStatus(r.algorithm, r.figures.delta_deg, sigma,
-                     math.degrees(b.rms * sigma), math.degrees(b.worst * sigma), b.ratio,
-                     r.verdict, c, math.degrees(b.rms_upper(0.95) * sigma))
+    rms, worst = math.degrees(b.rms * sigma), math.degrees(b.worst * sigma)
+    rms95 = math.degrees(b.rms_upper(0.95) * sigma)
+    if nonlinear:
+        # The design bound counts the 24 linear coefficients; the fit's own bound counts the
+        # three terms too: the larger of the two, the 95% limit in proportion.
+        own_rms, own_max = r.ml.bound_rms_deg, r.ml.bound_max_deg
+        if own_rms is not None and math.isfinite(own_rms) and own_rms > rms > 0:
+            rms95 *= own_rms / rms
+            rms = own_rms
+        if own_max is not None and math.isfinite(own_max):
+            worst = max(worst, own_max)
+    return FitStatus("ml-nonlinear" if nonlinear else r.algorithm, r.figures.delta_deg, sigma,
+                     rms, worst, b.ratio, r.verdict, c, rms95)
 
 
 def bound_point(n: int, fit: FitStatus) -> tuple[int, float, float, float]:

@@ -147,13 +147,20 @@ class Guide:
         Degrees: the stop rule's limit on the bound's worst direction (:data:`DEFAULT_TARGET`).
     sensor_set : {1, 2}
         Which sensor set the running fit calibrates (a Cavway X1 has two).
+    nonlinear : bool
+        Whether the instrument accepts Heeb's non-linear terms: the running fit then fits them,
+        as the session's final calibration does (:func:`~distoxcal.guidance.fitting.model_options`).
 
     """
 
-    def __init__(self, *, target: float = DEFAULT_TARGET, sensor_set: int = 1) -> None:
+    def __init__(self, *, target: float = DEFAULT_TARGET, sensor_set: int = 1,
+                 nonlinear: bool = False) -> None:
         check_target(target)
         if sensor_set not in (1, 2):
             raise OptionError("sensor_set", sensor_set, "1 or 2")
+        if not isinstance(nonlinear, bool):
+            raise OptionError("nonlinear", nonlinear, "true or false")
+        self.nonlinear = nonlinear
         self.target = float(target)
         self.sensor_set = sensor_set
         self._shots: list[_Shot] = []
@@ -280,7 +287,7 @@ class Guide:
                 held.add(worst[0])
                 order.append(worst[0])
                 problems.append(worst[1])
-            fit = running_fit(raw, groups, held)
+            fit = running_fit(raw, groups, held, self.nonlinear)
             if fit is None and problems:
                 # No running fit without the suspects (too few shots left): each was judged
                 # by a fit that had it in, so only a clear fault is named now; the rest are
@@ -290,7 +297,7 @@ class Guide:
                 order = [i for i, _ in kept]
                 problems = [p for _, p in kept]
                 held = set(order)
-                fit = running_fit(raw, groups, held)
+                fit = running_fit(raw, groups, held, self.nonlinear)
             if fit is not None:
                 # Judged again with the running fit's own uncertainty: a shot named under a
                 # calibration not yet settled (its bound still large) may only show that
@@ -300,7 +307,7 @@ class Guide:
                 if len(kept) < len(problems):
                     held = {i for i, _ in kept}
                     problems = [with_limit(p, fit.bound_rms_deg) for _, p in kept]
-                    fit = running_fit(raw, groups, held) or fit
+                    fit = running_fit(raw, groups, held, self.nonlinear) or fit
                 else:
                     problems = [with_limit(p, fit.bound_rms_deg) for p in problems]
                 cal = fit.coefficients.apply(raw)
@@ -309,7 +316,7 @@ class Guide:
                 if worst is not None:  # seen only under the better fit: named, fitted again
                     held.add(worst[0])
                     problems.append(worst[1])
-                    fit = running_fit(raw, groups, held) or fit
+                    fit = running_fit(raw, groups, held, self.nonlinear) or fit
         if starts and fit is None:
             # The running fit has not started after all (a suspect held out leaves too few):
             # the shots before it stay open until it does.

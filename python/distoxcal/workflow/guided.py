@@ -28,8 +28,9 @@ from distoxcal.device import (
 )
 from distoxcal.errors import OptionError
 from distoxcal.guidance import DEFAULT_TARGET, Guide, Update
+from distoxcal.guidance.fitting import model_options
 from distoxcal.guidance.session import check_target
-from distoxcal.instruments import Version, family
+from distoxcal.instruments import Version, family, nonlinear_allowed
 from distoxcal.store import Store
 from distoxcal.workflow.downloading import download_into, unused_calibration_name
 from distoxcal.workflow.writing import (
@@ -155,7 +156,10 @@ class GuidedSession:
         self.firmware = firmware
         self.remote_shot = remote_shot
         self.shot_timeout = shot_timeout
-        self.guide = Guide(target=target, sensor_set=1)
+        # The session's model, running and final: non-linear terms where the instrument
+        # accepts them (distoxcal.guidance.fitting.model_options).
+        self.guide = Guide(target=target, sensor_set=1,
+                           nonlinear=nonlinear_allowed(device.family.key, firmware)[0])
         self.notes: list[str] = []
         self.backup: bytes | None = None
         self.backup_id: int | None = None
@@ -269,8 +273,9 @@ class GuidedSession:
 
     # -- the result ---------------------------------------------------------------------------
     def compute(self) -> Any:
-        """Compute the calibration (``auto``, within what the instrument accepts) from the
-        kept shots in the guidance's groups; the stored result."""
+        """Compute the calibration from the kept shots in the guidance's groups, of the running
+        fit's kind (:func:`~distoxcal.guidance.fitting.model_options`: robust maximum
+        likelihood, non-linear terms where the instrument accepts them); the stored result."""
         groups = {p.number: p.group for p in self.guide.last.placements}
         self.st.set_groups(self.cal.id, groups)
         held = [p.number for p in self.guide.last.placements if p.held_out]
@@ -280,19 +285,19 @@ class GuidedSession:
             self.notes.append("left out as named: shots " + ", ".join(map(str, held)))
         from distoxcal.workflow.computing import compute
 
-        stored = compute(self.st, self.cal.id, algorithm="auto", groups="file")
+        stored = compute(self.st, self.cal.id, groups="file",
+                         **model_options(self.guide.nonlinear))
         self.computed = stored
         _, worst = _result_bound(stored)
         fit = self.guide.last.fit
         if fit is not None and worst is not None and \
                 fit.bound_worst_deg <= self.guide.target < worst:
-            # The stop was judged by the running fit (24 coefficients, its own noise estimate);
-            # auto may choose more coefficients, each one more to determine from the same shots.
+            # The stop was judged by the running fit, of the same kind; the final fit estimates
+            # its noise afresh from the shots kept.
             self.notes.append(
-                f"the result auto chose has a bound of {worst:.3f} deg in its worst direction, "
-                f"above the target {self.guide.target:g} that the running fit met at the stop "
-                f"({fit.bound_worst_deg:.3f}): it fits more coefficients or sees more noise; "
-                "`calib compute --algorithm ml` gives the running fit's kind")
+                f"the result has a bound of {worst:.3f} deg in its worst direction, above the "
+                f"target {self.guide.target:g} that the running fit met at the stop "
+                f"({fit.bound_worst_deg:.3f}): the final fit sees more noise in the shots kept")
         return stored
 
     def preflight(self, stored: Any, *, force: bool = False) -> Preflight:
