@@ -6,6 +6,7 @@ import datetime as _dt
 import math
 import os
 from collections.abc import Mapping
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
@@ -68,10 +69,10 @@ def resolve_groups(shots: Shots, groups: str | npt.ArrayLike | None, *,
     if groups is None:
         groups = "file" if shots.has_groups else "four"
     if isinstance(groups, str):
-        if groups not in POLICIES:
-            raise OptionError("groups", groups, [*POLICIES, "an array of groups"])
         if groups == "file":
             return "file", shots.groups
+        if groups not in POLICIES:
+            raise OptionError("groups", groups, [*POLICIES, "an array of groups"])
         g = _core.assign_groups(shots.raw_f64, shots.groups, shots.status, groups,
                                 tolerance=float(tolerance))
         g.setflags(write=False)
@@ -136,6 +137,12 @@ def _at_least_zero(v: object) -> bool:
 
 #: The options' defaults, checked once here rather than on every call (the common case).
 _DEFAULTS = (1e-6, 200, 1, "soft_l1", 3.0, 3.0, 0.05, 25.0)
+#: The engine's options at their defaults, by name (:data:`_DEFAULTS`; never changed).
+_OPTIONS: Mapping[str, Any] = MappingProxyType(dict(zip(
+    ("eps", "max_iterations", "sensor_set", "loss", "f_scale", "beta", "gamma",
+     "outlier_threshold"), _DEFAULTS, strict=True)))
+#: The algorithms that leave out of the fit a group whose field is off the others'.
+_JUDGES_FIELD = ("auto", "ml")
 
 
 def _check_options(algorithm: str, eps: float, max_iterations: int, sensor_set: int,
@@ -291,7 +298,8 @@ def calibrate(
         _check_options(algorithm, eps, max_iterations, sensor_set, loss, f_scale, beta, gamma)
         if not isinstance(outlier_threshold, (int, float)) or not outlier_threshold > 0:
             raise OptionError("outlier_threshold", outlier_threshold, "a positive number")
-    ax, ax2 = parse_optional(axes, "axes"), parse_optional(axes2, "axes2")
+    ax = None if axes is None else parse_optional(axes, "axes")
+    ax2 = None if axes2 is None else parse_optional(axes2, "axes2")
     field = None
     if site is not None:
         field = field_at(site, date)
@@ -306,9 +314,10 @@ def calibrate(
     if sensor_set == 2 and shots.raw2 is None:
         raise OptionError("sensor_set", sensor_set, "1: these shots have one sensor set")
     policy, g = resolve_groups(shots, groups)
-    opts = {"eps": eps, "max_iterations": max_iterations, "beta": beta, "gamma": gamma,
-            "loss": loss, "f_scale": f_scale, "sensor_set": sensor_set,
-            "outlier_threshold": outlier_threshold}
+    opts = _OPTIONS if defaults else {
+        "eps": eps, "max_iterations": max_iterations, "beta": beta, "gamma": gamma,
+        "loss": loss, "f_scale": f_scale, "sensor_set": sensor_set,
+        "outlier_threshold": outlier_threshold}
     notes: list[str] = []
     cv_on = crossval if crossval is not None else algorithm == "auto"
     off = "as cross-validation is off"
@@ -320,7 +329,7 @@ def calibrate(
     choice: str | None = None
     candidates: dict[str, Any] | None = None
     with_cv = True
-    g_all, left = g, _iron_groups(shots, g, sensor_set) if algorithm in ("auto", "ml") else None
+    g_all, left = g, _iron_groups(shots, g, sensor_set) if algorithm in _JUDGES_FIELD else None
     if left is not None:
         g = left[1]
         notes.append(f"{_groups_text(left[0])} left out of the fit: "
@@ -350,17 +359,11 @@ def calibrate(
         notes.insert(0, f"{ungrouped} shot(s) have no group (group 0) and are left out of the "
                      "fit, as TopoDroid leaves them: give them groups (distoxcal shot group, or "
                      "groups='four') to use them")
-    if with_cv and d.crossval_error is not None:
+    if cv_on and with_cv and d.crossval_error is not None:
         notes.append(f"cross-validation could not run, its figures are left out: "
                      f"{d.crossval_error}")
-    if d.eps != eps:
-        notes.append(f"eps={eps!r} is below {_core.MIN_EPS}: raised to {d.eps}")
-    if d.max_iterations > max_iterations:
-        notes.append(f"max_iterations={max_iterations!r} is below "
-                     f"{_core.MIN_MAX_ITERATIONS}: raised to {d.max_iterations}")
-    elif d.max_iterations < max_iterations:
-        notes.append(f"max_iterations={max_iterations!r} is above the engine's limit: "
-                     f"lowered to {d.max_iterations}")
+    if not defaults:  # the defaults are within the engine's limits
+        _limit_notes(d, eps, max_iterations, notes)
     engine_used = engine
     nl = engine in ("nonlinear", "ml-nonlinear")
     engine = "ml" if engine == "ml-nonlinear" else engine
@@ -393,6 +396,18 @@ def calibrate(
                                           warnings=tuple(notes), judge=verdict_of,
                                           crossval=with_cv, choice=choice,
                                           candidates=candidates)
+
+
+def _limit_notes(d: _core.Fit, eps: float, max_iterations: int, notes: list[str]) -> None:
+    """Where the engine raised or lowered ``eps`` or ``max_iterations`` to its limits."""
+    if d.eps != eps:
+        notes.append(f"eps={eps!r} is below {_core.MIN_EPS}: raised to {d.eps}")
+    if d.max_iterations > max_iterations:
+        notes.append(f"max_iterations={max_iterations!r} is below "
+                     f"{_core.MIN_MAX_ITERATIONS}: raised to {d.max_iterations}")
+    elif d.max_iterations < max_iterations:
+        notes.append(f"max_iterations={max_iterations!r} is above the engine's limit: "
+                     f"lowered to {d.max_iterations}")
 
 
 def _set_shots(shots: Shots, sensor_set: int) -> Shots:

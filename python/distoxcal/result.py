@@ -19,7 +19,7 @@ import math
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
@@ -169,6 +169,26 @@ def _equal(a: Any, b: Any) -> bool:
     return bool(a == b)
 
 
+#: The result's fields that :meth:`CalibrationResult._from_engine` leaves in the engine's fit
+#: until one of them is read.
+_FROM_FIT = frozenset({"iterations", "converged", "message", "eps", "max_iterations",
+                       "coefficients", "figures", "saturated", "g_zero"})
+
+
+def _fit_fields(d: _core.Fit) -> dict[str, Any]:
+    """The fields of :data:`_FROM_FIT` from the engine's fit (its arrays come read-only)."""
+    figures = object.__new__(Figures)
+    figures.__dict__.update(
+        delta_deg=d.delta_deg, delta_stddev_deg=d.delta_stddev_deg,
+        max_error_deg=d.max_error_deg, delta_bh=d.delta_bh, dip_deg=d.dip_deg,
+        roll_diff_deg=d.roll_diff_deg, roll_diff_topodroid_deg=d.roll_diff_topodroid_deg,
+        shot_errors_deg=d.shot_errors_deg)
+    return {"iterations": d.iterations, "converged": d.converged, "message": d.message,
+            "eps": d.eps, "max_iterations": d.max_iterations,
+            "coefficients": Coefficients._of_engine(d.coefficients), "figures": figures,
+            "saturated": d.saturated, "g_zero": d.g_zero}
+
+
 @dataclass(frozen=True, eq=False)
 class CalibrationResult:
     """A calibration: its coefficients, how the fit ended, and its figures.
@@ -215,7 +235,12 @@ class CalibrationResult:
     ) -> CalibrationResult:
         """Build from the engine's fit (internal); ``judge`` gives the verdict, called the
         first time it is read; ``crossval`` False leaves the fit's cross-validation out.
-        ``settings`` (a dict the result then owns) and ``warnings`` are taken as they are."""
+        ``settings`` (a dict the result then owns) and ``warnings`` are taken as they are.
+
+        What the engine computed is read from its fit the first time one of it is read
+        (:data:`_FROM_FIT`): a calibration's hot path reads none of it, and its twenty values
+        cost more to copy than the fit itself takes beside them. ``ml``, ``min`` and
+        ``crossval`` are set here, as their fields' defaults are the class's attributes."""
         # The engine's arrays come read-only.
         ml = None
         if (e := d.ml) is not None:
@@ -225,24 +250,34 @@ class CalibrationResult:
         cv = None
         if crossval and (logo := d.logo) is not None and (ins := d.in_sample) is not None:
             cv = CrossValidation(logo=_spread_of(logo), in_sample=_spread_of(ins))
-        # The frozen values are filled in directly, as their generated __init__ would (it sets
-        # each field through object.__setattr__, a few microseconds a result).
-        figures = object.__new__(Figures)
-        figures.__dict__.update(
-            delta_deg=d.delta_deg, delta_stddev_deg=d.delta_stddev_deg,
-            max_error_deg=d.max_error_deg, delta_bh=d.delta_bh, dip_deg=d.dip_deg,
-            roll_diff_deg=d.roll_diff_deg, roll_diff_topodroid_deg=d.roll_diff_topodroid_deg,
-            shot_errors_deg=d.shot_errors_deg)
+        # The frozen value is filled in directly, as its generated __init__ would (it sets each
+        # field through object.__setattr__, a few microseconds a result); a field left at its
+        # default is the class's attribute, as dataclass makes it.
         r = object.__new__(cls)
-        r.__dict__.update(
-            algorithm=algorithm, policy=policy, groups=groups, sensor_set=sensor_set,
-            iterations=d.iterations, converged=d.converged, message=d.message, eps=d.eps,
-            max_iterations=d.max_iterations,
-            coefficients=Coefficients._of_engine(d.coefficients), figures=figures,
-            saturated=d.saturated, g_zero=d.g_zero, settings=MappingProxyType(settings),
-            crossval=cv, ml=ml, min=mn, choice=choice, candidates=candidates,
-            warnings=warnings, _verdict=None, format_version=FORMAT_VERSION, _judge=judge)
+        own = r.__dict__
+        own.update(algorithm=algorithm, policy=policy, groups=groups, sensor_set=sensor_set,
+                   settings=MappingProxyType(settings), _judge=judge, _fit=d)
+        if warnings:
+            own["warnings"] = warnings
+        for name, value in (("crossval", cv), ("ml", ml), ("min", mn), ("choice", choice),
+                            ("candidates", candidates)):
+            if value is not None:
+                own[name] = value
         return r
+
+    if not TYPE_CHECKING:
+
+        def __getattr__(self, name: str) -> Any:
+            # Only for the fields _from_engine leaves in the engine's fit: all are taken from it
+            # at the first one read, and the fit is dropped.
+            if name in _FROM_FIT:
+                own = self.__dict__
+                if (d := own.get("_fit")) is not None:
+                    own.update(_fit_fields(d))
+                    own.pop("_fit", None)
+                if name in own:  # also where another thread took them first
+                    return own[name]
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
 
     @property
     def verdict(self) -> Verdict | None:
