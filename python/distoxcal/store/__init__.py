@@ -11,6 +11,7 @@ from distoxcal.grouping import DEFAULT_TOLERANCE, GROUP_POLICIES
 from distoxcal.store._api import Store
 from distoxcal.store._backups import Backup
 from distoxcal.store._calibrations import ALGORITHM_CHOICES, Calibration
+from distoxcal.store._checks import CHECK_LEVELS, FirmwareSeen, StoredCheck
 from distoxcal.store._database import StoreBusyError, StoreUnwritableError
 from distoxcal.store._errors import (
     AmbiguousNameError,
@@ -37,6 +38,7 @@ from distoxcal.store._topodroid import ImportReport
 
 __all__ = [
     "ALGORITHM_CHOICES",
+    "CHECK_LEVELS",
     "DEFAULT_TOLERANCE",
     "FIGURES",
     "FORMAT_VERSION",
@@ -45,6 +47,7 @@ __all__ = [
     "Backup",
     "Calibration",
     "DuplicateNameError",
+    "FirmwareSeen",
     "ImportReport",
     "Instrument",
     "JournalEntry",
@@ -57,6 +60,7 @@ __all__ = [
     "StoreError",
     "StoreInputError",
     "StoreUnwritableError",
+    "StoredCheck",
     "StoredResult",
     "UnfinishedWriteError",
     "WriteClaim",

@@ -15,10 +15,12 @@ from distoxcal import instruments as registry
 from distoxcal.errors import OptionError, ParseError
 from distoxcal.io import topodroid_db
 from distoxcal.io._fields import short
+from distoxcal.io.survey import RawChecks
 from distoxcal.result import CalibrationResult
 from distoxcal.shots import DELETED, NORMAL, Shots
 from distoxcal.store import _backups as backups
 from distoxcal.store import _calibrations as calibrations
+from distoxcal.store import _checks as checks
 from distoxcal.store import _downloads as downloads
 from distoxcal.store import _instruments as instruments
 from distoxcal.store import _journal as journal
@@ -27,6 +29,7 @@ from distoxcal.store import _shots as stored_shots
 from distoxcal.store import _topodroid as topodroid
 from distoxcal.store._backups import Backup
 from distoxcal.store._calibrations import Calibration
+from distoxcal.store._checks import FirmwareSeen, StoredCheck
 from distoxcal.store._database import BUSY_TIMEOUT, Database
 from distoxcal.store._errors import NotFoundError, StoreInputError
 from distoxcal.store._instruments import Instrument
@@ -482,6 +485,45 @@ class Store:
         inst = None if instrument is None else self.instrument(instrument)
         return journal.open_entries(self._db, key=key,
                                     instrument_id=None if inst is None else inst.id)
+
+    def writes(self, *, instrument: InstrumentRef) -> list[journal.JournalEntry]:
+        """Every journaled write to an instrument, closed or not, oldest first."""
+        return checks.writes(self._db, self.instrument(instrument).id)
+
+    # -- the instrument's life: checks and firmware seen (store/_checks.py) -------------------
+    def add_check(self, instrument: InstrumentRef, result: Mapping[str, Any], *,
+                  shots: RawChecks | None = None, result_id: int | None = None,
+                  taken_at: str | float | _dt.datetime | None = None,
+                  origin: str = "") -> int:
+        """Keep a judged check (``result``: :meth:`~distoxcal.CheckResult.to_dict`) of an
+        instrument, judged under stored result ``result_id``, with its raw ``shots`` where it
+        had them; returns its id. :func:`distoxcal.workflow.store_check` judges, and calls
+        this."""
+        inst = self.instrument(instrument)
+        return checks.add(self._db, inst.id, result, shots=shots, result_id=result_id,
+                          taken_at=taken_at, origin=origin).id
+
+    def checks(self, *, instrument: InstrumentRef | None = None) -> list[StoredCheck]:
+        """Checks (of an instrument, if given), in the order taken."""
+        inst = None if instrument is None else self.instrument(instrument)
+        return checks.list_for(self._db, instrument_id=None if inst is None else inst.id)
+
+    def check(self, check_id: int) -> StoredCheck:
+        """The check with that id."""
+        return checks.get(self._db, check_id)
+
+    def note_firmware(self, instrument: InstrumentRef, firmware: str, *,
+                      hardware: str | None = None,
+                      seen_at: str | float | _dt.datetime | None = None,
+                      origin: str = "") -> bool:
+        """Record the firmware an instrument reported (a new entry when it changed); it becomes
+        the instrument's firmware. Returns whether it was new."""
+        return checks.note_firmware(self._db, self.instrument(instrument).id, firmware,
+                                    hardware=hardware, seen_at=seen_at, origin=origin)
+
+    def firmware_seen(self, instrument: InstrumentRef) -> list[FirmwareSeen]:
+        """The firmware an instrument reported over time, in the order first seen."""
+        return checks.firmware_seen(self._db, self.instrument(instrument).id)
 
     # -- downloads -----------------------------------------------------------------------------
     def add_downloaded_shots(self, cal: CalibrationRef, shots: Shots,

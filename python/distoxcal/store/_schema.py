@@ -32,6 +32,13 @@ Tables
     the write journal: each coefficient write (the instrument's key, its link, what was
     written, by which process, the image read before and the one written), opened before the
     first memory write and closed with its outcome; one left open is an unfinished write.
+``checks``
+    every check of an instrument as judged: the result it was judged under, when it was taken,
+    where from, its protocol and level, :meth:`distoxcal.CheckResult.to_dict` as JSON, and its
+    raw shots as JSON (NULL for a check of angles only), to judge them again.
+``firmware_seen``
+    the firmware (and hardware) each instrument reported, first and last seen while it kept
+    reporting it.
 """
 
 from __future__ import annotations
@@ -204,6 +211,36 @@ MIGRATIONS: tuple[Migration, ...] = (
     # field scale and sensor axes: keys ``sap:...``), as JSON: an export then keeps it.
     Migration("0010_calibration_file_meta", (
         "ALTER TABLE calibrations ADD COLUMN file_meta TEXT NOT NULL DEFAULT '{}'",
+    )),
+    # The instrument's life (store/_checks.py): its checks as judged, and the firmware it
+    # reported over time; an instrument's firmware already known is its first one seen.
+    Migration("0011_checks", (
+        """CREATE TABLE checks (
+            id INTEGER PRIMARY KEY,
+            instrument_id INTEGER NOT NULL REFERENCES instruments (id) ON DELETE CASCADE,
+            result_id INTEGER REFERENCES results (id) ON DELETE SET NULL,
+            taken_at TEXT NOT NULL,
+            created TEXT NOT NULL,
+            origin TEXT NOT NULL DEFAULT '',
+            protocol TEXT NOT NULL DEFAULT '',
+            level TEXT NOT NULL CHECK (level IN ('pass', 'doubtful', 'fail')),
+            data TEXT NOT NULL,
+            shots TEXT
+        )""",
+        "CREATE INDEX checks_instrument ON checks (instrument_id, taken_at, id)",
+        """CREATE TABLE firmware_seen (
+            id INTEGER PRIMARY KEY,
+            instrument_id INTEGER NOT NULL REFERENCES instruments (id) ON DELETE CASCADE,
+            firmware TEXT NOT NULL,
+            hardware TEXT,
+            first_seen TEXT NOT NULL,
+            last_seen TEXT NOT NULL,
+            origin TEXT NOT NULL DEFAULT ''
+        )""",
+        "CREATE INDEX firmware_seen_instrument ON firmware_seen (instrument_id, id)",
+        """INSERT INTO firmware_seen (instrument_id, firmware, first_seen, last_seen, origin)
+            SELECT id, firmware, created, created, 'the store (before 0011)' FROM instruments
+            WHERE firmware IS NOT NULL AND firmware <> '' ORDER BY id""",
     )),
 )
 """Every schema step, in the order applied."""

@@ -48,6 +48,7 @@ from distoxcal.workflow.downloading import (
     open_calibration,
     unused_calibration_name,
 )
+from distoxcal.workflow.in_force import calibration_in_force, store_check
 from distoxcal.workflow.linking import LinkChoice, LinkNotFoundError
 from distoxcal.workflow.matching import (
     KnownAsError,
@@ -93,6 +94,7 @@ __all__ = [
     "WriteOutcome",
     "WriteRefusedError",
     "WriteSource",
+    "calibration_in_force",
     "check_family",
     "compute",
     "compute_options",
@@ -115,6 +117,7 @@ __all__ = [
     "source_from_backup",
     "source_from_file",
     "source_from_store",
+    "store_check",
     "unused_calibration_name",
     "write",
 ]

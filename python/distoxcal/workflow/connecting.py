@@ -42,6 +42,7 @@ from distoxcal.device.identity import Identity, IdentityError, identify
 from distoxcal.errors import DistoxcalError
 from distoxcal.instruments import Family
 from distoxcal.store import Instrument, Store
+from distoxcal.workflow.in_force import note_firmware
 from distoxcal.workflow.linking import (
     LinkChoice,
     LinkNotFoundError,
@@ -241,6 +242,7 @@ def open_instrument(
                 check_found(st(), choice, identity, instrument=inst.name)
             if kind == "ble":
                 inst = keep_address(st(), inst, str(device.link.name))
+            note_firmware(st(), inst, identity, f"{kind} {device.link.name}")
     except BaseException:
         with suppress(Exception):
             device.close()

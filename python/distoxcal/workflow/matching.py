@@ -14,6 +14,7 @@ from distoxcal.device.identity import Identity, IdentityError
 from distoxcal.errors import DistoxcalError, OptionError
 from distoxcal.instruments import Family, family
 from distoxcal.store import Instrument, NotFoundError, Store
+from distoxcal.workflow.in_force import note_firmware
 from distoxcal.workflow.linking import keep_address, meant_instrument
 
 __all__ = ["KnownAsError", "check_family", "known_family", "match_instrument",
@@ -76,7 +77,9 @@ def match_instrument(st: Store, identity: Identity, *, name: str | None = None,
             inst = st.instrument_by_address(address)
     if inst is not None:
         check_family(inst, identity.family)
-        return keep_address(st, inst, address), False
+        inst = keep_address(st, inst, address)
+        note_firmware(st, inst, identity, "connected")
+        return st.instrument(inst.id), False
     key = identity.default_name or address
     if not create:  # (a name given and not found was refused above, with its "did you mean")
         raise NotFoundError("instrument", key, f"in the store is this {identity.describe()}: "
@@ -85,8 +88,9 @@ def match_instrument(st: Store, identity: Identity, *, name: str | None = None,
         _check_not_known(st, identity, name, address)
     new_name = name or key or fallback_name or _unused_name(st, identity.family.title)
     fw = identity.firmware.short
-    return st.add_instrument(new_name, family=identity.family.key, address=address,
-                             firmware=fw), True
+    made = st.add_instrument(new_name, family=identity.family.key, address=address, firmware=fw)
+    note_firmware(st, made, identity, "connected")
+    return st.instrument(made.id), True
 
 
 class KnownAsError(DistoxcalError):
