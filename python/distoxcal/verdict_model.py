@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from distoxcal.verdict_values import Reason
+from distoxcal.verdict_values import Reason, _median
 
 if TYPE_CHECKING:
     from distoxcal._core import Fit
@@ -102,7 +102,8 @@ def nonlinearity(raw: np.ndarray, groups: np.ndarray, status: np.ndarray) -> Non
         # A wild shot (iron, a knock) at full weight bends both fits its own way: shots whose
         # error is over WILD_FACTOR times the median are left out of the test.
         e = np.asarray(linear.shot_errors_deg, dtype=np.float64)
-        med = float(np.median(e[np.isfinite(e)])) if np.any(np.isfinite(e)) else 0.0
+        # verdict_values' median: np.median imports numpy.ma (some 7 ms of every calibrate)
+        med = _median(e[np.isfinite(e)]) if np.any(np.isfinite(e)) else 0.0
         wild = np.isfinite(e) & (e > WILD_FACTOR * med)
         if wild.any():
             groups = np.where(wild, 0, groups)

@@ -4,35 +4,65 @@ it does not use")."""
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
+from typing import Any
+
+import pytest
+
+from distoxcal.cli.main import BLAS_THREADS
 
 from ..conftest import DATA
 
 PROBE = """
-import json, sys
+import json, os, sys
 from distoxcal.cli.main import main
 code = main(sys.argv[1:])
-print(json.dumps({"code": code, "modules": sorted(sys.modules)}))
+print(json.dumps({"code": code, "modules": sorted(sys.modules),
+                  "threads": len(os.listdir("/proc/self/task")),
+                  "blas": {k: v for k, v in os.environ.items() if k.endswith("_NUM_THREADS")}}))
 """
+CALIBRATE = ("calibrate", str(DATA / "real/distox2-a.csv"), "--algorithm", "linear",
+             "--no-crossval")
+
+
+def probe(*argv: str, **env: str) -> dict[str, Any]:
+    """The exit code, the modules imported, the threads at the end and the BLAS variables of a
+    command run in a fresh process, whose environment has no BLAS variable but ``env``'s."""
+    clean = {k: v for k, v in os.environ.items() if k not in BLAS_THREADS}
+    out = subprocess.run([sys.executable, "-c", PROBE, *argv], capture_output=True, text=True,
+                         check=True, timeout=120, env={**clean, **env}).stdout
+    d: dict[str, Any] = json.loads(out.strip().splitlines()[-1])
+    return d
 
 
 def modules_of(*argv: str) -> tuple[int, list[str]]:
-    out = subprocess.run([sys.executable, "-c", PROBE, *argv], capture_output=True, text=True,
-                         check=True, timeout=120).stdout
-    d = json.loads(out.strip().splitlines()[-1])
+    d = probe(*argv)
     return d["code"], d["modules"]
 
 
 def test_calibrate_imports_neither_device_nor_store_nor_web() -> None:
-    code, mods = modules_of("calibrate", str(DATA / "real/distox2-a.csv"), "--algorithm",
-                            "linear", "--no-crossval")
+    d = probe(*CALIBRATE)
+    code, mods = d["code"], d["modules"]
     assert code == 0
+    # issue 22: numpy's OpenBLAS started a thread per core (two here), which cost more CPU
+    # than the rest of the command; a command has one.
+    assert d["blas"] == {"OPENBLAS_NUM_THREADS": "1"} and d["threads"] == 1
+    assert "numpy" in mods
+    # np.median imports numpy.ma (7 ms): the verdict takes its own median
+    assert "numpy.ma" not in mods
     heavy = [m for m in mods if m.startswith(("distoxcal.device", "distoxcal.store",
                                               "distoxcal.web", "distoxcal.workflow",
                                               "distoxcal.cli.device_cmd", "asyncio", "fastapi",
                                               "serial", "bleak"))]
     assert heavy == []
+
+
+@pytest.mark.parametrize("var", ["OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS"])
+def test_the_users_blas_threads_are_kept(var: str) -> None:
+    d = probe(*CALIBRATE, **{var: "2"})
+    assert d["code"] == 0 and d["blas"] == {var: "2"} and d["threads"] == 2
 
 
 def test_store_commands_do_not_import_the_device_layer(tmp_path: object) -> None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import importlib
+import os
 import sys
 import warnings
 from collections.abc import Callable, Iterator, Sequence
@@ -99,8 +100,24 @@ def _listening(tell: Callable[[str], None]) -> Iterator[None]:
         listeners.remove(tell)
 
 
+#: The variables by which OpenBLAS (numpy's linear algebra) takes its number of threads.
+BLAS_THREADS = ("OPENBLAS_NUM_THREADS", "GOTO_NUM_THREADS", "OMP_NUM_THREADS")
+
+
+def one_blas_thread() -> None:
+    """Let numpy's OpenBLAS start one thread, unless the user set its number or numpy is
+    already loaded (a command run from Python).
+
+    A command's arrays are a calibration's few dozen shots: threads gain nothing on them, and
+    starting one per core, each spinning a while after every call, cost more CPU than the
+    whole rest of ``distoxcal calibrate`` (BENCHMARKS.md, "Start-up of the command line")."""
+    if "numpy" not in sys.modules and not any(v in os.environ for v in BLAS_THREADS):
+        os.environ["OPENBLAS_NUM_THREADS"] = "1"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit code."""
+    one_blas_thread()
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser(argv)
     args = parser.parse_args(argv)
