@@ -4,7 +4,10 @@ out by hand and against the engine's own angles over an independent random set o
 
 from __future__ import annotations
 
+import json
 import math
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -146,3 +149,111 @@ def test_parse_and_round_trip() -> None:
     c = realise(Change("soft-iron", 1.0), truth, rng=3)
     back = RawChange.from_dict(c.to_dict())
     assert back.to_dict() == c.to_dict() and c.to_dict()["unit"] == "fraction"
+
+
+# -- check shots taken after the change: simulate, its command, the simulated instrument ------
+
+
+def test_simulate_takes_check_shots_after_the_change(tmp_path: Path) -> None:
+    from distoxcal.io.survey import read_raw_checks
+
+    sim = simulate(6, point=0.3, change="hard-iron:1:0,1,0", sigma_g=0.0, sigma_m=0.0)
+    plain = simulate(6, point=0.3, sigma_g=0.0, sigma_m=0.0)
+    # the calibration and the test set are those of the seed alone
+    assert np.array_equal(sim.shots.raw, plain.shots.raw)
+    assert np.array_equal(sim.test_raw, plain.test_raw)
+    assert sim.change is not None and sim.change.axis == (0.0, 1.0, 0.0)
+    files = sim.save(tmp_path)
+    assert [f.name for f in files] == ["calib.csv", "truth.json", "test.csv", "check.csv"]
+    got = read_raw_checks(tmp_path / "check.csv")
+    assert got.legs == ("1",) * 8 and got.back == (False,) * 4 + (True,) * 4
+    truth = json.loads((tmp_path / "truth.json").read_text())
+    assert truth["change"]["asked"] == {"kind": "hard-iron", "size_deg": 1.0,
+                                        "axis": [0.0, 1.0, 0.0]}
+    # the readings are the true ones of the recorded orientations, plus the offset: rebuilt
+    # here from truth.json alone, they match to the rounding of a count
+    t = Truth(**{k: np.array(truth[k]) for k in ("aG", "bG", "aM", "bM", "nL")},
+              dip=truth["dip"])
+    shots = truth["check"]["shots"]
+    ang = np.radians([[s["azimuth"], s["clino"], s["roll"]] for s in shots])
+    raw = t.raw(*sensor_frame(ang[:, 0], ang[:, 1], ang[:, 2], math.radians(t.dip)))
+    raw[:, 3:] += np.array(truth["change"]["m_offset"])
+    assert np.abs(got.shots.raw - raw).max() <= 0.5
+    assert truth["change"]["m_offset"][1] == pytest.approx(truth["change"]["amount"])
+    # forward along the leg, back along its reverse, each at its quarter turn within 15 deg
+    leg = truth["check"]["legs"]["1"]
+    for s, roll in zip(shots, [0, 90, 180, 270] * 2, strict=True):
+        back = s["back"]
+        az = (leg["azimuth"] + (180 if back else 0)) % 360
+        assert abs((s["azimuth"] - az + 180) % 360 - 180) < 2.0
+        assert s["clino"] == pytest.approx(-leg["clino"] if back else leg["clino"], abs=2.0)
+        assert abs((s["roll"] - roll + 180) % 360 - 180) <= 15.0
+
+
+def test_simulate_command_writes_the_check(tmp_path: Path,
+                                           capsys: pytest.CaptureFixture[str]) -> None:
+    from distoxcal.cli.main import main
+
+    out = tmp_path / "a"
+    assert main(["simulate", str(out), "--seed", "3", "--change", "laser:0.5",
+                 "--check-protocol", "F2B2,F1", "--check-point", "0.1", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["check_shots"] == 5 and d["files"][-1].endswith("check.csv")
+    assert d["truth"]["change"]["kind"] == "laser" and d["truth"]["check"]["point"] == 0.1
+    assert (out / "check.csv").read_text().splitlines()[-1].endswith(",2,0")
+    # bad values are refused before anything is written
+    for bad in (["--change", "battery:1"], ["--check-protocol", "F4X"],
+                ["--check-point", "-1"]):
+        assert main(["simulate", str(tmp_path / "b"), "--seed", "3", *bad]) == 2
+        assert "error:" in capsys.readouterr().err and not (tmp_path / "b").exists()
+
+
+def test_the_simulated_instrument_changes_mid_life() -> None:
+    from distoxcal.device import download
+    from distoxcal.device.sim import SimulatedInstrument, simulated_shots, simulated_truth
+
+    from .device.conftest import RETRANSMIT, served
+
+    shots = simulated_shots(8).raw[:6]
+    sim = SimulatedInstrument("x310", shots=shots, retransmit=RETRANSMIT, calibration_mode=True,
+                              truth=simulated_truth(8), change="hard-iron:1:0,0,1",
+                              change_after=4)
+    change = sim.change
+    assert change is not None and change.axis == (0.0, 0.0, 1.0) and change.size_deg > 0.999
+    got: list[tuple[int, ...]] = []
+
+    def sink(shot: Any, _: Any) -> None:
+        if shot is not None:
+            got.append(tuple(shot.raw))
+
+    with served(sim) as dev:
+        download(dev, sink, count=6, idle=3.0)
+        sim.apply_change(None)  # the battery put back: as calibrated again
+        sim.take_shot((tuple(int(v) for v in shots[0]), None))
+        knock = sim.apply_change("knock:2", rng=1)
+        sim.take_shot((tuple(int(v) for v in shots[1]), None))
+        download(dev, sink, count=2, idle=3.0)
+    # the first four as calibrated, the next two with the offset along z, to the count
+    want = shots.astype(float)
+    want[4:, 5] += change.amount
+    assert got[:6] == [tuple(int(v) for v in np.rint(r)) for r in want]
+    assert got[6] == tuple(int(v) for v in shots[0])
+    assert knock is not None and knock.kind == "knock"
+    g1 = knock.g_matrix @ shots[1, :3]
+    assert np.abs(np.array(got[7][:3]) - g1).max() <= 0.5 and got[7][3:] == tuple(shots[1, 3:])
+    with pytest.raises(OptionError, match="true calibration"):
+        SimulatedInstrument("x310", shots=shots, change="knock:1")
+
+
+def test_device_simulate_takes_the_change(capsys: pytest.CaptureFixture[str]) -> None:
+    from distoxcal.cli.main import main
+
+    assert main(["device", "simulate", "--family", "x310", "--seed", "2", "--change",
+                 "soft-iron:0.5", "--for", "0.05"]) == 0
+    err = capsys.readouterr().err
+    want = realise(Change("soft-iron", 0.5), simulate(2).truth, rng=2)
+    assert (f"changed from shot 1 on: soft-iron, 0.5° RMS ({want.amount:.4g} fraction along "
+            f"{', '.join(f'{v:.3f}' for v in want.axis)})") in err
+    assert main(["device", "simulate", "--family", "x310", "--shots", "x.csv", "--change",
+                 "knock:1", "--for", "0.05"]) == 2
+    assert "--seed or --user" in capsys.readouterr().err

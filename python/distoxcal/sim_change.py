@@ -36,7 +36,7 @@ import numpy as np
 import numpy.typing as npt
 
 from distoxcal.errors import OptionError
-from distoxcal.simulate import Truth
+from distoxcal.sim_truth import Truth
 from distoxcal.standard import sensor_frame
 
 __all__ = ["CHANGE_KINDS", "MAX_SIZE_DEG", "ORIENTATIONS", "Change", "RawChange",

@@ -1,7 +1,9 @@
 """A simulated calibration, from the model of ``beyond.md`` 4: truth, shots and a test set.
 
 For tests, benchmarks and teaching: the truth is known, so the error of any calibration can be
-measured on noise-free test shots in random orientations.
+measured on noise-free test shots in random orientations. Asked for, it also takes check shots
+after the calibration (:mod:`distoxcal.sim_check`), with the instrument changed in between
+(:mod:`distoxcal.sim_change`): a battery, a holster, a knock or a laser offset.
 
 >>> sim = simulate(seed=1)
 >>> len(sim.shots), sim.shots.groups[:5].tolist(), sim.test_raw.shape
@@ -20,79 +22,25 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from distoxcal.check_protocol import CheckProtocol
 from distoxcal.errors import OptionError
 from distoxcal.shots import Shots
+from distoxcal.sim_change import Change, RawChange, parse_change, realise
+from distoxcal.sim_check import SimulatedCheck, check_csv, simulate_check
+from distoxcal.sim_truth import FV as FV
+from distoxcal.sim_truth import Truth
+from distoxcal.sim_truth import _second_truth as _second_truth
+from distoxcal.sim_truth import _truth as _truth
 from distoxcal.standard import STANDARD_DESIGN, sensor_frame
 
 __all__ = ["AXES", "STANDARD_DESIGN", "Simulation", "Truth", "simulate"]
-
-FV = 24000.0
 
 AXES = ("gx", "gy", "gz", "mx", "my", "mz")
 """The raw axes, in the order of a shot's six readings."""
 
 
-@dataclass(frozen=True)
-class Truth:
-    """The true calibration of one sensor set, in ``calibration.md`` 3's convention.
-
-    The dip is in degrees.
-    """
-
-    aG: np.ndarray  # noqa: N815
-    bG: np.ndarray  # noqa: N815
-    aM: np.ndarray  # noqa: N815
-    bM: np.ndarray  # noqa: N815
-    nL: np.ndarray  # noqa: N815
-    dip: float
-
-    def to_dict(self) -> dict[str, Any]:
-        """The truth as plain lists."""
-        return {"aG": self.aG.tolist(), "bG": self.bG.tolist(), "aM": self.aM.tolist(),
-                "bM": self.bM.tolist(), "nL": self.nL.tolist(), "dip": self.dip}
-
-    def raw(self, g_unit: np.ndarray, m_unit: np.ndarray) -> np.ndarray:
-        """Raw counts (n, 6) that this calibration maps to the unit vectors given."""
-        u = np.linalg.solve(self.aG, (g_unit - self.bG).T).T
-        n = self.nL
-        q = u + 0.5 * n
-        with np.errstate(divide="ignore", invalid="ignore"):
-            g = 2.0 * q / (1.0 + np.sqrt(np.maximum(1.0 + 4.0 * n * q, 0.0)))
-        m = np.linalg.solve(self.aM, (m_unit - self.bM).T).T
-        out: np.ndarray = np.hstack([g, m]) * FV
-        return out
-
-    def fields(self, raw: np.ndarray) -> np.ndarray:
-        """The true calibrated fields (n, 6) of raw counts: the inverse of :meth:`raw`, so
-        noisy counts give the fields an instrument's perfect calibration would (unit vectors
-        but for the noise). What a check knowing the truth judges a shot by."""
-        r = np.atleast_2d(np.asarray(raw, dtype=np.float64)) / FV
-        g, m = r[:, :3], r[:, 3:6]
-        u = g + self.nL * g * g - 0.5 * self.nL
-        out: np.ndarray = np.hstack([(self.aG @ u.T).T + self.bG, (self.aM @ m.T).T + self.bM])
-        return out
-
-
 _rot = sensor_frame
 """The standard module's :func:`~distoxcal.standard.sensor_frame` (the tests' old name)."""
-
-
-def _truth(rng: np.random.Generator, nl: float) -> Truth:
-    a_g = 1.72 * np.eye(3) + np.diag(rng.normal(0, 0.02, 3))
-    off = rng.normal(0, 0.01, (3, 3))
-    np.fill_diagonal(off, 0)
-    a_g += off
-    a_g[2, 1] = a_g[1, 2]
-    a_m = 1.28 * rng.uniform(0.9, 1.1) * np.eye(3) + rng.normal(0, 0.03, (3, 3))
-    return Truth(aG=a_g, bG=rng.normal(0, 0.05, 3), aM=a_m, bM=rng.normal(0, 0.05, 3),
-                 nL=rng.normal(0, nl, 3) if nl > 0 else np.zeros(3),
-                 dip=float(rng.uniform(45, 70)))
-
-
-def _second_truth(rng: np.random.Generator, first: Truth, nl: float) -> Truth:
-    """The second sensor set's truth of an instrument with two (a Cavway X1): sensors of their
-    own, in the same site's field as the first (one dip, as both read one Earth)."""
-    return replace(_truth(rng, nl), dip=first.dip)
 
 
 def _fibonacci(n: int) -> list[tuple[float, float]]:
@@ -127,7 +75,8 @@ def _miswire(raw: np.ndarray, flip: tuple[str, ...], swap: tuple[str, str] | Non
 
 @dataclass(frozen=True)
 class Simulation:
-    """A simulated calibration: the shots, the truth and a noise-free test set."""
+    """A simulated calibration: the shots, the truth and a noise-free test set; and where asked
+    for, the ``check`` shots taken after it with the instrument's ``change`` (None: unchanged)."""
 
     shots: Shots
     truth: Truth
@@ -136,6 +85,8 @@ class Simulation:
     test_angles: np.ndarray
     outlier_shots: tuple[int, ...]
     settings: dict[str, Any] = field(default_factory=dict)
+    check: SimulatedCheck | None = None
+    change: RawChange | None = None
 
     def truth_dict(self) -> dict[str, Any]:
         """``truth.json``'s content."""
@@ -146,6 +97,10 @@ class Simulation:
         d["outlier_shots"] = list(self.outlier_shots)
         if self.second is not None:
             d["second"] = self.second.to_dict()
+        if self.change is not None:
+            d["change"] = {**self.change.to_dict(), "asked": self.settings["change"]}
+        if self.check is not None:
+            d["check"] = {k: v for k, v in self.check.to_dict().items() if k != "change"}
         return d
 
     def score(self, calibrated_angles: npt.ArrayLike) -> float:
@@ -164,7 +119,8 @@ class Simulation:
         return float(np.degrees(np.sqrt(np.mean(np.arccos(cos) ** 2))))
 
     def save(self, outdir: str | os.PathLike[str]) -> list[Path]:
-        """Write ``calib.csv``, ``truth.json`` and ``test.csv`` into ``outdir``; returns them."""
+        """Write ``calib.csv``, ``truth.json`` and ``test.csv`` (and ``check.csv``, the raw check
+        shots, when there are some) into ``outdir``; returns them."""
         from distoxcal.io import atomic_write, save
 
         out = Path(outdir)
@@ -175,7 +131,11 @@ class Simulation:
         for r, a in zip(self.test_raw, self.test_angles, strict=True):
             lines.append(",".join(f"{v:.3f}" for v in r) + "," + ",".join(f"{v:.6f}" for v in a))
         atomic_write(out / "test.csv", "\n".join(lines) + "\n")
-        return [out / "calib.csv", out / "truth.json", out / "test.csv"]
+        files = [out / "calib.csv", out / "truth.json", out / "test.csv"]
+        if self.check is not None:
+            atomic_write(out / "check.csv", check_csv(self.check.checks))
+            files.append(out / "check.csv")
+        return files
 
 
 def simulate(
@@ -196,6 +156,9 @@ def simulate(
     roll_span: float = 360.0,
     clino_span: float = 180.0,
     iron: Sequence[tuple[int, float, float]] = (),
+    change: Change | RawChange | str | None = None,
+    check_protocol: str | CheckProtocol | None = None,
+    check_point: float | None = None,
 ) -> Simulation:
     """Simulate a calibration.
 
@@ -237,6 +200,19 @@ def simulate(
         Stations near iron: every shot of that direction (1-based, its group) reads a field
         whose strength is off by the fraction ``strength`` and whose dip is off by ``dip``
         degrees, in both sensor sets. The test set stays in the site's true field.
+    change : Change, RawChange or str, optional
+        A change of the instrument after its calibration (``"hard-iron:1"``, a
+        :class:`~distoxcal.sim_change.Change` sized under the truth, its axis drawn from the
+        seed unless given, or a concrete :class:`~distoxcal.sim_change.RawChange`). The
+        calibration shots and the test set are of the unchanged instrument; the check shots
+        carry the change.
+    check_protocol : str or CheckProtocol, optional
+        Take check shots after the calibration following this protocol
+        (:func:`~distoxcal.check_protocol.protocol`); the default ``fore-back`` when only
+        ``change`` or ``check_point`` asks for a check. The check is in the site's true field
+        and miswired as the calibration is.
+    check_point : float, optional
+        Pointing scatter of the check shots (default ``point``).
 
     """
     for name, v in (("sigma_g", sigma_g), ("sigma_m", sigma_m), ("point", point), ("nl", nl)):
@@ -259,6 +235,10 @@ def simulate(
                 np.isfinite(v) for v in st) or not -0.5 < st[1] < 0.5 or abs(st[2]) > 30:
             raise OptionError("iron", st, f"(direction 1 to {directions}, strength off by under "
                               "0.5, dip off by at most 30 degrees)")
+    if check_point is not None and (not np.isfinite(check_point) or check_point < 0):
+        raise OptionError("check_point", check_point, "a number >= 0")
+    if isinstance(change, str):
+        change = parse_change(change)
     if outliers > directions * rolls:
         raise OptionError("outliers", outliers, f"at most {directions * rolls} (the shots)")
     rng = np.random.default_rng(seed)
@@ -311,7 +291,24 @@ def simulate(
                 "flip": list(flip), "swap": None if swap is None else list(swap),
                 "roll_span": float(roll_span), "clino_span": float(clino_span),
                 "iron": [[int(k), float(f), float(d)] for k, f, d in iron]}
+    check, concrete = None, None
+    if change is not None or check_protocol is not None or check_point is not None:
+        # The check's own stream: the calibration and test set stay those of the seed alone.
+        crng = np.random.default_rng([seed, 25])
+        concrete = change if isinstance(change, RawChange) or change is None else realise(
+            change, t1, rng=crng)
+        cpoint = point if check_point is None else float(check_point)
+        check = simulate_check(t1, protocol_spec=check_protocol, rng=crng, point=cpoint,
+                               sigma_g=sigma_g, sigma_m=sigma_m, change=concrete)
+        wired = check.checks.shots.raw if not (flip or swap) else _miswire(
+            check.checks.shots.raw, flip, swap)
+        check = replace(check, checks=replace(check.checks, shots=Shots.from_arrays(
+            wired, source=check.checks.shots.source)))
+        asked = change.to_dict() if isinstance(change, Change) else None
+        settings.update({"change": asked if concrete is None or asked else concrete.to_dict(),
+                         "check_protocol": check.protocol, "check_point": cpoint})
     return Simulation(shots=shots, truth=t1, second=t2,
                       test_raw=_miswire(t1.raw(tg, tm), flip, swap),
                       test_angles=np.degrees(np.stack([taz, tcl, troll], axis=1)),
-                      outlier_shots=tuple(int(i) for i in bad), settings=settings)
+                      outlier_shots=tuple(int(i) for i in bad), settings=settings,
+                      check=check, change=concrete)

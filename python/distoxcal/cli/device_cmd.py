@@ -190,6 +190,14 @@ def register(sub: Any) -> None:
                          "skipped-roll, iron-field, iron-angle or doubled-roll; SIZE in "
                          "degrees, for iron-field the fraction |M| is off, e.g. 0.03; "
                          "repeatable)")
+    si.add_argument("--change", metavar="KIND:SIZE[:X,Y,Z]", default=None,
+                    help="the instrument changed after its calibration: hard-iron (a battery), "
+                         "soft-iron (a holster), knock or laser, SIZE the RMS direction error "
+                         "it causes over the sphere in degrees, along an axis X,Y,Z or one "
+                         "drawn from --seed; its readings carry it (with --seed or --user)")
+    si.add_argument("--change-after", type=int, default=None, metavar="N",
+                    help="with --change: the first N shots taken are of the unchanged "
+                         "instrument (default 0; 56 with --user: a calibration, then the change)")
     si.add_argument("--for", dest="duration", type=seconds, default=None, metavar="SECONDS",
                     help="stop after this long")
     si.add_argument("--path", help="where to put the terminal's link (default: a temporary "
@@ -506,7 +514,14 @@ def run_shot(args: argparse.Namespace) -> int:
 
 def run_simulate(args: argparse.Namespace) -> int:
     """Run ``device simulate``."""
-    from distoxcal.device.sim import Faults, PtyServer, SimulatedInstrument, simulated_shots
+    from distoxcal.device.sim import (
+        Faults,
+        PtyServer,
+        SimulatedInstrument,
+        simulated_shots,
+        simulated_truth,
+    )
+    from distoxcal.sim_change import parse_change
     from distoxcal.workflow import Version
 
     faults = Faults.parse(args.faults)
@@ -523,14 +538,30 @@ def run_simulate(args: argparse.Namespace) -> int:
         interval = interval or 2.0
     elif not args.no_shots:
         shots = args.shots or simulated_shots(args.seed, two_sensors=args.family == "cavway")
+    change = None if args.change is None else parse_change(args.change)
+    after = args.change_after if args.change_after is not None else 56 if args.user else 0
+    if after < 0:
+        raise OptionError("--change-after", after, "a number of shots >= 0")
+    truth = None
+    if change is not None and not args.user and not args.shots:
+        truth = simulated_truth(args.seed, two_sensors=args.family == "cavway")
+    if change is not None and truth is None and not args.user:
+        raise OptionError("--change", args.change, "shots of a known truth: --seed or --user "
+                          "(a file's shots have none to size the change under)")
     sim = SimulatedInstrument(args.family, shots=shots, shot_interval=interval,
                               firmware=firmware, retransmit=args.retransmit, faults=faults,
-                              calibration_mode=args.calibration_mode)
+                              calibration_mode=args.calibration_mode, truth=truth,
+                              change=change, change_after=after,
+                              change_seed=args.seed)
     server = PtyServer(sim, path=args.path).start()
     print(server.path, flush=True)
     sys.stderr.write(f"serving a simulated {sim.family.title} (firmware {sim.firmware}) with "
                      f"{sim.pending} shot(s) in its memory to download; use --port "
                      f"{server.path} --family {args.family}; Ctrl-C stops\n")
+    if (c := sim.change) is not None:
+        sys.stderr.write(f"changed from shot {sim.change_from + 1} on: {c.kind}, {c.size_deg:.3g}"
+                         f"° RMS ({c.amount:.4g} {c.unit} along "
+                         f"{', '.join(f'{v:.3f}' for v in c.axis)})\n")
     sys.stderr.flush()
     end = None if args.duration is None else time.monotonic() + args.duration
     try:

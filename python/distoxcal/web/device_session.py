@@ -229,7 +229,8 @@ class DeviceManager:
                         st, family=req.family, port=req.port if req.transport == "serial"
                         else None, ble=req.address if req.transport == "ble" else None,
                         transport=req.transport, instrument=req.instrument_id,
-                        simulator=Simulator(req.seed, req.shot_interval) if simulated else None,
+                        simulator=Simulator(req.seed, req.shot_interval, req.change)
+                        if simulated else None,
                         settings=self.settings, client_factory=CLIENT_FACTORY)
                 except LinkNotFoundError as e:
                     field, what = (("port", "serial port (the list offers those found)")

@@ -16,6 +16,7 @@ from distoxcal.errors import OptionError
 from distoxcal.grouping import DEFAULT_TOLERANCE, check_tolerance
 from distoxcal.instruments import FAMILIES, FAMILY_KEYS
 from distoxcal.instruments import family as family_of
+from distoxcal.sim_change import parse_change
 from distoxcal.store import ALGORITHM_CHOICES, GROUP_POLICIES
 
 __all__ = [
@@ -43,6 +44,13 @@ MAX_ITERATIONS = 100_000
 """The largest iteration limit the workbench takes (a run is synchronous)."""
 MAX_GROUP = 2**31 - 1
 """Groups are 32-bit signed integers, as in TopoDroid."""
+
+
+def _change(value: str) -> str:
+    try:
+        return parse_change(value).text()
+    except OptionError as e:
+        raise ValueError(f"{value!r}: expected {e.expected}") from None
 
 
 def _text(value: str) -> str:
@@ -202,6 +210,9 @@ class Connect(_Body):
     """Simulated instrument: seconds between shots in calibration mode (None: all at once)."""
     seed: Annotated[int, Field(ge=0, le=2**31)] = 1
     """Simulated instrument: the seed of its shots."""
+    change: Annotated[str, Field(max_length=100), AfterValidator(_change)] | None = None
+    """Simulated instrument: a change since its calibration that its shots carry,
+    ``KIND:SIZE[:X,Y,Z]`` (``hard-iron:1``: a battery worth 1 degree RMS; None: unchanged)."""
 
 
 class Mode(_Body):

@@ -75,10 +75,13 @@ class FamilyNeededError(DistoxcalError, ValueError):
 @dataclass(frozen=True)
 class Simulator:
     """A simulated instrument to open instead of a real one: the seed of the shots it holds,
-    and the seconds between two shots in calibration mode (None: all at once)."""
+    the seconds between two shots in calibration mode (None: all at once), and a change of the
+    instrument since its calibration that every shot carries (``KIND:SIZE``,
+    :func:`distoxcal.sim_change.parse_change`; None: unchanged)."""
 
     seed: int = 1
     shot_interval: float | None = 1.0
+    change: str | None = None
 
 
 @dataclass
@@ -318,11 +321,14 @@ def _simulate(fam: Family, spec: Simulator, settings: Settings | None
         SimulatedInstrument,
         fake_client_factory,
         simulated_shots,
+        simulated_truth,
     )
 
-    sim = SimulatedInstrument(fam.key, shots=simulated_shots(spec.seed,
-                                                             two_sensors=fam.sensor_sets == 2),
-                              shot_interval=spec.shot_interval)
+    two = fam.sensor_sets == 2
+    sim = SimulatedInstrument(fam.key, shots=simulated_shots(spec.seed, two_sensors=two),
+                              shot_interval=spec.shot_interval, change=spec.change,
+                              truth=None if spec.change is None else simulated_truth(
+                                  spec.seed, two_sensors=two), change_seed=spec.seed)
     if fam.link == "serial":
         server = PtyServer(sim).start()
         try:

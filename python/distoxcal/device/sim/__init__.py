@@ -10,7 +10,7 @@ from distoxcal.device.sim.fake_gatt import FakeGattClient, fake_client_factory
 from distoxcal.device.sim.faults import Faults
 from distoxcal.device.sim.instrument import DEFAULT_FIRMWARE, DEFAULT_SERIAL, SimulatedInstrument
 from distoxcal.device.sim.pty_server import PtyServer
-from distoxcal.device.sim.shots_source import rows, simulated_shots
+from distoxcal.device.sim.shots_source import rows, simulated_shots, simulated_truth
 
 __all__ = [
     "DEFAULT_FIRMWARE",
@@ -22,4 +22,5 @@ __all__ = [
     "fake_client_factory",
     "rows",
     "simulated_shots",
+    "simulated_truth",
 ]

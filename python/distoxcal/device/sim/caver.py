@@ -34,7 +34,7 @@ import numpy as np
 
 from distoxcal.errors import OptionError
 from distoxcal.guidance.design import DIRECTIONS, ORDER, ROLLS
-from distoxcal.simulate import Truth, _second_truth, _truth
+from distoxcal.sim_truth import Truth, _second_truth, _truth
 from distoxcal.standard import sensor_frame as _rot
 
 __all__ = ["MISTAKES", "SIZES", "Caver", "GuidedRun", "Mistake", "Taken", "doubled_roll",

@@ -1,6 +1,8 @@
 """A simulated instrument of any family.
 
-Memory map, calibration mode, shots, retransmission until acknowledged, and faults on demand.
+Memory map, calibration mode, shots, retransmission until acknowledged, faults on demand, and a
+change of the instrument after its calibration (:meth:`SimulatedInstrument.apply_change`: a
+battery, a holster, a knock or a laser offset, :mod:`distoxcal.sim_change`).
 
 The model knows no transport: :meth:`SimulatedInstrument.feed` takes what the host sent,
 :meth:`SimulatedInstrument.poll` returns what to send now, one entry a packet or notification.
@@ -16,6 +18,9 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable, Iterator
+from typing import Any
+
+import numpy as np
 
 from distoxcal.device.cavway_packet import CAVWAY_SHOT, encode_cavway
 from distoxcal.device.coefficients import CAVWAY_RESET_INFO, block_to_image, neutral_block
@@ -31,6 +36,7 @@ from distoxcal.device.sim.faults import Faults
 from distoxcal.device.sim.shots_source import Row, ShotSource, rows
 from distoxcal.device.x310 import status_address
 from distoxcal.errors import OptionError
+from distoxcal.sim_change import Change, RawChange, parse_change, realise
 
 __all__ = ["DEFAULT_FIRMWARE", "SimulatedInstrument"]
 
@@ -95,6 +101,17 @@ class SimulatedInstrument:
     ble_name : str, optional
         The name it advertises over BLE: ``DistoX-nnnn`` for a DistoX BLE; none for a Cavway,
         whose name no document gives.
+    truth : Truth, optional
+        The true calibration of its sensors (:class:`distoxcal.simulate.Truth`), which a change
+        is sized under; by default the shot source's own (a
+        :class:`~distoxcal.device.sim.caver.Caver`'s).
+    change : RawChange, Change or str, optional
+        A change of the instrument after its calibration (``"hard-iron:1"``): every shot taken
+        after the first ``change_after`` carries it (:meth:`apply_change`).
+    change_after : int
+        Shots it takes unchanged before the change (0: every shot carries it).
+    change_seed : int
+        Seed of a change's axis when the change names none.
 
     """
 
@@ -114,6 +131,10 @@ class SimulatedInstrument:
         input_gap: float = 0.01,
         serial: int | None = None,
         ble_name: str | None = None,
+        truth: Any = None,
+        change: RawChange | Change | str | None = None,
+        change_after: int = 0,
+        change_seed: int = 0,
     ) -> None:
         self.family = get_family(family)
         if cavway_dialect not in ("sexytopo", "cavwayassistant"):
@@ -130,6 +151,14 @@ class SimulatedInstrument:
         self.lock = threading.RLock()
         self.memory = bytearray(0x10000)
         self._rng = random.Random(self.faults.seed)
+        self.truth = truth if truth is not None else getattr(shots, "truth", None)
+        """The true calibration of its sensors (None: unknown), for sizing a change."""
+        self.change: RawChange | None = None
+        """The change its readings carry from shot :attr:`change_from` on (None: unchanged)."""
+        self.change_from = 0
+        """How many shots it had taken unchanged when the change came."""
+        if not isinstance(change_after, int) or change_after < 0:
+            raise OptionError("change_after", change_after, "a number of shots >= 0")
         self._source: Iterator[Row] = rows(shots)
         self._queue: deque[bytes] = deque()
         self._replies: deque[bytes] = deque()
@@ -174,6 +203,9 @@ class SimulatedInstrument:
             image = block_to_image(self.family, neutral_block(self.family), info)
         self.set_image(image)
         self._set_mode(calibration_mode)
+        if change is not None:
+            self.apply_change(change, rng=change_seed)
+            self.change_from = change_after
         if shot_interval is None:
             for row in self._source:
                 self._take(row)
@@ -224,10 +256,41 @@ class SimulatedInstrument:
         with self.lock:
             return len(self._queue) + (self._outstanding is not None)
 
+    # -- the change ---------------------------------------------------------------------------
+    def apply_change(self, change: RawChange | Change | str | None, *,
+                     rng: np.random.Generator | int = 0) -> RawChange | None:
+        """Change the instrument now (a battery, a holster, a knock, a laser offset): every
+        shot it takes from now on carries ``change`` (None: the instrument as calibrated
+        again). A :class:`~distoxcal.sim_change.Change` or ``"KIND:SIZE"`` is sized under
+        :attr:`truth`, its axis drawn from ``rng`` unless it names one. Returns the concrete
+        change. The second sensor set (a Cavway's) carries the same change on its readings."""
+        if isinstance(change, str):
+            change = parse_change(change)
+        if isinstance(change, Change):
+            if self.truth is None:
+                raise OptionError("change", change.text(), "an instrument whose true "
+                                  "calibration is known (simulated shots of a seed, or a "
+                                  "simulated caver), or a concrete RawChange")
+            change = realise(change, self.truth, rng=rng)
+        with self.lock:
+            self.change = change
+            self.change_from = self.shots_taken
+            self.log.append("changed: " + ("none" if change is None else
+                                           f"{change.kind} {change.size_deg:.3g} deg"))
+        return change
+
+    def _changed(self, raw: tuple[int, ...] | None) -> tuple[int, ...] | None:
+        c = self.change
+        if raw is None or c is None or self.shots_taken < self.change_from:
+            return raw
+        out = np.clip(np.rint(c.apply(np.asarray(raw, dtype=np.float64))), -32768, 32767)
+        return tuple(int(v) for v in out)
+
     # -- shots --------------------------------------------------------------------------------
     def _take(self, row: Row) -> None:
-        """Store a calibration shot: the packets to send."""
+        """Store a calibration shot: the packets to send (changed, if the instrument is)."""
         raw, raw2 = row
+        raw, raw2 = self._changed(raw) or raw, self._changed(raw2)
         name = self.family.name
         self.shots_taken += 1
         number = self.shots_taken & 0xFF if name == "x310" else 0

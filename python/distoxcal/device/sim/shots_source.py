@@ -14,7 +14,7 @@ import numpy as np
 
 from distoxcal.shots import Shots
 
-__all__ = ["Row", "ShotSource", "rows", "simulated_shots"]
+__all__ = ["Row", "ShotSource", "rows", "simulated_shots", "simulated_truth"]
 
 Row = tuple[tuple[int, ...], tuple[int, ...] | None]
 """One shot: six raw counts ``gx gy gz mx my mz`` and those of a second sensor set, or None."""
@@ -66,3 +66,11 @@ def simulated_shots(seed: int = 1, *, two_sensors: bool = False, **kw: Any) -> S
     from distoxcal.simulate import simulate
 
     return simulate(seed, two_sensors=two_sensors, **kw).shots
+
+
+def simulated_truth(seed: int = 1, *, two_sensors: bool = False, **kw: Any) -> Any:
+    """The true calibration (:class:`distoxcal.simulate.Truth`) of :func:`simulated_shots`'
+    instrument of that seed: what a change of it is sized under."""
+    from distoxcal.simulate import simulate
+
+    return simulate(seed, two_sensors=two_sensors, test_shots=1, **kw).truth

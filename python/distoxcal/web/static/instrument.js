@@ -18,7 +18,7 @@ export async function instrumentPage(params) {
         ${select("transport", "by", [["serial", "serial port (Bluetooth SPP)"], ["ble", "Bluetooth LE"], ["simulated", "a simulated instrument"]], transport)}
         ${text("port", "serial port", status.connected && status.transport === "serial" ? status.link : "", `list="port-list" placeholder="/dev/rfcomm0"`)}<datalist id="port-list">${ports.serial.map((p) => `<option value="${esc(p.port)}">${esc(p.description)}</option>`).join("")}</datalist>
         ${text("address", "BLE address", preInst && preInst.address ? preInst.address : "")}
-        ${text("shot_interval", "simulator: seconds per shot", "1.0", 'size="4"')}
+        ${text("shot_interval", "simulator: seconds per shot", "1.0", 'size="4"')}${text("change", "simulator: changed since calibrated (e.g. hard-iron:1)", "", 'size="12"')}
         ${select("instrument_id", "instrument in the store", [["", "by its name or address"], ...ins.instruments.map((i) => [i.id, i.name])], preInst ? preInst.id : "", "data-int")}
         <button class="primary" id="connect-button">Connect</button><button type="button" id="disconnect">Disconnect</button></form>
     </section>
@@ -111,7 +111,7 @@ export async function instrumentPage(params) {
   const showFields = () => {
     const t = connectForm.querySelector("[name=transport]").value;
     const show = (n, on) => { const f = connectForm.querySelector(`[name=${n}]`); f.disabled = !on; f.closest(".field").style.display = on ? "" : "none"; };
-    show("port", t === "serial"); show("address", t === "ble"); show("shot_interval", t === "simulated");
+    show("port", t === "serial"); show("address", t === "ble"); show("shot_interval", t === "simulated"); show("change", t === "simulated");
   };
   connectForm.querySelector("[name=transport]").onchange = showFields;
   showFields();
