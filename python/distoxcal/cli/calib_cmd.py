@@ -235,10 +235,12 @@ def run_new(args: argparse.Namespace) -> int:
 
 def run_list(args: argparse.Namespace) -> int:
     """Run ``calib list``."""
+    from distoxcal.workflow.history import marked_calibrations
+
     with open_store(args) as st:
         cals = st.calibrations(instrument=args.instrument)
         latest = [st.latest_result(c) for c in cals]
-        out = [st.calibration_dict(c) for c in cals] if args.json else []
+        out = marked_calibrations(st, instrument=args.instrument)
     if args.json:
         print_json({"calibrations": out})
         return 0
@@ -252,9 +254,18 @@ def run_list(args: argparse.Namespace) -> int:
         d = r.figures.get("delta_deg")
         return "-" if d is None else f"{d:.3f}°"
 
-    print(table([(c.instrument, c.name, c.date, c.n_shots, c.n_deleted, c.algorithm, fig(r))
-                 for c, r in zip(cals, latest, strict=True)],
-                ("instrument", "name", "date", "shots", "deleted", "algorithm", "error")))
+    rows: list[tuple[Any, ...]] = [
+        (c.instrument, c.name, c.date, c.n_shots, c.n_deleted, c.algorithm, fig(r))
+        for c, r in zip(cals, latest, strict=True)]
+    head: tuple[str, ...] = ("instrument", "name", "date", "shots", "deleted", "algorithm",
+                             "error")
+    marks = {d["id"]: d for d in out}
+    if any(d["written"] for d in out):  # the mark of one written, then failed by its checks
+        rows = [(*row, "FAILED its checks" if marks[c.id]["failed_by_checks"] else
+                 "yes" if marks[c.id]["written"] else "-")
+                for row, c in zip(rows, cals, strict=True)]
+        head = (*head, "written")
+    print(table(rows, head))
     return 0
 
 

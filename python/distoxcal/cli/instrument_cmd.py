@@ -1,5 +1,5 @@
-"""``distoxcal instrument add|list|show|backups|rename|set|delete``: the instruments of the
-store."""
+"""``distoxcal instrument add|list|show|backups|history|rename|set|delete``: the instruments of
+the store."""
 
 from __future__ import annotations
 
@@ -79,7 +79,19 @@ def register(sub: Any) -> None:
     bk.add_argument("name", metavar="NAME")
     bk.set_defaults(run=run_backups)
 
-    for q in (a, ls, sh, rn, se, de, bk):
+    hi = verbs.add_parser(
+        "history", help="an instrument's life as one timeline",
+        description="One timeline of an instrument: its calibrations and results (verdict, "
+                    "bound), the writes (which result went in, and when), the coefficient "
+                    "backups, the checks and their verdicts, and the firmware it reported; "
+                    "between successive calibrations, how far a survey shot moves (RMS and "
+                    "worst over the sphere). It says when the recent checks disagree with the "
+                    "calibration in force (the last check failed, or two of the last three "
+                    "did), the likely sensor, and that it is time to recalibrate.")
+    hi.add_argument("name", metavar="NAME")
+    hi.set_defaults(run=run_history)
+
+    for q in (a, ls, sh, rn, se, de, bk, hi):
         add_db(q)
         add_json(q)
 
@@ -115,11 +127,13 @@ def run_list(args: argparse.Namespace) -> int:
 
 def run_show(args: argparse.Namespace) -> int:
     """Run ``instrument show``."""
+    from distoxcal.workflow.history import marked_calibrations
+
     with open_store(args) as st:
         inst = st.instrument(args.name)
         cals = st.calibrations(instrument=inst.id)
         d = st.instrument_dict(inst)
-        d["calibration_list"] = [st.calibration_dict(c) for c in cals]
+        d["calibration_list"] = marked_calibrations(st, instrument=inst.id)
         kept = st.backups(instrument=inst.id)
         d["backup_list"] = [b.to_dict() for b in kept]
         opened = st.open_writes(instrument=inst.id)
@@ -162,6 +176,19 @@ def run_backups(args: argparse.Namespace) -> int:
         print_json({"instrument": inst.name, "backups": [b.to_dict() for b in kept]})
     else:
         _print_backups(kept, inst.name)
+    return 0
+
+
+def run_history(args: argparse.Namespace) -> int:
+    """Run ``instrument history``."""
+    from distoxcal.workflow.history import instrument_history
+
+    with open_store(args) as st:
+        h = instrument_history(st, args.name)
+    if args.json:
+        print_json(h.to_dict())
+    else:
+        print(h.text())
     return 0
 
 

@@ -27,6 +27,7 @@ from distoxcal.web.models import (
     SeqList,
 )
 from distoxcal.web.state import Workbench
+from distoxcal.workflow.history import marked_calibrations
 
 __all__ = ["router"]
 
@@ -79,8 +80,7 @@ def get_instrument(request: Request, instrument_id: int) -> dict[str, Any]:
     with _wb(request).store() as st:
         inst = st.instrument(_check_id(instrument_id, "instrument"))
         d = st.instrument_dict(inst)
-        d["calibration_list"] = [st.calibration_dict(c)
-                                 for c in st.calibrations(instrument=inst.id)]
+        d["calibration_list"] = marked_calibrations(st, instrument=inst.id)
         d["backup_list"] = [b.to_dict() for b in st.backups(instrument=inst.id)]
         d["unfinished_writes"] = [e.to_dict() for e in st.open_writes(instrument=inst.id)]
         return d
@@ -120,10 +120,11 @@ def delete_instrument(request: Request, instrument_id: int,
 def list_calibrations(request: Request,
                       instrument_id: Annotated[int | None, Query(ge=1, le=MAX_ID)] = None
                       ) -> dict[str, Any]:
-    """Every calibration (of one instrument, if given), with its latest result's figures."""
+    """Every calibration (of one instrument, if given), with its latest result's figures,
+    ``written`` (one of its results was written to the instrument) and ``failed_by_checks``
+    (written, and its checks since failed: the last one, or two of the last three)."""
     with _wb(request).store() as st:
-        return {"calibrations": [st.calibration_dict(c)
-                                 for c in st.calibrations(instrument=instrument_id)]}
+        return {"calibrations": marked_calibrations(st, instrument=instrument_id)}
 
 
 def _settings(body: CalibrationNew | CalibrationChange) -> dict[str, Any]:

@@ -9,6 +9,7 @@ door (:func:`~distoxcal.workflow.open_instrument`) reads from the instrument.
 from __future__ import annotations
 
 import datetime as _dt
+import re
 from collections.abc import Mapping
 from contextlib import suppress
 from typing import Any
@@ -53,14 +54,21 @@ def block_key(family: str, block: bytes) -> bytes:
 
 
 def written_result(entry: JournalEntry, results: list[StoredResult]) -> StoredResult | None:
-    """The latest result whose block a journaled write left in the instrument, or None."""
+    """The result whose block a journaled write left in the instrument, or None."""
     block = held_block(entry)
     if block is None:
         return None
     key = block_key(entry.family, block)
     found = [r for r in results if r.block is not None
              and block_key(entry.family, r.block) == key]
-    return found[-1] if found else None
+    # several results of one block (the same shots computed twice, or imported twice): the
+    # one the write names (its source, "result N of NAME"), else the latest one before it
+    named = re.match(r"result (\d+) ", entry.what)
+    for r in found:
+        if named is not None and r.id == int(named.group(1)):
+            return r
+    before = [r for r in found if r.created <= entry.started]
+    return (before or found)[-1] if found else None
 
 
 def calibration_in_force(store: Store, instrument: InstrumentRef
