@@ -303,3 +303,31 @@ def test_a_turn_of_both_sensors_moves_every_shot_by_the_turn() -> None:
         assert d.rms_deg == pytest.approx(1.0, abs=1e-6)
         assert d.max_deg == pytest.approx(1.0, abs=1e-6)
     assert drift(a, turned(0), dip_deg=t.dip).max_deg < 1e-6
+
+
+def test_the_history_of_imported_and_older_stores_reads(tmp_path: Path) -> None:
+    # TopoDroid's blocks (imported results: no fit, no shots of their own computed here) and a
+    # store made before 0011 (its firmware as first seen): the drift still comes from the
+    # blocks, and the JSON is strict.
+    import shutil
+
+    st = Store(tmp_path / "s.sqlite")
+    st.import_topodroid(DATA / "formats/topodroid-device10.sqlite")
+    for inst in st.instruments():
+        h = instrument_history(st, inst.name)
+        json.dumps(h.to_dict(), allow_nan=False)
+        assert h.text().splitlines()[0].startswith(inst.name)
+        imported = [e for e in h.events if e.kind == "result" and e.data["imported"]]
+        assert all(e.data["verdict"] is None for e in imported)
+        for step in h.drift:
+            assert step.drift is None or (step.drift.shots_mean_deg is None
+                                          and step.drift.rms_deg >= 0)
+    st.close()
+    p = tmp_path / "old.sqlite"
+    shutil.copy(DATA / "stores/store-0010.sqlite", p)
+    with Store(p) as old:
+        h = instrument_history(old, "X310-old")
+        # the backup was read on 2026-01-02, before the store was made
+        assert [e.kind for e in h.events] == ["backup", "firmware", "calibration", "result"]
+        assert h.events[0].data["result_id"] == h.events[-1].data["result_id"]
+        assert h.in_force is not None and not h.in_force["written"] and h.changed is None

@@ -42,7 +42,7 @@ from distoxcal.workflow.in_force import (
 __all__ = ["CHANGED_RULE", "EVENT_KINDS", "Changed", "DriftStep", "Event", "History",
            "calibration_marks", "instrument_history", "marked_calibrations"]
 
-EVENT_KINDS = ("calibration", "result", "firmware", "backup", "write", "check")
+EVENT_KINDS = ("firmware", "calibration", "result", "backup", "write", "check")
 """The kinds of event, in the order of events at the same second."""
 
 CHANGED_RULE = "the last check failed, or two of the last three did"
