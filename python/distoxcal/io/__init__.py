@@ -9,18 +9,20 @@ tuple :func:`save` and :func:`dumps` return), never through ``warnings.warn``.
 
 from __future__ import annotations
 
+import importlib
 import os
 from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
-from typing import IO, Any
+from typing import IO, TYPE_CHECKING, Any
 
 import numpy as np
 
 from distoxcal.errors import DistoxcalError, OptionError, ParseError, UnknownFormatError
-from distoxcal.io import pockettopo, sap, sexytopo, simple_csv, topodroid_csv, topolinux
-from distoxcal.io._fields import MAX_FILE
+from distoxcal.io._fields import MAX_FILE, is_zip
 from distoxcal.shots import Shots
+
+if TYPE_CHECKING:
+    from pathlib import Path
 
 __all__ = ["FORMATS", "MAX_FILE", "Format", "Source", "dumps", "format_for", "load", "save",
            "too_large", "writable"]
@@ -55,33 +57,66 @@ class Format:
     a companion file may be."""
 
 
+class _Lazy:
+    """A function of a format's module, which is imported the first time it is called: a
+    command reading one file loads that file's reader only (and those whose sniff ran
+    before it), not every format's."""
+
+    __slots__ = ("_function", "module", "name")
+
+    def __init__(self, module: str, name: str) -> None:
+        self.module, self.name = module, name
+        self._function: Callable[..., Any] | None = None
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        f = self._function
+        if f is None:
+            f = getattr(importlib.import_module(f"distoxcal.io.{self.module}"), self.name)
+            self._function = f
+        return f(*args, **kwargs)
+
+    def __repr__(self) -> str:
+        return f"<function distoxcal.io.{self.module}.{self.name}>"
+
+
+def _format(name: str, suffixes: tuple[str, ...], description: str, module: str,
+            names: tuple[str, str, str | None], carries: frozenset[str],
+            sniff: Callable[[Any], bool] | None = None, **kw: bool) -> Format:
+    """A format whose sniff, read and write are ``names`` of ``distoxcal.io.<module>``, each
+    imported when first called (``sniff`` given: that one, not the module's)."""
+    s, r, w = names
+    return Format(name, suffixes, description, sniff or _Lazy(module, s), _Lazy(module, r),
+                  None if w is None else _Lazy(module, w), carries, **kw)
+
+
 FORMATS: dict[str, Format] = {
     f.name: f
     for f in (
-        Format("topodroid-csv", (".csv",), "TopoDroid's calibration CSV export",
-               topodroid_csv.sniff, topodroid_csv.read, topodroid_csv.write,
-               frozenset({"raw", "raw2", "groups", "status", "name", "date", "device",
-                          "comment"})),
-        Format("csv", (".csv",), "the simple CSV: gx,gy,gz,mx,my,mz[,gx2..mz2],group",
-               simple_csv.sniff, simple_csv.read, simple_csv.write,
-               frozenset({"raw", "raw2", "groups", "status"})),
-        Format("topolinux", (".txt",), "TopoLinux's calibration file (hex readings)",
-               topolinux.sniff, topolinux.read, topolinux.write,
-               frozenset({"raw", "positive_groups", "status"})),
-        Format("pockettopo", (".txt",), "PocketTopo's calibration text export",
-               pockettopo.sniff, pockettopo.read, pockettopo.write,
-               frozenset({"raw", "group_runs"})),
-        Format("sexytopo", (".json",), "SexyTopo's calibration JSON",
-               sexytopo.sniff, sexytopo.read, sexytopo.write, frozenset({"raw"})),
-        Format("sap6", (".json",), "SAP6's calibration JSON (mag_cal), with the .cfg beside it",
-               sap.sniff_sap6, sap.read_sap6, sap.write_sap6,
-               frozenset({"raw_scaled", "groups"}), beside=True),
-        Format("sap5-cal", (".cal", ".json"), "SAP5's calibration file (.cal JSON)",
-               sap.sniff_cal, sap.read_cal, sap.write_cal,
-               frozenset({"raw_scaled", "groups", "name"})),
-        Format("sap5-npz", (".npz",), "SAP5's calibration test set (.npz, read only)",
-               sap.sniff_npz, sap.read_npz, None, frozenset({"raw_scaled", "layout_groups"}),
-               binary=True),
+        _format("topodroid-csv", (".csv",), "TopoDroid's calibration CSV export",
+                "topodroid_csv", ("sniff", "read", "write"),
+                frozenset({"raw", "raw2", "groups", "status", "name", "date", "device",
+                           "comment"})),
+        _format("csv", (".csv",), "the simple CSV: gx,gy,gz,mx,my,mz[,gx2..mz2],group",
+                "simple_csv", ("sniff", "read", "write"),
+                frozenset({"raw", "raw2", "groups", "status"})),
+        _format("topolinux", (".txt",), "TopoLinux's calibration file (hex readings)",
+                "topolinux", ("sniff", "read", "write"),
+                frozenset({"raw", "positive_groups", "status"})),
+        _format("pockettopo", (".txt",), "PocketTopo's calibration text export",
+                "pockettopo", ("sniff", "read", "write"), frozenset({"raw", "group_runs"})),
+        _format("sexytopo", (".json",), "SexyTopo's calibration JSON",
+                "sexytopo", ("sniff", "read", "write"), frozenset({"raw"})),
+        _format("sap6", (".json",), "SAP6's calibration JSON (mag_cal), with the .cfg beside it",
+                "sap", ("sniff_sap6", "read_sap6", "write_sap6"),
+                frozenset({"raw_scaled", "groups"}), beside=True),
+        _format("sap5-cal", (".cal", ".json"), "SAP5's calibration file (.cal JSON)",
+                "sap", ("sniff_cal", "read_cal", "write_cal"),
+                frozenset({"raw_scaled", "groups", "name"})),
+        # Sniffed for every text file too (whether a binary format wants its bytes): by the
+        # zip magic itself, which needs no import of the SAP readers.
+        _format("sap5-npz", (".npz",), "SAP5's calibration test set (.npz, read only)",
+                "sap", ("sniff_npz", "read_npz", None),
+                frozenset({"raw_scaled", "layout_groups"}), sniff=is_zip, binary=True),
     )
 }
 """Formats by name, in the order :func:`load` tries them."""
@@ -148,6 +183,19 @@ def _text(data: bytes | str, name: str) -> str:
     return text
 
 
+def _suffix(name: str) -> str:
+    """The suffix of a file's name, lower case (``os.path``: pathlib costs a reading command
+    some 2 ms to import)."""
+    return os.path.splitext(name)[1].lower()
+
+
+def _folder(path: str | None) -> Path | None:
+    """The folder of the file read, where a companion file may be (None when not a path)."""
+    from pathlib import Path
+
+    return None if path is None else Path(path).parent
+
+
 def load(source: Source, *, name: str | None = None, format: str | None = None) -> Shots:
     r"""Read calibration shots from a file, an open file or bytes.
 
@@ -178,8 +226,7 @@ def load(source: Source, *, name: str | None = None, format: str | None = None) 
     if format is not None and format not in FORMATS:
         raise OptionError("format", format, list(FORMATS))
     data, label, path = _bytes(source, name)
-    folder = None if path is None else Path(path).parent
-    suffix = Path(label).suffix.lower()
+    suffix = _suffix(label)
     if format is not None:
         candidates = [FORMATS[format]]
     else:
@@ -210,7 +257,7 @@ def load(source: Source, *, name: str | None = None, format: str | None = None) 
             content = text
         if format is None and not f.sniff(content):
             continue
-        shots = f.read(label, content, folder) if f.beside else f.read(label, content)
+        shots = f.read(label, content, _folder(path)) if f.beside else f.read(label, content)
         return shots if shots.source == label else shots.replace(source=label)
     if not_text is not None:
         if isinstance(data, bytes) and data.startswith(SQLITE_MAGIC):
@@ -230,7 +277,7 @@ def format_for(path: str | os.PathLike[str]) -> str:
     ('sexytopo', 'topodroid-csv')
 
     """
-    suffix = Path(path).suffix.lower()
+    suffix = _suffix(os.fspath(path))
     for f in FORMATS.values():
         if suffix in f.suffixes and f.write is not None:
             return f.name
@@ -245,6 +292,8 @@ def writable() -> list[str]:
 
 def atomic_write(path: str | os.PathLike[str], text: str) -> None:
     """Write ``text`` to ``path`` through a temporary file in the same folder and a rename."""
+    from pathlib import Path
+
     p = Path(path)
     tmp = p.with_name(f".{p.name}.{os.getpid()}.tmp")
     try:

@@ -17,8 +17,8 @@ import numpy as np
 
 from distoxcal.errors import DistoxcalWarning, ParseError
 
-__all__ = ["GROUP_LIMIT", "MAX_CHARS", "MAX_FILE", "READING_LIMIT", "Ints", "integer", "lines_of",
-           "note", "short"]
+__all__ = ["GROUP_LIMIT", "MAX_CHARS", "MAX_FILE", "READING_LIMIT", "Ints", "integer", "is_zip",
+           "lines_of", "note", "short"]
 
 READING_LIMIT = 32768
 """A raw reading lies within -32768..32768 (+32768 is TopoDroid's saturation marker)."""
@@ -126,3 +126,8 @@ class Ints:
         a = np.frombuffer(self.data, dtype=np.int64) if len(self.data) else \
             np.zeros(0, dtype=np.int64)
         return a.reshape(-1, self.width) if self.width > 1 else a
+
+
+def is_zip(data: bytes) -> bool:
+    """Whether the bytes begin as a zip archive does (NumPy's ``.npz`` is one)."""
+    return data[:4] == b"PK\x03\x04"

@@ -47,7 +47,7 @@ from typing import Any
 import numpy as np
 
 from distoxcal.errors import OptionError, ParseError
-from distoxcal.io._fields import GROUP_LIMIT, MAX_FILE, note, short
+from distoxcal.io._fields import GROUP_LIMIT, MAX_FILE, is_zip, note, short
 from distoxcal.shots import Shots
 
 __all__ = ["COUNTS_PER_G", "SAP6_GRAV_AXES", "SAP6_MAG_AXES", "STANDARD_GRAVITY", "TO_DISTOX",
@@ -366,7 +366,7 @@ def write_cal(shots: Shots, *, notes: list[str] | None = None) -> str:
 # -- SAP5's .npz test sets -------------------------------------------------------------------
 def sniff_npz(data: bytes) -> bool:
     """Whether the bytes are a zip archive (NumPy's ``.npz``)."""
-    return data[:4] == b"PK\x03\x04"
+    return is_zip(data)
 
 
 MAX_NPZ_ARRAY = MAX_FILE // 2
