@@ -54,7 +54,7 @@ def test_calibrate_imports_neither_device_nor_store_nor_web() -> None:
     assert "numpy.ma" not in mods
     # the readers of the formats sniffed, TopoDroid's CSV then the simple CSV, and no other
     # (SAP's brought zipfile), nor pathlib
-    assert [m for m in mods if m.startswith("distoxcal.io.") and m != "distoxcal.io._fields"
+    assert [m for m in mods if (m.startswith("distoxcal.io.") and m != "distoxcal.io._fields")
             or m in ("zipfile", "pathlib")] == ["distoxcal.io.simple_csv",
                                                 "distoxcal.io.topodroid_csv"]
     heavy = [m for m in mods if m.startswith(("distoxcal.device", "distoxcal.store",
