@@ -110,3 +110,23 @@ def test_a_non_linear_instrument_s_session_stops_within_its_target() -> None:
                            **model_options(False))
     assert score(linear.coefficients) > 0.4
     assert score(at_stop.coefficients) <= guide.target, stop
+
+
+
+def test_a_non_linear_instrument_s_clean_shot_is_not_named_iron_near() -> None:
+    # nl01 again (tuning seed 32): the linear fit leaves the sensor's non-linearity in the
+    # shots' dip, and a clean shot 0.38 deg off in truth was judged 0.95 deg off against a
+    # limit of 0.92 and named "iron near". The session's model has the terms: judged under it,
+    # the shot is within its limit. (Of the clean shots the linear guide named first in 5 of
+    # nl01's sessions on seeds 0 to 59, replayed, this model names 1: seed 33's.)
+    name = "guided-nl01-false-angle-seed32"
+    rows = np.loadtxt(DATA / f"{name}.csv", delimiter=",", skiprows=2, dtype=np.int64)
+    truth = json.loads((DATA / f"{name}.truth.json").read_text())
+    assert all(s["mistake"] is None for s in truth["shots"])
+    linear, guide = Guide(), Guide(nonlinear=True)
+    before = [(u.n_shots, p.code, p.shots) for r in rows for u in [linear.add(r.tolist())]
+              for p in u.new_problems]
+    assert before == [(45, "iron-angle", (45,))]
+    named = [(u.n_shots, p.code, p.shots) for r in rows for u in [guide.add(r.tolist())]
+             for p in u.problems]
+    assert named == []
