@@ -166,10 +166,15 @@ class DeviceManager:
 
     # -- connection -----------------------------------------------------------------------------
     def status(self) -> dict[str, Any]:
-        """What the instrument page shows: connected or not, family, link, mode, download."""
+        """What the instrument page shows: connected or not, family, link, mode, download.
+
+        ``last_event`` is read first: the status shows all that its events up to that id told
+        (a download's end too), so that a page can tell an older status from a newer one.
+        """
+        last = self.last_event
         s = self.session
         if s is None:
-            return {"connected": False, "last_event": self.last_event}
+            return {"connected": False, "last_event": last}
         fam = get_family(s.family)
         dl = s.download
         return {
@@ -183,7 +188,7 @@ class DeviceManager:
                 "calibration_id": dl.calibration_id, "name": dl.name,
                 "running": dl.running, "taken": dl.taken, "reason": dl.reason,
                 "error": dl.error, "hint": _download_hint(dl, s.calibration_mode)},
-            "last_event": self.last_event,
+            "last_event": last,
         }
 
     def _open_writes(self, s: DeviceSession) -> list[dict[str, Any]]:

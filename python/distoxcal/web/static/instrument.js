@@ -41,7 +41,12 @@ export async function instrumentPage(params) {
       <h3>Events</h3><div class="log" id="event-log"></div></section>
   </div>`;
 
+  // A status is shown only if no newer one was (by the server's last event): the answer to a
+  // download's start, or a read made before its end, can come after the end was shown.
+  let shownEvent = -1;
   const showStatus = (s) => {
+    if (s.last_event < shownEvent) return;
+    shownEvent = s.last_event ?? shownEvent;
     const el = main.querySelector("#device-status");
     el.innerHTML = s.connected
       ? `<p class="okmsg" id="connected">Connected: <b>${esc(s.title)}</b> on <span class="mono">${esc(s.link)}</span>, firmware ${esc(s.firmware)}${s.nonlinear_supported ? ", takes non-linear terms" : ", linear only"}.</p>`
