@@ -201,6 +201,11 @@ def _checks(tab: Any, world: dict[str, Any]) -> None:
     tab.wait_for_selector("#ranking")
 
 
+# How many downloads the instrument page has shown the end of.
+_ENDS = ("[...document.querySelectorAll('#event-log div.event')]"
+         ".filter((d) => d.textContent.includes('Download finished')).length")
+
+
 def _instrument(tab: Any, world: dict[str, Any]) -> None:
     _open(tab, world, "/instrument")
     if tab.locator("#connected").count() == 0:
@@ -209,21 +214,21 @@ def _instrument(tab: Any, world: dict[str, Any]) -> None:
         tab.fill("#connect-form [name=shot_interval]", "0.05")
         tab.click("#connect-button")
         tab.wait_for_selector("#connected")
+    # at the second size the page drawn at the first stays (the same address draws nothing
+    # again), its shots and words too: each wait is for this download's, and its end shown
+    ends = tab.evaluate(_ENDS)
+    shots = tab.locator("#live-shots tr.live-shot").count()
     tab.select_option("#download-form [name=calibration_id]", str(world["b"]))
     tab.fill("#download-form [name=count]", "3")
     tab.click("#download-start")
-    tab.wait_for_function("document.querySelectorAll('#live-shots tr.live-shot').length >= 3")
-    tab.wait_for_selector("#download-state:text('downloaded')")
-    # at the second size the two waits above can be met by the first download's shots and words
-    # while this one still runs (and a coefficient read is then refused): wait for its end
-    tab.wait_for_function("""() => fetch('/api/device', {headers: {'X-Distoxcal-Token':
-        localStorage.getItem('distoxcal-token') || ''}}).then((r) => r.json())
-        .then((s) => s.download && !s.download.running)""", timeout=20_000)
-    # and the page may not have seen that end (seen at the second size on 2026-12-24, left for
-    # an issue): open it again, so that it shows the status as it is
-    _open(tab, world, "/instrument")
-    tab.wait_for_selector("#download-state:text('downloaded')")
-    tab.click("#read-coeff")
+    tab.wait_for_function(f"{_ENDS} === {ends + 1}")
+    assert tab.locator("#live-shots tr.live-shot").count() == shots + 3
+    tab.wait_for_selector("#download-state:text('downloaded into distox2-b')")  # the end read
+    tab.wait_for_selector("#download-start:not([disabled])")  # and the start's answer shown
+    assert tab.is_disabled("#download-stop")
+    with tab.expect_response("**/api/device/coefficients") as read:
+        tab.click("#read-coeff")
+    assert read.value.ok, read.value.text()
     tab.wait_for_selector("#coeff-read table")
     # issue 26, 5: a write refused ("Cannot write") leaves no stale message under the next one
     tab.select_option("#upload-form [name=result_id]", str(world["r2"]))  # two sets, on an X310
