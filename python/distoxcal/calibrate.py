@@ -298,13 +298,13 @@ def calibrate(
         _check_options(algorithm, eps, max_iterations, sensor_set, loss, f_scale, beta, gamma)
         if not isinstance(outlier_threshold, (int, float)) or not outlier_threshold > 0:
             raise OptionError("outlier_threshold", outlier_threshold, "a positive number")
-    ax = None if axes is None else parse_optional(axes, "axes")
-    ax2 = None if axes2 is None else parse_optional(axes2, "axes2")
-    field = None
-    if site is not None:
-        field = field_at(site, date)
-    elif date is not None:
-        raise OptionError("date", date, "a site with it (the date is for the site's field)")
+    ax = ax2 = field = None
+    if axes is not None or axes2 is not None or site is not None or date is not None:
+        ax, ax2 = parse_optional(axes, "axes"), parse_optional(axes2, "axes2")
+        if site is not None:
+            field = field_at(site, date)
+        elif date is not None:
+            raise OptionError("date", date, "a site with it (the date is for the site's field)")
     if not isinstance(shots, Shots):
         from distoxcal.io import load
 
@@ -313,7 +313,8 @@ def calibrate(
         shots = apply_axes(shots, ax, ax2)
     if sensor_set == 2 and shots.raw2 is None:
         raise OptionError("sensor_set", sensor_set, "1: these shots have one sensor set")
-    policy, g = resolve_groups(shots, groups)
+    policy, g = ("file", shots.groups) if isinstance(groups, str) and groups == "file" \
+        else resolve_groups(shots, groups)
     opts = _OPTIONS if defaults else {
         "eps": eps, "max_iterations": max_iterations, "beta": beta, "gamma": gamma,
         "loss": loss, "f_scale": f_scale, "sensor_set": sensor_set,
@@ -321,8 +322,8 @@ def calibrate(
     notes: list[str] = []
     cv_on = crossval if crossval is not None else algorithm == "auto"
     off = "as cross-validation is off"
-    groups_n = len(_core.group_runs(g, (shots.status == 0) & (g > 0))) if cv_on else 0
-    if groups_n > CROSSVAL_MAX_GROUPS:
+    if cv_on and (groups_n := len(_core.group_runs(g, (shots.status == 0) & (g > 0)))) \
+            > CROSSVAL_MAX_GROUPS:
         notes.append(f"cross-validation skipped: {groups_n} groups, more than "
                      f"{CROSSVAL_MAX_GROUPS} (it refits once per group)")
         cv_on, off = False, f"as cross-validation is skipped for {groups_n} groups"
@@ -368,17 +369,18 @@ def calibrate(
     nl = engine in ("nonlinear", "ml-nonlinear")
     engine = "ml" if engine == "ml-nonlinear" else engine
     settings: dict[str, Any] = {"nonlinear": nl}
+    dip = None
     if ax is not None or ax2 is not None:
         settings.update({k: str(a) for k, a in (("axes", ax), ("axes2", ax2))
                          if a is not None and not a.is_identity})
     if field is not None:
         settings.update(site=str(field.site), date=field.date)
+        dip = field.dip_deg
     if engine == "ml":
         settings.update(loss=loss, f_scale=float(f_scale),
                         outlier_threshold=float(outlier_threshold))
-    if engine == "min":
+    elif engine == "min":
         settings.update(beta=float(beta), gamma=float(gamma))
-    dip = None if field is None else field.dip_deg
 
     changed = "" if left is None else _change(shots, g_all, engine_used, opts, d)
     accepts: tuple[bool | None, str] = (None, "no instrument given")
@@ -393,7 +395,8 @@ def calibrate(
     # judged the first time it is read (it costs far more than a linear fit).
     return CalibrationResult._from_engine(d, algorithm=engine, policy=policy, groups=g,
                                           sensor_set=sensor_set, settings=settings,
-                                          warnings=tuple(notes), judge=verdict_of,
+                                          warnings=tuple(notes) if notes else (),
+                                          judge=verdict_of,
                                           crossval=with_cv, choice=choice,
                                           candidates=candidates)
 

@@ -241,28 +241,27 @@ class CalibrationResult:
         (:data:`_FROM_FIT`): a calibration's hot path reads none of it, and its twenty values
         cost more to copy than the fit itself takes beside them. ``ml``, ``min`` and
         ``crossval`` are set here, as their fields' defaults are the class's attributes."""
-        # The engine's arrays come read-only.
-        ml = None
-        if (e := d.ml) is not None:
-            ml = MlExtras(tuple(e.outliers), e.weights, _bound_figure(e.bound_rms_deg),
-                          _bound_figure(e.bound_max_deg), e.sigma_g, e.sigma_m)
-        mn = None if (m := d.min) is None else MinExtras(m.objective, m.gradient_max)
-        cv = None
-        if crossval and (logo := d.logo) is not None and (ins := d.in_sample) is not None:
-            cv = CrossValidation(logo=_spread_of(logo), in_sample=_spread_of(ins))
         # The frozen value is filled in directly, as its generated __init__ would (it sets each
         # field through object.__setattr__, a few microseconds a result); a field left at its
-        # default is the class's attribute, as dataclass makes it.
+        # default is the class's attribute, as dataclass makes it. The engine's arrays come
+        # read-only.
         r = object.__new__(cls)
         own = r.__dict__
         own.update(algorithm=algorithm, policy=policy, groups=groups, sensor_set=sensor_set,
                    settings=MappingProxyType(settings), _judge=judge, _fit=d)
         if warnings:
             own["warnings"] = warnings
-        for name, value in (("crossval", cv), ("ml", ml), ("min", mn), ("choice", choice),
-                            ("candidates", candidates)):
-            if value is not None:
-                own[name] = value
+        if (e := d.ml) is not None:
+            own["ml"] = MlExtras(tuple(e.outliers), e.weights, _bound_figure(e.bound_rms_deg),
+                                 _bound_figure(e.bound_max_deg), e.sigma_g, e.sigma_m)
+        if (m := d.min) is not None:
+            own["min"] = MinExtras(m.objective, m.gradient_max)
+        if crossval and (logo := d.logo) is not None and (ins := d.in_sample) is not None:
+            own["crossval"] = CrossValidation(logo=_spread_of(logo), in_sample=_spread_of(ins))
+        if choice is not None:
+            own["choice"] = choice
+        if candidates is not None:
+            own["candidates"] = candidates
         return r
 
     if not TYPE_CHECKING:
