@@ -19,7 +19,7 @@ from distoxcal.device.sim import SimulatedInstrument, fake_client_factory
 from distoxcal.errors import OptionError
 from distoxcal.io.survey import RawChecks
 from distoxcal.shots import Shots
-from distoxcal.store import NotFoundError, Store
+from distoxcal.store import NotEmptyError, NotFoundError, Store
 from distoxcal.store._database import Database
 from distoxcal.store._schema import MIGRATIONS, applied_migrations
 from distoxcal.workflow import (
@@ -174,3 +174,16 @@ def test_the_calibration_in_force_is_the_one_last_written_else_the_latest(st: St
     compute(st, "feb", groups="four", algorithm="linear")
     again = calibration_in_force(st, "cave")
     assert again is not None and again[0].block == jan.block
+
+
+def test_an_instrument_with_checks_is_deleted_only_with_force(tmp_path: Path) -> None:
+    with Store(tmp_path / "s.sqlite") as s:
+        s.add_instrument("lone", family="x310")
+        s.add_check("lone", CHECK, origin="file:check.csv")
+        s.note_firmware("lone", "2.5")
+        before = s.dump()
+        with pytest.raises(NotEmptyError, match=r"1 check\(s\)"):
+            s.delete_instrument("lone")
+        assert s.dump() == before
+        s.delete_instrument("lone", force=True)
+        assert s.checks() == [] and s.instruments() == []

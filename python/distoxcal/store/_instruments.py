@@ -198,13 +198,14 @@ def update(db: Database, name: str, *, family: str | None = None, address: str |
 
 
 def delete(db: Database, name: str, *, force: bool = False) -> int:
-    """Delete an instrument; with ``force`` its calibrations and its coefficient backups too.
+    """Delete an instrument; with ``force`` its calibrations, coefficient backups and checks
+    too.
     Returns how many calibrations went with it.
 
     Raises
     ------
     NotEmptyError
-        The instrument has calibrations or backups (named) and ``force`` is not set.
+        The instrument has calibrations, backups or checks (named) and ``force`` is not set.
 
     """
     with db.atomic() as c:
@@ -213,12 +214,17 @@ def delete(db: Database, name: str, *, force: bool = False) -> int:
                       (inst.id,)).fetchone()[0]
         kept = [int(r[0]) for r in c.execute(
             "SELECT id FROM backups WHERE instrument_id = ? ORDER BY id", (inst.id,))]
-        if (n or kept) and not force:
+        checks = c.execute("SELECT count(*) FROM checks WHERE instrument_id = ?",
+                           (inst.id,)).fetchone()[0]
+        if (n or kept or checks) and not force:
             what = [f"{n} calibration(s)"] if n else []
             if kept:
                 what.append(f"{len(kept)} coefficient backup(s) ({_ids(kept)}: the blocks it "
                             "held before writes, kept nowhere else; distoxcal instrument "
                             f"backups {inst.name} lists them)")
+            if checks:
+                what.append(f"{checks} check(s) (distoxcal instrument history {inst.name} "
+                            "shows them)")
             raise NotEmptyError(f"instrument {inst.name!r} has " + " and ".join(what)
                                 + "; delete them first, or force it (--force), which deletes "
                                   "them too")
