@@ -187,3 +187,34 @@ def test_an_instrument_with_checks_is_deleted_only_with_force(tmp_path: Path) ->
         assert s.dump() == before
         s.delete_instrument("lone", force=True)
         assert s.checks() == [] and s.instruments() == []
+
+
+@pytest.mark.parametrize("family", ["a3", "x310", "ble", "cavway"])
+def test_a_written_image_is_matched_to_its_result_in_every_family(family: str) -> None:
+    # The journal keeps the image the family stores (the A3's 48 bytes without the non-linear
+    # term, the Cavway's two sets padded, with its cali-info); the result keeps the block.
+    from types import SimpleNamespace
+
+    from distoxcal.device import block_to_image
+    from distoxcal.store import JournalEntry
+    from distoxcal.workflow.in_force import written_result
+
+    n = 104 if family == "cavway" else 52
+    tail = b"\xff" * 4  # a linear set: no non-linear term
+    blocks = [bytes((k * 7 + j) % 251 for j in range(n - 4)) + tail for k in range(3)]
+    results: list[Any] = [SimpleNamespace(id=k + 1, block=b, created="2026-01-01T00:00:00+00:00")
+                          for k, b in enumerate(blocks)]
+    if family == "cavway":  # a Cavway block has its two sets' 52 bytes each
+        results = [SimpleNamespace(id=r.id, block=r.block[:48] + tail + r.block[52:100] + tail,
+                                   created=r.created) for r in results]
+    info = bytes(range(16)) if family == "cavway" else None
+    image = block_to_image(family, results[1].block, info)
+
+    def entry(outcome: str, what: str = "a block") -> JournalEntry:
+        return JournalEntry(1, "k", 1, "cave", family, "SIM", what, "t", 1, "h", b"", image,
+                            "2026-02-01T00:00:00+00:00", "2026-02-01T00:01:00+00:00", outcome)
+
+    assert written_result(entry("new"), results) is results[1]
+    assert written_result(entry("finished"), results) is results[1]
+    assert written_result(entry("old"), results) is None
+    assert written_result(entry("restored"), results) is None
