@@ -30,7 +30,8 @@ if TYPE_CHECKING:
     from distoxcal.shots import Shots
 
 __all__ = ["DESIGN_BAD", "DESIGN_DOUBTFUL", "SINGULAR_CONDITION", "DesignBound", "chi2_quantile",
-           "design_bound", "sane"]
+           "coefficient_covariance", "design_bound", "direction_jacobian", "laser",
+           "orientations", "sane"]
 
 DESIGN_DOUBTFUL = 2.0
 """The design's predicted direction error (Cramér-Rao bound at equal noise) over that of the
@@ -108,11 +109,31 @@ def _bound(az: np.ndarray, cl: np.ndarray, roll: np.ndarray, member: np.ndarray,
 def _bounds(az: np.ndarray, cl: np.ndarray, roll: np.ndarray, member: np.ndarray,
             dip: float) -> tuple[float, float, float]:
     """RMS and worst direction error bound over the sphere (radians per unit noise) of shots
-    with these orientations, and the effective degrees of freedom of the RMS error's spread.
+    with these orientations, and the effective degrees of freedom of the RMS error's spread."""
+    cov = coefficient_covariance(az, cl, roll, member, dip)
+    if cov is None:
+        return math.inf, math.inf, math.nan
+    jd = _propagation(round(math.degrees(dip), 6))
+    var = np.maximum(np.einsum("nij,jk,nik->n", jd, cov, jd), 0.0)
+    # The RMS error squared over the sphere is a quadratic form of the coefficients' error,
+    # d' A d with A the sphere's mean of jd' jd: a weighted sum of chi-squares whose spread
+    # its effective degrees of freedom give (Satterthwaite: tr(M)^2 / tr(M^2), M = cov A).
+    m = cov @ _sphere_metric(round(math.degrees(dip), 6))
+    tr2 = float(np.trace(m @ m))
+    dof = float(np.trace(m)) ** 2 / tr2 if tr2 > 0 else math.nan
+    return (float(math.sqrt(float(np.mean(var)))), float(math.sqrt(float(np.max(var)))), dof)
+
+
+def coefficient_covariance(az: np.ndarray, cl: np.ndarray, roll: np.ndarray,
+                           member: np.ndarray, dip: float) -> np.ndarray | None:
+    """The Cramér-Rao covariance (24 x 24, per unit noise) of the 24 coefficients of shots
+    with these orientations (radians), groups ``member`` (0 to K-1) and dip (radians); None
+    where some coefficient is not determined.
 
     The linear model: raw G = C_G g + c_G and raw M = C_M m + c_M with unit g and m, noise of one
     unit on every reading; unknowns the 24 coefficients and the dip, each group's azimuth and
     clino and each shot's roll (the first shot's roll held: the turn about the laser is free).
+    The coefficients are ordered as :func:`direction_jacobian` takes them.
     """
     n = len(az)
     ng = int(member.max()) + 1
@@ -163,18 +184,10 @@ def _bounds(az: np.ndarray, cl: np.ndarray, roll: np.ndarray, member: np.ndarray
         s = aa - np.matmul(w, aq_k.transpose(0, 2, 1)).sum(axis=0)
         cov = np.linalg.inv(s[:24, :24] - np.outer(s[:24, 24], s[24, :24]) / s[24, 24])
     except np.linalg.LinAlgError:
-        return math.inf, math.inf, math.nan
+        return None
     if not np.all(np.isfinite(cov)) or np.linalg.cond(s) > 1e12:
-        return math.inf, math.inf, math.nan
-    jd = _propagation(round(math.degrees(dip), 6))
-    var = np.maximum(np.einsum("nij,jk,nik->n", jd, cov, jd), 0.0)
-    # The RMS error squared over the sphere is a quadratic form of the coefficients' error,
-    # d' A d with A the sphere's mean of jd' jd: a weighted sum of chi-squares whose spread
-    # its effective degrees of freedom give (Satterthwaite: tr(M)^2 / tr(M^2), M = cov A).
-    m = cov @ _sphere_metric(round(math.degrees(dip), 6))
-    tr2 = float(np.trace(m @ m))
-    dof = float(np.trace(m)) ** 2 / tr2 if tr2 > 0 else math.nan
-    return (float(math.sqrt(float(np.mean(var)))), float(math.sqrt(float(np.max(var)))), dof)
+        return None
+    return cov
 
 
 @lru_cache(maxsize=64)
@@ -202,28 +215,47 @@ def _propagation(dip_deg: float) -> np.ndarray:
     """How the 24 coefficients move the calibrated laser direction of 128 orientations spread
     over the sphere, at the nominal calibration (identity, no offsets): shape (128, 3, 24)."""
     dip = math.radians(dip_deg)
-    h = 1e-6
     k = np.arange(128)
     taz = (k * math.pi * (3 - math.sqrt(5))) % (2 * math.pi)
     tcl = np.arcsin(1 - (2 * k + 1) / 128)
     troll = (k * (math.sqrt(2) - 1)) % 1.0 * 2 * math.pi
     tg, tm = sensor_frame(taz, tcl, troll, dip)
-    base = _laser(tg, tm)
-    jd = np.zeros((128, 3, 24))
+    jd = direction_jacobian(tg, tm)
+    jd.setflags(write=False)
+    return jd
+
+
+def direction_jacobian(g: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """How the 24 coefficients (``coefficient_covariance``'s) move the calibrated laser
+    direction (north, west, down) of shots whose calibrated readings are ``g`` and ``m`` (n, 3,
+    unit fields): shape (n, 3, 24). A coefficient's error moves the calibrated reading by minus
+    its effect."""
+    h = 1e-6
+    base = _laser(g, m)
+    jd = np.zeros((len(g), 3, 24))
     for q in range(24):
-        # Perturbing a coefficient by h moves the calibrated reading by -h times its effect.
-        gq, mq = tg.copy(), tm.copy()
+        gq, mq = g.copy(), m.copy()
         if q < 9:
-            gq[:, q // 3] -= h * tg[:, q % 3]
+            gq[:, q // 3] -= h * g[:, q % 3]
         elif q < 12:
             gq[:, q - 9] -= h
         elif q < 21:
-            mq[:, (q - 12) // 3] -= h * tm[:, (q - 12) % 3]
+            mq[:, (q - 12) // 3] -= h * m[:, (q - 12) % 3]
         else:
             mq[:, q - 21] -= h
         jd[:, :, q] = (_laser(gq, mq) - base) / h
-    jd.setflags(write=False)
     return jd
+
+
+def orientations(gm: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """Azimuth, clino, roll (radians) of calibrated shots (n, 6) and their median dip."""
+    return _orientations(gm)
+
+
+def laser(g: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """The laser's direction in the world (north, west, down) from G and M in the device
+    frame (any shape ending in 3)."""
+    return _laser(g, m)
 
 
 @lru_cache(maxsize=64)
