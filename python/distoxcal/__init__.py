@@ -24,7 +24,9 @@ if _TYPE_CHECKING:
         calibrate_sets,
         cross_validate,
     )
+    from distoxcal.check_basis import CheckBasis, check_basis
     from distoxcal.errors import DistoxcalError, DistoxcalWarning, OptionError, ParseError
+    from distoxcal.instrument_check import CheckAngles, CheckResult, judge_check
     from distoxcal.io import load, save
     from distoxcal.result import CalibrationResult
     from distoxcal.shots import Shots
@@ -44,6 +46,9 @@ _HOMES = {
     "Shots": "distoxcal.shots", "Simulation": "distoxcal.simulate",
     "simulate": "distoxcal.simulate", "TargetCheck": "distoxcal.targets",
     "Targets": "distoxcal.targets", "check_targets": "distoxcal.targets",
+    "CheckBasis": "distoxcal.check_basis", "check_basis": "distoxcal.check_basis",
+    "CheckAngles": "distoxcal.instrument_check", "CheckResult": "distoxcal.instrument_check",
+    "judge_check": "distoxcal.instrument_check",
 }
 
 
@@ -65,13 +70,16 @@ def __dir__() -> list[str]:
     return sorted({*__all__, *(k for k in globals() if k.startswith("__"))})
 
 
+_SHADOWED = ("calibrate", "simulate", "check_basis")
+
+
 class _Package(_types.ModuleType):
-    """The package, whose ``calibrate`` and ``simulate`` stay the API's functions when their
-    modules (``distoxcal.calibrate``, ``distoxcal.simulate``) are imported: the import system
+    """The package, whose ``calibrate``, ``simulate`` and ``check_basis`` stay the API's
+    functions when their modules (``distoxcal.calibrate``, ...) are imported: the import system
     binds a submodule on its package, which the eager imports used to undo."""
 
     def __setattr__(self, name: str, value: _Any) -> None:
-        if name in ("calibrate", "simulate") and isinstance(value, _types.ModuleType):
+        if name in _SHADOWED and isinstance(value, _types.ModuleType):
             return
         super().__setattr__(name, value)
 
@@ -84,6 +92,9 @@ __all__ = [
     "POLICIES",
     "Axes",
     "CalibrationResult",
+    "CheckAngles",
+    "CheckBasis",
+    "CheckResult",
     "DistoxcalError",
     "DistoxcalWarning",
     "OptionError",
@@ -95,9 +106,11 @@ __all__ = [
     "__version__",
     "calibrate",
     "calibrate_sets",
+    "check_basis",
     "check_targets",
     "cross_validate",
     "errors",
+    "judge_check",
     "load",
     "save",
     "simulate",

@@ -30,6 +30,9 @@ import numpy as np
 
 from distoxcal.coefficients import Coefficients
 from distoxcal.verdict_design import (
+    DESIGN_BAD,
+    _propagation,
+    _standard,
     coefficient_covariance,
     laser,
     orientations,
@@ -76,7 +79,9 @@ class CheckBasis:
     ``sigma_cal`` the noise it is scaled by (the sensors' and the pointing's share). ``m_norm``,
     ``g_norm`` and ``dip_deg``: the calibration's field (means over its shots) with their
     per-shot standard deviations. ``bound_rms_deg``: the RMS direction error over the sphere
-    the covariance gives. ``determined`` False says why not in ``why``.
+    the covariance gives, and ``bound_ratio`` its ratio to the standard design's (above the
+    verdict's ``DESIGN_BAD`` the bound counts as not determined). ``determined`` False says why
+    not in ``why``.
     """
 
     coefficients: np.ndarray
@@ -96,6 +101,7 @@ class CheckBasis:
     sigma_cal: float = math.nan
     g_norm: float = math.nan
     g_norm_sd: float = math.nan
+    bound_ratio: float = math.inf
     group_noise_deg: float = math.nan
     group_spread_deg: float = math.nan
     pointing_weight: float = math.nan
@@ -194,7 +200,8 @@ def check_basis(result: CalibrationResult, shots: Shots) -> CheckBasis:
     use = (groups > 0) & (np.asarray(shots.status) == 0)
     if result.ml is not None:
         use[list(result.ml.outliers)] = False
-    raw = shots.raw2_f64 if result.sensor_set == 2 and shots.raw2 is not None else shots.raw_f64
+    raw2 = shots.raw2_f64
+    raw = raw2 if result.sensor_set == 2 and raw2 is not None else shots.raw_f64
     f = Coefficients.from_vector(vec).apply(raw[use])
     n = len(f)
     if n < 8 or not np.all(np.isfinite(f)):
@@ -261,17 +268,21 @@ def check_basis(result: CalibrationResult, shots: Shots) -> CheckBasis:
     cov = coefficient_covariance(az, cl, roll, member, math.radians(float(np.median(dip))))
     p_rad = math.radians(pointing_deg) if math.isfinite(pointing_deg) else 0.0
     sigma_cal = math.sqrt(sigma ** 2 + POINTING_IN_FIT * p_rad ** 2)
-    bound = math.inf
+    bound = ratio = math.inf
     if cov is not None:
         cov = _frozen(cov)
-        from distoxcal.verdict_design import _propagation
-
-        jd = _propagation(round(float(np.median(dip)), 6))
+        dip_deg = round(float(np.median(dip)), 6)
+        jd = _propagation(dip_deg)
         var = np.maximum(np.einsum("nij,jk,nik->n", jd, cov, jd), 0.0)
-        bound = math.degrees(math.sqrt(float(np.mean(var))) * sigma_cal)
+        rms = math.sqrt(float(np.mean(var)))
+        bound = math.degrees(rms * sigma_cal)
+        ratio = rms / _standard(float(round(dip_deg)))
     why = None
     if cov is None:
         why = "its shots do not determine every coefficient (its bound is not determined)"
+    elif not ratio <= DESIGN_BAD:
+        why = (f"its shots pin it down {ratio:.0f} times as poorly as the standard 56 shots "
+               "(its bound is not determined)")
     elif not math.isfinite(pointing_deg):
         why = (f"it has {k_multi} groups of two shots or more: too few to measure the pointing "
                f"scatter (give it with --pointing)")
@@ -280,7 +291,7 @@ def check_basis(result: CalibrationResult, shots: Shots) -> CheckBasis:
         pointing_dof=pointing_dof, cov=cov, m_norm=float(np.mean(m_len)),
         m_norm_sd=float(np.std(m_len, ddof=1)), dip_deg=float(np.mean(dip)),
         dip_sd_deg=float(np.std(dip, ddof=1)), bound_rms_deg=bound,
-        determined=cov is not None and math.isfinite(pointing_deg), why=why,
+        determined=why is None, why=why, bound_ratio=ratio,
         sigma_g_unit=sigma_g, sigma_m_unit=sigma_m, sigma_cal=sigma_cal,
         g_norm=float(np.mean(g_len)), g_norm_sd=float(np.std(g_len, ddof=1)),
         group_noise_deg=group_noise, group_spread_deg=group_spread, pointing_weight=weight,

@@ -13,15 +13,15 @@ import numpy as np
 
 from distoxcal.check_basis import CheckBasis, reading_jacobian, tangent_basis
 from distoxcal.check_stats import (
-    chi2_sf,
     chi2_sf_many,
     f_quantile,
+    f_sf,
     gls_residuals,
     pointing_posterior,
 )
 from distoxcal.coefficients import Coefficients
 from distoxcal.standard import sensor_frame
-from distoxcal.verdict_design import direction_jacobian, laser
+from distoxcal.verdict_design import DESIGN_BAD, direction_jacobian, laser
 from distoxcal.verdict_field import (
     GROUP_DIP_DEG,
     GROUP_GRAVITY,
@@ -31,21 +31,13 @@ from distoxcal.verdict_field import (
 )
 from distoxcal.verdict_values import Reason, _median
 
-__all__ = ["SENSOR_P", "SPREAD_FACTOR", "SPREAD_P", "Judged", "Prepared", "evaluate",
+__all__ = ["SENSOR_P", "Judged", "Prepared", "evaluate",
            "prepare_angles", "prepare_raw"]
 
-SPREAD_P = 1e-3
-"""False-alarm rate of each field spread test (|M|, |G| and dip per shot against the
-calibration's own spread): a field reason is only ``doubtful``, and it must rarely name a
-sensor of an unchanged instrument."""
-
-SPREAD_FACTOR = 1.5
-"""Ratio of a check's field spread to the calibration's below which it is never named: the
-calibration's spread comes from other orientations than the check's."""
-
 SENSOR_P = 0.01
-"""Level at which the clino part of a failed check's roll spread counts as off, to tell the
-sensors apart: the magnetometer moves only the azimuth."""
+"""Level at which a part of a failed check counts as off, to tell the sensors apart: the clino
+part of the roll spread (the magnetometer moves only the azimuth), and the spread of |M|, |G|
+or the dip from roll to roll."""
 
 
 @dataclass(frozen=True)
@@ -173,14 +165,21 @@ def evaluate(s: Prepared, basis: CheckBasis, *, pointing_deg: float | None,
     p_deg = pointing_deg if pointing_deg is not None else basis.pointing_deg
     usable = math.isfinite(p_deg) and math.isfinite(basis.sigma_g_unit)
     sensor = None
-    if basis.cov is None or not usable:
+    bounded = basis.cov is not None and basis.bound_ratio <= DESIGN_BAD
+    if not bounded or not usable:
         why = basis.why or "its bound is not determined"
         reasons.append(Reason("no-bound", "doubtful",
                               f"This check cannot be scored against the calibration: {why}. "
                               "Recalibrate with a full set of shots (14 directions at 4 rolls) "
                               "to check the instrument against it."))
-    fail_level = "fail" if basis.cov is not None else "doubtful"
+    fail_level = "fail" if bounded else "doubtful"
+    fld = _field(s.fields, basis, pi, n_part, figures)
+    k = int(dof_w > 0) + int(dof_fb > 0) + int(fld.spread.p is not None)
+    level = alpha / max(k, 1)
+    if fld.spread.p is not None:
+        fld.spread.failed = fld.spread.p < level
     w_test = fb_test = _Test()
+    words: list[str] = []
     if usable:
         p = math.radians(p_deg)
         sig = np.r_[np.full(3, basis.sigma_g_unit), np.full(3, basis.sigma_m_unit)]
@@ -193,8 +192,6 @@ def evaluate(s: Prepared, basis: CheckBasis, *, pointing_deg: float | None,
             rest += basis.sigma_cal ** 2 * (b @ basis.cov @ b.T)
         cov = rest + p * p * np.eye(2 * n)
         grid, weights, nu = _pointing_grid(basis, pointing_deg, p, cov)
-        k = int(dof_w > 0) + int(dof_fb > 0)
-        level = alpha / max(k, 1)
         t_part, t_leg = gls_residuals(rest, y, [x_part, x_leg], grid)
         w_test = _test(t_part, dof_w, weights, level)
         fb_test = _test(t_leg - t_part, dof_fb, weights, level)
@@ -218,13 +215,11 @@ def evaluate(s: Prepared, basis: CheckBasis, *, pointing_deg: float | None,
             _axis_p(y, rest, pi, n_part, grid, weights, ax) for ax in (0, 1))
         who = ", ".join(f"leg {x}" for x in names)
         if w_test.failed:
-            reasons.append(Reason(
-                "roll-spread", fail_level,
+            words.append(
                 f"The shots of {who} spread {figures['roll_spread_rms_deg']:.2f}° RMS about "
                 f"their directions from roll to roll, where this calibration with "
                 f"{p_deg:.2f}° of pointing scatter predicts {spread_pred:.2f}°: an unchanged "
-                f"instrument spreads so much with chance {w_test.p:.2g} (limit {level:.2g}).",
-                w_test.p, level))
+                f"instrument spreads so much with chance {w_test.p:.2g} (limit {level:.2g}).")
         if fb_test.failed:
             reasons.append(Reason(
                 "fore-back", fail_level,
@@ -232,18 +227,33 @@ def evaluate(s: Prepared, basis: CheckBasis, *, pointing_deg: float | None,
                 f"{figures['fore_back_deg'] or 0.0:.2f}° (RMS over legs), more than the "
                 f"calibration and the pointing allow: an unchanged instrument disagrees so "
                 f"much with chance {fb_test.p:.2g} (limit {level:.2g}).", fb_test.p, level))
+    if fld.spread.failed:
+        words.append("The field the shots read changes from roll to roll beyond what the "
+                     "sensors' noise allows (" + "; ".join(fld.spread_words or ["all three "
+                     "measures a little"]) + f"): an unchanged instrument does so with chance "
+                     f"{fld.spread.p:.2g} (limit {level:.2g}).")
+    if words:
+        ps = [t.p for t in (w_test, fld.spread) if t.failed and t.p is not None]
+        reasons.append(Reason("roll-spread", fail_level, " ".join(words), min(ps), level))
     if dof_w <= 0 and dof_fb <= 0:
         reasons.append(Reason("few-shots", "doubtful",
                               f"{n} shots, one a leg and direction: nothing to compare. Shoot "
                               "each leg at 4 rolls, forward and back."))
-    off = _field(s.fields, basis, figures, reasons)
+    if fld.shifted:
+        reasons.append(Reason(
+            "field-anomaly", "doubtful",
+            "Against the calibration's field, " + "; ".join(fld.shifted) + ". Away from iron, "
+            "with the same battery and holster, check again: a new site changes the dip and "
+            "the field's strength, the same for every shot."))
     if s.fields is None:
         reasons.append(Reason("angles-only", "pass",
                               "The instrument gave its angles only (no raw readings), so the "
                               "field was not checked: a battery or holster shows only through "
                               "the directions."))
-    if w_test.failed or fb_test.failed:
-        sensor = _sensor(off, figures.get("clino_spread_p"), w_test.failed, s.fields is not None)
+    roll_failed = w_test.failed or fld.spread.failed
+    if roll_failed or fb_test.failed:
+        sensor = _sensor(fld.off, figures.get("clino_spread_p"), roll_failed,
+                         s.fields is not None)
     return Judged(tuple(reasons), sensor, figures, tuple(legs_out),
                   float(p_deg) if math.isfinite(p_deg) else None)
 
@@ -288,69 +298,77 @@ def _axis_p(y: np.ndarray, rest: np.ndarray, pi: np.ndarray, n_part: int, grid: 
     return _test(t, dof, weights, 1.0).p
 
 
-def _spread_off(x: np.ndarray, sd0: float, dof0: int) -> tuple[bool, float | None]:
-    """Whether values spread beyond a calibration's per-shot standard deviation ``sd0`` (over
-    ``dof0`` degrees of freedom the fit left), and the ratio of the spreads."""
-    if len(x) < 3 or not sd0 > 0 or dof0 <= 0:
-        return False, None
-    sd = float(np.std(x, ddof=1))
-    ratio = sd / sd0
-    stat = (len(x) - 1) * ratio ** 2
-    return bool(ratio > SPREAD_FACTOR and chi2_sf(stat, len(x) - 1) < SPREAD_P), ratio
+@dataclass
+class _Field:
+    """What the field of a check says: which measures are off (shifted or spread), the
+    shift's reason words and the spread test."""
+
+    off: dict[str, bool]
+    shifted: list[str]
+    spread: _Test
+    spread_words: list[str]
 
 
-def _field(f: np.ndarray | None, basis: CheckBasis, figures: dict[str, float | None],
-           reasons: list[Reason]) -> dict[str, bool]:
-    """The field's reason (``field-anomaly``, doubtful) and which measures are off."""
-    off = {"m": False, "g": False, "dip": False}
+def _field(f: np.ndarray | None, basis: CheckBasis, pi: np.ndarray, n_part: int,
+           figures: dict[str, float | None]) -> _Field:
+    """The field each shot reads against the calibration's: the median's shift (a new site, or
+    iron nearby: ``field-anomaly``) and the spread from roll to roll within each leg and
+    direction (the sensors: part of ``roll-spread``), with the chance of that spread under an
+    unchanged instrument (F, the calibration's per-shot spread over the degrees of freedom its
+    fit left)."""
+    out = _Field({"m": False, "g": False, "dip": False}, [], _Test(), [])
     for k in ("m_norm_ratio", "g_norm_ratio", "dip_change_deg"):
         figures[k] = None
-    if f is None or not math.isfinite(basis.m_norm):
-        return off
+    if f is None or not math.isfinite(basis.m_norm) or basis.shots < 12:
+        return out
     n = len(f)
     mag, dip, grav = _measures(f)
-    mag_r = _median(mag) / basis.m_norm
-    grav_r = _median(grav) / basis.g_norm
+    mag_r, grav_r = _median(mag) / basis.m_norm, _median(grav) / basis.g_norm
     dip_c = _median(dip) - basis.dip_deg
     figures.update(m_norm_ratio=mag_r, g_norm_ratio=grav_r, dip_change_deg=dip_c)
-    # The calibration's per-shot spreads, its fit's absorbed degrees of freedom put back.
-    dof_mag = basis.shots - 9
-    up = math.sqrt((basis.shots - 1) / dof_mag) if dof_mag > 0 else math.nan
-    sd_m = basis.m_norm_sd / basis.m_norm * up
-    sd_g = basis.g_norm_sd / basis.g_norm * up
-    sd_d = basis.dip_sd_deg * math.sqrt((basis.shots - 1) / max(basis.shots - 4, 1))
+    # The calibration's per-shot spreads, its fit's absorbed degrees of freedom put back (9 of
+    # each magnitude's, 4 of the angle's: see check_basis).
+    d_mag, d_dip = basis.shots - 9, basis.shots - 4
+    sd_m = basis.m_norm_sd / basis.m_norm * math.sqrt((basis.shots - 1) / d_mag)
+    sd_g = basis.g_norm_sd / basis.g_norm * math.sqrt((basis.shots - 1) / d_mag)
+    sd_d = basis.dip_sd_deg * math.sqrt((basis.shots - 1) / d_dip)
     lim_m = max(GROUP_STRENGTH, NOISE_FACTOR * sd_m / math.sqrt(n))
     lim_g = max(GROUP_GRAVITY, NOISE_FACTOR * sd_g / math.sqrt(n))
     lim_d = max(GROUP_DIP_DEG, NOISE_FACTOR * sd_d / math.sqrt(n))
-    spread_m, ratio_m = _spread_off(mag / _median(mag), sd_m, dof_mag)
-    spread_g, ratio_g = _spread_off(grav / _median(grav), sd_g, dof_mag)
-    spread_d, ratio_d = _spread_off(dip, sd_d, basis.shots - 4)
-    figures.update(m_spread_ratio=ratio_m, g_spread_ratio=ratio_g, dip_spread_ratio=ratio_d)
-    what = []
     if abs(mag_r - 1) > lim_m:
-        what.append(f"the magnetic field reads {abs(mag_r - 1):.1%} "
-                    f"{'stronger' if mag_r > 1 else 'weaker'} (limit {lim_m:.1%})")
-    if spread_m:
-        what.append(f"the field's strength varies {ratio_m:.1f} times as much from shot to "
-                    "shot as in the calibration")
+        out.shifted.append(f"the magnetic field reads {abs(mag_r - 1):.1%} "
+                           f"{'stronger' if mag_r > 1 else 'weaker'} (limit {lim_m:.1%})")
     if abs(dip_c) > lim_d:
-        what.append(f"the dip reads {abs(dip_c):.1f}° {'steeper' if dip_c > 0 else 'shallower'}"
-                    f" (limit {lim_d:.2f}°)")
-    if spread_d:
-        what.append(f"the dip varies {ratio_d:.1f} times as much from shot to shot as in the "
-                    "calibration")
-    if abs(grav_r - 1) > lim_g or spread_g:
-        what.append("gravity reads off the calibration's (the accelerometer changed)")
-    off = {"m": abs(mag_r - 1) > lim_m or spread_m, "g": abs(grav_r - 1) > lim_g or spread_g,
-           "dip": abs(dip_c) > lim_d or spread_d}
-    if what:
-        reasons.append(Reason(
-            "field-anomaly", "doubtful",
-            "Against the calibration's field, " + "; ".join(what) + ". Away from iron, with "
-            "the same battery and holster, check again: a new site changes the dip and the "
-            "field's strength, the same for every shot.",
-            max(abs(mag_r - 1) / lim_m, abs(dip_c) / lim_d), 1.0))
-    return off
+        out.shifted.append(f"the dip reads {abs(dip_c):.1f}° "
+                           f"{'steeper' if dip_c > 0 else 'shallower'} (limit {lim_d:.2f}°)")
+    if abs(grav_r - 1) > lim_g:
+        out.shifted.append(f"gravity reads {abs(grav_r - 1):.1%} off (limit {lim_g:.1%}): the "
+                           "accelerometer changed")
+    out.off.update(m=abs(mag_r - 1) > lim_m, g=abs(grav_r - 1) > lim_g, dip=abs(dip_c) > lim_d)
+    dof = n - n_part
+    if dof <= 0 or not min(sd_m, sd_g, sd_d) > 0:
+        return out
+    sums = []
+    for name, x, sd0, d0 in (("m", mag / _median(mag), sd_m, d_mag),
+                             ("g", grav / _median(grav), sd_g, d_mag),
+                             ("dip", dip, sd_d, d_dip)):
+        means = np.bincount(pi, weights=x, minlength=n_part) / np.bincount(pi, minlength=n_part)
+        ss = float(np.sum((x - means[pi]) ** 2)) / sd0 ** 2
+        ratio = math.sqrt(ss / dof)
+        figures[f"{name}_spread_ratio"] = ratio
+        p_one = f_sf(ss / dof, dof, d0)
+        if p_one < SENSOR_P:
+            out.off[name] = True
+        sums.append(ss)
+        if p_one < SENSOR_P:
+            what = {"m": "the field's strength", "g": "gravity", "dip": "the dip"}[name]
+            out.spread_words.append(f"{what} varies {ratio:.1f} times as much as in the "
+                                    "calibration")
+    # The three are about independent (radial noise of each sensor, and across it).
+    p = f_sf(sum(sums) / (3 * dof), 3 * dof, d_mag)
+    figures["field_spread_p"] = p
+    out.spread = _Test(p=p, dof=3 * dof)
+    return out
 
 
 def _sensor(off: Mapping[str, bool], clino_p: float | None, roll_failed: bool,

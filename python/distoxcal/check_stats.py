@@ -177,12 +177,12 @@ def chi2_sf_even(x: np.ndarray, dof: int) -> np.ndarray:
     """:func:`chi2_sf` of many values at once, for an even ``dof``: ``exp(-x/2)`` times the sum
     of ``(x/2)^j / j!`` for j below ``dof / 2``."""
     half = np.maximum(np.asarray(x, dtype=np.float64), 0.0) / 2.0
-    term = np.ones_like(half)
-    total = np.ones_like(half)
-    for j in range(1, dof // 2):
-        term = term * half / j
-        total = total + term
-    out: np.ndarray = np.exp(-half) * total
+    j = np.arange(dof // 2, dtype=np.float64)
+    lgam = np.array([math.lgamma(v + 1.0) for v in j])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        logs = j * np.log(half)[..., None] - lgam - half[..., None]
+    logs[..., 0] = -half  # 0 * log(0) is 0: the first term is exp(-x/2)
+    out: np.ndarray = np.sum(np.exp(logs), axis=-1)
     return out
 
 

@@ -13,17 +13,23 @@ readings, and the calibration's coefficient covariance propagated through each s
 residual (Mahalanobis distance) about one direction per leg and direction shot is the
 *roll-spread* statistic, chi-square with two degrees of freedom per shot less two per part;
 what one direction per leg adds to it is the *fore-back* statistic, two per leg shot both
-ways. The pointing scatter is itself estimated from the calibration's groups, so each
-statistic over its degrees of freedom is referred to an F distribution whose second degrees
-of freedom are the estimate's (Satterthwaite's, for the share the pointing has of the
-variance), or to a chi-square where the check gives the pointing. A check fails when either
-exceeds its quantile at ``1 - alpha / k`` (Bonferroni over the ``k`` fail tests), so an
-unchanged instrument fails with chance at most ``alpha``, 1% by default.
+ways. Each is chi-square under an unchanged instrument where the pointing is known (given
+with ``pointing_deg``). Where it is the calibration's estimate, the chance of the statistic
+is averaged over what the pointing may be, given the groups' spread it was measured from (its
+posterior under the reference prior of a variance: the F test, where the sensors' noise has no
+share in that spread, and on the safe side where it has). A check fails when either chance is
+below ``alpha / k`` (Bonferroni over the ``k`` fail tests), so an unchanged instrument fails
+with chance at most ``alpha``, 1% by default.
 
-The field (|M|, |G| and the G-M angle of every shot, as the calibration's verdict measures
-them, :mod:`distoxcal.verdict_field`) is judged against the calibration's: a shift of its
-median (a new site, or iron nearby) or a spread beyond its own (a sensor changed). Alone it
-is ``doubtful``; beside a failing test it names the likely sensor.
+The field each shot reads (|M|, |G| and the G-M angle, as the calibration's verdict measures
+them, :mod:`distoxcal.verdict_field`) is judged against the calibration's in two ways. Its
+spread from roll to roll within a leg is the sensors' alone (the site's field does not turn
+with the instrument): the sum of its squares over the calibration's per-shot spread is an F
+test, the third fail test, part of ``roll-spread``. A shift of its median is a new site, iron
+nearby, or a sensor: alone it is ``field-anomaly``, ``doubtful``; beside a failing test it
+explains it. The likely sensor follows: |M| names the magnetometer, |G| the accelerometer, the
+dip with the clino the accelerometer; directions off in azimuth only the magnetometer, off in
+clino with the field intact the laser.
 """
 
 from __future__ import annotations
@@ -53,14 +59,16 @@ CHECK_LEVELS = ("pass", "doubtful", "fail")
 _RANK = {lv: i for i, lv in enumerate(CHECK_LEVELS)}
 
 TEST = ("Mahalanobis (generalised least-squares chi-square) test of the shots' directions "
-        "against one direction per leg, pointing, sensor noise and the calibration's "
-        "covariance propagated to each shot; roll spread and fore/back each at alpha/k "
-        "(Bonferroni), F where the pointing is the calibration's estimate")
+        "against one direction per leg, with pointing, sensor noise and the calibration's "
+        "covariance propagated to each shot, and F test of the field each shot reads (|M|, |G|, "
+        "dip) from roll to roll; roll spread, field spread and fore/back each at alpha/k "
+        "(Bonferroni); the pointing estimate's uncertainty integrated out")
 """The test's name, one line."""
 
 MEANINGS: dict[str, str] = {
-    "roll-spread": "the shots of one leg disagree from roll to roll: the sensors moved against "
-                   "each other, or the instrument took a knock",
+    "roll-spread": "the shots of one leg disagree from roll to roll (in direction, or in the "
+                   "field they read): the sensors moved against each other, or the instrument "
+                   "took a knock",
     "fore-back": "forward and back shots of a leg disagree: the laser is off its axis, or a "
                  "sensor has an offset",
     "field-anomaly": "the magnetic field or the G-M angle (dip) reads off the calibration's: "
@@ -166,7 +174,8 @@ class CheckResult:
                                    break_on_hyphens=False, break_long_words=False)
             lines += textwrap.wrap(f"what it usually means: {MEANINGS[r.code]}.", width=98,
                                    initial_indent="    ", subsequent_indent="    ")
-        lines.append(f"  test: {self.test}")
+        lines += textwrap.wrap(f"test: {self.test}", width=98, initial_indent="  ",
+                               subsequent_indent="    ")
         return "\n".join(lines)
 
 
