@@ -7,7 +7,7 @@ import math
 import os
 from collections.abc import Mapping
 from types import MappingProxyType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
@@ -20,11 +20,13 @@ from distoxcal.grouping import DEFAULT_TOLERANCE, POLICIES, check_tolerance
 from distoxcal.instruments import FAMILIES, nonlinear_allowed
 from distoxcal.result import CalibrationResult
 from distoxcal.shots import Shots
-from distoxcal.site import Site, field_at
 from distoxcal.verdict import Verdict, fit_reasons, judge
 from distoxcal.verdict_field import GroupField, direction_change_deg, group_fields, leave_out
 from distoxcal.verdict_mirror import mirrored_raw
 from distoxcal.verdict_model import nonlinearity_of
+
+if TYPE_CHECKING:
+    from distoxcal.site import Site
 
 __all__ = [
     "ALGORITHMS",
@@ -302,6 +304,8 @@ def calibrate(
     if axes is not None or axes2 is not None or site is not None or date is not None:
         ax, ax2 = parse_optional(axes, "axes"), parse_optional(axes2, "axes2")
         if site is not None:
+            from distoxcal.site import field_at  # the World Magnetic Model, where asked for
+
             field = field_at(site, date)
         elif date is not None:
             raise OptionError("date", date, "a site with it (the date is for the site's field)")

@@ -57,6 +57,7 @@ def test_calibrate_imports_neither_device_nor_store_nor_web() -> None:
     assert [m for m in mods if (m.startswith("distoxcal.io.") and m != "distoxcal.io._fields")
             or m in ("zipfile", "pathlib")] == ["distoxcal.io.simple_csv",
                                                 "distoxcal.io.topodroid_csv"]
+    assert "distoxcal.site" not in mods  # the magnetic model, only for --site
     heavy = [m for m in mods if m.startswith(("distoxcal.device", "distoxcal.store",
                                               "distoxcal.web", "distoxcal.workflow",
                                               "distoxcal.cli.device_cmd", "asyncio", "fastapi",
