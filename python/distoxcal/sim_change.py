@@ -15,7 +15,10 @@ A change is sized by what it does to survey shots: ``size_deg`` is the RMS, over
 (uniform directions and rolls: a fixed quasi-random set of :data:`ORIENTATIONS` orientations),
 of the angle between the direction the unchanged calibration gives a shot's readings before and
 after the change. :func:`change_for_size` scales the change's amount ``t`` to that size (a short
-root-find), along an axis given or drawn at random.
+root-find), along an axis given or drawn at random. This is the issue's "RMS heading error over
+the sphere" read as the angle a shot moves: an error of heading moves a shot by the heading's
+error times the cosine of its clino, and the heading's own RMS over the sphere has no finite
+value (it grows without bound towards the vertical, where the heading is not defined).
 
 >>> from distoxcal.simulate import simulate
 >>> truth = simulate(1).truth
