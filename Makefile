@@ -96,6 +96,7 @@ bench: setup
 	$(PY) benches/survey_check.py
 	$(PY) benches/guided.py --sessions 100 --times
 	$(PY) benches/guided.py --leverage 100
+	$(PY) benches/instrument_check.py
 	$(PY) benches/web_responsive.py
 
 # An abi3 wheel for someone who only wants the tool: it installs with pip or pipx and runs
