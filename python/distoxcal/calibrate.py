@@ -5,7 +5,8 @@ from __future__ import annotations
 import datetime as _dt
 import math
 import os
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
+from functools import partial
 from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
 
@@ -391,18 +392,24 @@ def calibrate(
     if family is not None or allow_nonlinear:
         accepts = nonlinear_allowed(family, firmware, allow_nonlinear=allow_nonlinear)
 
-    def verdict_of(r: CalibrationResult) -> Verdict:
-        return judge(shots, r, expected_dip=dip, left_out=() if left is None else left[0],
-                     changed=changed, nonlinear=accepts)
-
     # Every result carries its verdict (distoxcal.verdict): what to trust, and why not. It is
-    # judged the first time it is read (it costs far more than a linear fit).
+    # judged the first time it is read (it costs far more than a linear fit). A partial, not a
+    # closure: half the cost, and calibrate's locals stay plain ones.
+    verdict_of = partial(_verdict, shots, dip, () if left is None else left[0], changed,
+                         accepts)
     return CalibrationResult._from_engine(d, algorithm=engine, policy=policy, groups=g,
                                           sensor_set=sensor_set, settings=settings,
                                           warnings=tuple(notes) if notes else (),
                                           judge=verdict_of,
                                           crossval=with_cv, choice=choice,
                                           candidates=candidates)
+
+
+def _verdict(shots: Shots, dip: float | None, left_out: Sequence[GroupField], changed: str,
+             accepts: tuple[bool | None, str], r: CalibrationResult) -> Verdict:
+    """The verdict of ``r``, computed from ``shots`` (:func:`distoxcal.verdict.judge`)."""
+    return judge(shots, r, expected_dip=dip, left_out=left_out, changed=changed,
+                 nonlinear=accepts)
 
 
 def _limit_notes(d: _core.Fit, eps: float, max_iterations: int, notes: list[str]) -> None:
