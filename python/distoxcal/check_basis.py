@@ -44,7 +44,7 @@ if TYPE_CHECKING:
     from distoxcal.shots import Shots
 
 __all__ = ["ABSORBED", "POINTING_IN_FIT", "CheckBasis", "check_basis", "reading_jacobian",
-           "tangent_basis"]
+           "tangent_basis", "undetermined_basis"]
 
 ABSORBED = 16
 """Degrees of freedom of the pointing scatter in the groups' spread that a calibration's fit
@@ -184,24 +184,41 @@ def _noise_sd(x: np.ndarray, dof: int) -> float:
     return math.sqrt(float(np.sum(x * x)) / dof) if dof > 0 else math.nan
 
 
+def undetermined_basis(coefficients: Any, why: str) -> CheckBasis:
+    """A basis that cannot score a check, for coefficients whose calibration's shots are not
+    at hand (``why`` says so): a check judged against it is ``doubtful`` (``no-bound``)."""
+    from distoxcal.validation import coefficient_vector
+
+    return _not_determined(np.asarray(coefficient_vector(coefficients), dtype=np.float64), why)
+
+
 def _not_determined(c: np.ndarray, why: str, n: int = 0) -> CheckBasis:
     return CheckBasis(_frozen(c.copy()), math.nan, math.nan, math.nan, None, math.nan, math.nan,
                       math.nan, math.nan, math.inf, False, why, shots=n)
 
 
-def check_basis(result: CalibrationResult, shots: Shots) -> CheckBasis:
+def check_basis(result: CalibrationResult | Coefficients | Any, shots: Shots) -> CheckBasis:
     """What ``result`` predicts for a check, from its own ``shots`` (their groups as the fit
-    used them, ``result.groups``, and their status; the ml fit's outliers left out)."""
-    c = result.coefficients
-    vec = np.asarray(c.vector, dtype=np.float64)
+    used them, ``result.groups``, and their status; the ml fit's outliers left out).
+
+    ``result`` may also be bare coefficients (a :class:`~distoxcal.coefficients.Coefficients`
+    or anything with ``aG bG aM bM nL``, as an imported TopoDroid block): then the shots'
+    own groups serve."""
+    from distoxcal.validation import coefficient_vector
+
+    vec = np.asarray(coefficient_vector(result), dtype=np.float64)
+    c = Coefficients.from_vector(vec)
     if not sane(c.aG, c.aM):
         return _not_determined(vec, "its coefficients are not a working calibration")
-    groups = np.asarray(result.groups if len(result.groups) == len(shots) else shots.groups)
+    own = getattr(result, "groups", None)
+    groups = np.asarray(own if own is not None and len(own) == len(shots) else shots.groups)
     use = (groups > 0) & (np.asarray(shots.status) == 0)
-    if result.ml is not None:
-        use[list(result.ml.outliers)] = False
+    ml = getattr(result, "ml", None)
+    if ml is not None:
+        use[list(ml.outliers)] = False
     raw2 = shots.raw2_f64
-    raw = raw2 if result.sensor_set == 2 and raw2 is not None else shots.raw_f64
+    second = getattr(result, "sensor_set", 1) == 2
+    raw = raw2 if second and raw2 is not None else shots.raw_f64
     f = Coefficients.from_vector(vec).apply(raw[use])
     n = len(f)
     if n < 8 or not np.all(np.isfinite(f)):

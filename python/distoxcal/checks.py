@@ -16,14 +16,18 @@ from __future__ import annotations
 import gc
 import os
 from collections.abc import Mapping
-from dataclasses import dataclass
-from typing import Any
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 from distoxcal import _core
 from distoxcal.errors import OptionError
 from distoxcal.io.survey import RawChecks, Survey, read_raw_checks, read_survey
 from distoxcal.result import CalibrationResult
 from distoxcal.validation import coefficient_vector
+
+if TYPE_CHECKING:
+    from distoxcal.instrument_check import CheckResult
+    from distoxcal.shots import Shots
 
 __all__ = ["RawCheckReport", "SurveyCheck", "check_raw", "check_survey"]
 
@@ -85,10 +89,14 @@ class RawCheckReport:
     """Raw check shots under each calibration, best first.
 
     ``ranking``: per calibration its ``name``, ``score_deg`` (RMS of all legs' spreads and
-    forward/back angles), ``spread_rms_deg``, ``back_rms_deg`` and ``legs``.
+    forward/back angles), ``spread_rms_deg``, ``back_rms_deg``, ``legs`` and ``judgement``: the
+    check judged against that calibration (:meth:`~distoxcal.CheckResult.to_dict`, pass,
+    doubtful or fail at the false-alarm rate ``alpha``). ``judgements`` holds the
+    :class:`~distoxcal.CheckResult` of each name.
     """
 
     ranking: list[dict[str, Any]]
+    judgements: Mapping[str, CheckResult] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict."""
@@ -97,13 +105,21 @@ class RawCheckReport:
 
 def check_raw(checks: RawChecks | str | os.PathLike[str],
               calibrations: Mapping[str, CalibrationResult | Any], *,
-              roll_spread_deg: float = 0.5, back_deg: float = 1.0) -> RawCheckReport:
+              roll_spread_deg: float = 0.5, back_deg: float = 1.0,
+              shots: Mapping[str, Shots] | None = None, pointing_deg: float | None = None,
+              alpha: float = 0.01, protocol: str | None = None) -> RawCheckReport:
     """Judge raw check shots under each named calibration, ranked by their agreement.
 
     A calibration is a :class:`~distoxcal.CalibrationResult` or anything with its ``aG bG aM
     bM nL``. A leg is flagged where its forward shots' RMS spread exceeds ``roll_spread_deg`` or
-    its back shots disagree by more than ``back_deg``.
+    its back shots disagree by more than ``back_deg``. Each calibration whose own shots are in
+    ``shots`` (by name) also judges the check (:func:`~distoxcal.judge_check`, with
+    ``pointing_deg``, ``alpha`` and ``protocol``); without them the judgement is ``doubtful``
+    (``no-bound``: nothing to score the check against).
     """
+    from distoxcal.check_basis import check_basis, undetermined_basis
+    from distoxcal.instrument_check import judge_check
+
     if not calibrations:
         raise OptionError("calibrations", dict(calibrations), "at least one calibration")
     for name, v in (("roll_spread_deg", roll_spread_deg), ("back_deg", back_deg)):
@@ -111,6 +127,7 @@ def check_raw(checks: RawChecks | str | os.PathLike[str],
             raise OptionError(name, v, "a positive number of degrees")
     c = checks if isinstance(checks, RawChecks) else read_raw_checks(checks)
     out = []
+    judged: dict[str, CheckResult] = {}
     for name, r in calibrations.items():
         rc = _core.raw_check(c.shots.raw_f64, c.shots.status, list(c.legs), list(c.back),
                              coefficient_vector(r))
@@ -121,6 +138,13 @@ def check_raw(checks: RawChecks | str | os.PathLike[str],
             leg["back_flagged"] = leg["back_deg"] is not None and leg["back_deg"] > back_deg
         d["flagged"] = [leg["leg"] for leg in d["legs"]
                         if leg["roll_flagged"] or leg["back_flagged"]]
+        own = None if shots is None else shots.get(name)
+        basis = (check_basis(r, own) if own is not None else undetermined_basis(
+            r, "its own shots are not at hand (a result's file has none: name a stored "
+               "calibration)"))
+        judged[name] = judge_check(c, basis, pointing_deg=pointing_deg, alpha=alpha,
+                                   protocol=protocol)
+        d["judgement"] = judged[name].to_dict()
         out.append({"name": name, **d})
     out.sort(key=lambda x: x["score_deg"])
-    return RawCheckReport(out)
+    return RawCheckReport(out, judged)

@@ -129,18 +129,22 @@ def check_raw_file(st: Store, data: bytes, filename: str, calibrations: Sequence
     from distoxcal.io.survey import read_raw_checks
 
     named: dict[str, Any] = {}
+    own: dict[str, Any] = {}
     for cal in calibrations:
         r = st.latest_result(cal)
         if r is None or not r.results:
             raise ApiError(422, f"calibration {cal.name!r} has no computed result", "calibrations")
-        named[f"{cal.name} ({cal.instrument}), result {r.id}"] = r.results[0]
+        label = f"{cal.name} ({cal.instrument}), result {r.id}"
+        named[label] = r.results[0]
+        own[label] = r.computed_shots(st.shots(cal))[1]  # to judge the check against
     for fname, fdata in result_files:
         named[f"{upload_name(fname)} (file)"] = _result_file(fdata, fname)
     if not named:
         raise ApiError(422, "choose at least one calibration, or a result's JSON file",
                        "calibration_ids")
     checks = read_raw_checks(data, name=upload_name(filename))
-    rep = check_raw(checks, named, roll_spread_deg=roll_spread_deg, back_deg=back_deg)
+    rep = check_raw(checks, named, roll_spread_deg=roll_spread_deg, back_deg=back_deg,
+                    shots=own)
     d: dict[str, Any] = rep.to_dict()
     d["file"] = filename
     return d
