@@ -34,7 +34,7 @@ only when its command runs, so that a command pays for its own modules and not f
 SUMMARIES = {
     "calibrate": "compute a calibration from a file of shots",
     "check": "check a calibration with survey shots",
-    "check-raw": "judge raw check shots under calibrations",
+    "check-raw": "judge raw check shots against calibrations",
     "check-targets": "check calibrations against shots taken at surveyed targets: the absolute "
                      "error that no figure of the fit shows",
     "simulate": "write simulated calibration shots, their truth and a test set",
