@@ -1,5 +1,6 @@
 """``distoxcal device scan|info|mode|download|read-coeff|write-coeff|reset|shot|simulate``,
-and ``calibrate`` (a guided session, :mod:`distoxcal.cli.guided_cmd`).
+``calibrate`` (a guided session, :mod:`distoxcal.cli.guided_cmd`) and ``check`` (an instrument
+check, :mod:`distoxcal.cli.device_check_cmd`).
 
 Each verb that talks to an instrument takes ``--port PATH`` (Bluetooth SPP, or a simulator's
 pseudo-terminal) or ``--ble ADDRESS`` (default: :func:`distoxcal.workflow.linking.choose_link`'s
@@ -199,6 +200,10 @@ def register(sub: Any) -> None:
     from distoxcal.cli.guided_cmd import add_calibrate
 
     add_calibrate(verbs, add_link, add_new_instrument)
+
+    from distoxcal.cli.device_check_cmd import add_check
+
+    add_check(verbs, add_link)
 
 
 # -- helpers ------------------------------------------------------------------------------------

@@ -7,15 +7,12 @@ this module reads options and keys, prints the guidance and asks before writing.
 from __future__ import annotations
 
 import argparse
-import contextlib
-import json
-import os
-import queue
 import sys
-import threading
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from typing import Any
 
+from distoxcal.cli.live import Keys
+from distoxcal.cli.live import json_line as _line
 from distoxcal.cli.options import print_json
 from distoxcal.errors import DistoxcalError, OptionError
 
@@ -70,75 +67,6 @@ def add_calibrate(verbs: Any, add_link: Callable[[argparse.ArgumentParser], None
     add_new_instrument(p)
     add_link(p)
     p.set_defaults(run=run_calibrate)
-
-
-class _Keys:
-    """Single keys at the terminal, read on a thread: d, n NUMBER Enter, s."""
-
-    def __init__(self) -> None:
-        self.actions: queue.Queue[tuple[str, int | None]] = queue.Queue()
-        self._old: Any = None
-        self._fd = -1
-        self._stop = threading.Event()
-        self.shown: int | None = None
-        """The last shot the caver was shown: what ``d`` deletes, even when a shot more has
-        come in since the key was pressed."""
-
-    @contextlib.contextmanager
-    def reading(self) -> Iterator[_Keys]:
-        if not sys.stdin.isatty():
-            yield self
-            return
-        import termios
-        import tty
-
-        self._fd = sys.stdin.fileno()
-        self._old = termios.tcgetattr(self._fd)
-        tty.setcbreak(self._fd)
-        t = threading.Thread(target=self._run, daemon=True)
-        t.start()
-        try:
-            yield self
-        finally:
-            self._stop.set()
-            termios.tcsetattr(self._fd, termios.TCSADRAIN, self._old)
-
-    def _run(self) -> None:
-        import select
-
-        number = None
-        while not self._stop.is_set():
-            ready, _, _ = select.select([self._fd], [], [], 0.2)
-            if not ready:
-                continue
-            ch = os.read(self._fd, 1).decode(errors="ignore")
-            if number is not None:
-                if ch.isdigit():
-                    number += ch
-                    sys.stderr.write(ch)
-                elif ch in "\r\n":
-                    sys.stderr.write("\n")
-                    if number:
-                        self.actions.put(("delete", int(number)))
-                    number = None
-                continue
-            if ch == "d":
-                self.actions.put(("delete-shown", self.shown))
-            elif ch == "n":
-                sys.stderr.write("shot to delete (number, Enter): ")
-                sys.stderr.flush()
-                number = ""
-            elif ch in "sq":
-                self.actions.put(("stop", None))
-
-    def pending(self) -> bool:
-        return not self.actions.empty()
-
-
-def _line(obj: Any) -> None:
-    """One JSON line on standard output, flushed (``--json-lines``)."""
-    sys.stdout.write(json.dumps(obj, allow_nan=False, separators=(",", ":")) + "\n")
-    sys.stdout.flush()
 
 
 def _show(u: Any, quiet: bool) -> None:
@@ -215,7 +143,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
         raise OptionError("--json-lines", True, "not with --json (the last line is the summary)")
     quiet = bool(args.json) or lines
 
-    keys = _Keys()
+    keys = Keys({"d": "delete-shown", "s": "stop", "q": "stop"}, number_key="n")
 
     def show(u: Any) -> None:
         keys.shown = max((p.number for p in u.placements), default=None)

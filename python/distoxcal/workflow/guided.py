@@ -29,9 +29,16 @@ from distoxcal.device import (
 from distoxcal.errors import OptionError
 from distoxcal.guidance import DEFAULT_TARGET, Guide, Update
 from distoxcal.guidance.session import check_target
-from distoxcal.instruments import Version, family
+from distoxcal.instruments import Version
 from distoxcal.store import Store
 from distoxcal.workflow.downloading import download_into, unused_calibration_name
+from distoxcal.workflow.live import (
+    check_remote_shot,
+    mode_off,
+    mode_on,
+    remote_shot,
+    remote_shot_allowed,
+)
 from distoxcal.workflow.writing import (
     Preflight,
     WriteOutcome,
@@ -45,14 +52,6 @@ __all__ = ["STOP_REASONS", "GuidedSession", "SessionSummary", "check_options", "
 
 STOP_REASONS = ("target", "max-shots", "user", "link-lost")
 """Why a session stopped taking shots."""
-
-
-def remote_shot_allowed(family_name: str, firmware: str | Version | None) -> tuple[bool, str]:
-    """Whether the registry lets this family and firmware take a shot on command, and why not.
-
-    A family whose remote shot depends on the firmware names the first one that has it; the
-    device layer refuses the others when asked (the A3 has none)."""
-    return family(family_name).accepts_remote_shot(firmware)
 
 
 def check_options(*, target: float = DEFAULT_TARGET, max_shots: int = 80,
@@ -76,11 +75,7 @@ def check_options(*, target: float = DEFAULT_TARGET, max_shots: int = 80,
     if isinstance(shot_timeout, bool) or not isinstance(shot_timeout, (int, float)) \
             or not math.isfinite(shot_timeout) or shot_timeout <= 0:
         raise OptionError("--shot-timeout", shot_timeout, "a positive number of seconds")
-    if remote_shot and family_name is not None:
-        ok, why = remote_shot_allowed(family_name, firmware)
-        if not ok:
-            raise OptionError("--remote-shot", True, f"an instrument that takes a shot on "
-                              f"command: {why}")
+    check_remote_shot(remote_shot, family_name, firmware)
 
 
 def default_name(st: Store, identity: Any, instrument: str | None = None) -> str:
@@ -185,8 +180,7 @@ class GuidedSession:
                                    origin=f"read from {self.device.link.name} at the start of "
                                           "a guided calibration", read_at=time.time())
             self.backup, self.backup_id = block, int(b.id)
-        if not self.device.set_calibration_mode(True):
-            raise DeviceError(f"{fam.title}: calibration mode did not come on (read back off)")
+        mode_on(self.device)
         table = self.st.shots(self.cal.id, deleted=False)
         raw2 = table.shots.raw2
         for i, seq in enumerate(table.seq):
@@ -228,11 +222,7 @@ class GuidedSession:
                 return None
             try:
                 if self.remote_shot:
-                    # As TopoDroid takes a remote calibration shot (calibration.md 7.1): laser
-                    # on (0x36), a moment for it to come on, then measure (0x38, or --trigger).
-                    self.device.laser(True)
-                    time.sleep(self.device.settings.mode_settle)
-                    self.device.trigger()
+                    remote_shot(self.device)
                 got.clear()
                 out = download_into(self.st, self.device, self.cal, count=1,
                                     idle=self.shot_timeout if self.remote_shot else 0.0,
@@ -308,11 +298,7 @@ class GuidedSession:
 
     def finish(self) -> bool | None:
         """Switch calibration mode off; whether it reads back off (None: the link is gone)."""
-        try:
-            return not self.device.set_calibration_mode(False)
-        except DeviceError as e:
-            self.notes.append(f"calibration mode could not be switched off: {e}")
-            return None
+        return mode_off(self.device, self.notes)
 
     def summary(self, *, stored: Any = None, pf: Preflight | None = None,
                 outcome: WriteOutcome | None = None, mode_off: bool | None = None
