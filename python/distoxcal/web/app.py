@@ -15,7 +15,7 @@ from fastapi.responses import FileResponse, Response
 from fastapi.staticfiles import StaticFiles
 
 from distoxcal import __version__
-from distoxcal.web import errors, routes_device, routes_results, routes_store
+from distoxcal.web import errors, routes_check, routes_device, routes_results, routes_store
 from distoxcal.web.limits import BodyLimit
 from distoxcal.web.security import HEADER, TokenGuard, new_token
 from distoxcal.web.state import Workbench
@@ -76,6 +76,7 @@ def create_app(db: str | os.PathLike[str] | None = None, *, token: str | None = 
     app.include_router(routes_store.router)
     app.include_router(routes_results.router)
     app.include_router(routes_device.router)
+    app.include_router(routes_check.router)
 
     @app.get("/api/version", tags=["workbench"], summary="The version and the database")
     def version() -> dict[str, Any]:

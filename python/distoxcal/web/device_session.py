@@ -134,6 +134,9 @@ class DeviceManager:
         self.guided: Any = None
         """The guided session's runner, once made (:class:`~distoxcal.web.guided_session.
         GuidedRunner` registers itself): a disconnect pauses it first."""
+        self.checking: Any = None
+        """The instrument check's runner, once made (:class:`~distoxcal.web.check_session.
+        CheckRunner`): a disconnect abandons it first."""
         self._lock = threading.RLock()
         self._events: list[Event] = []
         self._next_event = 1
@@ -256,6 +259,8 @@ class DeviceManager:
         shots kept, calibration mode switched off), a write under way finished."""
         if self.guided is not None:
             self.guided.pause()
+        if self.checking is not None:
+            self.checking.pause()
         with self._lock:
             s, self.session = self.session, None
             if s is not None:

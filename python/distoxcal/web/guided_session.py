@@ -75,6 +75,9 @@ class GuidedRunner:
         """Open the calibration and start the session's thread."""
         if self.running:
             raise ApiError(409, "a guided calibration is running: stop it first")
+        checking = getattr(self.dm, "checking", None)
+        if checking is not None and checking.running:
+            raise ApiError(409, "an instrument check is running: stop it first")
         s = self.dm.session
         if s is None:
             raise ApiError(409, "no instrument is connected")

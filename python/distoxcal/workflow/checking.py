@@ -2,7 +2,7 @@
 
 :class:`CheckSession` is the one flow both front ends run, as the guided calibration's
 (:mod:`~distoxcal.workflow.guided`) is: it finds the calibration in force of the instrument
-(:func:`~distoxcal.workflow.history.calibration_in_force`: the result last written, else the
+(:func:`~distoxcal.workflow.in_force.calibration_in_force`: the result last written, else the
 latest) before anything is switched, switches calibration mode on and reads it back, prompts
 each shot of the check protocol in a caver's words (:mod:`distoxcal.check_protocol`: by default
 one leg forward at four rolls and back at four rolls), takes each as raw readings (every family
@@ -10,7 +10,7 @@ distoxcal talks to has a calibration mode, so the same shots can later be judged
 calibration), from the host where the family and firmware allow (``remote_shot``), judges them
 (:func:`distoxcal.judge_check`) against what that calibration predicts
 (:func:`distoxcal.check_basis.check_basis`), stores the check with its raw shots
-(:func:`~distoxcal.workflow.history.store_check`) and switches calibration mode off, at the end,
+(:func:`~distoxcal.workflow.in_force.store_check`) and switches calibration mode off, at the end,
 on Ctrl-C and on an error alike.
 
 Its updates (:class:`CheckUpdate`) and its summary (:class:`CheckSummary`) follow the guided
@@ -43,8 +43,8 @@ from distoxcal.shots import Shots
 from distoxcal.store import Store
 from distoxcal.workflow.live import check_remote_shot, mode_off, mode_on, remote_shot
 
-__all__ = ["CHECK_STOP_REASONS", "CheckSession", "CheckSummary", "CheckUpdate",
-           "NoCalibrationError", "check_options"]
+__all__ = ["CHECK_STOP_REASONS", "CheckSession", "CheckSummary", "CheckUpdate", "JudgedCheck",
+           "NoCalibrationError", "check_options", "judge_and_store"]
 
 CHECK_STOP_REASONS = ("done", "user", "link-lost")
 """Why a check stopped taking shots: every step shot, the caver's stop, the link lost."""
@@ -168,6 +168,66 @@ class CheckSummary:
                 "notes": list(self.notes), "shot_list": list(self.shot_list)}
 
 
+@dataclass(frozen=True)
+class JudgedCheck:
+    """A check judged under the calibration in force and stored: the judgement, the stored
+    check's id, the result judged against and what to tell beside it."""
+
+    check: Any
+    check_id: int
+    result_id: int
+    calibration: str | None
+    notes: tuple[str, ...] = ()
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dict."""
+        return {"check": self.check.to_dict(), "check_id": self.check_id,
+                "result_id": self.result_id, "calibration": self.calibration,
+                "notes": list(self.notes)}
+
+
+def judge_and_store(st: Store, instrument: str, checks: RawChecks, *, origin: str,
+                    pointing_deg: float | None = None, alpha: float = 0.01,
+                    in_force: tuple[Any, Any] | None = None) -> JudgedCheck:
+    """Judge raw check shots against the calibration in force of ``instrument`` (its first
+    sensor set) and store the check with them: the one way a live check and a check file
+    (the workbench's upload) are judged and kept.
+
+    Raises
+    ------
+    NoCalibrationError
+        The instrument has no calibration in the store.
+    OptionError
+        The calibration in force is an imported block (no uncertainty to judge by).
+
+    """
+    from distoxcal.check_basis import check_basis
+    from distoxcal.instrument_check import judge_check
+    from distoxcal.workflow.in_force import calibration_in_force, store_check
+
+    found = in_force if in_force is not None else calibration_in_force(st, instrument)
+    if found is None:
+        raise NoCalibrationError(instrument)
+    stored, shots = found
+    if not stored.results:
+        raise OptionError("--instrument", instrument,
+                          f"a calibration in force that distoxcal computed (result "
+                          f"{stored.id} is an imported block: no uncertainty to judge a "
+                          "check by; compute it in distoxcal first)")
+    notes = []
+    if len(stored.results) > 1:
+        notes.append("judged with the first sensor set's calibration; the raw shots of both "
+                     "are stored")
+    basis = check_basis(stored.results[0], shots)
+    check = judge_check(checks, basis, pointing_deg=pointing_deg, alpha=alpha)
+    check_id = int(store_check(st, instrument, check, checks, int(stored.id), origin).id)
+    try:
+        calib: str | None = str(st.calibration(stored.calibration_id).name)
+    except Exception:  # a name only for the reader
+        calib = None
+    return JudgedCheck(check, check_id, int(stored.id), calib, tuple(notes))
+
+
 class CheckSession:
     """One instrument check of ``instrument`` on the connected ``device``.
 
@@ -203,7 +263,7 @@ class CheckSession:
         self.st, self.device, self.inst = store, device, instrument
         self.pointing_deg, self.alpha = pointing_deg, alpha
         self.remote_shot, self.shot_timeout = remote_shot, shot_timeout
-        self.origin = origin or f"device check over {device.link.name}"
+        self.origin = origin or f"device:{device.link.name}"
         self.steps = tuple(self.protocol.steps)
         self.notes: list[str] = []
         self.shots: list[CalibrationShot] = []
@@ -224,7 +284,7 @@ class CheckSession:
     def in_force(self) -> tuple[Any, Any]:
         """The calibration in force and its shots (found once; refused when there is none)."""
         if self.stored is None:
-            from distoxcal.workflow.history import calibration_in_force
+            from distoxcal.workflow.in_force import calibration_in_force
 
             found = calibration_in_force(self.st, self.inst.name)
             if found is None:
@@ -336,27 +396,14 @@ class CheckSession:
                          tuple(bool(s.back) for s in self.steps[:k]))
 
     def judge(self) -> Any:
-        """Judge the shots taken against the calibration in force (its first sensor set) and
-        store the check with its raw shots; the judgement."""
-        from distoxcal.check_basis import check_basis
-        from distoxcal.instrument_check import judge_check
-        from distoxcal.workflow.history import store_check
-
+        """Judge the shots taken against the calibration in force and store the check with its
+        raw shots (:func:`judge_and_store`); the judgement."""
         stored, shots = self.in_force()
-        if not stored.results:
-            raise OptionError("--instrument", str(self.inst.name),
-                              f"a calibration in force that distoxcal computed (result "
-                              f"{stored.id} is an imported block: no uncertainty to judge "
-                              "a check by; compute it in distoxcal first)")
-        if len(stored.results) > 1:
-            self.notes.append("judged with the first sensor set's calibration; the raw shots "
-                              "of both are stored")
-        checks = self.raw_checks()
-        basis = check_basis(stored.results[0], shots)
-        self.check = judge_check(checks, basis, pointing_deg=self.pointing_deg,
-                                 alpha=self.alpha)
-        self.check_id = int(store_check(self.st, self.inst.name, self.check, checks,
-                                        int(stored.id), self.origin))
+        out = judge_and_store(self.st, self.inst.name, self.raw_checks(), origin=self.origin,
+                              pointing_deg=self.pointing_deg, alpha=self.alpha,
+                              in_force=(stored, shots))
+        self.notes += [n for n in out.notes if n not in self.notes]
+        self.check, self.check_id = out.check, out.check_id
         return self.check
 
     def finish(self) -> bool | None:
