@@ -137,9 +137,8 @@ def run_check(args: argparse.Namespace) -> int:
                 code = EXIT_FAILED
                 sys.stderr.write(f"the link was lost after {len(cs.shots)} of "
                                  f"{len(cs.steps)} shots: nothing judged or stored\n")
-            elif cs.shots:
-                if cs.judge().level == "fail":
-                    code = EXIT_BAD_VERDICT
+            elif cs.shots and cs.judge().level == "fail":
+                code = EXIT_BAD_VERDICT
         except KeyboardInterrupt:
             cs.paused, code = True, EXIT_INTERRUPTED
             sys.stderr.write("interrupted: calibration mode is switched off\n")

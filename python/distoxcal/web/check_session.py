@@ -81,9 +81,6 @@ class CheckRunner:
             raise ApiError(409, "no instrument is connected")
         if s.download is not None and s.download.thread.is_alive():
             raise ApiError(409, "a download is running: stop it first")
-        if s.instrument_id is None:
-            raise ApiError(409, "the instrument connected is not in the store: it has no "
-                                "calibration to check against (calibrate it first)")
         try:
             proto = check_options(protocol_spec=req.protocol, pointing_deg=req.pointing_deg,
                                   alpha=req.alpha, remote_shot=req.remote_shot,
@@ -91,10 +88,21 @@ class CheckRunner:
                                   firmware=s.identity.firmware.short)
         except OptionError as e:
             raise _refused(e) from None
-        with self.dm.workbench.store() as st:
-            inst = st.instrument(s.instrument_id)
-            from distoxcal.workflow.in_force import calibration_in_force
+        from distoxcal.store import NotFoundError
+        from distoxcal.workflow import match_instrument
+        from distoxcal.workflow.in_force import calibration_in_force
 
+        with self.dm.workbench.store() as st:
+            if s.instrument_id is None:  # the one the store knows by its serial or address
+                try:
+                    found, _ = match_instrument(st, s.identity, address=s.link
+                                                if s.transport == "ble" else None)
+                except NotFoundError:
+                    raise ApiError(409, "the instrument connected is not in the store: it has "
+                                        "no calibration to check against (choose it when "
+                                        "connecting, or calibrate it first)") from None
+                s.instrument_id = int(found.id)
+            inst = st.instrument(s.instrument_id)
             if calibration_in_force(st, inst.name) is None:
                 raise ApiError(409, f"{inst.name} has no calibration in the store to check "
                                     "against: calibrate it first")

@@ -11,8 +11,8 @@ from starlette.concurrency import run_in_threadpool
 
 from distoxcal.web.check_session import CheckRunner, CheckStart, judge_file
 from distoxcal.web.device_session import DeviceManager
-from distoxcal.web.exporting import MAX_UPLOAD
 from distoxcal.web.errors import ApiError
+from distoxcal.web.exporting import MAX_UPLOAD
 
 __all__ = ["router"]
 

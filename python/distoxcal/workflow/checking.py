@@ -1,4 +1,4 @@
-"""An instrument check on a connected instrument: is it still calibrated, before a trip?
+"""An instrument check on a connected instrument, before a trip: is it still calibrated.
 
 :class:`CheckSession` is the one flow both front ends run, as the guided calibration's
 (:mod:`~distoxcal.workflow.guided`) is: it finds the calibration in force of the instrument

@@ -1,0 +1,115 @@
+"""The instrument check through the workbench's API, on the simulated instrument of each family
+played by a simulated caver shooting the check protocol with the instrument whose shots
+calibrated it: the same session as the command line's, over the instrument's event stream; a
+check file judged and kept; the history the page draws."""
+
+from __future__ import annotations
+
+import time
+from contextlib import ExitStack
+from pathlib import Path
+from typing import Any
+
+import httpx
+import pytest
+
+from distoxcal.device.sim import PtyServer
+from distoxcal.device.sim.caver import Caver
+from distoxcal.device.sim.shots_source import rows
+from distoxcal.web import WorkbenchServer
+
+from ..workflow.check_helpers import calibrated, checking_instrument
+
+
+def _wait_done(client: httpx.Client, timeout: float = 30.0) -> dict[str, Any]:
+    end = time.monotonic() + timeout
+    while True:
+        c = client.get("/api/device/check").json()
+        if not c["running"] and (c["summary"] or c["error"]):
+            assert c["error"] is None, c["error"]
+            return dict(c["summary"])
+        assert time.monotonic() < end, "timed out"
+        time.sleep(0.05)
+
+
+def connect_checking(client: httpx.Client, server: WorkbenchServer, family: str, caver: Caver,
+                     stack: ExitStack, inst_id: int | None) -> Any:
+    """Connect the workbench to a simulated instrument whose shots are the caver's check."""
+    sim, cc = checking_instrument(family, caver)
+    if family in ("a3", "x310"):
+        pty = stack.enter_context(PtyServer(sim))
+        r = client.post("/api/device/connect", json={"family": family, "transport": "serial",
+                                                     "port": pty.path,
+                                                     "instrument_id": inst_id})
+    else:
+        r = client.post("/api/device/connect", json={"family": family,
+                                                     "transport": "simulated",
+                                                     "shot_interval": 0.02,
+                                                     "instrument_id": inst_id})
+        sim = server.app.state.workbench.device.session.simulator
+        sim._source = rows(cc)  # the workbench's simulator, played by the caver
+    assert r.status_code == 200, r.text
+    return sim, cc
+
+
+@pytest.mark.parametrize("family", ["a3", "x310", "ble", "cavway"])
+def test_a_check_through_the_api(family: str, server: WorkbenchServer,
+                                 client: httpx.Client) -> None:
+    caver = Caver(41, two_sensors=family == "cavway")
+    with server.app.state.workbench.store() as st:
+        stored = calibrated(st, family, caver)
+        inst_id = st.instrument("mine").id
+    with ExitStack() as stack:
+        sim, cc = connect_checking(client, server, family, caver, stack, inst_id)
+        first = client.get("/api/device").json()["last_event"]
+        r = client.post("/api/device/check", json={})
+        assert r.status_code == 202, r.text
+        assert r.json()["shots"] == 8 and r.json()["instrument"] == "mine"
+        d = _wait_done(client)
+        assert d["stop_reason"] == "done" and d["mode_off"] is True
+        assert not sim.calibration_mode
+        assert d["check"]["level"] == "pass" and d["result_id"] == stored.id
+        assert [tuple(s["raw"]) for s in d["shot_list"]] == cc.raws
+        evs = client.get("/api/device/events", params={"after": first, "wait": 0}).text
+        assert evs.count("event: check\n") == 9 and "event: check-done" in evs
+    h = client.get("/api/instruments/mine/history")
+    assert h.status_code == 200, h.text
+    assert [e["level"] for e in h.json()["events"] if e["kind"] == "check"] == ["pass"]
+
+
+def test_a_check_file_is_judged_and_kept(server: WorkbenchServer, client: httpx.Client,
+                                         tmp_path: Path) -> None:
+    caver = Caver(42)
+    with server.app.state.workbench.store() as st:
+        stored = calibrated(st, "x310", caver)
+    _, cc = checking_instrument("x310", caver)
+    taken = [cc.take() for _ in range(8)]
+    lines = ["gx,gy,gz,mx,my,mz,leg,back"] + [
+        ",".join(map(str, raw)) + f",1,{int(t.back)}" for (raw, _), t in zip(taken, cc.taken,
+                                                                              strict=True)]
+    r = client.post("/api/instruments/mine/checks",
+                    files={"file": ("check.csv", "\n".join(lines).encode())})
+    assert r.status_code == 201, r.text
+    d = r.json()
+    assert d["check"]["level"] == "pass" and d["result_id"] == stored.id
+    assert d["check"]["shots"] == 8
+    with server.app.state.workbench.store() as st:
+        kept = st.checks(instrument="mine")
+    assert [c.id for c in kept] == [d["check_id"]]
+    assert [tuple(x) for x in kept[0].shots.shots.raw.tolist()] == cc.raws
+    # a file that names no leg column is refused with its line and field
+    bad = client.post("/api/instruments/mine/checks",
+                      files={"file": ("bad.csv", b"gx,gy,gz,mx,my,mz,back\n1,2,3,4,5,6,0\n")})
+    assert bad.status_code == 422 and "leg" in bad.text
+
+
+def test_a_check_needs_a_calibration(server: WorkbenchServer, client: httpx.Client) -> None:
+    with server.app.state.workbench.store() as st:
+        inst_id = st.add_instrument("bare", family="x310").id
+    with ExitStack() as stack:
+        sim, _ = connect_checking(client, server, "x310", Caver(43), stack, inst_id)
+        r = client.post("/api/device/check", json={})
+        assert r.status_code == 409 and "calibrate it first" in r.text
+        bad = client.post("/api/device/check", json={"protocol": "F0"})
+        assert bad.status_code == 422
+        assert not sim.calibration_mode
