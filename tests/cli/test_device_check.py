@@ -36,7 +36,7 @@ def test_device_check_on_each_family(family: str, tmp_path: Path,
     assert d["stop_reason"] == "done" and d["shots"] == d["total"] == 8
     assert d["mode_off"] is True and not sim.calibration_mode
     assert d["result_id"] == stored.id and d["check"]["level"] == "pass", d["check"]
-    assert [tuple(s["raw"]) for s in d["shot_list"]] == cc.raws
+    assert [tuple(s["raw"]) for s in d["shot_list"]] == cc.raws[:8]
     with Store(db) as st:
         kept = st.checks(instrument="mine")
     assert [c.id for c in kept] == [d["check_id"]] and kept[0].level == "pass"

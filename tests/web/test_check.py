@@ -69,7 +69,7 @@ def test_a_check_through_the_api(family: str, server: WorkbenchServer,
         assert d["stop_reason"] == "done" and d["mode_off"] is True
         assert not sim.calibration_mode
         assert d["check"]["level"] == "pass" and d["result_id"] == stored.id
-        assert [tuple(s["raw"]) for s in d["shot_list"]] == cc.raws
+        assert [tuple(s["raw"]) for s in d["shot_list"]] == cc.raws[:8]
         evs = client.get("/api/device/events", params={"after": first, "wait": 0}).text
         assert evs.count("event: check\n") == 9 and "event: check-done" in evs
     h = client.get("/api/instruments/mine/history")

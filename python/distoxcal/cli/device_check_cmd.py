@@ -154,7 +154,7 @@ def run_check(args: argparse.Namespace) -> int:
     elif args.json:
         print_json(summary.to_dict())
     elif cs.check is not None:
-        print("\n".join(cs.check.text()))
+        print(cs.check.text())
         print(f"check {summary.check_id} stored for {summary.instrument}: "
               f"`distoxcal instrument history {summary.instrument}` shows it")
     return code

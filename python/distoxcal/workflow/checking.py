@@ -216,8 +216,8 @@ def judge_and_store(st: Store, instrument: str, checks: RawChecks, *, origin: st
                           "check by; compute it in distoxcal first)")
     notes = []
     if len(stored.results) > 1:
-        notes.append("judged with the first sensor set's calibration; the raw shots of both "
-                     "are stored")
+        notes.append("judged with the first sensor set's calibration and readings (the "
+                     "store keeps a check's first sensor set)")
     basis = check_basis(stored.results[0], shots)
     check = judge_check(checks, basis, pointing_deg=pointing_deg, alpha=alpha)
     check_id = int(store_check(st, instrument, check, checks, int(stored.id), origin).id)

@@ -141,7 +141,7 @@ function mount() {
       const r = await api("POST", `/api/instruments/${encodeURIComponent(picked())}/checks`, fd);
       panel.querySelector("#check-file-result").innerHTML = verdictHtml(r.check, "check-file")
         + `<p class="muted">Check ${r.check_id} kept for ${esc(r.instrument)}, against result ${r.result_id} (${esc(r.calibration || "")}).</p>`;
-      await history();
+      await history().catch((err) => { panel.querySelector("#check-history-text").textContent = err instanceof ApiError ? err.text() : String(err); });
     })();
   };
 }
