@@ -12,7 +12,6 @@ from pathlib import Path
 from typing import Any
 
 import httpx
-import numpy as np
 import pytest
 
 from distoxcal.check_protocol import protocol
@@ -43,10 +42,8 @@ def test_calibrate_write_check_change_check_recalibrate_check(
     def calibrate(name: str, change: Any) -> None:
         nonlocal image
         rows = [caver.take() for _ in range(56)]
-        if change is not None:  # the changed instrument reads its field so
-            rows = [(tuple(int(v) for v in np.rint(change.apply(np.asarray(r, float)))), None)
-                    for r, _ in rows]
-        sim = SimulatedInstrument("x310", shots=rows, retransmit=0.05, image=image)
+        sim = SimulatedInstrument("x310", shots=rows, retransmit=0.05, image=image,
+                                  change=change)
         with PtyServer(sim) as pty:
             link = ["--port", pty.path, "--family", "x310", *FAST]
             _run(capsys, ["device", "download", *link, "--calib", name, "--count", "56",
@@ -55,9 +52,10 @@ def test_calibrate_write_check_change_check_recalibrate_check(
             _run(capsys, ["device", "write-coeff", name, *link, "--yes", "--json", *db])
         image = sim.image
 
-    def check(cc: CheckCaver, code: int = 0) -> dict[str, Any]:
+    def check(cc: CheckCaver, code: int = 0, change: Any = None) -> dict[str, Any]:
         sim = SimulatedInstrument("x310", shots=cc, shot_interval=0.02, retransmit=0.05,
                                   image=image)
+        sim.apply_change(change)  # the simulator's own: its readings from now on carry it
         with PtyServer(sim) as pty:
             d = _run(capsys, ["device", "check", "--port", pty.path, "--family", "x310", *FAST,
                               "--instrument", "mine", "--json", *db], code)
@@ -69,12 +67,12 @@ def test_calibrate_write_check_change_check_recalibrate_check(
     assert first["check"]["level"] == "pass", first["check"]
     # a new battery: the magnetometer's readings shift along Y, 2 deg over the sphere
     battery = change_for_size("hard-iron", 2.0, caver.truth, axis=(0.0, 1.0, 0.0))
-    failed = check(CheckCaver(caver, steps, seed=2, change=battery), code=4)
+    failed = check(CheckCaver(caver, steps, seed=2), code=4, change=battery)
     assert failed["check"]["level"] == "fail", failed["check"]
     assert failed["check"]["sensor"] == "magnetometer", failed["check"]
     assert failed["result_id"] == first["result_id"]
     calibrate("after", battery)
-    last = check(CheckCaver(caver, steps, seed=3, change=battery))
+    last = check(CheckCaver(caver, steps, seed=3), change=battery)
     assert last["check"]["level"] == "pass", last["check"]
     assert last["result_id"] != first["result_id"]  # judged under the new calibration in force
     # the timeline: the same object through the command line and the web API

@@ -30,12 +30,12 @@ def calibrated(st: Store, family: str, caver: Caver, name: str = "mine") -> Any:
 
 
 def checking_instrument(family: str, caver: Caver, spec: str = "fore-back", *,
-                        interval: float | None = 0.02, seed: int = 3, change: Any = None
+                        interval: float | None = 0.02, seed: int = 3
                         ) -> tuple[SimulatedInstrument, CheckCaver]:
     """A simulated instrument of ``family`` whose shots are the check protocol's, taken by
     ``caver`` (same truth as its calibration): a new shot every ``interval`` seconds in
     calibration mode (None: on a remote trigger only)."""
-    cc = CheckCaver(caver, protocol(spec).steps, seed=seed, change=change)
+    cc = CheckCaver(caver, protocol(spec).steps, seed=seed)
     sim = SimulatedInstrument(family, shots=cc, shot_interval=interval or 3600.0,
                               retransmit=0.05)
     return sim, cc

@@ -7,7 +7,8 @@ direction a cave leg has (any heading, clino within +-40 degrees), each forward 
 each back shot along its reverse, at the roll the step names (a quarter turn within +-10
 degrees; any roll where the step names none), with the caver's pointing scatter. It is a shot
 source of :class:`~distoxcal.device.sim.SimulatedInstrument` and runs through the protocol once
-per check, then again (a caver checking the next day).
+per check, then again (a caver checking the next day); a changed instrument is the simulator's
+(:meth:`~distoxcal.device.sim.SimulatedInstrument.apply_change`).
 
 >>> from distoxcal.device.sim.caver import Caver
 >>> from types import SimpleNamespace as S
@@ -57,24 +58,18 @@ class CheckCaver:
         Pointing scatter of the check's shots in degrees (default: the caver's).
     seed : int
         Seed of the legs' directions and the pointing.
-    change : RawChange, optional
-        A change of the instrument since its calibration
-        (:func:`distoxcal.sim_change.change_for_size`): its raw readings carry it. Set it
-        between two checks (a battery changed) as :attr:`change`.
 
     """
 
     def __init__(self, caver: Caver, steps: Sequence[Any], *, point: float | None = None,
-                 seed: int = 0, change: Any = None) -> None:
+                 seed: int = 0) -> None:
         self.caver = caver
-        self.change = change
         self.steps = list(steps)
         self.point = caver.point if point is None else float(point)
         self.rng = np.random.default_rng(seed)
         self.taken: list[CheckTaken] = []
         self.raws: list[tuple[int, ...]] = []
-        """The raw counts of every shot taken (the first sensor set), as the instrument read
-        them."""
+        """The raw counts of every shot taken (the first sensor set)."""
         self._legs: dict[str, tuple[float, float]] = {}
 
     def _leg(self, name: str) -> tuple[float, float]:
@@ -96,19 +91,12 @@ class CheckCaver:
         roll = (float(self.rng.uniform(0, 360)) if step.roll_deg is None
                 else float(step.roll_deg) + float(self.rng.uniform(-10, 10)))
         c = self.caver
-        raw = self._changed(c._raw(c.truth, az, cl, roll, None, 0.0))
-        raw2 = None if c.second is None else self._changed(
-            c._raw(c.second, az, cl, roll, None, 0.0))
+        raw = c._raw(c.truth, az, cl, roll, None, 0.0)
+        raw2 = None if c.second is None else c._raw(c.second, az, cl, roll, None, 0.0)
         self.taken.append(CheckTaken(str(step.leg), bool(step.back), az % 360.0, cl,
                                      roll % 360.0))
         self.raws.append(raw)
         return raw, raw2
-
-    def _changed(self, raw: tuple[int, ...]) -> tuple[int, ...]:
-        if self.change is None:
-            return raw
-        out = np.clip(np.rint(self.change.apply(np.asarray(raw, dtype=float))), -32768, 32767)
-        return tuple(int(v) for v in out)
 
     def __iter__(self) -> Iterator[tuple[tuple[int, ...], tuple[int, ...] | None]]:
         """Shots, one each time the instrument takes one."""
