@@ -48,6 +48,7 @@ def connect_checking(client: httpx.Client, server: WorkbenchServer, family: str,
                                                      "instrument_id": inst_id})
         sim = server.app.state.workbench.device.session.simulator
         sim._source = rows(cc)  # the workbench's simulator, played by the caver
+        sim.retransmit = 0.05  # the instruments' 5 s, shortened
     assert r.status_code == 200, r.text
     return sim, cc
 

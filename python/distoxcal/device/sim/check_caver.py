@@ -21,6 +21,7 @@ per check, then again (a caver checking the next day); a changed instrument is t
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -28,6 +29,8 @@ from typing import Any
 import numpy as np
 
 from distoxcal.device.sim.caver import Caver
+from distoxcal.simulate import Truth
+from distoxcal.standard import sensor_frame
 
 __all__ = ["CheckCaver", "CheckTaken"]
 
@@ -91,12 +94,24 @@ class CheckCaver:
         roll = (float(self.rng.uniform(0, 360)) if step.roll_deg is None
                 else float(step.roll_deg) + float(self.rng.uniform(-10, 10)))
         c = self.caver
-        raw = c._raw(c.truth, az, cl, roll, None, 0.0)
-        raw2 = None if c.second is None else c._raw(c.second, az, cl, roll, None, 0.0)
+        raw = self._raw(c.truth, az, cl, roll)
+        raw2 = None if c.second is None else self._raw(c.second, az, cl, roll)
         self.taken.append(CheckTaken(str(step.leg), bool(step.back), az % 360.0, cl,
                                      roll % 360.0))
         self.raws.append(raw)
         return raw, raw2
+
+    def _raw(self, truth: Truth, az: float, cl: float, roll: float) -> tuple[int, ...]:
+        """The raw counts of a shot at this true azimuth, clino and roll, with the caver's
+        sensor noise drawn from this check's own generator (the caver's, shared with its
+        calibration shots, is left as it was)."""
+        g, m = sensor_frame(np.radians([az]), np.radians([cl]), np.radians([roll]),
+                            math.radians(truth.dip))
+        raw = truth.raw(g, m)
+        c = self.caver
+        raw[:, :3] += self.rng.normal(0, c.sigma_g, 3) if c.sigma_g else 0.0
+        raw[:, 3:] += self.rng.normal(0, c.sigma_m, 3) if c.sigma_m else 0.0
+        return tuple(int(v) for v in np.clip(np.rint(raw[0]), -32768, 32767))
 
     def __iter__(self) -> Iterator[tuple[tuple[int, ...], tuple[int, ...] | None]]:
         """Shots, one each time the instrument takes one."""

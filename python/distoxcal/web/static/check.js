@@ -53,8 +53,8 @@ export function drawHistory(el, h) {
   const Plotly = window.Plotly;
   const events = h.events || [];
   const checks = events.filter((e) => e.kind === "check");
-  const fig = (e, k) => (e.figures || (e.check && e.check.figures) || {})[k];
-  const when = (e) => e.at || e.taken_at || e.when;
+  const fig = (e, k) => e[k] ?? null;
+  const when = (e) => e.at;
   const colour = { pass: "#1a7f37", doubtful: "#b26a00", fail: "#c62828" };
   const traces = [
     { x: checks.map(when), y: checks.map((e) => fig(e, "limit_deg")), mode: "lines", line: { width: 0, shape: "hv" }, name: "fail limit", hoverinfo: "skip", showlegend: false },
@@ -70,7 +70,7 @@ export function drawHistory(el, h) {
     traces.push({ x: m.flatMap((e) => [when(e), when(e), null]), y: m.flatMap(() => [0, top, null]), mode: "lines", name: kind === "write" ? "writes" : "calibrations",
       line: { color: kind === "write" ? "#1f4e9c" : "#888", dash: kind === "write" ? "solid" : "dash", width: 1.5 }, hoverinfo: "skip" });
   }
-  Plotly.react(el, traces, { title: { text: `${esc(h.instrument || h.name || "")}: checks, deg` }, yaxis: { range: [0, top], title: { text: "score (deg)" } },
+  Plotly.react(el, traces, { title: { text: `${esc((h.instrument && h.instrument.name) || "")}: checks` }, yaxis: { range: [0, top], title: { text: "score (deg)" } },
     margin: { l: 50, r: 10, t: 40, b: 60 }, legend: { orientation: "h", y: -0.25 } }, { displayModeBar: false, responsive: true });
 }
 
@@ -89,7 +89,8 @@ function mount() {
     if (!name) return;
     const h = await get(`/api/instruments/${encodeURIComponent(name)}/history`);
     drawHistory("check-history", h);
-    panel.querySelector("#check-history-text").textContent = h.changed ? (h.changed.text || h.changed.advice || "") : "";
+    const c = h.changed;
+    panel.querySelector("#check-history-text").innerHTML = c ? `<span class="error" id="check-changed">Changed since its calibration ${esc(c.calibration)}: ${c.failed} of the last ${c.of} checks failed${c.sensor ? `, likely the ${esc(c.sensor)}` : ""}. ${esc(c.advice)}</span>` : "";
   };
   const show = (u) => {
     panel.querySelector("#check-next").innerHTML = u.next ? `<b>Next (${u.next.number} of ${u.total}):</b> ${esc(u.next.words)}` : `All ${u.total} shots taken.`;

@@ -50,7 +50,7 @@ export async function home() {
   </div>
   <section class="panel" id="calibrations"><h2>Calibrations</h2>
     ${cals.calibrations.length ? `<div class="scroll"><table><tr><th>instrument</th><th>name</th><th>date</th><th class="num">shots</th><th class="num">deleted</th><th>algorithm</th><th class="num">average error</th><th>verdict</th><th class="num">results</th><th>export</th><th></th></tr>
-    ${cals.calibrations.map((c) => `<tr data-id="${c.id}"><td>${esc(c.instrument)}</td><td><a href="#/calibration/${c.id}">${esc(c.name)}</a></td>
+    ${cals.calibrations.map((c) => `<tr data-id="${c.id}"><td>${esc(c.instrument)}</td><td><a href="#/calibration/${c.id}">${esc(c.name)}</a>${c.failed_by_checks ? ` <span class="pill verdict-bad" data-k="failed-checks" title="written to the instrument, then failed by its checks: recalibrate">failed its checks</span>` : c.written ? ` <span class="muted small" data-k="written">written</span>` : ""}</td>
       <td class="date">${esc(c.date)}</td><td class="num">${c.shots}</td><td class="num">${c.deleted}</td><td>${esc(c.algorithm)}</td>
       <td class="num">${c.latest_result ? fmt(c.latest_result.delta_deg, 3, "°") : "–"}</td>${verdictCell(c.latest_result)}<td class="num">${c.latest_result ? "✓" : ""}</td>
       <td><div class="row nowrap"><select class="fmt" aria-label="format">${exportFormats.map((v) => `<option>${v}</option>`).join("")}</select><button data-act="export">Export</button></div></td>
