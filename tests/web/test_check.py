@@ -114,3 +114,33 @@ def test_a_check_needs_a_calibration(server: WorkbenchServer, client: httpx.Clie
         bad = client.post("/api/device/check", json={"protocol": "F0"})
         assert bad.status_code == 422
         assert not sim.calibration_mode
+
+
+def test_retake_and_stop_through_the_api(server: WorkbenchServer, client: httpx.Client) -> None:
+    caver = Caver(44)
+    with server.app.state.workbench.store() as st:
+        calibrated(st, "x310", caver)
+        inst_id = st.instrument("mine").id
+    sim, cc = checking_instrument("x310", caver, interval=0.25)
+    with PtyServer(sim) as pty:
+        r = client.post("/api/device/connect", json={"family": "x310", "transport": "serial",
+                                                     "port": pty.path,
+                                                     "instrument_id": inst_id})
+        assert r.status_code == 200, r.text
+        assert client.post("/api/device/check/stop").status_code == 409  # none running
+        assert client.post("/api/device/check", json={"protocol": "F4"}).status_code == 202
+        end = time.monotonic() + 10
+        while (client.get("/api/device/check").json()["update"] or {}).get("n_shots") != 2:
+            assert time.monotonic() < end
+            time.sleep(0.02)
+        assert client.post("/api/device/check/retake").json() == {"queued": "retake"}
+        while (client.get("/api/device/check").json()["update"] or {}).get("event") != "retake":
+            assert time.monotonic() < end
+            time.sleep(0.02)
+        assert client.post("/api/device/check/stop").json() == {"queued": "stop"}
+        d = _wait_done(client)
+    # the second shot dropped; stopped before the fourth: the shots taken are judged and kept
+    assert d["stop_reason"] == "user" and d["mode_off"] is True and not sim.calibration_mode
+    kept = [tuple(s["raw"]) for s in d["shot_list"]]
+    assert 1 <= len(kept) < 4 and kept[0] == cc.raws[0] and cc.raws[1] not in kept
+    assert d["check"] is not None and d["check"]["shots"] == len(kept)
