@@ -10,7 +10,9 @@ The commands run as an installed package does: with its modules' bytecode cached
 it at install; here into a temporary ``PYTHONPYCACHEPREFIX``, written by the warm-up run, even
 where ``PYTHONDONTWRITEBYTECODE`` is set), and with no BLAS thread variable set (the command's
 own choice, :func:`distoxcal.cli.main.one_blas_thread`, against numpy's default). One more row
-runs the calibrate command with no bytecode cache, as from a source tree that cannot write one.
+runs the calibrate command with no bytecode cache, as from a source tree that cannot write one,
+and one numpy's import with one BLAS thread, as the command line has it: what distoxcal itself
+adds to numpy's import.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ FILE = "tests/data/real/distox2-a.csv"
 LINEAR = [str(BIN / "distoxcal"), "calibrate", FILE, "--algorithm", "linear", "--no-crossval"]
 CASES = {
     "python -c 'import numpy'": [sys.executable, "-c", "import numpy"],
+    "python -c 'import numpy', one BLAS thread": [sys.executable, "-c", "import numpy"],
     "python -c 'import distoxcal'": [sys.executable, "-c", "import distoxcal"],
     "calibrate FILE --algorithm linear --no-crossval": LINEAR,
     "calibrate FILE (defaults: auto, cross-validation)": [
@@ -47,6 +50,7 @@ def environments(cache: str) -> dict[str, dict[str, str]]:
              if k not in BLAS and k not in ("PYTHONDONTWRITEBYTECODE", "PYTHONPYCACHEPREFIX")}
     cached = {**clean, "PYTHONPYCACHEPREFIX": cache}
     return {name: {**clean, "PYTHONDONTWRITEBYTECODE": "1"} if "no bytecode" in name
+            else {**cached, "OPENBLAS_NUM_THREADS": "1"} if "one BLAS thread" in name
             else cached for name in CASES}
 
 
