@@ -62,7 +62,7 @@ def judged():
 
 @pytest.mark.parametrize("name", list(SETS))
 def test_a_battery_along_y_fails_the_first_two_complete_groups(judged, name):
-    held, _, changed, battery = judged[name][0]
+    _, _, changed, battery = judged[name][0]
     assert battery.size_deg == pytest.approx(1.0)
     assert changed.level == "fail", changed.text()
     assert "roll-spread" in changed.codes and changed.sensor == "magnetometer"
