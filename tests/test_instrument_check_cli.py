@@ -94,3 +94,25 @@ def test_help_states_the_test(capsys):
 def test_readme_states_the_test():
     text = " ".join((Path(__file__).parents[1] / "README.md").read_text().split())
     assert "Mahalanobis" in text and "Bonferroni" in text
+
+
+def _history_checks(capsys, db):
+    assert main(["--db", db, "instrument", "history", "dx", "--json"]) == 0
+    return [e for e in json.loads(capsys.readouterr().out)["events"] if e["kind"] == "check"]
+
+
+def test_instrument_stores_the_check_in_its_history(store, capsys):
+    root, db = store
+    capsys.readouterr()
+    before = len(_history_checks(capsys, db))
+    code, out = _run(capsys, "--db", db, "check-raw", str(root / "battery/check.csv"),
+                     "--instrument", "dx", "--no-store", "--json")
+    assert code == 0 and json.loads(out)["stored"] is None
+    code, out = _run(capsys, "--db", db, "check-raw", str(root / "battery/check.csv"),
+                     "--instrument", "dx", "--json")
+    d = json.loads(out)
+    assert code == 0 and d["stored"]["calibration"] == "jan"
+    checks = _history_checks(capsys, db)
+    assert len(checks) == before + 1
+    assert d["ranking"][0]["judgement"]["level"] == "fail"
+    assert "fail" in json.dumps(checks[-1])

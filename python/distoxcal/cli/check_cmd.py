@@ -41,8 +41,11 @@ def register(sub: Any) -> None:
     r.add_argument("--calib", action="append", default=None, metavar="NAME",
                    help="a calibration to judge against (repeat for several)")
     r.add_argument("--instrument", metavar="NAME", default=None,
-                   help="the instrument: its calibration in force where no --calib is given, "
-                        "and whose calibration of that name where two have one")
+                   help="the instrument checked: the check is stored in its history, judged "
+                        "against its calibration in force (the result last written); also "
+                        "whose calibration of a --calib name, where two have one")
+    r.add_argument("--no-store", dest="store", action="store_false",
+                   help="with --instrument, judge only: keep nothing in the store")
     r.add_argument("--pointing", type=float, default=None, metavar="DEG",
                    help="your pointing scatter per axis (default: what the calibration's "
                         "groups showed)")
@@ -154,10 +157,25 @@ def run_check_raw(args: argparse.Namespace) -> int:
             stored = found[0]
             label = f"{st.calibration(stored.calibration_id).name} (in force, result {stored.id})"
             cals[label], own[label] = _stored(st, stored)
-    rep = check_raw(args.file, cals, roll_spread_deg=args.roll_spread, back_deg=args.back,
+    from distoxcal.io.survey import read_raw_checks
+
+    checks = read_raw_checks(args.file)
+    rep = check_raw(checks, cals, roll_spread_deg=args.roll_spread, back_deg=args.back,
                     shots=own, pointing_deg=args.pointing, alpha=args.alpha, protocol=spec)
+    kept = None
+    if args.instrument is not None and args.store:
+        from distoxcal.cli.store_common import open_store
+        from distoxcal.workflow.checking import judge_and_store
+
+        with open_store(args) as st:
+            kept = judge_and_store(st, args.instrument, checks,
+                                     origin=f"file:{os.path.abspath(args.file)}",
+                                     pointing_deg=args.pointing, alpha=args.alpha)
     if args.json:
-        print_json(rep.to_dict())
+        d = rep.to_dict()
+        d["stored"] = None if kept is None else {k: v for k, v in kept.to_dict().items()
+                                                   if k != "check"}
+        print_json(d)
         return 0
     print(f"{args.file}: judged against each calibration, ranked by the RMS of roll spreads and "
           "forward/back angles")
@@ -174,4 +192,10 @@ def run_check_raw(args: argparse.Namespace) -> int:
                   f"spread {leg['spread_rms_deg']:.3f}°, back {b}  {flags}")
         for line in rep.judgements[r["name"]].text().splitlines():
             print("   " + line)
+    if kept is not None:
+        print(f"stored as check {kept.check_id} of {args.instrument}: "
+              f"{kept.check.level.upper()} against result {kept.result_id}"
+              + (f" ({kept.calibration}, in force)" if kept.calibration else " (in force)"))
+        for note in kept.notes:
+            print(f"note: {note}")
     return 0
