@@ -54,16 +54,19 @@ def test_the_check_on_the_instrument_page(page: Any, server: WorkbenchServer,
     # the history: both checks' scores over time, the predicted band behind them, the
     # calibration marked
     page.wait_for_function("() => { const el = document.getElementById('check-history');"
-                           " return el.data && el.data[2].y.length === 2; }")
-    plot = page.evaluate("""() => { const el = document.getElementById('check-history');
-        return el.data.map((t) => ({name: t.name, n: t.y.filter((v) => v !== null).length,
-                                    y: t.y})); }""")
-    names = [t["name"] for t in plot]
-    assert names[:3] == ["fail limit", "predicted .. fail limit", "checks"]
-    assert "calibrations" in names
-    score, predicted, limit = plot[2]["y"], plot[1]["y"], plot[0]["y"]
-    assert all(0 < p < lim for p, lim in zip(predicted, limit, strict=True))
-    assert all(0 < s < lim for s, lim in zip(score, limit, strict=True))
+                           " return el.data && el.data.some((t) => t.name === 'checks'"
+                           " && t.y.length === 2); }")
+    plot = page.evaluate("""() => document.getElementById('check-history').data.map(
+        (t) => ({name: t.name, x: t.x, y: t.y}))""")
+    by = {t["name"]: t for t in plot}
+    assert {"fail limit", "predicted .. fail limit", "checks", "calibrations"} <= set(by)
+    # one calibration in force: one band, from its result to the last check, behind both
+    # checks, each score under its limit (both passed)
+    band_lo, band_hi = by["predicted .. fail limit"], by["fail limit"]
+    assert len(band_lo["x"]) == 3 and band_lo["x"][1:] == by["checks"]["x"]
+    assert band_lo["x"][0] == by["calibrations"]["x"][0]
+    assert all(0 < p < lim for p, lim in zip(band_lo["y"], band_hi["y"], strict=True))
+    assert all(0 < s < lim for s, lim in zip(by["checks"]["y"], band_hi["y"][1:], strict=True))
     for width, height in ((1280, 800), (390, 844)):
         page.set_viewport_size({"width": width, "height": height})
         page.wait_for_timeout(200)

@@ -54,20 +54,31 @@ export function drawHistory(el, h) {
   const events = h.events || [];
   const checks = events.filter((e) => e.kind === "check");
   const fig = (e, k) => e[k] ?? null;
-  const when = (e) => e.at;
   const colour = { pass: "#1a7f37", doubtful: "#b26a00", fail: "#c62828" };
-  const traces = [
-    { x: checks.map(when), y: checks.map((e) => fig(e, "limit_deg")), mode: "lines", line: { width: 0, shape: "hv" }, name: "fail limit", hoverinfo: "skip", showlegend: false },
-    { x: checks.map(when), y: checks.map((e) => fig(e, "predicted_deg")), mode: "lines", fill: "tonexty", fillcolor: "rgba(26,127,55,0.15)", line: { color: "#1a7f37", dash: "dot", shape: "hv" }, name: "predicted .. fail limit" },
-    { x: checks.map(when), y: checks.map((e) => fig(e, "score_deg")), mode: "markers", name: "checks",
-      text: checks.map((e) => e.level), marker: { size: 11, color: checks.map((e) => colour[e.level] || "#555") } },
-  ];
+  // The band of each calibration judged against: from when it came in force (its write, else
+  // its result) to its last check, between the score it predicts and the score that fails.
+  const since = (c) => {
+    const at = events.filter((e) => (e.kind === "write" || e.kind === "result") && e.result_id === c.result_id && e.at <= c.at).map((e) => e.at);
+    return at.length ? at[at.length - 1] : c.at;
+  };
+  const bands = [];
+  checks.forEach((c, i) => {
+    const prev = i ? checks[i - 1] : null;
+    if (!prev || prev.result_id !== c.result_id) bands.push({ x: [since(c)], lo: [fig(c, "predicted_deg")], hi: [fig(c, "limit_deg")] });
+    const b = bands[bands.length - 1];
+    b.x.push(c.at); b.lo.push(fig(c, "predicted_deg")); b.hi.push(fig(c, "limit_deg"));
+  });
+  const traces = bands.flatMap((b, k) => [
+    { x: b.x, y: b.hi, mode: "lines", line: { width: 0, shape: "hv" }, name: "fail limit", hoverinfo: "skip", showlegend: false, legendgroup: "band" },
+    { x: b.x, y: b.lo, mode: "lines", fill: "tonexty", fillcolor: "rgba(26,127,55,0.15)", line: { color: "#1a7f37", dash: "dot", shape: "hv" },
+      name: "predicted .. fail limit", showlegend: k === 0, legendgroup: "band" }]);
+  traces.push({ x: checks.map((e) => e.at), y: checks.map((e) => fig(e, "score_deg")), mode: "markers", name: "checks",
+    text: checks.map((e) => e.level), marker: { size: 11, color: checks.map((e) => colour[e.level] || "#555") } });
   const top = Math.max(1, ...checks.map((e) => Math.max(fig(e, "score_deg") || 0, fig(e, "limit_deg") || 0))) * 1.15;
-  const marks = events.filter((e) => e.kind === "calibration" || e.kind === "result" || e.kind === "write");
   for (const kind of ["result", "write"]) {
-    const m = marks.filter((e) => e.kind === kind || (kind === "result" && e.kind === "calibration"));
+    const m = events.filter((e) => e.kind === kind);
     if (!m.length) continue;
-    traces.push({ x: m.flatMap((e) => [when(e), when(e), null]), y: m.flatMap(() => [0, top, null]), mode: "lines", name: kind === "write" ? "writes" : "calibrations",
+    traces.push({ x: m.flatMap((e) => [e.at, e.at, null]), y: m.flatMap(() => [0, top, null]), mode: "lines", name: kind === "write" ? "writes" : "calibrations",
       line: { color: kind === "write" ? "#1f4e9c" : "#888", dash: kind === "write" ? "solid" : "dash", width: 1.5 }, hoverinfo: "skip" });
   }
   Plotly.react(el, traces, { title: { text: `${esc((h.instrument && h.instrument.name) || "")}: checks` }, yaxis: { range: [0, top], title: { text: "score (deg)" } },
