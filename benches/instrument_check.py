@@ -227,6 +227,18 @@ def readme_table(rows: dict[float, list[dict[str, Any]]]) -> list[str]:
     return lines
 
 
+def machine() -> str:
+    """The processor's name and the cores."""
+    name = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            name = next((ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")),
+                        name)
+    except OSError:
+        pass
+    return f"{name}, {os.cpu_count()} cores, Python {platform.python_version()}"
+
+
 def main() -> None:
     """Run the benchmark and print its tables."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -246,7 +258,7 @@ def main() -> None:
     took, load1 = time.perf_counter() - t0, os.getloadavg()
     print(f"\n8-shot fore-back checks of {len(seeds)} simulated instruments per case (seeds "
           f"{seeds[0]} to {seeds[-1]}), {datetime.datetime.now():%Y-%m-%d %H:%M}; "
-          f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores; load average "
+          f"{machine()}; load average "
           f"{load0[0]:.2f} at the start, {load1[0]:.2f} at the end; {took:.0f} s.\n")
     for sc in SCATTERS:
         print("\n".join(table(rows[sc], sc)) + "\n")
