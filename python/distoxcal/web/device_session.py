@@ -134,6 +134,9 @@ class DeviceManager:
         self.guided: Any = None
         """The guided session's runner, once made (:class:`~distoxcal.web.guided_session.
         GuidedRunner` registers itself): a disconnect pauses it first."""
+        self.checking: Any = None
+        """The instrument check's runner, once made (:class:`~distoxcal.web.check_session.
+        CheckRunner`): a disconnect abandons it first."""
         self._lock = threading.RLock()
         self._events: list[Event] = []
         self._next_event = 1
@@ -166,10 +169,15 @@ class DeviceManager:
 
     # -- connection -----------------------------------------------------------------------------
     def status(self) -> dict[str, Any]:
-        """What the instrument page shows: connected or not, family, link, mode, download."""
+        """What the instrument page shows: connected or not, family, link, mode, download.
+
+        ``last_event`` is read first: the status shows all that its events up to that id told
+        (a download's end too), so that a page can tell an older status from a newer one.
+        """
+        last = self.last_event
         s = self.session
         if s is None:
-            return {"connected": False, "last_event": self.last_event}
+            return {"connected": False, "last_event": last}
         fam = get_family(s.family)
         dl = s.download
         return {
@@ -183,7 +191,7 @@ class DeviceManager:
                 "calibration_id": dl.calibration_id, "name": dl.name,
                 "running": dl.running, "taken": dl.taken, "reason": dl.reason,
                 "error": dl.error, "hint": _download_hint(dl, s.calibration_mode)},
-            "last_event": self.last_event,
+            "last_event": last,
         }
 
     def _open_writes(self, s: DeviceSession) -> list[dict[str, Any]]:
@@ -257,6 +265,8 @@ class DeviceManager:
         shots kept, calibration mode switched off), a write under way finished."""
         if self.guided is not None:
             self.guided.pause()
+        if self.checking is not None:
+            self.checking.pause()
         with self._lock:
             s, self.session = self.session, None
             if s is not None:
