@@ -331,3 +331,38 @@ def test_the_history_of_imported_and_older_stores_reads(tmp_path: Path) -> None:
         assert [e.kind for e in h.events] == ["backup", "firmware", "calibration", "result"]
         assert h.events[0].data["result_id"] == h.events[-1].data["result_id"]
         assert h.in_force is not None and not h.in_force["written"] and h.changed is None
+
+
+def test_real_judgements_stored_make_the_history_say_the_magnetometer(tmp_path: Path,
+                                                                     clock: None) -> None:
+    # A simulated instrument's calibration, written; its check judged (pass), then a battery
+    # (hard iron along Y, 2 degrees over the sphere) and the check judged again: stored as the
+    # CheckResult gives it, the history says changed, naming the magnetometer.
+    from distoxcal.check_basis import check_basis
+    from distoxcal.instrument_check import judge_check
+    from distoxcal.sim_check import simulate_check
+
+    sim = simulate(41, point=0.3)
+    st = Store(tmp_path / "s.sqlite")
+    st.add_instrument("cave", family="ble")
+    st.import_shots(sim.shots, name="sim", instrument="cave")
+    compute(st, "sim", groups="four", algorithm="ml")
+    write_latest(st, "sim", SimulatedInstrument("ble", serial=4321, ble_name="DistoX-4321"))
+    found = calibration_in_force(st, "cave")
+    assert found is not None
+    basis = check_basis(found[0].results[0], found[1])
+    battery = change_for_size("hard-iron", 2.0, sim.truth, axis=(0.0, 1.0, 0.0))
+    levels = []
+    for change in (None, battery):
+        c = simulate_check(sim.truth, rng=7, point=0.3, change=change)
+        res = judge_check(c.checks, basis)
+        levels.append(res.level)
+        store_check(st, "cave", res, c.checks, found[0].id, "simulated")
+    assert levels == ["pass", "fail"]
+    h = instrument_history(st, "cave")
+    assert h.changed is not None and h.changed.sensor == "magnetometer"
+    kept = st.checks(instrument="cave")
+    assert [k.level for k in kept] == levels and all(k.shots is not None for k in kept)
+    score = [e.data["score_deg"] for e in h.events if e.kind == "check"]
+    assert score[1] > score[0] and all(isinstance(s, float) for s in score)
+    st.close()
