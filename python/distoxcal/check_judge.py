@@ -374,15 +374,14 @@ def _field(f: np.ndarray | None, basis: CheckBasis, pi: np.ndarray, n_part: int,
 def _sensor(off: Mapping[str, bool], clino_p: float | None, roll_failed: bool,
             raw: bool) -> str | None:
     """The likely sensor of a failed check: the field names the magnetometer (|M|) or the
-    accelerometer (|G|, or the dip with the clino off); else the clino tells the laser (or the
-    accelerometer) from the magnetometer, which moves only the azimuth."""
+    accelerometer (|G|, or the dip alone: the accelerometer turned against the magnetometer,
+    whose own changes move |M| too); else the clino tells the laser from the magnetometer,
+    which moves only the azimuth."""
     clino_off = clino_p is not None and clino_p < SENSOR_P
     if off["m"]:
         return "magnetometer"
-    if off["g"] or (off["dip"] and clino_off):
+    if off["g"] or off["dip"]:
         return "accelerometer"
-    if off["dip"]:
-        return "magnetometer"
     if not roll_failed or clino_off:
         return "laser" if raw else None
     return "magnetometer"

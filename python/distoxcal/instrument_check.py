@@ -27,9 +27,9 @@ spread from roll to roll within a leg is the sensors' alone (the site's field do
 with the instrument): the sum of its squares over the calibration's per-shot spread is an F
 test, the third fail test, part of ``roll-spread``. A shift of its median is a new site, iron
 nearby, or a sensor: alone it is ``field-anomaly``, ``doubtful``; beside a failing test it
-explains it. The likely sensor follows: |M| names the magnetometer, |G| the accelerometer, the
-dip with the clino the accelerometer; directions off in azimuth only the magnetometer, off in
-clino with the field intact the laser.
+explains it. The likely sensor follows: |M| names the magnetometer, |G| or the dip alone the
+accelerometer (turned against the magnetometer); with the field intact, directions off in
+azimuth only the magnetometer, off in clino the laser.
 """
 
 from __future__ import annotations
