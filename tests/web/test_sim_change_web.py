@@ -3,11 +3,16 @@ change reaches the simulator, and a bad one is refused naming its field."""
 
 from __future__ import annotations
 
+from typing import Any
+
 import httpx
+import pytest
 
 from distoxcal.device.sim import simulated_truth
 from distoxcal.sim_change import parse_change, realise
 from distoxcal.web import WorkbenchServer
+
+from .conftest import go
 
 
 def test_connect_a_changed_simulated_instrument(client: httpx.Client,
@@ -24,3 +29,23 @@ def test_connect_a_changed_simulated_instrument(client: httpx.Client,
     want = realise(parse_change("knock:0.5"), simulated_truth(4), rng=4)
     assert sim.change.to_dict() == want.to_dict() and sim.change_from == 0
     assert client.post("/api/device/disconnect").json() == {"connected": False}
+
+
+def test_the_instrument_page_connects_a_changed_simulator(page: Any,
+                                                          server: WorkbenchServer) -> None:
+    go(page, server, "/instrument")
+    page.select_option("#connect-form [name=family]", "x310")
+    page.select_option("#connect-form [name=transport]", "serial")
+    assert not page.is_visible("#connect-form [name=change]")  # the simulator's only
+    page.select_option("#connect-form [name=transport]", "simulated")
+    page.fill("#connect-form [name=change]", "battery:1")
+    page.click("#connect-button")
+    # refused next to its field, nothing connected
+    page.wait_for_selector("#connect-form .field-error")
+    assert "hard-iron" in page.text_content("#connect-form .field-error")
+    assert page.locator("#connected").count() == 0
+    page.fill("#connect-form [name=change]", "hard-iron:1")
+    page.click("#connect-button")
+    page.wait_for_selector("#connected")
+    sim = server.app.state.workbench.device.session.simulator
+    assert sim.change.kind == "hard-iron" and sim.change.size_deg == pytest.approx(1.0)
