@@ -251,7 +251,9 @@ def test_device_simulate_takes_the_change(capsys: pytest.CaptureFixture[str]) ->
     assert main(["device", "simulate", "--family", "x310", "--seed", "2", "--change",
                  "soft-iron:0.5", "--for", "0.05"]) == 0
     err = capsys.readouterr().err
-    want = realise(Change("soft-iron", 0.5), simulate(2).truth, rng=2)
+    # the seed's instrument and change, as simulate --seed 2 --change soft-iron:0.5 has them
+    want = simulate(2, change="soft-iron:0.5").change
+    assert want is not None
     assert (f"changed from shot 1 on: soft-iron, 0.5° RMS ({want.amount:.4g} fraction along "
             f"{', '.join(f'{v:.3f}' for v in want.axis)})") in err
     assert main(["device", "simulate", "--family", "x310", "--shots", "x.csv", "--change",

@@ -6,6 +6,7 @@ from __future__ import annotations
 from typing import Any
 
 import httpx
+import numpy as np
 import pytest
 
 from distoxcal.device.sim import simulated_truth
@@ -26,7 +27,8 @@ def test_connect_a_changed_simulated_instrument(client: httpx.Client,
     assert r.status_code == 200, r.text
     sim = server.app.state.workbench.device.session.simulator
     # the seed's instrument, knocked as the command line's simulator would be
-    want = realise(parse_change("knock:0.5"), simulated_truth(4), rng=4)
+    want = realise(parse_change("knock:0.5"), simulated_truth(4),
+                   rng=np.random.default_rng([4, 25]))
     assert sim.change.to_dict() == want.to_dict() and sim.change_from == 0
     assert client.post("/api/device/disconnect").json() == {"connected": False}
 

@@ -111,7 +111,8 @@ class SimulatedInstrument:
     change_after : int
         Shots it takes unchanged before the change (0: every shot carries it).
     change_seed : int
-        Seed of a change's axis when the change names none.
+        Seed of a change's axis when the change names none (drawn as
+        :func:`distoxcal.simulate.simulate` draws it for that seed).
 
     """
 
@@ -204,7 +205,8 @@ class SimulatedInstrument:
         self.set_image(image)
         self._set_mode(calibration_mode)
         if change is not None:
-            self.apply_change(change, rng=change_seed)
+            # the stream simulate() draws a change from: the same seed, the same change
+            self.apply_change(change, rng=np.random.default_rng([change_seed, 25]))
             self.change_from = change_after
         if shot_interval is None:
             for row in self._source:
