@@ -180,7 +180,8 @@ def test_the_history_says_changed_and_names_the_sensor(tmp_path: Path, clock: No
             c = h.changed
             assert c is not None and c.sensor == "magnetometer" and c.reasons == ("roll-spread",)
             assert "Recalibrate" in c.advice and "magnetometer" in c.advice
-            assert "CHANGED: cave changed since calibration jan" in h.text()
+            assert ("CHANGED since calibration jan: 1 of the last 2 checks failed, likely the "
+                    "magnetometer. Recalibrate cave") in h.text()
             d = h.to_dict()["changed"]
             assert d["rule"] == "the last check failed, or two of the last three did"
             marks = calibration_marks(st)

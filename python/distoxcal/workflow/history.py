@@ -137,14 +137,24 @@ class Changed:
     failed: int
     sensor: str | None
     reasons: tuple[str, ...]
+    cause: str
+    """What the likely sensor usually means, in a caver's words."""
     advice: str
+    """What to do: recalibrate, and why."""
+
+    def text(self) -> str:
+        """The whole of it in a sentence or two."""
+        sensor = f", likely the {self.sensor}" if self.sensor else ""
+        return (f"Changed since calibration {self.calibration}: {self.failed} of the last "
+                f"{len(self.checks)} checks failed{sensor}. {self.advice}")
 
     def to_dict(self) -> dict[str, Any]:
-        """A JSON-ready dict."""
+        """A JSON-ready dict (``text``: :meth:`text`)."""
         return {"result_id": self.result_id, "calibration": self.calibration,
                 "since": self.since, "checks": list(self.checks), "failed": self.failed,
                 "of": len(self.checks), "sensor": self.sensor, "reasons": list(self.reasons),
-                "rule": CHANGED_RULE, "advice": self.advice}
+                "rule": CHANGED_RULE, "cause": self.cause, "advice": self.advice,
+                "text": self.text()}
 
 
 def _failing(checks: Sequence[StoredCheck]) -> bool:
@@ -173,11 +183,10 @@ def _changed(checks: Sequence[StoredCheck], result: StoredResult, calibration: s
                   None)
     reasons = tuple(dict.fromkeys(code for c in failed for code in _reason_codes(c)))
     cause = SENSOR_WORDS.get(sensor or "", "a cause the checks cannot name")
-    advice = (f"{instrument} changed since calibration {calibration} ({len(failed)} of the "
-              f"last {len(last)} checks failed); likely {cause}. Recalibrate it before "
-              "surveying, and write the new calibration.")
+    advice = (f"Recalibrate {instrument} before surveying, and write the new calibration "
+              f"(the likely cause: {cause}).")
     return Changed(result.id, calibration, since, tuple(c.id for c in last), len(failed),
-                   sensor, reasons, advice)
+                   sensor, reasons, cause, advice)
 
 
 @dataclass(frozen=True)
@@ -277,7 +286,7 @@ class History:
                    "the latest result: none was written through distoxcal")
             lines.append(f"in force: result {f['result_id']} of {f['calibration']} ({how})")
         if self.changed is not None:
-            lines.append(f"CHANGED: {self.changed.advice}")
+            lines.append("CHANGED" + self.changed.text()[len("Changed"):])
         elif self.in_force is not None:
             lines.append("no check says it changed since (it changed when " + CHANGED_RULE + ")")
         return "\n".join(lines)
