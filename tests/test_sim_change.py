@@ -190,6 +190,14 @@ def test_simulate_takes_check_shots_after_the_change(tmp_path: Path) -> None:
         assert abs((s["roll"] - roll + 180) % 360 - 180) <= 15.0
 
 
+def test_the_check_is_miswired_as_the_calibration() -> None:
+    plain = simulate(9, check_protocol="F2")
+    flipped = simulate(9, check_protocol="F2", flip=("mx",), swap=("gy", "gz"))
+    a, b = plain.check.checks.shots.raw, flipped.check.checks.shots.raw  # type: ignore[union-attr]
+    assert np.array_equal(b[:, 3], -a[:, 3]) and np.array_equal(b[:, [1, 2]], a[:, [2, 1]])
+    assert plain.change is None and "change" not in plain.truth_dict()
+
+
 def test_simulate_command_writes_the_check(tmp_path: Path,
                                            capsys: pytest.CaptureFixture[str]) -> None:
     from distoxcal.cli.main import main

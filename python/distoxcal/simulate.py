@@ -209,8 +209,8 @@ def simulate(
     check_protocol : str or CheckProtocol, optional
         Take check shots after the calibration following this protocol
         (:func:`~distoxcal.check_protocol.protocol`); the default ``fore-back`` when only
-        ``change`` or ``check_point`` asks for a check. The check is in the site's true field
-        and miswired as the calibration is.
+        ``change`` or ``check_point`` asks for a check. The check is in the site's true field,
+        miswired as the calibration is, and of the first sensor set (a raw check holds one).
     check_point : float, optional
         Pointing scatter of the check shots (default ``point``).
 
