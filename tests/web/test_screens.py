@@ -56,6 +56,22 @@ LAYOUT = """() => {
         bad.push(`${name(el)} (${box(r)}) outside ${name(panel)} (${box(p)})`);
     }
   }
+  // a box with nothing in it, taller than a line or two, is space the page wastes (a plot not
+  // drawn yet, say)
+  for (const el of document.querySelectorAll('main .panel div')) {
+    const h = el.getBoundingClientRect().height;
+    if (h > 100 && !el.children.length && !el.textContent.trim())
+      bad.push(`${name(el)} is ${Math.round(h)} px tall and empty`);
+  }
+  // no two words of a plot (its titles and notes) over each other
+  for (const plot of document.querySelectorAll('main .js-plotly-plot')) {
+    const words = [...plot.querySelectorAll('.gtitle, .g-xtitle, .g-ytitle, .annotation-text')]
+      .map((e) => [e.textContent, e.getBoundingClientRect()]).filter(([t, r]) => t && r.width);
+    words.forEach(([t, a], i) => words.slice(i + 1).forEach(([u, b]) => {
+      if (a.left < b.right - 1 && b.left < a.right - 1 && a.top < b.bottom - 1
+          && b.top < a.bottom - 1) bad.push(`in ${name(plot)}: '${t}' over '${u}'`);
+    }));
+  }
   const header = document.querySelector('header').getBoundingClientRect().height;
   return { bad: bad.slice(0, 8), header };
 }"""

@@ -18,7 +18,7 @@ const PANEL = `<section class="panel" id="guided"><h2>Guided calibration</h2>
     <button type="button" id="guided-write">Write…</button></form>
   <p id="guided-next" class="next"></p><p id="guided-missing" class="muted"></p><p id="guided-stop-rule" class="muted"></p>
   <div id="guided-problems"></div>
-  <div class="grid"><div id="guided-sphere" style="height:320px"></div><div id="guided-dial" style="height:320px"></div>
+  <div class="grid" id="guided-plots" hidden><div id="guided-sphere" style="height:320px"></div><div id="guided-dial" style="height:320px"></div>
   <div id="guided-curve" style="height:320px"></div></div><div id="guided-result"></div><div id="guided-groups"></div></section>`;
 
 function unit(heading, clino) {
@@ -44,6 +44,7 @@ const RINGS = (() => {
 
 function draw(u) {
   const Plotly = window.Plotly;
+  document.getElementById("guided-plots").hidden = false; // shown from the first update on
   const counts = u.slots.map((row) => row.filter((s) => s.length).length);
   const pts = u.directions.map((d) => unit(d.heading, d.clino));
   const shots = u.placements.filter((p) => !p.held_out).map((p) => unit(p.heading, p.clino));

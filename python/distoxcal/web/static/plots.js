@@ -147,7 +147,7 @@ export function coverageDiscs(el, cov, kind = "raw") {
     xaxis2: xaxis("y2", [0.53, 1]), yaxis2: yaxis(),
     shapes: [circle("x", "y"), circle("x2", "y2")],
     annotations: [...[["upper hemisphere", 0.235], ["lower hemisphere", 0.765]].map(([t, x]) => ({
-      text: t, x, y: 1.0, yanchor: "bottom", xref: "paper", yref: "paper", showarrow: false, font: { size: 12 } })), ...marks],
+      text: t, x, xanchor: "center", y: 1.0, yanchor: "bottom", xref: "paper", yref: "paper", showarrow: false, font: { size: 12 } })), ...marks],
   };
   return Plotly.react(el, traces, layout, CONFIG);
 }
