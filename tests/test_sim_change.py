@@ -190,6 +190,14 @@ def test_simulate_takes_check_shots_after_the_change(tmp_path: Path) -> None:
         assert abs((s["roll"] - roll + 180) % 360 - 180) <= 15.0
 
 
+def test_the_check_is_miswired_as_the_calibration() -> None:
+    plain = simulate(9, check_protocol="F2")
+    flipped = simulate(9, check_protocol="F2", flip=("mx",), swap=("gy", "gz"))
+    a, b = plain.check.checks.shots.raw, flipped.check.checks.shots.raw  # type: ignore[union-attr]
+    assert np.array_equal(b[:, 3], -a[:, 3]) and np.array_equal(b[:, [1, 2]], a[:, [2, 1]])
+    assert plain.change is None and "change" not in plain.truth_dict()
+
+
 def test_simulate_command_writes_the_check(tmp_path: Path,
                                            capsys: pytest.CaptureFixture[str]) -> None:
     from distoxcal.cli.main import main
@@ -251,7 +259,9 @@ def test_device_simulate_takes_the_change(capsys: pytest.CaptureFixture[str]) ->
     assert main(["device", "simulate", "--family", "x310", "--seed", "2", "--change",
                  "soft-iron:0.5", "--for", "0.05"]) == 0
     err = capsys.readouterr().err
-    want = realise(Change("soft-iron", 0.5), simulate(2).truth, rng=2)
+    # the seed's instrument and change, as simulate --seed 2 --change soft-iron:0.5 has them
+    want = simulate(2, change="soft-iron:0.5").change
+    assert want is not None
     assert (f"changed from shot 1 on: soft-iron, 0.5° RMS ({want.amount:.4g} fraction along "
             f"{', '.join(f'{v:.3f}' for v in want.axis)})") in err
     assert main(["device", "simulate", "--family", "x310", "--shots", "x.csv", "--change",
