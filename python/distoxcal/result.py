@@ -247,8 +247,10 @@ class CalibrationResult:
         # read-only.
         r = object.__new__(cls)
         own = r.__dict__
-        own.update(algorithm=algorithm, policy=policy, groups=groups, sensor_set=sensor_set,
-                   settings=MappingProxyType(settings), _judge=judge, _fit=d)
+        # (item by item: a fifth cheaper than update's keywords)
+        own["algorithm"], own["policy"], own["groups"] = algorithm, policy, groups
+        own["sensor_set"], own["settings"] = sensor_set, MappingProxyType(settings)
+        own["_judge"], own["_fit"] = judge, d
         if warnings:
             own["warnings"] = warnings
         if (e := d.ml) is not None:
