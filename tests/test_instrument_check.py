@@ -101,6 +101,9 @@ def test_basis_without_a_bound_gives_doubtful():
     assert not b.determined and "not determined" in b.why
     res = judge_check(simulate_check(sim.truth, rng=1, point=0.3).checks, b)
     assert res.level == "doubtful" and "no-bound" in res.codes
+    from distoxcal.check_judge import FIGURES
+
+    assert set(FIGURES) <= set(res.figures) and res.figures["score_deg"] > 0
 
 
 # -- the verdict -----------------------------------------------------------------------------

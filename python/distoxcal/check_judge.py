@@ -31,13 +31,26 @@ from distoxcal.verdict_field import (
 )
 from distoxcal.verdict_values import Reason, _median
 
-__all__ = ["SENSOR_P", "Judged", "Prepared", "evaluate",
+__all__ = ["FIGURES", "SENSOR_P", "Judged", "Prepared", "evaluate",
            "prepare_angles", "prepare_raw"]
 
 SENSOR_P = 0.01
 """Level at which a part of a failed check counts as off, to tell the sensors apart: the clino
 part of the roll spread (the magnetometer moves only the azimuth), and the spread of |M|, |G|
 or the dip from roll to roll."""
+
+
+FIGURES = ("score_deg", "predicted_deg", "limit_deg", "roll_spread_rms_deg",
+           "roll_spread_predicted_deg", "fore_back_deg", "m_norm_ratio", "g_norm_ratio",
+           "dip_change_deg", "roll_spread_statistic", "roll_spread_p", "fore_back_statistic",
+           "fore_back_p", "field_spread_p", "m_spread_ratio", "g_spread_ratio",
+           "dip_spread_ratio", "azimuth_spread_p", "clino_spread_p", "test_level",
+           "pointing_dof")
+"""The figures of every check (None where one does not apply): the score (the RMS angle of each
+shot to its leg's direction, back shots reversed), what the calibration predicts for it and
+about where it fails, the roll spread and the fore/back angle, the field against the
+calibration's, each test's statistic and chance under an unchanged instrument, the level each
+was judged at and the pointing's degrees of freedom (None: given, so known)."""
 
 
 @dataclass(frozen=True)
@@ -254,6 +267,8 @@ def evaluate(s: Prepared, basis: CheckBasis, *, pointing_deg: float | None,
     if roll_failed or fb_test.failed:
         sensor = _sensor(fld.off, figures.get("clino_spread_p"), roll_failed,
                          s.fields is not None)
+    for key in FIGURES:  # every check has every figure, None where it does not apply
+        figures.setdefault(key, None)
     return Judged(tuple(reasons), sensor, figures, tuple(legs_out),
                   float(p_deg) if math.isfinite(p_deg) else None)
 
