@@ -4,8 +4,9 @@ The events, in time order (UTC): its calibrations and every result computed or i
 the verdict and the bound), the writes of the journal (which result went in, matched by its
 block, and how the write ended), the coefficient backups read from it, the checks it was put to
 (their level, reasons and likely sensor) and the firmware it reported. Between two successive
-calibrations (each by its latest result), the drift: how far a survey shot moves from one to
-the next, RMS and worst over the sphere, and the validation figure over their shots
+calibrations (each by its latest result; of two sensor sets, the first's), the drift: how far
+a survey shot moves from one to the next, RMS and worst over the sphere, and the validation
+figure over their shots
 (:func:`distoxcal.drift.drift`; a few milliseconds a pair, so computed once per pair on each
 call rather than cached).
 
