@@ -144,6 +144,8 @@ _DEFAULTS = (1e-6, 200, 1, "soft_l1", 3.0, 3.0, 0.05, 25.0)
 _OPTIONS: Mapping[str, Any] = MappingProxyType(dict(zip(
     ("eps", "max_iterations", "sensor_set", "loss", "f_scale", "beta", "gamma",
      "outlier_threshold"), _DEFAULTS, strict=True)))
+#: The settings of a Heeb fit without axis maps or site, shared by the results (read-only).
+_HEEB_SETTINGS = {nl: MappingProxyType({"nonlinear": nl}) for nl in (False, True)}
 #: The algorithms that leave out of the fit a group whose field is off the others'.
 _JUDGES_FIELD = ("auto", "ml")
 
@@ -375,6 +377,7 @@ def calibrate(
     engine = "ml" if engine == "ml-nonlinear" else engine
     settings: dict[str, Any] = {"nonlinear": nl}
     dip = None
+    plain = ax is None and ax2 is None and field is None and engine not in ("ml", "min")
     if ax is not None or ax2 is not None:
         settings.update({k: str(a) for k, a in (("axes", ax), ("axes2", ax2))
                          if a is not None and not a.is_identity})
@@ -398,7 +401,8 @@ def calibrate(
     verdict_of = partial(_verdict, shots, dip, () if left is None else left[0], changed,
                          accepts)
     return CalibrationResult._from_engine(d, algorithm=engine, policy=policy, groups=g,
-                                          sensor_set=sensor_set, settings=settings,
+                                          sensor_set=sensor_set,
+                                          settings=_HEEB_SETTINGS[nl] if plain else settings,
                                           warnings=tuple(notes) if notes else (),
                                           judge=verdict_of,
                                           crossval=with_cv, choice=choice,

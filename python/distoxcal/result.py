@@ -235,7 +235,8 @@ class CalibrationResult:
     ) -> CalibrationResult:
         """Build from the engine's fit (internal); ``judge`` gives the verdict, called the
         first time it is read; ``crossval`` False leaves the fit's cross-validation out.
-        ``settings`` (a dict the result then owns) and ``warnings`` are taken as they are.
+        ``settings`` (a dict the result then owns, or a read-only mapping) and ``warnings``
+        are taken as they are.
 
         What the engine computed is read from its fit the first time one of it is read
         (:data:`_FROM_FIT`): a calibration's hot path reads none of it, and its twenty values
@@ -249,7 +250,9 @@ class CalibrationResult:
         own = r.__dict__
         # (item by item: a fifth cheaper than update's keywords)
         own["algorithm"], own["policy"], own["groups"] = algorithm, policy, groups
-        own["sensor_set"], own["settings"] = sensor_set, MappingProxyType(settings)
+        own["sensor_set"] = sensor_set
+        own["settings"] = settings if type(settings) is MappingProxyType \
+            else MappingProxyType(settings)
         own["_judge"], own["_fit"] = judge, d
         if warnings:
             own["warnings"] = warnings
