@@ -41,7 +41,7 @@ def test_unchanged_check_passes_and_a_battery_fails_naming_the_magnetometer(stor
     assert j["level"] == "pass" and j["protocol"] == "fore-back" and j["shots"] == 8
     code, out = _run(capsys, "--db", db, "check-raw", str(root / "battery/check.csv"),
                      "--instrument", "dx")
-    assert code == 0
+    assert code == 4  # failed against the calibration in force
     assert "jan (in force, result 1): FAIL" in out
     assert "likely cause: the magnetometer" in out
     assert "what it usually means: the shots of one leg disagree from roll to roll" in out
@@ -107,11 +107,11 @@ def test_instrument_stores_the_check_in_its_history(store, capsys):
     before = len(_history_checks(capsys, db))
     code, out = _run(capsys, "--db", db, "check-raw", str(root / "battery/check.csv"),
                      "--instrument", "dx", "--no-store", "--json")
-    assert code == 0 and json.loads(out)["stored"] is None
+    assert code == 4 and json.loads(out)["stored"] is None
     code, out = _run(capsys, "--db", db, "check-raw", str(root / "battery/check.csv"),
                      "--instrument", "dx", "--json")
     d = json.loads(out)
-    assert code == 0 and d["stored"]["calibration"] == "jan"
+    assert code == 4 and d["stored"]["calibration"] == "jan"
     checks = _history_checks(capsys, db)
     assert len(checks) == before + 1
     assert d["ranking"][0]["judgement"]["level"] == "fail"

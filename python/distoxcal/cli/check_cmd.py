@@ -35,7 +35,9 @@ def register(sub: Any) -> None:
                     "(its latest result, judged with its own shots) or a result's JSON file "
                     "(distoxcal calibrate --json: ranked, but without its shots nothing to "
                     "score the check against). With --instrument and no --calib, the "
-                    "instrument's calibration in force (the result last written).",
+                    "instrument's calibration in force (the result last written). Exit code "
+                    "4 when the check fails against the calibration in force (--instrument), "
+                    "else against the first --calib.",
         epilog=TEST_HELP)
     r.add_argument("file", metavar="FILE")
     r.add_argument("--calib", action="append", default=None, metavar="NAME",
@@ -171,12 +173,14 @@ def run_check_raw(args: argparse.Namespace) -> int:
             kept = judge_and_store(st, args.instrument, checks,
                                      origin=f"file:{os.path.abspath(args.file)}",
                                      pointing_deg=args.pointing, alpha=args.alpha)
+    first = kept.check if kept is not None else rep.judgements[next(iter(cals))]
+    code = 4 if first.level == "fail" else 0
     if args.json:
         d = rep.to_dict()
         d["stored"] = None if kept is None else {k: v for k, v in kept.to_dict().items()
                                                    if k != "check"}
         print_json(d)
-        return 0
+        return code
     print(f"{args.file}: judged against each calibration, ranked by the RMS of roll spreads and "
           "forward/back angles")
     for k, r in enumerate(rep.ranking, start=1):
@@ -198,4 +202,4 @@ def run_check_raw(args: argparse.Namespace) -> int:
               + (f" ({kept.calibration}, in force)" if kept.calibration else " (in force)"))
         for note in kept.notes:
             print(f"note: {note}")
-    return 0
+    return code
