@@ -14,7 +14,6 @@ from typing import Any
 import httpx
 import pytest
 
-from distoxcal.check_protocol import protocol
 from distoxcal.cli.main import main
 from distoxcal.device.sim import PtyServer, SimulatedInstrument
 from distoxcal.device.sim.caver import Caver
@@ -36,7 +35,6 @@ def test_calibrate_write_check_change_check_recalibrate_check(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     db = ["--db", str(tmp_path / "s.db")]
     caver = Caver(61)
-    steps = protocol("fore-back").steps
     image = None
 
     def calibrate(name: str, change: Any) -> None:
@@ -63,16 +61,16 @@ def test_calibrate_write_check_change_check_recalibrate_check(
         return dict(d)
 
     calibrate("before", None)
-    first = check(CheckCaver(caver, steps, seed=1))
+    first = check(CheckCaver(caver, "fore-back", seed=1))
     assert first["check"]["level"] == "pass", first["check"]
     # a new battery: the magnetometer's readings shift along Y, 2 deg over the sphere
     battery = change_for_size("hard-iron", 2.0, caver.truth, axis=(0.0, 1.0, 0.0))
-    failed = check(CheckCaver(caver, steps, seed=2), code=4, change=battery)
+    failed = check(CheckCaver(caver, "fore-back", seed=2), code=4, change=battery)
     assert failed["check"]["level"] == "fail", failed["check"]
     assert failed["check"]["sensor"] == "magnetometer", failed["check"]
     assert failed["result_id"] == first["result_id"]
     calibrate("after", battery)
-    last = check(CheckCaver(caver, steps, seed=3), change=battery)
+    last = check(CheckCaver(caver, "fore-back", seed=3), change=battery)
     assert last["check"]["level"] == "pass", last["check"]
     assert last["result_id"] != first["result_id"]  # judged under the new calibration in force
     # the timeline: the same object through the command line and the web API

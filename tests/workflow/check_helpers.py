@@ -6,7 +6,6 @@ from __future__ import annotations
 
 from typing import Any
 
-from distoxcal.check_protocol import protocol
 from distoxcal.device.sim import SimulatedInstrument
 from distoxcal.device.sim.caver import Caver
 from distoxcal.device.sim.check_caver import CheckCaver
@@ -35,7 +34,7 @@ def checking_instrument(family: str, caver: Caver, spec: str = "fore-back", *,
     """A simulated instrument of ``family`` whose shots are the check protocol's, taken by
     ``caver`` (same truth as its calibration): a new shot every ``interval`` seconds in
     calibration mode (None: on a remote trigger only)."""
-    cc = CheckCaver(caver, protocol(spec).steps, seed=seed)
+    cc = CheckCaver(caver, spec, seed=seed)
     sim = SimulatedInstrument(family, shots=cc, shot_interval=interval or 3600.0,
                               retransmit=0.05)
     return sim, cc

@@ -1,38 +1,36 @@
-"""A simulated caver taking an instrument check: the shots of a check protocol, for the
-simulated instrument.
+"""A simulated caver taking an instrument check, shot by shot, for the simulated instrument.
 
 The same person and instrument as :class:`~distoxcal.device.sim.caver.Caver` (its true
-calibration, its sensor noise), now shooting a survey leg as a check protocol asks: each leg a
-direction a cave leg has (any heading, clino within +-40 degrees), each forward shot along it and
-each back shot along its reverse, at the roll the step names (a quarter turn within +-10
-degrees; any roll where the step names none), with the caver's pointing scatter. It is a shot
-source of :class:`~distoxcal.device.sim.SimulatedInstrument` and runs through the protocol once
-per check, then again (a caver checking the next day); a changed instrument is the simulator's
-(:meth:`~distoxcal.device.sim.SimulatedInstrument.apply_change`).
+calibration, its second sensor set, its sensor noise and pointing), shooting a check protocol
+as :func:`distoxcal.sim_check.simulate_check` draws it (each leg a direction a cave leg has,
+forward and back, at the rolls the steps name). It is a shot source of
+:class:`~distoxcal.device.sim.SimulatedInstrument`: one shot each time the instrument takes one,
+through the protocol once, then again with new legs (a caver checking the next day). A changed
+instrument is the simulator's (:meth:`~distoxcal.device.sim.SimulatedInstrument.apply_change`).
+Its draws come from its own generator: the caver's, shared with the calibration shots, is left
+as it was.
 
 >>> from distoxcal.device.sim.caver import Caver
->>> from types import SimpleNamespace as S
->>> steps = [S(leg="1", back=False, roll_deg=0.0), S(leg="1", back=True, roll_deg=0.0)]
->>> c = CheckCaver(Caver(1), steps)
+>>> c = CheckCaver(Caver(1), "F1B1")
 >>> raw, raw2 = next(iter(c))
->>> len(raw), raw2 is None, len(c.taken)
-(6, True, 1)
+>>> len(raw), raw2 is None, c.taken[0].leg, c.taken[0].back
+(6, True, '1', False)
 """
 
 from __future__ import annotations
 
-import math
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
+from distoxcal.check_protocol import CheckProtocol, protocol
 from distoxcal.device.sim.caver import Caver
-from distoxcal.simulate import Truth
-from distoxcal.standard import sensor_frame
+from distoxcal.sim_check import simulate_check
 
 __all__ = ["CheckCaver", "CheckTaken"]
+
+Row = tuple[tuple[int, ...], tuple[int, ...] | None]
 
 
 @dataclass(frozen=True)
@@ -53,67 +51,54 @@ class CheckCaver:
     Parameters
     ----------
     caver : Caver
-        The caver and instrument (its truth, second sensor set and noise).
-    steps : sequence
-        The protocol's steps: each with ``leg``, ``back`` and ``roll_deg`` (a
-        :class:`distoxcal.check_protocol.CheckStep`).
+        The caver and instrument (its truth, second sensor set, noise and pointing).
+    spec : str or CheckProtocol
+        The protocol (:func:`distoxcal.check_protocol.protocol`; default ``fore-back``).
     point : float, optional
         Pointing scatter of the check's shots in degrees (default: the caver's).
     seed : int
-        Seed of the legs' directions and the pointing.
+        Seed of the legs, the rolls, the pointing and the noise.
 
     """
 
-    def __init__(self, caver: Caver, steps: Sequence[Any], *, point: float | None = None,
-                 seed: int = 0) -> None:
+    def __init__(self, caver: Caver, spec: str | CheckProtocol = "fore-back", *,
+                 point: float | None = None, seed: int = 0) -> None:
         self.caver = caver
-        self.steps = list(steps)
+        self.protocol = protocol(spec)
         self.point = caver.point if point is None else float(point)
         self.rng = np.random.default_rng(seed)
         self.taken: list[CheckTaken] = []
         self.raws: list[tuple[int, ...]] = []
         """The raw counts of every shot taken (the first sensor set)."""
-        self._legs: dict[str, tuple[float, float]] = {}
+        self._pending: list[tuple[Row, CheckTaken]] = []
 
-    def _leg(self, name: str) -> tuple[float, float]:
-        if name not in self._legs:
-            self._legs[name] = (float(self.rng.uniform(0, 360)), float(self.rng.uniform(-40, 40)))
-        return self._legs[name]
+    def _run(self) -> None:
+        """One run through the protocol: the same draws for both sensor sets (one orientation
+        per shot; a Cavway's second set reads it with its own truth)."""
+        c = self.caver
+        seed = int(self.rng.integers(2**63))
+        sets = [simulate_check(t, protocol_spec=self.protocol, rng=seed, point=self.point,
+                               sigma_g=c.sigma_g, sigma_m=c.sigma_m)
+                for t in (c.truth, c.second) if t is not None]
+        one = sets[0]
+        for i, (leg, back) in enumerate(zip(one.checks.legs, one.checks.back, strict=True)):
+            raw = tuple(int(v) for v in one.checks.shots.raw[i])
+            raw2 = tuple(int(v) for v in sets[1].checks.shots.raw[i]) if len(sets) > 1 \
+                else None
+            a = one.angles[i]
+            self._pending.append(((raw, raw2), CheckTaken(leg, bool(back), float(a[0]),
+                                                          float(a[1]), float(a[2]))))
 
-    def take(self) -> tuple[tuple[int, ...], tuple[int, ...] | None]:
+    def take(self) -> Row:
         """Take the protocol's next shot: its raw counts (and the second sensor set's)."""
-        k = len(self.taken) % len(self.steps)
-        if k == 0:
-            self._legs = {}  # each run through the protocol: new legs
-        step = self.steps[k]
-        az, cl = self._leg(str(step.leg))
-        if step.back:
-            az, cl = az + 180.0, -cl
-        az += float(self.rng.normal(0, self.point)) if self.point else 0.0
-        cl += float(self.rng.normal(0, self.point)) if self.point else 0.0
-        roll = (float(self.rng.uniform(0, 360)) if step.roll_deg is None
-                else float(step.roll_deg) + float(self.rng.uniform(-10, 10)))
-        c = self.caver
-        raw = self._raw(c.truth, az, cl, roll)
-        raw2 = None if c.second is None else self._raw(c.second, az, cl, roll)
-        self.taken.append(CheckTaken(str(step.leg), bool(step.back), az % 360.0, cl,
-                                     roll % 360.0))
-        self.raws.append(raw)
-        return raw, raw2
+        if not self._pending:
+            self._run()
+        row, taken = self._pending.pop(0)
+        self.taken.append(taken)
+        self.raws.append(row[0])
+        return row
 
-    def _raw(self, truth: Truth, az: float, cl: float, roll: float) -> tuple[int, ...]:
-        """The raw counts of a shot at this true azimuth, clino and roll, with the caver's
-        sensor noise drawn from this check's own generator (the caver's, shared with its
-        calibration shots, is left as it was)."""
-        g, m = sensor_frame(np.radians([az]), np.radians([cl]), np.radians([roll]),
-                            math.radians(truth.dip))
-        raw = truth.raw(g, m)
-        c = self.caver
-        raw[:, :3] += self.rng.normal(0, c.sigma_g, 3) if c.sigma_g else 0.0
-        raw[:, 3:] += self.rng.normal(0, c.sigma_m, 3) if c.sigma_m else 0.0
-        return tuple(int(v) for v in np.clip(np.rint(raw[0]), -32768, 32767))
-
-    def __iter__(self) -> Iterator[tuple[tuple[int, ...], tuple[int, ...] | None]]:
+    def __iter__(self) -> Iterator[Row]:
         """Shots, one each time the instrument takes one."""
         while True:
             yield self.take()
