@@ -68,7 +68,9 @@ def test_calibrate_imports_neither_device_nor_store_nor_web() -> None:
 @pytest.mark.parametrize("var", ["OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS"])
 def test_the_users_blas_threads_are_kept(var: str) -> None:
     d = probe(*CALIBRATE, **{var: "2"})
-    assert d["code"] == 0 and d["blas"] == {var: "2"} and d["threads"] == 2
+    # OpenBLAS takes the number asked for, up to one thread per core
+    assert d["code"] == 0 and d["blas"] == {var: "2"}
+    assert d["threads"] == min(2, os.cpu_count() or 1)
 
 
 def test_store_commands_do_not_import_the_device_layer(tmp_path: object) -> None:
