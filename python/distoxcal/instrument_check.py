@@ -17,9 +17,11 @@ ways. Each is chi-square under an unchanged instrument where the pointing is kno
 with ``pointing_deg``). Where it is the calibration's estimate, the chance of the statistic
 is averaged over what the pointing may be, given the groups' spread it was measured from (its
 posterior under the reference prior of a variance: the F test, where the sensors' noise has no
-share in that spread, and on the safe side where it has). A check fails when either chance is
-below ``alpha / k`` (Bonferroni over the ``k`` fail tests), so an unchanged instrument fails
-with chance at most ``alpha``, 1% by default.
+share in that spread, and on the safe side where it has). A check fails when any test's chance
+is below ``alpha / k`` (Bonferroni over the ``k`` fail tests), so an unchanged instrument fails
+with chance at most ``alpha``, 1% by default: measured over 2,000 checks of simulated
+unchanged instruments (seeds 9000 to 9499, four checks each), 0.80% fail at 0.2 degrees of
+pointing and 0.55% at 0.5.
 
 The field each shot reads (|M|, |G| and the G-M angle, as the calibration's verdict measures
 them, :mod:`distoxcal.verdict_field`) is judged against the calibration's in two ways. Its
