@@ -108,3 +108,36 @@ def test_an_instrument_without_a_calibration_is_refused(tmp_path: Path,
         code = main(["device", "check", *link, "--instrument", "bare", "--db", str(db)])
     assert code == 2 and "calibrate it first" in capsys.readouterr().err
     assert not sim.calibration_mode
+
+
+def test_device_simulate_check_serves_the_caver_s_check(tmp_path: Path,
+                                                        capsys: pytest.CaptureFixture[str]
+                                                        ) -> None:
+    # `device simulate --check` plays the caver of `--user --seed 7` shooting a check: judged
+    # under a calibration of that caver's instrument, it passes, its shots the caver's own.
+    import os
+    import subprocess
+    import sys
+
+    from distoxcal.device.sim.check_caver import CheckCaver
+
+    db = tmp_path / "s.db"
+    with Store(db) as st:
+        calibrated(st, "x310", Caver(7))
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen([sys.executable, "-m", "distoxcal.cli.main", "device", "simulate",
+                             "--family", "x310", "--check", "--seed", "7", "--interval",
+                             "0.02", "--retransmit", "0.05", "--for", "20", "--path",
+                             str(tmp_path / "pty")], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        assert proc.stdout is not None
+        path = proc.stdout.readline().strip()
+        d = run_json(capsys, ["device", "check", "--port", path, "--family", "x310", *FAST,
+                              "--instrument", "mine", "--json", "--db", str(db)])
+    finally:
+        proc.terminate()
+        proc.communicate(timeout=10)
+    expect = CheckCaver.of(7)
+    assert [tuple(s["raw"]) for s in d["shot_list"]] == [expect.take()[0] for _ in range(8)]
+    assert d["check"]["level"] == "pass", d["check"]

@@ -184,8 +184,13 @@ def register(sub: Any) -> None:
                          "design (14 directions x 4 rolls) with pointing scatter, one shot "
                          "every --interval seconds (default 2) in calibration mode, or at once "
                          "on a remote trigger; it holds no shots from the start")
+    si.add_argument("--check", metavar="SPEC", nargs="?", const="fore-back", default=None,
+                    help="without --user: the caver --user would be (its --seed) shoots a "
+                         "check for 'device check', this protocol (default fore-back), a shot "
+                         "every --interval seconds (default 2) in calibration mode")
     si.add_argument("--point", type=float, default=0.3, metavar="DEG",
-                    help="with --user: the caver's pointing scatter (default 0.3 degrees)")
+                    help="with --user or --check: the caver's pointing scatter (default 0.3 "
+                         "degrees)")
     si.add_argument("--mistake", action="append", default=[], metavar="KIND@SHOT[:SIZE]",
                     help="with --user: a mistake at that shot, e.g. moved@23:4 (KIND moved, "
                          "skipped-roll, iron-field, iron-angle or doubled-roll; SIZE in "
@@ -535,7 +540,13 @@ def run_simulate(args: argparse.Namespace) -> int:
         raise OptionError("--firmware", args.firmware, "a version such as 2.5")
     shots: Any = None
     interval = args.interval
-    if args.user:
+    if args.check is not None and not args.user:
+        from distoxcal.device.sim.check_caver import CheckCaver
+
+        shots = CheckCaver.of(args.seed, args.check, point=args.point,
+                              two_sensors=args.family == "cavway")
+        interval = interval or 2.0
+    elif args.user:
         from distoxcal.device.sim.caver import Caver, Mistake
 
         shots = Caver(args.seed, point=args.point, two_sensors=args.family == "cavway",
@@ -548,9 +559,9 @@ def run_simulate(args: argparse.Namespace) -> int:
     if after < 0:
         raise OptionError("--change-after", after, "a number of shots >= 0")
     truth = None
-    if change is not None and not args.user and not args.shots:
+    if change is not None and not args.user and args.check is None and not args.shots:
         truth = simulated_truth(args.seed, two_sensors=args.family == "cavway")
-    if change is not None and truth is None and not args.user:
+    if change is not None and truth is None and not args.user and args.check is None:
         raise OptionError("--change", args.change, "shots of a known truth: --seed or --user "
                           "(a file's shots have none to size the change under)")
     sim = SimulatedInstrument(args.family, shots=shots, shot_interval=interval,

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -71,6 +72,18 @@ class CheckCaver:
         self.raws: list[tuple[int, ...]] = []
         """The raw counts of every shot taken (the first sensor set)."""
         self._pending: list[tuple[Row, CheckTaken]] = []
+
+    @classmethod
+    def of(cls, seed: int, spec: str | CheckProtocol = "fore-back", *, point: float = 0.3,
+           two_sensors: bool = False) -> CheckCaver:
+        """The check of the caver ``device simulate --user --seed SEED`` plays (the same
+        instrument and truth), its draws seeded by ``seed`` too."""
+        return cls(Caver(seed, point=point, two_sensors=two_sensors), spec, seed=seed)
+
+    @property
+    def truth(self) -> Any:
+        """The instrument's true calibration (the caver's): what a change is sized under."""
+        return self.caver.truth
 
     def _run(self) -> None:
         """One run through the protocol: the same draws for both sensor sets (one orientation
