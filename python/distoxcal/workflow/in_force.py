@@ -12,14 +12,15 @@ import datetime as _dt
 import re
 from collections.abc import Mapping
 from contextlib import suppress
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from distoxcal.device import image_to_block
-from distoxcal.device.identity import Identity
 from distoxcal.errors import OptionError
 from distoxcal.io.survey import RawChecks
 from distoxcal.shots import Shots
 from distoxcal.store import Instrument, JournalEntry, Store, StoredCheck, StoredResult, StoreError
+
+if TYPE_CHECKING:
+    from distoxcal.device.identity import Identity
 
 __all__ = ["HOLDS_NEW", "block_key", "calibration_in_force", "held_block",
            "instrument_results", "note_firmware", "store_check", "written_result"]
@@ -35,6 +36,10 @@ def held_block(entry: JournalEntry) -> bytes | None:
     the old one (or nothing is known: never sent, unfinished, a mix)."""
     if entry.outcome not in HOLDS_NEW or entry.new_image is None:
         return None
+    # The device layer (and asyncio with it) only where a write was journaled: the history of
+    # ``calib list`` needs no more than the store.
+    from distoxcal.device import image_to_block
+
     try:
         return image_to_block(entry.family, entry.new_image)
     except (OptionError, ValueError):
