@@ -116,3 +116,35 @@ def test_instrument_stores_the_check_in_its_history(store, capsys):
     assert len(checks) == before + 1
     assert d["ranking"][0]["judgement"]["level"] == "fail"
     assert "fail" in json.dumps(checks[-1])
+
+
+def test_an_imported_topodroid_calibration_is_judged_by_its_own_shots(tmp_path, capsys):
+    # TopoDroid's block and the shots it came with: the bound, the noise and the pointing come
+    # from those shots, whatever computed the coefficients. The check: distox2-a's groups 5 and
+    # 6 (DX2A is that set), forward at their four rolls.
+    import numpy as np
+
+    import distoxcal
+
+    data = Path(__file__).parent / "data"
+    db = str(tmp_path / "td.sqlite")
+    assert main(["--db", db, "import-topodroid",
+                 str(data / "formats/topodroid-device10.sqlite")]) == 0
+    s = distoxcal.load(data / "real/distox2-a.csv")
+    g = np.asarray(s.groups)
+    rows = [",".join(map(str, s.raw[i])) + f",{int(g[i])},0"
+            for i in np.flatnonzero(np.isin(g, [5, 6]))]
+    path = tmp_path / "check.csv"
+    path.write_text("\n".join(["gx,gy,gz,mx,my,mz,leg,back", *rows]) + "\n")
+    capsys.readouterr()
+    code, out = _run(capsys, "--db", db, "check-raw", str(path), "--calib", "DX2A", "--json")
+    judged = json.loads(out)["ranking"][0]["judgement"]
+    assert code == 0 and judged["level"] == "pass"
+    assert judged["figures"]["predicted_deg"] > 0  # scored, not "no-bound"
+    # The instrument's calibration in force is the last imported, SYNNL (a simulated set's):
+    # distox2-a's shots fail under it, and the check is kept under that imported result.
+    code, out = _run(capsys, "--db", db, "check-raw", str(path), "--instrument",
+                     "DistoX-1234", "--json")
+    d = json.loads(out)
+    assert code == 4 and d["stored"]["calibration"] == "SYNNL"
+    assert d["ranking"][0]["judgement"]["level"] == "fail"

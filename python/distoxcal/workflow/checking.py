@@ -198,7 +198,7 @@ def judge_and_store(st: Store, instrument: str, checks: RawChecks, *, origin: st
     NoCalibrationError
         The instrument has no calibration in the store.
     OptionError
-        The calibration in force is an imported block (no uncertainty to judge by).
+        The calibration in force has no coefficients.
 
     """
     from distoxcal.check_basis import check_basis
@@ -209,16 +209,18 @@ def judge_and_store(st: Store, instrument: str, checks: RawChecks, *, origin: st
     if found is None:
         raise NoCalibrationError(instrument)
     stored, shots = found
-    if not stored.results:
+    # An imported block (TopoDroid's) is judged by its coefficients and the shots it came with.
+    calibration = stored.results[0] if stored.results else next(iter(stored.coefficients()),
+                                                                None)
+    if calibration is None:
         raise OptionError("--instrument", instrument,
-                          f"a calibration in force that distoxcal computed (result "
-                          f"{stored.id} is an imported block: no uncertainty to judge a "
-                          "check by; compute it in distoxcal first)")
+                          f"a calibration in force with coefficients (result {stored.id} has "
+                          "none)")
     notes = []
     if len(stored.results) > 1:
         notes.append("judged with the first sensor set's calibration and readings (the "
                      "store keeps a check's first sensor set)")
-    basis = check_basis(stored.results[0], shots)
+    basis = check_basis(calibration, shots)
     check = judge_check(checks, basis, pointing_deg=pointing_deg, alpha=alpha)
     check_id = int(store_check(st, instrument, check, checks, int(stored.id), origin).id)
     try:
