@@ -41,7 +41,7 @@ def test_unchanged_check_passes_and_a_battery_fails_naming_the_magnetometer(stor
     assert j["level"] == "pass" and j["protocol"] == "fore-back" and j["shots"] == 8
     code, out = _run(capsys, "--db", db, "check-raw", str(root / "battery/check.csv"),
                      "--instrument", "dx")
-    assert code == 0
+    assert code == 4  # failed against the calibration in force
     assert "jan (in force, result 1): FAIL" in out
     assert "likely cause: the magnetometer" in out
     assert "what it usually means: the shots of one leg disagree from roll to roll" in out
@@ -107,12 +107,44 @@ def test_instrument_stores_the_check_in_its_history(store, capsys):
     before = len(_history_checks(capsys, db))
     code, out = _run(capsys, "--db", db, "check-raw", str(root / "battery/check.csv"),
                      "--instrument", "dx", "--no-store", "--json")
-    assert code == 0 and json.loads(out)["stored"] is None
+    assert code == 4 and json.loads(out)["stored"] is None
     code, out = _run(capsys, "--db", db, "check-raw", str(root / "battery/check.csv"),
                      "--instrument", "dx", "--json")
     d = json.loads(out)
-    assert code == 0 and d["stored"]["calibration"] == "jan"
+    assert code == 4 and d["stored"]["calibration"] == "jan"
     checks = _history_checks(capsys, db)
     assert len(checks) == before + 1
     assert d["ranking"][0]["judgement"]["level"] == "fail"
     assert "fail" in json.dumps(checks[-1])
+
+
+def test_an_imported_topodroid_calibration_is_judged_by_its_own_shots(tmp_path, capsys):
+    # TopoDroid's block and the shots it came with: the bound, the noise and the pointing come
+    # from those shots, whatever computed the coefficients. The check: distox2-a's groups 5 and
+    # 6 (DX2A is that set), forward at their four rolls.
+    import numpy as np
+
+    import distoxcal
+
+    data = Path(__file__).parent / "data"
+    db = str(tmp_path / "td.sqlite")
+    assert main(["--db", db, "import-topodroid",
+                 str(data / "formats/topodroid-device10.sqlite")]) == 0
+    s = distoxcal.load(data / "real/distox2-a.csv")
+    g = np.asarray(s.groups)
+    rows = [",".join(map(str, s.raw[i])) + f",{int(g[i])},0"
+            for i in np.flatnonzero(np.isin(g, [5, 6]))]
+    path = tmp_path / "check.csv"
+    path.write_text("\n".join(["gx,gy,gz,mx,my,mz,leg,back", *rows]) + "\n")
+    capsys.readouterr()
+    code, out = _run(capsys, "--db", db, "check-raw", str(path), "--calib", "DX2A", "--json")
+    judged = json.loads(out)["ranking"][0]["judgement"]
+    assert code == 0 and judged["level"] == "pass"
+    assert judged["figures"]["predicted_deg"] > 0  # scored, not "no-bound"
+    # The instrument's calibration in force is the last imported, SYNNL (a simulated set's):
+    # distox2-a's shots fail under it, and the check is kept under that imported result.
+    code, out = _run(capsys, "--db", db, "check-raw", str(path), "--instrument",
+                     "DistoX-1234", "--json")
+    d = json.loads(out)
+    assert code == 4 and d["stored"]["calibration"] == "SYNNL"
+    assert d["ranking"][0]["judgement"]["level"] == "fail"
