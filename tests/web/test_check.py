@@ -15,7 +15,8 @@ import pytest
 
 from distoxcal.device.sim import PtyServer
 from distoxcal.device.sim.caver import Caver
-from distoxcal.device.sim.shots_source import rows
+from distoxcal.device.sim.check_caver import CheckCaver
+from distoxcal.device.sim.shots_source import simulated_shots, simulated_truth
 from distoxcal.web import WorkbenchServer
 
 from ..workflow.check_helpers import calibrated, checking_instrument
@@ -32,50 +33,52 @@ def _wait_done(client: httpx.Client, timeout: float = 30.0) -> dict[str, Any]:
         time.sleep(0.05)
 
 
-def connect_checking(client: httpx.Client, server: WorkbenchServer, family: str, caver: Caver,
-                     stack: ExitStack, inst_id: int | None) -> Any:
-    """Connect the workbench to a simulated instrument whose shots are the caver's check."""
-    sim, cc = checking_instrument(family, caver)
-    if family in ("a3", "x310"):
-        pty = stack.enter_context(PtyServer(sim))
-        r = client.post("/api/device/connect", json={"family": family, "transport": "serial",
-                                                     "port": pty.path,
-                                                     "instrument_id": inst_id})
-    else:
-        r = client.post("/api/device/connect", json={"family": family,
-                                                     "transport": "simulated",
-                                                     "shot_interval": 0.02,
-                                                     "instrument_id": inst_id})
-        sim = server.app.state.workbench.device.session.simulator
-        sim._source = rows(cc)  # the workbench's simulator, played by the caver
-        sim.retransmit = 0.05  # the instruments' 5 s, shortened
+def connect_checking(client: httpx.Client, caver: Caver, stack: ExitStack,
+                     inst_id: int | None) -> Any:
+    """Connect the workbench to a simulated DistoX2 on a serial port whose shots are the
+    caver's check."""
+    sim, cc = checking_instrument("x310", caver)
+    pty = stack.enter_context(PtyServer(sim))
+    r = client.post("/api/device/connect", json={"family": "x310", "transport": "serial",
+                                                 "port": pty.path, "instrument_id": inst_id})
     assert r.status_code == 200, r.text
     return sim, cc
 
 
 @pytest.mark.parametrize("family", ["a3", "x310", "ble", "cavway"])
-def test_a_check_through_the_api(family: str, server: WorkbenchServer,
-                                 client: httpx.Client) -> None:
-    caver = Caver(41, two_sensors=family == "cavway")
+def test_a_check_on_the_workbench_s_simulated_instrument(family: str, server: WorkbenchServer,
+                                                         client: httpx.Client) -> None:
+    # The workbench's own simulated instrument (seed 4): a caver calibrated it with 56 shots of
+    # its true calibration; at the check a simulated caver shoots the check with it.
+    two = family == "cavway"
+    truth = simulated_truth(4, two_sensors=two)
     with server.app.state.workbench.store() as st:
-        stored = calibrated(st, family, caver)
+        stored = calibrated(st, family, Caver(41, truth=truth, two_sensors=two))
         inst_id = st.instrument("mine").id
-    with ExitStack() as stack:
-        sim, cc = connect_checking(client, server, family, caver, stack, inst_id)
-        first = client.get("/api/device").json()["last_event"]
-        r = client.post("/api/device/check", json={})
-        assert r.status_code == 202, r.text
-        assert r.json()["shots"] == 8 and r.json()["instrument"] == "mine"
-        d = _wait_done(client)
-        assert d["stop_reason"] == "done" and d["mode_off"] is True
-        assert not sim.calibration_mode
-        assert d["check"]["level"] == "pass" and d["result_id"] == stored.id
-        assert [tuple(s["raw"]) for s in d["shot_list"]] == cc.raws[:8]
-        evs = client.get("/api/device/events", params={"after": first, "wait": 0}).text
-        assert evs.count("event: check\n") == 9 and "event: check-done" in evs
+    r = client.post("/api/device/connect", json={"family": family, "transport": "simulated",
+                                                 "shot_interval": 0.02, "seed": 4,
+                                                 "instrument_id": inst_id})
+    assert r.status_code == 200, r.text
+    sim = server.app.state.workbench.device.session.simulator
+    sim.retransmit = 0.05  # the instruments' 5 s, shortened
+    first = client.get("/api/device").json()["last_event"]
+    r = client.post("/api/device/check", json={})
+    assert r.status_code == 202, r.text
+    assert r.json()["shots"] == 8 and r.json()["instrument"] == "mine"
+    d = _wait_done(client)
+    assert d["stop_reason"] == "done" and d["mode_off"] is True
+    assert not sim.calibration_mode
+    assert d["check"]["level"] == "pass" and d["result_id"] == stored.id
+    expect = CheckCaver.for_truth(truth, two_sensors=two, seed=1)
+    assert [tuple(s["raw"]) for s in d["shot_list"]] == [expect.take()[0] for _ in range(8)]
+    evs = client.get("/api/device/events", params={"after": first, "wait": 0}).text
+    assert evs.count("event: check\n") == 9 and "event: check-done" in evs
     h = client.get("/api/instruments/mine/history")
     assert h.status_code == 200, h.text
     assert [e["level"] for e in h.json()["events"] if e["kind"] == "check"] == ["pass"]
+    # afterwards the simulator serves its own shots again: the next ones are its calibration's
+    assert next(sim._source)[0] == tuple(
+        int(v) for v in simulated_shots(4, two_sensors=two).raw[0])
 
 
 def test_a_check_file_is_judged_and_kept(server: WorkbenchServer, client: httpx.Client,
@@ -108,7 +111,7 @@ def test_a_check_needs_a_calibration(server: WorkbenchServer, client: httpx.Clie
     with server.app.state.workbench.store() as st:
         inst_id = st.add_instrument("bare", family="x310").id
     with ExitStack() as stack:
-        sim, _ = connect_checking(client, server, "x310", Caver(43), stack, inst_id)
+        sim, _ = connect_checking(client, Caver(43), stack, inst_id)
         r = client.post("/api/device/check", json={})
         assert r.status_code == 409 and "calibrate it first" in r.text
         bad = client.post("/api/device/check", json={"protocol": "F0"})

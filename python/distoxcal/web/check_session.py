@@ -5,7 +5,9 @@ the instrument's event stream; and a check file judged and stored.
 instrument: each update is a ``check`` event (the frozen update's ``to_dict()``), the end a
 ``check-done`` event (the session's summary, with the judgement and the stored check's id).
 Retake-last and stop are queued to the session's thread, which alone touches the instrument and
-the store while it runs. :func:`judge_file` judges an uploaded raw check file under the
+the store while it runs; on the workbench's own simulated instrument a simulated caver shoots the
+check (:class:`~distoxcal.device.sim.check_caver.CheckCaver`, of the simulator's true
+calibration). :func:`judge_file` judges an uploaded raw check file under the
 instrument's calibration in force and stores it, as ``check-raw --instrument`` does.
 """
 
@@ -57,6 +59,8 @@ class CheckRunner:
         self.last: dict[str, Any] | None = None
         self.summary: dict[str, Any] | None = None
         self.error: str | None = None
+        self._served = 0
+        """Checks a simulated caver shot on the workbench's simulated instrument."""
 
     @property
     def running(self) -> bool:
@@ -128,6 +132,7 @@ class CheckRunner:
                                   remote_shot=req.remote_shot,
                                   firmware=s.identity.firmware.short,
                                   origin=f"device:{s.link} (workbench)")
+                served = self._serve_check(s, cs)
                 try:
                     self._emit(cs.start())
                     s.calibration_mode = True
@@ -145,6 +150,8 @@ class CheckRunner:
                             self.error = str(e)
                 finally:
                     mode_off = cs.finish()
+                    if served is not None:  # the simulator's own shots again
+                        s.simulator.serve_again(served)
                     s.calibration_mode = not mode_off if mode_off is not None else True
                     self.dm.emit("mode", calibration_mode=s.calibration_mode)
                 self.summary = cs.summary(mode_off=mode_off).to_dict()
@@ -152,6 +159,19 @@ class CheckRunner:
         except Exception as e:  # told on the event stream, never lost in a thread
             self.error = str(e)
             self.dm.emit("error", message=str(e))
+
+    def _serve_check(self, s: Any, cs: CheckSession) -> Any:
+        """On the workbench's own simulated instrument (of a known truth), a simulated caver
+        shoots the check, a new one each time; the shots it served until now are returned, to
+        serve again afterwards (None: not simulated)."""
+        sim = s.simulator if s.transport == "simulated" else None
+        if sim is None or getattr(sim, "truth", None) is None:
+            return None
+        from distoxcal.device.sim.check_caver import CheckCaver
+
+        self._served += 1
+        return sim.serve(CheckCaver.for_truth(sim.truth, cs.protocol, seed=self._served,
+                                              two_sensors=s.identity.family.sensor_sets == 2))
 
     def _apply(self, cs: CheckSession) -> None:
         """Carry out the queued actions."""

@@ -329,8 +329,8 @@ def _simulate(fam: Family, spec: Simulator, settings: Settings | None
     two = fam.sensor_sets == 2
     sim = SimulatedInstrument(fam.key, shots=simulated_shots(spec.seed, two_sensors=two),
                               shot_interval=spec.shot_interval, change=spec.change,
-                              truth=None if spec.change is None else simulated_truth(
-                                  spec.seed, two_sensors=two), change_seed=spec.seed)
+                              truth=simulated_truth(spec.seed, two_sensors=two),
+                              change_seed=spec.seed)
     if fam.link == "serial":
         server = PtyServer(sim).start()
         try:

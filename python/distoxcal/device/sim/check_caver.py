@@ -80,6 +80,16 @@ class CheckCaver:
         instrument and truth), its draws seeded by ``seed`` too."""
         return cls(Caver(seed, point=point, two_sensors=two_sensors), spec, seed=seed)
 
+    @classmethod
+    def for_truth(cls, truth: Any, spec: str | CheckProtocol = "fore-back", *,
+                  two_sensors: bool = False, seed: int = 0, point: float = 0.3) -> CheckCaver:
+        """The check of an instrument of true calibration ``truth`` (a simulated instrument's
+        :attr:`~distoxcal.device.sim.SimulatedInstrument.truth`), shot by a caver of pointing
+        scatter ``point`` and the benchmark's sensor noise; a second sensor set's truth is
+        drawn about it from ``seed``."""
+        return cls(Caver(seed, point=point, two_sensors=two_sensors, truth=truth), spec,
+                   seed=seed)
+
     @property
     def truth(self) -> Any:
         """The instrument's true calibration (the caver's): what a change is sized under."""

@@ -252,6 +252,18 @@ class SimulatedInstrument:
                 self.memory[a:a + n] = image[i:i + n]
                 i += n
 
+    def serve(self, shots: ShotSource | None) -> Iterator[Row]:
+        """Take the next shots from ``shots`` from now on (a caver turning to a check, say);
+        returns the source it took them from until now, to serve again afterwards."""
+        with self.lock:
+            before, self._source = self._source, rows(shots)
+            return before
+
+    def serve_again(self, source: Iterator[Row]) -> None:
+        """Take the next shots from a source :meth:`serve` returned."""
+        with self.lock:
+            self._source = source
+
     @property
     def pending(self) -> int:
         """Data packets not yet acknowledged (the outstanding one included)."""
