@@ -53,7 +53,7 @@ def test_a_check_on_the_workbench_s_simulated_instrument(family: str, server: Wo
     two = family == "cavway"
     truth = simulated_truth(4, two_sensors=two)
     with server.app.state.workbench.store() as st:
-        stored = calibrated(st, family, Caver(41, truth=truth, two_sensors=two))
+        stored = calibrated(st, family, Caver(41, truth=truth, two_sensors=two, point=0.0))
         inst_id = st.instrument("mine").id
     r = client.post("/api/device/connect", json={"family": family, "transport": "simulated",
                                                  "shot_interval": 0.02, "seed": 4,
@@ -69,7 +69,7 @@ def test_a_check_on_the_workbench_s_simulated_instrument(family: str, server: Wo
     assert d["stop_reason"] == "done" and d["mode_off"] is True
     assert not sim.calibration_mode
     assert d["check"]["level"] == "pass" and d["result_id"] == stored.id
-    expect = CheckCaver.for_truth(truth, two_sensors=two, seed=1)
+    expect = CheckCaver.for_truth(truth, two_sensors=two, seed=1, point=0.0)
     assert [tuple(s["raw"]) for s in d["shot_list"]] == [expect.take()[0] for _ in range(8)]
     evs = client.get("/api/device/events", params={"after": first, "wait": 0}).text
     assert evs.count("event: check\n") == 9 and "event: check-done" in evs

@@ -170,8 +170,11 @@ class CheckRunner:
         from distoxcal.device.sim.check_caver import CheckCaver
 
         self._served += 1
+        # no pointing scatter, as the simulator's own calibration shots have none
+        # (distoxcal.simulate's default): the caver of both is the same
         return sim.serve(CheckCaver.for_truth(sim.truth, cs.protocol, seed=self._served,
-                                              two_sensors=s.identity.family.sensor_sets == 2))
+                                              two_sensors=s.identity.family.sensor_sets == 2,
+                                              point=0.0))
 
     def _apply(self, cs: CheckSession) -> None:
         """Carry out the queued actions."""

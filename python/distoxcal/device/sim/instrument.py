@@ -259,10 +259,15 @@ class SimulatedInstrument:
             before, self._source = self._source, rows(shots)
             return before
 
-    def serve_again(self, source: Iterator[Row]) -> None:
-        """Take the next shots from a source :meth:`serve` returned."""
+    def serve_again(self, source: Iterator[Row], *, keep_unsent: bool = False) -> None:
+        """Take the next shots from a source :meth:`serve` returned; the shots taken and not
+        yet sent are dropped unless ``keep_unsent`` (a caver who stopped shooting when the
+        check had its shots: the simulator's clock took more)."""
         with self.lock:
             self._source = source
+            if not keep_unsent:
+                self._queue.clear()
+                self._outstanding = None
 
     @property
     def pending(self) -> int:
