@@ -147,3 +147,24 @@ def test_retake_and_stop_through_the_api(server: WorkbenchServer, client: httpx.
     kept = [tuple(s["raw"]) for s in d["shot_list"]]
     assert 1 <= len(kept) < 4 and kept[0] == cc.raws[0] and cc.raws[1] not in kept
     assert d["check"] is not None and d["check"]["shots"] == len(kept)
+
+
+def test_a_second_check_on_the_simulated_instrument_is_its_own(server: WorkbenchServer,
+                                                               client: httpx.Client) -> None:
+    # The simulator's clock takes shots until calibration mode goes off: those beyond the
+    # first check were sent at the start of the second, which judged the first's leg.
+    truth = simulated_truth(5)
+    with server.app.state.workbench.store() as st:
+        calibrated(st, "x310", Caver(45, truth=truth, point=0.0))
+        inst_id = st.instrument("mine").id
+    r = client.post("/api/device/connect", json={"family": "x310", "transport": "simulated",
+                                                 "shot_interval": 0.01, "seed": 5,
+                                                 "instrument_id": inst_id})
+    assert r.status_code == 200, r.text
+    server.app.state.workbench.device.session.simulator.retransmit = 0.05  # 5 s, shortened
+    for k in (1, 2):
+        assert client.post("/api/device/check", json={"protocol": "F2B2"}).status_code == 202
+        d = _wait_done(client)
+        expect = CheckCaver.for_truth(truth, "F2B2", seed=k, point=0.0)
+        assert [tuple(s["raw"]) for s in d["shot_list"]] == [expect.take()[0]
+                                                             for _ in range(4)]
