@@ -53,7 +53,7 @@ def test_a_check_on_the_workbench_s_simulated_instrument(family: str, server: Wo
     two = family == "cavway"
     truth = simulated_truth(4, two_sensors=two)
     with server.app.state.workbench.store() as st:
-        stored = calibrated(st, family, Caver(41, truth=truth, two_sensors=two))
+        stored = calibrated(st, family, Caver(41, truth=truth, two_sensors=two, point=0.0))
         inst_id = st.instrument("mine").id
     r = client.post("/api/device/connect", json={"family": family, "transport": "simulated",
                                                  "shot_interval": 0.02, "seed": 4,
@@ -69,7 +69,7 @@ def test_a_check_on_the_workbench_s_simulated_instrument(family: str, server: Wo
     assert d["stop_reason"] == "done" and d["mode_off"] is True
     assert not sim.calibration_mode
     assert d["check"]["level"] == "pass" and d["result_id"] == stored.id
-    expect = CheckCaver.for_truth(truth, two_sensors=two, seed=1)
+    expect = CheckCaver.for_truth(truth, two_sensors=two, seed=1, point=0.0)
     assert [tuple(s["raw"]) for s in d["shot_list"]] == [expect.take()[0] for _ in range(8)]
     evs = client.get("/api/device/events", params={"after": first, "wait": 0}).text
     assert evs.count("event: check\n") == 9 and "event: check-done" in evs
@@ -147,3 +147,24 @@ def test_retake_and_stop_through_the_api(server: WorkbenchServer, client: httpx.
     kept = [tuple(s["raw"]) for s in d["shot_list"]]
     assert 1 <= len(kept) < 4 and kept[0] == cc.raws[0] and cc.raws[1] not in kept
     assert d["check"] is not None and d["check"]["shots"] == len(kept)
+
+
+def test_a_second_check_on_the_simulated_instrument_is_its_own(server: WorkbenchServer,
+                                                               client: httpx.Client) -> None:
+    # The simulator's clock takes shots until calibration mode goes off: those beyond the
+    # first check were sent at the start of the second, which judged the first's leg.
+    truth = simulated_truth(5)
+    with server.app.state.workbench.store() as st:
+        calibrated(st, "x310", Caver(45, truth=truth, point=0.0))
+        inst_id = st.instrument("mine").id
+    r = client.post("/api/device/connect", json={"family": "x310", "transport": "simulated",
+                                                 "shot_interval": 0.01, "seed": 5,
+                                                 "instrument_id": inst_id})
+    assert r.status_code == 200, r.text
+    server.app.state.workbench.device.session.simulator.retransmit = 0.05  # 5 s, shortened
+    for k in (1, 2):
+        assert client.post("/api/device/check", json={"protocol": "F2B2"}).status_code == 202
+        d = _wait_done(client)
+        expect = CheckCaver.for_truth(truth, "F2B2", seed=k, point=0.0)
+        assert [tuple(s["raw"]) for s in d["shot_list"]] == [expect.take()[0]
+                                                             for _ in range(4)]
