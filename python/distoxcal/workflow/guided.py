@@ -4,7 +4,8 @@
 keeps it as a backup, switches calibration mode on and reads the mode back, takes shots as they
 come (each stored once, as it arrives, with the download's resume state), places and checks each
 with :class:`distoxcal.guidance.Guide`, stops when the stop rule holds, at ``max_shots`` or when
-asked, computes (``auto`` within what the instrument accepts), writes through the one pre-flight
+asked, computes (the running fit's kind: robust maximum likelihood, with the non-linear terms
+where the instrument accepts them), writes through the one pre-flight
 and write (backup, write, read-back, restore), and switches calibration mode off. Stopped at any
 point, the session resumes from the store: the shots kept, deleted ones left out, the guidance
 rebuilt from them.
