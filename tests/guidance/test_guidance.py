@@ -347,6 +347,8 @@ def test_options_are_checked() -> None:
     with pytest.raises(OptionError):
         Guide(sensor_set=3)
     with pytest.raises(OptionError):
+        Guide(nonlinear="yes")  # type: ignore[arg-type]
+    with pytest.raises(OptionError):
         Guide().add([1, 2, 3])
     with pytest.raises(OptionError):
         Mistake("moved", 5, 20.0)
