@@ -5,7 +5,7 @@ the target 19 times in 20, and the error expected in the worst-determined direct
 too), 6 complete groups with no shot named, a good verdict, and TopoDroid's angle coverage of
 95% (:data:`distoxcal.coverage.WARN_BELOW`, the figure a write warns under). The bound alone
 carries the geometry only as far as the model fitted is the instrument's: over simulated cavers
-whose instrument has non-linear terms of sd 0.01 (the running fit has none), stopping on the
+whose instrument has non-linear terms of sd 0.01 (the running fit then had none), stopping on the
 bound alone left the true error within the target in 70% of sessions, and the coverage asked
 too in 85%, for some 15 shots more (BENCHMARKS.md, "One rule for enough"). So the coverage is
 asked, and a session that stops with "enough" never meets a coverage warning at the write.
