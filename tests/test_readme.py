@@ -46,3 +46,20 @@ def test_the_readme_s_examples_run_as_written(tmp_path: Path, monkeypatch: pytes
     assert (tmp_path / "jan.pdf").read_bytes()[:5] == b"%PDF-"
     original = (ROOT / "tests/data/real/distox2-a.csv").read_bytes()
     assert (tmp_path / "jan.csv").read_bytes() == original
+
+
+def _layout() -> str:
+    text = (ROOT / "README.md").read_text()
+    start = text.index("\n## Layout\n")
+    return text[start:text.index("\n## ", start + 1)]
+
+
+@pytest.mark.parametrize("folder", ["", "workflow", "guidance", "store"])
+def test_the_layout_names_every_module_of_the_api_and_its_rooms(folder: str) -> None:
+    """The Layout section matches the tree: each module of the API, the workflow, the guidance
+    and the store is named there (in backticks), so a new module cannot go unmentioned."""
+    layout = _layout()
+    base = ROOT / "python" / "distoxcal" / folder
+    missing = [p.stem for p in sorted(base.glob("*.py"))
+               if p.stem != "__init__" and f"`{p.stem}`" not in layout]
+    assert not missing, f"README's Layout does not name {missing} (python/distoxcal/{folder})"
