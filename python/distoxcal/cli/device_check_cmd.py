@@ -117,21 +117,14 @@ def run_check(args: argparse.Namespace) -> int:
                                  f"({cs.summary().calibration}), protocol "
                                  f"{cs.protocol.name}: {len(cs.steps)} shots\n{KEYS}\n")
             show(u)
-            reason = None
-            with keys.reading():
-                while reason is None:
-                    reason = cs.take(on_update=show, should_pause=keys.pending)
-                    if reason is None and cs.paused:
-                        break
-                    while not keys.actions.empty():
-                        what, _ = keys.actions.get()
-                        try:
-                            if what == "stop":
-                                cs.stop()
-                            elif what == "retake":
-                                show(cs.retake_last())
-                        except OptionError as e:
-                            sys.stderr.write(f"{e}\n")
+
+            def act(what: str, _: int | None) -> None:
+                if what == "stop":
+                    cs.stop()
+                elif what == "retake":
+                    show(cs.retake_last())
+
+            reason = keys.drive(cs, show, act)
             if cs.paused:
                 code = EXIT_INTERRUPTED
                 sys.stderr.write(f"abandoned after {len(cs.shots)} of {len(cs.steps)} shots: "

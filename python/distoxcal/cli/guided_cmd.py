@@ -169,24 +169,17 @@ def run_calibrate(args: argparse.Namespace) -> int:
                              + ("" if created else f", resumed with {u.n_shots} shots") + "\n"
                              + KEYS + "\n")
         show(u)
-        reason = None
-        with keys.reading():
-            while reason is None:
-                reason = gs.take(on_update=show, should_pause=keys.pending)
-                if reason is None and gs.paused:
-                    break
-                while not keys.actions.empty():
-                    what, n = keys.actions.get()
-                    try:
-                        if what == "stop":
-                            gs.stop()
-                        elif what == "delete-shown":
-                            _delete_shown(gs, n, show)
-                        elif n is not None:
-                            show(gs.delete(n))
-                            sys.stderr.write(f"deleted shot {n}\n")
-                    except OptionError as e:
-                        sys.stderr.write(f"{e}\n")
+
+        def act(what: str, n: int | None) -> None:
+            if what == "stop":
+                gs.stop()
+            elif what == "delete-shown":
+                _delete_shown(gs, n, show)
+            elif n is not None:
+                show(gs.delete(n))
+                sys.stderr.write(f"deleted shot {n}\n")
+
+        reason = keys.drive(gs, show, act)
         stored = pf = outcome = None
         code = EXIT_OK
         shown: set[str] = set()  # notes told before the write question, not told again

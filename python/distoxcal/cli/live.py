@@ -15,10 +15,26 @@ import os
 import queue
 import sys
 import threading
-from collections.abc import Iterator, Mapping
-from typing import Any
+from collections.abc import Callable, Iterator, Mapping
+from typing import Any, Protocol
 
-__all__ = ["Keys", "json_line"]
+from distoxcal.errors import OptionError
+
+__all__ = ["Keys", "LiveSession", "json_line"]
+
+
+class LiveSession(Protocol):
+    """What :meth:`Keys.drive` needs of a live session (the guided session, the check)."""
+
+    @property
+    def paused(self) -> bool:
+        """Whether the caver paused (Ctrl-C or a key) the session."""
+        ...
+
+    def take(self, *, on_update: Callable[[Any], None],
+             should_pause: Callable[[], bool]) -> str | None:
+        """Take shots until the session ends (its reason) or an action waits (None)."""
+        ...
 
 
 class Keys:
@@ -93,6 +109,25 @@ class Keys:
     def pending(self) -> bool:
         """Whether an action waits."""
         return not self.actions.empty()
+
+    def drive(self, session: LiveSession, show: Callable[[Any], None],
+              act: Callable[[str, int | None], None]) -> str | None:
+        """Run a live session with the keys read: take shots, and hand each key's action to
+        ``act`` as it comes (an :class:`~distoxcal.errors.OptionError` it raises is printed, and
+        the session goes on). Returns the session's reason for ending, or None once paused."""
+        reason = None
+        with self.reading():
+            while reason is None:
+                reason = session.take(on_update=show, should_pause=self.pending)
+                if reason is None and session.paused:
+                    break
+                while not self.actions.empty():
+                    what, n = self.actions.get()
+                    try:
+                        act(what, n)
+                    except OptionError as e:
+                        sys.stderr.write(f"{e}\n")
+        return reason
 
 
 def json_line(obj: Any) -> None:
