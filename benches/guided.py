@@ -310,7 +310,8 @@ def main() -> None:
                     help="only measure the running fit's leverage on a shot's G-M angle, over "
                          "SEEDS careful cavers")
     ap.add_argument("--misses", action="store_true",
-                    help="list each mistake not named in time, by seed, and when it was named")
+                    help="list each mistake not named in time, by seed, and when it was named, "
+                         "and the checks that named a clean shot, by seed")
     args = ap.parse_args()
     if args.leverage:
         print(leverage(args.leverage))
@@ -366,6 +367,9 @@ def main() -> None:
                 for seed, r in zip(seeds, rs, strict=True):
                     for line in r["late"]:
                         print(f"<!-- {case} {target}, seed {seed}: {line} -->", flush=True)
+                    if r["false"]:
+                        print(f"<!-- {case} {target}, seed {seed}: a clean shot named by "
+                              + ", ".join(r["false"]) + " -->", flush=True)
     if "fixed" in cases:
         fx = np.array([fixed(s)["true"] for s in seeds])
         print(f"| fixed 56-shot protocol, same cavers (careful) | - | - | 56 | 56 | "

@@ -130,3 +130,28 @@ def test_a_non_linear_instrument_s_clean_shot_is_not_named_iron_near() -> None:
     named = [(u.n_shots, p.code, p.shots) for r in rows for u in [guide.add(r.tolist())]
              for p in u.problems]
     assert named == []
+
+
+def test_rolls_held_in_one_direction_are_counted_by_the_advice_before_the_fit() -> None:
+    # A careful caver (benches/guided.py, tuning seed 79) took every roll as asked. Before the
+    # running fit the raw directions wander with the magnetometer's offset: shots 9 and 10,
+    # held 45 deg down, lie 53 deg apart raw, so shot 10 began a group of its own and the caver
+    # was asked for roll 1 again (named a doubled roll once the fit joined them); and in the
+    # straight-up group, whose roll comes from the magnetic field, the quarter turn (shot 14)
+    # read 136 deg raw, was placed at the half turn, and the quarter turn was asked again.
+    name = "guided-held-roll-seed79"
+    rows = np.loadtxt(DATA / f"{name}.csv", delimiter=",", skiprows=2, dtype=np.int64)
+    truth = json.loads((DATA / f"{name}.truth.json").read_text())
+    assert all(s["mistake"] is None for s in truth["shots"])
+    guide = Guide(nonlinear=True)
+    updates = [guide.add(r.tolist()) for r in rows]
+    at10 = updates[9]
+    p9, p10 = (p for p in at10.placements if p.number in (9, 10))
+    assert p10.group == p9.group and (p9.roll_slot, p10.roll_slot) == (0, 1)
+    assert (at10.next.roll_slot, at10.next.new_group) == (2, False)
+    # each shot where the caver took it (the truth), and the next direction after the 16th
+    for u, s in zip(updates, truth["shots"], strict=True):
+        p = next(p for p in u.placements if p.number == s["shot"])
+        assert (p.direction, p.roll_slot) == (s["direction"], s["roll_slot"]), s
+    assert updates[-1].next.new_group
+    assert [(u.n_shots, p.code, p.shots) for u in updates for p in u.problems] == []

@@ -25,7 +25,7 @@ from distoxcal.guidance.values import GroupStatus, NextShot, Placement, Problem
 from distoxcal.guidance.words import new_direction_words, roll_words
 
 __all__ = ["GROUP_DEG", "MAX_GROUP", "RAW_GROUP_DEG", "RAW_SAME_DEG", "group_units", "grouping",
-           "next_shot", "place", "relative_rolls"]
+           "join_held", "next_shot", "place", "relative_rolls"]
 
 GROUP_DEG = 15.0
 """Degrees a shot may lie from the mean direction of the group being taken and still belong to
@@ -87,22 +87,58 @@ def grouping(gm: np.ndarray, tolerance: float | np.ndarray = GROUP_DEG,
     return groups, dirs, o
 
 
+def join_held(groups: np.ndarray, dirs: list[int | None], same: np.ndarray
+              ) -> tuple[np.ndarray, list[int | None]]:
+    """Raw groups joined where the caver held the direction: a group whose first shot was
+    taken as the group before's next roll (``same``), and whose raw direction is nearest
+    the same design direction, is that group. Before the running calibration the raw
+    azimuth wanders with the magnetometer's offset, so two rolls held in one direction can lie
+    past :data:`RAW_SAME_DEG` apart (53 degrees in a simulated session); split, the next
+    roll's advice counted from the second, and the caver took a roll again."""
+    if len(groups) == 0:
+        return groups, dirs
+    kept: list[int | None] = [dirs[0]]
+    new = np.zeros(len(dirs) + 1, dtype=np.int64)
+    new[1] = 1
+    for k in range(2, len(dirs) + 1):
+        first = int(np.flatnonzero(groups == k)[0])
+        d = dirs[k - 1]
+        if bool(same[first]) and d is not None and d == kept[-1]:
+            new[k] = len(kept)
+        else:
+            kept.append(d)
+            new[k] = len(kept)
+    out: np.ndarray = new[groups]
+    return out, kept
+
+
+def by_gravity(o: dict[str, np.ndarray], idx: np.ndarray) -> bool:
+    """Whether a group's rolls are measured by gravity (not, near the vertical, by the
+    magnetic field)."""
+    return float(np.mean(o["weight_g"][idx])) >= float(np.mean(o["weight_m"][idx]))
+
 
 def relative_rolls(o: dict[str, np.ndarray], idx: np.ndarray, ref: int = 0) -> np.ndarray:
     """The rolls (degrees) of a group's shots from its shot ``ref``'s (a position in ``idx``),
     by gravity or, near the vertical, by the magnetic field."""
-    use_g = float(np.mean(o["weight_g"][idx])) >= float(np.mean(o["weight_m"][idx]))
-    r = o["roll_g" if use_g else "roll_m"][idx]
+    r = o["roll_g" if by_gravity(o, idx) else "roll_m"][idx]
     return np.asarray((r - r[ref]) % 360.0)
 
 
 
 def place(o: dict[str, np.ndarray], groups: np.ndarray, dirs: list[int | None],
-           numbers: list[int], held: set[int], problems: list[Problem], fitted: bool
+           numbers: list[int], held: set[int], problems: list[Problem], fitted: bool,
+           advised: list[tuple[int, int | None] | None] | None = None
            ) -> tuple[tuple[Placement, ...], tuple[GroupStatus, ...],
                       tuple[tuple[tuple[int, ...], ...], ...]]:
     """Each shot's placement, each group's status and the design's slots (the shots in
-    each direction's roll slots), the shots ``held`` out left out of the slots."""
+    each direction's roll slots), the shots ``held`` out left out of the slots.
+
+    Before the running fit, a group near the vertical (its roll read from the magnetic field,
+    which wanders with the magnetometer's offset) puts each shot taken as advised in the roll
+    slot it was ``advised`` (the slot and the shot it counted from; None: measured), while
+    that shot is still the group's first kept: the raw roll of a quarter turn there can read
+    136 degrees, and the advice would ask for it again."""
     placements = []
     status = []
     slots: list[list[list[int]]] = [[[] for _ in range(ROLLS)] for _ in DIRECTIONS]
@@ -114,9 +150,14 @@ def place(o: dict[str, np.ndarray], groups: np.ndarray, dirs: list[int | None],
         keep = [i for i in idx if i not in held]
         ref = next((j for j, i in enumerate(idx) if i not in held), 0)
         rolls = relative_rolls(o, idx, ref)
+        told = advised if advised is not None and not fitted and not by_gravity(o, idx) \
+            else None
         filled: set[int] = set()
         for i, r in zip(idx, rolls, strict=True):
             sl = roll_slot(float(r))
+            a = None if told is None else told[i]
+            if a is not None and a[1] == numbers[idx[ref]]:
+                sl = a[0]
             placements.append(Placement(numbers[i], k, d, sl, float(o["heading"][i]),
                                         float(o["clino"][i]), float(r), i in held))
             if i not in held:

@@ -51,6 +51,7 @@ from distoxcal.guidance.planning import (
     RAW_GROUP_DEG,
     RAW_SAME_DEG,
     grouping,
+    join_held,
     next_shot,
     place,
 )
@@ -135,6 +136,10 @@ class _Shot:
     raw2: tuple[int, ...] | None
     same: bool = False
     """Taken when the guidance asked for the last group's next roll (not a new direction)."""
+    slot: int = 0
+    """The roll slot the guidance asked for."""
+    reference: int | None = None
+    """The shot that roll counted from."""
 
 
 
@@ -188,7 +193,9 @@ class Guide:
         n = self._count if number is None else number
         self._shots.append(_Shot(n, tuple(int(v) for v in raw),
                                  None if raw2 is None else tuple(int(v) for v in raw2),
-                                 same=bool(self._shots) and not self.last.next.new_group))
+                                 same=bool(self._shots) and not self.last.next.new_group,
+                                 slot=self.last.next.roll_slot,
+                                 reference=self.last.next.reference))
         return self._update("shot", n)
 
     def delete(self, number: int) -> Update:
@@ -268,6 +275,7 @@ class Guide:
                         dtype=bool)
         groups, dirs, o = grouping(gm, np.where(same, RAW_SAME_DEG, RAW_GROUP_DEG),
                                     RAW_SLOT_DEG)
+        groups, dirs = join_held(groups, dirs, same)
         held: set[int] = set()
         order: list[int] = []  # the shots held out, in the order of ``problems``
         problems: list[Problem] = []
@@ -322,8 +330,11 @@ class Guide:
             # the shots before it stay open until it does.
             self._fit_start = None
         problems = roll_problems(o, groups, numbers, held) + problems
+        advised: list[tuple[int, int | None] | None] = [
+            (s.slot, s.reference) if s.same else None
+            for s, ok in zip(self._shots, sound, strict=True) if ok]
         placements, group_status, slots = place(o, groups, dirs, numbers, held, problems,
-                                                 fit is not None)
+                                                 fit is not None, advised)
         if unsound:
             problems = [unsound_problem(k, a) for k, a in unsound] + problems
             placements = tuple(sorted(placements + tuple(
