@@ -24,8 +24,8 @@ from distoxcal.guidance.design import (
 from distoxcal.guidance.values import GroupStatus, NextShot, Placement, Problem
 from distoxcal.guidance.words import new_direction_words, roll_words
 
-__all__ = ["GROUP_DEG", "MAX_GROUP", "RAW_GROUP_DEG", "RAW_SAME_DEG", "group_units", "grouping",
-           "join_held", "next_shot", "place", "relative_rolls"]
+__all__ = ["ADVISED_DEG", "GROUP_DEG", "MAX_GROUP", "RAW_GROUP_DEG", "RAW_SAME_DEG", "group_units",
+           "grouping", "join_held", "next_shot", "place", "relative_rolls"]
 
 GROUP_DEG = 15.0
 """Degrees a shot may lie from the mean direction of the group being taken and still belong to
@@ -45,6 +45,12 @@ told to hold the direction, so only a shot further off than the raw readings eve
 (1 shot in 700 beyond 30 degrees) and most of the way to the next direction (60 degrees)
 starts a new group. At 30, a shot 40 degrees off by its raw reading started one, and the
 roll advice then counted from it: the caver was told the same roll five times over."""
+
+ADVISED_DEG = 67.5
+"""Degrees a raw roll near the vertical may lie from the roll the caver was advised and still
+be taken as that roll, before the running fit (in a simulated session a quarter turn read 136
+degrees); further off, the caver did not take it as advised (a new hold, a roll skipped), and
+the roll measured counts."""
 
 MAX_GROUP = ROLLS + 2
 """Shots of one group after which the guidance moves on to another direction whatever the
@@ -87,11 +93,12 @@ def grouping(gm: np.ndarray, tolerance: float | np.ndarray = GROUP_DEG,
     return groups, dirs, o
 
 
-def join_held(groups: np.ndarray, dirs: list[int | None], same: np.ndarray
-              ) -> tuple[np.ndarray, list[int | None]]:
+def join_held(groups: np.ndarray, dirs: list[int | None], same: np.ndarray,
+              asked: np.ndarray) -> tuple[np.ndarray, list[int | None]]:
     """Raw groups joined where the caver held the direction: a group whose first shot was
-    taken as the group before's next roll (``same``), and whose raw direction is nearest
-    the same design direction, is that group. Before the running calibration the raw
+    taken as the group before's next roll (``same``), asked for the design direction that
+    group's first shot was (``asked``), and whose raw direction is nearest the same design
+    direction as that group's, is that group. Before the running calibration the raw
     azimuth wanders with the magnetometer's offset, so two rolls held in one direction can lie
     past :data:`RAW_SAME_DEG` apart (53 degrees in a simulated session); split, the next
     roll's advice counted from the second, and the caver took a roll again."""
@@ -100,14 +107,17 @@ def join_held(groups: np.ndarray, dirs: list[int | None], same: np.ndarray
     kept: list[int | None] = [dirs[0]]
     new = np.zeros(len(dirs) + 1, dtype=np.int64)
     new[1] = 1
+    start = 0  # the first shot of the last group kept
     for k in range(2, len(dirs) + 1):
         first = int(np.flatnonzero(groups == k)[0])
         d = dirs[k - 1]
-        if bool(same[first]) and d is not None and d == kept[-1]:
+        if bool(same[first]) and d is not None and d == kept[-1] \
+                and asked[first] == asked[start]:
             new[k] = len(kept)
         else:
             kept.append(d)
             new[k] = len(kept)
+            start = first
     out: np.ndarray = new[groups]
     return out, kept
 
@@ -137,8 +147,9 @@ def place(o: dict[str, np.ndarray], groups: np.ndarray, dirs: list[int | None],
     Before the running fit, a group near the vertical (its roll read from the magnetic field,
     which wanders with the magnetometer's offset) puts each shot taken as advised in the roll
     slot it was ``advised`` (the slot and the shot it counted from; None: measured), while
-    that shot is still the group's first kept: the raw roll of a quarter turn there can read
-    136 degrees, and the advice would ask for it again."""
+    that shot is still the group's first kept and the raw roll within :data:`ADVISED_DEG` of
+    it: the raw roll of a quarter turn there can read 136 degrees, and the advice would ask
+    for it again."""
     placements = []
     status = []
     slots: list[list[list[int]]] = [[[] for _ in range(ROLLS)] for _ in DIRECTIONS]
@@ -156,7 +167,8 @@ def place(o: dict[str, np.ndarray], groups: np.ndarray, dirs: list[int | None],
         for i, r in zip(idx, rolls, strict=True):
             sl = roll_slot(float(r))
             a = None if told is None else told[i]
-            if a is not None and a[1] == numbers[idx[ref]]:
+            if a is not None and a[1] == numbers[idx[ref]] and abs(
+                    (float(r) - 90.0 * a[0] + 180.0) % 360.0 - 180.0) <= ADVISED_DEG:
                 sl = a[0]
             placements.append(Placement(numbers[i], k, d, sl, float(o["heading"][i]),
                                         float(o["clino"][i]), float(r), i in held))

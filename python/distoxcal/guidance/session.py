@@ -140,6 +140,8 @@ class _Shot:
     """The roll slot the guidance asked for."""
     reference: int | None = None
     """The shot that roll counted from."""
+    direction: int = -1
+    """The design direction the guidance asked for (-1: none, the first shot)."""
 
 
 
@@ -195,7 +197,8 @@ class Guide:
                                  None if raw2 is None else tuple(int(v) for v in raw2),
                                  same=bool(self._shots) and not self.last.next.new_group,
                                  slot=self.last.next.roll_slot,
-                                 reference=self.last.next.reference))
+                                 reference=self.last.next.reference,
+                                 direction=self.last.next.direction if self._shots else -1))
         return self._update("shot", n)
 
     def delete(self, number: int) -> Update:
@@ -275,7 +278,9 @@ class Guide:
                         dtype=bool)
         groups, dirs, o = grouping(gm, np.where(same, RAW_SAME_DEG, RAW_GROUP_DEG),
                                     RAW_SLOT_DEG)
-        groups, dirs = join_held(groups, dirs, same)
+        asked = np.array([s.direction for s, ok in zip(self._shots, sound, strict=True) if ok],
+                         dtype=np.int64)
+        groups, dirs = join_held(groups, dirs, same, asked)
         held: set[int] = set()
         order: list[int] = []  # the shots held out, in the order of ``problems``
         problems: list[Problem] = []
