@@ -495,19 +495,9 @@ BENCH_MISSED = {
 }
 
 
-BENCH_SIZED = {16, 72}
-"""Sessions whose advice before the mistake changed since (the rolls held in one direction
-counted by the advice before the fit, 2026-12-24): the caver draws a mistake's size as it makes
-it, so there the missed mistake is given its size (the rest of the session then differs from
-the benchmark's)."""
-
-
 @pytest.mark.parametrize("seed", sorted(BENCH_MISSED))
 def test_mistakes_the_benchmark_once_missed_are_named_in_time(seed: int) -> None:
-    mistakes = one_of_each(seed)
-    if seed in BENCH_SIZED:
-        mistakes = [Mistake(m.kind, m.shot, BENCH_MISSED[seed].get(m.shot)) for m in mistakes]
-    caver, guide = Caver(seed, mistakes=mistakes), Guide()
+    caver, guide = Caver(seed, mistakes=one_of_each(seed)), Guide()
     run = guided_session(caver, guide, max_shots=80)
     sizes = {t.number: t.size for t in caver.made}
     for shot, size in BENCH_MISSED[seed].items():
