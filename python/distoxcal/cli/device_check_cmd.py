@@ -12,7 +12,7 @@ from collections.abc import Callable
 from typing import Any
 
 from distoxcal.cli.live import Keys, json_line
-from distoxcal.cli.options import print_json
+from distoxcal.cli.options import add_remote_shot, print_json
 from distoxcal.errors import DistoxcalError, OptionError
 
 __all__ = ["add_check", "run_check"]
@@ -53,12 +53,7 @@ def add_check(verbs: Any, add_link: Callable[[argparse.ArgumentParser], None]) -
     p.add_argument("--alpha", type=float, default=0.01, metavar="RATE",
                    help="the false-alarm rate of 'fail', all reasons together (default 0.01: "
                         "1 check in 100 of an unchanged instrument fails)")
-    p.add_argument("--remote-shot", action="store_true",
-                   help="take each shot from here (a DistoX2 from firmware 2.3, a DistoX BLE); "
-                        "--trigger chooses a DistoX2's opcode")
-    p.add_argument("--shot-timeout", type=float, default=30.0, metavar="SECONDS",
-                   help="with --remote-shot: the link counts as lost when no shot comes for "
-                        "this long (default 30)")
+    add_remote_shot(p)
     p.add_argument("--json-lines", action="store_true",
                    help="stream the check as JSON lines on standard output: each update (the "
                         "shot taken, the next to shoot) as it comes, then the summary as the "

@@ -13,7 +13,7 @@ from typing import Any
 
 from distoxcal.cli.live import Keys
 from distoxcal.cli.live import json_line as _line
-from distoxcal.cli.options import print_json
+from distoxcal.cli.options import add_remote_shot, print_json
 from distoxcal.errors import DistoxcalError, OptionError
 
 __all__ = ["add_calibrate", "run_calibrate"]
@@ -50,12 +50,7 @@ def add_calibrate(verbs: Any, add_link: Callable[[argparse.ArgumentParser], None
     p.add_argument("--max-shots", type=int, default=80, metavar="N",
                    help="stop after this many shots taken (deleted ones count) whatever the "
                         "guidance says (default 80)")
-    p.add_argument("--remote-shot", action="store_true",
-                   help="take each shot from here (a DistoX2 from firmware 2.3, a DistoX BLE); "
-                        "--trigger chooses a DistoX2's opcode")
-    p.add_argument("--shot-timeout", type=float, default=30.0, metavar="SECONDS",
-                   help="with --remote-shot: the link counts as lost when no shot comes for "
-                        "this long (default 30)")
+    add_remote_shot(p)
     p.add_argument("--yes", action=argparse.BooleanOptionalAction, default=False,
                    help="write without asking (never a result judged bad: that needs --force)")
     p.add_argument("--force", action="store_true",

@@ -77,6 +77,16 @@ def add_link(p: argparse.ArgumentParser) -> None:
     add_json(p)
 
 
+def add_remote_shot(p: argparse.ArgumentParser) -> None:
+    """``--remote-shot`` and ``--shot-timeout``: the live sessions' shots taken from here."""
+    p.add_argument("--remote-shot", action="store_true",
+                   help="take each shot from here (a DistoX2 from firmware 2.3, a DistoX BLE); "
+                        "--trigger chooses a DistoX2's opcode")
+    p.add_argument("--shot-timeout", type=float, default=30.0, metavar="SECONDS",
+                   help="with --remote-shot: the link counts as lost when no shot comes for "
+                        "this long (default 30)")
+
+
 def add_db(p: argparse.ArgumentParser) -> None:
     """``--db PATH`` after the verb (the store's database file)."""
     p.add_argument("--db", metavar="PATH", default=argparse.SUPPRESS,
