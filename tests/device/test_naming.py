@@ -70,6 +70,18 @@ def test_a_typo_in_a_device_verb_s_instrument_is_told_before_connecting(
     assert code == EXIT_BAD_INPUT and "did you mean 'my-x310'?" in err and "port" not in err, err
 
 
+def test_an_instrument_not_in_the_store_is_told_how_to_add_it(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # Tried as a caver: "device calibrate --instrument mine" on a new store said only "no
+    # instrument 'mine'", without the option that adds it.
+    db = _store(tmp_path)
+    code = main(["device", "calibrate", "--instrument", "mine", "--port",
+                 str(tmp_path / "no-such-port"), "--family", "x310", "--db", db])
+    err = capsys.readouterr().err
+    assert code == EXIT_BAD_INPUT and "no instrument 'mine'" in err, err
+    assert "--add-instrument" in err and "port" not in err, err
+
+
 def test_a_ble_instrument_is_added_unnamed(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     # item 9: "no instrument '' in the store ... add it with --add-instrument", with that

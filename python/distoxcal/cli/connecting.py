@@ -83,7 +83,7 @@ def session(args: argparse.Namespace, *, calibration: str | None = None,
     s = Session(args)
     try:
         if args.instrument is not None and not getattr(args, "add_instrument", False):
-            s.store.instrument(args.instrument)  # a typo is told (did you mean) before connecting
+            _known(s.store, args)  # a typo is told (did you mean) before connecting
         try:
             conn = open_instrument(lambda: s.store, family=args.family, port=args.port,
                                    ble=args.ble, instrument=args.instrument,
@@ -114,3 +114,18 @@ def matched(inst: Any, identity: Identity, made: bool) -> None:
     """Tell which instrument of the store the one connected is, and whether it was added."""
     what = "added" if made else "matched"
     sys.stderr.write(f"instrument {inst.name} {what}: {identity.describe()}\n")
+
+
+def _known(store: Any, args: argparse.Namespace) -> None:
+    """Refuse an ``--instrument`` the store does not have, before connecting: with the names it
+    likely meant, and how to add it where the verb can."""
+    from distoxcal.store import NotFoundError
+
+    try:
+        store.instrument(args.instrument)
+    except NotFoundError as e:
+        if e.suggestions or not hasattr(args, "add_instrument"):
+            raise
+        raise NotFoundError("instrument", args.instrument,
+                            "in the store: add it with --add-instrument (or `distoxcal "
+                            "instrument add`)") from None
