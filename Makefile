@@ -70,9 +70,11 @@ lint: setup
 rust-test:
 	$(CARGO) test -p distoxcal-core
 
-# On two workers: most of the suite waits (on the browser, the served workbench, the simulated
-# instrument's links) rather than computes, so two processes take little more than half the time.
-PYTEST_WORKERS ?= 2
+# On three workers for two cores: most of the suite waits (on the browser, the served workbench,
+# the simulated instrument's links) rather than computes, so a third process fills the waits. On
+# 2026-12-24 (1,670 tests) a fresh clone's make test took 10 min 7 s on two workers (pytest 8 min
+# 4 s beside the lint and the Rust tests), and pytest alone 4 min 46 s on three.
+PYTEST_WORKERS ?= 3
 
 py-test: setup browser
 	$(PY) -m pytest -q -n $(PYTEST_WORKERS) tests python/distoxcal
