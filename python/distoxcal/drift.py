@@ -29,6 +29,7 @@ import numpy as np
 
 from distoxcal.coefficients import Coefficients
 from distoxcal.errors import OptionError
+from distoxcal.fields import unit_angle_deg
 from distoxcal.result import CalibrationResult
 from distoxcal.shots import Shots
 from distoxcal.sim_change import ORIENTATIONS, orientations
@@ -94,9 +95,7 @@ def drift(a: CalibrationResult | Coefficients, b: CalibrationResult | Coefficien
     raw = Truth(np.asarray(ca.aG), np.asarray(ca.bG), np.asarray(ca.aM), np.asarray(ca.bM),
                 np.asarray(ca.nL), float(dip_deg)).raw(g, m)
     ua, ub = _units(ca.angles(raw)), _units(cb.angles(raw))
-    cos = np.clip(np.sum(ua * ub, axis=1), -1.0, 1.0)
-    sin = np.linalg.norm(np.cross(ua, ub), axis=1)  # accurate for tiny angles too
-    ang = np.degrees(np.arctan2(sin, cos))
+    ang = unit_angle_deg(ua, ub)
     ang = ang[np.isfinite(ang)]
     mean = mx = None
     if (isinstance(a, CalibrationResult) and isinstance(b, CalibrationResult)

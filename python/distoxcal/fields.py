@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["cross", "gm_angle"]
+__all__ = ["cross", "gm_angle", "unit_angle_deg"]
 
 
 def gm_angle(fields: npt.ArrayLike) -> np.ndarray:
@@ -35,3 +35,16 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
                      a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
                      a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
+
+
+def unit_angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The angle (degrees) between rows of two (n, 3) arrays of unit vectors, from the dot and
+    the cross product together: accurate for the tiny angles of a small change too.
+
+    >>> unit_angle_deg(np.array([[1.0, 0, 0]]), np.array([[0, 1.0, 0]])).tolist()
+    [90.0]
+    """
+    cos = np.clip(np.sum(a * b, axis=-1), -1.0, 1.0)
+    sin = np.linalg.norm(cross(a, b), axis=-1)
+    out: np.ndarray = np.degrees(np.arctan2(sin, cos))
+    return out

@@ -39,6 +39,7 @@ import numpy as np
 import numpy.typing as npt
 
 from distoxcal.errors import OptionError
+from distoxcal.fields import unit_angle_deg
 from distoxcal.sim_truth import Truth
 from distoxcal.standard import sensor_frame
 
@@ -280,10 +281,7 @@ class _Sphere:
 
     def error(self, change: RawChange) -> float:
         d = _directions(self.cal.fields(change.apply(self.raw)))
-        cos = np.clip(np.sum(d * self.dirs, axis=1), -1.0, 1.0)
-        # the angle from the cross product too: accurate for the tiny angles of small changes
-        sin = np.linalg.norm(np.cross(d, self.dirs), axis=1)
-        return float(np.degrees(np.sqrt(np.mean(np.arctan2(sin, cos) ** 2))))
+        return float(np.sqrt(np.mean(unit_angle_deg(d, self.dirs) ** 2)))
 
 
 def sphere_error_deg(change: RawChange, calibration: Any, *, dip_deg: float | None = None,

@@ -76,14 +76,14 @@ def test_ctrl_c_exits_130_with_calibration_mode_off(tmp_path: Path,
     with Store(db) as st:
         calibrated(st, "ble", caver)
     sim, _ = checking_instrument("ble", caver)
-    show = device_check_cmd._show
+    show = device_check_cmd.show_lines
 
     def ctrl_c_at_3(u, quiet):  # type: ignore[no-untyped-def]
         if u.n_shots == 3:
             raise KeyboardInterrupt
         show(u, quiet)
 
-    monkeypatch.setattr(device_check_cmd, "_show", ctrl_c_at_3)
+    monkeypatch.setattr(device_check_cmd, "show_lines", ctrl_c_at_3)
     with cli_link(sim, monkeypatch, FAST) as link:
         code = main(["device", "check", *link, "--instrument", "mine", "--json",
                      "--db", str(db)])

@@ -133,14 +133,14 @@ def test_ctrl_c_pauses_and_calib_resumes(family: str, tmp_path: Path,
     before = sim.image
     db = tmp_path / "s.db"
     argv = ["--instrument", "mine", "--calib", "c2", "--yes", "--json", "--db", str(db)]
-    show = guided_cmd._show
+    show = guided_cmd.show_lines
 
     def ctrl_c_at_20(u, quiet):  # type: ignore[no-untyped-def]
         if u.n_shots == 20:
             raise KeyboardInterrupt
         show(u, quiet)
 
-    monkeypatch.setattr(guided_cmd, "_show", ctrl_c_at_20)
+    monkeypatch.setattr(guided_cmd, "show_lines", ctrl_c_at_20)
     with cli_link(sim, monkeypatch, FAST) as link:
         assert main(["device", "calibrate", *link, "--add-instrument", *argv]) == 130
         out, err = capsys.readouterr()
@@ -151,7 +151,7 @@ def test_ctrl_c_pauses_and_calib_resumes(family: str, tmp_path: Path,
         assert hint[:3] == ["distoxcal", "device", "calibrate"]
         assert hint[3:] == ["--calib", "c2", "--instrument", "mine", "--ble", f"SIM-{family}",
                             "--db", str(db)]
-        monkeypatch.setattr(guided_cmd, "_show", show)
+        monkeypatch.setattr(guided_cmd, "show_lines", show)
         # resumed as the hint says; the DistoX BLE with no link at all: the store keeps the
         # address it was added at, and the family
         again = hint[3:] if family == "cavway" else ["--calib", "c2", "--db", str(db)]

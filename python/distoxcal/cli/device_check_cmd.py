@@ -11,7 +11,7 @@ import sys
 from collections.abc import Callable
 from typing import Any
 
-from distoxcal.cli.live import Keys, json_line
+from distoxcal.cli.live import Keys, json_line, show_lines
 from distoxcal.cli.options import add_remote_shot, print_json
 from distoxcal.errors import DistoxcalError, OptionError
 
@@ -62,14 +62,6 @@ def add_check(verbs: Any, add_link: Callable[[argparse.ArgumentParser], None]) -
     p.set_defaults(run=run_check)
 
 
-def _show(u: Any, quiet: bool) -> None:
-    if quiet:
-        return
-    for line in u.lines():
-        sys.stderr.write(line + "\n")
-    sys.stderr.flush()
-
-
 def run_check(args: argparse.Namespace) -> int:
     """Run ``device check``."""
     from distoxcal.cli.connecting import matched, session
@@ -90,7 +82,7 @@ def run_check(args: argparse.Namespace) -> int:
     def show(u: Any) -> None:
         if lines:
             json_line(u.to_dict())
-        _show(u, quiet)
+        show_lines(u, quiet)
 
     with session(args) as (dev, ident, s):
         check_options(**opts, family_name=dev.family.key, firmware=ident.firmware.short)

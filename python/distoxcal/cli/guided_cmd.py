@@ -11,7 +11,7 @@ import sys
 from collections.abc import Callable
 from typing import Any
 
-from distoxcal.cli.live import Keys
+from distoxcal.cli.live import Keys, show_lines
 from distoxcal.cli.live import json_line as _line
 from distoxcal.cli.options import add_remote_shot, print_json
 from distoxcal.errors import DistoxcalError, OptionError
@@ -62,14 +62,6 @@ def add_calibrate(verbs: Any, add_link: Callable[[argparse.ArgumentParser], None
     add_new_instrument(p)
     add_link(p)
     p.set_defaults(run=run_calibrate)
-
-
-def _show(u: Any, quiet: bool) -> None:
-    if quiet:
-        return
-    for line in u.lines():
-        sys.stderr.write(line + "\n")
-    sys.stderr.flush()
 
 
 def _compute_and_write(args: argparse.Namespace, gs: Any, link: str, quiet: bool,
@@ -144,7 +136,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
         keys.shown = max((p.number for p in u.placements), default=None)
         if lines:
             _line(u.to_dict())
-        _show(u, quiet)
+        show_lines(u, quiet)
 
     with session(args, calibration=args.calib) as (dev, ident, s):
         # the remote shot needs the firmware: refused before a calibration is made

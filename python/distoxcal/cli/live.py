@@ -20,7 +20,7 @@ from typing import Any, Protocol
 
 from distoxcal.errors import OptionError
 
-__all__ = ["Keys", "LiveSession", "json_line"]
+__all__ = ["Keys", "LiveSession", "json_line", "show_lines"]
 
 
 class LiveSession(Protocol):
@@ -134,3 +134,12 @@ def json_line(obj: Any) -> None:
     """One JSON line on standard output, flushed (``--json-lines``)."""
     sys.stdout.write(json.dumps(obj, allow_nan=False, separators=(",", ":")) + "\n")
     sys.stdout.flush()
+
+
+def show_lines(update: Any, quiet: bool) -> None:
+    """A live session's update as its lines on standard error (nothing when ``quiet``)."""
+    if quiet:
+        return
+    for line in update.lines():
+        sys.stderr.write(line + "\n")
+    sys.stderr.flush()
