@@ -155,3 +155,85 @@ def test_rolls_held_in_one_direction_are_counted_by_the_advice_before_the_fit() 
         assert (p.direction, p.roll_slot) == (s["direction"], s["roll_slot"]), s
     assert updates[-1].next.new_group
     assert [(u.n_shots, p.code, p.shots) for u in updates for p in u.problems] == []
+
+
+def test_the_simulated_caver_holds_its_group_when_the_advice_relabels_its_direction() -> None:
+    # benches/guided.py, tuning seed 20104 (careful): shot 5 was held 45 deg up, and its raw
+    # reading lay nearer another of the design's directions, so the advice for shot 6 said
+    # "same direction, roll a quarter turn" under that direction's index. The simulated caver
+    # read the index, took a new hold 85 deg away, and was named a doubled roll four times.
+    # A caver reads the words and the shot the roll counts from, not the index.
+    from types import SimpleNamespace
+
+    from distoxcal.device.sim.caver import Caver
+
+    caver = Caver(3)
+    advice = [SimpleNamespace(direction=4, roll_slot=0, reference=None, new_group=True),
+              SimpleNamespace(direction=7, roll_slot=1, reference=1, new_group=False),
+              SimpleNamespace(direction=7, roll_slot=2, reference=1, new_group=False),
+              SimpleNamespace(direction=10, roll_slot=0, reference=None, new_group=True)]
+    step = iter(advice)
+    current: list[SimpleNamespace] = []
+    caver.follow(lambda: current[-1])
+    for _ in advice:
+        current.append(next(step))
+        caver.take()
+    t = caver.taken
+    assert [x.direction for x in t] == [4, 4, 4, 10]
+    assert abs((t[1].azimuth - t[0].azimuth + 180) % 360 - 180) < 2.0
+    assert abs((t[1].roll - t[0].roll) % 360 - 90) <= 15.0 + 1e-9
+    assert abs((t[3].azimuth - t[0].azimuth + 180) % 360 - 180) > 30.0
+
+
+def test_after_deleting_the_shot_that_began_a_group_the_group_behind_is_not_resumed() -> None:
+    # benches/guided.py, tuning seed 20333 (with mistakes): shot 21 began a new direction and
+    # was named iron near and deleted; the group before it then lacked a roll, and the advice
+    # sent the caver back to it ("same direction, roll three quarters"). Re-aimed from where
+    # they stood, each retake lay 3.4 to 4.6 deg off that group's shots and was named moved,
+    # 59 times, to the session's 80th shot. The caver stands where shot 21 pointed.
+    from types import SimpleNamespace
+
+    from distoxcal.device.sim.caver import Caver
+
+    def session(last: SimpleNamespace) -> Guide:
+        caver, guide = Caver(5), Guide()
+        plan = [SimpleNamespace(direction=0, roll_slot=k, reference=None if k == 0 else 1,
+                                new_group=k == 0) for k in range(3)] + [last]
+        current: list[SimpleNamespace] = []
+        caver.follow(lambda: current[-1])
+        for a in plan:
+            current.append(a)
+            guide.add(caver.take()[0])
+        return guide
+
+    guide = session(SimpleNamespace(direction=4, roll_slot=0, reference=None, new_group=True))
+    assert guide.last.groups[0].rolls == (0, 1, 2) and len(guide.last.groups) == 2
+    u = guide.delete(4)
+    assert u.next.new_group and u.next.direction != 0
+    # a shot deleted within its group leaves the caver there: that roll is asked again
+    guide = session(SimpleNamespace(direction=0, roll_slot=3, reference=1, new_group=False))
+    assert guide.last.groups[0].rolls == (0, 1, 2, 3)
+    u = guide.delete(4)
+    assert (u.next.direction, u.next.roll_slot, u.next.new_group) == (0, 3, False)
+
+
+def test_a_group_keeps_the_direction_the_caver_was_asked_for_before_the_fit() -> None:
+    # benches/guided.py, tuning seed 112 (non-linear terms of sd 0.01): asked for the design's
+    # direction 10 (45 deg down), the caver took shot 9 there; its raw reading lay nearer
+    # direction 9, and the next advice, "same direction, roll a quarter turn", came under that
+    # label. Once the group was complete, direction 10 looked empty and was asked next: the
+    # caver went back to where it stood, and the shots of the two groups were named doubled
+    # rolls. The truth: every group is where the caver was asked to take it.
+    from distoxcal.device.sim.caver import Caver
+    from distoxcal.sim_truth import _truth
+
+    caver = Caver(112, truth=_truth(np.random.default_rng(30_112), 0.01))
+    guide = Guide(nonlinear=True)
+    caver.follow(lambda: guide.next)
+    updates = [guide.add(caver.take()[0]) for _ in range(20)]
+    assert [t.direction for t in caver.taken[8:12]] == [10] * 4
+    for u in updates:
+        for p in u.placements:
+            assert p.direction == caver.taken[p.number - 1].direction, (u.n_shots, p)
+    assert [p for u in updates for p in u.problems] == []
+    assert len({t.direction for t in caver.taken}) == 5

@@ -16,6 +16,7 @@ from distoxcal.guidance.design import (
     ORDER,
     ROLLS,
     SLOT_DEG,
+    design_units,
     nearest_directions,
     orientations,
     roll_slot,
@@ -24,8 +25,9 @@ from distoxcal.guidance.design import (
 from distoxcal.guidance.values import GroupStatus, NextShot, Placement, Problem
 from distoxcal.guidance.words import new_direction_words, roll_words
 
-__all__ = ["ADVISED_DEG", "GROUP_DEG", "MAX_GROUP", "RAW_GROUP_DEG", "RAW_SAME_DEG", "group_units",
-           "grouping", "join_held", "next_shot", "place", "relative_rolls"]
+__all__ = ["ADVISED_DEG", "GROUP_DEG", "MAX_GROUP", "RAW_GROUP_DEG", "RAW_SAME_DEG",
+           "asked_directions", "group_units", "grouping", "join_held", "next_shot", "place",
+           "relative_rolls"]
 
 GROUP_DEG = 15.0
 """Degrees a shot may lie from the mean direction of the group being taken and still belong to
@@ -91,6 +93,32 @@ def grouping(gm: np.ndarray, tolerance: float | np.ndarray = GROUP_DEG,
                                      slot)
         dirs.append(int(near[0]) if near[0] >= 0 else None)
     return groups, dirs, o
+
+
+def asked_directions(groups: np.ndarray, dirs: list[int | None], o: dict[str, np.ndarray],
+                     asked: np.ndarray) -> list[int | None]:
+    """Raw groups labelled with the design direction the caver was asked for at each group's
+    first shot (``asked``; -1: none), where the group's raw direction lies within
+    :data:`RAW_SAME_DEG` of it: before the running calibration the raw direction can lie
+    nearer another of the design's directions (45 to 60 degrees apart), and a group labelled
+    so was asked for the rest of its rolls under that direction, which the caver then took as
+    a new place to go to, and the direction it really was came up again as still empty (a
+    doubled roll named when the fit joined the two)."""
+    if len(groups) == 0:
+        return dirs
+    design = design_units(float(o["azimuth"][0]))
+    units = group_units(o)
+    out = list(dirs)
+    for k in range(1, len(dirs) + 1):
+        idx = np.flatnonzero(groups == k)
+        a = int(asked[idx[0]])
+        if a < 0 or a == dirs[k - 1]:
+            continue
+        mean = units[idx].sum(axis=0)
+        cos = float(mean @ design[a]) / max(float(np.linalg.norm(mean)), 1e-12)
+        if cos >= math.cos(math.radians(RAW_SAME_DEG)):
+            out[k - 1] = a
+    return out
 
 
 def join_held(groups: np.ndarray, dirs: list[int | None], same: np.ndarray,
@@ -197,10 +225,13 @@ def group_units(o: dict[str, np.ndarray]) -> np.ndarray:
 
 
 def next_shot(groups: tuple[GroupStatus, ...], slots: tuple[tuple[tuple[int, ...], ...], ...],
-          problems: list[Problem], numbers: list[int]) -> tuple[NextShot, tuple[str, ...]]:
-    """What to shoot next, and the directions still missing, in words."""
+          problems: list[Problem], numbers: list[int], *, resume: bool = True
+          ) -> tuple[NextShot, tuple[str, ...]]:
+    """What to shoot next, and the directions still missing, in words. Without ``resume``
+    (the caver has left the last group: the shot that began another was deleted) the last
+    group is not asked for more rolls."""
     missing = tuple(DIRECTIONS[d].words for d in ORDER if not any(slots[d]))
-    if groups:
+    if groups and resume:
         last = groups[-1]
         if last.direction is not None and not last.complete and len(last.shots) < MAX_GROUP:
             free = [s for s in range(ROLLS) if s not in last.rolls]

@@ -50,6 +50,7 @@ from distoxcal.guidance.planning import (
     GROUP_DEG,
     RAW_GROUP_DEG,
     RAW_SAME_DEG,
+    asked_directions,
     grouping,
     join_held,
     next_shot,
@@ -177,6 +178,7 @@ class Guide:
         self._ever: set[int] = set()  # shots named at some update
         self._fit_start: int | None = None  # the shot count when the running fit started
         self._reopen = False  # the last shot's update named a new shot: judge every shot
+        self._away = False  # the last shot taken began a group and was deleted (see delete)
         self._history: list[tuple[int, float, float, float]] = []
         self._log: list[tuple[int, Problem]] = []
         self.last: Update = self._update("start", None)
@@ -192,6 +194,7 @@ class Guide:
         if len(raw) != 6 or (raw2 is not None and len(raw2) != 6):
             raise OptionError("raw", list(raw), "six raw counts gx gy gz mx my mz")
         self._count = max(self._count + 1, number or 0)
+        self._away = False
         n = self._count if number is None else number
         self._shots.append(_Shot(n, tuple(int(v) for v in raw),
                                  None if raw2 is None else tuple(int(v) for v in raw2),
@@ -205,6 +208,12 @@ class Guide:
         """Delete the shot of this number; returns the update."""
         for i, s in enumerate(self._shots):
             if s.number == number:
+                if i == len(self._shots) - 1 and i > 0:
+                    # The caver stands where the shot just deleted pointed: when it began a
+                    # group, the group before lies behind them, and a roll asked there would be
+                    # taken from a new hold, degrees off that group's shots (and named moved).
+                    group = {p.number: p.group for p in self.last.placements}
+                    self._away = group.get(number) != group.get(self._shots[i - 1].number)
                 del self._shots[i]
                 return self._update("delete", number)
         raise OptionError("shot", number, [str(s.number) for s in self._shots])
@@ -280,6 +289,7 @@ class Guide:
                                     RAW_SLOT_DEG)
         asked = np.array([s.direction for s, ok in zip(self._shots, sound, strict=True) if ok],
                          dtype=np.int64)
+        dirs = asked_directions(groups, dirs, o, asked)
         groups, dirs = join_held(groups, dirs, same, asked)
         held: set[int] = set()
         order: list[int] = []  # the shots held out, in the order of ``problems``
@@ -345,7 +355,7 @@ class Guide:
             placements = tuple(sorted(placements + tuple(
                 Placement(k, 0, None, 0, math.nan, math.nan, math.nan, True)
                 for k, _ in unsound), key=lambda p: p.number))
-        nxt, missing = next_shot(group_status, slots, problems, numbers)
+        nxt, missing = next_shot(group_status, slots, problems, numbers, resume=not self._away)
         if fit is not None and event == "shot":
             self._history.append(bound_point(n, fit))
         elif event == "delete":

@@ -190,6 +190,15 @@ class Caver:
         k = self._own
         return ORDER[(k // ROLLS) % len(ORDER)], k % ROLLS, None, k % ROLLS == 0
 
+    def _holding(self, grp: dict[str, Any], direction: int, reference: int | None) -> bool:
+        """Whether advice for the same group's next roll means the group held now: the shot
+        its roll counts from is one of this hold's (a caver reads "same direction" and the
+        shot named, not the design's direction index, which the guidance may relabel while
+        the raw readings settle); without a reference, the direction must match."""
+        if reference is not None and self._advice is not None:
+            return reference in grp["by_number"]
+        return bool(grp["direction"] == direction)
+
     def _hold(self, direction: int) -> dict[str, Any]:
         """The direction held for a group: the design's, turned a little, as a caver aims."""
         d = DIRECTIONS[direction]
@@ -215,8 +224,9 @@ class Caver:
         if kind == "doubled-roll" and grp is not None:
             # The shot before, taken again: its direction and slot, whatever the advice.
             direction, slot = grp["direction"], grp["rolls"][-1]
-        elif grp is None or grp["direction"] != direction or new:
+        elif grp is None or new or not self._holding(grp, direction, reference):
             grp = self._group = self._hold(direction)
+        direction = grp["direction"]
         if kind == "skipped-roll" and not grp["rolls"]:
             # A roll can only be skipped within a group: the next shot skips it.
             self.mistakes[number + 1] = Mistake("skipped-roll", number + 1, mistake.size
