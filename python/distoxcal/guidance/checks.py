@@ -15,8 +15,8 @@ from distoxcal.guidance.statistics import DOUBLED_ROLL_DEG, scores
 from distoxcal.guidance.values import Problem
 from distoxcal.guidance.words import doubled_roll_words
 
-__all__ = ["CANDIDATES", "CLOSE", "SOUND_DEG", "UNFITTED_K", "readable", "roll_problems",
-           "unsound_problem", "worst_shot"]
+__all__ = ["CANDIDATES", "CLOSE", "REOPEN_K", "SOUND_DEG", "UNFITTED_K", "readable", "rejudged",
+           "roll_problems", "unsound_problem", "worst_shot"]
 
 UNFITTED_K = 1.5
 """Times its limit a shot must lie off to be named when no running fit can be made without it
@@ -28,6 +28,15 @@ judged at the next shot by a fit without it."""
 CANDIDATES = 6
 """Shots near a limit (over half of it) judged again under a fit without them, at most: a fit
 that took a bad shot in absorbs part of its fault."""
+
+
+REOPEN_K = 1.25
+"""Times its limit a shot whose own window has closed must lie off to be named when an update
+judges every shot again (the one before named a new shot, which an older bad shot dragging
+the fit can cause): such a shot drags by a fault well over its limit, and a session with
+mistakes reopens at each of them, so that its clean shots were judged over and over (the G-M
+angle named a clean shot late in 11 of 600 simulated sessions with mistakes, against 3 in
+600 of careful cavers; tuning seeds 0-199 and 20000-20399)."""
 
 
 CLOSE = 0.05
@@ -55,11 +64,15 @@ def _loose(with_: float, without: float) -> bool:
 
 
 def worst_shot(raw: np.ndarray, cal: np.ndarray, groups: np.ndarray, numbers: list[int],
-           held: set[int], bound_rms_deg: float = 0.0, open_: np.ndarray | None = None
+           held: set[int], bound_rms_deg: float = 0.0, open_: np.ndarray | None = None,
+           nonlinear: bool = False, reopened: np.ndarray | None = None
            ) -> tuple[int, Problem] | None:
     """The shot that is most over a limit (moved, or near iron), judged under a calibration of
     the others, and its problem; None when every shot not held out is within the limits.
-    Only the shots ``open_`` marks (default: all) may be named."""
+    Only the shots ``open_`` marks (default: all) may be named; ``nonlinear``: the quick fits
+    that judge them have the instrument's non-linear terms (:func:`quick_refit`). A shot
+    ``reopened`` marks (its own window closed, judged again since the update before named a
+    new shot) is named only :data:`REOPEN_K` times over its limit."""
     keep = np.array([i not in held for i in range(len(cal))])
     if keep.sum() < FIT_FROM - 2:
         return None
@@ -70,7 +83,7 @@ def worst_shot(raw: np.ndarray, cal: np.ndarray, groups: np.ndarray, numbers: li
     # without it, its own score, the shot, its three deviations).
     rows: list[tuple[float, float, int, float, float, float]] = []
     for i in order:
-        c = quick_refit(raw, groups, held | {i})
+        c = quick_refit(raw, groups, held | {i}, nonlinear)
         if c is None:  # too few shots for a fit without it: as the fit with it saw it, and
             # only a clear fault (see UNFITTED_K)
             if score[i] > UNFITTED_K:
@@ -88,6 +101,8 @@ def worst_shot(raw: np.ndarray, cal: np.ndarray, groups: np.ndarray, numbers: li
         da_i = math.copysign(math.sqrt(abs(dev_a[i] * da[i])), da[i])
         own = max(mv_i / lim[0][i], abs(dm_i) / lim[1],
                   abs(da_i) / lim[2] / (UNFITTED_K if _loose(dev_a[i], da[i]) else 1.0))
+        if reopened is not None and reopened[i]:
+            own /= REOPEN_K
         if own > 1.0:
             others = np.maximum(np.maximum(mv / lim[0], np.abs(dm) / lim[1]),
                                 np.abs(da) / lim[2])
@@ -116,6 +131,32 @@ def worst_shot(raw: np.ndarray, cal: np.ndarray, groups: np.ndarray, numbers: li
     return i, Problem("iron-angle", (n,),
                       f"shot {n}'s dip is {abs(da_i):.1f} deg off the others': iron near? "
                       "Move away from metal and repeat it", da_i, round(lim[2], 3))
+
+
+def rejudged(raw: np.ndarray, groups: np.ndarray, numbers: list[int], order: list[int],
+             problems: list[Problem], nonlinear: bool = False
+             ) -> tuple[list[int], list[Problem]]:
+    """The shots named one at a time (``order``, by index, with their ``problems``), each
+    judged again under a fit without the others named: a shot named while a worse one still
+    dragged the fit (a move, iron near, at the running fit's start) is cleared, and the others
+    keep the deviation seen without that drag."""
+    if len(order) < 2:
+        return order, problems
+    kept = dict(zip(order, problems, strict=True))
+    for i in order:
+        others = set(kept) - {i}
+        c = quick_refit(raw, groups, others, nonlinear)
+        if c is None:
+            continue
+        only = np.zeros(len(raw), dtype=bool)
+        only[i] = True
+        again = worst_shot(raw, c.apply(raw), groups, numbers, others, open_=only,
+                           nonlinear=nonlinear)
+        if again is None:
+            del kept[i]
+        elif again[1].code == kept[i].code:
+            kept[i] = again[1]
+    return list(kept), list(kept.values())
 
 
 def roll_problems(o: dict[str, np.ndarray], groups: np.ndarray, numbers: list[int],

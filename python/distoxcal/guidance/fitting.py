@@ -47,13 +47,16 @@ def model_options(nonlinear: bool) -> dict[str, Any]:
     return {"algorithm": "ml", "nonlinear": bool(nonlinear)}
 
 
-def quick_refit(raw: np.ndarray, groups: np.ndarray, held: set[int]) -> Coefficients | None:
-    """A quick fit of the shots not held out: Heeb's linear one, or where that is not
-    determined (the first groups), the maximum-likelihood one; None when neither is."""
+def quick_refit(raw: np.ndarray, groups: np.ndarray, held: set[int], nonlinear: bool = False
+                ) -> Coefficients | None:
+    """A quick fit of the shots not held out: Heeb's (with his non-linear terms where the
+    instrument accepts them, ``nonlinear``: an instrument's non-linearity left in the fit that
+    judges a shot shows as a dip off by orientation), or where that is not determined (the
+    first groups) Heeb's linear one, then the maximum-likelihood one; None when none is."""
     status = np.zeros(len(raw), dtype=np.int8)
     for i in held:
         status[i] = 1
-    for algorithm in ("linear", "ml"):
+    for algorithm in (("nonlinear", "linear", "ml") if nonlinear else ("linear", "ml")):
         try:
             c, converged = fit_coefficients(raw, groups, status, algorithm=algorithm)
         except (DistoxcalError, ValueError):

@@ -40,6 +40,7 @@ from distoxcal.errors import OptionError
 from distoxcal.guidance.checks import (
     UNFITTED_K,
     readable,
+    rejudged,
     roll_problems,
     unsound_problem,
     worst_shot,
@@ -279,7 +280,9 @@ class Guide:
         starts = self._fit_start is None and len(raw) >= FIT_FROM
         if starts:
             self._fit_start = self._count
-        open_ = np.array([self._reopen or self._open(k) for k in numbers], dtype=bool)
+        fresh = np.array([self._open(k) for k in numbers], dtype=bool)
+        open_ = fresh | self._reopen
+        reopened = open_ & ~fresh
         gm = raw / 24000.0
         # Group first by the raw directions (consecutive shots in one design direction), then
         # check and fit; once fitted, group again by the calibrated directions.
@@ -299,17 +302,20 @@ class Guide:
             # One problem at a time, the worst first, each held out of the next fit: a shot
             # that moved 10 degrees must not drag the calibration that judges the others.
             for _ in range(MAX_NAMED):
-                coeffs = quick_refit(raw, groups, held)
+                coeffs = quick_refit(raw, groups, held, self.nonlinear)
                 if coeffs is None:
                     break
                 cal = coeffs.apply(raw)
                 groups, dirs, o = grouping(cal)
-                worst = worst_shot(raw, cal, groups, numbers, held, open_=open_)
+                worst = worst_shot(raw, cal, groups, numbers, held, open_=open_,
+                                   nonlinear=self.nonlinear, reopened=reopened)
                 if worst is None:
                     break
                 held.add(worst[0])
                 order.append(worst[0])
                 problems.append(worst[1])
+            order, problems = rejudged(raw, groups, numbers, order, problems, self.nonlinear)
+            held = set(order)
             fit = running_fit(raw, groups, held, self.nonlinear)
             if fit is None and problems:
                 # No running fit without the suspects (too few shots left): each was judged
@@ -335,7 +341,8 @@ class Guide:
                     problems = [with_limit(p, fit.bound_rms_deg) for p in problems]
                 cal = fit.coefficients.apply(raw)
                 groups, dirs, o = grouping(cal)
-                worst = worst_shot(raw, cal, groups, numbers, held, fit.bound_rms_deg, open_)
+                worst = worst_shot(raw, cal, groups, numbers, held, fit.bound_rms_deg, open_,
+                                   self.nonlinear, reopened)
                 if worst is not None:  # seen only under the better fit: named, fitted again
                     held.add(worst[0])
                     problems.append(worst[1])
