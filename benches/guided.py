@@ -126,7 +126,8 @@ CASES = {
     "careful": "careful cavers, the standard truth",
     "mistakes": "one mistake of each kind (moved, skipped roll, |M|, G-M angle) and a doubled "
                 "roll",
-    "nl003": "non-linear terms nL, sd 0.003 per axis (the running fit has none)",
+    "nl003": "non-linear terms nL, sd 0.003 per axis (the fits have them: a DistoX2 accepts "
+             "them)",
     "nl01": "non-linear terms nL, sd 0.01 per axis",
     "mquad": "a magnetometer scaled by 1 + 0.003 (u . m)^2",
 }
