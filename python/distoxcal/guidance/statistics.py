@@ -19,7 +19,6 @@ from distoxcal.guidance.values import Problem
 
 __all__ = [
     "ANGLE_K",
-    "CALIBRATION_SHARE",
     "DOUBLED_ROLL_DEG",
     "FIELD_ANGLE_DEG",
     "FIELD_STRENGTH",
@@ -88,16 +87,6 @@ SPREAD_K = 4.5
 scatter away (and beyond the stated floor): at 4.5 standard deviations a clean shot is named
 about once in 20,000. A direction's distance has a Rayleigh tail (once in 25,000 at 4.5) and
 its own factor, :data:`MOVED_K`; the G-M angle has :data:`ANGLE_K`."""
-
-
-CALIBRATION_SHARE = 24.0
-"""Coefficients of the calibration that judges a shot: its own error at a shot carries the
-sensors' noise there, in the mean, times this over the shots fitted (a fit's mean leverage),
-so the scatter expected of a shot's direction is the noise's times one plus that share (at
-most two). At a steep dip a level shot's azimuth scatters several times its clino, and so
-does the calibration's error there: left out, clean level shots of instruments at dips of 64
-to 69 deg were named as moved, just over the 2 deg floor, while the pointing scatter the
-session's shots show kept the others' limits right."""
 
 
 def laser_units(cal: np.ndarray) -> np.ndarray:
@@ -228,8 +217,7 @@ def shot_limits(cal: np.ndarray, across: np.ndarray, up: np.ndarray, d_h: np.nda
     # |M| scatters by the magnetometer's noise along M; the G-M angle by both sensors' across.
     sigma_m = s_m
     sigma_g = math.sqrt(max(math.radians(s_a) ** 2 - s_m ** 2, (0.5 * math.radians(s_a)) ** 2))
-    cov = direction_noise(cal, across, up, sigma_g, sigma_m) * (
-        1.0 + CALIBRATION_SHARE / max(float(keep.sum()), CALIBRATION_SHARE))
+    cov = direction_noise(cal, across, up, sigma_g, sigma_m)
     inflate = 1.0 + 1.0 / np.maximum(others, 1.0)
     use = keep & valid & (moved > 0)
     p = pointing(d_h[use], d_v[use], cov[use], inflate[use]) if use.sum() >= 6 else 0.0
