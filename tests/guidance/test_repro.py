@@ -237,3 +237,27 @@ def test_a_group_keeps_the_direction_the_caver_was_asked_for_before_the_fit() ->
             assert p.direction == caver.taken[p.number - 1].direction, (u.n_shots, p)
     assert [p for u in updates for p in u.problems] == []
     assert len({t.direction for t in caver.taken}) == 5
+
+
+def test_a_shot_moved_before_the_running_fit_is_named_moved_not_iron_near() -> None:
+    # benches/guided.py, tuning seed 20045 (with mistakes): shot 11 moved 9.2 deg within its
+    # group, 45 deg down, before the running fit. The fit of the first 16 shots, the moved
+    # shot in, bent its dip 2.1 deg, and the shot was named "iron near", its dip off; the
+    # caver was told to move away from metal. A dip or field fault leaves the direction where
+    # it was: a shot beyond its moved limit moved.
+    from distoxcal.device.sim.caver import Caver, doubled_roll, one_of_each
+
+    mistakes = one_of_each(20045)
+    mistakes.append(doubled_roll(20045, mistakes))
+    caver, guide = Caver(20045, mistakes=mistakes), Guide(nonlinear=True)
+    caver.follow(lambda: guide.next)
+    codes: dict[int, set[str]] = {}
+    for _ in range(18):
+        u = guide.add(caver.take()[0])
+        for p in u.new_problems:
+            codes.setdefault(p.shots[0], set()).add(p.code)
+            if p.code != "doubled-roll" and p.shots[0] in guide.numbers:
+                guide.delete(p.shots[0])
+    moved = [t for t in caver.made if t.mistake == "moved"]
+    assert [(t.number, round(t.size or 0, 1)) for t in moved] == [(11, 9.2)]
+    assert codes.get(11) == {"moved"}, codes

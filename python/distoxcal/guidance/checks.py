@@ -119,7 +119,10 @@ def worst_shot(raw: np.ndarray, cal: np.ndarray, groups: np.ndarray, numbers: li
     best = max((r for r in rows if r[0] <= least + CLOSE), key=lambda r: r[1])
     _, sc_i, i, mv_i, dm_i, da_i = best
     n = numbers[i]
-    if mv_i / lim[0][i] >= sc_i:
+    # A field or dip fault leaves the direction where it was (iron turns M within the plane of
+    # G and M, or scales it): a shot off its group beyond its limit moved, and a fit that has
+    # it in shows the move in its field and dip too.
+    if mv_i > lim[0][i] or mv_i / lim[0][i] >= sc_i:
         return i, Problem("moved", (n,), f"shot {n} is {mv_i:.1f} deg off its group: repeat "
                           "it (delete it, hold the group's direction and take that roll again)",
                           mv_i, round(float(lim[0][i]), 3))
