@@ -39,10 +39,11 @@ def _session(st: Store, dev: Device, **kw: object) -> GuidedSession:
 @pytest.mark.parametrize("family", ["a3", "x310", "ble", "cavway"])
 def test_a_whole_guided_session_and_a_resumed_one(family: str, tmp_path: Path) -> None:
     caver = Caver(4, two_sensors=family == "cavway", mistakes=[Mistake("moved", 22, 5.0)])
-    # A shot every 0.3 s (0.15 failed in make test at 7cda2e9, run alone): the caver follows the session's advice in process, and a shot taken
+    # A shot every 0.3 s: the caver follows the session's advice in process, and a shot taken
     # before the session has taken the last one in is taken on stale advice (a doubled roll, a
     # shot held for a group already closed). The guidance takes 10-20 ms a shot alone, but on
-    # a machine loaded by the whole test suite, 0.06 s let such sessions run to --max-shots.
+    # a machine loaded by the whole test suite, 0.06 s let such sessions run to --max-shots,
+    # and 0.15 s did too in a fresh clone's make test at 8b79033.
     sim = SimulatedInstrument(family, shots=caver, shot_interval=0.3, retransmit=0.05)
     before = sim.image
     with Store(tmp_path / "s.db") as st:
