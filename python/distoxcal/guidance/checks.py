@@ -121,8 +121,9 @@ def worst_shot(raw: np.ndarray, cal: np.ndarray, groups: np.ndarray, numbers: li
     n = numbers[i]
     # A field or dip fault leaves the direction where it was (iron turns M within the plane of
     # G and M, or scales it): a shot off its group beyond its limit moved, and a fit that has
-    # it in shows the move in its field and dip too.
-    if mv_i > lim[0][i] or mv_i / lim[0][i] >= sc_i:
+    # it in shows the move in its field and dip too. (Every row is over its limit, so a move
+    # that is the largest part of its score is over its own.)
+    if mv_i > lim[0][i]:
         return i, Problem("moved", (n,), f"shot {n} is {mv_i:.1f} deg off its group: repeat "
                           "it (delete it, hold the group's direction and take that roll again)",
                           mv_i, round(float(lim[0][i]), 3))
