@@ -39,12 +39,20 @@ def _session(st: Store, dev: Device, **kw: object) -> GuidedSession:
 @pytest.mark.parametrize("family", ["a3", "x310", "ble", "cavway"])
 def test_a_whole_guided_session_and_a_resumed_one(family: str, tmp_path: Path) -> None:
     caver = Caver(4, two_sensors=family == "cavway", mistakes=[Mistake("moved", 22, 5.0)])
-    # A shot every 0.3 s: the caver follows the session's advice in process, and a shot taken
-    # before the session has taken the last one in is taken on stale advice (a doubled roll, a
-    # shot held for a group already closed). The guidance takes 10-20 ms a shot alone, but on
-    # a machine loaded by the whole test suite, 0.06 s let such sessions run to --max-shots,
-    # and 0.15 s did too in a fresh clone's make test at 8b79033.
-    sim = SimulatedInstrument(family, shots=caver, shot_interval=0.3, retransmit=0.05)
+    # The caver reads the advice of each shot before taking the next (``shot_ready``): it
+    # follows the session in process, and a shot taken on stale advice is a doubled roll or a
+    # shot held for a group already closed. Paced by a clock instead, a loaded machine let such
+    # sessions run to --max-shots (at 0.15 s a shot in a fresh clone's make test at 8b79033).
+    seen = [0]  # the shots whose update the caver has read
+
+    def ready() -> bool:
+        return seen[0] >= len(caver.taken)
+
+    def read(up):  # type: ignore[no-untyped-def]
+        seen[0] += 1
+
+    sim = SimulatedInstrument(family, shots=caver, shot_interval=0.05, shot_ready=ready,
+                              retransmit=0.05)
     before = sim.image
     with Store(tmp_path / "s.db") as st:
         # Halfway: stopped after 20 shots as if the link went.
@@ -52,7 +60,7 @@ def test_a_whole_guided_session_and_a_resumed_one(family: str, tmp_path: Path) -
             gs = _session(st, dev, max_shots=20)
             gs.start()
             assert sim.calibration_mode
-            assert gs.take() == "max-shots"
+            assert gs.take(on_update=read) == "max-shots"
             gs.finish()
         assert not sim.calibration_mode
         taken_first = len(caver.taken)
@@ -60,6 +68,7 @@ def test_a_whole_guided_session_and_a_resumed_one(family: str, tmp_path: Path) -
         with served(sim) as dev:
             gs = _session(st, dev, max_shots=80)
             u = gs.start()
+            seen[0] = gs.guide.taken
             assert u.n_shots == len(st.shots("guided", deleted=False).seq) >= 20
             caver.follow(lambda: gs.guide.next)
 
@@ -67,6 +76,7 @@ def test_a_whole_guided_session_and_a_resumed_one(family: str, tmp_path: Path) -
                 for p in up.new_problems:
                     if p.code != "doubled-roll" and p.shots[0] in gs.guide.numbers:
                         gs.delete(p.shots[0])
+                read(up)
 
             reason = gs.take(on_update=on_update)
             assert reason == "target"
@@ -87,9 +97,9 @@ def test_a_whole_guided_session_and_a_resumed_one(family: str, tmp_path: Path) -
         assert st.backups(calibration="guided")[0].block.hex() == summary.backup
         # Every shot the caver took is stored once, in order; the named one deleted.
         table = st.shots("guided")
-        # (a busy machine may let the caver take a few shots more than the 20 stored before the
-        # link went: they wait in the instrument and come in after the resume)
-        assert taken_first >= 20 and 22 < len(table.seq) <= len(caver.taken)
+        # (the caver may take the 21st shot before the session's end turns calibration mode
+        # off: it waits in the instrument and comes in after the resume)
+        assert 20 <= taken_first <= 21 and 22 < len(table.seq) <= len(caver.taken)
         assert [tuple(r) for r in table.shots.raw.tolist()] == caver.raws[:len(table.seq)]
         assert 22 in {int(s) for s, k in zip(table.seq, table.shots.status, strict=True) if k}
 

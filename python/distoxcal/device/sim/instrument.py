@@ -81,6 +81,10 @@ class SimulatedInstrument:
         None: every shot of ``shots`` is in memory from the start, waiting to be sent. A
         number: in calibration mode a new shot is taken every ``shot_interval`` seconds, kept
         while no host is connected. A remote trigger always takes the next shot.
+    shot_ready : callable, optional
+        With ``shot_interval``: a timed shot also waits until this returns True (a caver who
+        reads the session's advice before the next shot: ``lambda: guide.taken >=
+        len(caver.taken)``), so that the pace follows the host, not a clock.
     firmware, hardware : Version, optional
         What 0xE000 and 0xE004 hold.
     image : bytes, optional
@@ -122,6 +126,7 @@ class SimulatedInstrument:
         *,
         shots: ShotSource | None = None,
         shot_interval: float | None = None,
+        shot_ready: Callable[[], bool] | None = None,
         firmware: Version | None = None,
         hardware: Version | None = None,
         image: bytes | None = None,
@@ -149,6 +154,7 @@ class SimulatedInstrument:
         self.cavway_dialect = cavway_dialect
         self.input_gap = input_gap
         self.shot_interval = shot_interval
+        self.shot_ready = shot_ready
         self.lock = threading.RLock()
         self.memory = bytearray(0x10000)
         self._rng = random.Random(self.faults.seed)
@@ -518,7 +524,8 @@ class SimulatedInstrument:
         """What to send now: replies, then the outstanding data packet when it is due."""
         now = time.monotonic() if now is None else now
         with self.lock:
-            if self._next_shot is not None and now >= self._next_shot:
+            if (self._next_shot is not None and now >= self._next_shot
+                    and (self.shot_ready is None or self.shot_ready())):
                 self.take_shot()
                 self._next_shot = now + (self.shot_interval or 0)
             if not self.connected or self._silent(now):
