@@ -30,7 +30,10 @@ def test_calibrate_names_its_figures_in_words(capsys: pytest.CaptureFixture[str]
 
 
 def test_the_simulator_says_how_many_shots_it_holds(capsys: pytest.CaptureFixture[str]) -> None:
-    # it said "112 packet(s) waiting"
-    assert main(["device", "simulate", "--family", "x310", "--seed", "1", "--for", "0.05"]) == 0
-    err = capsys.readouterr().err
-    assert "packet(s) waiting" not in err and "112 shot(s) in its memory to download" in err
+    # it said "112 packet(s) waiting", then "112 shot(s)": a DistoX2 sends each calibration
+    # shot as a G and an M packet, and the simulated caver takes the design's 14 x 4 = 56
+    for family in ("x310", "cavway"):
+        assert main(["device", "simulate", "--family", family, "--seed", "1", "--for",
+                     "0.05"]) == 0
+        err = capsys.readouterr().err
+        assert "packet(s) waiting" not in err and "56 shot(s) in its memory to download" in err

@@ -572,7 +572,7 @@ def run_simulate(args: argparse.Namespace) -> int:
     server = PtyServer(sim, path=args.path).start()
     print(server.path, flush=True)
     sys.stderr.write(f"serving a simulated {sim.family.title} (firmware {sim.firmware}) with "
-                     f"{sim.pending} shot(s) in its memory to download; use --port "
+                     f"{sim.shots_taken} shot(s) in its memory to download; use --port "
                      f"{server.path} --family {args.family}; Ctrl-C stops\n")
     if (c := sim.change) is not None:
         sys.stderr.write(f"changed from shot {sim.change_from + 1} on: {c.kind}, {c.size_deg:.3g}"
