@@ -76,8 +76,10 @@ rust-test:
 # 4 s beside the lint and the Rust tests), and pytest alone 4 min 46 s on three.
 PYTEST_WORKERS ?= 3
 
+# The 20 slowest tests are listed at the end, to watch the 10-minute budget.
+
 py-test: setup browser
-	$(PY) -m pytest -q -n $(PYTEST_WORKERS) tests python/distoxcal
+	$(PY) -m pytest -q -n $(PYTEST_WORKERS) --durations=20 tests python/distoxcal
 
 # The lint, the Rust tests and the Python tests side by side: pytest mostly waits, and the
 # compilers use the cores meanwhile (from a fresh clone the lint took 58 s and the Rust tests
