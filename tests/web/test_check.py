@@ -124,7 +124,11 @@ def test_retake_and_stop_through_the_api(server: WorkbenchServer, client: httpx.
     with server.app.state.workbench.store() as st:
         calibrated(st, "x310", caver)
         inst_id = st.instrument("mine").id
-    sim, cc = checking_instrument("x310", caver, interval=0.25)
+    sim, cc = checking_instrument("x310", caver, interval=0.05)
+    # The caver takes two shots, then waits for the retake to be seen: on a clock, a third shot
+    # could replace the retake's update before a poll saw it (a loaded make test did so).
+    allowed = [2]
+    sim.shot_ready = lambda: len(cc.raws) < allowed[0]
     with PtyServer(sim) as pty:
         r = client.post("/api/device/connect", json={"family": "x310", "transport": "serial",
                                                      "port": pty.path,
@@ -132,7 +136,7 @@ def test_retake_and_stop_through_the_api(server: WorkbenchServer, client: httpx.
         assert r.status_code == 200, r.text
         assert client.post("/api/device/check/stop").status_code == 409  # none running
         assert client.post("/api/device/check", json={"protocol": "F4"}).status_code == 202
-        end = time.monotonic() + 10
+        end = time.monotonic() + 60
         while (client.get("/api/device/check").json()["update"] or {}).get("n_shots") != 2:
             assert time.monotonic() < end
             time.sleep(0.02)
@@ -140,6 +144,7 @@ def test_retake_and_stop_through_the_api(server: WorkbenchServer, client: httpx.
         while (client.get("/api/device/check").json()["update"] or {}).get("event") != "retake":
             assert time.monotonic() < end
             time.sleep(0.02)
+        allowed[0] = 3
         assert client.post("/api/device/check/stop").json() == {"queued": "stop"}
         d = _wait_done(client)
     # the second shot dropped; stopped before the fourth: the shots taken are judged and kept
