@@ -83,8 +83,9 @@ class SimulatedInstrument:
         while no host is connected. A remote trigger always takes the next shot.
     shot_ready : callable, optional
         With ``shot_interval``: a timed shot also waits until this returns True (a caver who
-        reads the session's advice before the next shot: ``lambda: guide.taken >=
-        len(caver.taken)``), so that the pace follows the host, not a clock.
+        has read the advice of its last shot, the host done with it, deletes included: see
+        ``tests/guidance/test_guided_service.py``), so that the pace follows the host, not a
+        clock.
     firmware, hardware : Version, optional
         What 0xE000 and 0xE004 hold.
     image : bytes, optional
